@@ -1,0 +1,362 @@
+"""Saving and loading dataset directories, atomically and with integrity checks.
+
+A dataset directory holds what ``datasets.Dataset.save_to_disk`` writes (Arrow shards, ``state.json``,
+``dataset_info.json``), a ``README.md`` dataset card and ``manifest.json``. ``save_to_disk`` is not atomic
+(see STYLE.md), so :func:`save_dataset` writes everything into a temporary sibling ``.NAME.tmp-PID-XXXX``,
+writes ``manifest.json`` last (it lists every other file with its size and SHA-256), and only then moves
+the directory into place: on Linux by atomically exchanging it with the previous dataset
+(``renameat2(RENAME_EXCHANGE)``), elsewhere by two renames. A save interrupted at any moment leaves the
+previous dataset readable at ``NAME`` (in the two-rename fallback, for an instant at ``.NAME.old-*``).
+
+:func:`load_dataset` refuses a directory that is incomplete (no manifest), whose files are missing or
+changed, or whose table fails :func:`mmots.data.integrity.check_dataset` or its content hash.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import errno
+import json
+import os
+import platform
+import secrets
+import shutil
+import sys
+import time
+from collections.abc import Mapping
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import datasets
+import numpy as np
+
+from mmots.data.card import render_card
+from mmots.data.hashing import content_sha256, file_sha256
+from mmots.data.integrity import IntegrityError, check_dataset
+from mmots.data.schema import ACT_DIM, OBS_DIM, SCHEMA_VERSION
+from mmots.data.stats import dataset_statistics
+
+MANIFEST = "manifest.json"
+CARD = "README.md"
+FORMAT = "mmots-dataset"
+_LIBRARIES = (
+    "mmots",
+    "numpy",
+    "datasets",
+    "pyarrow",
+    "torch",
+    "stable-baselines3",
+    "gymnasium",
+    "pettingzoo",
+    "pymunk",
+    "transformers",
+)
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of Python and of the libraries that shape the data (read from package metadata, no imports)."""
+    out = {"python": platform.python_version()}
+    for name in _LIBRARIES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def _finite_or_none(values: Any) -> list[float | None]:
+    """JSON has no infinity: unbounded space limits are stored as ``null``."""
+    return [float(v) if np.isfinite(v) else None for v in np.asarray(values, dtype=np.float64).reshape(-1)]
+
+
+def space_bounds(low: Any, high: Any) -> dict[str, list[float | None]]:
+    """``{"low": [...], "high": [...]}`` of a Box space for the manifest (``null`` = unbounded)."""
+    return {"low": _finite_or_none(low), "high": _finite_or_none(high)}
+
+
+def write_json_atomic(path: str | Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON to ``path`` through a temporary sibling, fsync'd, renamed into place."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(obj, f, indent=1, sort_keys=False, default=_json_default, allow_nan=False)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _fsync_tree(root: Path) -> None:
+    for p in sorted(root.rglob("*")):
+        if p.is_file():
+            fd = os.open(p, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+    _fsync_dir(root)
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some filesystems refuse fsync on directories; the rename is still atomic
+    finally:
+        os.close(fd)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths with Linux ``renameat2(RENAME_EXCHANGE)``; False where unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, f"renameat2 exchange of {a} and {b} failed: {os.strerror(err)}")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale_siblings(path: Path) -> None:
+    """Delete ``.NAME.tmp-PID-*`` / ``.NAME.old-PID-*`` left by saves whose process has died."""
+    for kind in ("tmp", "old"):
+        for p in path.parent.glob(f".{path.name}.{kind}-*"):
+            try:
+                pid = int(p.name.rsplit(f".{kind}-", 1)[1].split("-", 1)[0])
+            except (IndexError, ValueError):
+                continue
+            if pid != os.getpid() and not _pid_alive(pid) and p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+
+
+def is_dataset_dir(path: str | Path) -> bool:
+    """True when ``path`` is a directory with an mmots ``manifest.json``."""
+    try:
+        return read_manifest(path).get("format") == FORMAT
+    except (OSError, ValueError):
+        return False
+
+
+def save_dataset(
+    ds: datasets.Dataset,
+    path: str | Path,
+    *,
+    config: Mapping[str, Any] | None = None,
+    policies: Mapping[str, Any] | None = None,
+    obs_space: tuple[Any, Any] | None = None,
+    command: str | None = None,
+    collection: Mapping[str, Any] | None = None,
+    overwrite: bool = False,
+) -> dict[str, Any]:
+    """Save ``ds`` (mmots schema) as a dataset directory at ``path`` atomically; return the manifest written.
+
+    ``config`` is the collection configuration (with the env configuration under ``"env"``), ``policies``
+    maps a tier to ``{"spec": ..., "files": {relpath: sha256}}``, ``obs_space`` is the observation space's
+    ``(low [28], high [28])`` checked on load, ``command`` the command line that made it and ``collection``
+    timing facts (``wall_s``, ``joint_steps_per_s``). The table is checked before anything is written.
+    An existing dataset at ``path`` is replaced only with ``overwrite=True``; a non-dataset is never replaced.
+    """
+    path = Path(path)
+    if path.exists():
+        empty_dir = path.is_dir() and not any(path.iterdir())
+        if not empty_dir and not is_dataset_dir(path):
+            raise ValueError(
+                f"out: {str(path)!r} exists and is not an mmots dataset directory; refusing to replace it"
+            )
+        if not empty_dir and not overwrite:
+            raise ValueError(
+                f"out: {str(path)!r} already holds a dataset; pass overwrite=True (--overwrite) to replace it"
+            )
+    if obs_space is not None:
+        low, high = (np.asarray(b, dtype=np.float64).reshape(-1) for b in obs_space)
+        if low.shape != (OBS_DIM,) or high.shape != (OBS_DIM,):
+            raise ValueError(
+                f"obs_space: expected two bounds of shape [{OBS_DIM}], got {low.shape} and {high.shape}"
+            )
+    spaces = {"action": space_bounds(-np.ones(ACT_DIM), np.ones(ACT_DIM))}
+    if obs_space is not None:
+        spaces["observation"] = space_bounds(*obs_space)
+
+    counts = check_dataset(ds, {"spaces": spaces})
+    stats = dataset_statistics(ds)
+    manifest: dict[str, Any] = {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "content_sha256": content_sha256(ds),
+        **counts,
+        "pursuer_steps": stats["pursuer_steps"],
+        "obs_mean": stats["obs_mean"],
+        "obs_std": stats["obs_std"],
+        "max_return": stats["max_return"],
+        "spaces": spaces,
+        "statistics": stats,
+        "config": dict(config or {}),
+        "policies": dict(policies or {}),
+        "command": command,
+        "collection": dict(collection or {}),
+        "versions": library_versions(),
+    }
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_siblings(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+    try:
+        ds.save_to_disk(str(tmp))
+        files = {}
+        for p in sorted(tmp.rglob("*")):
+            if p.is_file():
+                files[p.relative_to(tmp).as_posix()] = {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
+        manifest["bytes"] = int(sum(f["bytes"] for f in files.values()))
+        card = render_card(manifest)
+        (tmp / CARD).write_text(card, encoding="utf-8")
+        files[CARD] = {"bytes": (tmp / CARD).stat().st_size, "sha256": file_sha256(tmp / CARD)}
+        manifest["files"] = files
+        _fsync_tree(tmp)
+        write_json_atomic(tmp / MANIFEST, manifest)  # last: its presence marks the directory complete
+        _fsync_dir(tmp)
+        _move_into_place(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return manifest
+
+
+def _move_into_place(tmp: Path, path: Path) -> None:
+    """Put the finished directory ``tmp`` at ``path``; what was at ``path`` ends up in ``tmp`` (deleted by caller)."""
+    if not path.exists():
+        os.rename(tmp, path)
+    elif _exchange(tmp, path):
+        pass
+    else:
+        old = path.with_name(f".{path.name}.old-{os.getpid()}-{secrets.token_hex(4)}")
+        os.rename(path, old)
+        os.rename(tmp, path)
+        shutil.rmtree(old, ignore_errors=True)
+    _fsync_dir(path.parent)
+
+
+def read_manifest(path: str | Path) -> dict[str, Any]:
+    """The parsed ``manifest.json`` of a dataset directory; :class:`IntegrityError` if missing or unreadable."""
+    path = Path(path)
+    if not path.exists():
+        leftovers = (
+            sorted(p.name for p in path.parent.glob(f".{path.name}.old-*")) if path.parent.exists() else []
+        )
+        hint = f"; an interrupted save left the previous dataset at {leftovers[0]!r}" if leftovers else ""
+        raise FileNotFoundError(f"dataset: {str(path)!r} does not exist{hint}")
+    if not path.is_dir():
+        raise IntegrityError(f"dataset: {str(path)!r} is not a directory")
+    mpath = path / MANIFEST
+    if not mpath.is_file():
+        raise IntegrityError(
+            f"dataset: {str(path)!r} is incomplete: no {MANIFEST} (the save did not finish, or this is not an "
+            "mmots dataset); collect it again"
+        )
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise IntegrityError(f"dataset: {str(mpath)!r} is unreadable: {e}") from e
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise IntegrityError(f"dataset: {str(mpath)!r} is not an mmots dataset manifest")
+    return manifest
+
+
+def load_dataset(path: str | Path, *, verify: bool = True) -> datasets.Dataset:
+    """Load a dataset directory as a ``datasets.Dataset`` in numpy format, after checking it.
+
+    With ``verify`` (the default) every file listed in the manifest must exist with its size and SHA-256,
+    the table must pass :func:`mmots.data.integrity.check_dataset` against the manifest, and its canonical
+    content hash must equal ``manifest["content_sha256"]``. Without it only the manifest, the file list and
+    the sizes are checked. Raises :class:`IntegrityError` (a ``ValueError``) with the reason otherwise.
+    """
+    path = Path(path)
+    manifest = read_manifest(path)
+    if manifest.get("schema_version") != SCHEMA_VERSION:
+        raise IntegrityError(
+            f"dataset: schema_version {manifest.get('schema_version')!r} of {str(path)!r} is not the supported "
+            f"{SCHEMA_VERSION}; collect it again with this version of mmots"
+        )
+    files = manifest.get("files")
+    if not isinstance(files, dict) or not files:
+        raise IntegrityError(f"dataset: the manifest of {str(path)!r} lists no files")
+    for rel, info in files.items():
+        p = path / rel
+        if not p.is_file():
+            raise IntegrityError(f"dataset: {str(path)!r} is incomplete: {rel} is missing")
+        size = p.stat().st_size
+        if size != info["bytes"]:
+            raise IntegrityError(
+                f"dataset: {rel} in {str(path)!r} is corrupt: {size} bytes, manifest says {info['bytes']}"
+            )
+        if verify and file_sha256(p) != info["sha256"]:
+            raise IntegrityError(
+                f"dataset: {rel} in {str(path)!r} is corrupt: its SHA-256 differs from the manifest"
+            )
+    try:
+        ds = datasets.load_from_disk(str(path))
+    except Exception as e:  # datasets raises many types for a broken directory; all mean "unreadable"
+        raise IntegrityError(
+            f"dataset: {str(path)!r} cannot be read by datasets: {type(e).__name__}: {e}"
+        ) from e
+    if not isinstance(ds, datasets.Dataset):
+        raise IntegrityError(f"dataset: {str(path)!r} holds a {type(ds).__name__}, expected a single Dataset")
+    if verify:
+        check_dataset(ds, manifest)
+        digest = content_sha256(ds)
+        if digest != manifest.get("content_sha256"):
+            raise IntegrityError(
+                f"dataset: the content SHA-256 of {str(path)!r} is {digest}, the manifest says "
+                f"{manifest.get('content_sha256')}"
+            )
+    elif len(ds) != manifest.get("rows"):
+        raise IntegrityError(f"rows: the table has {len(ds)}, the manifest says {manifest.get('rows')}")
+    return ds.with_format("numpy")
+
+
+def select_rows(
+    ds: datasets.Dataset, *, role: str | None = None, tier: str | None = None
+) -> datasets.Dataset:
+    """Rows with the given ``role`` / ``tier``, selected in memory (no cache file inside the dataset directory)."""
+    keep = np.ones(len(ds), dtype=bool)
+    if role is not None:
+        keep &= np.asarray(ds.with_format("numpy")["role"]) == role
+    if tier is not None:
+        keep &= np.asarray(ds.with_format("numpy")["tier"]) == tier
+    return ds.select(np.flatnonzero(keep), keep_in_memory=True)

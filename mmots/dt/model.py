@@ -1,0 +1,137 @@
+"""The MAIDT network: ``transformers.DecisionTransformerModel`` (GPT-2 blocks) with our metadata inside its config.
+
+Everything needed to fly a saved model lives in its ``config.json`` under the key ``mmots`` (see
+:class:`ModelMeta`): state mean/std, return scale, context length, the default target return (the highest
+stage-1 episode return, as in the paper), the arena settings it was trained for, and whether it is
+return-conditioned (MAIDT) or behaviour cloning. So ``DecisionTransformerModel.from_pretrained(path)`` alone
+is enough; :func:`load_model` adds validation.
+
+Upstream traps handled here: the width is set through ``hidden_size`` (not ``n_embd``); ``action_tanh=True``
+keeps predicted actions in ``[-1, 1]``; ``max_ep_len`` (timestep embedding size) exceeds the 3000-step episode
+limit; ``bos/eos_token_id`` are cleared because the default 50256 lies outside the size-1 vocabulary and
+makes transformers warn on every load.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from transformers import DecisionTransformerConfig, DecisionTransformerModel
+
+from mmots.dt.config import DTConfig
+from mmots.policies import ACT_DIM, OBS_DIM
+
+#: version of the ``mmots`` metadata block stored in the model config
+META_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelMeta:
+    """What a saved model needs to act, stored as ``config.mmots``.
+
+    ``state_mean``/``state_std``: ``[28]`` normalisation (physical units); ``return_scale``: returns-to-go are
+    divided by it; ``target_return``: the default flight target (unscaled reward units); ``context_length``: K;
+    ``return_conditioned``: False for the behaviour-cloning baseline; ``arena``: the arena settings of the
+    training data (a dict, possibly empty); ``extra``: free-form provenance (dataset hash, training config).
+    """
+
+    state_mean: tuple[float, ...]
+    state_std: tuple[float, ...]
+    return_scale: float
+    target_return: float
+    context_length: int
+    return_conditioned: bool = True
+    arena: dict[str, Any] = dataclasses.field(default_factory=dict)
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if len(self.state_mean) != OBS_DIM or not np.all(np.isfinite(self.state_mean)):
+            raise ValueError(f"ModelMeta.state_mean: expected {OBS_DIM} finite values, got {self.state_mean!r}")
+        if len(self.state_std) != OBS_DIM or not np.all(np.asarray(self.state_std) > 0):
+            raise ValueError(f"ModelMeta.state_std: expected {OBS_DIM} values > 0, got {self.state_std!r}")
+        if not (np.isfinite(self.return_scale) and self.return_scale > 0):
+            raise ValueError(f"ModelMeta.return_scale: must be a finite number > 0, got {self.return_scale!r}")
+        if not np.isfinite(self.target_return):
+            raise ValueError(f"ModelMeta.target_return: must be finite, got {self.target_return!r}")
+        if int(self.context_length) < 1:
+            raise ValueError(f"ModelMeta.context_length: must be >= 1, got {self.context_length!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["state_mean"] = [float(x) for x in self.state_mean]
+        d["state_std"] = [float(x) for x in self.state_std]
+        d["version"] = META_VERSION
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ModelMeta:
+        d = dict(d)
+        version = d.pop("version", META_VERSION)
+        if version != META_VERSION:
+            raise ValueError(f"config.mmots.version: expected {META_VERSION}, got {version!r}")
+        return cls(
+            state_mean=tuple(float(x) for x in d["state_mean"]),
+            state_std=tuple(float(x) for x in d["state_std"]),
+            return_scale=float(d["return_scale"]),
+            target_return=float(d["target_return"]),
+            context_length=int(d["context_length"]),
+            return_conditioned=bool(d.get("return_conditioned", True)),
+            arena=dict(d.get("arena") or {}),
+            extra=dict(d.get("extra") or {}),
+        )
+
+
+def build_model(config: DTConfig, meta: ModelMeta) -> DecisionTransformerModel:
+    """A freshly initialised model (weights from the global torch RNG: seed it first) carrying ``meta``."""
+    if meta.context_length != config.context_length:
+        raise ValueError(
+            f"ModelMeta.context_length: {meta.context_length!r} differs from DTConfig.context_length "
+            f"{config.context_length!r}"
+        )
+    hf_config = DecisionTransformerConfig(
+        state_dim=OBS_DIM,
+        act_dim=ACT_DIM,
+        hidden_size=config.hidden_size,
+        n_layer=config.n_layer,
+        n_head=config.n_head,
+        n_inner=4 * config.hidden_size,
+        max_ep_len=config.max_ep_len,
+        # 3 tokens per step; GPT-2's position table is unused (DT adds timestep embeddings) but must fit
+        n_positions=max(1024, 3 * config.context_length),
+        action_tanh=True,
+        resid_pdrop=config.dropout,
+        embd_pdrop=config.dropout,
+        attn_pdrop=config.dropout,
+        bos_token_id=None,
+        eos_token_id=None,
+        use_cache=False,
+        mmots=meta.to_dict(),
+    )
+    return DecisionTransformerModel(hf_config)
+
+
+def model_meta(model: DecisionTransformerModel) -> ModelMeta:
+    """The :class:`ModelMeta` stored in ``model.config`` (``ValueError`` if the model has none)."""
+    d = getattr(model.config, "mmots", None)
+    if not isinstance(d, dict):
+        raise ValueError("model config: no 'mmots' metadata; was it saved by mmots.dt.train?")
+    return ModelMeta.from_dict(d)
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu") -> DecisionTransformerModel:
+    """Load a saved model directory in eval mode, checking that it carries our metadata and sizes."""
+    path = Path(path)
+    if not (path / "config.json").is_file():
+        raise ValueError(f"model: {str(path)!r} is not a saved model directory (no config.json)")
+    model = DecisionTransformerModel.from_pretrained(str(path))
+    model_meta(model)
+    if model.config.state_dim != OBS_DIM or model.config.act_dim != ACT_DIM:
+        raise ValueError(
+            f"model: state_dim/act_dim {model.config.state_dim}/{model.config.act_dim} do not match the "
+            f"arena's {OBS_DIM}/{ACT_DIM}"
+        )
+    return model.to(device).eval()

@@ -1,0 +1,366 @@
+"""Stage 2 training: a Decision Transformer (or the behaviour-cloning baseline) fitted with a Hugging Face ``Trainer``.
+
+The loss is eq. (21) of the paper: the mean squared error between the predicted and the recorded actions,
+averaged over every real (unpadded) step and action component of the batch. Whole episodes are held out
+(``DTConfig.eval_fraction``) and a fixed, seeded set of their windows gives ``eval_loss`` every
+``eval_steps``; a ``Trainer`` whose model returns no loss would report none, so :class:`DTTrainer` computes
+it in ``compute_loss`` and ``label_names=["actions"]`` tells the ``Trainer`` the batch has labels.
+
+The run writes, atomically (a temporary sibling renamed into place, ``manifest.json`` last)::
+
+    OUT/config.json, model.safetensors   the model; config.json carries the flight metadata (mmots.dt.model)
+    OUT/train_config.json                the DTConfig of the run
+    OUT/log_history.json                 the Trainer's log (train loss, eval_loss, learning rate per step)
+    OUT/loss_curve.png                   Fig. 5-style training / held-out loss curve
+    OUT/tensorboard/                     TensorBoard event files (train/loss, eval/loss, ...)
+    OUT/manifest.json                    what was trained on, final losses, timings (written last)
+
+Cost on the 2-core CPU (measured with ``benchmarks/perf_dt.py``): the default model (K = 20, 3 layers,
+1 head, hidden 128, about 1.1 M parameters with the 3072-entry timestep table) takes about 0.13 s per batch
+of 64 windows, so the paper's 5000 iterations take about 11 minutes; ``--steps 500`` gives a usable smoke
+model in about a minute.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from transformers import Trainer, TrainingArguments, set_seed
+from transformers.integrations import TensorBoardCallback
+
+from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
+from mmots.dt.config import DTConfig
+from mmots.dt.model import ModelMeta, build_model
+
+MANIFEST_KIND = {True: "mmots-maidt", False: "mmots-bc"}
+
+
+def action_mse(action_preds: torch.Tensor, actions: torch.Tensor, attention_mask: torch.Tensor) -> torch.Tensor:
+    """Eq. (21): mean of ``(a - a_hat)^2`` over real steps (``attention_mask == 1``) and action components.
+
+    ``action_preds``/``actions``: ``[B, K, 2]``; ``attention_mask``: ``[B, K]``.
+    """
+    mask = attention_mask.to(action_preds.dtype).unsqueeze(-1)
+    denom = mask.sum() * action_preds.shape[-1]
+    return (((action_preds - actions) ** 2) * mask).sum() / denom.clamp_min(1.0)
+
+
+class DTTrainer(Trainer):
+    """A ``Trainer`` whose loss is :func:`action_mse` of the model's ``action_preds``."""
+
+    def compute_loss(self, model, inputs, return_outputs=False, num_items_in_batch=None):
+        outputs = model(**inputs, return_dict=True)
+        loss = action_mse(outputs.action_preds, inputs["actions"], inputs["attention_mask"])
+        return (loss, outputs) if return_outputs else loss
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """What :func:`train_dt` produced: the model directory, final losses (eq. 21 units) and timings."""
+
+    path: Path
+    train_loss: float
+    eval_loss: float
+    steps: int
+    wall_s: float
+    steps_per_s: float
+    log_history: list[dict[str, Any]]
+
+
+# --------------------------------------------------------------------------------------------- the dataset
+@dataclasses.dataclass
+class TableSource:
+    """A table with its stored statistics: ``obs_mean``/``obs_std [28]``, ``max_return`` (highest episode return)."""
+
+    table: Any
+    obs_mean: np.ndarray
+    obs_std: np.ndarray
+    max_return: float
+    arena: dict[str, Any]
+    provenance: dict[str, Any]
+
+
+def _read_dataset_dir(path: Path):
+    """``(table, manifest)`` of a dataset directory, through ``mmots.data.load_dataset`` when it exists."""
+    manifest_path = path / "manifest.json"
+    if not manifest_path.is_file():
+        raise ValueError(f"dataset: {str(path)!r} has no manifest.json (is it a complete mmots dataset?)")
+    manifest = json.loads(manifest_path.read_text())
+    try:
+        from mmots.data import load_dataset  # the dataset package's loader checks integrity
+    except ImportError:
+        load_dataset = None
+    if load_dataset is not None:
+        loaded = load_dataset(path)
+        table = loaded[0] if isinstance(loaded, tuple) else getattr(loaded, "table", loaded)
+    else:
+        import datasets
+
+        sub = path / "data"
+        table = datasets.load_from_disk(str(sub if sub.is_dir() else path))
+    return table, manifest
+
+
+def resolve_dataset(
+    dataset: Any,
+    obs_mean: Sequence[float] | None = None,
+    obs_std: Sequence[float] | None = None,
+    max_return: float | None = None,
+    arena: dict[str, Any] | None = None,
+) -> TableSource:
+    """Accept a dataset directory (``str``/``Path``) or a ``datasets.Dataset`` plus its statistics.
+
+    Explicit ``obs_mean``/``obs_std``/``max_return``/``arena`` override what a directory's manifest holds.
+    """
+    provenance: dict[str, Any] = {}
+    manifest: dict[str, Any] = {}
+    if isinstance(dataset, (str, os.PathLike)):
+        path = Path(dataset)
+        table, manifest = _read_dataset_dir(path)
+        provenance = {"path": str(path.resolve()), "content_sha256": manifest.get("content_sha256")}
+    else:
+        table = dataset
+        provenance = {"path": None, "content_sha256": None}
+    obs_mean = manifest.get("obs_mean") if obs_mean is None else obs_mean
+    obs_std = manifest.get("obs_std") if obs_std is None else obs_std
+    max_return = manifest.get("max_return") if max_return is None else max_return
+    for name, value in (("obs_mean", obs_mean), ("obs_std", obs_std), ("max_return", max_return)):
+        if value is None:
+            raise ValueError(f"dataset: {name} is missing; pass it explicitly or use a dataset directory")
+    mean, std = normalise_stats(obs_mean, obs_std)
+    if not np.isfinite(float(max_return)):
+        raise ValueError(f"max_return: must be finite, got {max_return!r}")
+    if arena is None:
+        arena = manifest.get("arena") or (manifest.get("config") or {}).get("arena") or {}
+    return TableSource(table, mean, std, float(max_return), dict(arena), provenance)
+
+
+# --------------------------------------------------------------------------------------------- helpers
+def _atomic_dir(out: Path) -> Path:
+    """A fresh temporary sibling of ``out`` to be renamed into place by :func:`_commit_dir`."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the model directory is an ordinary one
+    return tmp
+
+
+def _commit_dir(tmp: Path, out: Path) -> None:
+    """Replace ``out`` by ``tmp`` (an existing ``out`` is moved aside first, then deleted)."""
+    old = None
+    if out.exists():
+        old = out.parent / f".{out.name}.old-{os.getpid()}-{time.time_ns()}"
+        os.replace(out, old)
+    os.replace(tmp, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_json_default))
+    os.replace(tmp, path)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    return repr(o)
+
+
+def plot_loss_curve(log_history: Sequence[dict[str, Any]], path: str | Path, title: str = "MAIDT") -> None:
+    """Write a Fig. 5-style PNG: training loss (and held-out ``eval_loss``) against the gradient step."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    train = [(h["step"], h["loss"]) for h in log_history if "loss" in h]
+    evals = [(h["step"], h["eval_loss"]) for h in log_history if "eval_loss" in h]
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    if train:
+        ax.plot(*zip(*train), label="train loss", color="tab:blue")
+    if evals:
+        ax.plot(*zip(*evals), "o-", label="held-out loss", color="tab:orange", markersize=3)
+    ax.set_xlabel("training step")
+    ax.set_ylabel("action MSE (eq. 21)")
+    ax.set_title(f"{title} training loss")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def training_arguments(config: DTConfig, output_dir: str | Path, progress: bool = True) -> TrainingArguments:
+    """The ``TrainingArguments`` of a run (CPU, no checkpoints, our own TensorBoard callback)."""
+    return TrainingArguments(
+        output_dir=str(output_dir),
+        max_steps=config.max_steps,
+        per_device_train_batch_size=config.batch_size,
+        per_device_eval_batch_size=max(config.batch_size, 256),
+        learning_rate=config.learning_rate,
+        weight_decay=config.weight_decay,
+        warmup_steps=min(config.warmup_steps, config.max_steps),
+        lr_scheduler_type="linear",
+        max_grad_norm=config.max_grad_norm,
+        eval_strategy="steps",
+        eval_steps=config.eval_steps,
+        logging_strategy="steps",
+        logging_steps=config.logging_steps,
+        logging_first_step=True,
+        save_strategy="no",
+        report_to="none",
+        seed=config.seed,
+        data_seed=config.seed,
+        use_cpu=not torch.cuda.is_available(),
+        dataloader_num_workers=0,
+        dataloader_drop_last=False,
+        remove_unused_columns=False,
+        label_names=["actions"],
+        prediction_loss_only=True,
+        disable_tqdm=not progress,
+    )
+
+
+def prepare(source: TableSource, config: DTConfig):
+    """``(trajectories, collator, train_ends, eval_ends, meta)`` for a run; shared with the benchmark."""
+    return_scale = config.return_scale if config.return_scale is not None else max(abs(source.max_return), 1.0)
+    target_return = config.target_return if config.target_return is not None else source.max_return
+    traj = Trajectories.from_table(source.table, source.obs_mean, source.obs_std, return_scale, role=config.role)
+    collator = WindowCollator(traj, config.context_length, config.max_ep_len, config.return_conditioned)
+    train_idx, eval_idx = traj.split_by_episode(config.eval_fraction, config.seed)
+    train_ends = traj.window_ends(train_idx)
+    eval_pool = traj.window_ends(eval_idx)
+    if len(eval_pool) > config.eval_windows:
+        # a fixed seeded subset, so that every evaluation scores the same windows
+        rng = np.random.default_rng([config.seed, 1])
+        eval_pool = np.sort(rng.choice(eval_pool, size=config.eval_windows, replace=False))
+    if len(train_ends) < config.batch_size:
+        raise ValueError(
+            f"DTConfig.batch_size: {config.batch_size} exceeds the {len(train_ends)} training windows of the table"
+        )
+    meta = ModelMeta(
+        state_mean=tuple(float(x) for x in source.obs_mean),
+        state_std=tuple(float(x) for x in np.maximum(source.obs_std, 1e-6)),
+        return_scale=float(return_scale),
+        target_return=float(target_return),
+        context_length=config.context_length,
+        return_conditioned=config.return_conditioned,
+        arena=source.arena,
+        extra={
+            "max_return": source.max_return,
+            "dataset": source.provenance,
+            "train_config": config.to_dict(),
+        },
+    )
+    return traj, collator, train_ends, eval_pool, meta
+
+
+# --------------------------------------------------------------------------------------------- training
+def train_dt(
+    dataset: Any,
+    out: str | Path,
+    config: DTConfig | None = None,
+    *,
+    obs_mean: Sequence[float] | None = None,
+    obs_std: Sequence[float] | None = None,
+    max_return: float | None = None,
+    arena: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Train a model on ``dataset`` (a dataset directory, or a ``datasets.Dataset`` plus its statistics).
+
+    ``config.return_conditioned=False`` trains the behaviour-cloning baseline. Writes ``out`` atomically
+    (see the module docstring) and returns a :class:`TrainResult`. Bit-identical for a seed on one machine.
+    """
+    config = config or DTConfig()
+    out = Path(out)
+    source = resolve_dataset(dataset, obs_mean, obs_std, max_return, arena)
+    traj, collator, train_ends, eval_ends, meta = prepare(source, config)
+
+    # the Trainer seeds the global RNGs again; seeding here first makes the weight init part of the seed
+    set_seed(config.seed)
+    model = build_model(config, meta)
+    tmp = _atomic_dir(out)
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(log_dir=str(tmp / "tensorboard"))
+        trainer = DTTrainer(
+            model=model,
+            args=training_arguments(config, tmp / "_trainer", progress),
+            train_dataset=WindowDataset(train_ends),
+            eval_dataset=WindowDataset(eval_ends),
+            data_collator=collator,
+            callbacks=[TensorBoardCallback(tb_writer=writer)],
+        )
+        t0 = time.perf_counter()
+        trainer.train()
+        wall = time.perf_counter() - t0
+        evals = [h for h in trainer.state.log_history if "eval_loss" in h]
+        if not evals or evals[-1].get("step") != trainer.state.global_step:
+            trainer.evaluate()  # the final model's held-out loss, unless the last evaluation already was
+        writer.close()
+        history = list(trainer.state.log_history)
+        train_losses = [h["loss"] for h in history if "loss" in h]
+        result_train = float(train_losses[-1]) if train_losses else float("nan")
+        result_eval = float([h["eval_loss"] for h in history if "eval_loss" in h][-1])
+
+        shutil.rmtree(tmp / "_trainer", ignore_errors=True)
+        trainer.model.save_pretrained(str(tmp))
+        _write_json(tmp / "train_config.json", config.to_dict())
+        _write_json(tmp / "log_history.json", history)
+        plot_loss_curve(history, tmp / "loss_curve.png", "MAIDT" if config.return_conditioned else "BC")
+        manifest = {
+            "kind": MANIFEST_KIND[config.return_conditioned],
+            "format_version": 1,
+            "steps": int(trainer.state.global_step),
+            "train_loss": result_train,
+            "eval_loss": result_eval,
+            "wall_s": wall,
+            "steps_per_s": trainer.state.global_step / wall if wall > 0 else float("nan"),
+            "train_windows": len(train_ends),
+            "eval_windows": len(eval_ends),
+            "train_trajectories": int(len(np.unique(traj.traj_of_step[train_ends]))),
+            "dataset": source.provenance,
+            "target_return": meta.target_return,
+            "return_scale": meta.return_scale,
+            "parameters": int(sum(p.numel() for p in trainer.model.parameters())),
+            "torch": torch.__version__,
+        }
+        _write_json(tmp / "manifest.json", manifest)  # last: its presence marks a complete model
+        _commit_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return TrainResult(
+        path=out,
+        train_loss=result_train,
+        eval_loss=result_eval,
+        steps=manifest["steps"],
+        wall_s=wall,
+        steps_per_s=manifest["steps_per_s"],
+        log_history=history,
+    )
+
+
+def train_bc(dataset: Any, out: str | Path, config: DTConfig | None = None, **kwargs: Any) -> TrainResult:
+    """:func:`train_dt` for the behaviour-cloning baseline (the same network, returns-to-go fed as zeros)."""
+    config = (config or DTConfig()).replace(return_conditioned=False)
+    return train_dt(dataset, out, config, **kwargs)

@@ -1,0 +1,202 @@
+"""Scripted behaviours as :class:`~mmots.policies.Policy` objects: evaders and the scripted pursuer.
+
+All of them steer the same way: a desired direction in the body frame is turned into a yaw-rate set point,
+and a proportional controller on the yaw rate gives the angular-acceleration action. They read the
+28-value observation (lidar in ``obs[:24]``, target distance ``obs[24]``, heading ``obs[26]``, bearing
+to target ``obs[27]``), and the evaders also the ``info`` dicts the environment gives them.
+
+``static``
+    brakes and stays (the stage-1 evaders).
+``avoid``
+    smooth wandering (a seeded random walk of the desired heading) at a cruise speed of half the speed
+    limit, steering away from whatever the lidar sees within 30 m: obstacles, walls and pursuers alike.
+    This is the literal reading of the paper's eq. (23): the evader only knows it must not collide.
+``flee``
+    knows the pursuers' positions (the paper's radar: ``info["pursuer_positions"]``), flies at full speed
+    away from them, weighted by 1/distance, while steering away from obstacles within 30 m.
+``scripted``
+    the scripted pursuer (a Table 2 baseline): turns toward the bearing of its target and away from lidar
+    returns within 25 m (ignoring the returns of the target itself), full throttle when the way ahead is
+    clear, braking when an obstacle is close ahead. It uses the observation only; its yaw rate is estimated
+    from the change of heading between calls (one stateful estimate per slot).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from mmots.envs.lidar import BEAM_ANGLES
+from mmots.policies import Policy
+
+_COS, _SIN = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
+_FRONT = np.cos(BEAM_ANGLES) > np.cos(np.deg2rad(50.0))  # beams within +-45 deg of straight ahead
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class _Steering(Policy):
+    """Shared steering: desired body-frame direction -> ``[accel, yaw-accel]`` fractions."""
+
+    def __init__(self, dt: float = 0.5, max_yaw_rate: float = 1.5, max_yaw_accel: float = 3.0,
+                 max_accel: float = 5.0, max_speed: float = 6.0, heading_gain: float = 2.0):
+        self.dt, self.max_yaw_rate, self.max_yaw_accel = dt, max_yaw_rate, max_yaw_accel
+        self.max_accel, self.max_speed, self.heading_gain = max_accel, max_speed, heading_gain
+        self._last_heading: np.ndarray | None = None
+
+    def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:
+        super().reset(agent_ids, rng)
+        self._last_heading = None
+
+    def _yaw_rates(self, obs: np.ndarray, infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray:
+        if infos is not None and len(infos) == len(obs) and all("yaw_rate" in i for i in infos):
+            return np.array([i["yaw_rate"] for i in infos], dtype=np.float64)
+        heading = obs[:, 26].astype(np.float64)
+        if self._last_heading is None or len(self._last_heading) != len(heading):
+            omega = np.zeros(len(obs))
+        else:
+            omega = np.clip(_wrap(heading - self._last_heading) / self.dt, -self.max_yaw_rate, self.max_yaw_rate)
+        self._last_heading = heading
+        return omega
+
+    def _steer(self, turn: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """Angular-acceleration fraction that drives the yaw rate toward ``gain * turn``."""
+        target = np.clip(self.heading_gain * turn, -self.max_yaw_rate, self.max_yaw_rate)
+        return np.clip((target - omega) / (self.max_yaw_accel * self.dt), -1.0, 1.0)
+
+    def _throttle(self, speed_target: np.ndarray, infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray:
+        if infos is None or not all("speed" in i for i in infos):
+            return np.where(speed_target > 0.0, 1.0, -1.0)
+        speed = np.array([i["speed"] for i in infos])
+        return np.clip((speed_target - speed) / (self.max_accel * self.dt), -1.0, 1.0)
+
+    @staticmethod
+    def _repulsion(lidar: np.ndarray, radius: float, ignore: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame push ``(x, y)`` away from returns closer than ``radius`` (stronger when closer)."""
+        w = np.clip((radius - lidar) / radius, 0.0, 1.0) ** 2
+        if ignore is not None:
+            w = np.where(ignore, 0.0, w)
+        return -(w * _COS).sum(axis=1), -(w * _SIN).sum(axis=1)
+
+
+class StaticBehaviour(Policy):
+    """Brakes to a standstill and stays (speed 0 is the lower speed limit)."""
+
+    name = "static"
+
+    def act(self, obs, infos=None):
+        out = np.zeros((len(obs), 2), dtype=np.float32)
+        out[:, 0] = -1.0
+        return out
+
+
+class AvoidBehaviour(_Steering):
+    """Smooth seeded wandering at ``cruise_fraction * v_max`` that steers away from all lidar returns."""
+
+    name = "avoid"
+
+    def __init__(self, cruise_fraction: float = 0.5, avoid_radius: float = 30.0, wander_rate: float = 0.3, **kw: Any):
+        super().__init__(**kw)
+        if not 0.0 <= cruise_fraction <= 1.0:
+            raise ValueError(f"cruise_fraction: expected a number in [0, 1], got {cruise_fraction!r}")
+        self.cruise_fraction, self.avoid_radius, self.wander_rate = cruise_fraction, avoid_radius, wander_rate
+        self._wander: np.ndarray | None = None
+
+    def reset(self, agent_ids, rng=None):
+        super().reset(agent_ids, rng)
+        self._wander = None
+
+    def act(self, obs, infos=None):
+        n = len(obs)
+        if getattr(self, "rng", None) is None:  # used outside an environment: a fixed, documented stream
+            self.rng = np.random.default_rng(0)
+        rng = self.rng
+        if self._wander is None or len(self._wander) != n:
+            self._wander = np.zeros(n)
+        # a mean-reverting random walk of the desired heading offset (rad)
+        self._wander = 0.9 * self._wander + self.wander_rate * rng.standard_normal(n)
+        rx, ry = self._repulsion(obs[:, :24].astype(np.float64), self.avoid_radius)
+        gx = np.cos(self._wander) + 3.0 * rx
+        gy = np.sin(self._wander) + 3.0 * ry
+        turn = np.arctan2(gy, gx)
+        speed = np.full(n, self.cruise_fraction * self.max_speed)
+        out = np.stack([self._throttle(speed, infos), self._steer(turn, self._yaw_rates(obs, infos))], axis=1)
+        return out.astype(np.float32)
+
+
+class FleeBehaviour(_Steering):
+    """Full speed away from the pursuers (known positions), steering away from obstacles."""
+
+    name = "flee"
+
+    def __init__(self, avoid_radius: float = 30.0, **kw: Any):
+        super().__init__(**kw)
+        self.avoid_radius = avoid_radius
+
+    def act(self, obs, infos=None):
+        n = len(obs)
+        gx, gy = np.zeros(n), np.zeros(n)
+        for k in range(n):
+            info = infos[k] if infos is not None else {}
+            pos = np.asarray(info.get("position", (0.0, 0.0)), dtype=np.float64)
+            threats = np.asarray(info.get("pursuer_positions", np.zeros((0, 2))), dtype=np.float64).reshape(-1, 2)
+            if len(threats):
+                away = pos - threats
+                d = np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-6)
+                v = (away / d**2).sum(axis=0)  # unit vectors weighted by 1/distance
+                psi = float(obs[k, 26])
+                c, s = np.cos(psi), np.sin(psi)  # world -> body frame
+                bx, by = c * v[0] + s * v[1], -s * v[0] + c * v[1]
+                norm = max(np.hypot(bx, by), 1e-9)
+                gx[k], gy[k] = bx / norm, by / norm
+            else:
+                gx[k] = 1.0
+        rx, ry = self._repulsion(obs[:, :24].astype(np.float64), self.avoid_radius)
+        turn = np.arctan2(gy + 3.0 * ry, gx + 3.0 * rx)
+        speed = np.full(n, self.max_speed)
+        out = np.stack([self._throttle(speed, infos), self._steer(turn, self._yaw_rates(obs, infos))], axis=1)
+        return out.astype(np.float32)
+
+
+class ScriptedPursuer(_Steering):
+    """Pursuit of the observed bearing with lidar avoidance; observation only (see the module docstring)."""
+
+    name = "scripted"
+
+    def __init__(self, avoid_radius: float = 25.0, brake_distance: float = 14.0, **kw: Any):
+        super().__init__(**kw)
+        self.avoid_radius, self.brake_distance = avoid_radius, brake_distance
+
+    def act(self, obs, infos=None):
+        obs64 = obs.astype(np.float64)
+        lidar, dist, bearing = obs64[:, :24], obs64[:, 24:25], obs64[:, 27:28]
+        # returns that are the target itself (near its bearing, at about its distance) are not obstacles
+        own = (np.abs(_wrap(BEAM_ANGLES[None, :] - bearing)) < np.deg2rad(25.0)) & (lidar >= dist - 2.0)
+        rx, ry = self._repulsion(lidar, self.avoid_radius, ignore=own)
+        gain = 2.5
+        gx = np.cos(bearing[:, 0]) + gain * rx
+        gy = np.sin(bearing[:, 0]) + gain * ry
+        turn = np.arctan2(gy, gx)
+        front = np.where(own | ~_FRONT[None, :], np.inf, lidar).min(axis=1)
+        throttle = np.where((front < self.brake_distance) | (np.abs(turn) > 1.2), -0.6, 1.0)
+        out = np.stack([throttle, self._steer(turn, self._yaw_rates(obs, None))], axis=1)
+        return out.astype(np.float32)
+
+
+BEHAVIOURS: dict[str, type[Policy]] = {
+    "static": StaticBehaviour,
+    "avoid": AvoidBehaviour,
+    "flee": FleeBehaviour,
+    "scripted": ScriptedPursuer,
+}
+
+
+def make_behaviour(name: str, **kwargs: Any) -> Policy:
+    """A fresh behaviour policy by name (``static``, ``avoid``, ``flee``, ``scripted``)."""
+    if name not in BEHAVIOURS:
+        raise ValueError(f"behaviour: unknown name {name!r}; expected one of {sorted(BEHAVIOURS)}")
+    return BEHAVIOURS[name](**kwargs)

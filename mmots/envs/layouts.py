@@ -1,0 +1,127 @@
+"""Obstacle layouts: the shipped ``default`` (a data file in ``obstacle_layouts/``), seeded ``random`` ones, or a user list.
+
+An obstacle is a dict, ``{"type": "circle", "center": [x, y], "radius": r}`` or
+``{"type": "polygon", "vertices": [[x, y], ...]}`` (convex, listed in either orientation), in metres with
+the origin at the centre of the site. :func:`validate_obstacles` checks a user list;
+:func:`resolve_obstacles` turns a config's ``obstacles`` field into the list for one episode.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mmots.envs.config import ArenaConfig
+
+#: the Fig. 6 start zone kept clear by the default and random layouts: (xmin, xmax, ymin, ymax) in m
+FIG6_ZONE = (170.0, 300.0, 60.0, 180.0)
+
+
+def load_layout(name: str) -> tuple[dict[str, Any], ...]:
+    """The obstacles of a shipped layout file ``obstacle_layouts/<name>.json``."""
+    text = resources.files("mmots.envs").joinpath("obstacle_layouts", f"{name}.json").read_text()
+    return tuple(_normalise(o, i) for i, o in enumerate(json.loads(text)["obstacles"]))
+
+
+def _finite_pair(v: Any) -> bool:
+    return (isinstance(v, Sequence) and not isinstance(v, str) and len(v) == 2
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v))
+
+
+def _normalise(o: Any, i: int) -> dict[str, Any]:
+    where = f"obstacles[{i}]"
+    if not isinstance(o, Mapping) or o.get("type") not in ("circle", "polygon"):
+        raise ValueError(f"{where}: expected a dict with type 'circle' or 'polygon', got {o!r}")
+    if o["type"] == "circle":
+        c, r = o.get("center"), o.get("radius")
+        if not _finite_pair(c):
+            raise ValueError(f"{where}.center: expected [x, y] finite, got {c!r}")
+        if not isinstance(r, (int, float)) or isinstance(r, bool) or not math.isfinite(r) or r <= 0:
+            raise ValueError(f"{where}.radius: expected a finite number > 0, got {r!r}")
+        return {"type": "circle", "center": [float(c[0]), float(c[1])], "radius": float(r)}
+    vs = o.get("vertices")
+    if not isinstance(vs, Sequence) or len(vs) < 3 or not all(_finite_pair(v) for v in vs):
+        raise ValueError(f"{where}.vertices: expected >= 3 finite [x, y] points, got {vs!r}")
+    pts = np.asarray(vs, dtype=np.float64)
+    area2 = float(np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1]))
+    if abs(area2) < 1e-9:
+        raise ValueError(f"{where}.vertices: the polygon has zero area: {vs!r}")
+    if area2 < 0:  # store counter-clockwise
+        pts = pts[::-1]
+    e = np.roll(pts, -1, axis=0) - pts
+    cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+    if np.any(cross < -1e-9):
+        raise ValueError(f"{where}.vertices: the polygon must be convex (split it into convex parts): {vs!r}")
+    return {"type": "polygon", "vertices": [[float(x), float(y)] for x, y in pts]}
+
+
+def bounding_box(o: Mapping[str, Any]) -> tuple[float, float, float, float]:
+    """``(xmin, xmax, ymin, ymax)`` of an obstacle in m."""
+    if o["type"] == "circle":
+        (x, y), r = o["center"], o["radius"]
+        return x - r, x + r, y - r, y + r
+    pts = np.asarray(o["vertices"])
+    return float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()), float(pts[:, 1].max())
+
+
+def validate_obstacles(obstacles: Any, cfg: ArenaConfig) -> tuple[dict[str, Any], ...]:
+    """Check a user obstacle list against the site; returns normalised dicts (polygons counter-clockwise)."""
+    if isinstance(obstacles, Mapping) or not isinstance(obstacles, Sequence):
+        raise ValueError(f"obstacles: expected a layout name or a list of obstacle dicts, got {obstacles!r}")
+    out = tuple(_normalise(o, i) for i, o in enumerate(obstacles))
+    hw, hh = cfg.site_width / 2, cfg.site_height / 2
+    for i, o in enumerate(out):
+        x0, x1, y0, y1 = bounding_box(o)
+        if x0 < -hw or x1 > hw or y0 < -hh or y1 > hh:
+            raise ValueError(f"obstacles[{i}]: lies outside the site x in [{-hw}, {hw}], y in [{-hh}, {hh}]: {o}")
+    return out
+
+
+def random_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+    """``cfg.n_random_obstacles`` circles and rotated rectangles drawn from ``rng``.
+
+    Obstacles keep 2 * safe_distance + 10 m between their bounding circles (so a UAV fits through every gap),
+    stay 20 m from the walls, and keep the Fig. 6 start zone clear.
+    """
+    hw, hh = cfg.half_width, cfg.half_height
+    placed: list[tuple[float, float, float]] = []  # bounding circles
+    out: list[dict[str, Any]] = []
+    gap = 2 * cfg.safe_distance + 10.0
+    zx0, zx1, zy0, zy1 = FIG6_ZONE
+    for _ in range(50 * max(cfg.n_random_obstacles, 1)):
+        if len(out) >= cfg.n_random_obstacles:
+            break
+        size = float(rng.uniform(6.0, 20.0))
+        x = float(rng.uniform(-hw + 20 + size, hw - 20 - size))
+        y = float(rng.uniform(-hh + 20 + size, hh - 20 - size))
+        if zx0 - size - 10 < x < zx1 + size + 10 and zy0 - size - 10 < y < zy1 + size + 10:
+            continue
+        if any(math.hypot(x - px, y - py) < size + pr + gap for px, py, pr in placed):
+            continue
+        if rng.uniform() < 0.5:
+            out.append({"type": "circle", "center": [x, y], "radius": size})
+        else:
+            a = float(rng.uniform(0, math.pi))
+            half_w, half_h = size * 0.7071, size * float(rng.uniform(0.35, 0.7071))
+            c, s = math.cos(a), math.sin(a)
+            corners = [(-half_w, -half_h), (half_w, -half_h), (half_w, half_h), (-half_w, half_h)]
+            out.append({"type": "polygon", "vertices": [[x + c * u - s * v, y + s * u + c * v] for u, v in corners]})
+        placed.append((x, y, size))
+    return tuple(_normalise(o, i) for i, o in enumerate(out))
+
+
+def resolve_obstacles(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+    """The obstacle list of one episode for ``cfg.obstacles`` (a random layout draws from ``rng``)."""
+    if isinstance(cfg.obstacles, str):
+        if cfg.obstacles == "random":
+            return random_layout(cfg, rng)
+        if cfg.obstacles == "empty":
+            return ()
+        return load_layout(cfg.obstacles)
+    return tuple(cfg.obstacles)

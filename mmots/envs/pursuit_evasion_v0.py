@@ -1,0 +1,490 @@
+"""Multi-UAV pursuit-evasion (``pursuit_evasion_v0``): the MMOTS arena as a PettingZoo ``ParallelEnv``.
+
+```python
+from mmots.envs import pursuit_evasion_v0
+env = pursuit_evasion_v0.parallel_env(n_pursuers=3, mode="game", capture_distance=8.0)
+observations, infos = env.reset(seed=0)
+while env.agents:
+    actions = {a: env.action_space(a).sample() for a in env.agents if a.startswith("pursuer")}
+    observations, rewards, terminations, truncations, infos = env.step(actions)
+```
+
+| | |
+|---|---|
+| API | PettingZoo parallel (``parallel_env``); AEC through ``env`` |
+| agents | ``pursuer_0 .. pursuer_{n-1}``, ``evader_0 .. evader_{m-1}`` |
+| action space | ``Box(-1, 1, (2,), float32)``: ``[a, s]`` as fractions of a_max = 5 m/s^2 (along the heading) and varsigma_max = 3 rad/s^2 |
+| observation space | ``Box(float32, (28,))`` in physical units, below |
+| site | 610 m (x) by 430 m (y), origin at the centre, walled |
+| step | dt = 0.5 s, 5 physics substeps; truncation at ``max_steps`` = 3000 |
+
+**Observation** (the paper's eq. 5), ``float32 [28]``:
+``[0:24]`` lidar distances (m, 0 .. ``lidar_range`` = 50): beam k at heading + k * 15 deg, counter-clockwise,
+k = 0 straight ahead, from the centroid to the first hit on an obstacle, a wall or another UAV;
+``[24]`` distance to the target, centroid to centroid (m); ``[25]`` the smallest lidar reading (m);
+``[26]`` heading psi (rad, wrapped to [-pi, pi]); ``[27]`` bearing of the target relative to the heading
+(rad, [-pi, pi], counter-clockwise positive). Learners normalise for themselves.
+
+**Targets.** A pursuer's target is its own evader (``paired_targets``, the default in train mode when there
+are as many evaders as pursuers: pursuer i chases evader i) or else the nearest evader; an evader's target is
+the nearest pursuer.
+
+**Motion.** Unicycle kinematics with the paper's limits, enforced on every substep: speed in [0, 6] m/s
+along the heading (no side-slip), yaw rate within +-1.5 rad/s, quadratic air drag; see ``mmots.envs.arena``.
+Out-of-range actions are clipped; a wrong shape, NaN/inf or an unknown agent id raises ``ValueError``.
+
+**Rewards** (eqs. 22 and 23), with this precedence on each step for a pursuer: a collision -500; else a
+capture +80; else +2 when the distance to its target shrank, -2 when it grew, 0 otherwise (the distance
+before the step is measured to the target it has now, so a change of target or a respawn gives no spurious
+shaping). An evader gets -500 when it collides or is captured, else 0.
+
+**Collisions and captures.** A UAV collides when its clearance (the exact distance from its centroid to the
+nearest obstacle or wall surface, or to the body of another UAV of its own side) falls below
+``safe_distance`` (l_min = 6 m). Pursuer-evader closeness is never a collision: the pursuer's goal is to close
+in, and a capture happens when a pursuer is within ``capture_distance`` (l_max = 8 m) of its target, centroid
+to centroid. A pursuer that collides on the same step cannot capture.
+
+**Modes.**
+``"train"`` (stage 1, the paper's 2 v 2): evaders are ``static`` by default; on capture the evader respawns at a
+random clear point 20-60 m from its pursuer and the episode goes on; any collision ends the episode for every
+agent (all ``terminations`` True).
+``"game"`` (stage 2 and evaluation): n pursuers against one evader (``avoid`` by default); the first capture
+terminates every agent (success); a crashed pursuer is terminated and leaves the game while the others go on;
+the episode ends when every pursuer has crashed, when the evader collides, or at ``max_steps`` (truncation).
+
+**Evaders.** Every UAV is a PettingZoo agent. Pursuer actions are required in ``step``; an evader whose action
+is left out is flown by the ``evader`` behaviour (``static``, ``avoid``, ``flee``, or any Policy/callable, see
+``mmots.envs.behaviours``), which draws its randomness from the environment's ``np_random``.
+
+**Infos.** ``infos[agent]``: ``position`` (m, ``float64 [2]``), ``heading`` (rad), ``speed`` (m/s),
+``yaw_rate`` (rad/s), ``clearance`` (m), ``target`` (agent id), ``target_distance`` (m), ``captured`` and
+``collided`` (events of this step), ``captures`` (count so far), ``action`` (the clipped action applied this
+step), ``role``; evaders also get ``pursuer_positions`` (``[k, 2]``, the living pursuers: the paper's radar).
+
+**Arguments.** The fields of :class:`mmots.envs.ArenaConfig` as keyword arguments (or ``config=``). Start states:
+``reset(seed, options={"start": {agent: [x, y, heading], ...}})`` places agents exactly (every agent must be
+given); otherwise ``start="random"`` draws clear starts from the seed (pursuers at least 2 * l_min apart; in
+train mode evader i 20-60 m from pursuer i, in game mode the evader at least 40 m from every pursuer) and
+``start="fig6"`` uses the paper's Fig. 6 positions (pursuers (280, 80), (250, 80), (190, 80), (220, 84), evader
+(235, 160), all facing +y) with ``start_jitter`` metres of uniform jitter. ``options={"obstacles": [...]}``
+replaces the layout for that episode.
+
+**Choices where the paper is ambiguous.** The paper's 430 x 610 m site is laid out 610 m along x so that its
+Fig. 6 starts fit; its 3-D dynamics are reduced to the fixed-altitude unicycle above; the obstacle layout of its
+Gazebo scene is unknown, so a layout is shipped (``obstacle_layouts/default.json``); clearance is computed
+exactly instead of from the 15-degree beams; pursuer-evader proximity is a capture, not a collision.
+
+**Version history.** v0: first release.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec, wrappers
+
+from mmots.envs.arena import World
+from mmots.envs.behaviours import make_behaviour
+from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig, make_config
+from mmots.envs.layouts import resolve_obstacles, validate_obstacles
+from mmots.policies import Policy, as_policy
+
+COLLISION_REWARD = -500.0
+CAPTURE_REWARD = 80.0
+APPROACH_REWARD = 2.0
+
+
+def pursuer_rewards(collided: np.ndarray, captured: np.ndarray, d_before: np.ndarray, d_after: np.ndarray) -> np.ndarray:
+    """Eq. (22) with the precedence collision > capture > approach: ``float64 [n]`` rewards."""
+    shaping = np.where(d_after < d_before, APPROACH_REWARD, np.where(d_after > d_before, -APPROACH_REWARD, 0.0))
+    return np.where(collided, COLLISION_REWARD, np.where(captured, CAPTURE_REWARD, shaping))
+
+
+def evader_rewards(collided: np.ndarray, captured: np.ndarray) -> np.ndarray:
+    """Eq. (23): -500 when the evader collides or is captured, else 0."""
+    return np.where(collided | captured, COLLISION_REWARD, 0.0)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class PursuitEvasionEnv(ParallelEnv):
+    """The pursuit-evasion arena (see the module docstring for the full description)."""
+
+    metadata = {"name": "pursuit_evasion_v0", "render_modes": ["rgb_array"], "render_fps": 2, "is_parallelizable": True}
+
+    def __init__(self, config: ArenaConfig | Mapping[str, Any] | None = None, **kwargs: Any):
+        self.config = cfg = make_config(config, **kwargs)
+        self.render_mode = cfg.render_mode
+        self.n_p, self.n_e = cfg.n_pursuers, cfg.n_evaders
+        self.possible_agents = cfg.agents
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._is_pursuer = np.arange(len(self.possible_agents)) < self.n_p
+        role = self._is_pursuer
+        self._counts = role[:, None] == role[None, :]  # pairs whose closeness is a collision
+        diag = math.hypot(cfg.site_width, cfg.site_height)
+        low = np.zeros(28, dtype=np.float32)
+        high = np.full(28, cfg.lidar_range, dtype=np.float32)
+        low[24], high[24] = 0.0, diag
+        low[26:], high[26:] = -np.pi, np.pi
+        self._obs_space = spaces.Box(low, high, dtype=np.float32)
+        self._act_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        beh = cfg.evader_behaviour
+        self.evader_policy: Policy = make_behaviour(beh) if isinstance(beh, str) else as_policy(beh)
+        speeds = [cfg.max_speed] * self.n_p + [cfg.evader_max_speed or cfg.max_speed] * self.n_e
+        self._max_speeds = speeds
+        self.np_random, self._np_random_seed = seeding.np_random(None)
+        self.world: World | None = None
+        self.obstacles: tuple[dict[str, Any], ...] = ()
+
+    # -- spaces (the same object on every call) -------------------------------------------------------
+    @functools.lru_cache(maxsize=None)  # noqa: B019 - one entry per agent, lives as long as the env
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_space
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._act_space
+
+    # -- reset ---------------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: Mapping[str, Any] | None = None):
+        if seed is not None:
+            self.np_random, self._np_random_seed = seeding.np_random(seed)
+        cfg = self.config
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"start", "obstacles"})
+        if unknown:
+            raise ValueError(f"options: unknown key {unknown[0]!r}; expected 'start' and/or 'obstacles'")
+        if options.get("obstacles") is not None:
+            self.obstacles = validate_obstacles(options["obstacles"], cfg)
+        else:
+            self.obstacles = resolve_obstacles(cfg, self.np_random)
+        self.world = World(cfg, self.obstacles, self._max_speeds)
+        m = len(self.possible_agents)
+        starts = self._starts(options.get("start"))
+        for i, (x, y, psi) in enumerate(starts):
+            self.world.place(i, x, y, psi)
+        self.agents = list(self.possible_agents)
+        self.num_steps = 0
+        self.captures = np.zeros(m, dtype=np.int64)
+        self._last_action = np.zeros((m, 2), dtype=np.float32)
+        self._prev_pos = self.world.pos.copy()
+        self.evader_policy.reset(self.possible_agents[self.n_p:], self.np_random)
+        zeros = np.zeros(m, dtype=bool)
+        obs, infos = self._observe(np.arange(m), zeros, zeros)
+        self._last_obs, self._last_infos = obs, infos
+        if self.render_mode == "rgb_array":
+            self._trail: list[np.ndarray] = [self.world.pos.copy()]
+        return obs, infos
+
+    def _starts(self, start: Any) -> list[tuple[float, float, float]]:
+        cfg, world = self.config, self.world
+        assert world is not None
+        if start is not None:
+            if not isinstance(start, Mapping):
+                raise ValueError(f"options['start']: expected {{agent: [x, y, heading]}}, got {start!r}")
+            missing = [a for a in self.possible_agents if a not in start]
+            extra = [a for a in start if a not in self._index]
+            if extra:
+                raise ValueError(f"options['start']: unknown agent {extra[0]!r}")
+            if missing:
+                raise ValueError(f"options['start']: no start state for {missing[0]!r} (give every agent)")
+            out = []
+            for a in self.possible_agents:
+                s = start[a]
+                try:
+                    x, y, psi = (float(v) for v in s)
+                except (TypeError, ValueError):
+                    raise ValueError(f"options['start'][{a!r}]: expected [x, y, heading], got {s!r}") from None
+                if not all(math.isfinite(v) for v in (x, y, psi)):
+                    raise ValueError(f"options['start'][{a!r}]: not finite: {s!r}")
+                out.append((x, y, psi))
+            self._check_starts(out)
+            return out
+        if cfg.start == "fig6":
+            jit = cfg.start_jitter
+            pts = list(FIG6_PURSUERS[: self.n_p]) + [FIG6_EVADER] * self.n_e
+            out = []
+            for x, y in pts:
+                dx, dy = (self.np_random.uniform(-jit, jit, 2) if jit > 0 else (0.0, 0.0))
+                out.append((x + float(dx), y + float(dy), math.pi / 2))
+            self._check_starts(out)
+            return out
+        return self._random_starts()
+
+    def _check_starts(self, starts: list[tuple[float, float, float]]) -> None:
+        assert self.world is not None
+        cfg = self.config
+        xy = np.array([s[:2] for s in starts])
+        clear = self.world.point_clearance(xy)
+        for a, c, p in zip(self.possible_agents, clear, xy):
+            if c < cfg.safe_distance:
+                where = "inside an obstacle or outside the site" if c < 0 else f"only {c:.3g} m from an obstacle or wall"
+                raise ValueError(
+                    f"start: {a} at {p.tolist()} is {where} (safe_distance is {cfg.safe_distance} m)"
+                )
+
+    def _random_point(self, near: np.ndarray | None, lo: float, hi: float, avoid: list[np.ndarray], sep: float) -> np.ndarray:
+        cfg, world, rng = self.config, self.world, self.np_random
+        assert world is not None
+        margin = cfg.safe_distance + 4.0
+        for _ in range(2000):
+            if near is None:
+                p = np.array([rng.uniform(-cfg.half_width + margin, cfg.half_width - margin),
+                              rng.uniform(-cfg.half_height + margin, cfg.half_height - margin)])
+            else:
+                r, a = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
+                p = near + r * np.array([math.cos(a), math.sin(a)])
+            if world.point_clearance(p)[0] < margin:
+                continue
+            if any(np.linalg.norm(p - q) < sep for q in avoid):
+                continue
+            return p
+        raise ValueError("start: could not find a clear start point; the layout is too crowded for the site")
+
+    def _random_starts(self) -> list[tuple[float, float, float]]:
+        cfg, rng = self.config, self.np_random
+        sep = 2.0 * cfg.safe_distance + 2.0 * cfg.uav_radius
+        pts: list[np.ndarray] = []
+        for _ in range(self.n_p):
+            pts.append(self._random_point(None, 0, 0, pts, sep))
+        for j in range(self.n_e):
+            if cfg.mode == "train" and cfg.paired:
+                lo, hi = cfg.respawn_distance
+                p = self._random_point(pts[j], lo, hi, pts, max(sep, cfg.capture_distance + 2.0))
+            else:
+                p = self._random_point(None, 0, 0, pts, max(sep, 40.0))
+            pts.append(p)
+        return [(float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi))) for p in pts]
+
+    # -- step ----------------------------------------------------------------------------------------
+    def _actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions: expected a dict {{agent: action}}, got {type(actions).__name__}")
+        m = len(self.possible_agents)
+        act = np.zeros((m, 2), dtype=np.float32)
+        given = np.zeros(m, dtype=bool)
+        alive = set(self.agents)
+        for a, v in actions.items():
+            i = self._index.get(a)
+            if i is None:
+                raise ValueError(f"actions: unknown agent {a!r}; agents are {self.possible_agents}")
+            if a not in alive:
+                continue  # a finished agent's action is ignored (wrappers often pass every agent)
+            arr = np.asarray(v, dtype=np.float64)
+            if arr.shape != (2,):
+                raise ValueError(f"actions[{a!r}]: expected shape (2,), got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"actions[{a!r}]: not finite: {arr.tolist()}")
+            act[i] = np.clip(arr, -1.0, 1.0)
+            given[i] = True
+        for a in self.agents:
+            i = self._index[a]
+            if self._is_pursuer[i] and not given[i]:
+                raise ValueError(f"actions: missing action for {a!r} (every living pursuer needs one)")
+        fly = [self._index[a] for a in self.agents if not self._is_pursuer[self._index[a]] and not given[self._index[a]]]
+        if fly:
+            names = self.possible_agents
+            # the behaviour sees every evader slot on every call (the Policy contract), in a fixed order
+            ev_rows = list(range(self.n_p, m))
+            obs = np.stack([self._last_obs.get(names[i], np.zeros(28, np.float32)) for i in ev_rows])
+            infos = [self._last_infos.get(names[i], {}) for i in ev_rows]
+            out = np.asarray(self.evader_policy.act(obs, infos), dtype=np.float64).reshape(len(ev_rows), 2)
+            if not np.all(np.isfinite(out)):
+                raise ValueError(f"evader: the behaviour {self.evader_policy.name!r} returned non-finite actions")
+            for i in fly:
+                act[i] = np.clip(out[i - self.n_p], -1.0, 1.0)
+        return act
+
+    def step(self, actions: Mapping[str, Any]):
+        if self.world is None:
+            raise RuntimeError("step() called before reset()")
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended; call reset()")
+        cfg, world = self.config, self.world
+        act = self._actions(actions)
+        self._last_action = act
+        world.step(act)
+        self.num_steps += 1
+        rows = np.nonzero(world.alive)[0]
+        m = len(self.possible_agents)
+
+        clearance = np.full(m, np.inf)
+        clearance[rows] = world.clearance(rows, self._counts)
+        collided = clearance < cfg.safe_distance
+        tgt = self._targets()
+        d_now = np.linalg.norm(world.pos - world.pos[tgt], axis=1)
+        d_before = np.linalg.norm(self._prev_pos - self._prev_pos[tgt], axis=1)
+        pur = self._is_pursuer & world.alive
+        captured_by = pur & ~collided & (d_now <= cfg.capture_distance) & world.alive[tgt]
+        evader_captured = np.zeros(m, dtype=bool)
+        evader_captured[tgt[captured_by]] = True
+
+        rewards = np.zeros(m)
+        rewards[: self.n_p] = pursuer_rewards(collided[: self.n_p], captured_by[: self.n_p],
+                                              d_before[: self.n_p], d_now[: self.n_p])
+        rewards[self.n_p:] = evader_rewards(collided[self.n_p:], evader_captured[self.n_p:])
+        self.captures += captured_by
+
+        term = np.zeros(m, dtype=bool)
+        if cfg.mode == "train":
+            if np.any(collided & world.alive):
+                term[:] = True
+            else:
+                for e in np.nonzero(evader_captured)[0]:
+                    self._respawn(e, captured_by)
+        else:
+            if np.any(evader_captured) or np.any(collided[self.n_p:] & world.alive[self.n_p:]):
+                term[:] = True
+            else:
+                term[: self.n_p] = collided[: self.n_p]
+                if np.all(term[: self.n_p] | ~world.alive[: self.n_p]):
+                    term[:] = True
+        trunc = np.zeros(m, dtype=bool)
+        if self.num_steps >= cfg.max_steps:
+            trunc = ~term
+
+        live_rows = np.array([self._index[a] for a in self.agents], dtype=np.intp)
+        obs, infos = self._observe(live_rows, captured_by | evader_captured, collided, clearance)
+        names = self.possible_agents
+        rew = {names[i]: float(rewards[i]) for i in live_rows}
+        terminations = {names[i]: bool(term[i]) for i in live_rows}
+        truncations = {names[i]: bool(trunc[i]) for i in live_rows}
+        self._prev_pos = world.pos.copy()
+        if cfg.mode == "game":
+            for i in live_rows:
+                if term[i] and self._is_pursuer[i] and not np.all(term):
+                    world.remove(int(i))  # a crashed pursuer leaves the game
+        self.agents = [names[i] for i in live_rows if not (term[i] or trunc[i])]
+        self._last_obs, self._last_infos = obs, infos
+        if self.render_mode == "rgb_array":
+            self._trail.append(world.pos.copy())
+        return obs, rew, terminations, truncations, infos
+
+    def _respawn(self, e: int, captured_by: np.ndarray) -> None:
+        """Train mode: put evader ``e`` back at a clear point 20-60 m from its pursuer."""
+        world = self.world
+        assert world is not None
+        cfg = self.config
+        pursuer = e - self.n_p if cfg.paired else int(np.nonzero(captured_by)[0][0])
+        others = [world.pos[i] for i in np.nonzero(world.alive)[0] if i != e]
+        lo, hi = cfg.respawn_distance
+        sep = max(2.0 * cfg.safe_distance + 2.0 * cfg.uav_radius, cfg.capture_distance + 2.0)
+        p = self._random_point(world.pos[pursuer].copy(), lo, hi, others, sep)
+        world.place(e, p[0], p[1], float(self.np_random.uniform(-np.pi, np.pi)))
+
+    # -- observations --------------------------------------------------------------------------------
+    def _targets(self) -> np.ndarray:
+        """Target row of every UAV (its own row when it has none)."""
+        world = self.world
+        assert world is not None
+        m, n_p = len(self.possible_agents), self.n_p
+        tgt = np.arange(m)
+        alive = world.alive
+        ev_alive = np.nonzero(alive[n_p:])[0] + n_p
+        pu_alive = np.nonzero(alive[:n_p])[0]
+        pos = world.pos
+        if self.config.paired:
+            tgt[:n_p] = np.arange(n_p) + n_p
+        elif len(ev_alive):
+            d = np.linalg.norm(pos[:n_p, None] - pos[None, ev_alive], axis=2)
+            tgt[:n_p] = ev_alive[d.argmin(axis=1)]
+        if len(pu_alive):
+            d = np.linalg.norm(pos[n_p:, None] - pos[None, pu_alive], axis=2)
+            tgt[n_p:] = pu_alive[d.argmin(axis=1)]
+        return tgt
+
+    def _observe(self, rows: np.ndarray, captured: np.ndarray, collided: np.ndarray,
+                 clearance: np.ndarray | None = None):
+        world = self.world
+        assert world is not None
+        cfg = self.config
+        names = self.possible_agents
+        rows = np.asarray(rows, dtype=np.intp)
+        obs_rows = rows[world.alive[rows]]
+        lid = world.lidar(obs_rows) if len(obs_rows) else np.zeros((0, 24))
+        lid_of = {int(i): lid[k] for k, i in enumerate(obs_rows)}
+        if clearance is None:
+            clearance = np.full(len(names), np.inf)
+            clearance[obs_rows] = world.clearance(obs_rows, self._counts)
+        tgt = self._targets()
+        delta = world.pos[tgt] - world.pos
+        dist = np.hypot(delta[:, 0], delta[:, 1])
+        bearing = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - world.heading)
+        pursuer_pos = world.pos[: self.n_p][world.alive[: self.n_p]].copy()
+        obs: dict[str, np.ndarray] = {}
+        infos: dict[str, dict[str, Any]] = {}
+        for i in rows:
+            i = int(i)
+            o = np.empty(28, dtype=np.float32)
+            if i in lid_of:
+                li = lid_of[i]
+            else:  # a pursuer removed this very step: it keeps its last reading
+                li = self._last_obs[names[i]][:24].astype(np.float64)
+            o[:24] = li
+            o[24] = dist[i]
+            o[25] = li.min()
+            o[26] = world.heading[i]
+            o[27] = bearing[i]
+            np.clip(o, self._obs_space.low, self._obs_space.high, out=o)
+            obs[names[i]] = o
+            info = {
+                "position": world.pos[i].copy(),
+                "heading": float(world.heading[i]),
+                "speed": float(world.speed[i]),
+                "yaw_rate": float(world.yaw_rate[i]),
+                "clearance": float(clearance[i]),
+                "target": names[int(tgt[i])],
+                "target_distance": float(dist[i]),
+                "captured": bool(captured[i]),
+                "collided": bool(collided[i]),
+                "captures": int(self.captures[i]) if hasattr(self, "captures") else 0,
+                "action": self._last_action[i].copy(),
+                "role": "pursuer" if self._is_pursuer[i] else "evader",
+            }
+            if not self._is_pursuer[i]:
+                info["pursuer_positions"] = pursuer_pos
+            infos[names[i]] = info
+        return obs, infos
+
+    # -- rendering -----------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from mmots.envs.render import render_frame
+
+        assert self.world is not None
+        return render_frame(self.config, self.obstacles, self.world.pos, self.world.heading, self.world.alive,
+                            self.n_p, np.asarray(self._trail))
+
+    def close(self) -> None:
+        self.world = None
+
+    def state(self) -> np.ndarray:
+        """Global state ``float32 [M, 5]``: x, y (m), heading (rad), speed (m/s), alive (0/1) per UAV."""
+        w = self.world
+        assert w is not None
+        return np.column_stack([w.pos, w.heading, w.speed, w.alive]).astype(np.float32)
+
+
+def parallel_env(config: ArenaConfig | Mapping[str, Any] | None = None, **kwargs: Any) -> PursuitEvasionEnv:
+    """The PettingZoo parallel environment; keyword arguments are :class:`ArenaConfig` fields."""
+    return PursuitEvasionEnv(config, **kwargs)
+
+
+def env(config: ArenaConfig | Mapping[str, Any] | None = None, **kwargs: Any):
+    """The AEC version (``parallel_to_aec``), with PettingZoo's order-enforcing wrapper."""
+    aec = parallel_to_aec(parallel_env(config, **kwargs))
+    return wrappers.OrderEnforcingWrapper(aec)
+
+
+raw_env = parallel_env

@@ -1,0 +1,245 @@
+"""The evaluation grid: a policy flown over capture distance x team size in game mode.
+
+:func:`evaluate_grid` runs every cell of a :class:`Grid` on the seeded episodes of its
+:class:`~mmots.eval.protocol.Protocol` (the same for every policy) through the one batched episode loop,
+:func:`mmots.rollout.run_episodes`, and returns a :class:`GridResult`: per-cell metrics as a tidy table
+(:meth:`GridResult.rows`, one row per cell), the per-episode outcomes, and one recorded episode for the
+trajectory figure. The episodes of a cell run batched in one call; cells run in worker processes when
+``workers > 1`` and the policy is given as a ``KIND:PATH`` string (a worker builds its own copy).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import pickle
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmots.eval.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from mmots.eval.metrics import CellMetrics, EpisodeOutcome, cell_metrics
+from mmots.eval.protocol import Protocol
+from mmots.policies import Policy, load_policy
+
+#: the cell whose episodes feed Figs. 6 and 7 (the paper's example: 8 m, four pursuers)
+FIGURE_CELL = (8.0, 4)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The cells of an evaluation and the protocol that fixes their episodes."""
+
+    capture_distances_m: tuple[float, ...] = (6.0, 7.0, 8.0)
+    """capture distances l_max (m)"""
+    n_pursuers: tuple[int, ...] = (2, 3, 4)
+    """team sizes (1..4: the Fig. 6 starts have four pursuers)"""
+    protocol: Protocol = field(default_factory=Protocol)
+
+    def __post_init__(self) -> None:
+        cds = tuple(float(c) for c in self.capture_distances_m)
+        if not cds or not all(math.isfinite(c) and c > 0 for c in cds):
+            raise ValueError(f"capture_distances_m: expected positive numbers, got {self.capture_distances_m!r}")
+        ns = tuple(self.n_pursuers)
+        if not ns or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4 for n in ns):
+            raise ValueError(f"n_pursuers: expected integers in 1..4, got {self.n_pursuers!r}")
+        object.__setattr__(self, "capture_distances_m", cds)
+        object.__setattr__(self, "n_pursuers", ns)
+
+    @property
+    def cells(self) -> list[tuple[float, int]]:
+        return [(cd, n) for cd in self.capture_distances_m for n in self.n_pursuers]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"capture_distances_m": list(self.capture_distances_m), "n_pursuers": list(self.n_pursuers),
+                "protocol": self.protocol.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Grid:
+        return cls(tuple(d["capture_distances_m"]), tuple(d["n_pursuers"]), Protocol(**d["protocol"]))
+
+
+@dataclass
+class CellResult:
+    """One cell: its metrics, every episode's outcome, and optionally one recorded episode."""
+
+    capture_distance_m: float
+    n_pursuers: int
+    metrics: CellMetrics
+    outcomes: list[EpisodeOutcome]
+    sample: Any = None  #: a ``mmots.rollout.EpisodeRecord`` (the first successful episode, else the first)
+    seconds: float = math.nan  #: wall-clock of the cell (s)
+
+
+@dataclass
+class GridResult:
+    """Every cell of one policy on one protocol (see :meth:`rows` for the tidy table)."""
+
+    policy: str  #: the key used in tables ("dt", "bc", "sac", "scripted", ...)
+    grid: Grid
+    pipeline_seed: int = 0
+    cells: list[CellResult] = field(default_factory=list)
+
+    def cell(self, capture_distance_m: float, n_pursuers: int) -> CellResult:
+        for c in self.cells:
+            if c.capture_distance_m == capture_distance_m and c.n_pursuers == n_pursuers:
+                return c
+        raise KeyError((capture_distance_m, n_pursuers))
+
+    def rows(self) -> list[dict[str, Any]]:
+        """The tidy table: one dict per cell with the policy, evader, start, seed, cell and its metrics."""
+        p = self.grid.protocol
+        return [
+            {"policy": self.policy, "evader": p.evader, "start": p.start, "pipeline_seed": self.pipeline_seed,
+             "capture_distance_m": c.capture_distance_m, "n_pursuers": c.n_pursuers, **c.metrics.as_dict(),
+             "seconds": c.seconds}
+            for c in self.cells
+        ]
+
+    def save(self, out_dir: str | Path) -> Path:
+        """Write ``cells.json``, ``cells.csv``, ``outcomes.jsonl`` and ``sample_episodes.pkl`` into ``out_dir``."""
+        out = Path(out_dir)
+        rows = self.rows()
+        atomic_write_json(out / "cells.json", {"policy": self.policy, "pipeline_seed": self.pipeline_seed,
+                                               "grid": self.grid.to_dict(), "rows": rows})
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+        atomic_write_text(out / "cells.csv", buf.getvalue())
+        lines = [json.dumps({"capture_distance_m": c.capture_distance_m, "n_pursuers": c.n_pursuers,
+                             **dataclasses.asdict(o)}, default=float)
+                 for c in self.cells for o in c.outcomes]
+        atomic_write_text(out / "outcomes.jsonl", "\n".join(lines) + "\n")
+        samples = {(c.capture_distance_m, c.n_pursuers): c.sample for c in self.cells if c.sample is not None}
+        atomic_write_bytes(out / "sample_episodes.pkl", pickle.dumps(samples))
+        return out
+
+    @classmethod
+    def load(cls, out_dir: str | Path) -> GridResult:
+        """Read what :meth:`save` wrote."""
+        out = Path(out_dir)
+        meta = json.loads((out / "cells.json").read_text())
+        grid = Grid.from_dict(meta["grid"])
+        outcomes: dict[tuple[float, int], list[EpisodeOutcome]] = {}
+        for line in (out / "outcomes.jsonl").read_text().splitlines():
+            if line:
+                d = json.loads(line)
+                key = (float(d.pop("capture_distance_m")), int(d.pop("n_pursuers")))
+                outcomes.setdefault(key, []).append(EpisodeOutcome(**d))
+        samples_path = out / "sample_episodes.pkl"
+        samples = pickle.loads(samples_path.read_bytes()) if samples_path.is_file() else {}
+        names = {f.name for f in dataclasses.fields(CellMetrics)}
+        cells = []
+        for r in meta["rows"]:
+            key = (float(r["capture_distance_m"]), int(r["n_pursuers"]))
+            cells.append(CellResult(key[0], key[1], CellMetrics(**{k: r[k] for k in names}), outcomes.get(key, []),
+                                    samples.get(key), float(r.get("seconds", math.nan))))
+        return cls(meta["policy"], grid, int(meta["pipeline_seed"]), cells)
+
+
+def outcome_from_record(record: Any, n_pursuers: int, dt_s: float) -> EpisodeOutcome:
+    """Summarise one ``mmots.rollout.EpisodeRecord`` of a game-mode episode."""
+    raise NotImplementedError  # wired to the real EpisodeRecord below once mmots.rollout exists
+
+
+def evaluate_cell(
+    policy: str | Policy,
+    protocol: Protocol,
+    capture_distance_m: float,
+    n_pursuers: int,
+    *,
+    keep_sample: bool = False,
+    progress: bool = False,
+) -> CellResult:
+    """Fly ``policy`` on the protocol's episodes of one cell (all episodes batched in one call)."""
+    import time
+
+    from mmots.rollout import run_episodes
+
+    t0 = time.perf_counter()
+    pol = load_policy(policy) if isinstance(policy, str) else policy
+    config = protocol.arena_config(capture_distance_m, n_pursuers)
+    records = run_episodes(config, pol, protocol.episode_seeds(), record=True, progress=progress)
+    outcomes = [outcome_from_record(r, n_pursuers, config.dt) for r in records]
+    sample = None
+    if keep_sample:
+        sample = next((r for r, o in zip(records, outcomes) if o.success), records[0])
+    return CellResult(capture_distance_m, n_pursuers, cell_metrics(outcomes), outcomes, sample,
+                      time.perf_counter() - t0)
+
+
+def _worker_init() -> None:
+    # Each worker gets one core's worth of threads; two workers with two threads each would thrash.
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency, but the eval grid does not need it
+        pass
+
+
+def evaluate_grid(
+    policy: str | Policy,
+    grid: Grid,
+    *,
+    name: str | None = None,
+    pipeline_seed: int = 0,
+    workers: int = 1,
+    progress: bool = True,
+    sample_cells: Sequence[tuple[float, int]] = (FIGURE_CELL,),
+) -> GridResult:
+    """Run ``policy`` over every cell of ``grid``.
+
+    ``policy`` is a ``KIND:PATH`` string (see :func:`mmots.policies.load_policy`) or a :class:`Policy`.
+    ``workers > 1`` runs cells in that many processes; it needs a string (a policy object runs in this
+    process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
+    """
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    key = name or (policy.split(":", 1)[0] if isinstance(policy, str) else getattr(policy, "name", "policy"))
+    cells = grid.cells
+    keep = {(float(cd), int(n)) for cd, n in sample_cells}
+    results: list[CellResult]
+    bar = _progress(len(cells), f"eval {key}", progress)
+    if workers > 1 and isinstance(policy, str) and len(cells) > 1:
+        ctx = get_context("spawn")  # fork after torch/pymunk are loaded is not safe
+        with ProcessPoolExecutor(min(workers, len(cells)), mp_context=ctx, initializer=_worker_init) as ex:
+            futures = [ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
+                       for cd, n in cells]
+            results = []
+            for fut in futures:
+                results.append(fut.result())
+                bar.update(1)
+    else:
+        pol = load_policy(policy) if isinstance(policy, str) else policy
+        results = []
+        for cd, n in cells:
+            results.append(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
+            bar.update(1)
+    bar.close()
+    return GridResult(key, grid, pipeline_seed, results)
+
+
+def _progress(total: int, desc: str, enabled: bool) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="cell", disable=not enabled or None, leave=False)
+
+
+def default_workers() -> int:
+    """Worker processes worth using on this machine (one per core, at most four)."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+__all__ = ["FIGURE_CELL", "CellResult", "Grid", "GridResult", "default_workers", "evaluate_cell", "evaluate_grid",
+           "outcome_from_record", "np"]

@@ -1,0 +1,180 @@
+"""Metrics of the evaluation grid: per-episode outcomes -> per-cell metrics -> mean ± std over pipeline seeds.
+
+An :class:`EpisodeOutcome` is the small, picklable summary of one game-mode episode that everything here
+works from (the grid builds it from a ``mmots.rollout`` record). :func:`cell_metrics` turns the outcomes of
+one cell (one capture distance x one team size x one pipeline seed) into a :class:`CellMetrics`, and
+:func:`summarize_seeds` combines the cells of the same grid point over pipeline seeds the way the paper's
+Table 2 reports them: the mean ± standard deviation of the per-seed success rates, plus a Wilson 95 %
+interval on the pooled episodes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+#: two-sided 95 % normal quantile, Phi^-1(0.975)
+Z_95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval ``(low, high)`` (fractions in ``[0, 1]``) for ``successes`` out of ``n`` trials.
+
+    Unlike the normal interval it stays inside ``[0, 1]`` and is not degenerate at 0 % or 100 %, which
+    matters for cells of 100 episodes that succeed almost always. ``n == 0`` gives ``(0, 1)`` (no information).
+    """
+    if n < 0 or successes < 0 or successes > n:
+        raise ValueError(f"wilson_interval: need 0 <= successes <= n, got successes={successes}, n={n}")
+    if not z > 0:
+        raise ValueError(f"wilson_interval: z must be > 0, got {z}")
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    # Clamp the rounding error at the ends (p = 0 or 1 gives exactly 0 or 1 in exact arithmetic).
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """The summary of one game-mode episode.
+
+    Exactly one of ``success``, ``timeout`` and ``all_crashed`` is true: an episode ends at the first
+    capture, when every pursuer has crashed, or at the step limit.
+    """
+
+    seed: int  #: the episode's environment seed
+    n_pursuers: int
+    success: bool  #: some pursuer came within the capture distance of the evader
+    steps: int  #: env steps the episode lasted
+    dt_s: float  #: seconds per env step
+    pursuers_crashed: int  #: pursuers that collided (left the game) before the episode ended
+    timeout: bool  #: the step limit ended the episode
+    min_separation_m: float  #: smallest clearance of any pursuer (to obstacle, wall or UAV) over the episode, m
+    closest_approach_m: float = math.nan  #: smallest pursuer-evader distance over the episode, m
+    returns: Mapping[str, float] = field(default_factory=dict)  #: episode return of every agent
+
+    @property
+    def all_crashed(self) -> bool:
+        """True when the episode ended because no pursuer was left."""
+        return not self.success and not self.timeout
+
+    @property
+    def time_s(self) -> float:
+        """Episode duration in seconds."""
+        return self.steps * self.dt_s
+
+
+@dataclass(frozen=True)
+class CellMetrics:
+    """Metrics of one cell (rates are fractions in ``[0, 1]``; NaN where undefined, e.g. no capture)."""
+
+    episodes: int
+    successes: int
+    success_rate: float
+    wilson_low: float
+    wilson_high: float
+    mean_steps_to_capture: float  #: over successful episodes
+    mean_time_to_capture_s: float  #: over successful episodes
+    collision_rate: float  #: fraction of episodes in which at least one pursuer crashed
+    crashed_pursuer_rate: float  #: crashed pursuers / (episodes x pursuers)
+    timeout_rate: float
+    all_crashed_rate: float
+    mean_min_separation_m: float  #: mean over episodes of the episode's smallest pursuer clearance
+    min_separation_m: float  #: the smallest pursuer clearance seen in any episode
+    mean_closest_approach_m: float  #: mean over episodes of the smallest pursuer-evader distance
+
+    def as_dict(self) -> dict[str, float | int]:
+        return asdict(self)
+
+
+def _nanmean(values: Sequence[float]) -> float:
+    arr = np.asarray(values, dtype=np.float64)
+    arr = arr[~np.isnan(arr)]
+    return float(arr.mean()) if arr.size else math.nan
+
+
+def cell_metrics(outcomes: Sequence[EpisodeOutcome]) -> CellMetrics:
+    """Aggregate the outcomes of one cell; ``outcomes`` must be non-empty."""
+    if not outcomes:
+        raise ValueError("cell_metrics: outcomes is empty")
+    n = len(outcomes)
+    wins = [o for o in outcomes if o.success]
+    k = len(wins)
+    low, high = wilson_interval(k, n)
+    crashed = sum(o.pursuers_crashed for o in outcomes)
+    slots = sum(o.n_pursuers for o in outcomes)
+    seps = [o.min_separation_m for o in outcomes]
+    return CellMetrics(
+        episodes=n,
+        successes=k,
+        success_rate=k / n,
+        wilson_low=low,
+        wilson_high=high,
+        mean_steps_to_capture=_nanmean([o.steps for o in wins]),
+        mean_time_to_capture_s=_nanmean([o.time_s for o in wins]),
+        collision_rate=sum(o.pursuers_crashed > 0 for o in outcomes) / n,
+        crashed_pursuer_rate=crashed / slots if slots else math.nan,
+        timeout_rate=sum(o.timeout for o in outcomes) / n,
+        all_crashed_rate=sum(o.all_crashed for o in outcomes) / n,
+        mean_min_separation_m=_nanmean(seps),
+        min_separation_m=float(np.nanmin(seps)) if not np.all(np.isnan(seps)) else math.nan,
+        mean_closest_approach_m=_nanmean([o.closest_approach_m for o in outcomes]),
+    )
+
+
+@dataclass(frozen=True)
+class SeedSummary:
+    """One grid point combined over pipeline seeds (rates as fractions)."""
+
+    seeds: int
+    episodes: int  #: pooled over seeds
+    successes: int  #: pooled over seeds
+    success_mean: float  #: mean of the per-seed success rates
+    success_std: float  #: sample standard deviation (ddof=1) of the per-seed rates; 0 for one seed
+    pooled_wilson_low: float
+    pooled_wilson_high: float
+    mean_time_to_capture_s: float  #: over all successful episodes of all seeds
+    collision_rate: float  #: pooled
+    timeout_rate: float  #: pooled
+
+    def as_dict(self) -> dict[str, float | int]:
+        return asdict(self)
+
+
+def mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof=1; 0.0 for a single value) of ``values``."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.size == 0:
+        raise ValueError("mean_std: values is empty")
+    return float(arr.mean()), float(arr.std(ddof=1)) if arr.size > 1 else 0.0
+
+
+def summarize_seeds(cells: Sequence[CellMetrics]) -> SeedSummary:
+    """Combine the same grid point's :class:`CellMetrics` from several pipeline seeds."""
+    if not cells:
+        raise ValueError("summarize_seeds: cells is empty")
+    mean, std = mean_std([c.success_rate for c in cells])
+    n = sum(c.episodes for c in cells)
+    k = sum(c.successes for c in cells)
+    low, high = wilson_interval(k, n)
+    # Time to capture is weighted by the number of captures, so a seed with few captures counts little.
+    ttc = [(c.mean_time_to_capture_s, c.successes) for c in cells if c.successes]
+    mean_ttc = sum(t * w for t, w in ttc) / sum(w for _, w in ttc) if ttc else math.nan
+    return SeedSummary(
+        seeds=len(cells),
+        episodes=n,
+        successes=k,
+        success_mean=mean,
+        success_std=std,
+        pooled_wilson_low=low,
+        pooled_wilson_high=high,
+        mean_time_to_capture_s=mean_ttc,
+        collision_rate=sum(c.collision_rate * c.episodes for c in cells) / n,
+        timeout_rate=sum(c.timeout_rate * c.episodes for c in cells) / n,
+    )

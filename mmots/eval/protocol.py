@@ -1,0 +1,96 @@
+"""The evaluation protocol of Table 2: which episodes every policy is flown on.
+
+An evaluation *cell* is one capture distance x one team size. Its episodes are fixed by a
+:class:`Protocol` alone: the per-episode environment seeds (drawn from the protocol seed), the start rule
+(the paper's Fig. 6 positions with a seeded per-episode jitter, or random clear starts) and the evader
+behaviour. The environment draws the jittered or random start states, the obstacle layout and the
+evader's own randomness from the episode seed at ``reset``, *before* any pursuer acts, so every policy
+flown on the same :class:`Protocol` meets exactly the same start states and the same evader stream for as
+long as its pursuers do the same thing.
+
+The same seeds are used in every cell, so the capture distance and the team size are the only things
+that change along the grid (the first ``n`` Fig. 6 pursuers fly in an ``n``-pursuer cell).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mmots.envs.config import ArenaConfig
+
+EVADERS = ("avoid", "flee", "static")
+STARTS = ("fig6", "random")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """The seeded episodes of one evaluation (identical for every policy evaluated with it)."""
+
+    episodes: int = 100
+    """episodes per cell"""
+    seed: int = 0
+    """protocol seed; the per-episode environment seeds are derived from it"""
+    start: str = "fig6"
+    """``"fig6"``: the paper's Fig. 6 starts with per-episode jitter; ``"random"``: random clear starts"""
+    start_jitter_m: float = 5.0
+    """``"fig6"`` only: uniform jitter (m) of each start coordinate, drawn per episode from its seed"""
+    evader: str = "avoid"
+    """evader behaviour: ``"avoid"`` (the default protocol), ``"flee"`` or ``"static"``"""
+    max_steps: int = 3000
+    """step limit of an episode (0.5 s steps; 3000 as in the paper)"""
+    arena: Mapping[str, Any] = field(default_factory=dict)
+    """further ``ArenaConfig`` fields (e.g. ``{"obstacles": "empty"}``); the grid sets the rest"""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.episodes, int) or isinstance(self.episodes, bool) or self.episodes < 1:
+            raise ValueError(f"episodes: expected an integer >= 1, got {self.episodes!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
+        if self.start not in STARTS:
+            raise ValueError(f"start: expected one of {STARTS}, got {self.start!r}")
+        if self.evader not in EVADERS:
+            raise ValueError(f"evader: expected one of {EVADERS}, got {self.evader!r}")
+        if not isinstance(self.max_steps, int) or isinstance(self.max_steps, bool) or self.max_steps < 1:
+            raise ValueError(f"max_steps: expected an integer >= 1, got {self.max_steps!r}")
+        jitter = self.start_jitter_m
+        if not isinstance(jitter, (int, float)) or isinstance(jitter, bool) or not 0 <= jitter < 50:
+            raise ValueError(f"start_jitter_m: expected a number in [0, 50) m, got {jitter!r}")
+        reserved = {"capture_distance", "n_pursuers", "n_evaders", "mode", "start", "start_jitter", "evader",
+                    "max_steps"}
+        clash = sorted(reserved & set(self.arena))
+        if clash:
+            raise ValueError(f"arena: {clash[0]!r} is set by the protocol, not by arena (value {self.arena[clash[0]]!r})")
+        object.__setattr__(self, "arena", dict(self.arena))
+
+    def episode_seeds(self) -> list[int]:
+        """The ``episodes`` environment seeds (uint32), the same for every cell and every policy."""
+        # SeedSequence decorrelates neighbouring protocol seeds (seed 0 and 1 share no episodes).
+        state = np.random.SeedSequence([self.seed, 0x7AB1E2]).generate_state(self.episodes, dtype=np.uint32)
+        return [int(s) for s in state]
+
+    def arena_config(self, capture_distance_m: float, n_pursuers: int) -> ArenaConfig:
+        """The game-mode :class:`ArenaConfig` of one cell."""
+        return ArenaConfig(
+            **self.arena,
+            mode="game",
+            n_pursuers=n_pursuers,
+            n_evaders=1,
+            capture_distance=capture_distance_m,
+            start=self.start,
+            start_jitter=self.start_jitter_m if self.start == "fig6" else 0.0,
+            evader=self.evader,
+            max_steps=self.max_steps,
+        )
+
+    def replace(self, **changes: Any) -> Protocol:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable dict (the protocol's part of a cache key)."""
+        return dataclasses.asdict(self)

@@ -1,0 +1,97 @@
+"""Cached, resumable pipeline stages: a stage runs once per configuration and is reused afterwards.
+
+A stage is a function ``fn(config, work_dir) -> artefact_dir``. :func:`run_stage` gives it a directory
+named after a hash of ``(stage name, config)`` and runs it at most once:
+
+- ``ROOT/<name>-<hash>/`` with ``stage.json`` inside is a finished stage: it is reused, not recomputed.
+- ``ROOT/<name>-<hash>.partial/`` is the working directory while it runs. It survives an interruption, so a
+  stage that can resume (stage-1 checkpoints, for instance) continues from what it had saved there.
+- When ``fn`` returns, ``stage.json`` (config, artefact path, wall-clock) is written into the working
+  directory last and the directory is renamed into place, so a finished stage is never half-written.
+
+A downstream stage puts the hash of its inputs into its own ``config`` (see :meth:`StageRun.key`), so
+changing stage 1 reruns everything after it and nothing before it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mmots.eval.io import atomic_write_json, config_hash
+
+StageFn = Callable[[Mapping[str, Any], Path], "Path | str | None"]
+
+_MARKER = "stage.json"
+
+
+@dataclass(frozen=True)
+class StageRun:
+    """A finished stage: where its artefact is and whether this call computed it."""
+
+    name: str
+    key: str  #: the configuration hash (part of the directory name)
+    root: Path  #: ``ROOT/<name>-<key>``
+    artefact: Path  #: the directory the stage function returned (``root`` or inside it)
+    cached: bool  #: True when it was reused from an earlier run
+    seconds: float  #: wall-clock of the run that computed it (s)
+
+
+def stage_dir(root: str | Path, name: str, config: Mapping[str, Any]) -> tuple[str, Path]:
+    """The hash of ``(name, config)`` and the directory where that stage's artefact lives."""
+    key = config_hash({"stage": name, "config": config})
+    return key, Path(root) / f"{name}-{key}"
+
+
+def load_stage(root: str | Path, name: str, config: Mapping[str, Any]) -> StageRun | None:
+    """The finished stage for ``(name, config)`` under ``root``, or ``None`` if it has not finished."""
+    key, final = stage_dir(root, name, config)
+    marker = final / _MARKER
+    if not marker.is_file():
+        return None
+    meta = json.loads(marker.read_text())
+    return StageRun(name, key, final, final / meta["artefact"], True, float(meta["seconds"]))
+
+
+def run_stage(
+    root: str | Path,
+    name: str,
+    config: Mapping[str, Any],
+    fn: StageFn,
+    *,
+    log: Callable[[str], None] | None = None,
+) -> StageRun:
+    """Run stage ``name`` with ``config`` unless its finished artefact exists; return where it is.
+
+    ``config`` must be JSON-serialisable: it is the cache key and is saved in ``stage.json``.
+    """
+    done = load_stage(root, name, config)
+    if done is not None:
+        if log:
+            log(f"{name}: cached ({done.root.name})")
+        return done
+    key, final = stage_dir(root, name, config)
+    work = final.with_name(final.name + ".partial")
+    work.mkdir(parents=True, exist_ok=True)
+    if log:
+        log(f"{name}: running ({final.name})")
+    t0 = time.perf_counter()
+    out = fn(config, work)
+    seconds = time.perf_counter() - t0
+    artefact = Path(out) if out is not None else work
+    try:
+        rel = artefact.resolve().relative_to(work.resolve())
+    except ValueError as e:
+        raise ValueError(f"{name}: the stage returned {artefact}, which is not inside its directory {work}") from e
+    atomic_write_json(work / _MARKER, {"stage": name, "key": key, "config": config, "artefact": str(rel),
+                                       "seconds": seconds})
+    if final.exists():  # a directory left without a marker by an older, broken run
+        shutil.rmtree(final)
+    os.replace(work, final)
+    return StageRun(name, key, final, final / rel, False, seconds)

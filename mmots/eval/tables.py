@@ -1,0 +1,145 @@
+"""Table 2 as Markdown and CSV: the paper's MMOTS success rate beside ours, every policy as columns.
+
+The input is the tidy list of per-cell rows that :func:`mmots.eval.grid.evaluate_grid` produces (one row
+per policy x evader x start x pipeline seed x capture distance x team size). Rows of the same grid point
+are combined over pipeline seeds with :func:`mmots.eval.metrics.summarize_seeds`: each table cell shows the
+mean ± standard deviation of the per-seed success rates and the Wilson 95 % interval of the pooled episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from mmots.eval.io import atomic_write_text
+from mmots.eval.metrics import CellMetrics, SeedSummary, summarize_seeds
+
+#: the paper's Table 2 (MMOTS success rate, %): (capture distance m, pursuers) -> (mean, std)
+PAPER_TABLE2: dict[tuple[float, int], tuple[float, float]] = {
+    (6.0, 2): (70.6, 6.7),
+    (6.0, 3): (76.2, 5.2),
+    (6.0, 4): (80.7, 3.7),
+    (7.0, 2): (75.4, 6.7),
+    (7.0, 3): (79.8, 4.5),
+    (7.0, 4): (83.9, 3.1),
+    (8.0, 2): (83.8, 4.6),
+    (8.0, 3): (85.1, 2.8),
+    (8.0, 4): (88.9, 2.4),
+}
+
+#: preferred column order and display names of the policies the pipeline evaluates
+POLICY_LABELS = {"dt": "MAIDT", "bc": "BC", "sac": "SAC experts", "scripted": "scripted"}
+
+_CELL_FIELDS = [f.name for f in dataclasses.fields(CellMetrics)]
+
+
+def policy_label(policy: str) -> str:
+    """Display name of a policy key (``"dt"`` -> ``"MAIDT"``); unknown keys are shown as they are."""
+    return POLICY_LABELS.get(policy, policy)
+
+
+def policy_order(policies: Iterable[str]) -> list[str]:
+    """The policies in table order (MAIDT, BC, SAC experts, scripted, then others by name)."""
+    known = list(POLICY_LABELS)
+    return sorted(set(policies), key=lambda p: (known.index(p) if p in known else len(known), p))
+
+
+def summarize_rows(rows: Sequence[Mapping[str, Any]]) -> dict[tuple, dict[str, SeedSummary]]:
+    """Group per-seed cell rows into ``{(evader, start, capture_distance_m, n_pursuers): {policy: summary}}``."""
+    groups: dict[tuple, dict[str, list[CellMetrics]]] = {}
+    for row in rows:
+        key = (row["evader"], row["start"], float(row["capture_distance_m"]), int(row["n_pursuers"]))
+        cell = CellMetrics(**{f: row[f] for f in _CELL_FIELDS})
+        groups.setdefault(key, {}).setdefault(row["policy"], []).append(cell)
+    evader_rank = {"avoid": 0, "flee": 1, "static": 2}
+    ordered = sorted(groups, key=lambda k: (evader_rank.get(k[0], 9), k[0], k[1], k[2], k[3]))
+    return {k: {p: summarize_seeds(c) for p, c in groups[k].items()} for k in ordered}
+
+
+def _pct(x: float) -> str:
+    return "—" if x is None or math.isnan(x) else f"{100 * x:.1f}"
+
+
+def _cell_text(s: SeedSummary | None) -> str:
+    if s is None:
+        return "—"
+    spread = f" ± {100 * s.success_std:.1f}" if s.seeds > 1 else ""
+    return f"{100 * s.success_mean:.1f}{spread} [{_pct(s.pooled_wilson_low)}, {_pct(s.pooled_wilson_high)}]"
+
+
+def table2_markdown(rows: Sequence[Mapping[str, Any]], title: str = "Table 2 — pursuit success rate (%)") -> str:
+    """The Markdown table: one line per evader x start x capture distance x team size."""
+    summary = summarize_rows(rows)
+    policies = policy_order(p for per in summary.values() for p in per)
+    head = ["evader", "start", "capture distance (m)", "pursuers", "paper MMOTS"]
+    head += [policy_label(p) for p in policies]
+    if "dt" in policies:
+        head.append("MAIDT − paper (pts)")
+    lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    seeds = episodes = 0
+    for (evader, start, cd, n), per in summary.items():
+        paper = PAPER_TABLE2.get((cd, n))
+        cells = [evader, start, f"{cd:g}", str(n), f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "—"]
+        cells += [_cell_text(per.get(p)) for p in policies]
+        if "dt" in policies:
+            dt = per.get("dt")
+            cells.append(f"{100 * dt.success_mean - paper[0]:+.1f}" if dt and paper else "—")
+        lines.append("| " + " | ".join(cells) + " |")
+        first = next(iter(per.values()))
+        seeds, episodes = max(seeds, first.seeds), max(episodes, first.episodes // max(first.seeds, 1))
+    lines += [
+        "",
+        f"Ours: mean ± std of the success rate over {seeds} pipeline seed(s), {episodes} episodes per cell and "
+        "seed, [Wilson 95 % interval of the pooled episodes]. Every policy is flown on the same seeded "
+        "episodes. Paper: MMOTS (MAIDT), mean ± std as printed in its Table 2.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The CSV table (percent): the paper's mean and std, then mean/std/Wilson/n of every policy."""
+    summary = summarize_rows(rows)
+    policies = policy_order(p for per in summary.values() for p in per)
+    head = ["evader", "start", "capture_distance_m", "n_pursuers", "paper_mean_pct", "paper_std_pct"]
+    stats = ("mean_pct", "std_pct", "wilson_low_pct", "wilson_high_pct", "episodes", "seeds",
+             "time_to_capture_s", "collision_rate_pct", "timeout_rate_pct")
+    head += [f"{p}_{s}" for p in policies for s in stats]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(head)
+    for (evader, start, cd, n), per in summary.items():
+        paper = PAPER_TABLE2.get((cd, n), (math.nan, math.nan))
+        line: list[Any] = [evader, start, f"{cd:g}", n, paper[0], paper[1]]
+        for p in policies:
+            s = per.get(p)
+            if s is None:
+                line += [""] * len(stats)
+                continue
+            line += [
+                round(100 * s.success_mean, 2),
+                round(100 * s.success_std, 2),
+                round(100 * s.pooled_wilson_low, 2),
+                round(100 * s.pooled_wilson_high, 2),
+                s.episodes,
+                s.seeds,
+                "" if math.isnan(s.mean_time_to_capture_s) else round(s.mean_time_to_capture_s, 2),
+                round(100 * s.collision_rate, 2),
+                round(100 * s.timeout_rate, 2),
+            ]
+        w.writerow(line)
+    return buf.getvalue()
+
+
+def write_table2(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
+    """Write ``out_dir/table2.md`` and ``out_dir/table2.csv`` atomically; returns both paths."""
+    out = Path(out_dir)
+    md, cs = out / "table2.md", out / "table2.csv"
+    atomic_write_text(md, table2_markdown(rows))
+    atomic_write_text(cs, table2_csv(rows))
+    return md, cs

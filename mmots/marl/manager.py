@@ -1,0 +1,572 @@
+"""The lock-step multi-agent manager: one real stable-baselines3 ``SAC`` per learning UAV.
+
+:class:`MultiAgentSAC` steps a PettingZoo ``ParallelEnv`` and gives every learner exactly the
+transitions of its own UAV. It does not re-implement SAC: each step replays, per learner, what
+``OffPolicyAlgorithm.collect_rollouts`` / ``learn`` do for a single environment —
+``_sample_action`` -> (joint ``env.step``) -> ``num_timesteps += 1`` -> per-agent ``callback.on_step`` ->
+``_update_info_buffer`` -> ``_store_transition`` (so ``replay_buffer.add``) ->
+``_update_current_progress_remaining`` -> ``_on_step`` -> episode bookkeeping / ``dump_logs``, and at the
+end of every ``train_freq`` chunk ``on_rollout_end`` + ``train(gradient_steps, batch_size)``. Each learner
+keeps its own networks, replay buffer, entropy coefficient, logger and SB3 callbacks; ``SAC.load`` opens
+its saved zip.
+
+Each SAC is built on a placeholder Gymnasium env that only carries the agent's spaces (the manager, not
+SB3, steps the real environment). Observations reach the networks normalised by
+:class:`mmots.marl.normalize.ObsNormalizer` (the features extractor), so replay buffers hold the physical
+observations the environment produced.
+
+Randomness: the run ``seed`` seeds every learner (``seed + 1000 * i``), then the global python/numpy/torch
+generators SB3 draws from (action sampling and replay sampling), and every episode resets the
+environment with its own seed drawn from ``numpy.random.SeedSequence([seed, episode])``, so an episode
+boundary needs no environment state to resume. Fixed (non-learning) policies get
+``numpy.random.default_rng([seed, episode, slot])``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger, configure
+from stable_baselines3.common.type_aliases import MaybeCallback, TrainFreq
+from stable_baselines3.common.utils import set_random_seed, should_collect_more_steps
+
+from mmots.marl.normalize import normalizer_policy_kwargs, scaling_from_space
+from mmots.policies import Policy, as_policy
+
+#: SAC keyword arguments of the paper's Table 1 plus our measured choices (see ``mmots.marl``).
+DEFAULT_SAC_KWARGS: dict[str, Any] = {
+    "learning_rate": 3e-4,
+    "gamma": 0.99,
+    "tau": 0.01,
+    "ent_coef": "auto_0.2",
+    "buffer_size": 500_000,
+    "batch_size": 256,
+    "learning_starts": 1000,
+    "train_freq": 1,
+    "gradient_steps": 1,
+    "policy_kwargs": {"net_arch": [256, 256]},
+}
+
+_SAC_PARAMS = set(inspect.signature(SAC.__init__).parameters) - {"self", "env", "_init_setup_model"}
+_FORBIDDEN = {"env", "_init_setup_model", "device", "tensorboard_log"}
+
+
+def learner_seed(seed: int, index: int) -> int:
+    """The SB3 seed of learner ``index`` in a run seeded with ``seed``."""
+    return int(seed) + 1000 * int(index)
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The environment reset seed of episode ``episode`` (0-based) in a run seeded with ``seed``."""
+    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1, dtype=np.uint32)[0])
+
+
+def merge_sac_kwargs(*layers: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Merge SAC keyword layers (later wins; ``policy_kwargs`` merged key by key), validating the names."""
+    out: dict[str, Any] = {}
+    for layer in layers:
+        if layer is None:
+            continue
+        if not isinstance(layer, Mapping):
+            raise ValueError(f"sac_kwargs: expected a mapping, got {layer!r}")
+        for key, value in layer.items():
+            if key in _FORBIDDEN:
+                raise ValueError(f"sac_kwargs.{key}: set by the manager, not allowed here (got {value!r})")
+            if key not in _SAC_PARAMS:
+                raise ValueError(f"sac_kwargs.{key}: not a stable_baselines3.SAC argument (got {value!r})")
+            if key == "policy_kwargs":
+                if value is not None and not isinstance(value, Mapping):
+                    raise ValueError(f"sac_kwargs.policy_kwargs: expected a mapping, got {value!r}")
+                out["policy_kwargs"] = {**out.get("policy_kwargs", {}), **dict(value or {})}
+            else:
+                out[key] = value
+    _check_sac_values(out)
+    return out
+
+
+def _check_sac_values(kw: Mapping[str, Any]) -> None:
+    def num(name: str, lo: float, hi: float | None = None, integer: bool = False) -> None:
+        if name not in kw:
+            return
+        v = kw[name]
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+        ok = ok and v >= lo and (hi is None or v <= hi) and (not integer or float(v).is_integer())
+        if not ok:
+            rng = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
+            raise ValueError(f"sac_kwargs.{name}: expected a {'integer' if integer else 'number'} {rng}, got {v!r}")
+
+    if not callable(kw.get("learning_rate")):
+        num("learning_rate", 1e-12)
+    num("gamma", 0.0, 1.0)
+    num("tau", 0.0, 1.0)
+    num("buffer_size", 1, integer=True)
+    num("batch_size", 1, integer=True)
+    num("learning_starts", 0, integer=True)
+    num("gradient_steps", -1, integer=True)
+    tf = kw.get("train_freq", 1)
+    unit_ok = True
+    if isinstance(tf, (list, tuple)):
+        unit_ok = len(tf) == 2 and tf[1] in ("step", "episode")
+        tf = tf[0] if len(tf) else None
+    if not unit_ok or not isinstance(tf, int) or isinstance(tf, bool) or tf < 1:
+        raise ValueError(f"sac_kwargs.train_freq: expected an int >= 1 or (int, 'step'|'episode'), got {kw.get('train_freq')!r}")
+    ec = kw.get("ent_coef", "auto")
+    if isinstance(ec, str):
+        if not (ec == "auto" or (ec.startswith("auto_") and _is_pos_float(ec[5:]))):
+            raise ValueError(f"sac_kwargs.ent_coef: expected 'auto', 'auto_<float>' or a number > 0, got {ec!r}")
+    elif not (isinstance(ec, (int, float)) and ec > 0):
+        raise ValueError(f"sac_kwargs.ent_coef: expected 'auto', 'auto_<float>' or a number > 0, got {ec!r}")
+    arch = kw.get("policy_kwargs", {}).get("net_arch")
+    if arch is not None and not (
+        isinstance(arch, (list, dict))
+        and all(isinstance(w, int) and w > 0 for w in (arch if isinstance(arch, list) else []))
+    ):
+        raise ValueError(f"sac_kwargs.policy_kwargs.net_arch: expected a list of positive ints, got {arch!r}")
+
+
+def _is_pos_float(s: str) -> bool:
+    try:
+        return float(s) > 0
+    except ValueError:
+        return False
+
+
+class _SpacesOnlyEnv(gym.Env):
+    """Placeholder env carrying one agent's spaces; the manager, not SB3, steps the real environment."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space):
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        return np.zeros(self.observation_space.shape, dtype=self.observation_space.dtype), {}
+
+    def step(self, action):
+        raise RuntimeError("this placeholder env is stepped by MultiAgentSAC, not by SB3")
+
+
+def placeholder_env(env: Any, agent: str) -> _SpacesOnlyEnv:
+    """A spaces-only Gymnasium env for ``agent`` of a ParallelEnv (own copies of the spaces and RNGs)."""
+    import copy
+
+    return _SpacesOnlyEnv(copy.deepcopy(env.observation_space(agent)), copy.deepcopy(env.action_space(agent)))
+
+
+@dataclass
+class EpisodeRecord:
+    """One finished joint episode (returns in reward units, length in env steps)."""
+
+    episode: int
+    length: int
+    total_reward: float
+    """sum of the learners' returns (the paper's 'total reward')"""
+    returns: dict[str, float]
+    captures: dict[str, int]
+    collisions: dict[str, int]
+    num_timesteps: int
+    """joint env steps at the end of the episode"""
+    seed: int
+    terminated: bool
+    truncated: bool
+    wall_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class TeamCallback:
+    """A callback on the joint episode; subclasses override the ``on_*`` hooks they need.
+
+    ``on_step`` (after every joint step) and ``on_episode_end`` return ``False`` to stop training.
+    ``state_dict``/``load_state_dict`` let checkpoints carry the callback's state (e.g. the best return).
+    """
+
+    manager: MultiAgentSAC
+
+    def init_callback(self, manager: MultiAgentSAC) -> None:
+        self.manager = manager
+
+    def on_training_start(self) -> None:  # noqa: B027 - optional hook
+        pass
+
+    def on_step(self) -> bool:
+        return True
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        return True
+
+    def on_training_end(self) -> None:  # noqa: B027 - optional hook
+        pass
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:  # noqa: B027 - optional hook
+        pass
+
+
+class MultiAgentSAC:
+    """Independent SB3 ``SAC`` learners (one per agent in ``learners``) trained in lock-step on ``env``.
+
+    Args:
+        env: a PettingZoo ``ParallelEnv`` (e.g. ``pursuit_evasion_v0.parallel_env(mode="train", ...)``).
+        learners: agent ids that learn; default all ``pursuer_*`` agents.
+        sac_kwargs: SAC keyword arguments shared by all learners, over :data:`DEFAULT_SAC_KWARGS`.
+        agent_sac_kwargs: per-agent overrides ``{agent_id: {...}}``.
+        fixed_policies: ``{agent_id: Policy | callable | "KIND:PATH"}`` for agents driven by fixed policies;
+            agents that are neither learners nor fixed are left out of ``step`` (the environment flies them,
+            e.g. the static evaders of stage 1).
+        seed: the run seed (see the module docstring).
+        tensorboard_log: directory for per-agent TensorBoard logs (``<dir>/<agent_id>/``), or None.
+        arena: the ``ArenaConfig`` (only used for physical bounds where the observation space is unbounded).
+        models: already built/loaded ``{agent_id: SAC}`` (used by :meth:`load`); skips construction.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        learners: Sequence[str] | None = None,
+        sac_kwargs: Mapping[str, Any] | None = None,
+        agent_sac_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
+        fixed_policies: Mapping[str, Any] | None = None,
+        seed: int = 0,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        arena: Any | None = None,
+        models: Mapping[str, SAC] | None = None,
+    ):
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+        self.env = env
+        self.seed = seed
+        self.verbose = verbose
+        self.tensorboard_log = tensorboard_log
+        possible = list(env.possible_agents)
+        if learners is None:
+            learners = [a for a in possible if a.startswith("pursuer")]
+        learners = list(learners)
+        if not learners:
+            raise ValueError(f"learners: at least one learning agent is needed, got {learners!r}")
+        for a in learners:
+            if a not in possible:
+                raise ValueError(f"learners: unknown agent {a!r}; the env has {possible}")
+        if len(set(learners)) != len(learners):
+            raise ValueError(f"learners: duplicate agent ids in {learners!r}")
+        self.learner_ids: list[str] = learners
+        self.fixed_policies: dict[str, Policy] = {}
+        self.fixed_specs: dict[str, str] = {}
+        for a, pol in dict(fixed_policies or {}).items():
+            if a not in possible:
+                raise ValueError(f"fixed_policies: unknown agent {a!r}; the env has {possible}")
+            if a in learners:
+                raise ValueError(f"fixed_policies: agent {a!r} is also a learner")
+            if isinstance(pol, str):
+                from mmots.policies import load_policy
+
+                self.fixed_specs[a] = pol
+                pol = load_policy(pol)
+            else:
+                self.fixed_specs[a] = getattr(pol, "name", type(pol).__name__)
+            self.fixed_policies[a] = as_policy(pol)
+        for a in possible:
+            if a.startswith("pursuer") and a not in learners and a not in self.fixed_policies:
+                raise ValueError(
+                    f"fixed_policies: pursuer {a!r} is neither a learner nor given a fixed policy "
+                    "(the environment needs an action for every pursuer)"
+                )
+        agent_sac_kwargs = dict(agent_sac_kwargs or {})
+        for a in agent_sac_kwargs:
+            if a not in learners:
+                raise ValueError(f"agent_sac_kwargs: {a!r} is not a learner ({learners})")
+        self.sac_kwargs = merge_sac_kwargs(DEFAULT_SAC_KWARGS, sac_kwargs)
+        self.agent_sac_kwargs = {a: merge_sac_kwargs(self.sac_kwargs, agent_sac_kwargs.get(a)) for a in learners}
+        self.arena = arena
+        if models is not None:
+            missing = [a for a in learners if a not in models]
+            if missing:
+                raise ValueError(f"models: no model for learners {missing}")
+            self.models: dict[str, SAC] = {a: models[a] for a in learners}
+        else:
+            self.models = {a: self._build(a, i) for i, a in enumerate(learners)}
+        for a, m in self.models.items():
+            if tensorboard_log is not None:
+                m.set_logger(self._make_logger(a))
+        # counters (joint env steps and finished joint episodes) and per-learner train_freq chunk state
+        self.num_timesteps = 0
+        self.num_episodes = 0
+        self._chunk: dict[str, list[int]] = {a: [0, 0, 1] for a in learners}  # steps, episodes, fresh
+        self._in_episode = False
+        self._started = False
+
+    # -- construction ---------------------------------------------------------------------------------
+    def _build(self, agent: str, index: int) -> SAC:
+        kw = dict(self.agent_sac_kwargs[agent])
+        pk = dict(kw.pop("policy_kwargs", {}) or {})
+        policy = kw.pop("policy", "MlpPolicy")
+        penv = placeholder_env(self.env, agent)
+        if "features_extractor_class" not in pk:
+            offset, scale = scaling_from_space(penv.observation_space, self.arena)
+            pk.update(normalizer_policy_kwargs(offset, scale))
+        kw.setdefault("seed", learner_seed(self.seed, index))
+        return SAC(policy, penv, policy_kwargs=pk, device="cpu", verbose=self.verbose, **kw)
+
+    def _make_logger(self, agent: str) -> Logger:
+        fmts = ["tensorboard"] + (["stdout"] if self.verbose else [])
+        return configure(f"{self.tensorboard_log}/{agent}", fmts)
+
+    # -- the lock-step loop ---------------------------------------------------------------------------
+    def learn(
+        self,
+        total_timesteps: int | None = None,
+        episodes: int | None = None,
+        callbacks: Sequence[TeamCallback] | None = None,
+        agent_callbacks: Mapping[str, MaybeCallback] | None = None,
+        log_interval: int = 1,
+        reset_num_timesteps: bool | None = None,
+    ) -> MultiAgentSAC:
+        """Train until ``total_timesteps`` joint steps or ``episodes`` finished episodes in all (totals,
+        counted from the start of the run, so a resumed run continues to the same budget).
+
+        ``agent_callbacks[agent_id]`` are ordinary SB3 callbacks (a ``BaseCallback``, a list, or a
+        ``CallbackList``) for that learner; ``callbacks`` are :class:`TeamCallback` objects.
+        """
+        if (total_timesteps is None) == (episodes is None):
+            raise ValueError(
+                f"total_timesteps: give exactly one of total_timesteps and episodes "
+                f"(got total_timesteps={total_timesteps!r}, episodes={episodes!r})"
+            )
+        for name, v in (("total_timesteps", total_timesteps), ("episodes", episodes)):
+            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
+                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+        if not isinstance(log_interval, int) or log_interval < 1:
+            raise ValueError(f"log_interval: expected an integer >= 1, got {log_interval!r}")
+        agent_callbacks = dict(agent_callbacks or {})
+        for a in agent_callbacks:
+            if a not in self.models:
+                raise ValueError(f"agent_callbacks: {a!r} is not a learner ({self.learner_ids})")
+        fresh = (not self._started) if reset_num_timesteps is None else bool(reset_num_timesteps)
+        if fresh:
+            self.num_timesteps = 0
+            self.num_episodes = 0
+            self._chunk = {a: [0, 0, 1] for a in self.learner_ids}
+            self._in_episode = False
+            # one seeding point for the global generators SB3 draws from (actions, replay sampling)
+            set_random_seed(self.seed)
+        self._started = True
+        max_steps = int(getattr(getattr(self.env, "config", None), "max_steps", 3000))
+        budget = total_timesteps if total_timesteps is not None else episodes * max_steps
+        team = list(callbacks or [])
+        sb3_cbs: dict[str, BaseCallback] = {}
+        for a, m in self.models.items():
+            _, cb = m._setup_learn(budget, agent_callbacks.get(a), reset_num_timesteps=fresh, tb_log_name=a)
+            m._total_timesteps = budget  # the run's budget, the same for straight and resumed runs
+            sb3_cbs[a] = cb
+        for a, cb in sb3_cbs.items():
+            cb.on_training_start({"self": self.models[a], "total_timesteps": budget}, globals())
+        for tc in team:
+            tc.init_callback(self)
+            tc.on_training_start()
+
+        def budget_left() -> bool:
+            if total_timesteps is not None:
+                return self.num_timesteps < total_timesteps
+            return self.num_episodes < episodes
+
+        go = True
+        while go and budget_left():
+            if not self._in_episode:
+                self._reset_episode()
+            go = self._joint_step(sb3_cbs, log_interval)
+            for tc in team:
+                go = tc.on_step() is not False and go
+            if not self._in_episode:  # the joint episode just ended
+                record = self._last_record
+                for tc in team:
+                    go = tc.on_episode_end(record) is not False and go
+        for a, cb in sb3_cbs.items():
+            cb.on_training_end()
+        for tc in team:
+            tc.on_training_end()
+        return self
+
+    def _reset_episode(self) -> None:
+        ep_seed = episode_seed(self.seed, self.num_episodes)
+        obs, infos = self.env.reset(seed=ep_seed)
+        self._obs = obs
+        self._infos = infos
+        for a, m in self.models.items():
+            m._last_obs = np.asarray(obs[a], dtype=np.float32)[None].copy()
+            m._last_episode_starts = np.ones((1,), dtype=bool)
+        for k, (a, pol) in enumerate(self.fixed_policies.items()):
+            pol.reset([a], rng=np.random.default_rng([self.seed, self.num_episodes, k]))
+        self._active = set(self.learner_ids)
+        agents = list(self.env.possible_agents)
+        self._ep = {
+            "seed": ep_seed,
+            "length": 0,
+            "returns": dict.fromkeys(agents, 0.0),
+            "captures": dict.fromkeys(agents, 0),
+            "collisions": dict.fromkeys(agents, 0),
+            "lengths": dict.fromkeys(self.learner_ids, 0),
+            "t0": time.perf_counter(),
+            "terminated": False,
+            "truncated": False,
+        }
+        self._in_episode = True
+
+    def _joint_step(self, sb3_cbs: Mapping[str, BaseCallback], log_interval: int) -> bool:
+        """One joint env step, fed to every active learner as SB3's collect_rollouts would; False = stop."""
+        actions: dict[str, np.ndarray] = {}
+        buffer_actions: dict[str, np.ndarray] = {}
+        for a in self.learner_ids:
+            if a not in self._active:
+                continue
+            m = self.models[a]
+            chunk = self._chunk[a]
+            if chunk[2]:  # start of a train_freq chunk: what collect_rollouts does on entry
+                m.policy.set_training_mode(False)
+                if m.use_sde:
+                    m.actor.reset_noise(1)
+                sb3_cbs[a].on_rollout_start()
+                chunk[2] = 0
+            if m.use_sde and m.sde_sample_freq > 0 and chunk[0] % m.sde_sample_freq == 0:
+                m.actor.reset_noise(1)
+            act, buf = m._sample_action(m.learning_starts, m.action_noise, 1)
+            actions[a] = act[0]
+            buffer_actions[a] = buf
+        for a, pol in self.fixed_policies.items():
+            if a in self.env.agents:
+                o = np.asarray(self._obs[a], dtype=np.float32)[None]
+                actions[a] = np.asarray(pol.act(o, [self._infos.get(a, {})]), dtype=np.float32).reshape(-1)
+        obs, rewards, terms, truncs, infos = self.env.step(actions)
+        self.num_timesteps += 1
+        ep = self._ep
+        ep["length"] += 1
+        for a, r in rewards.items():
+            ep["returns"][a] += float(r)
+            info = infos.get(a, {})
+            ep["captures"][a] += int(bool(info.get("captured", False)))
+            ep["collisions"][a] += int(bool(info.get("collided", False)))
+        go = True
+        for a in self.learner_ids:
+            if a not in self._active:
+                continue
+            m = self.models[a]
+            chunk = self._chunk[a]
+            term, trunc = bool(terms.get(a, False)), bool(truncs.get(a, False))
+            done = term or trunc or a not in obs
+            info = dict(infos.get(a, {}))
+            info["TimeLimit.truncated"] = trunc and not term
+            ep["lengths"][a] += 1
+            ep["terminated"] |= term
+            ep["truncated"] |= trunc
+            if done:
+                info["episode"] = {"r": ep["returns"][a], "l": ep["lengths"][a], "t": 0.0}
+            new_obs = np.asarray(obs.get(a, m._last_obs[0]), dtype=np.float32)[None]
+            reward_arr = np.array([rewards.get(a, 0.0)], dtype=np.float32)
+            dones = np.array([done])
+            m.num_timesteps += 1
+            chunk[0] += 1
+            cb = sb3_cbs[a]
+            cb.update_locals(
+                {"self": m, "new_obs": new_obs, "rewards": reward_arr, "dones": dones, "infos": [info],
+                 "actions": actions[a][None], "buffer_actions": buffer_actions[a]}
+            )
+            if not cb.on_step():
+                go = False  # as in collect_rollouts: stop before storing this transition
+                continue
+            m._update_info_buffer([info], dones)
+            m._store_transition(m.replay_buffer, buffer_actions[a], new_obs, reward_arr, dones, [info])
+            m._update_current_progress_remaining(m.num_timesteps, m._total_timesteps)
+            m._on_step()
+            if done:
+                chunk[1] += 1
+                m._episode_num += 1
+                self._active.discard(a)
+                if m.action_noise is not None:
+                    m.action_noise.reset()
+                if m._episode_num % log_interval == 0:
+                    m.dump_logs()
+            assert isinstance(m.train_freq, TrainFreq)
+            if not should_collect_more_steps(m.train_freq, chunk[0], chunk[1]):
+                cb.on_rollout_end()
+                if m.num_timesteps > 0 and m.num_timesteps > m.learning_starts:
+                    gs = m.gradient_steps if m.gradient_steps >= 0 else chunk[0]
+                    if gs > 0:
+                        m.train(batch_size=m.batch_size, gradient_steps=gs)
+                chunk[:] = [0, 0, 1]
+        self._obs, self._infos = obs, infos
+        if not self._active or not self.env.agents:
+            self._finish_episode()
+        return go
+
+    def _finish_episode(self) -> None:
+        ep = self._ep
+        record = EpisodeRecord(
+            episode=self.num_episodes,
+            length=ep["length"],
+            total_reward=float(sum(ep["returns"][a] for a in self.learner_ids)),
+            returns=dict(ep["returns"]),
+            captures=dict(ep["captures"]),
+            collisions=dict(ep["collisions"]),
+            num_timesteps=self.num_timesteps,
+            seed=ep["seed"],
+            terminated=ep["terminated"],
+            truncated=ep["truncated"] and not ep["terminated"],
+            wall_s=time.perf_counter() - ep["t0"],
+        )
+        self._last_record = record
+        self.num_episodes += 1
+        self._in_episode = False
+        for a, m in self.models.items():
+            m._last_obs = None
+
+    # -- inference ------------------------------------------------------------------------------------
+    def predict(self, obs: Mapping[str, np.ndarray], deterministic: bool = True) -> dict[str, np.ndarray]:
+        """Actions ``{agent_id: float32 [2]}`` of the learners for physical observations ``{agent_id: [28]}``."""
+        return {
+            a: np.asarray(self.models[a].predict(np.asarray(obs[a], dtype=np.float32), deterministic=deterministic)[0],
+                          dtype=np.float32)
+            for a in self.learner_ids
+            if a in obs
+        }
+
+    def state(self) -> dict[str, Any]:
+        """The manager's counters and settings as JSON-able data (for checkpoints and manifests)."""
+        return {
+            "seed": self.seed,
+            "learners": list(self.learner_ids),
+            "fixed_policies": dict(self.fixed_specs),
+            "num_timesteps": self.num_timesteps,
+            "num_episodes": self.num_episodes,
+            "chunk": {a: list(c) for a, c in self._chunk.items()},
+        }
+
+    def load_state(self, state: Mapping[str, Any]) -> None:
+        """Restore counters written by :meth:`state` (the models are restored separately)."""
+        if list(state["learners"]) != self.learner_ids:
+            raise ValueError(f"learners: checkpoint has {state['learners']}, this manager {self.learner_ids}")
+        self.num_timesteps = int(state["num_timesteps"])
+        self.num_episodes = int(state["num_episodes"])
+        self._chunk = {a: [int(v) for v in c] for a, c in state["chunk"].items()}
+        self._in_episode = False
+        self._started = True
+
+
+def set_torch_threads(n: int | None) -> None:
+    """Set torch's intra-op threads (``None`` leaves torch's default)."""
+    if n is None:
+        return
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"torch_threads: expected an integer >= 1, got {n!r}")
+    torch.set_num_threads(n)
+

@@ -1,0 +1,142 @@
+"""The one policy interface that every stage of mmots shares.
+
+A :class:`Policy` controls a batch of *slots*. A slot is one UAV in one episode; a batched evaluation of
+``E`` episodes with ``n`` pursuers each has ``E * n`` slots. The episode runner (``mmots.rollout``), the
+data collector, the evaluation grid and the environment itself (for evaders it flies) all talk to
+policies through these three calls:
+
+``reset(agent_ids, rng=None)``
+    Start fresh episodes. ``agent_ids[k]`` is the agent name of slot ``k`` (``"pursuer_0"``,
+    ``"evader_0"``, ...), which lets a policy with one model per UAV route each slot to its own model.
+    ``rng`` is the caller's ``numpy.random.Generator`` (an environment passes its ``np_random``); a
+    stochastic policy draws from it and from nothing else.
+
+``act(obs, infos=None) -> actions``
+    ``obs`` is ``float32 [n_slots, 28]`` in physical units (see ``mmots.envs.pursuit_evasion_v0``);
+    ``infos`` is an optional sequence of the per-slot ``info`` dicts of the last step. Returns
+    ``float32 [n_slots, 2]`` actions in ``[-1, 1]`` (fractions of the acceleration and yaw-acceleration
+    limits). Every slot is passed on every call, including slots whose episode has ended: their actions
+    are ignored by the caller.
+
+``observe(rewards, dones)``
+    Called after every environment step with ``float32 [n_slots]`` rewards and ``bool [n_slots]`` done
+    flags, so that a return-conditioned policy (the Decision Transformer) can decrease its return-to-go.
+    The default does nothing.
+
+Policies are constructed from ``KIND:PATH`` strings by :func:`load_policy`.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+OBS_DIM = 28
+ACT_DIM = 2
+
+
+class Policy(abc.ABC):
+    """A batched, possibly stateful controller for ``n_slots`` UAVs (see the module docstring)."""
+
+    #: short name used in tables and logs
+    name: str = "policy"
+
+    def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:
+        """Start new episodes for ``len(agent_ids)`` slots; the default only remembers the ids."""
+        self.agent_ids = list(agent_ids)
+        self.rng = rng
+
+    @abc.abstractmethod
+    def act(self, obs: np.ndarray, infos: Sequence[Mapping[str, Any]] | None = None) -> np.ndarray:
+        """``float32 [n, 28]`` observations -> ``float32 [n, 2]`` actions in ``[-1, 1]``."""
+
+    def observe(self, rewards: np.ndarray, dones: np.ndarray) -> None:  # noqa: B027 - optional hook
+        """Receive the rewards ``[n]`` and done flags ``[n]`` of the step that followed :meth:`act`."""
+
+    def __call__(self, obs: np.ndarray, infos: Sequence[Mapping[str, Any]] | None = None) -> np.ndarray:
+        return self.act(obs, infos)
+
+
+class FunctionPolicy(Policy):
+    """Wrap a stateless callable ``f(obs [n, 28], infos) -> actions [n, 2]`` as a :class:`Policy`."""
+
+    def __init__(self, fn: Callable[..., np.ndarray], name: str | None = None):
+        self.fn = fn
+        self.name = name or getattr(fn, "__name__", "function")
+
+    def act(self, obs, infos=None):
+        return np.asarray(self.fn(obs, infos), dtype=np.float32).reshape(len(obs), ACT_DIM)
+
+
+class ConstantPolicy(Policy):
+    """Always the same action; ``ConstantPolicy([-1, 0])`` brakes to a standstill (a UAV that never moves)."""
+
+    def __init__(self, action: Sequence[float] = (0.0, 0.0), name: str = "constant"):
+        self.action = np.clip(np.asarray(action, dtype=np.float32).reshape(ACT_DIM), -1.0, 1.0)
+        self.name = name
+
+    def act(self, obs, infos=None):
+        return np.broadcast_to(self.action, (len(obs), ACT_DIM)).copy()
+
+
+class RandomPolicy(Policy):
+    """Uniform random actions drawn from the generator given to :meth:`reset` (the ``random`` data tier)."""
+
+    name = "random"
+
+    def __init__(self, seed: int | None = None):
+        self._own_rng = np.random.default_rng(seed)
+
+    def act(self, obs, infos=None):
+        rng = getattr(self, "rng", None) or self._own_rng
+        return rng.uniform(-1.0, 1.0, size=(len(obs), ACT_DIM)).astype(np.float32)
+
+
+def as_policy(obj: Policy | Callable[..., np.ndarray]) -> Policy:
+    """Return ``obj`` if it is a :class:`Policy`, else wrap a callable in a :class:`FunctionPolicy`."""
+    if isinstance(obj, Policy):
+        return obj
+    if callable(obj):
+        return FunctionPolicy(obj)
+    raise ValueError(f"policy: expected a Policy or a callable, got {obj!r}")
+
+
+def load_policy(spec: str, **kwargs: Any) -> Policy:
+    """Build a policy from ``KIND[:PATH]``.
+
+    Kinds: ``scripted`` (pursuit with lidar avoidance), ``random``, ``hover`` (brakes and stays),
+    ``static``/``avoid``/``flee`` (the evader behaviours), ``sac:DIR`` (the stage-1 experts in ``DIR``,
+    a ``train-sac`` output or its ``best/`` folder), ``dt:DIR`` (a saved MAIDT model) and ``bc:DIR``
+    (a saved behaviour-cloning model).
+    """
+    kind, _, path = spec.partition(":")
+    kind = kind.strip().lower()
+    if kind in ("scripted", "static", "avoid", "flee"):
+        from mmots.envs.behaviours import make_behaviour
+
+        return make_behaviour(kind, **kwargs)
+    if kind == "random":
+        return RandomPolicy(**kwargs)
+    if kind == "hover":
+        return ConstantPolicy((-1.0, 0.0), name="hover")
+    if not path:
+        raise ValueError(f"policy: kind {kind!r} needs a path, as in '{kind}:DIR' (got {spec!r})")
+    if kind == "sac":
+        from mmots.marl.policy import SACPolicy
+
+        return SACPolicy.load(path, **kwargs)
+    if kind == "dt":
+        from mmots.dt.policy import DecisionTransformerPolicy
+
+        return DecisionTransformerPolicy.from_pretrained(path, **kwargs)
+    if kind == "bc":
+        from mmots.dt.policy import BCPolicy
+
+        return BCPolicy.from_pretrained(path, **kwargs)
+    raise ValueError(
+        f"policy: unknown kind {kind!r} in {spec!r}; expected one of scripted, random, hover, static, "
+        "avoid, flee, sac:DIR, dt:DIR, bc:DIR"
+    )

@@ -1,0 +1,98 @@
+"""Specifications of mmots.eval.metrics on hand-made outcomes."""
+
+import math
+
+import pytest
+
+from mmots.eval.metrics import EpisodeOutcome, cell_metrics, mean_std, summarize_seeds, wilson_interval
+
+
+def _outcome(success=True, steps=10, crashed=0, timeout=False, sep=7.0, n=2, approach=math.nan):
+    return EpisodeOutcome(
+        seed=0,
+        n_pursuers=n,
+        success=success,
+        steps=steps,
+        dt_s=0.5,
+        pursuers_crashed=crashed,
+        timeout=timeout,
+        min_separation_m=sep,
+        closest_approach_m=approach,
+    )
+
+
+@pytest.mark.parametrize(
+    ("k", "n", "low", "high"),
+    [
+        # Published 95 % Wilson score intervals (e.g. Newcombe 1998, Table I; statsmodels proportion_confint).
+        (8, 10, 0.4902, 0.9433),
+        (50, 100, 0.4038, 0.5962),
+        (0, 10, 0.0, 0.2775),
+        (10, 10, 0.7225, 1.0),
+        (81, 263, 0.2553, 0.3662),
+    ],
+)
+def test_wilson_interval_matches_published_values(k, n, low, high):
+    lo, hi = wilson_interval(k, n)
+    assert lo == pytest.approx(low, abs=5e-5)
+    assert hi == pytest.approx(high, abs=5e-5)
+
+
+def test_wilson_interval_without_trials_is_uninformative():
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+@pytest.mark.parametrize(("k", "n"), [(-1, 10), (11, 10), (0, -1)])
+def test_wilson_interval_rejects_impossible_counts(k, n):
+    with pytest.raises(ValueError, match="successes"):
+        wilson_interval(k, n)
+
+
+def test_cell_metrics_counts_successes_timeouts_and_crashes():
+    outcomes = [
+        _outcome(success=True, steps=10, sep=8.0),
+        _outcome(success=True, steps=30, crashed=1, sep=2.0),
+        _outcome(success=False, steps=100, timeout=True, sep=9.0),
+        _outcome(success=False, steps=50, crashed=2, sep=0.5),
+    ]
+    m = cell_metrics(outcomes)
+    assert (m.episodes, m.successes, m.success_rate) == (4, 2, 0.5)
+    assert (m.wilson_low, m.wilson_high) == wilson_interval(2, 4)
+    assert m.mean_steps_to_capture == 20.0
+    assert m.mean_time_to_capture_s == 10.0  # 20 steps x 0.5 s
+    assert m.collision_rate == 0.5  # two of four episodes lost a pursuer
+    assert m.crashed_pursuer_rate == 3 / 8
+    assert m.timeout_rate == 0.25
+    assert m.all_crashed_rate == 0.25
+    assert m.mean_min_separation_m == pytest.approx((8.0 + 2.0 + 9.0 + 0.5) / 4)
+    assert m.min_separation_m == 0.5
+
+
+def test_cell_metrics_time_to_capture_is_nan_without_captures():
+    m = cell_metrics([_outcome(success=False, timeout=True)] * 3)
+    assert m.success_rate == 0.0
+    assert math.isnan(m.mean_time_to_capture_s)
+
+
+def test_cell_metrics_rejects_empty_cell():
+    with pytest.raises(ValueError, match="outcomes"):
+        cell_metrics([])
+
+
+def test_summarize_seeds_reports_mean_std_and_pooled_wilson():
+    # Per-seed rates 0.6, 0.7, 0.8 over 10 episodes each: mean 0.7, sample std 0.1, pooled 21/30.
+    cells = [
+        cell_metrics([_outcome(success=i < k, timeout=i >= k, steps=k) for i in range(10)]) for k in (6, 7, 8)
+    ]
+    s = summarize_seeds(cells)
+    assert s.seeds == 3 and s.episodes == 30 and s.successes == 21
+    assert s.success_mean == pytest.approx(0.7)
+    assert s.success_std == pytest.approx(0.1)
+    assert (s.pooled_wilson_low, s.pooled_wilson_high) == wilson_interval(21, 30)
+    # Capture times weighted by captures: (6*6 + 7*7 + 8*8) / 21 steps, 0.5 s each.
+    assert s.mean_time_to_capture_s == pytest.approx((36 + 49 + 64) / 21 * 0.5)
+    assert s.timeout_rate == pytest.approx(9 / 30)
+
+
+def test_mean_std_of_one_seed_has_zero_std():
+    assert mean_std([0.4]) == (0.4, 0.0)

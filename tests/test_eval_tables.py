@@ -1,0 +1,94 @@
+"""Specifications of Table 2 (mmots.eval.tables) and the figures (mmots.eval.figures) on hand-made rows."""
+
+import csv
+import io
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mmots.eval.figures import fig4_sac_returns, fig5_dt_loss, fig7_per_uav_returns, fig8_success_bars
+from mmots.eval.metrics import EpisodeOutcome, cell_metrics
+from mmots.eval.tables import PAPER_TABLE2, table2_csv, table2_markdown, write_table2
+
+
+def _row(policy, seed, cd, n, k, episodes=10, evader="avoid"):
+    outcomes = [
+        EpisodeOutcome(seed=i, n_pursuers=n, success=i < k, steps=20, dt_s=0.5, pursuers_crashed=0,
+                       timeout=i >= k, min_separation_m=7.0)
+        for i in range(episodes)
+    ]
+    return {"policy": policy, "evader": evader, "start": "fig6", "pipeline_seed": seed,
+            "capture_distance_m": cd, "n_pursuers": n, **cell_metrics(outcomes).as_dict()}
+
+
+def _grid_rows(policies=("dt", "scripted"), seeds=(0, 1), evaders=("avoid",)):
+    return [
+        _row(p, s, cd, n, k=min(10, n + s + (cd == 8.0)), evader=e)
+        for p in policies for s in seeds for e in evaders for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)
+    ]
+
+
+def _is_png(path):
+    with Image.open(path) as im:
+        im.verify()
+        return im.format == "PNG"
+
+
+def test_markdown_table_has_one_line_per_cell_and_paper_beside_every_policy():
+    md = table2_markdown(_grid_rows())
+    lines = [ln for ln in md.splitlines() if ln.startswith("|")]
+    head, body = lines[0], lines[2:]
+    assert len(body) == 9
+    assert "paper MMOTS" in head and "MAIDT" in head and "scripted" in head and "MAIDT − paper" in head
+    # 6 m, 2 pursuers: dt seeds succeed 2/10 and 3/10 -> 25.0 ± 7.1 over 20 pooled episodes.
+    first = [c.strip() for c in body[0].strip("|").split("|")]
+    assert first[:5] == ["avoid", "fig6", "6", "2", "70.6 ± 6.7"]
+    assert first[5].startswith("25.0 ± 7.1 [")
+    assert first[-1] == "-45.6"
+
+
+def test_csv_table_is_wide_with_paper_numbers_and_every_policy():
+    rows = list(csv.DictReader(io.StringIO(table2_csv(_grid_rows(policies=("dt", "bc", "sac", "scripted"))))))
+    assert len(rows) == 9
+    for r in rows:
+        assert (float(r["paper_mean_pct"]), float(r["paper_std_pct"])) == PAPER_TABLE2[
+            (float(r["capture_distance_m"]), int(r["n_pursuers"]))
+        ]
+        for p in ("dt", "bc", "sac", "scripted"):
+            assert float(r[f"{p}_wilson_low_pct"]) <= float(r[f"{p}_mean_pct"]) <= float(r[f"{p}_wilson_high_pct"])
+            assert r[f"{p}_episodes"] == "20" and r[f"{p}_seeds"] == "2"
+
+
+def test_extra_evader_rows_follow_the_default_avoid_rows():
+    rows = list(csv.DictReader(io.StringIO(table2_csv(_grid_rows(evaders=("flee", "avoid"))))))
+    assert [r["evader"] for r in rows] == ["avoid"] * 9 + ["flee"] * 9
+
+
+def test_write_table2_writes_both_files(tmp_path):
+    md, cs = write_table2(_grid_rows(), tmp_path)
+    assert md.read_text().startswith("### Table 2") and cs.read_text().startswith("evader,")
+
+
+def test_every_figure_is_a_readable_png(tmp_path):
+    episodes_csv = tmp_path / "episodes.csv"
+    episodes_csv.write_text(
+        "episode,agent,return\n" + "".join(f"{e},pursuer_{i},{e * 10 + i}\n" for e in range(12) for i in range(2))
+    )
+    log = [{"step": s, "loss": 1.0 / s} for s in range(1, 20)] + [{"step": 19, "eval_loss": 0.1}]
+    rng = np.random.default_rng(0)
+    returns = [{"pursuer_0": float(rng.normal()), "evader_0": -500.0} for _ in range(20)]
+    paths = [
+        fig4_sac_returns([episodes_csv, episodes_csv], tmp_path / "fig4.png"),
+        fig5_dt_loss(log, tmp_path / "fig5.png"),
+        fig7_per_uav_returns(returns, tmp_path / "fig7.png"),
+        fig8_success_bars(_grid_rows(), tmp_path / "fig8.png"),
+    ]
+    assert all(_is_png(p) for p in paths)
+
+
+def test_episode_csv_without_return_column_is_rejected(tmp_path):
+    bad = tmp_path / "episodes.csv"
+    bad.write_text("episode,agent,length\n0,pursuer_0,3\n")
+    with pytest.raises(ValueError, match="return"):
+        fig4_sac_returns([bad], tmp_path / "fig4.png")
