@@ -7,7 +7,7 @@ import pytest
 from mmots.eval.metrics import EpisodeOutcome, cell_metrics, mean_std, summarize_seeds, wilson_interval
 
 
-def _outcome(success=True, steps=10, crashed=0, timeout=False, sep=7.0, n=2, approach=math.nan):
+def _outcome(success=True, steps=10, crashed=0, timeout=False, sep=7.0, n=2, evader_crashed=False):
     return EpisodeOutcome(
         seed=0,
         n_pursuers=n,
@@ -17,7 +17,7 @@ def _outcome(success=True, steps=10, crashed=0, timeout=False, sep=7.0, n=2, app
         pursuers_crashed=crashed,
         timeout=timeout,
         min_separation_m=sep,
-        closest_approach_m=approach,
+        evader_crashed=evader_crashed,
     )
 
 
@@ -54,17 +54,17 @@ def test_cell_metrics_counts_successes_timeouts_and_crashes():
         _outcome(success=True, steps=30, crashed=1, sep=2.0),
         _outcome(success=False, steps=100, timeout=True, sep=9.0),
         _outcome(success=False, steps=50, crashed=2, sep=0.5),
+        _outcome(success=False, steps=5, evader_crashed=True, sep=30.0),
     ]
     m = cell_metrics(outcomes)
-    assert (m.episodes, m.successes, m.success_rate) == (4, 2, 0.5)
-    assert (m.wilson_low, m.wilson_high) == wilson_interval(2, 4)
+    assert (m.episodes, m.successes, m.success_rate) == (5, 2, 0.4)
+    assert (m.wilson_low, m.wilson_high) == wilson_interval(2, 5)
     assert m.mean_steps_to_capture == 20.0
     assert m.mean_time_to_capture_s == 10.0  # 20 steps x 0.5 s
-    assert m.collision_rate == 0.5  # two of four episodes lost a pursuer
-    assert m.crashed_pursuer_rate == 3 / 8
-    assert m.timeout_rate == 0.25
-    assert m.all_crashed_rate == 0.25
-    assert m.mean_min_separation_m == pytest.approx((8.0 + 2.0 + 9.0 + 0.5) / 4)
+    assert m.collision_rate == 0.4  # two of five episodes lost a pursuer
+    assert m.crashed_pursuer_rate == 3 / 10
+    assert (m.timeout_rate, m.all_crashed_rate, m.evader_crash_rate) == (0.2, 0.2, 0.2)
+    assert m.mean_min_separation_m == pytest.approx((8.0 + 2.0 + 9.0 + 0.5 + 30.0) / 5)
     assert m.min_separation_m == 0.5
 
 

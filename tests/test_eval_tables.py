@@ -72,8 +72,9 @@ def test_write_table2_writes_both_files(tmp_path):
 
 def test_every_figure_is_a_readable_png(tmp_path):
     episodes_csv = tmp_path / "episodes.csv"
-    episodes_csv.write_text(
-        "episode,agent,return\n" + "".join(f"{e},pursuer_{i},{e * 10 + i}\n" for e in range(12) for i in range(2))
+    episodes_csv.write_text(  # the layout of mmots.marl's episodes.csv
+        "episode,length,return_pursuer_0,return_pursuer_1,return_evader_0\n"
+        + "".join(f"{e},30,{e * 10},{e * 9},-500\n" for e in range(12))
     )
     log = [{"step": s, "loss": 1.0 / s} for s in range(1, 20)] + [{"step": 19, "eval_loss": 0.1}]
     rng = np.random.default_rng(0)
@@ -89,6 +90,6 @@ def test_every_figure_is_a_readable_png(tmp_path):
 
 def test_episode_csv_without_return_column_is_rejected(tmp_path):
     bad = tmp_path / "episodes.csv"
-    bad.write_text("episode,agent,length\n0,pursuer_0,3\n")
+    bad.write_text("episode,length\n0,3\n")
     with pytest.raises(ValueError, match="return"):
         fig4_sac_returns([bad], tmp_path / "fig4.png")

@@ -173,6 +173,23 @@ def is_dataset_dir(path: str | Path) -> bool:
         return False
 
 
+def check_out_path(path: str | Path, overwrite: bool) -> None:
+    """Raise ``ValueError`` unless ``path`` is free, an empty directory, or a dataset and ``overwrite`` is set."""
+    path = Path(path)
+    if not path.exists():
+        return
+    if path.is_dir() and not any(path.iterdir()):
+        return
+    if not is_dataset_dir(path):
+        raise ValueError(
+            f"out: {str(path)!r} exists and is not an mmots dataset directory; refusing to replace it"
+        )
+    if not overwrite:
+        raise ValueError(
+            f"out: {str(path)!r} already holds a dataset; pass overwrite=True (--overwrite) to replace it"
+        )
+
+
 def save_dataset(
     ds: datasets.Dataset,
     path: str | Path,
@@ -193,16 +210,7 @@ def save_dataset(
     An existing dataset at ``path`` is replaced only with ``overwrite=True``; a non-dataset is never replaced.
     """
     path = Path(path)
-    if path.exists():
-        empty_dir = path.is_dir() and not any(path.iterdir())
-        if not empty_dir and not is_dataset_dir(path):
-            raise ValueError(
-                f"out: {str(path)!r} exists and is not an mmots dataset directory; refusing to replace it"
-            )
-        if not empty_dir and not overwrite:
-            raise ValueError(
-                f"out: {str(path)!r} already holds a dataset; pass overwrite=True (--overwrite) to replace it"
-            )
+    check_out_path(path, overwrite)
     if obs_space is not None:
         low, high = (np.asarray(b, dtype=np.float64).reshape(-1) for b in obs_space)
         if low.shape != (OBS_DIM,) or high.shape != (OBS_DIM,):

@@ -91,8 +91,8 @@ class DTConfig:
                 raise bad(name, "must be a non-negative integer")
         if self.hidden_size % self.n_head:
             raise bad("n_head", f"must divide hidden_size={self.hidden_size}")
-        if self.context_length >= self.max_ep_len:
-            raise bad("context_length", f"must be below max_ep_len={self.max_ep_len}")
+        if self.max_ep_len <= self.context_length:
+            raise bad("max_ep_len", f"must exceed context_length={self.context_length}")
         finite = ("dropout", "eval_fraction", "learning_rate", "weight_decay", "max_grad_norm")
         for name in finite:
             value = getattr(self, name)

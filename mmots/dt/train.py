@@ -141,7 +141,9 @@ def resolve_dataset(
     if not np.isfinite(float(max_return)):
         raise ValueError(f"max_return: must be finite, got {max_return!r}")
     if arena is None:
-        arena = manifest.get("arena") or (manifest.get("config") or {}).get("arena") or {}
+        # the collection config keeps the env settings under "env" (mmots.data.io.save_dataset)
+        collection = manifest.get("config") or {}
+        arena = manifest.get("arena") or collection.get("env") or collection.get("arena") or {}
     return TableSource(table, mean, std, float(max_return), dict(arena), provenance)
 
 

@@ -11,7 +11,7 @@ angular acceleration ``s * varsigma_max``. On every physics substep of length ``
     body.velocity <- v * (cos psi, sin psi);  space.step(h)       # pymunk moves and resolves contacts
 
 pymunk has no continuous collision detection, so the configuration bounds the distance a body may move in one
-substep (``v_max * h <= 2 * radius``), and walls are thick boxes outside the site.
+substep (``v_max * h <= radius``), and walls are thick boxes outside the site.
 """
 
 from __future__ import annotations
@@ -23,8 +23,13 @@ from typing import Any
 import numpy as np
 import pymunk
 
+try:  # pymunk's property wrappers cost ~2 us a call; the substep loop calls chipmunk directly
+    from pymunk._chipmunk_cffi import lib as _cp
+except ImportError:  # pragma: no cover - other pymunk builds: the public properties
+    _cp = None
+
 from mmots.envs.config import ArenaConfig
-from mmots.envs.lidar import StaticScene, lidar, static_clearance
+from mmots.envs.lidar import StaticScene, kinematics, lidar, static_clearance
 
 _WALL_THICKNESS = 20.0
 
@@ -38,6 +43,9 @@ class World:
         self.scene = StaticScene.build(self.obstacles, cfg.half_width, cfg.half_height)
         self.space = space = pymunk.Space()
         space.gravity = (0.0, 0.0)
+        # resolve overlaps within a substep or two (the default bias is tuned for 60 Hz steps)
+        space.collision_bias = 1e-6  # fraction of an overlap left after 1 s
+        space.collision_slop = 0.01
         sb = space.static_body
         for o in self.obstacles:
             if o["type"] == "circle":
@@ -104,35 +112,61 @@ class World:
         da = cfg.max_accel * h
         dw = cfg.max_yaw_accel * h
         wmax = cfg.max_yaw_rate
-        idx = np.nonzero(self.alive)[0].tolist()
+        idx = np.nonzero(self.alive)[0]
+        if not len(idx):
+            return
         bodies = [self.bodies[i] for i in idx]
-        acc = [float(actions[i, 0]) * da for i in idx]
-        yacc = [float(actions[i, 1]) * dw for i in idx]
-        vmax = [float(self.max_speed[i]) for i in idx]
-        v = [float(self.speed[i]) for i in idx]
-        w = [float(self.yaw_rate[i]) for i in idx]
-        psi = [float(self.heading[i]) for i in idx]
-        cos, sin = math.cos, math.sin
+        v = self.speed[idx].copy()
+        w = self.yaw_rate[idx].copy()
+        psi = self.heading[idx].copy()
+        acc = actions[idx, 0].astype(np.float64) * da
+        yacc = actions[idx, 1].astype(np.float64) * dw
+        vmax = self.max_speed[idx]
+        kin = (acc, yacc, vmax, wmax, k * h, h, n_sub)
+        vx, vy, vs, ws, ps = kinematics(v, w, psi, *kin, 0)
+        if _cp is not None:
+            handles = [b._body for b in bodies]
+            set_vel, get_vel = _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity
+        else:  # pragma: no cover
+            handles = bodies
+            set_vel = _set_velocity
+            get_vel = _get_velocity
         step = self.space.step
-        for _ in range(n_sub):
-            for j, body in enumerate(bodies):
-                vj = v[j] + acc[j] - k * v[j] * v[j] * h
-                vj = 0.0 if vj < 0.0 else (vmax[j] if vj > vmax[j] else vj)
-                wj = w[j] + yacc[j]
-                wj = -wmax if wj < -wmax else (wmax if wj > wmax else wj)
-                pj = psi[j] + wj * h
-                if pj > math.pi:
-                    pj -= 2.0 * math.pi
-                elif pj < -math.pi:
-                    pj += 2.0 * math.pi
-                v[j], w[j], psi[j] = vj, wj, pj
-                body.velocity = (vj * cos(pj), vj * sin(pj))
-                body.angular_velocity = 0.0  # heading is ours (no side-slip), contacts do not spin the body
+        m = len(idx)
+        watch = self._may_touch(idx)  # bodies that could meet something during this step
+        for t in range(n_sub):
+            vxt, vyt = vx[t].tolist(), vy[t].tolist()
+            for j in range(m):
+                set_vel(handles[j], (vxt[j], vyt[j]))
             step(h)
-        for j, i in enumerate(idx):
+            vst = vs[t].tolist()
+            for j in watch:
+                vel = get_vel(handles[j])
+                # a contact that slowed the body down stops it pushing on (no side-slip: only the
+                # forward component survives), so bodies never creep into walls or obstacles
+                fwd = (vel.x * vxt[j] + vel.y * vyt[j]) / vst[j] if vst[j] > 0.0 else 0.0
+                if fwd < vst[j] - 1e-9:
+                    v1 = np.array([max(fwd, 0.0)])
+                    sub = kinematics(v1, ws[t, j:j + 1].copy(), ps[t, j:j + 1].copy(), acc[j:j + 1],
+                                     yacc[j:j + 1], vmax[j:j + 1], wmax, k * h, h, n_sub, t + 1)
+                    vs[t, j] = v1[0]
+                    for arr, new in zip((vx, vy, vs, ws, ps), sub):
+                        arr[t + 1:, j] = new[t + 1:, 0]
+        for j, i in enumerate(idx.tolist()):
             p = bodies[j].position
             self.pos[i, 0], self.pos[i, 1] = p.x, p.y
-            self.speed[i], self.yaw_rate[i], self.heading[i] = v[j], w[j], psi[j]
+        self.speed[idx], self.yaw_rate[idx], self.heading[idx] = vs[-1], ws[-1], ps[-1]
+
+    def _may_touch(self, idx: np.ndarray) -> list[int]:
+        """Positions in ``idx`` of bodies close enough to an obstacle, a wall or a UAV to touch it this step."""
+        reach = float(self.max_speed.max()) * self.cfg.dt + 2.0 * self.cfg.uav_radius
+        pos = self.pos[idx]
+        near = static_clearance(self.scene, pos) < reach
+        if len(idx) > 1:
+            d = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
+            np.fill_diagonal(d, np.inf)
+            near |= d.min(axis=1) < 2.0 * reach
+        return np.nonzero(near)[0].tolist()
 
     # -- sensing ------------------------------------------------------------------------------------
     def lidar(self, rows: np.ndarray) -> np.ndarray:
@@ -160,6 +194,14 @@ class World:
     def point_clearance(self, xy: np.ndarray) -> np.ndarray:
         """Clearance ``[N]`` (m) of points ``[N, 2]`` to obstacles and walls (for placing starts)."""
         return static_clearance(self.scene, np.atleast_2d(np.asarray(xy, dtype=np.float64)))
+
+
+def _set_velocity(body: pymunk.Body, vel: tuple[float, float]) -> None:  # pragma: no cover
+    body.velocity = vel
+
+
+def _get_velocity(body: pymunk.Body) -> pymunk.Vec2d:  # pragma: no cover
+    return body.velocity
 
 
 def _wrap(a: float) -> float:

@@ -43,7 +43,7 @@ class ArenaConfig:
     """episodes are truncated after this many environment steps"""
     dt: float = 0.5
     """environment step (s)"""
-    substeps: int = 5
+    substeps: int = 6
     """physics substeps per environment step; limits are enforced on every substep"""
     site_width: float = 610.0
     """site extent along x (m); x in [-site_width/2, site_width/2]"""
@@ -110,11 +110,11 @@ class ArenaConfig:
         if self.evader_max_speed is not None:
             _check_float(self, "evader_max_speed", positive=True)
         fastest = max(self.max_speed, self.evader_max_speed or 0.0)
-        if fastest * self.dt / self.substeps > 2.0 * self.uav_radius:
+        if fastest * self.dt / self.substeps > self.uav_radius + 1e-9:
             # pymunk has no continuous collision detection: bound the distance moved per substep
             raise ValueError(
                 f"substeps: {self.substeps} lets a UAV move {fastest * self.dt / self.substeps:.3g} m per substep, "
-                f"more than its diameter {2 * self.uav_radius:.3g} m; use more substeps"
+                f"more than its radius {self.uav_radius:.3g} m; use more substeps"
             )
         lo_hi = self.respawn_distance
         if (not isinstance(lo_hi, Sequence) or len(lo_hi) != 2

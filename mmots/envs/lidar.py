@@ -1,18 +1,22 @@
-"""Vectorised geometry of the arena: the 24-beam lidar and exact clearances, in numpy.
+"""Geometry of the arena: the 24-beam lidar, exact clearances and the UAV kinematics, compiled with numba.
 
 One implementation, used by the environment for every UAV at once. Beams are rays from a UAV's centroid;
 the reading is the distance to the first hit on a static circle, a polygon edge, a wall or another UAV's
 body circle, capped at the range. ``tests/test_lidar.py`` checks it against pymunk's ``segment_query_first``
-on the same scenes, and ``benchmarks/perf.py`` measures it against a loop of those queries.
+on the same scenes and against hand-computed distances; ``benchmarks/perf.py`` measures it against a loop
+of those queries. The functions are small loops (numba ``njit``, cached on disk): on the handful of UAVs and
+obstacles of one arena a compiled loop is far faster than numpy's per-call overhead.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 N_BEAMS = 24
 #: beam k points at heading + k * 15 degrees (counter-clockwise, k = 0 straight ahead)
@@ -26,8 +30,8 @@ class StaticScene:
 
     ``circles [C, 3]`` rows ``(x, y, r)``; ``segments [S, 4]`` rows ``(px, py, ex, ey)`` (start point and
     edge vector) holding every polygon edge followed by the four inner faces of the walls;
-    ``poly_starts [P]`` the first edge row of each polygon (polygons are counter-clockwise);
-    ``n_poly_edges`` how many of the segment rows are polygon edges.
+    ``poly_starts [P + 1]`` the first edge row of each polygon, then ``n_poly_edges`` (polygons are
+    counter-clockwise).
     """
 
     circles: np.ndarray
@@ -51,23 +55,69 @@ class StaticScene:
                 nx, ny = vs[(k + 1) % len(vs)]
                 segs.append((x, y, nx - x, ny - y))
         n_poly = len(segs)
+        starts.append(n_poly)
         w, h = half_width, half_height
         # inner faces of the walls, counter-clockwise around the site
         segs += [(-w, -h, 2 * w, 0.0), (w, -h, 0.0, 2 * h), (w, h, -2 * w, 0.0), (-w, h, 0.0, -2 * h)]
         return cls(
-            circles=np.asarray(circles, dtype=np.float64).reshape(-1, 3),
-            segments=np.asarray(segs, dtype=np.float64).reshape(-1, 4),
-            poly_starts=np.asarray(starts, dtype=np.intp),
+            circles=np.ascontiguousarray(np.asarray(circles, dtype=np.float64).reshape(-1, 3)),
+            segments=np.ascontiguousarray(np.asarray(segs, dtype=np.float64).reshape(-1, 4)),
+            poly_starts=np.asarray(starts, dtype=np.int64),
             n_poly_edges=n_poly,
             half_width=float(w),
             half_height=float(h),
         )
 
 
-def beam_directions(headings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit beam vectors ``(dx, dy)``, each ``[N, 24]``, for headings ``[N]`` (rad)."""
-    c, s = np.cos(headings)[:, None], np.sin(headings)[:, None]
-    return c * _COS_B - s * _SIN_B, s * _COS_B + c * _SIN_B
+@njit(cache=True, fastmath=False)
+def _lidar(circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b):  # pragma: no cover
+    n, nb = px.shape[0], cos_b.shape[0]
+    out = np.empty((n, nb))
+    for i in range(n):
+        ch, sh = math.cos(heading[i]), math.sin(heading[i])
+        ox, oy = px[i], py[i]
+        for k in range(nb):
+            dx = ch * cos_b[k] - sh * sin_b[k]
+            dy = sh * cos_b[k] + ch * sin_b[k]
+            best = max_range
+            for c in range(circles.shape[0]):
+                fx, fy = ox - circles[c, 0], oy - circles[c, 1]
+                cc = fx * fx + fy * fy - circles[c, 2] * circles[c, 2]
+                if cc < 0.0:
+                    continue  # inside: a beam from within a body sees out of it
+                b = fx * dx + fy * dy
+                disc = b * b - cc
+                if disc >= 0.0:
+                    t = -b - math.sqrt(disc)
+                    if 0.0 <= t < best:
+                        best = t
+            for u in range(upos.shape[0]):
+                if u == self_index[i]:
+                    continue
+                fx, fy = ox - upos[u, 0], oy - upos[u, 1]
+                cc = fx * fx + fy * fy - radius * radius
+                if cc < 0.0:
+                    continue
+                b = fx * dx + fy * dy
+                disc = b * b - cc
+                if disc >= 0.0:
+                    t = -b - math.sqrt(disc)
+                    if 0.0 <= t < best:
+                        best = t
+            for s in range(segments.shape[0]):
+                ex, ey = segments[s, 2], segments[s, 3]
+                denom = dx * ey - dy * ex
+                if denom == 0.0:
+                    continue
+                qx, qy = segments[s, 0] - ox, segments[s, 1] - oy
+                t = (qx * ey - qy * ex) / denom
+                if t < 0.0 or t >= best:
+                    continue
+                u_ = (qx * dy - qy * dx) / denom
+                if 0.0 <= u_ <= 1.0:
+                    best = t
+            out[i, k] = best
+    return out
 
 
 def lidar(
@@ -79,47 +129,49 @@ def lidar(
     uav_radius: float = 0.5,
     self_index: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Lidar distances ``float64 [N, 24]`` (m) for UAVs at ``positions [N, 2]`` with ``headings [N]``.
+    """Lidar distances ``float64 [N, 24]`` (m) for UAVs at ``positions [N, 2]`` with ``headings [N]`` (rad).
 
     ``uav_positions [M, 2]`` are the UAV bodies the beams can hit (circles of ``uav_radius``);
     ``self_index [N]`` gives, for each casting UAV, its own row in ``uav_positions`` (excluded), or -1.
     """
-    ox, oy = positions[:, 0:1, None], positions[:, 1:2, None]  # [N,1,1]
-    dx, dy = beam_directions(headings)
-    dx, dy = dx[:, :, None], dy[:, :, None]  # [N,B,1]
-    best = np.full(dx.shape[:2], max_range)
+    positions = np.asarray(positions, dtype=np.float64)
+    n = len(positions)
+    upos = np.zeros((0, 2)) if uav_positions is None else np.ascontiguousarray(uav_positions, dtype=np.float64)
+    sidx = np.full(n, -1, dtype=np.int64) if self_index is None else np.asarray(self_index, dtype=np.int64)
+    return _lidar(scene.circles, scene.segments, np.ascontiguousarray(positions[:, 0]),
+                  np.ascontiguousarray(positions[:, 1]), np.asarray(headings, dtype=np.float64), float(max_range),
+                  upos, float(uav_radius), sidx, _COS_B, _SIN_B)
 
-    circ = scene.circles
-    if uav_positions is not None and len(uav_positions):
-        uc = np.column_stack([uav_positions, np.full(len(uav_positions), uav_radius)])
-        circ = np.concatenate([circ, uc]) if len(circ) else uc
-    if len(circ):
-        fx = ox - circ[None, None, :, 0]  # [N,1,C]
-        fy = oy - circ[None, None, :, 1]
-        c = fx * fx + fy * fy - circ[None, None, :, 2] ** 2
-        b = fx * dx + fy * dy  # [N,B,C]
-        disc = b * b - c
-        with np.errstate(invalid="ignore"):
-            t = -b - np.sqrt(disc)
-        ok = (disc >= 0.0) & (t >= 0.0) & (c >= 0.0)
-        if self_index is not None and uav_positions is not None:
-            n_static = len(scene.circles)
-            rows = np.nonzero(self_index >= 0)[0]
-            ok[rows, :, n_static + self_index[rows]] = False
-        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
 
-    seg = scene.segments
-    qx = seg[None, None, :, 0] - ox  # [N,1,S]
-    qy = seg[None, None, :, 1] - oy
-    ex, ey = seg[None, None, :, 2], seg[None, None, :, 3]
-    denom = dx * ey - dy * ex  # [N,B,S]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / denom
-        t = (qx * ey - qy * ex) * inv
-        s = (qx * dy - qy * dx) * inv
-    ok = (t >= 0.0) & (s >= 0.0) & (s <= 1.0) & np.isfinite(inv)
-    best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
-    return best
+@njit(cache=True)
+def _static_clearance(circles, segments, poly_starts, n_poly, hw, hh, px, py):  # pragma: no cover
+    n = px.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        x, y = px[i], py[i]
+        best = min(min(x + hw, hw - x), min(y + hh, hh - y))
+        for c in range(circles.shape[0]):
+            d = math.hypot(x - circles[c, 0], y - circles[c, 1]) - circles[c, 2]
+            if d < best:
+                best = d
+        for p in range(poly_starts.shape[0] - 1):
+            inside = True
+            dmin = np.inf
+            for s in range(poly_starts[p], poly_starts[p + 1]):
+                sx, sy, ex, ey = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
+                rx, ry = x - sx, y - sy
+                u = (rx * ex + ry * ey) / (ex * ex + ey * ey)
+                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+                d = math.hypot(rx - u * ex, ry - u * ey)
+                if d < dmin:
+                    dmin = d
+                if ex * ry - ey * rx <= 0.0:  # not on the inner side of a counter-clockwise edge
+                    inside = False
+            d = -dmin if inside else dmin
+            if d < best:
+                best = d
+        out[i] = best
+    return out
 
 
 def static_clearance(scene: StaticScene, positions: np.ndarray) -> np.ndarray:
@@ -127,22 +179,38 @@ def static_clearance(scene: StaticScene, positions: np.ndarray) -> np.ndarray:
 
     Negative inside an obstacle or outside the site.
     """
-    px, py = positions[:, 0:1], positions[:, 1:2]
-    w, h = scene.half_width, scene.half_height
-    out = np.minimum(np.minimum(px[:, 0] + w, w - px[:, 0]), np.minimum(py[:, 0] + h, h - py[:, 0]))
-    circ = scene.circles
-    if len(circ):
-        d = np.hypot(px - circ[None, :, 0], py - circ[None, :, 1]) - circ[None, :, 2]
-        out = np.minimum(out, d.min(axis=1))
-    n = scene.n_poly_edges
-    if n:
-        seg = scene.segments[:n]
-        sx, sy, ex, ey = seg[None, :, 0], seg[None, :, 1], seg[None, :, 2], seg[None, :, 3]
-        rx, ry = px - sx, py - sy
-        u = np.clip((rx * ex + ry * ey) / (ex * ex + ey * ey), 0.0, 1.0)
-        dist = np.hypot(rx - u * ex, ry - u * ey)  # [N, E]
-        cross = ex * ry - ey * rx  # > 0 on the inner side of a counter-clockwise edge
-        inside = np.minimum.reduceat(cross, scene.poly_starts, axis=1) > 0.0  # [N, P]
-        dmin = np.minimum.reduceat(dist, scene.poly_starts, axis=1)  # [N, P]
-        out = np.minimum(out, np.where(inside, -dmin, dmin).min(axis=1))
-    return out
+    p = np.atleast_2d(np.asarray(positions, dtype=np.float64))
+    return _static_clearance(scene.circles, scene.segments, scene.poly_starts, scene.n_poly_edges,
+                             scene.half_width, scene.half_height, np.ascontiguousarray(p[:, 0]),
+                             np.ascontiguousarray(p[:, 1]))
+
+
+@njit(cache=True)
+def kinematics(v, w, psi, acc, yacc, vmax, wmax, drag_h, h, n_sub, start):  # pragma: no cover
+    """Integrate the unicycle model for ``n_sub - start`` substeps from the given states (in place).
+
+    ``acc``/``yacc`` are speed/yaw-rate increments per substep (m/s, rad/s). Returns the per-substep
+    ``vx, vy, v, w, psi`` arrays ``[n_sub, M]`` (rows before ``start`` are left as zeros).
+    """
+    m = v.shape[0]
+    vx = np.zeros((n_sub, m))
+    vy = np.zeros((n_sub, m))
+    vs = np.zeros((n_sub, m))
+    ws = np.zeros((n_sub, m))
+    ps = np.zeros((n_sub, m))
+    for j in range(m):
+        vj, wj, pj = v[j], w[j], psi[j]
+        for t in range(start, n_sub):
+            vj = vj + acc[j] - drag_h * vj * vj
+            vj = 0.0 if vj < 0.0 else (vmax[j] if vj > vmax[j] else vj)
+            wj = wj + yacc[j]
+            wj = -wmax if wj < -wmax else (wmax if wj > wmax else wj)
+            pj = pj + wj * h
+            if pj > math.pi:
+                pj -= 2.0 * math.pi
+            elif pj < -math.pi:
+                pj += 2.0 * math.pi
+            vx[t, j] = vj * math.cos(pj)
+            vy[t, j] = vj * math.sin(pj)
+            vs[t, j], ws[t, j], ps[t, j] = vj, wj, pj
+    return vx, vy, vs, ws, ps

@@ -16,7 +16,7 @@ while env.agents:
 | action space | ``Box(-1, 1, (2,), float32)``: ``[a, s]`` as fractions of a_max = 5 m/s^2 (along the heading) and varsigma_max = 3 rad/s^2 |
 | observation space | ``Box(float32, (28,))`` in physical units, below |
 | site | 610 m (x) by 430 m (y), origin at the centre, walled |
-| step | dt = 0.5 s, 5 physics substeps; truncation at ``max_steps`` = 3000 |
+| step | dt = 0.5 s, 6 physics substeps; truncation at ``max_steps`` = 3000 |
 
 **Observation** (the paper's eq. 5), ``float32 [28]``:
 ``[0:24]`` lidar distances (m, 0 .. ``lidar_range`` = 50): beam k at heading + k * 15 deg, counter-clockwise,
@@ -81,6 +81,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -145,6 +146,19 @@ class PursuitEvasionEnv(ParallelEnv):
         self.np_random, self._np_random_seed = seeding.np_random(None)
         self.world: World | None = None
         self.obstacles: tuple[dict[str, Any], ...] = ()
+        self._zero_obs = np.zeros(28, dtype=np.float32)
+        self._set_agents([])
+        self.captures = np.zeros(len(self.possible_agents), dtype=np.int64)
+        self._last_action = np.zeros((len(self.possible_agents), 2), dtype=np.float32)
+        n_p = self.n_p
+        # paired targets never change: pursuer i -> evader i (rows after the pursuers)
+        self._fixed_targets = None
+        if cfg.paired:
+            self._fixed_targets = np.arange(len(self.possible_agents))
+            self._fixed_targets[:n_p] = np.arange(n_p) + n_p
+        elif self.n_e == 1:
+            self._fixed_targets = np.arange(len(self.possible_agents))
+            self._fixed_targets[:n_p] = n_p
 
     # -- spaces (the same object on every call) -------------------------------------------------------
     @functools.lru_cache(maxsize=None)  # noqa: B019 - one entry per agent, lives as long as the env
@@ -162,8 +176,8 @@ class PursuitEvasionEnv(ParallelEnv):
         cfg = self.config
         options = dict(options or {})
         unknown = sorted(set(options) - {"start", "obstacles"})
-        if unknown:
-            raise ValueError(f"options: unknown key {unknown[0]!r}; expected 'start' and/or 'obstacles'")
+        if unknown:  # PettingZoo's API test passes foreign keys: tolerate them, but say so
+            warnings.warn(f"reset: ignoring unknown option keys {unknown}; known: 'start', 'obstacles'", stacklevel=2)
         if options.get("obstacles") is not None:
             self.obstacles = validate_obstacles(options["obstacles"], cfg)
         else:
@@ -173,7 +187,7 @@ class PursuitEvasionEnv(ParallelEnv):
         starts = self._starts(options.get("start"))
         for i, (x, y, psi) in enumerate(starts):
             self.world.place(i, x, y, psi)
-        self.agents = list(self.possible_agents)
+        self._set_agents(list(self.possible_agents))
         self.num_steps = 0
         self.captures = np.zeros(m, dtype=np.int64)
         self._last_action = np.zeros((m, 2), dtype=np.float32)
@@ -268,103 +282,121 @@ class PursuitEvasionEnv(ParallelEnv):
 
     # -- step ----------------------------------------------------------------------------------------
     def _actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        """Validate and clip the step's actions into ``[M, 2]``; fly the evaders that were left out."""
         if not isinstance(actions, Mapping):
             raise ValueError(f"actions: expected a dict {{agent: action}}, got {type(actions).__name__}")
-        m = len(self.possible_agents)
-        act = np.zeros((m, 2), dtype=np.float32)
-        given = np.zeros(m, dtype=bool)
-        alive = set(self.agents)
+        index, alive = self._index, self._alive_set
+        rows, vals = [], []
         for a, v in actions.items():
-            i = self._index.get(a)
+            i = index.get(a)
             if i is None:
                 raise ValueError(f"actions: unknown agent {a!r}; agents are {self.possible_agents}")
-            if a not in alive:
-                continue  # a finished agent's action is ignored (wrappers often pass every agent)
-            arr = np.asarray(v, dtype=np.float64)
-            if arr.shape != (2,):
-                raise ValueError(f"actions[{a!r}]: expected shape (2,), got {arr.shape}")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"actions[{a!r}]: not finite: {arr.tolist()}")
-            act[i] = np.clip(arr, -1.0, 1.0)
-            given[i] = True
-        for a in self.agents:
-            i = self._index[a]
-            if self._is_pursuer[i] and not given[i]:
-                raise ValueError(f"actions: missing action for {a!r} (every living pursuer needs one)")
-        fly = [self._index[a] for a in self.agents if not self._is_pursuer[self._index[a]] and not given[self._index[a]]]
+            if a in alive:  # a finished agent's action is ignored (wrappers often pass every agent)
+                rows.append(i)
+                vals.append(v)
+        try:
+            arr = np.array(vals, dtype=np.float64).reshape(len(vals), -1)
+        except (ValueError, TypeError):
+            arr = np.zeros((0, 0))
+        if arr.shape != (len(vals), 2):
+            for r, v in zip(rows, vals):
+                shape = np.shape(v)
+                if shape != (2,):
+                    raise ValueError(f"actions[{self.possible_agents[r]!r}]: expected shape (2,), got {shape}")
+        if not np.isfinite(arr).all():
+            bad = int(np.nonzero(~np.isfinite(arr).all(axis=1))[0][0])
+            raise ValueError(f"actions[{self.possible_agents[rows[bad]]!r}]: not finite: {arr[bad].tolist()}")
+        act = np.zeros((len(self.possible_agents), 2), dtype=np.float32)
+        act[rows] = np.clip(arr, -1.0, 1.0)
+        given = set(rows)
+        for i in self._alive_pursuer_rows:
+            if i not in given:
+                raise ValueError(
+                    f"actions: missing action for {self.possible_agents[i]!r} (every living pursuer needs one)"
+                )
+        fly = [i for i in self._alive_evader_rows if i not in given]
         if fly:
-            names = self.possible_agents
+            names, n_p = self.possible_agents, self.n_p
             # the behaviour sees every evader slot on every call (the Policy contract), in a fixed order
-            ev_rows = list(range(self.n_p, m))
-            obs = np.stack([self._last_obs.get(names[i], np.zeros(28, np.float32)) for i in ev_rows])
-            infos = [self._last_infos.get(names[i], {}) for i in ev_rows]
-            out = np.asarray(self.evader_policy.act(obs, infos), dtype=np.float64).reshape(len(ev_rows), 2)
-            if not np.all(np.isfinite(out)):
+            ev_names = names[n_p:]
+            obs = np.stack([self._last_obs.get(a, self._zero_obs) for a in ev_names])
+            infos = [self._last_infos.get(a, {}) for a in ev_names]
+            out = np.asarray(self.evader_policy.act(obs, infos), dtype=np.float64).reshape(len(ev_names), 2)
+            if not np.isfinite(out).all():
                 raise ValueError(f"evader: the behaviour {self.evader_policy.name!r} returned non-finite actions")
-            for i in fly:
-                act[i] = np.clip(out[i - self.n_p], -1.0, 1.0)
+            act[fly] = np.clip(out[np.asarray(fly) - n_p], -1.0, 1.0)
         return act
+
+    def _set_agents(self, agents: list[str]) -> None:
+        self.agents = agents
+        self._alive_set = set(agents)
+        rows = [self._index[a] for a in agents]
+        self._alive_pursuer_rows = [i for i in rows if i < self.n_p]
+        self._alive_evader_rows = [i for i in rows if i >= self.n_p]
 
     def step(self, actions: Mapping[str, Any]):
         if self.world is None:
             raise RuntimeError("step() called before reset()")
         if not self.agents:
             raise RuntimeError("step() called after the episode ended; call reset()")
-        cfg, world = self.config, self.world
+        cfg, world, n_p = self.config, self.world, self.n_p
         act = self._actions(actions)
         self._last_action = act
         world.step(act)
         self.num_steps += 1
-        rows = np.nonzero(world.alive)[0]
+        live_rows = np.array([self._index[a] for a in self.agents], dtype=np.intp)
         m = len(self.possible_agents)
+        alive = world.alive
 
         clearance = np.full(m, np.inf)
-        clearance[rows] = world.clearance(rows, self._counts)
+        clearance[live_rows] = world.clearance(live_rows, self._counts)
         collided = clearance < cfg.safe_distance
         tgt = self._targets()
-        d_now = np.linalg.norm(world.pos - world.pos[tgt], axis=1)
-        d_before = np.linalg.norm(self._prev_pos - self._prev_pos[tgt], axis=1)
-        pur = self._is_pursuer & world.alive
-        captured_by = pur & ~collided & (d_now <= cfg.capture_distance) & world.alive[tgt]
+        pos = world.pos
+        delta = pos[tgt] - pos
+        d_now = np.hypot(delta[:, 0], delta[:, 1])
+        prev = self._prev_pos
+        d_before = np.hypot(prev[tgt, 0] - prev[:, 0], prev[tgt, 1] - prev[:, 1])
+        captured_by = self._is_pursuer & alive & ~collided & (d_now <= cfg.capture_distance) & alive[tgt]
         evader_captured = np.zeros(m, dtype=bool)
         evader_captured[tgt[captured_by]] = True
 
-        rewards = np.zeros(m)
-        rewards[: self.n_p] = pursuer_rewards(collided[: self.n_p], captured_by[: self.n_p],
-                                              d_before[: self.n_p], d_now[: self.n_p])
-        rewards[self.n_p:] = evader_rewards(collided[self.n_p:], evader_captured[self.n_p:])
+        rewards = np.empty(m)
+        rewards[:n_p] = pursuer_rewards(collided[:n_p], captured_by[:n_p], d_before[:n_p], d_now[:n_p])
+        rewards[n_p:] = evader_rewards(collided[n_p:], evader_captured[n_p:])
         self.captures += captured_by
 
         term = np.zeros(m, dtype=bool)
+        live_collided = collided & alive
         if cfg.mode == "train":
-            if np.any(collided & world.alive):
+            if live_collided.any():
                 term[:] = True
-            else:
+            elif evader_captured.any():
                 for e in np.nonzero(evader_captured)[0]:
-                    self._respawn(e, captured_by)
+                    self._respawn(int(e), captured_by)
+                tgt = self._targets()
         else:
-            if np.any(evader_captured) or np.any(collided[self.n_p:] & world.alive[self.n_p:]):
+            if evader_captured.any() or live_collided[n_p:].any():
                 term[:] = True
             else:
-                term[: self.n_p] = collided[: self.n_p]
-                if np.all(term[: self.n_p] | ~world.alive[: self.n_p]):
+                term[:n_p] = collided[:n_p]
+                if (term[:n_p] | ~alive[:n_p]).all():
                     term[:] = True
-        trunc = np.zeros(m, dtype=bool)
-        if self.num_steps >= cfg.max_steps:
-            trunc = ~term
+        trunc = ~term if self.num_steps >= cfg.max_steps else np.zeros(m, dtype=bool)
 
-        live_rows = np.array([self._index[a] for a in self.agents], dtype=np.intp)
-        obs, infos = self._observe(live_rows, captured_by | evader_captured, collided, clearance)
+        obs, infos = self._observe(live_rows, captured_by | evader_captured, collided, clearance, tgt)
         names = self.possible_agents
-        rew = {names[i]: float(rewards[i]) for i in live_rows}
-        terminations = {names[i]: bool(term[i]) for i in live_rows}
-        truncations = {names[i]: bool(trunc[i]) for i in live_rows}
-        self._prev_pos = world.pos.copy()
-        if cfg.mode == "game":
-            for i in live_rows:
-                if term[i] and self._is_pursuer[i] and not np.all(term):
-                    world.remove(int(i))  # a crashed pursuer leaves the game
-        self.agents = [names[i] for i in live_rows if not (term[i] or trunc[i])]
+        live = live_rows.tolist()
+        rew_l, term_l, trunc_l = rewards.tolist(), term.tolist(), trunc.tolist()
+        rew = {names[i]: rew_l[i] for i in live}
+        terminations = {names[i]: term_l[i] for i in live}
+        truncations = {names[i]: trunc_l[i] for i in live}
+        self._prev_pos = pos.copy()
+        if cfg.mode == "game" and not term.all():
+            for i in live:
+                if term_l[i] and i < n_p:
+                    world.remove(i)  # a crashed pursuer leaves the game
+        self._set_agents([names[i] for i in live if not (term_l[i] or trunc_l[i])])
         self._last_obs, self._last_infos = obs, infos
         if self.render_mode == "rgb_array":
             self._trail.append(world.pos.copy())
@@ -381,6 +413,7 @@ class PursuitEvasionEnv(ParallelEnv):
         sep = max(2.0 * cfg.safe_distance + 2.0 * cfg.uav_radius, cfg.capture_distance + 2.0)
         p = self._random_point(world.pos[pursuer].copy(), lo, hi, others, sep)
         world.place(e, p[0], p[1], float(self.np_random.uniform(-np.pi, np.pi)))
+        self._prev_pos[e] = world.pos[e]  # no shaping across a respawn: the distance is measured afresh
 
     # -- observations --------------------------------------------------------------------------------
     def _targets(self) -> np.ndarray:
@@ -388,72 +421,87 @@ class PursuitEvasionEnv(ParallelEnv):
         world = self.world
         assert world is not None
         m, n_p = len(self.possible_agents), self.n_p
-        tgt = np.arange(m)
         alive = world.alive
-        ev_alive = np.nonzero(alive[n_p:])[0] + n_p
-        pu_alive = np.nonzero(alive[:n_p])[0]
         pos = world.pos
-        if self.config.paired:
-            tgt[:n_p] = np.arange(n_p) + n_p
-        elif len(ev_alive):
-            d = np.linalg.norm(pos[:n_p, None] - pos[None, ev_alive], axis=2)
-            tgt[:n_p] = ev_alive[d.argmin(axis=1)]
+        if self._fixed_targets is not None and alive[n_p:].all():
+            tgt = self._fixed_targets.copy()
+        else:
+            tgt = np.arange(m)
+            ev_alive = np.nonzero(alive[n_p:])[0] + n_p
+            if self.config.paired:
+                tgt[:n_p] = np.arange(n_p) + n_p
+            elif len(ev_alive) == 1:
+                tgt[:n_p] = ev_alive[0]
+            elif len(ev_alive):
+                d = np.linalg.norm(pos[:n_p, None] - pos[None, ev_alive], axis=2)
+                tgt[:n_p] = ev_alive[d.argmin(axis=1)]
+        pu_alive = np.nonzero(alive[:n_p])[0]
         if len(pu_alive):
-            d = np.linalg.norm(pos[n_p:, None] - pos[None, pu_alive], axis=2)
-            tgt[n_p:] = pu_alive[d.argmin(axis=1)]
+            dx = pos[n_p:, None, 0] - pos[None, pu_alive, 0]
+            dy = pos[n_p:, None, 1] - pos[None, pu_alive, 1]
+            tgt[n_p:] = pu_alive[(dx * dx + dy * dy).argmin(axis=1)]
         return tgt
 
     def _observe(self, rows: np.ndarray, captured: np.ndarray, collided: np.ndarray,
-                 clearance: np.ndarray | None = None):
+                 clearance: np.ndarray | None = None, tgt: np.ndarray | None = None):
         world = self.world
         assert world is not None
-        cfg = self.config
         names = self.possible_agents
         rows = np.asarray(rows, dtype=np.intp)
-        obs_rows = rows[world.alive[rows]]
-        lid = world.lidar(obs_rows) if len(obs_rows) else np.zeros((0, 24))
-        lid_of = {int(i): lid[k] for k, i in enumerate(obs_rows)}
+        alive = world.alive
         if clearance is None:
             clearance = np.full(len(names), np.inf)
-            clearance[obs_rows] = world.clearance(obs_rows, self._counts)
-        tgt = self._targets()
-        delta = world.pos[tgt] - world.pos
-        dist = np.hypot(delta[:, 0], delta[:, 1])
-        bearing = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - world.heading)
-        pursuer_pos = world.pos[: self.n_p][world.alive[: self.n_p]].copy()
+            clearance[rows] = world.clearance(rows, self._counts)
+        if tgt is None:
+            tgt = self._targets()
+        pos, heading = world.pos, world.heading
+        delta = pos[tgt[rows]] - pos[rows]
+        mat = np.empty((len(rows), 28))
+        seen = alive[rows]
+        if seen.all():
+            mat[:, :24] = world.lidar(rows)
+        else:  # a pursuer removed this very step keeps its last reading
+            if seen.any():
+                mat[seen, :24] = world.lidar(rows[seen])
+            for k in np.nonzero(~seen)[0]:
+                mat[k, :24] = self._last_obs[names[rows[k]]][:24]
+        mat[:, 24] = np.hypot(delta[:, 0], delta[:, 1])
+        mat[:, 25] = mat[:, :24].min(axis=1)
+        mat[:, 26] = heading[rows]
+        mat[:, 27] = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - heading[rows])
+        mat = np.clip(mat, self._obs_space.low, self._obs_space.high).astype(np.float32)
+        rl = rows.tolist()
+        pos_rows = pos[rows]
+        heading_l, speed_l, yaw_l = heading[rows].tolist(), world.speed[rows].tolist(), world.yaw_rate[rows].tolist()
+        clear_l, dist_l = clearance[rows].tolist(), mat[:, 24].tolist()
+        cap_l, col_l, n_cap = captured[rows].tolist(), collided[rows].tolist(), self.captures[rows].tolist()
+        tgt_l = tgt[rows].tolist()
+        acts = self._last_action[rows]
+        pursuer_pos = None
         obs: dict[str, np.ndarray] = {}
         infos: dict[str, dict[str, Any]] = {}
-        for i in rows:
-            i = int(i)
-            o = np.empty(28, dtype=np.float32)
-            if i in lid_of:
-                li = lid_of[i]
-            else:  # a pursuer removed this very step: it keeps its last reading
-                li = self._last_obs[names[i]][:24].astype(np.float64)
-            o[:24] = li
-            o[24] = dist[i]
-            o[25] = li.min()
-            o[26] = world.heading[i]
-            o[27] = bearing[i]
-            np.clip(o, self._obs_space.low, self._obs_space.high, out=o)
-            obs[names[i]] = o
+        for k, i in enumerate(rl):
+            a = names[i]
+            obs[a] = mat[k]
             info = {
-                "position": world.pos[i].copy(),
-                "heading": float(world.heading[i]),
-                "speed": float(world.speed[i]),
-                "yaw_rate": float(world.yaw_rate[i]),
-                "clearance": float(clearance[i]),
-                "target": names[int(tgt[i])],
-                "target_distance": float(dist[i]),
-                "captured": bool(captured[i]),
-                "collided": bool(collided[i]),
-                "captures": int(self.captures[i]) if hasattr(self, "captures") else 0,
-                "action": self._last_action[i].copy(),
-                "role": "pursuer" if self._is_pursuer[i] else "evader",
+                "position": pos_rows[k],
+                "heading": heading_l[k],
+                "speed": speed_l[k],
+                "yaw_rate": yaw_l[k],
+                "clearance": clear_l[k],
+                "target": names[tgt_l[k]],
+                "target_distance": dist_l[k],
+                "captured": cap_l[k],
+                "collided": col_l[k],
+                "captures": n_cap[k],
+                "action": acts[k],
+                "role": "pursuer" if i < self.n_p else "evader",
             }
-            if not self._is_pursuer[i]:
+            if i >= self.n_p:
+                if pursuer_pos is None:
+                    pursuer_pos = pos[: self.n_p][alive[: self.n_p]]
                 info["pursuer_positions"] = pursuer_pos
-            infos[names[i]] = info
+            infos[a] = info
         return obs, infos
 
     # -- rendering -----------------------------------------------------------------------------------

@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -48,22 +49,15 @@ def _moving_average(y: np.ndarray, window: int) -> np.ndarray:
 def read_episode_returns(csv_path: str | Path) -> dict[str, np.ndarray]:
     """Per-agent episode returns from a stage-1 ``episodes.csv``: ``{agent: float [episodes]}``.
 
-    The file has one row per (episode, agent) with an agent column (``agent``/``agent_id``) and a return
-    column (``return``/``episode_return``/``reward``); rows are in episode order.
+    The file (``mmots.marl``'s ``EpisodeCSVLogger``) has one row per episode, in order, with a
+    ``return_<agent_id>`` column per agent.
     """
     with open(csv_path, newline="") as f:
         rows = list(csv.DictReader(f))
-    if not rows:
-        return {}
-    cols = rows[0].keys()
-    agent_col = next((c for c in ("agent", "agent_id") if c in cols), None)
-    ret_col = next((c for c in ("return", "episode_return", "reward", "total_reward") if c in cols), None)
-    if agent_col is None or ret_col is None:
-        raise ValueError(f"episodes_csv: {csv_path} has no agent/return columns (columns: {sorted(cols)})")
-    out: dict[str, list[float]] = {}
-    for r in rows:
-        out.setdefault(r[agent_col], []).append(float(r[ret_col]))
-    return {a: np.asarray(v, dtype=np.float64) for a, v in out.items()}
+    cols = [c for c in (rows[0].keys() if rows else []) if c.startswith("return_")]
+    if rows and not cols:
+        raise ValueError(f"episodes_csv: {csv_path} has no return_<agent> columns (columns: {sorted(rows[0])})")
+    return {c.removeprefix("return_"): np.array([float(r[c]) for r in rows], dtype=np.float64) for c in cols}
 
 
 def fig4_sac_returns(episodes_csvs: Sequence[str | Path], path: str | Path, *, smooth: int = 5) -> Path:
@@ -90,32 +84,38 @@ def fig4_sac_returns(episodes_csvs: Sequence[str | Path], path: str | Path, *, s
     return _save(fig, path)
 
 
-def fig5_dt_loss(log_history: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """Fig. 5: DT training loss (and evaluation loss where logged) against the optimiser step.
+def _write_with(writer: Any, path: str | Path) -> Path:
+    """Let ``writer(tmp_path)`` draw a PNG, then rename it into place (the other packages' plotters save directly)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    try:
+        writer(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
 
-    ``log_history`` is a ``transformers`` ``TrainerState.log_history``: dicts with ``step`` and ``loss`` or
-    ``eval_loss``.
+
+def fig5_dt_loss(log_history: Sequence[Mapping[str, Any]], path: str | Path, *, title: str = "Fig. 5 — MAIDT") -> Path:
+    """Fig. 5: DT training and held-out loss against the gradient step (``mmots.dt.train.plot_loss_curve``).
+
+    ``log_history`` is a ``transformers`` ``TrainerState.log_history`` (the ``log_history.json`` of a model).
     """
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for key, label in (("loss", "training loss"), ("eval_loss", "evaluation loss")):
-        pts = [(e["step"], e[key]) for e in log_history if key in e and "step" in e]
-        if pts:
-            steps, vals = zip(*pts)
-            ax.plot(steps, vals, marker="." if len(pts) < 30 else None, label=label)
-    ax.set_xlabel("gradient step")
-    ax.set_ylabel("MSE on actions")
-    ax.set_title("Fig. 5 — MAIDT training loss")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    return _save(fig, path)
+    from mmots.dt.train import plot_loss_curve
+
+    return _write_with(lambda tmp: plot_loss_curve(list(log_history), tmp, title), path)
 
 
-def fig6_trajectory(record: Any, path: str | Path, *, config: Any = None, title: str | None = None) -> Path:
-    """Fig. 6: the trajectories of one evaluation episode, drawn by ``mmots.envs.plot_trajectories``."""
+def fig6_trajectory(record: Any, config: Any, path: str | Path, *, title: str | None = None) -> Path:
+    """Fig. 6: the trajectories of one ``mmots.rollout.EpisodeRecord`` (``mmots.envs.plot_trajectories``)."""
     from mmots.envs import plot_trajectories
 
-    fig = plot_trajectories(record, config=config, title=title)
-    return _save(fig, path)
+    return _write_with(
+        lambda tmp: plot_trajectories(config, record.obstacles, record.positions, tmp, title=title,
+                                      captured_at=record.time_to_capture),
+        path,
+    )
 
 
 def fig7_per_uav_returns(returns: Sequence[Mapping[str, float]], path: str | Path, *, title: str = "") -> Path:

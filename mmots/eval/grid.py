@@ -24,12 +24,11 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from mmots.eval.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from mmots.eval.metrics import CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol
 from mmots.policies import Policy, load_policy
+from mmots.rollout import EpisodeRecord, run_episodes
 
 #: the cell whose episodes feed Figs. 6 and 7 (the paper's example: 8 m, four pursuers)
 FIGURE_CELL = (8.0, 4)
@@ -116,8 +115,7 @@ class GridResult:
         w.writeheader()
         w.writerows(rows)
         atomic_write_text(out / "cells.csv", buf.getvalue())
-        lines = [json.dumps({"capture_distance_m": c.capture_distance_m, "n_pursuers": c.n_pursuers,
-                             **dataclasses.asdict(o)}, default=float)
+        lines = [json.dumps({"cell": [c.capture_distance_m, c.n_pursuers], "outcome": dataclasses.asdict(o)})
                  for c in self.cells for o in c.outcomes]
         atomic_write_text(out / "outcomes.jsonl", "\n".join(lines) + "\n")
         samples = {(c.capture_distance_m, c.n_pursuers): c.sample for c in self.cells if c.sample is not None}
@@ -134,8 +132,8 @@ class GridResult:
         for line in (out / "outcomes.jsonl").read_text().splitlines():
             if line:
                 d = json.loads(line)
-                key = (float(d.pop("capture_distance_m")), int(d.pop("n_pursuers")))
-                outcomes.setdefault(key, []).append(EpisodeOutcome(**d))
+                key = (float(d["cell"][0]), int(d["cell"][1]))
+                outcomes.setdefault(key, []).append(EpisodeOutcome(**d["outcome"]))
         samples_path = out / "sample_episodes.pkl"
         samples = pickle.loads(samples_path.read_bytes()) if samples_path.is_file() else {}
         names = {f.name for f in dataclasses.fields(CellMetrics)}
@@ -147,9 +145,23 @@ class GridResult:
         return cls(meta["policy"], grid, int(meta["pipeline_seed"]), cells)
 
 
-def outcome_from_record(record: Any, n_pursuers: int, dt_s: float) -> EpisodeOutcome:
-    """Summarise one ``mmots.rollout.EpisodeRecord`` of a game-mode episode."""
-    raise NotImplementedError  # wired to the real EpisodeRecord below once mmots.rollout exists
+def outcome_from_record(record: EpisodeRecord, dt_s: float) -> EpisodeOutcome:
+    """Summarise one game-mode :class:`mmots.rollout.EpisodeRecord` (``dt_s``: seconds per env step)."""
+    if record.outcome not in ("captured", "timeout", "pursuers_crashed", "evader_crashed"):
+        raise ValueError(f"record: outcome {record.outcome!r} is not a game-mode outcome (evaluate in game mode)")
+    pursuers = record.pursuers
+    return EpisodeOutcome(
+        seed=int(record.seed),
+        n_pursuers=len(pursuers),
+        success=bool(record.success),
+        steps=int(record.length),
+        dt_s=float(dt_s),
+        pursuers_crashed=int(sum(bool(record.collided[a]) for a in pursuers)),
+        timeout=record.outcome == "timeout",
+        min_separation_m=float(record.min_separation),
+        evader_crashed=record.outcome == "evader_crashed",
+        returns={a: float(v) for a, v in record.returns.items()},
+    )
 
 
 def evaluate_cell(
@@ -164,13 +176,14 @@ def evaluate_cell(
     """Fly ``policy`` on the protocol's episodes of one cell (all episodes batched in one call)."""
     import time
 
-    from mmots.rollout import run_episodes
-
     t0 = time.perf_counter()
     pol = load_policy(policy) if isinstance(policy, str) else policy
     config = protocol.arena_config(capture_distance_m, n_pursuers)
-    records = run_episodes(config, pol, protocol.episode_seeds(), record=True, progress=progress)
-    outcomes = [outcome_from_record(r, n_pursuers, config.dt) for r in records]
+    specs = protocol.episode_specs(n_pursuers)
+    # record=False: outcomes, returns and positions only (observations of 100 x 3000 steps would not fit).
+    records = run_episodes(config, pol, [s.seed for s in specs], options=[s.options for s in specs],
+                           record=False, progress=progress)
+    outcomes = [outcome_from_record(r, config.dt) for r in records]
     sample = None
     if keep_sample:
         sample = next((r for r, o in zip(records, outcomes) if o.success), records[0])
@@ -179,13 +192,10 @@ def evaluate_cell(
 
 
 def _worker_init() -> None:
-    # Each worker gets one core's worth of threads; two workers with two threads each would thrash.
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover - torch is a dependency, but the eval grid does not need it
-        pass
+    # One thread per worker (two workers with two torch threads each would thrash two cores). Set before
+    # torch is imported, which a worker does only if its policy needs it.
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
 
 
 def evaluate_grid(
@@ -242,4 +252,4 @@ def default_workers() -> int:
 
 
 __all__ = ["FIGURE_CELL", "CellResult", "Grid", "GridResult", "default_workers", "evaluate_cell", "evaluate_grid",
-           "outcome_from_record", "np"]
+           "outcome_from_record"]

@@ -36,16 +36,19 @@ def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, flo
     z2 = z * z
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    # Clamp the rounding error at the ends (p = 0 or 1 gives exactly 0 or 1 in exact arithmetic).
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # At p = 0 or 1 the bound is exactly 0 or 1 in exact arithmetic; do not report 0.9999999999999999.
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
 
 
 @dataclass(frozen=True)
 class EpisodeOutcome:
     """The summary of one game-mode episode.
 
-    Exactly one of ``success``, ``timeout`` and ``all_crashed`` is true: an episode ends at the first
-    capture, when every pursuer has crashed, or at the step limit.
+    Exactly one of ``success``, ``timeout``, ``evader_crashed`` and ``all_crashed`` is true: a game-mode
+    episode ends at the first capture, when the evader collides, when every pursuer has crashed, or at
+    the step limit. Only a capture is a success (an evader that crashes on its own was not caught).
     """
 
     seed: int  #: the episode's environment seed
@@ -55,14 +58,14 @@ class EpisodeOutcome:
     dt_s: float  #: seconds per env step
     pursuers_crashed: int  #: pursuers that collided (left the game) before the episode ended
     timeout: bool  #: the step limit ended the episode
-    min_separation_m: float  #: smallest clearance of any pursuer (to obstacle, wall or UAV) over the episode, m
-    closest_approach_m: float = math.nan  #: smallest pursuer-evader distance over the episode, m
+    min_separation_m: float  #: smallest pursuer-evader centroid distance over the episode (m)
+    evader_crashed: bool = False  #: the evader collided (ends the episode without a capture)
     returns: Mapping[str, float] = field(default_factory=dict)  #: episode return of every agent
 
     @property
     def all_crashed(self) -> bool:
         """True when the episode ended because no pursuer was left."""
-        return not self.success and not self.timeout
+        return not (self.success or self.timeout or self.evader_crashed)
 
     @property
     def time_s(self) -> float:
@@ -85,9 +88,9 @@ class CellMetrics:
     crashed_pursuer_rate: float  #: crashed pursuers / (episodes x pursuers)
     timeout_rate: float
     all_crashed_rate: float
-    mean_min_separation_m: float  #: mean over episodes of the episode's smallest pursuer clearance
-    min_separation_m: float  #: the smallest pursuer clearance seen in any episode
-    mean_closest_approach_m: float  #: mean over episodes of the smallest pursuer-evader distance
+    evader_crash_rate: float
+    mean_min_separation_m: float  #: mean over episodes of the smallest pursuer-evader distance (m)
+    min_separation_m: float  #: the smallest pursuer-evader distance of any episode (m)
 
     def as_dict(self) -> dict[str, float | int]:
         return asdict(self)
@@ -122,9 +125,9 @@ def cell_metrics(outcomes: Sequence[EpisodeOutcome]) -> CellMetrics:
         crashed_pursuer_rate=crashed / slots if slots else math.nan,
         timeout_rate=sum(o.timeout for o in outcomes) / n,
         all_crashed_rate=sum(o.all_crashed for o in outcomes) / n,
+        evader_crash_rate=sum(o.evader_crashed for o in outcomes) / n,
         mean_min_separation_m=_nanmean(seps),
         min_separation_m=float(np.nanmin(seps)) if not np.all(np.isnan(seps)) else math.nan,
-        mean_closest_approach_m=_nanmean([o.closest_approach_m for o in outcomes]),
     )
 
 

@@ -1,15 +1,18 @@
 """The evaluation protocol of Table 2: which episodes every policy is flown on.
 
 An evaluation *cell* is one capture distance x one team size. Its episodes are fixed by a
-:class:`Protocol` alone: the per-episode environment seeds (drawn from the protocol seed), the start rule
-(the paper's Fig. 6 positions with a seeded per-episode jitter, or random clear starts) and the evader
-behaviour. The environment draws the jittered or random start states, the obstacle layout and the
-evader's own randomness from the episode seed at ``reset``, *before* any pursuer acts, so every policy
-flown on the same :class:`Protocol` meets exactly the same start states and the same evader stream for as
-long as its pursuers do the same thing.
+:class:`Protocol` alone, as a list of :class:`EpisodeSpec` (an environment seed and ``reset`` options):
 
-The same seeds are used in every cell, so the capture distance and the team size are the only things
-that change along the grid (the first ``n`` Fig. 6 pursuers fly in an ``n``-pursuer cell).
+- ``start="fig6"``: explicit start states, the paper's Fig. 6 positions (``mmots.envs.FIG6_PURSUERS``, the
+  first ``n``, and ``FIG6_EVADER``, all facing +y) each moved by a uniform jitter of ``start_jitter_m`` per
+  coordinate. The jitter is drawn from the episode's own generator for all four pursuers and the evader,
+  so an ``n``-pursuer episode is the 4-pursuer episode with pursuers ``n..3`` left out: along the grid only
+  the capture distance and the team size change.
+- ``start="random"``: no start options; the environment draws clear random starts from the episode seed.
+
+The environment draws the obstacle layout and the evader's own randomness from the episode seed at
+``reset``, before any pursuer acts, so every policy flown on the same :class:`Protocol` meets the same start
+states, and the same evader stream for as long as its pursuers do the same thing.
 """
 
 from __future__ import annotations
@@ -21,10 +24,24 @@ from typing import Any
 
 import numpy as np
 
-from mmots.envs.config import ArenaConfig
+from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig
 
 EVADERS = ("avoid", "flee", "static")
 STARTS = ("fig6", "random")
+#: heading of every Fig. 6 start (rad): facing +y, toward the evader, as in ``start="fig6"`` of the env
+FIG6_HEADING = float(np.pi / 2)
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode of a cell: ``env.reset(seed=seed, options=options)``."""
+
+    seed: int
+    options: dict[str, Any] | None = None
+
+    def starts(self) -> dict[str, tuple[float, float, float]] | None:
+        """The explicit start states ``{agent: (x m, y m, heading rad)}``, or ``None`` (random starts)."""
+        return None if self.options is None else self.options["start"]
 
 
 @dataclass(frozen=True)
@@ -60,8 +77,7 @@ class Protocol:
         jitter = self.start_jitter_m
         if not isinstance(jitter, (int, float)) or isinstance(jitter, bool) or not 0 <= jitter < 50:
             raise ValueError(f"start_jitter_m: expected a number in [0, 50) m, got {jitter!r}")
-        reserved = {"capture_distance", "n_pursuers", "n_evaders", "mode", "start", "start_jitter", "evader",
-                    "max_steps"}
+        reserved = {"capture_distance", "n_pursuers", "n_evaders", "mode", "start", "evader", "max_steps"}
         clash = sorted(reserved & set(self.arena))
         if clash:
             raise ValueError(f"arena: {clash[0]!r} is set by the protocol, not by arena (value {self.arena[clash[0]]!r})")
@@ -73,8 +89,26 @@ class Protocol:
         state = np.random.SeedSequence([self.seed, 0x7AB1E2]).generate_state(self.episodes, dtype=np.uint32)
         return [int(s) for s in state]
 
+    def episode_specs(self, n_pursuers: int) -> list[EpisodeSpec]:
+        """The episodes of an ``n_pursuers`` cell (the capture distance does not change them)."""
+        if not isinstance(n_pursuers, int) or not 1 <= n_pursuers <= len(FIG6_PURSUERS):
+            raise ValueError(f"n_pursuers: expected an integer in 1..{len(FIG6_PURSUERS)}, got {n_pursuers!r}")
+        seeds = self.episode_seeds()
+        if self.start == "random":
+            return [EpisodeSpec(s) for s in seeds]
+        base = np.array([*FIG6_PURSUERS, FIG6_EVADER], dtype=np.float64)
+        specs = []
+        for s in seeds:
+            # Its own stream (not the env's), so the jitter does not depend on the team size.
+            jitter = np.random.default_rng([s, 0x5747]).uniform(-self.start_jitter_m, self.start_jitter_m, base.shape)
+            xy = base + jitter
+            start = {f"pursuer_{i}": (float(xy[i, 0]), float(xy[i, 1]), FIG6_HEADING) for i in range(n_pursuers)}
+            start["evader_0"] = (float(xy[-1, 0]), float(xy[-1, 1]), FIG6_HEADING)
+            specs.append(EpisodeSpec(s, {"start": start}))
+        return specs
+
     def arena_config(self, capture_distance_m: float, n_pursuers: int) -> ArenaConfig:
-        """The game-mode :class:`ArenaConfig` of one cell."""
+        """The game-mode :class:`ArenaConfig` of one cell (start states come from :meth:`episode_specs`)."""
         return ArenaConfig(
             **self.arena,
             mode="game",
@@ -82,7 +116,6 @@ class Protocol:
             n_evaders=1,
             capture_distance=capture_distance_m,
             start=self.start,
-            start_jitter=self.start_jitter_m if self.start == "fig6" else 0.0,
             evader=self.evader,
             max_steps=self.max_steps,
         )

@@ -306,6 +306,9 @@ class MultiAgentSAC:
         self._chunk: dict[str, list[int]] = {a: [0, 0, 1] for a in learners}  # steps, episodes, fresh
         self._in_episode = False
         self._started = False
+        self.team_callbacks: list[TeamCallback] = []
+        self._wall_offset = 0.0  # training wall-clock (s) of earlier processes of a resumed run
+        self._learn_t0: float | None = None
 
     # -- construction ---------------------------------------------------------------------------------
     def _build(self, agent: str, index: int) -> SAC:
@@ -355,6 +358,7 @@ class MultiAgentSAC:
                 raise ValueError(f"agent_callbacks: {a!r} is not a learner ({self.learner_ids})")
         fresh = (not self._started) if reset_num_timesteps is None else bool(reset_num_timesteps)
         if fresh:
+            self._wall_offset = 0.0
             self.num_timesteps = 0
             self.num_episodes = 0
             self._chunk = {a: [0, 0, 1] for a in self.learner_ids}
@@ -365,6 +369,8 @@ class MultiAgentSAC:
         max_steps = int(getattr(getattr(self.env, "config", None), "max_steps", 3000))
         budget = total_timesteps if total_timesteps is not None else episodes * max_steps
         team = list(callbacks or [])
+        self.team_callbacks = team
+        self._learn_t0 = time.perf_counter()
         sb3_cbs: dict[str, BaseCallback] = {}
         for a, m in self.models.items():
             _, cb = m._setup_learn(budget, agent_callbacks.get(a), reset_num_timesteps=fresh, tb_log_name=a)
@@ -549,7 +555,14 @@ class MultiAgentSAC:
             "num_timesteps": self.num_timesteps,
             "num_episodes": self.num_episodes,
             "chunk": {a: list(c) for a, c in self._chunk.items()},
+            "wall_s": round(self.wall_s, 3),
         }
+
+    @property
+    def wall_s(self) -> float:
+        """Training wall-clock of the run so far (s), across resumed processes."""
+        now = 0.0 if self._learn_t0 is None else time.perf_counter() - self._learn_t0
+        return self._wall_offset + now
 
     def load_state(self, state: Mapping[str, Any]) -> None:
         """Restore counters written by :meth:`state` (the models are restored separately)."""
@@ -558,6 +571,7 @@ class MultiAgentSAC:
         self.num_timesteps = int(state["num_timesteps"])
         self.num_episodes = int(state["num_episodes"])
         self._chunk = {a: [int(v) for v in c] for a, c in state["chunk"].items()}
+        self._wall_offset = float(state.get("wall_s", 0.0))
         self._in_episode = False
         self._started = True
 

@@ -1,0 +1,385 @@
+"""Collect the offline dataset: roll policies out over seeded episodes and keep every UAV's trajectory.
+
+The paper (Sec. 3.1, Algorithm 1 line 16) rolls the stage-1 optimal policy pi* out in the training
+environment and saves every trajectory tau_i (eq. 19). :func:`collect` does that with the one episode
+loop of the project, :func:`mmots.rollout.run_episodes`, and writes one row per (episode, agent)
+(pursuers *and* evaders; stage 2 selects ``role == "pursuer"``).
+
+**Tiers** (the quality labels of D4RL/Minari datasets), chosen with ``tiers``; several in one call give one
+mixed table, tier after tier, every tier on the *same* seeded episodes (so tiers are directly comparable):
+
+- ``expert``: the stage-1 best policies, ``POLICIES/best/`` (pi*, the highest total training reward);
+- ``medium``: an earlier snapshot of the same run. Rule: among the complete snapshots of the run
+  (``POLICIES/checkpoints/epNNNNNN/`` and ``POLICIES/final/``, excluding the best episode itself), the one
+  whose training total reward, averaged over the :data:`MEDIUM_WINDOW` episodes that end at it
+  (``episodes.csv``), is nearest **half the best total reward**; ties go to the earlier snapshot. Without
+  ``episodes.csv`` the middle snapshot (by episode) is taken. The chosen snapshot is in the manifest;
+- ``random``: uniform random actions (:class:`mmots.policies.RandomPolicy`).
+
+A tier can name its policy explicitly as ``TIER=SPEC`` (any :func:`mmots.policies.load_policy` spec, e.g.
+``expert=scripted`` or ``medium=sac:runs/s0/checkpoints/ep000050``).
+
+**Episodes**: ``mode="train"`` is the paper's collection setting (the stage-1 arena: 2 pursuers, 2 static
+evaders, respawn on capture, a collision resets, 3000 steps); ``mode="game"`` is the evaluation game
+(one evader, flown by its behaviour, the first capture ends the episode). The arena is the stage-1 run's
+own (``POLICIES/config.json``) with ``arena`` overrides on top. Episode ``k`` resets with seed
+:func:`collection_seed` ``(seed, k)``, a stream disjoint from stage 1's training seeds.
+
+Reproducibility: the same :class:`CollectConfig` and policy files give a bit-identical table (same content
+SHA-256). Stochastic policies draw from a generator seeded by ``(seed, tier, batch)``, so ``batch_episodes``
+is part of the recipe.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import datasets
+import numpy as np
+
+from mmots.data.hashing import tree_sha256
+from mmots.data.io import check_out_path, save_dataset
+from mmots.data.schema import TIERS, make_row, rows_to_dataset
+
+MODES = ("train", "game")
+#: training episodes averaged (ending at a snapshot) to score it for the medium tier
+MEDIUM_WINDOW = 5
+#: the paper's stage-1 arena, used when no stage-1 run directory gives one
+DEFAULT_TRAIN_ARENA: dict[str, Any] = {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "evader": "static"}
+_DATA_STREAM = (
+    0x6D6D6F7473  # "mmots": keeps collection seeds apart from stage 1's SeedSequence([seed, episode])
+)
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """What to collect (dumped into the manifest; together with the policy files it regenerates the table)."""
+
+    policies: str | None = None
+    """stage-1 run directory (a ``train-sac`` output holding ``best/``); needed by ``expert`` and ``medium``"""
+    episodes: int = 100
+    """seeded episodes per tier"""
+    mode: str = "train"
+    """``"train"`` (the paper's collection setting) or ``"game"`` (the evaluation game)"""
+    seed: int = 0
+    """base seed: episode reset seeds and stochastic policies derive from it"""
+    tiers: tuple[str, ...] = ("expert",)
+    """tiers to collect, each ``TIER`` or ``TIER=POLICY_SPEC``; several give one mixed table"""
+    arena: Mapping[str, Any] = field(default_factory=dict)
+    """``ArenaConfig`` overrides on top of the stage-1 run's arena (e.g. ``{"max_steps": 500}``)"""
+    evader: str | None = None
+    """policy spec flying the evaders (default: the arena's evader behaviour)"""
+    batch_episodes: int = 8
+    """episodes flown at once by one batched ``run_episodes`` call"""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.tiers, str):
+            object.__setattr__(self, "tiers", (self.tiers,))
+        object.__setattr__(self, "tiers", tuple(self.tiers))
+        for name in ("episodes", "batch_episodes"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        if self.mode not in MODES:
+            raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
+        if not self.tiers:
+            raise ValueError("tiers: expected at least one of expert, medium, random")
+        names = [parse_tier(t)[0] for t in self.tiers]
+        if len(set(names)) != len(names):
+            raise ValueError(f"tiers: each tier at most once, got {list(self.tiers)!r}")
+        if not isinstance(self.arena, Mapping):
+            raise ValueError(f"arena: expected a mapping of ArenaConfig fields, got {self.arena!r}")
+        object.__setattr__(self, "arena", dict(self.arena))
+        if self.policies is not None:
+            object.__setattr__(self, "policies", str(self.policies))
+        for t in self.tiers:
+            tier, spec = parse_tier(t)
+            if spec is None and tier in ("expert", "medium"):
+                if self.policies is None:
+                    raise ValueError(
+                        f"policies: tier {tier!r} needs the stage-1 run directory (--policies DIR), "
+                        f"or an explicit policy as '{tier}=SPEC'"
+                    )
+                if not Path(self.policies).is_dir():
+                    raise ValueError(f"policies: {self.policies!r} is not a directory")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["tiers"] = list(self.tiers)
+        return json.loads(json.dumps(d))
+
+
+def parse_tier(text: str) -> tuple[str, str | None]:
+    """``"expert"`` -> ``("expert", None)``; ``"expert=scripted"`` -> ``("expert", "scripted")``."""
+    if not isinstance(text, str):
+        raise ValueError(f"tiers: expected strings like 'expert' or 'expert=SPEC', got {text!r}")
+    tier, sep, spec = text.partition("=")
+    tier = tier.strip().lower()
+    if tier not in TIERS:
+        raise ValueError(f"tiers: unknown tier {tier!r} in {text!r}; expected one of {', '.join(TIERS)}")
+    spec = spec.strip()
+    if sep and not spec:
+        raise ValueError(f"tiers: empty policy spec in {text!r}")
+    return tier, (spec or None)
+
+
+def collection_seed(seed: int, episode: int) -> int:
+    """Reset seed (uint32) of collection episode ``episode`` for base seed ``seed``."""
+    ss = np.random.SeedSequence([int(seed), int(episode), _DATA_STREAM])
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+# -- the stage-1 run directory ------------------------------------------------------------------------------
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _episode_totals(run: Path) -> dict[int, float]:
+    """``{episode: total_reward}`` from the run's ``episodes.csv`` (empty if missing)."""
+    path = run / "episodes.csv"
+    if not path.is_file():
+        return {}
+    with open(path, newline="") as f:
+        return {int(r["episode"]): float(r["total_reward"]) for r in csv.DictReader(f)}
+
+
+def _snapshots(run: Path) -> list[tuple[int, Path]]:
+    """Complete snapshots ``(last finished episode (0-based), dir)`` of a stage-1 run, oldest first."""
+    out: list[tuple[int, Path]] = []
+    ck = run / "checkpoints"
+    if ck.is_dir():
+        for p in sorted(ck.iterdir()):
+            if (
+                p.is_dir()
+                and p.name.startswith("ep")
+                and p.name[2:].isdigit()
+                and (p / "manifest.json").is_file()
+            ):
+                out.append((int(p.name[2:]) - 1, p))  # epNNNNNN counts finished episodes
+    final = _read_json(run / "final" / "manifest.json")
+    if final and "episode" in final:
+        out.append((int(final["episode"]), run / "final"))
+    return sorted(out, key=lambda x: (x[0], x[1].name))
+
+
+def expert_dir(policies: str | Path) -> Path:
+    """``POLICIES/best`` (or ``POLICIES`` itself when it is already a saved policy set)."""
+    run = Path(policies)
+    best = run / "best"
+    if best.is_dir():
+        return best
+    if (run / "manifest.json").is_file() and any(run.glob("*.zip")):
+        return run
+    raise ValueError(f"policies: {str(run)!r} has no best/ directory (expected a train-sac output)")
+
+
+def medium_snapshot(policies: str | Path) -> tuple[Path, dict[str, Any]]:
+    """The snapshot of the ``medium`` tier (rule in the module docstring) and why it was chosen."""
+    run = Path(policies)
+    best = _read_json(expert_dir(run) / "manifest.json")
+    best_ep = best.get("episode")
+    best_total = best.get("total_reward")
+    snaps = [(ep, p) for ep, p in _snapshots(run) if ep != best_ep]
+    if not snaps:
+        raise ValueError(
+            f"policies: {str(run)!r} has no snapshot other than best/ for the medium tier "
+            "(no checkpoints/epNNNNNN or final/); name one with 'medium=sac:DIR'"
+        )
+    totals = _episode_totals(run)
+    if totals and best_total is not None:
+        target = 0.5 * float(best_total)
+        scored = []
+        for ep, p in snaps:
+            window = [totals[e] for e in range(ep - MEDIUM_WINDOW + 1, ep + 1) if e in totals]
+            if window:
+                scored.append((abs(float(np.mean(window)) - target), ep, p, float(np.mean(window))))
+        if scored:
+            _, ep, p, score = min(scored, key=lambda s: (s[0], s[1]))
+            return p, {
+                "rule": f"nearest half the best total reward ({target:g}), mean of {MEDIUM_WINDOW} episodes",
+                "episode": ep,
+                "window_mean_total_reward": score,
+                "best_total_reward": float(best_total),
+            }
+    ep, p = snaps[(len(snaps) - 1) // 2]
+    return p, {"rule": "middle snapshot (no episodes.csv)", "episode": ep}
+
+
+def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
+    """``[{"tier", "spec", "dir", "info"}]``: the policy each tier flies (``dir`` is hashed into the manifest)."""
+    out = []
+    for t in config.tiers:
+        tier, spec = parse_tier(t)
+        info: dict[str, Any] = {}
+        if spec is None:
+            if tier == "expert":
+                d = expert_dir(config.policies)
+                spec = f"sac:{d}"
+                info = {
+                    k: v
+                    for k, v in _read_json(d / "manifest.json").items()
+                    if k in ("episode", "total_reward")
+                }
+            elif tier == "medium":
+                d, info = medium_snapshot(config.policies)
+                spec = f"sac:{d}"
+            else:
+                spec = "random"
+        kind, _, path = spec.partition(":")
+        out.append({"tier": tier, "spec": spec, "dir": path or None, "info": info})
+    return out
+
+
+def arena_for(config: CollectConfig) -> Any:
+    """The ``ArenaConfig`` episodes are collected in (stage-1 arena, then the mode, then ``config.arena``)."""
+    from mmots.envs import make_config
+
+    base = dict(DEFAULT_TRAIN_ARENA)
+    if config.policies is not None:
+        base.update(_read_json(Path(config.policies) / "config.json").get("arena", {}) or {})
+    if config.mode == "game":
+        base.update({"mode": "game", "n_evaders": 1, "evader": None, "paired_targets": None})
+    else:
+        base["mode"] = "train"
+    base.update(config.arena)
+    try:
+        return make_config(base)
+    except ValueError as e:
+        raise ValueError(f"arena.{e}") from e
+
+
+# -- rows ----------------------------------------------------------------------------------------------------
+
+
+def episode_rows(record: Any, episode_id: int, tier: str) -> list[dict[str, Any]]:
+    """One row per agent of a :class:`mmots.rollout.EpisodeRecord` (recorded with ``record=True``)."""
+    rows = []
+    for a in record.agent_ids:
+        terminated = bool(record.terminated[a])
+        rows.append(
+            make_row(
+                observations=record.observations[a],
+                actions=record.actions[a],
+                rewards=record.rewards[a],
+                terminated=terminated,
+                truncated=bool(record.truncated[a])
+                and not terminated,  # a terminal state wins over the time limit
+                episode_id=episode_id,
+                agent_id=a,
+                role="pursuer" if a.startswith("pursuer") else "evader",
+                tier=tier,
+                seed=record.seed,
+                captures=int(record.captures[a]),
+                collided=bool(record.collided[a]),
+            )
+        )
+    return rows
+
+
+@dataclass
+class Collected:
+    """The result of :func:`collect`: the table and everything the manifest records about how it was made."""
+
+    dataset: datasets.Dataset
+    config: dict[str, Any]
+    policies: dict[str, Any]
+    obs_space: tuple[np.ndarray, np.ndarray]
+    collection: dict[str, Any]
+
+
+def collect(config: CollectConfig, *, progress: bool = True) -> Collected:
+    """Roll out every tier of ``config`` and build the table (in memory; see :func:`collect_to_disk`)."""
+    from mmots.envs import pursuit_evasion_v0
+    from mmots.policies import load_policy
+    from mmots.rollout import run_episodes
+
+    arena = arena_for(config)
+    tiers = resolve_tiers(config)
+    evader = load_policy(config.evader) if config.evader else None
+    env = pursuit_evasion_v0.parallel_env(arena)
+    space = env.observation_space(arena.agents[0])
+    obs_space = (np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64))
+    env.close()
+    seeds = [collection_seed(config.seed, k) for k in range(config.episodes)]
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=config.episodes * len(tiers), unit="episode", desc="collect", dynamic_ncols=True)
+    rows: list[dict[str, Any]] = []
+    policies: dict[str, Any] = {}
+    joint_steps = 0
+    t0 = time.perf_counter()
+    for ti, t in enumerate(tiers):
+        policy = load_policy(t["spec"])
+        policies[t["tier"]] = {
+            "spec": t["spec"],
+            "name": getattr(policy, "name", type(policy).__name__),
+            **({"selected": t["info"]} if t["info"] else {}),
+            "files": tree_sha256(t["dir"]) if t["dir"] else {},
+        }
+        for b, start in enumerate(range(0, config.episodes, config.batch_episodes)):
+            batch = seeds[start : start + config.batch_episodes]
+            rng = np.random.default_rng([config.seed, ti, b, _DATA_STREAM])
+            records = run_episodes(arena, policy, batch, evader_policy=evader, record=True, policy_rng=rng)
+            for k, rec in enumerate(records):
+                rows.extend(episode_rows(rec, ti * config.episodes + start + k, t["tier"]))
+                joint_steps += rec.length
+            if bar is not None:
+                bar.update(len(batch))
+                bar.set_postfix(tier=t["tier"], steps_per_s=round(joint_steps / (time.perf_counter() - t0)))
+    rollout_s = time.perf_counter() - t0
+    if bar is not None:
+        bar.close()
+    ds = rows_to_dataset(rows)
+    wall_s = time.perf_counter() - t0
+    collection = {
+        "joint_steps": joint_steps,
+        "rollout_s": round(rollout_s, 3),
+        "wall_s": round(wall_s, 3),
+        "joint_steps_per_s": round(joint_steps / max(rollout_s, 1e-9), 1),
+        "note": "rollout_s: episodes only; wall_s adds building the table (timings vary, the content does not)",
+    }
+    cfg = {**config.to_dict(), "env": arena.to_dict(), "episode_seeds": seeds}
+    return Collected(ds, cfg, policies, obs_space, collection)
+
+
+def collect_to_disk(
+    config: CollectConfig,
+    out: str | Path,
+    *,
+    overwrite: bool = False,
+    command: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """:func:`collect` and save to ``out`` atomically (manifest, card); returns the manifest."""
+    check_out_path(out, overwrite)  # before minutes of rollouts, not after
+    c = collect(config, progress=progress)
+    manifest = save_dataset(
+        c.dataset,
+        out,
+        config=c.config,
+        policies=c.policies,
+        obs_space=c.obs_space,
+        command=command,
+        collection=c.collection,
+        overwrite=overwrite,
+    )
+    return manifest

@@ -1,0 +1,150 @@
+"""Flying a trained MAIDT (or behaviour-cloning) model: a stateful, batched :class:`~mmots.policies.Policy`.
+
+Each slot (one pursuer in one episode) keeps its own context of the last ``K`` steps: returns-to-go, states
+(normalised with the stored statistics), actions, timesteps. This is decentralised execution: a slot sees
+only its own history, so a model trained on two-pursuer data flies a team of any size, one slot per
+pursuer. Every :meth:`~DecisionTransformerPolicy.act` runs ONE forward pass for all slots (every pursuer of
+every parallel episode); slots with shorter histories are left-padded and masked, which gives the same
+actions as flying each slot alone (tested to 1e-5).
+
+Return conditioning follows the paper: a slot starts from the target return (by default the highest
+stage-1 episode return, stored in the model) and :meth:`~DecisionTransformerPolicy.observe` subtracts each
+reward received. The behaviour-cloning model (:class:`BCPolicy`) is the same network trained and flown with
+all returns-to-go set to zero, so it sees only states, actions and timesteps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from transformers import DecisionTransformerModel
+
+from mmots.dt.model import load_model, model_meta
+from mmots.policies import ACT_DIM, OBS_DIM, Policy
+
+
+class DecisionTransformerPolicy(Policy):
+    """MAIDT flown per slot; ``model`` is a ``DecisionTransformerModel`` saved by :func:`mmots.dt.train.train_dt`.
+
+    ``target_return`` (reward units) overrides the stored default target.
+    """
+
+    name = "maidt"
+    #: whether the models this class flies are return-conditioned (False: behaviour cloning)
+    return_conditioned = True
+
+    def __init__(
+        self,
+        model: DecisionTransformerModel,
+        target_return: float | None = None,
+        device: str | torch.device = "cpu",
+    ):
+        meta = model_meta(model)
+        if meta.return_conditioned != self.return_conditioned:
+            other = "DecisionTransformerPolicy ('dt:')" if meta.return_conditioned else "BCPolicy ('bc:')"
+            raise ValueError(
+                f"model: return_conditioned={meta.return_conditioned} does not fit {type(self).__name__}; "
+                f"load it with {other}"
+            )
+        if target_return is not None and not np.isfinite(target_return):
+            raise ValueError(f"target_return: must be finite, got {target_return!r}")
+        self.model = model.to(device).eval()
+        self.device = torch.device(device)
+        self.meta = meta
+        self.context_length = int(meta.context_length)
+        self.max_ep_len = int(model.config.max_ep_len)
+        self.state_mean = np.asarray(meta.state_mean, dtype=np.float32)
+        self.state_std = np.asarray(meta.state_std, dtype=np.float32)
+        self.return_scale = float(meta.return_scale)
+        self.target_return = float(meta.target_return if target_return is None else target_return)
+        self._n = -1
+
+    @classmethod
+    def from_pretrained(
+        cls, path: str | Path, target_return: float | None = None, device: str | torch.device = "cpu"
+    ) -> DecisionTransformerPolicy:
+        """Load a saved model directory (``save_pretrained`` output; nothing else is needed)."""
+        return cls(load_model(path, device), target_return=target_return, device=device)
+
+    # ------------------------------------------------------------------------------------------ episodes
+    def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:
+        """Empty the context of ``len(agent_ids)`` slots and set their return-to-go to the target return."""
+        super().reset(agent_ids, rng)
+        n, k = len(self.agent_ids), self.context_length
+        self._n = n
+        self._states = np.zeros((n, k, OBS_DIM), dtype=np.float32)
+        self._actions = np.zeros((n, k, ACT_DIM), dtype=np.float32)
+        self._rtg = np.zeros((n, k, 1), dtype=np.float32)
+        self._timesteps = np.zeros((n, k), dtype=np.int64)
+        self._mask = np.zeros((n, k), dtype=np.float32)
+        self._t = np.zeros(n, dtype=np.int64)
+        self._return_left = np.full(n, self.target_return, dtype=np.float64)  # unscaled reward units
+        self._done = np.zeros(n, dtype=bool)
+
+    def act(self, obs: np.ndarray, infos: Sequence[Mapping[str, Any]] | None = None) -> np.ndarray:
+        """``float32 [n, 28]`` observations -> ``float32 [n, 2]`` actions, one forward pass for all slots."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if self._n < 0:
+            self.reset([f"slot_{i}" for i in range(len(obs))])
+        if obs.shape != (self._n, OBS_DIM):
+            raise ValueError(f"obs: expected shape ({self._n}, {OBS_DIM}) after reset, got {obs.shape}")
+        finite = np.all(np.isfinite(obs), axis=1)
+        if not np.all(finite | self._done):
+            bad = [self.agent_ids[i] for i in np.flatnonzero(~finite & ~self._done)]
+            raise ValueError(f"obs: NaN or inf for live slots {bad}")
+        obs = np.where(finite[:, None], obs, 0.0)  # an ended slot's stale observation must not poison the batch
+        # slide every context one step left and write the current step at the end
+        for buf in (self._states, self._actions, self._rtg, self._timesteps, self._mask):
+            buf[:, :-1] = buf[:, 1:]
+        self._states[:, -1] = (obs - self.state_mean) / self.state_std
+        self._actions[:, -1] = 0.0  # placeholder: the action token of step t comes after the state token
+        if self.return_conditioned:
+            self._rtg[:, -1, 0] = self._return_left / self.return_scale
+        else:
+            self._rtg[:, -1, 0] = 0.0
+        self._timesteps[:, -1] = np.minimum(self._t, self.max_ep_len - 1)
+        self._mask[:, -1] = 1.0
+        with torch.inference_mode():
+            out = self.model(
+                states=torch.from_numpy(self._states).to(self.device),
+                actions=torch.from_numpy(self._actions).to(self.device),
+                returns_to_go=torch.from_numpy(self._rtg).to(self.device),
+                timesteps=torch.from_numpy(self._timesteps).to(self.device),
+                attention_mask=torch.from_numpy(self._mask).to(self.device),
+                return_dict=True,
+            )
+        actions = out.action_preds[:, -1].float().cpu().numpy()
+        actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
+        self._actions[:, -1] = actions
+        return actions.copy()
+
+    def observe(self, rewards: np.ndarray, dones: np.ndarray) -> None:
+        """Subtract each live slot's reward ``[n]`` from its return-to-go and advance its clock."""
+        if self._n < 0:
+            raise ValueError("observe: called before reset/act")
+        rewards = np.asarray(rewards, dtype=np.float64).reshape(-1)
+        dones = np.asarray(dones, dtype=bool).reshape(-1)
+        if rewards.shape != (self._n,) or dones.shape != (self._n,):
+            raise ValueError(
+                f"observe: expected rewards and dones of shape ({self._n},), got {rewards.shape} and {dones.shape}"
+            )
+        live = ~self._done
+        self._return_left[live] -= np.where(np.isfinite(rewards[live]), rewards[live], 0.0)
+        self._t[live] += 1
+        self._done |= dones
+
+    @property
+    def returns_to_go(self) -> np.ndarray:
+        """``float64 [n]``: each slot's remaining target return (unscaled reward units)."""
+        return self._return_left.copy()
+
+
+class BCPolicy(DecisionTransformerPolicy):
+    """The behaviour-cloning baseline: the same network flown without return conditioning."""
+
+    name = "bc"
+    return_conditioned = False

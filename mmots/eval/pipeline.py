@@ -1,0 +1,400 @@
+"""The reproduce pipeline: stage 1 -> dataset -> stage 2 (+ BC) -> evaluation grid, for every pipeline seed.
+
+``reproduce(profile, out_dir)`` runs, for each pipeline seed ``s`` of the :class:`Profile`:
+
+1. ``sac``   stage 1, the MAISAC experts (``mmots.marl``), seed ``s``;
+2. ``data``  the offline dataset collected with the best experts (``mmots.data``);
+3. ``dt``    stage 2, the Decision Transformer (``mmots.dt``); ``bc``: behaviour cloning on the same table;
+4. ``eval``  the Table 2 grid for every policy of the profile (``dt``, ``bc``, ``sac``, ``scripted``) on the
+   protocol seeded with ``s``, plus the extra evader rows (``flee``, ``static``).
+
+Every stage is a function ``(config, work_dir) -> artefact_dir`` run through :func:`mmots.eval.stages.run_stage`:
+cached by a hash of its configuration (which includes the hashes of its inputs) under ``OUT/stages/`` and
+resumed from its saved artefacts, so an interrupted run continues where it stopped and a finished stage is
+never recomputed. Only the stages the chosen policies need are run (``scripted`` alone needs no training).
+
+The run then writes ``OUT/table2.md``, ``OUT/table2.csv``, ``OUT/cells.csv`` (the tidy per-seed table),
+the figures ``OUT/fig4_sac_returns.png`` .. ``OUT/fig8_success_rate.png`` and ``OUT/run.json``
+(configuration, git commit, library versions, machine, wall-clock per stage).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid
+from mmots.eval.io import atomic_write_json, atomic_write_text
+from mmots.eval.protocol import Protocol
+from mmots.eval.stages import StageFn, StageRun, run_stage
+from mmots.eval.tables import write_table2
+
+POLICIES = ("dt", "bc", "sac", "scripted")
+#: which training stages a policy's evaluation needs
+_NEEDS = {"dt": ("sac", "data", "dt"), "bc": ("sac", "data", "bc"), "sac": ("sac",), "scripted": ()}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Everything a reproduce run does; the presets are in :data:`PROFILES`."""
+
+    name: str
+    seeds: tuple[int, ...] = (0, 1, 2)
+    """pipeline seeds (each one trains, collects, trains stage 2 and evaluates anew)"""
+    policies: tuple[str, ...] = POLICIES
+    """policies evaluated side by side (``dt`` MAIDT, ``bc``, ``sac`` experts, ``scripted``)"""
+    arena: Mapping[str, Any] = field(default_factory=dict)
+    """``ArenaConfig`` fields shared by every stage (e.g. a shorter ``max_steps`` in the smoke profile)"""
+    sac: Mapping[str, Any] = field(default_factory=dict)
+    """stage-1 options (``mmots.marl``)"""
+    data: Mapping[str, Any] = field(default_factory=dict)
+    """collection options (``mmots.data``)"""
+    dt: Mapping[str, Any] = field(default_factory=dict)
+    """``DTConfig`` fields for MAIDT"""
+    bc: Mapping[str, Any] = field(default_factory=dict)
+    """``DTConfig`` fields for the behaviour-cloning baseline"""
+    capture_distances_m: tuple[float, ...] = (6.0, 7.0, 8.0)
+    n_pursuers: tuple[int, ...] = (2, 3, 4)
+    episodes: int = 100
+    """evaluation episodes per cell and seed"""
+    start: str = "fig6"
+    start_jitter_m: float = 5.0
+    eval_max_steps: int = 3000
+    extra_evaders: tuple[str, ...] = ("flee", "static")
+    """evader behaviours evaluated as extra rows, besides the default ``avoid``"""
+    extra_policies: tuple[str, ...] = ("dt", "scripted")
+    """the policies evaluated against the extra evaders"""
+    extra_episodes: int = 100
+    workers: int = 2
+    """evaluation worker processes"""
+
+    def __post_init__(self) -> None:
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds: expected distinct pipeline seeds, got {self.seeds!r}")
+        for p in (*self.policies, *self.extra_policies):
+            if p not in POLICIES:
+                raise ValueError(f"policies: unknown policy {p!r}; expected some of {POLICIES}")
+        if not self.policies:
+            raise ValueError("policies: at least one policy is needed")
+        for name in ("seeds", "policies", "capture_distances_m", "n_pursuers", "extra_evaders", "extra_policies"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        for name in ("arena", "sac", "data", "dt", "bc"):
+            object.__setattr__(self, name, dict(getattr(self, name)))
+        self.protocol(0)  # validates the evaluation fields
+
+    def protocol(self, seed: int, evader: str = "avoid") -> Protocol:
+        """The evaluation protocol of pipeline seed ``seed``."""
+        return Protocol(
+            episodes=self.episodes if evader == "avoid" else self.extra_episodes,
+            seed=seed,
+            start=self.start,
+            start_jitter_m=self.start_jitter_m,
+            evader=evader,
+            max_steps=self.eval_max_steps,
+            arena={k: v for k, v in self.arena.items() if k not in ("max_steps",)},
+        )
+
+    def grid(self, seed: int, evader: str = "avoid") -> Grid:
+        return Grid(self.capture_distances_m, self.n_pursuers, self.protocol(seed, evader))
+
+    def replace(self, **changes: Any) -> Profile:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+PROFILES: dict[str, Profile] = {
+    # CI: every stage runs, tiny; checks plumbing, not results (<= 2 min on the 2-core machine).
+    "smoke": Profile(
+        name="smoke",
+        seeds=(0,),
+        arena={"max_steps": 100},
+        sac={"timesteps": 300, "checkpoint_every": 1000,
+             "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 5000,
+                     "policy_kwargs": {"net_arch": [32, 32]}}},
+        data={"episodes": 2},
+        dt={"max_steps": 20, "batch_size": 8, "hidden_size": 32, "n_layer": 1, "context_length": 5,
+            "eval_steps": 10, "logging_steps": 5, "warmup_steps": 5},
+        bc={"max_steps": 20, "batch_size": 8, "hidden_size": 32, "n_layer": 1, "context_length": 5,
+            "eval_steps": 10, "logging_steps": 5, "warmup_steps": 5},
+        episodes=2,
+        eval_max_steps=100,
+        extra_evaders=("flee",),
+        extra_policies=("scripted",),
+        extra_episodes=2,
+        workers=1,
+    ),
+    # A real but small run (<= 10 min): one seed, short training, 20 episodes per cell.
+    "quick": Profile(
+        name="quick",
+        seeds=(0,),
+        sac={"episodes": 20},
+        data={"episodes": 20},
+        dt={"max_steps": 500},
+        bc={"max_steps": 500},
+        episodes=20,
+        eval_max_steps=1000,
+        extra_episodes=10,
+    ),
+    # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h).
+    "full": Profile(name="full"),
+}
+
+
+def get_profile(name: str) -> Profile:
+    """The preset :class:`Profile` called ``name``."""
+    if name not in PROFILES:
+        raise ValueError(f"profile: expected one of {sorted(PROFILES)}, got {name!r}")
+    return PROFILES[name]
+
+
+# --------------------------------------------------------------------------------------------- stages
+def _input(config: Mapping[str, Any], name: str) -> Path:
+    return Path(config["inputs"][name])
+
+
+def stage_sac(config: Mapping[str, Any], work: Path) -> Path:
+    """Stage 1: train the MAISAC experts (``mmots.marl.train_sac``); returns the ``train-sac`` directory.
+
+    An interrupted run resumes from its last whole-team checkpoint inside ``work``.
+    """
+    from mmots.marl.config import TrainSACConfig
+    from mmots.marl.train import train_sac
+
+    opts = dict(config["options"])
+    arena = {**dict(opts.pop("arena", {})), **dict(config["arena"])}
+    cfg = TrainSACConfig.from_dict({**opts, "arena": arena, "seed": int(config["seed"]),
+                                    "progress_bar": bool(config.get("progress", False))})
+    out = work / "run"
+    manifest = out / "manifest.json"
+    if not (manifest.is_file() and json.loads(manifest.read_text()).get("status") == "complete"):
+        train_sac(cfg, out, resume=True)  # with no checkpoint yet, resume=True starts fresh
+    return out
+
+
+def stage_data(config: Mapping[str, Any], work: Path) -> Path:
+    """Collect the offline dataset with the best stage-1 experts; returns the dataset directory."""
+    raise NotImplementedError("collection is wired in once mmots.data has its public API")
+
+
+def _train_stage2(config: Mapping[str, Any], work: Path, bc: bool) -> Path:
+    from mmots.dt.config import DTConfig
+    from mmots.dt.train import train_bc, train_dt
+
+    fields = {**config["options"], "seed": int(config["seed"])}
+    train = train_bc if bc else train_dt
+    out = work / "model"
+    if not (out / "manifest.json").is_file():  # train_dt commits atomically: a manifest means a finished model
+        train(str(_input(config, "data")), out, DTConfig(**fields), progress=bool(config.get("progress", False)))
+    return out
+
+
+def stage_dt(config: Mapping[str, Any], work: Path) -> Path:
+    """Stage 2: train MAIDT on the dataset; returns the model directory ``dt:DIR`` loads."""
+    return _train_stage2(config, work, bc=False)
+
+
+def stage_bc(config: Mapping[str, Any], work: Path) -> Path:
+    """The behaviour-cloning baseline on the same dataset; returns the model directory ``bc:DIR`` loads."""
+    return _train_stage2(config, work, bc=True)
+
+
+def policy_spec(policy: str, inputs: Mapping[str, str]) -> str:
+    """The ``KIND:PATH`` string of ``policy`` given the artefact paths of its training stages."""
+    return policy if policy == "scripted" else f"{policy}:{inputs[policy]}"
+
+
+def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
+    """Evaluate one policy over the grid; writes a :class:`~mmots.eval.grid.GridResult` into ``work``."""
+    grid = Grid.from_dict(config["grid"])
+    result = evaluate_grid(policy_spec(config["policy"], config["inputs"]), grid, name=config["policy"],
+                           pipeline_seed=int(config["seed"]), workers=int(config.get("workers", 1)),
+                           progress=bool(config.get("progress", False)))
+    return result.save(work)
+
+
+DEFAULT_STAGES: dict[str, StageFn] = {
+    "sac": stage_sac, "data": stage_data, "dt": stage_dt, "bc": stage_bc, "eval": stage_eval,
+}
+
+
+# --------------------------------------------------------------------------------------------- the run
+@dataclass
+class ReproduceResult:
+    """What :func:`reproduce` produced."""
+
+    out_dir: Path
+    rows: list[dict[str, Any]]
+    stages: list[StageRun]
+    files: dict[str, Path]
+
+
+def reproduce(
+    profile: str | Profile,
+    out_dir: str | Path,
+    *,
+    stages: Mapping[str, StageFn] | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = print,
+) -> ReproduceResult:
+    """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
+
+    ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``, ``bc``, ``eval``), e.g. in tests.
+    """
+    prof = get_profile(profile) if isinstance(profile, str) else profile
+    fns = {**DEFAULT_STAGES, **(stages or {})}
+    out = Path(out_dir)
+    root = out / "stages"
+    t_start = time.perf_counter()
+    runs: list[StageRun] = []
+    grids: list[tuple[str, int, str, StageRun]] = []  # (policy, seed, evader, eval stage)
+
+    def stage(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun]) -> StageRun:
+        # The cache key holds the inputs' keys; the function gets their paths (which may move with OUT).
+        keyed = {**config, "inputs": {k: r.key for k, r in inputs.items()}}
+        fn = fns[name]
+
+        def call(cfg: Mapping[str, Any], work: Path) -> Any:
+            return fn({**cfg, "inputs": {k: str(r.artefact) for k, r in inputs.items()},
+                       "progress": progress}, work)
+
+        run = run_stage(root, name, keyed, call, log=log)
+        runs.append(run)
+        return run
+
+    evaluated = set(prof.policies) | set(prof.extra_policies if prof.extra_evaders else ())
+    needed = {s for p in evaluated for s in _NEEDS[p]}
+    for seed in prof.seeds:
+        arena = dict(prof.arena)
+        trained: dict[str, StageRun] = {}
+        if "sac" in needed:
+            trained["sac"] = stage("sac", {"seed": seed, "arena": arena, "options": prof.sac}, {})
+        if "data" in needed:
+            trained["data"] = stage("data", {"seed": seed, "arena": arena, "options": prof.data},
+                                    {"sac": trained["sac"]})
+        for kind in ("dt", "bc"):
+            if kind in needed:
+                trained[kind] = stage(kind, {"seed": seed, "options": getattr(prof, kind)}, {"data": trained["data"]})
+        for evader in ("avoid", *prof.extra_evaders):
+            for policy in prof.policies if evader == "avoid" else prof.extra_policies:
+                inputs = {policy: trained[policy]} if policy in trained else {}
+                config = {"seed": seed, "policy": policy, "grid": prof.grid(seed, evader).to_dict(),
+                          "workers": prof.workers}
+                grids.append((policy, seed, evader, stage("eval", config, inputs)))
+
+    results = [GridResult.load(run.artefact) for *_, run in grids]
+    rows = [r for g in results for r in g.rows()]
+    files = write_report(out, prof, rows, results, runs, time.perf_counter() - t_start)
+    if log:
+        log(f"reproduce: wrote {', '.join(sorted(p.name for p in files.values()))} to {out}")
+    return ReproduceResult(out, rows, runs, files)
+
+
+# --------------------------------------------------------------------------------------------- the report
+def write_report(
+    out: Path,
+    prof: Profile,
+    rows: Sequence[Mapping[str, Any]],
+    results: Sequence[GridResult],
+    runs: Sequence[StageRun],
+    wall_s: float,
+) -> dict[str, Path]:
+    """Write the tables, the figures and ``run.json`` of a finished pipeline."""
+    from mmots.eval import figures
+
+    files: dict[str, Path] = {}
+    files["table2_md"], files["table2_csv"] = write_table2(rows, out)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    files["cells_csv"] = atomic_write_text(out / "cells.csv", buf.getvalue())
+
+    sac_runs = [r for r in runs if r.name == "sac"]
+    csvs = [p for r in sac_runs for p in sorted(r.root.rglob("episodes.csv"))[:1]]
+    if csvs:
+        files["fig4"] = figures.fig4_sac_returns(csvs, out / "fig4_sac_returns.png")
+    dt_runs = [r for r in runs if r.name == "dt"]
+    if dt_runs and (dt_runs[0].artefact / "log_history.json").is_file():
+        history = json.loads((dt_runs[0].artefact / "log_history.json").read_text())
+        files["fig5"] = figures.fig5_dt_loss(history, out / "fig5_dt_loss.png")
+    # Figs. 6 and 7 show MAIDT (the paper's subject) on the paper's example cell, else the first policy.
+    featured = _featured(results, prof)
+    if featured is not None:
+        cell = featured.cell(*FIGURE_CELL) if FIGURE_CELL in _cells(featured) else featured.cells[-1]
+        label = f"{featured.policy}, {cell.capture_distance_m:g} m, {cell.n_pursuers} pursuers, seed {featured.pipeline_seed}"
+        if cell.sample is not None:
+            files["fig6"] = figures.fig6_trajectory(
+                cell.sample, featured.grid.protocol.arena_config(cell.capture_distance_m, cell.n_pursuers),
+                out / "fig6_trajectory.png", title=f"Fig. 6 — one evaluation episode ({label})")
+        files["fig7"] = figures.fig7_per_uav_returns(
+            [o.returns for o in cell.outcomes], out / "fig7_per_uav_returns.png",
+            title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})")
+    files["fig8"] = figures.fig8_success_bars(rows, out / "fig8_success_rate.png")
+    files["run_json"] = atomic_write_json(out / "run.json", run_info(prof, runs, wall_s))
+    return files
+
+
+def _cells(result: GridResult) -> set[tuple[float, int]]:
+    return {(c.capture_distance_m, c.n_pursuers) for c in result.cells}
+
+
+def _featured(results: Sequence[GridResult], prof: Profile) -> GridResult | None:
+    default = [r for r in results if r.grid.protocol.evader == "avoid"]
+    for policy in prof.policies:
+        for r in default:
+            if r.policy == policy:
+                return r
+    return default[0] if default else None
+
+
+def _git_commit() -> str:
+    try:
+        here = Path(__file__).resolve().parent
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10)
+        commit = out.stdout.strip() if out.returncode == 0 else "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=here, capture_output=True, text=True, timeout=10)
+        return commit + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of the libraries a result depends on."""
+    from importlib import metadata
+
+    names = ("mmots", "numpy", "torch", "stable-baselines3", "gymnasium", "pettingzoo", "pymunk", "transformers",
+             "datasets", "matplotlib")
+    out = {"python": sys.version.split()[0]}
+    for n in names:
+        try:
+            out[n] = metadata.version(n)
+        except metadata.PackageNotFoundError:
+            out[n] = "not installed"
+    return out
+
+
+def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str, Any]:
+    """The content of ``run.json``."""
+    return {
+        "profile": prof.to_dict(),
+        "git_commit": _git_commit(),
+        "versions": library_versions(),
+        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                    "cpu_count": os.cpu_count(), "hostname": platform.node()},
+        "wall_s": wall_s,
+        "stages": [{"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds} for r in runs],
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }

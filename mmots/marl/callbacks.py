@@ -1,0 +1,274 @@
+"""Team callbacks of the multi-agent manager: episodes.csv, best policy, checkpoints, TensorBoard, progress.
+
+They see the joint episode (an :class:`mmots.marl.manager.EpisodeRecord`) after every finished episode.
+Per-agent events go to ordinary SB3 callbacks (``agent_callbacks`` of :meth:`MultiAgentSAC.learn`).
+Each team callback's ``state_dict`` is stored in checkpoints so that a resumed run carries on exactly
+(the best return so far, the number of CSV rows committed).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from mmots.marl.checkpoint import save_checkpoint, write_json_atomic
+from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
+from mmots.marl.normalize import normalization_of, write_normalization
+
+BEST_MANIFEST = "manifest.json"
+
+
+def episode_columns(agents: Sequence[str]) -> list[str]:
+    """Column names of ``episodes.csv`` for these agents."""
+    cols = ["episode", "seed", "length", "total_reward", "terminated", "truncated", "num_timesteps", "wall_s"]
+    for a in agents:
+        cols += [f"return_{a}", f"captures_{a}", f"collisions_{a}"]
+    return cols
+
+
+def episode_row(record: EpisodeRecord, agents: Sequence[str]) -> dict[str, Any]:
+    """One ``episodes.csv`` row for a finished episode."""
+    row: dict[str, Any] = {
+        "episode": record.episode,
+        "seed": record.seed,
+        "length": record.length,
+        "total_reward": record.total_reward,
+        "terminated": int(record.terminated),
+        "truncated": int(record.truncated),
+        "num_timesteps": record.num_timesteps,
+        "wall_s": round(record.wall_s, 3),
+    }
+    for a in agents:
+        row[f"return_{a}"] = record.returns.get(a, 0.0)
+        row[f"captures_{a}"] = record.captures.get(a, 0)
+        row[f"collisions_{a}"] = record.collisions.get(a, 0)
+    return row
+
+
+class EpisodeCSVLogger(TeamCallback):
+    """Append one row per finished episode to ``path`` (flushed each time; truncated back on resume)."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.rows = 0
+
+    def on_training_start(self) -> None:
+        self.agents = list(self.manager.env.possible_agents)
+        self.columns = episode_columns(self.agents)
+        if self.rows == 0 or not self.path.exists():
+            self._rewrite([])
+        else:
+            # keep exactly the rows committed at the checkpoint we resumed from (later ones are replayed)
+            with open(self.path, newline="") as f:
+                kept = list(csv.DictReader(f))[: self.rows]
+            self._rewrite(kept)
+
+    def _rewrite(self, rows: list[dict[str, Any]]) -> None:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=self.columns)
+        w.writeheader()
+        w.writerows(rows)
+        tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        tmp.write_text(buf.getvalue())
+        os.replace(tmp, self.path)
+        self.rows = len(rows)
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        with open(self.path, "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=self.columns).writerow(episode_row(record, self.agents))
+            f.flush()
+        self.rows += 1
+        return True
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"rows": self.rows}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.rows = int(state.get("rows", 0))
+
+
+def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapping[str, Any]) -> Path:
+    """Save every learner as ``<agent_id>.zip`` + ``normalization.json`` + ``manifest.json`` (last),
+    atomically replacing ``directory`` (written to a temporary sibling, then swapped in)."""
+    directory = Path(directory)
+    directory.parent.mkdir(parents=True, exist_ok=True)
+    tmp = directory.with_name(f".{directory.name}.tmp-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    norms = {}
+    for a, m in manager.models.items():
+        m.save(tmp / f"{a}.zip")
+        norms[a] = normalization_of(m)
+    first = next(iter(norms.values()))
+    write_normalization(tmp, first)
+    manifest = {
+        "kind": "mmots.marl.policies",
+        "learners": list(manager.learner_ids),
+        "files": {a: f"{a}.zip" for a in manager.learner_ids},
+        "normalization": "normalization.json",
+        "same_normalization": all(n == first for n in norms.values()),
+        **dict(info),
+    }
+    write_json_atomic(tmp / BEST_MANIFEST, manifest)
+    if directory.exists():
+        old = directory.with_name(f".{directory.name}.old-{os.getpid()}")
+        if old.exists():
+            shutil.rmtree(old)
+        os.replace(directory, old)
+        os.replace(tmp, directory)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, directory)
+    return directory
+
+
+class BestPolicyCallback(TeamCallback):
+    """Save the learners after the episode with the highest total reward so far as ``directory``
+    (the paper's optimal policy pi*): the weights as they are at the end of that episode."""
+
+    def __init__(self, directory: str | os.PathLike):
+        self.directory = Path(directory)
+        self.best_total_reward = float("-inf")
+        self.best_episode = -1
+        self.saves = 0
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        if record.total_reward > self.best_total_reward:
+            self.best_total_reward = record.total_reward
+            self.best_episode = record.episode
+            save_models(
+                self.manager,
+                self.directory,
+                {
+                    "episode": record.episode,
+                    "total_reward": record.total_reward,
+                    "returns": record.returns,
+                    "captures": record.captures,
+                    "collisions": record.collisions,
+                    "length": record.length,
+                    "num_timesteps": record.num_timesteps,
+                    "seed": self.manager.seed,
+                },
+            )
+            self.saves += 1
+        return True
+
+    def state_dict(self) -> dict[str, Any]:
+        best = self.best_total_reward
+        return {"best_total_reward": None if best == float("-inf") else best, "best_episode": self.best_episode}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        v = state.get("best_total_reward")
+        self.best_total_reward = float("-inf") if v is None else float(v)
+        self.best_episode = int(state.get("best_episode", -1))
+
+
+class CheckpointCallback(TeamCallback):
+    """Write a whole-team checkpoint every ``every_episodes`` episodes and at the end of training.
+
+    The other team callbacks of the run (``manager.team_callbacks``) have their ``state_dict`` stored in it.
+    """
+
+    def __init__(self, root: str | os.PathLike, every_episodes: int = 5, keep: int = 2):
+        if not isinstance(every_episodes, int) or every_episodes < 1:
+            raise ValueError(f"checkpoint_every: expected an integer >= 1, got {every_episodes!r}")
+        self.root = Path(root)
+        self.every = every_episodes
+        self.keep = keep
+        self.last_saved = -1
+        self.saves = 0
+
+    def _save(self) -> None:
+        team = getattr(self.manager, "team_callbacks", [])
+        extra = {"callbacks": {callback_key(cb, i): cb.state_dict() for i, cb in enumerate(team)}}
+        save_checkpoint(self.manager, self.root, extra=extra, keep=self.keep)
+        self.last_saved = self.manager.num_episodes
+        self.saves += 1
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        if self.manager.num_episodes % self.every == 0:
+            self._save()
+        return True
+
+    def on_training_end(self) -> None:
+        if not self.manager._in_episode and self.last_saved != self.manager.num_episodes:
+            self._save()
+
+
+def callback_key(cb: TeamCallback, index: int) -> str:
+    """The key of a team callback's state in a checkpoint (its position and class name)."""
+    return f"{index}:{type(cb).__name__}"
+
+
+class TeamTensorBoard(TeamCallback):
+    """TensorBoard scalars per episode under ``log_dir`` (``team/total_reward``, per-agent returns, ...)."""
+
+    def __init__(self, log_dir: str | os.PathLike):
+        self.log_dir = str(log_dir)
+        self.logger = None
+
+    def on_training_start(self) -> None:
+        from stable_baselines3.common.logger import configure
+
+        self.logger = configure(self.log_dir, ["tensorboard"])
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        lg = self.logger
+        lg.record("team/total_reward", record.total_reward)
+        lg.record("team/length", record.length)
+        lg.record("team/captures", sum(record.captures[a] for a in self.manager.learner_ids))
+        lg.record("team/collisions", sum(record.collisions.values()))
+        for a in self.manager.learner_ids:
+            lg.record(f"agents/{a}/return", record.returns[a])
+            lg.record(f"agents/{a}/captures", record.captures[a])
+        lg.dump(step=record.num_timesteps)
+        return True
+
+    def on_training_end(self) -> None:
+        if self.logger is not None:
+            self.logger.close()
+
+
+class TeamProgressBar(TeamCallback):
+    """A tqdm progress bar over joint steps (``unit="step"``) or episodes (``unit="episode"``)."""
+
+    def __init__(self, total: int, unit: str = "step", disable: bool = False):
+        if unit not in ("step", "episode"):
+            raise ValueError(f"unit: expected 'step' or 'episode', got {unit!r}")
+        self.total, self.unit, self.disable = total, unit, disable
+        self.bar = None
+        self.best = float("-inf")
+
+    def on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        done = self.manager.num_timesteps if self.unit == "step" else self.manager.num_episodes
+        self.bar = tqdm(total=self.total, initial=done, unit=self.unit, disable=self.disable, dynamic_ncols=True)
+
+    def on_step(self) -> bool:
+        if self.unit == "step":
+            self.bar.update(1)
+        return True
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        self.best = max(self.best, record.total_reward)
+        if self.unit == "episode":
+            self.bar.update(1)
+        self.bar.set_postfix(ep=record.episode, total=round(record.total_reward), best=round(self.best))
+        return True
+
+    def on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def read_best_manifest(directory: str | os.PathLike) -> dict[str, Any]:
+    """The manifest of a saved policy set (``best/`` or ``final/``)."""
+    return json.loads((Path(directory) / BEST_MANIFEST).read_text())

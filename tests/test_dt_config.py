@@ -1,0 +1,71 @@
+"""Specifications of the stage-2 settings (mmots.dt.config) and the train-dt command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+
+import pytest
+
+from mmots.dt import _cli
+from mmots.dt.config import DTConfig
+
+
+def test_defaults_follow_the_paper_and_usual_dt_settings():
+    c = DTConfig()
+    assert (c.context_length, c.n_layer, c.n_head, c.hidden_size) == (20, 3, 1, 128)
+    assert (c.learning_rate, c.dropout, c.max_steps) == (1e-4, 0.1, 5000)
+    assert c.max_ep_len > 3000
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("context_length", 0),
+        ("hidden_size", -8),
+        ("n_head", 3),  # does not divide hidden_size 128
+        ("dropout", 1.0),
+        ("eval_fraction", 0.0),
+        ("learning_rate", float("nan")),
+        ("max_steps", 2.5),
+        ("batch_size", True),
+        ("return_scale", 0.0),
+        ("role", "referee"),
+        ("max_ep_len", 10),  # not above context_length 20
+    ],
+)
+def test_bad_values_raise_naming_the_field_and_value(field, value):
+    with pytest.raises(ValueError, match=re.escape(f"DTConfig.{field}") + ".*" + re.escape(repr(value))):
+        DTConfig(**{field: value})
+
+
+def test_unknown_field_is_refused_by_name():
+    with pytest.raises(ValueError, match="DTConfig.n_layers"):
+        DTConfig.from_dict({"n_layers": 2})
+
+
+def test_every_field_has_a_help_line():
+    assert all(text for text in DTConfig.help().values())
+
+
+def test_config_file_and_command_line_overrides(tmp_path):
+    f = tmp_path / "dt.json"
+    f.write_text(json.dumps({"hidden_size": 64, "max_steps": 7}))
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    _cli.register(sub)
+    args = parser.parse_args(
+        ["train-bc", "--dataset", "d", "--out", "m", "--config", str(f), "--steps", "9", "--set", "dropout=0.0"]
+    )
+    c = _cli.config_from_args(args)
+    assert (c.hidden_size, c.max_steps, c.dropout, c.return_conditioned) == (64, 9, 0.0, False)
+    args = parser.parse_args(["train-dt", "--dataset", "d", "--out", "m", "--seed", "4"])
+    assert _cli.config_from_args(args).seed == 4 and _cli.config_from_args(args).return_conditioned
+
+
+def test_toml_config_file_is_read(tmp_path):
+    f = tmp_path / "dt.toml"
+    f.write_text("[dt]\ncontext_length = 8\nbatch_size = 16\n")
+    c = DTConfig.from_file(f)
+    assert (c.context_length, c.batch_size) == (8, 16)

@@ -1,0 +1,109 @@
+"""Specifications of the reproduce pipeline (mmots.eval.pipeline) with stand-in training stages."""
+
+import csv
+import json
+
+import pytest
+from PIL import Image
+
+from mmots.eval.grid import Grid, evaluate_grid
+from mmots.eval.pipeline import PROFILES, Profile, get_profile, reproduce
+
+
+def _tiny(**changes):
+    base = Profile(name="test", seeds=(0,), capture_distances_m=(6.0, 8.0), n_pursuers=(2, 4), episodes=2,
+                   eval_max_steps=30, extra_evaders=("flee",), extra_policies=("dt",), extra_episodes=2, workers=1)
+    return base.replace(**changes)
+
+
+class Stages:
+    """Stand-in stage functions that count their calls; ``eval`` flies the scripted pursuer under each name."""
+
+    def __init__(self, fail_once=()):
+        self.calls = {k: 0 for k in ("sac", "data", "dt", "bc", "eval")}
+        self.fail_once = set(fail_once)
+
+    def _train(self, name):
+        def fn(config, work):
+            self.calls[name] += 1
+            if name in self.fail_once:
+                self.fail_once.discard(name)
+                raise KeyboardInterrupt(f"{name} interrupted")
+            assert all(p for p in config["inputs"].values())  # upstream artefact paths are given
+            if name == "sac":
+                (work / "episodes.csv").write_text("episode,return_pursuer_0,return_pursuer_1\n0,1,2\n1,3,4\n")
+            if name == "dt":
+                (work / "log_history.json").write_text(json.dumps([{"step": 1, "loss": 1.0}, {"step": 2, "loss": 0.5}]))
+            return work
+
+        return fn
+
+    def _eval(self, config, work):
+        self.calls["eval"] += 1
+        grid = Grid.from_dict(config["grid"])
+        return evaluate_grid("scripted", grid, name=config["policy"], pipeline_seed=config["seed"],
+                             progress=False).save(work)
+
+    def mapping(self):
+        return {**{k: self._train(k) for k in ("sac", "data", "dt", "bc")}, "eval": self._eval}
+
+
+def _png(path):
+    with Image.open(path) as im:
+        im.verify()
+        return im.format == "PNG"
+
+
+def test_pipeline_writes_table_figures_and_run_json(tmp_path):
+    stages = Stages()
+    result = reproduce(_tiny(), tmp_path, stages=stages.mapping(), progress=False, log=None)
+    assert stages.calls == {"sac": 1, "data": 1, "dt": 1, "bc": 1, "eval": 4 + 1}
+    with open(tmp_path / "table2.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4 + 4  # avoid rows, then the flee rows
+    assert {"dt_mean_pct", "bc_mean_pct", "sac_mean_pct", "scripted_mean_pct", "paper_mean_pct"} <= set(rows[0])
+    for name in ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate"):
+        assert _png(tmp_path / f"{name}.png"), name
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert {"profile", "git_commit", "versions", "machine", "stages"} <= set(run)
+    assert all(s["seconds"] >= 0 for s in run["stages"]) and result.files["table2_md"].is_file()
+
+
+def test_interrupted_run_resumes_without_recomputing_finished_stages(tmp_path):
+    stages = Stages(fail_once={"dt"})
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(_tiny(), tmp_path, stages=stages.mapping(), progress=False, log=None)
+    assert stages.calls == {"sac": 1, "data": 1, "dt": 1, "bc": 0, "eval": 0}
+    reproduce(_tiny(), tmp_path, stages=stages.mapping(), progress=False, log=None)
+    assert stages.calls == {"sac": 1, "data": 1, "dt": 2, "bc": 1, "eval": 5}
+    again = reproduce(_tiny(), tmp_path, stages=stages.mapping(), progress=False, log=None)
+    assert stages.calls == {"sac": 1, "data": 1, "dt": 2, "bc": 1, "eval": 5}  # everything cached
+    assert all(run.cached for run in again.stages)
+
+
+def test_changing_the_evaluation_reruns_only_the_evaluation(tmp_path):
+    stages = Stages()
+    reproduce(_tiny(), tmp_path, stages=stages.mapping(), progress=False, log=None)
+    reproduce(_tiny(episodes=3), tmp_path, stages=stages.mapping(), progress=False, log=None)
+    assert stages.calls == {"sac": 1, "data": 1, "dt": 1, "bc": 1, "eval": 4 + 4}  # flee rows unchanged
+
+
+def test_scripted_alone_needs_no_training(tmp_path):
+    stages = Stages()
+    reproduce(_tiny(policies=("scripted",), extra_policies=("scripted",)), tmp_path, stages=stages.mapping(),
+              progress=False, log=None)
+    assert stages.calls == {"sac": 0, "data": 0, "dt": 0, "bc": 0, "eval": 2}
+
+
+def test_profiles_follow_the_protocol_sizes():
+    full = get_profile("full")
+    assert (full.seeds, full.episodes, len(full.capture_distances_m) * len(full.n_pursuers)) == ((0, 1, 2), 100, 9)
+    assert set(PROFILES) == {"smoke", "quick", "full"}
+    with pytest.raises(ValueError, match="profile"):
+        get_profile("huge")
+
+
+@pytest.mark.parametrize(("field", "value"), [("policies", ("gpt",)), ("seeds", (1, 1)), ("episodes", 0)])
+def test_bad_profile_raises_value_error_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        _tiny(**{field: value})
