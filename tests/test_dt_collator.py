@@ -26,7 +26,9 @@ def hand_table() -> datasets.Dataset:
     for ep, (agent, role, T) in enumerate([("pursuer_0", "pursuer", 3), ("pursuer_0", "pursuer", 5)]):
         rows.append((ep, agent, role, T))
     rows.append((1, "evader_0", "evader", 4))
-    cols: dict[str, list] = {k: [] for k in ("observations", "actions", "returns_to_go", "timesteps", "rewards")}
+    cols: dict[str, list] = {
+        k: [] for k in ("observations", "actions", "returns_to_go", "timesteps", "rewards")
+    }
     cols.update(episode_id=[], agent_id=[], role=[], episode_return=[])
     for ep, agent, role, T in rows:
         obs = np.zeros((T, 28), dtype=np.float32)

@@ -12,11 +12,16 @@ from mmots.dt import _cli
 from mmots.dt.config import DTConfig
 
 
-def test_defaults_follow_the_paper_and_usual_dt_settings():
+def test_defaults_keep_the_paper_schedule_with_the_measured_model_size():
     c = DTConfig()
-    assert (c.context_length, c.n_layer, c.n_head, c.hidden_size) == (20, 3, 1, 128)
-    assert (c.learning_rate, c.dropout, c.max_steps) == (1e-4, 0.1, 5000)
+    assert (c.context_length, c.n_layer, c.n_head, c.hidden_size) == (10, 3, 1, 64)
+    assert (c.learning_rate, c.dropout, c.max_steps, c.batch_size) == (1e-4, 0.1, 5000, 64)
     assert c.max_ep_len > 3000
+
+
+def test_paper_preset_is_the_usual_decision_transformer():
+    c = DTConfig.paper(seed=2)
+    assert (c.context_length, c.n_layer, c.n_head, c.hidden_size, c.seed) == (20, 3, 1, 128, 2)
 
 
 @pytest.mark.parametrize(
@@ -56,7 +61,19 @@ def test_config_file_and_command_line_overrides(tmp_path):
     sub = parser.add_subparsers()
     _cli.register(sub)
     args = parser.parse_args(
-        ["train-bc", "--dataset", "d", "--out", "m", "--config", str(f), "--steps", "9", "--set", "dropout=0.0"]
+        [
+            "train-bc",
+            "--dataset",
+            "d",
+            "--out",
+            "m",
+            "--config",
+            str(f),
+            "--steps",
+            "9",
+            "--set",
+            "dropout=0.0",
+        ]
     )
     c = _cli.config_from_args(args)
     assert (c.hidden_size, c.max_steps, c.dropout, c.return_conditioned) == (64, 9, 0.0, False)

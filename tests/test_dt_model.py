@@ -51,7 +51,7 @@ def predict(model, x) -> torch.Tensor:
 
 
 def test_built_model_uses_hidden_size_tanh_and_a_long_timestep_table():
-    m = build_model(DTConfig(), tiny_meta(context_length=20))
+    m = build_model(DTConfig.paper(), tiny_meta(context_length=20))
     assert m.config.hidden_size == 128 and m.config.n_layer == 3 and m.config.n_head == 1
     assert m.config.action_tanh and m.config.max_ep_len > 3000
     assert m.config.state_dim == 28 and m.config.act_dim == 2

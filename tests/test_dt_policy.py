@@ -74,8 +74,9 @@ def test_batched_actions_equal_one_slot_at_a_time(models):
 def test_one_forward_pass_per_act_for_all_slots(models):
     p = DecisionTransformerPolicy.from_pretrained(models[0])
     sizes = []
-    p.model.register_forward_hook(lambda mod, args, kwargs, out: sizes.append(kwargs["states"].shape[0]),
-                                  with_kwargs=True)
+    p.model.register_forward_hook(
+        lambda mod, args, kwargs, out: sizes.append(kwargs["states"].shape[0]), with_kwargs=True
+    )
     fly(p, 8, 3)
     assert sizes == [8, 8, 8]
 
@@ -102,7 +103,9 @@ def test_return_to_go_starts_at_the_stored_target_and_drops_by_each_reward(model
     p.observe(np.array([2.0, 2.0], np.float32), np.array([False, True]))  # slot 1 has ended: ignored
     np.testing.assert_allclose(p.returns_to_go, [target - 82.0, target + 2.0])
     # and the model sees it: the newest return token is the scaled remaining return
-    np.testing.assert_allclose(p._rtg[:, -1, 0], np.array([target - 80.0, target + 2.0]) / p.return_scale, rtol=1e-6)
+    np.testing.assert_allclose(
+        p._rtg[:, -1, 0], np.array([target - 80.0, target + 2.0]) / p.return_scale, rtol=1e-6
+    )
 
 
 def test_target_return_conditions_the_actions_of_maidt_but_not_bc(models):
@@ -148,16 +151,35 @@ def test_a_team_of_four_flies_a_model_trained_on_two_pursuers(tmp_path):
     arena = {"n_pursuers": 2, "mode": "game", "max_steps": 25}
     recs = rollout.run_episodes(arena, load_policy("scripted"), seeds=[0, 1, 2])
     rows = [
-        data.make_row(observations=r.observations[a], actions=r.actions[a], rewards=r.rewards[a],
-                      terminated=r.terminated[a], truncated=not r.terminated[a], episode_id=e, agent_id=a,
-                      role="pursuer", tier="expert", seed=r.seed, captures=r.captures[a], collided=r.collided[a])
-        for e, r in enumerate(recs) for a in r.pursuers
+        data.make_row(
+            observations=r.observations[a],
+            actions=r.actions[a],
+            rewards=r.rewards[a],
+            terminated=r.terminated[a],
+            truncated=not r.terminated[a],
+            episode_id=e,
+            agent_id=a,
+            role="pursuer",
+            tier="expert",
+            seed=r.seed,
+            captures=r.captures[a],
+            collided=r.collided[a],
+        )
+        for e, r in enumerate(recs)
+        for a in r.pursuers
     ]
     obs = np.concatenate([row["observations"] for row in rows])
     table = data.rows_to_dataset(rows)
-    model = train_dt(table, tmp_path / "m", TINY.replace(max_steps=5, eval_steps=5, batch_size=8), progress=False,
-                     obs_mean=obs.mean(0), obs_std=obs.std(0), max_return=max(r["episode_return"] for r in rows),
-                     arena=arena)
+    model = train_dt(
+        table,
+        tmp_path / "m",
+        TINY.replace(max_steps=5, eval_steps=5, batch_size=8),
+        progress=False,
+        obs_mean=obs.mean(0),
+        obs_std=obs.std(0),
+        max_return=max(r["episode_return"] for r in rows),
+        arena=arena,
+    )
     policy = DecisionTransformerPolicy.from_pretrained(model.path)
     assert policy.meta.arena["n_pursuers"] == 2
     team = rollout.run_episodes({**arena, "n_pursuers": 4, "max_steps": 10}, policy, seeds=[5, 6])
@@ -168,4 +190,6 @@ def test_a_team_of_four_flies_a_model_trained_on_two_pursuers(tmp_path):
     # every slot's return-to-go went down by exactly the rewards its pursuer received
     left = policy.returns_to_go.reshape(2, 4)
     for e, rec in enumerate(team):
-        np.testing.assert_allclose(left[e], [policy.target_return - rec.returns[a] for a in rec.pursuers], rtol=1e-6)
+        np.testing.assert_allclose(
+            left[e], [policy.target_return - rec.returns[a] for a in rec.pursuers], rtol=1e-6
+        )

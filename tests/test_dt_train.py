@@ -59,7 +59,13 @@ def test_eval_loss_is_reported_on_held_out_episodes(trained):
 
 def test_run_writes_model_curve_tensorboard_and_manifest_atomically(trained):
     names = {p.name for p in trained.path.iterdir()}
-    assert {"config.json", "model.safetensors", "manifest.json", "train_config.json", "log_history.json"} <= names
+    assert {
+        "config.json",
+        "model.safetensors",
+        "manifest.json",
+        "train_config.json",
+        "log_history.json",
+    } <= names
     assert (trained.path / "loss_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert any(p.name.startswith("events.out.tfevents") for p in (trained.path / "tensorboard").iterdir())
     assert "_trainer" not in names
@@ -78,15 +84,28 @@ def test_saved_config_carries_the_flight_metadata(trained, data):
 def test_same_seed_gives_bit_identical_weights(data, trained, tmp_path):
     table, stats = data
     again = train_dt(table, tmp_path / "again", TINY, progress=False, **stats)
-    assert (again.path / "model.safetensors").read_bytes() == (trained.path / "model.safetensors").read_bytes()
+    assert (again.path / "model.safetensors").read_bytes() == (
+        trained.path / "model.safetensors"
+    ).read_bytes()
     other = train_dt(table, tmp_path / "other", TINY.replace(seed=1), progress=False, **stats)
-    assert (other.path / "model.safetensors").read_bytes() != (trained.path / "model.safetensors").read_bytes()
+    assert (other.path / "model.safetensors").read_bytes() != (
+        trained.path / "model.safetensors"
+    ).read_bytes()
 
 
 def test_tiny_model_overfits_a_tiny_dataset(tmp_path):
     table, stats = synthetic_table(n_episodes=3, n_pursuers=1, length=12, seed=2, with_evader=False)
-    cfg = TINY.replace(dropout=0.0, learning_rate=3e-3, max_steps=250, warmup_steps=10, eval_steps=250,
-                       logging_steps=25, weight_decay=0.0, max_grad_norm=1.0, eval_fraction=0.3)
+    cfg = TINY.replace(
+        dropout=0.0,
+        learning_rate=3e-3,
+        max_steps=250,
+        warmup_steps=10,
+        eval_steps=250,
+        logging_steps=25,
+        weight_decay=0.0,
+        max_grad_norm=1.0,
+        eval_fraction=0.3,
+    )
     r = train_dt(table, tmp_path / "m", cfg, progress=False, **stats)
     first = [h["loss"] for h in r.log_history if "loss" in h][0]
     assert r.train_loss < 0.01 and r.train_loss < first / 20
@@ -122,3 +141,39 @@ def test_trains_from_a_dataset_directory(tmp_path):
     r = train_dt(tmp_path / "ds", tmp_path / "m", TINY.replace(max_steps=5, eval_steps=5), progress=False)
     manifest = json.loads((r.path / "manifest.json").read_text())
     assert manifest["dataset"]["content_sha256"] and np.isfinite(r.eval_loss)
+
+
+def test_train_dt_command_writes_a_model(tmp_path, capsys):
+    import argparse
+
+    data = pytest.importorskip("mmots.data")
+    from mmots.data.testing import synthetic_rows
+    from mmots.dt import _cli
+
+    data.save_dataset(
+        data.rows_to_dataset(synthetic_rows(n_episodes=3, min_len=8, max_len=12)), tmp_path / "ds"
+    )
+    parser = argparse.ArgumentParser()
+    _cli.register(parser.add_subparsers())
+    cfg = tmp_path / "tiny.json"
+    cfg.write_text(json.dumps({k: v for k, v in TINY.to_dict().items() if k != "max_steps"}))
+    args = parser.parse_args(
+        [
+            "train-dt",
+            "--dataset",
+            str(tmp_path / "ds"),
+            "--out",
+            str(tmp_path / "m"),
+            "--config",
+            str(cfg),
+            "--steps",
+            "4",
+            "--seed",
+            "3",
+            "--quiet",
+        ]
+    )
+    assert args.func(args) == 0
+    manifest = json.loads((tmp_path / "m" / "manifest.json").read_text())
+    assert manifest["steps"] == 4 and manifest["kind"] == "mmots-maidt"
+    assert "eval_loss" in capsys.readouterr().out

@@ -85,7 +85,7 @@ def test_changing_the_evaluation_reruns_only_the_evaluation(tmp_path):
     stages = Stages()
     reproduce(_tiny(), tmp_path, stages=stages.mapping(), progress=False, log=None)
     reproduce(_tiny(episodes=3), tmp_path, stages=stages.mapping(), progress=False, log=None)
-    assert stages.calls == {"sac": 1, "data": 1, "dt": 1, "bc": 1, "eval": 4 + 4}  # flee rows unchanged
+    assert stages.calls == {"sac": 1, "data": 1, "dt": 1, "bc": 1, "eval": 5 + 4}  # the flee row is reused
 
 
 def test_scripted_alone_needs_no_training(tmp_path):

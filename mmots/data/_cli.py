@@ -47,9 +47,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "expert=scripted. Several give one mixed table (default: expert)",
     )
     p.add_argument(
-        "--arena", nargs="*", default=[], metavar="KEY=VALUE", help="ArenaConfig overrides, e.g. max_steps=500"
+        "--arena",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="ArenaConfig overrides, e.g. max_steps=500",
     )
-    p.add_argument("--evader", default=None, help="policy spec flying the evaders (default: the arena's behaviour)")
+    p.add_argument(
+        "--evader", default=None, help="policy spec flying the evaders (default: the arena's behaviour)"
+    )
     p.add_argument("--batch-episodes", type=int, default=8, help="episodes flown at once (default 8)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -66,7 +72,16 @@ def command_line(args: argparse.Namespace) -> str:
     parts = ["mmots", "collect"]
     if args.policies is not None:
         parts += ["--policies", args.policies]
-    parts += ["--out", args.out, "--episodes", str(args.episodes), "--mode", args.mode, "--seed", str(args.seed)]
+    parts += [
+        "--out",
+        args.out,
+        "--episodes",
+        str(args.episodes),
+        "--mode",
+        args.mode,
+        "--seed",
+        str(args.seed),
+    ]
     parts += ["--tier", *args.tier]
     if args.arena:
         parts += ["--arena", *args.arena]
@@ -113,7 +128,9 @@ def _summary(m: dict[str, Any], path: str) -> str:
         f"  max pursuer return {m['max_return']}",
     ]
     if c.get("joint_steps_per_s"):
-        lines.append(f"  collected at {c['joint_steps_per_s']} joint steps/s ({c.get('rollout_s')} s of rollouts)")
+        lines.append(
+            f"  collected at {c['joint_steps_per_s']} joint steps/s ({c.get('rollout_s')} s of rollouts)"
+        )
     for role, g in m.get("statistics", {}).get("by_role", {}).items():
         r = g["return"]
         lines.append(

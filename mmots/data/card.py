@@ -68,7 +68,10 @@ def render_card(manifest: Mapping[str, Any]) -> str:
         "episode's reset seed is stored in the `seed` column, so each row can be replayed. Command:",
         "",
         "```",
-        str(manifest.get("command") or "(a library call: mmots.data.collect.collect_to_disk; see config in manifest.json)"),
+        str(
+            manifest.get("command")
+            or "(a library call: mmots.data.collect.collect_to_disk; see config in manifest.json)"
+        ),
         "```",
         "",
         "Generating policies (file SHA-256s are in `manifest.json`):",

@@ -64,14 +64,19 @@ def _run(args: argparse.Namespace) -> int:
 
 def _add(subparsers, name: str, bc: bool) -> None:
     what = "the behaviour-cloning baseline" if bc else "MAIDT (a Decision Transformer)"
-    p = subparsers.add_parser(name, help=f"stage 2: train {what} on an offline dataset",
-                              description=f"Train {what} on an mmots dataset directory with a Hugging Face Trainer.")
+    p = subparsers.add_parser(
+        name,
+        help=f"stage 2: train {what} on an offline dataset",
+        description=f"Train {what} on an mmots dataset directory with a Hugging Face Trainer.",
+    )
     p.add_argument("--dataset", metavar="DS", help="dataset directory written by mmots collection")
     p.add_argument("--out", metavar="M", help="model directory to write (replaced atomically)")
     p.add_argument("--config", metavar="FILE", help="JSON or TOML file of DTConfig fields")
     p.add_argument("--steps", type=int, help="gradient steps (DTConfig.max_steps)")
     p.add_argument("--seed", type=int, help="seed (DTConfig.seed)")
-    p.add_argument("--set", action="append", metavar="FIELD=VALUE", help="override one DTConfig field (repeatable)")
+    p.add_argument(
+        "--set", action="append", metavar="FIELD=VALUE", help="override one DTConfig field (repeatable)"
+    )
     p.add_argument("--bc", action="store_true", default=bc, help="train the behaviour-cloning baseline")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--list-fields", action="store_true", help="print the DTConfig fields and exit")

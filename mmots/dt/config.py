@@ -4,11 +4,26 @@ Every field has a one-line help (``DTConfig.help()``); bad values raise ``ValueE
 the value. A config is dumped next to the model it trained (``train_config.json``) and can be read back from a
 JSON or TOML file (``DTConfig.from_file``) for ``mmots train-dt --config FILE``.
 
-Defaults follow the paper (Table 1: 5000 iterations) and the usual Decision Transformer settings of Chen et
-al. (K = 20, 3 layers, 1 head, hidden 128, lr 1e-4 with linear warm-up, dropout 0.1, batch 64, gradient
-clipping 0.25). Measured on the 2-core CPU (``python benchmarks/perf_dt.py``): one training step of this model
-takes about 0.13 s with both cores free, so the full 5000 steps cost about 11 min per model; ``--steps``
-shortens it for quick and smoke profiles.
+Defaults, chosen by measurement on the 2-core CPU (one torch thread, the machine shared with other jobs; see
+``benchmarks/perf_dt.py`` and the table below). The paper (Table 1: 5000 iterations) used "the usual
+Decision Transformer settings" of Chen et al.: K = 20, 3 layers, 1 head, hidden 128, lr 1e-4 with warm-up,
+dropout 0.1, batch 64. We keep the depth, head count, learning rate, warm-up, dropout, batch size and the 5000
+iterations, and halve the context (K = 10) and the width (hidden 64), because flight, not training, is what the
+budget cannot afford: the evaluation grid flies every pursuer of 100 parallel episodes for up to 3000 steps,
+and the cost of one action grows with K x hidden^2.
+
+=====================  ===========================  ==================================  =================
+model                  train, batch 64 (ms / step)  flight, 400 slots (ms / slot-step)  5000 steps (min)
+=====================  ===========================  ==================================  =================
+K 20, hidden 128, L 3  ~210 (450 under load)        ~2.4                                ~17 (38)
+K 20, hidden 64, L 3   ~146                         ~0.50                               ~12
+K 10, hidden 128, L 3  ~105                         ~0.49                               ~9
+K 10, hidden 64, L 3   ~47  (the default)           ~0.19                               ~4
+=====================  ===========================  ==================================  =================
+
+With the paper's model, one seed of the Table 2 grid (9 cells x 100 episodes, a few hundred steps each, MAIDT
+and BC) would take hours of flight alone; with the default it takes minutes. ``DTConfig.paper()`` gives the
+paper's settings for a run that can afford them.
 """
 
 from __future__ import annotations
@@ -29,11 +44,17 @@ class DTConfig:
     """Settings of one stage-2 training run (see the module docstring for the defaults' origin)."""
 
     # --- model ---
-    context_length: int = dataclasses.field(default=20, metadata=_help("K: steps of history the model sees"))
-    hidden_size: int = dataclasses.field(default=128, metadata=_help("width of the GPT-2 blocks"))
+    context_length: int = dataclasses.field(
+        default=10, metadata=_help("K: steps of history the model sees (paper: 20)")
+    )
+    hidden_size: int = dataclasses.field(default=64, metadata=_help("width of the GPT-2 blocks (paper: 128)"))
     n_layer: int = dataclasses.field(default=3, metadata=_help("number of GPT-2 blocks"))
-    n_head: int = dataclasses.field(default=1, metadata=_help("attention heads per block (divides hidden_size)"))
-    dropout: float = dataclasses.field(default=0.1, metadata=_help("dropout of embeddings, attention, residuals"))
+    n_head: int = dataclasses.field(
+        default=1, metadata=_help("attention heads per block (divides hidden_size)")
+    )
+    dropout: float = dataclasses.field(
+        default=0.1, metadata=_help("dropout of embeddings, attention, residuals")
+    )
     max_ep_len: int = dataclasses.field(
         default=3072, metadata=_help("size of the timestep embedding; > the longest episode (3000 steps)")
     )
@@ -55,15 +76,25 @@ class DTConfig:
         default=None, metadata=_help("default flight target return; None: the highest episode return")
     )
     # --- optimisation ---
-    max_steps: int = dataclasses.field(default=5000, metadata=_help("gradient steps (paper: 5000 iterations)"))
+    max_steps: int = dataclasses.field(
+        default=5000, metadata=_help("gradient steps (paper: 5000 iterations)")
+    )
     batch_size: int = dataclasses.field(default=64, metadata=_help("windows per gradient step"))
     learning_rate: float = dataclasses.field(default=1e-4, metadata=_help("peak AdamW learning rate"))
     weight_decay: float = dataclasses.field(default=1e-4, metadata=_help("AdamW weight decay"))
-    warmup_steps: int = dataclasses.field(default=500, metadata=_help("linear warm-up steps to the peak rate"))
+    warmup_steps: int = dataclasses.field(
+        default=500, metadata=_help("linear warm-up steps to the peak rate")
+    )
     max_grad_norm: float = dataclasses.field(default=0.25, metadata=_help("gradient-norm clipping threshold"))
-    eval_steps: int = dataclasses.field(default=250, metadata=_help("evaluate eval_loss every this many steps"))
-    logging_steps: int = dataclasses.field(default=25, metadata=_help("log the training loss every this many steps"))
-    seed: int = dataclasses.field(default=0, metadata=_help("seeds the split, the window order, init, dropout"))
+    eval_steps: int = dataclasses.field(
+        default=250, metadata=_help("evaluate eval_loss every this many steps")
+    )
+    logging_steps: int = dataclasses.field(
+        default=25, metadata=_help("log the training loss every this many steps")
+    )
+    seed: int = dataclasses.field(
+        default=0, metadata=_help("seeds the split, the window order, init, dropout")
+    )
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -126,6 +157,11 @@ class DTConfig:
         if self.role not in ("pursuer", "evader"):
             raise bad("role", "must be 'pursuer' or 'evader'")
 
+    @classmethod
+    def paper(cls, **changes: Any) -> DTConfig:
+        """The paper's settings (the usual DT ones): K = 20, hidden 128, 3 layers, 1 head, 5000 iterations."""
+        return cls(**{"context_length": 20, "hidden_size": 128, "n_layer": 3, "n_head": 1, **changes})
+
     # --- conversion ---
     def to_dict(self) -> dict[str, Any]:
         """Plain ``dict`` of every field (JSON-serialisable)."""
@@ -139,7 +175,9 @@ class DTConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         for key in values:
             if key not in known:
-                raise ValueError(f"DTConfig.{key}: unknown field (value {values[key]!r}); known: {sorted(known)}")
+                raise ValueError(
+                    f"DTConfig.{key}: unknown field (value {values[key]!r}); known: {sorted(known)}"
+                )
         return cls(**values)
 
     @classmethod

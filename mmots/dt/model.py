@@ -50,11 +50,15 @@ class ModelMeta:
 
     def __post_init__(self) -> None:
         if len(self.state_mean) != OBS_DIM or not np.all(np.isfinite(self.state_mean)):
-            raise ValueError(f"ModelMeta.state_mean: expected {OBS_DIM} finite values, got {self.state_mean!r}")
+            raise ValueError(
+                f"ModelMeta.state_mean: expected {OBS_DIM} finite values, got {self.state_mean!r}"
+            )
         if len(self.state_std) != OBS_DIM or not np.all(np.asarray(self.state_std) > 0):
             raise ValueError(f"ModelMeta.state_std: expected {OBS_DIM} values > 0, got {self.state_std!r}")
         if not (np.isfinite(self.return_scale) and self.return_scale > 0):
-            raise ValueError(f"ModelMeta.return_scale: must be a finite number > 0, got {self.return_scale!r}")
+            raise ValueError(
+                f"ModelMeta.return_scale: must be a finite number > 0, got {self.return_scale!r}"
+            )
         if not np.isfinite(self.target_return):
             raise ValueError(f"ModelMeta.target_return: must be finite, got {self.target_return!r}")
         if int(self.context_length) < 1:

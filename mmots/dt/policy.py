@@ -96,7 +96,9 @@ class DecisionTransformerPolicy(Policy):
         if not np.all(finite | self._done):
             bad = [self.agent_ids[i] for i in np.flatnonzero(~finite & ~self._done)]
             raise ValueError(f"obs: NaN or inf for live slots {bad}")
-        obs = np.where(finite[:, None], obs, 0.0)  # an ended slot's stale observation must not poison the batch
+        obs = np.where(
+            finite[:, None], obs, 0.0
+        )  # an ended slot's stale observation must not poison the batch
         # slide every context one step left and write the current step at the end
         for buf in (self._states, self._actions, self._rtg, self._timesteps, self._mask):
             buf[:, :-1] = buf[:, 1:]

@@ -15,10 +15,10 @@ The run writes, atomically (a temporary sibling renamed into place, ``manifest.j
     OUT/tensorboard/                     TensorBoard event files (train/loss, eval/loss, ...)
     OUT/manifest.json                    what was trained on, final losses, timings (written last)
 
-Cost on the 2-core CPU (measured with ``benchmarks/perf_dt.py``): the default model (K = 20, 3 layers,
-1 head, hidden 128, about 1.1 M parameters with the 3072-entry timestep table) takes about 0.13 s per batch
-of 64 windows, so the paper's 5000 iterations take about 11 minutes; ``--steps 500`` gives a usable smoke
-model in about a minute.
+Cost on the 2-core CPU (measured with ``benchmarks/perf_dt.py``, one torch thread): the default model
+(K = 10, 3 layers, 1 head, hidden 64; see :mod:`mmots.dt.config` for why) takes about 0.05 s per batch of 64
+windows, so the paper's 5000 iterations take about 4 minutes; the paper-sized model (``DTConfig.paper()``)
+about 0.2 s per step, 17 minutes. Training is bit-identical for a seed on one machine.
 """
 
 from __future__ import annotations
@@ -45,7 +45,9 @@ from mmots.dt.model import ModelMeta, build_model
 MANIFEST_KIND = {True: "mmots-maidt", False: "mmots-bc"}
 
 
-def action_mse(action_preds: torch.Tensor, actions: torch.Tensor, attention_mask: torch.Tensor) -> torch.Tensor:
+def action_mse(
+    action_preds: torch.Tensor, actions: torch.Tensor, attention_mask: torch.Tensor
+) -> torch.Tensor:
     """Eq. (21): mean of ``(a - a_hat)^2`` over real steps (``attention_mask == 1``) and action components.
 
     ``action_preds``/``actions``: ``[B, K, 2]``; ``attention_mask``: ``[B, K]``.
@@ -242,9 +244,13 @@ def training_arguments(config: DTConfig, output_dir: str | Path, progress: bool 
 
 def prepare(source: TableSource, config: DTConfig):
     """``(trajectories, collator, train_ends, eval_ends, meta)`` for a run; shared with the benchmark."""
-    return_scale = config.return_scale if config.return_scale is not None else max(abs(source.max_return), 1.0)
+    return_scale = (
+        config.return_scale if config.return_scale is not None else max(abs(source.max_return), 1.0)
+    )
     target_return = config.target_return if config.target_return is not None else source.max_return
-    traj = Trajectories.from_table(source.table, source.obs_mean, source.obs_std, return_scale, role=config.role)
+    traj = Trajectories.from_table(
+        source.table, source.obs_mean, source.obs_std, return_scale, role=config.role
+    )
     collator = WindowCollator(traj, config.context_length, config.max_ep_len, config.return_conditioned)
     train_idx, eval_idx = traj.split_by_episode(config.eval_fraction, config.seed)
     train_ends = traj.window_ends(train_idx)

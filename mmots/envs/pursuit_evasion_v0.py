@@ -364,7 +364,7 @@ class PursuitEvasionEnv(ParallelEnv):
         rewards = np.empty(m)
         rewards[:n_p] = pursuer_rewards(collided[:n_p], captured_by[:n_p], d_before[:n_p], d_now[:n_p])
         rewards[n_p:] = evader_rewards(collided[n_p:], evader_captured[n_p:])
-        self.captures += captured_by
+        self.captures += captured_by | evader_captured  # made by pursuers, suffered by evaders
 
         term = np.zeros(m, dtype=bool)
         live_collided = collided & alive

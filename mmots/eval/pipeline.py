@@ -185,8 +185,17 @@ def stage_sac(config: Mapping[str, Any], work: Path) -> Path:
 
 
 def stage_data(config: Mapping[str, Any], work: Path) -> Path:
-    """Collect the offline dataset with the best stage-1 experts; returns the dataset directory."""
-    raise NotImplementedError("collection is wired in once mmots.data has its public API")
+    """Collect the offline dataset with the best stage-1 experts (``mmots.data.collect``); returns its directory."""
+    from mmots.data.collect import CollectConfig, collect_to_disk
+
+    opts = dict(config["options"])
+    arena = {**dict(opts.pop("arena", {})), **dict(config["arena"])}
+    cfg = CollectConfig(**{**opts, "policies": str(_input(config, "sac")), "seed": int(config["seed"]),
+                           "arena": arena})
+    out = work / "dataset"
+    if not (out / "manifest.json").is_file():  # saved atomically: a manifest means a complete table
+        collect_to_disk(cfg, out, overwrite=True, progress=bool(config.get("progress", False)))
+    return out
 
 
 def _train_stage2(config: Mapping[str, Any], work: Path, bc: bool) -> Path:

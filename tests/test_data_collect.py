@@ -1,0 +1,213 @@
+"""Specifications of dataset collection: rows faithful to the episode loop, reproducible, tiers, CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from mmots.cli import main as cli_main
+from mmots.data import check_dataset, content_sha256, load_dataset, read_manifest
+from mmots.data.collect import (
+    CollectConfig,
+    arena_for,
+    collect,
+    collect_to_disk,
+    collection_seed,
+    expert_dir,
+    medium_snapshot,
+    resolve_tiers,
+)
+from mmots.policies import load_policy
+from mmots.rollout import run_episodes
+
+SHORT = {"max_steps": 40}
+
+
+def _cfg(**kw) -> CollectConfig:
+    base = dict(episodes=2, tiers=("expert=scripted",), arena=SHORT, batch_episodes=2)
+    base.update(kw)
+    return CollectConfig(**base)
+
+
+def test_rows_are_exactly_the_episode_loop_trajectories():
+    c = collect(_cfg(), progress=False)
+    ds = c.dataset.with_format("numpy")
+    arena = arena_for(_cfg())
+    records = run_episodes(arena, load_policy("scripted"), [collection_seed(0, k) for k in range(2)])
+    rows = list(ds)
+    assert len(rows) == 2 * len(arena.agents)
+    for rec in records:
+        for a in rec.agent_ids:
+            (row,) = [r for r in rows if r["seed"] == rec.seed and r["agent_id"] == a]
+            np.testing.assert_array_equal(row["observations"], rec.observations[a])
+            np.testing.assert_array_equal(row["actions"], rec.actions[a])
+            np.testing.assert_array_equal(row["rewards"], rec.rewards[a])
+            assert row["episode_return"] == np.float32(rec.returns[a])
+            assert row["captures"] == rec.captures[a] and row["collided"] == rec.collided[a]
+            assert row["role"] == ("pursuer" if a.startswith("pursuer") else "evader")
+
+
+def test_collected_table_passes_integrity_inside_the_env_spaces():
+    c = collect(_cfg(tiers=("random",)), progress=False)
+    from mmots.data.io import space_bounds
+
+    counts = check_dataset(c.dataset, {"spaces": {"observation": space_bounds(*c.obs_space)}})
+    assert counts["episodes"] == 2 and counts["joint_steps"] == c.collection["joint_steps"]
+
+
+def test_same_seed_gives_the_same_sha256_and_another_seed_a_different_one():
+    a = content_sha256(collect(_cfg(tiers=("random",), seed=3), progress=False).dataset)
+    b = content_sha256(collect(_cfg(tiers=("random",), seed=3), progress=False).dataset)
+    c = content_sha256(collect(_cfg(tiers=("random",), seed=4), progress=False).dataset)
+    assert a == b
+    assert a != c
+
+
+def test_changing_the_env_config_changes_the_dataset_in_the_same_process():
+    a = content_sha256(collect(_cfg(), progress=False).dataset)
+    b = content_sha256(collect(_cfg(arena={**SHORT, "capture_distance": 7.0}), progress=False).dataset)
+    c = content_sha256(collect(_cfg(arena={**SHORT, "obstacles": "empty"}), progress=False).dataset)
+    assert len({a, b, c}) == 3
+
+
+def test_mixed_tiers_share_seeds_and_get_contiguous_episode_ids():
+    c = collect(_cfg(tiers=("expert=scripted", "random")), progress=False)
+    ds = c.dataset.with_format("numpy")
+    ids, tiers, seeds = (np.asarray(ds[k]) for k in ("episode_id", "tier", "seed"))
+    assert sorted(set(ids.tolist())) == [0, 1, 2, 3]
+    assert set(tiers[ids < 2]) == {"expert"} and set(tiers[ids >= 2]) == {"random"}
+    assert set(seeds[ids < 2]) == set(seeds[ids >= 2])
+    assert set(c.policies) == {"expert", "random"} and c.policies["expert"]["spec"] == "scripted"
+
+
+def test_game_mode_collects_one_evader_and_a_terminal_capture():
+    c = collect(_cfg(mode="game", arena={"max_steps": 200, "start": "fig6"}), progress=False)
+    ds = c.dataset.with_format("numpy")
+    assert sorted(set(np.asarray(ds["agent_id"]).tolist())) == ["evader_0", "pursuer_0", "pursuer_1"]
+    assert c.config["env"]["mode"] == "game"
+    for row in ds:  # a row ends by a terminal step or by the time limit, exactly one of them
+        assert bool(row["terminals"][-1]) != bool(row["truncated"])
+    # the scripted pursuers catch the fig6 evader: every episode ends terminal, on a capture
+    for e in range(2):
+        rows = [r for r in ds if r["episode_id"] == e]
+        assert sum(int(r["captures"]) for r in rows if r["role"] == "pursuer") == 1
+        assert all(bool(r["terminals"][-1]) for r in rows)
+
+
+def test_collect_to_disk_round_trips_with_manifest_and_speed(tmp_path):
+    m = collect_to_disk(_cfg(), tmp_path / "ds", progress=False, command="mmots collect ...")
+    ds = load_dataset(tmp_path / "ds")
+    assert content_sha256(ds) == m["content_sha256"] == read_manifest(tmp_path / "ds")["content_sha256"]
+    assert m["collection"]["joint_steps_per_s"] > 0
+    assert m["config"]["env"]["max_steps"] == 40
+    assert len(m["config"]["episode_seeds"]) == 2
+    assert m["spaces"]["observation"]["high"][24] > 50  # the target distance's bound, taken from the env
+
+
+def test_collect_to_disk_refuses_an_existing_dataset_before_rolling_out(tmp_path, monkeypatch):
+    collect_to_disk(_cfg(), tmp_path / "ds", progress=False)
+    import mmots.data.collect as collect_mod
+
+    monkeypatch.setattr(
+        collect_mod, "collect", lambda *a, **k: pytest.fail("collected before checking --out")
+    )
+    with pytest.raises(ValueError, match="out: .*already holds a dataset"):
+        collect_to_disk(_cfg(), tmp_path / "ds", progress=False)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"episodes": 0}, "episodes"),
+        ({"batch_episodes": -1}, "batch_episodes"),
+        ({"seed": -2}, "seed"),
+        ({"mode": "arcade"}, "mode"),
+        ({"tiers": ()}, "tiers"),
+        ({"tiers": ("legendary",)}, "tiers"),
+        ({"tiers": ("random", "random")}, "tiers"),
+        ({"tiers": ("expert",)}, "policies"),
+        ({"tiers": ("expert",), "policies": "/nonexistent/run"}, "policies"),
+        ({"arena": "big"}, "arena"),
+    ],
+)
+def test_bad_collect_config_raises_value_error_naming_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        _cfg(**kwargs)
+
+
+def test_bad_arena_field_is_named_when_collecting():
+    with pytest.raises(ValueError, match=r"arena\..*capture_distance"):
+        arena_for(_cfg(arena={"capture_distance": -1.0}))
+
+
+def _fake_run(tmp_path, totals, snapshot_episodes, best_episode):
+    """A stage-1 run directory layout (no real models): episodes.csv, best/, checkpoints/epNNNNNN/, final/."""
+    run = tmp_path / "run"
+    (run / "best").mkdir(parents=True)
+    (run / "best" / "pursuer_0.zip").write_bytes(b"zip")
+    best = {"episode": best_episode, "total_reward": totals[best_episode]}
+    (run / "best" / "manifest.json").write_text(json.dumps(best))
+    with open(run / "episodes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["episode", "total_reward"])
+        w.writeheader()
+        w.writerows({"episode": e, "total_reward": t} for e, t in enumerate(totals))
+    for ep in snapshot_episodes:
+        d = run / "checkpoints" / f"ep{ep + 1:06d}"
+        d.mkdir(parents=True)
+        (d / "manifest.json").write_text("{}")
+    (run / "final").mkdir()
+    (run / "final" / "manifest.json").write_text(json.dumps({"episode": len(totals) - 1}))
+    return run
+
+
+def test_medium_tier_is_the_snapshot_nearest_half_the_best_return(tmp_path):
+    totals = [float(10 * e) for e in range(30)]  # best 290 at episode 29 -> target 145
+    run = _fake_run(tmp_path, totals, snapshot_episodes=[4, 9, 14, 19, 24], best_episode=29)
+    path, info = medium_snapshot(run)
+    # window means (5 episodes ending at the snapshot): ep 14 -> 120, ep 19 -> 170; |120-145| = 25 = |170-145|
+    # a tie goes to the earlier snapshot
+    assert path.name == "ep000015" and info["episode"] == 14
+    assert expert_dir(run) == run / "best"
+
+
+def test_medium_tier_never_picks_the_best_episode_itself(tmp_path):
+    totals = [0.0, 0.0, 50.0, 100.0, 20.0]  # target 50: the checkpoint at the best episode would be nearest
+    run = _fake_run(tmp_path, totals, snapshot_episodes=[3], best_episode=3)
+    path, info = medium_snapshot(run)
+    assert path == run / "final" and info["episode"] == 4
+
+
+def test_medium_tier_without_another_snapshot_raises_naming_policies(tmp_path):
+    run = _fake_run(tmp_path, [0.0, 10.0], snapshot_episodes=[], best_episode=1)
+    with pytest.raises(ValueError, match="policies: .*medium=sac:DIR"):
+        medium_snapshot(run)
+
+
+def test_resolved_tiers_name_their_policy_and_hash_the_right_files(tmp_path):
+    totals = [float(e) for e in range(12)]
+    run = _fake_run(tmp_path, totals, snapshot_episodes=[4, 9], best_episode=11)
+    cfg = CollectConfig(policies=str(run), tiers=("expert", "medium", "random"), episodes=1)
+    tiers = {t["tier"]: t for t in resolve_tiers(cfg)}
+    assert tiers["expert"]["spec"] == f"sac:{run / 'best'}"
+    assert tiers["medium"]["spec"].startswith("sac:") and "checkpoints" in tiers["medium"]["spec"]
+    assert tiers["random"]["spec"] == "random" and tiers["random"]["dir"] is None
+
+
+def test_cli_collect_writes_a_dataset_and_records_its_command(tmp_path, capsys):
+    out = tmp_path / "ds"
+    argv = ["collect", "--out", str(out), "--episodes", "2", "--tier", "expert=scripted", "random",
+            "--arena", "max_steps=30", "--seed", "5", "--no-progress"]  # fmt: skip
+    assert cli_main(argv) == 0
+    m = read_manifest(out)
+    assert m["episodes"] == 4 and m["config"]["seed"] == 5 and m["config"]["env"]["max_steps"] == 30
+    assert m["command"].startswith("mmots collect --out") and "--tier expert=scripted random" in m["command"]
+    assert "content sha256" in capsys.readouterr().out
+    assert cli_main(["dataset-info", str(out)]) == 0
+
+
+def test_cli_bad_argument_exits_2_naming_the_field(tmp_path, capsys):
+    assert cli_main(["collect", "--out", str(tmp_path / "ds"), "--episodes", "0"]) == 2
+    assert "episodes" in capsys.readouterr().err

@@ -1,0 +1,96 @@
+"""Bad configuration and bad actions raise ValueError naming the field (or agent) and the value."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mmots.envs import ArenaConfig, pursuit_evasion_v0
+
+
+@pytest.mark.parametrize("field,value", [
+    ("n_pursuers", 0), ("n_pursuers", -2), ("n_evaders", 0), ("n_pursuers", 2.5),
+    ("capture_distance", -1.0), ("capture_distance", math.nan), ("safe_distance", -0.1),
+    ("lidar_range", 0.0), ("lidar_range", math.inf), ("site_width", -610.0), ("max_steps", 0),
+    ("dt", math.nan), ("mode", "duel"), ("start", "anywhere"), ("render_mode", "human"),
+    ("evader", "teleport"), ("substeps", 1), ("respawn_distance", (60.0, 20.0)), ("obstacles", "maze"),
+])
+def test_bad_configuration_names_the_field_and_the_value(field, value):
+    with pytest.raises(ValueError) as err:
+        ArenaConfig(**{field: value})
+    msg = str(err.value)
+    assert msg.startswith(field) and (repr(value) in msg or str(value) in msg or field == "substeps")
+
+
+@pytest.mark.parametrize("obstacle,where", [
+    ({"type": "circle", "center": [400.0, 0.0], "radius": 5.0}, "outside the site"),
+    ({"type": "circle", "center": [0.0, 0.0], "radius": -5.0}, "radius"),
+    ({"type": "circle", "center": [math.nan, 0.0], "radius": 5.0}, "center"),
+    ({"type": "polygon", "vertices": [[0, 0], [10, 0]]}, "vertices"),
+    ({"type": "polygon", "vertices": [[0, 0], [10, 0], [5, 2], [10, 10], [0, 10]]}, "convex"),
+    ({"type": "hexagon"}, "type"),
+])
+def test_bad_obstacles_are_refused(obstacle, where):
+    with pytest.raises(ValueError, match=r"obstacles\[0\]") as err:
+        ArenaConfig(obstacles=[obstacle])
+    assert where in str(err.value)
+
+
+def test_starts_inside_obstacles_or_overlapping_them_are_refused():
+    obstacles = [{"type": "circle", "center": [0.0, 0.0], "radius": 10.0}]
+    env = pursuit_evasion_v0.parallel_env(n_pursuers=1, obstacles=obstacles)
+    start = {"pursuer_0": [0.0, 0.0, 0.0], "evader_0": [100.0, 0.0, 0.0]}
+    with pytest.raises(ValueError, match=r"start: pursuer_0 at \[0.0, 0.0\] is inside an obstacle"):
+        env.reset(seed=0, options={"start": start})
+    start["pursuer_0"] = [13.0, 0.0, 0.0]  # 3 m from the surface: closer than the safe distance
+    with pytest.raises(ValueError, match=r"pursuer_0 .* only 3 m"):
+        env.reset(seed=0, options={"start": start})
+    start["pursuer_0"] = [400.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="outside the site"):
+        env.reset(seed=0, options={"start": start})
+    with pytest.raises(ValueError, match="no start state for 'evader_0'"):
+        env.reset(seed=0, options={"start": {"pursuer_0": [50.0, 50.0, 0.0]}})
+    with pytest.raises(ValueError, match="unknown agent 'pursuer_9'"):
+        env.reset(seed=0, options={"start": {**start, "pursuer_9": [0, 0, 0]}})
+
+
+def test_obstacles_overlapping_the_fig6_starts_are_refused_at_reset():
+    env = pursuit_evasion_v0.parallel_env(n_pursuers=2, start="fig6",
+                                          obstacles=[{"type": "circle", "center": [280.0, 80.0], "radius": 4.0}])
+    with pytest.raises(ValueError, match="pursuer_0"):
+        env.reset(seed=0)
+
+
+@pytest.fixture
+def env():
+    e = pursuit_evasion_v0.parallel_env(n_pursuers=2)
+    e.reset(seed=0)
+    return e
+
+
+@pytest.mark.parametrize("action,match", [
+    (np.zeros(3), r"actions\['pursuer_1'\]: expected shape \(2,\)"),
+    (np.array([np.nan, 0.0]), r"actions\['pursuer_1'\]: not finite"),
+    (np.array([np.inf, 0.0]), r"actions\['pursuer_1'\]: not finite"),
+    ("fast", r"actions\['pursuer_1'\]"),
+])
+def test_bad_actions_name_the_agent(env, action, match):
+    with pytest.raises(ValueError, match=match):
+        env.step({"pursuer_0": np.zeros(2), "pursuer_1": action})
+
+
+def test_missing_and_unknown_agents_are_refused(env):
+    with pytest.raises(ValueError, match="missing action for 'pursuer_1'"):
+        env.step({"pursuer_0": np.zeros(2)})
+    with pytest.raises(ValueError, match="unknown agent 'pursuer_7'"):
+        env.step({"pursuer_0": np.zeros(2), "pursuer_1": np.zeros(2), "pursuer_7": np.zeros(2)})
+    with pytest.raises(ValueError, match="expected a dict"):
+        env.step([np.zeros(2), np.zeros(2)])
+
+
+def test_a_bad_action_changes_nothing(env):
+    before = env.world.pos.copy()
+    with pytest.raises(ValueError):
+        env.step({"pursuer_0": np.zeros(2), "pursuer_1": np.array([np.nan, 0.0])})
+    np.testing.assert_array_equal(env.world.pos, before)
+    assert env.num_steps == 0
