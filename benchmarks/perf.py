@@ -1,0 +1,67 @@
+"""Speed of mmots against its peers, section by section; prints a table and writes JSON.
+
+    python benchmarks/perf.py [--quick] [--sections env,marl,dt] [--out results/perf.json]
+
+Each section lives in its own module (``perf_env.py``, ``perf_marl.py``, ``perf_dt.py``) with a
+``run(quick) -> dict`` function, and compares against a peer measured in the same process (pymunk segment
+queries, a lone SB3 SAC, a plain DecisionTransformerModel loop). Timings are medians over repeats; the
+machine is shared, so compare the ratios, not the absolute numbers, across runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+SECTIONS = ("env", "marl", "dt")
+TARGETS = {  # the budgets of DESIGN.md, as (key, minimum)
+    "env_steps_per_s_5uav_game": 5000.0,
+    "lidar_speedup": 3.0,
+    "manager_overhead_ratio": 0.95,
+    "dt_train_speed_ratio": 1.0,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke check, not a measurement)")
+    p.add_argument("--sections", default=",".join(SECTIONS), help="comma-separated: " + ",".join(SECTIONS))
+    p.add_argument("--out", default="results/perf.json", help="JSON output path")
+    args = p.parse_args(argv)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import torch
+
+    torch.set_num_threads(1)
+    results: dict[str, float] = {}
+    timing: dict[str, float] = {}
+    for name in args.sections.split(","):
+        name = name.strip()
+        if name not in SECTIONS:
+            raise SystemExit(f"--sections: unknown section {name!r}; expected {SECTIONS}")
+        mod = importlib.import_module(f"perf_{name}")
+        t0 = time.perf_counter()
+        results.update(mod.run(quick=args.quick))
+        timing[name] = time.perf_counter() - t0
+    print(f"{'metric':45s} {'value':>14s}  target")
+    for k, v in results.items():
+        target = TARGETS.get(k)
+        mark = "" if target is None else (f">= {target:g} " + ("ok" if v >= target else "SHORT"))
+        print(f"{k:45s} {v:14.4g}  {mark}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"machine": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
+            "python": platform.python_version(), "quick": args.quick, "section_seconds": timing,
+            "load_average": os.getloadavg()}
+    out.write_text(json.dumps({"results": results, "targets": TARGETS, "meta": meta}, indent=2))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
