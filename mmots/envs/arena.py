@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - other pymunk builds: the public proper
     _cp = None
 
 from mmots.envs.config import ArenaConfig
-from mmots.envs.lidar import StaticScene, kinematics, lidar, static_clearance
+from mmots.envs.lidar import StaticScene, kinematics, lidar, static_clearance, uav_clearance
 
 _WALL_THICKNESS = 20.0
 
@@ -76,6 +76,7 @@ class World:
         self.speed = np.zeros(m)
         self.yaw_rate = np.zeros(m)
         self.alive = np.zeros(m, dtype=bool)
+        self._no_pairs = np.zeros((m, m), dtype=bool)
 
     # -- bodies -------------------------------------------------------------------------------------
     def place(self, i: int, x: float, y: float, heading: float) -> None:
@@ -131,7 +132,13 @@ class World:
             handles = bodies
             set_vel = _set_velocity
             get_vel = _get_velocity
-        step = self.space.step
+        if _cp is not None:  # no callbacks or deferred adds/removals here: chipmunk's step is all we need
+            space_ptr, cp_step = self.space._space, _cp.cpSpaceStep
+
+            def step(dt: float) -> None:
+                cp_step(space_ptr, dt)
+        else:  # pragma: no cover
+            step = self.space.step
         m = len(idx)
         watch = self._may_touch(idx)  # bodies that could meet something during this step
         for t in range(n_sub):
@@ -160,13 +167,8 @@ class World:
     def _may_touch(self, idx: np.ndarray) -> list[int]:
         """Positions in ``idx`` of bodies close enough to an obstacle, a wall or a UAV to touch it this step."""
         reach = float(self.max_speed.max()) * self.cfg.dt + 2.0 * self.cfg.uav_radius
-        pos = self.pos[idx]
-        near = static_clearance(self.scene, pos) < reach
-        if len(idx) > 1:
-            d = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
-            np.fill_diagonal(d, np.inf)
-            near |= d.min(axis=1) < 2.0 * reach
-        return np.nonzero(near)[0].tolist()
+        static, others = uav_clearance(self.scene, self.pos, self.alive, idx, self._no_pairs, self.cfg.uav_radius)
+        return np.nonzero((static < reach) | (others < 2.0 * reach))[0].tolist()
 
     # -- sensing ------------------------------------------------------------------------------------
     def lidar(self, rows: np.ndarray) -> np.ndarray:
@@ -182,14 +184,7 @@ class World:
 
         ``counts [M, M]`` says which UAV pairs count (pursuer-evader pairs do not: closing in is a capture).
         """
-        out = static_clearance(self.scene, self.pos[rows])
-        others = np.nonzero(self.alive)[0]
-        if len(others) > 1:
-            d = np.linalg.norm(self.pos[rows, None, :] - self.pos[None, others, :], axis=2) - self.cfg.uav_radius
-            mask = counts[np.ix_(rows, others)] & (rows[:, None] != others[None, :])
-            d = np.where(mask, d, np.inf)
-            out = np.minimum(out, d.min(axis=1))
-        return out
+        return uav_clearance(self.scene, self.pos, self.alive, rows, counts, self.cfg.uav_radius)[0]
 
     def point_clearance(self, xy: np.ndarray) -> np.ndarray:
         """Clearance ``[N]`` (m) of points ``[N, 2]`` to obstacles and walls (for placing starts)."""

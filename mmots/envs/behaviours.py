@@ -43,7 +43,7 @@ class _Steering(Policy):
     """Shared steering: desired body-frame direction -> ``[accel, yaw-accel]`` fractions."""
 
     def __init__(self, dt: float = 0.5, max_yaw_rate: float = 1.5, max_yaw_accel: float = 3.0,
-                 max_accel: float = 5.0, max_speed: float = 6.0, heading_gain: float = 2.0):
+                 max_accel: float = 5.0, max_speed: float = 6.0, heading_gain: float = 1.0):
         self.dt, self.max_yaw_rate, self.max_yaw_accel = dt, max_yaw_rate, max_yaw_accel
         self.max_accel, self.max_speed, self.heading_gain = max_accel, max_speed, heading_gain
         self._last_heading: np.ndarray | None = None

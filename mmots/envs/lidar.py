@@ -174,6 +174,33 @@ def _static_clearance(circles, segments, poly_starts, n_poly, hw, hh, px, py):  
     return out
 
 
+@njit(cache=True)
+def _uav_clearance(pos, alive, rows, counts, radius, static):  # pragma: no cover
+    """``static [len(rows)]`` lowered by the counted living UAV bodies; also the distance to any body."""
+    n = rows.shape[0]
+    out = static.copy()
+    nearest_any = np.full(n, np.inf)
+    for k in range(n):
+        i = rows[k]
+        for j in range(pos.shape[0]):
+            if j == i or not alive[j]:
+                continue
+            d = math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]) - radius
+            if d < nearest_any[k]:
+                nearest_any[k] = d
+            if counts[i, j] and d < out[k]:
+                out[k] = d
+    return out, nearest_any
+
+
+def uav_clearance(scene: StaticScene, pos: np.ndarray, alive: np.ndarray, rows: np.ndarray, counts: np.ndarray,
+                  radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Clearance ``[len(rows)]`` (m) of UAVs ``rows`` to obstacles, walls and the bodies of counted UAVs
+    (``counts [M, M]`` bool), and each one's distance ``[len(rows)]`` to the nearest other body of any kind."""
+    static = static_clearance(scene, pos[rows])
+    return _uav_clearance(pos, alive, np.asarray(rows, dtype=np.int64), counts, float(radius), static)
+
+
 def static_clearance(scene: StaticScene, positions: np.ndarray) -> np.ndarray:
     """Exact distance ``[N]`` (m) from each centroid to the nearest obstacle or wall surface.
 

@@ -138,6 +138,7 @@ class PursuitEvasionEnv(ParallelEnv):
         low[24], high[24] = 0.0, diag
         low[26:], high[26:] = -np.pi, np.pi
         self._obs_space = spaces.Box(low, high, dtype=np.float32)
+        self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)
         self._act_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         beh = cfg.evader_behaviour
         self.evader_policy: Policy = make_behaviour(beh) if isinstance(beh, str) else as_policy(beh)
@@ -307,7 +308,7 @@ class PursuitEvasionEnv(ParallelEnv):
             bad = int(np.nonzero(~np.isfinite(arr).all(axis=1))[0][0])
             raise ValueError(f"actions[{self.possible_agents[rows[bad]]!r}]: not finite: {arr[bad].tolist()}")
         act = np.zeros((len(self.possible_agents), 2), dtype=np.float32)
-        act[rows] = np.clip(arr, -1.0, 1.0)
+        act[rows] = np.minimum(np.maximum(arr, -1.0), 1.0)
         given = set(rows)
         for i in self._alive_pursuer_rows:
             if i not in given:
@@ -324,7 +325,7 @@ class PursuitEvasionEnv(ParallelEnv):
             out = np.asarray(self.evader_policy.act(obs, infos), dtype=np.float64).reshape(len(ev_names), 2)
             if not np.isfinite(out).all():
                 raise ValueError(f"evader: the behaviour {self.evader_policy.name!r} returned non-finite actions")
-            act[fly] = np.clip(out[np.asarray(fly) - n_p], -1.0, 1.0)
+            act[fly] = np.minimum(np.maximum(out[np.asarray(fly) - n_p], -1.0), 1.0)
         return act
 
     def _set_agents(self, agents: list[str]) -> None:
@@ -469,7 +470,7 @@ class PursuitEvasionEnv(ParallelEnv):
         mat[:, 25] = mat[:, :24].min(axis=1)
         mat[:, 26] = heading[rows]
         mat[:, 27] = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - heading[rows])
-        mat = np.clip(mat, self._obs_space.low, self._obs_space.high).astype(np.float32)
+        mat = np.minimum(np.maximum(mat, self._obs_low), self._obs_high).astype(np.float32)
         rl = rows.tolist()
         pos_rows = pos[rows]
         heading_l, speed_l, yaw_l = heading[rows].tolist(), world.speed[rows].tolist(), world.yaw_rate[rows].tolist()
