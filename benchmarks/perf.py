@@ -55,9 +55,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{k:45s} {v:14.4g}  {mark}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"machine": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
-            "python": platform.python_version(), "quick": args.quick, "section_seconds": timing,
-            "load_average": os.getloadavg()}
+    meta = {
+        "machine": platform.platform(),
+        "processor": platform.processor(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "quick": args.quick,
+        "section_seconds": timing,
+        "load_average": os.getloadavg(),
+    }
     out.write_text(json.dumps({"results": results, "targets": TARGETS, "meta": meta}, indent=2))
     print(f"wrote {out}")
     return 0

@@ -83,8 +83,12 @@ def lidar_comparison(n_scenes: int = 200, repeats: int = 5) -> dict[str, float]:
         t_ours.append(a)
         t_ref.append(b)
     ours_s, ref_s = statistics.median(t_ours), statistics.median(t_ref)
-    return {"lidar_ours_us_per_scene": 1e6 * ours_s / n_scenes, "lidar_pymunk_us_per_scene": 1e6 * ref_s / n_scenes,
-            "lidar_speedup": ref_s / ours_s, "lidar_max_abs_diff_m": max_diff}
+    return {
+        "lidar_ours_us_per_scene": 1e6 * ours_s / n_scenes,
+        "lidar_pymunk_us_per_scene": 1e6 * ref_s / n_scenes,
+        "lidar_speedup": ref_s / ours_s,
+        "lidar_max_abs_diff_m": max_diff,
+    }
 
 
 def run(quick: bool = False) -> dict[str, float]:

@@ -120,7 +120,8 @@ def run_episodes(
     last_obs = {(e, a): obs[e][a] for e in range(E) for a in names}
     last_info = {(e, a): infos[e][a] for e in range(E) for a in names}
     traj: list[dict[str, dict[str, list[Any]]]] = [
-        {a: {"obs": [], "act": [], "rew": [], "pos": [infos[e][a]["position"]]} for a in names} for e in range(E)
+        {a: {"obs": [], "act": [], "rew": [], "pos": [infos[e][a]["position"]]} for a in names}
+        for e in range(E)
     ]
     returns = [dict.fromkeys(names, 0.0) for _ in range(E)]
     collided = [dict.fromkeys(names, False) for _ in range(E)]
@@ -207,9 +208,18 @@ def run_episodes(
         else:
             outcome = "collision" if any(collided[e].values()) else "timeout"
         rec = EpisodeRecord(
-            seed=seeds[e], agent_ids=list(names), length=length[e], returns=returns[e], captures=caps,
-            collided=collided[e], terminated=terminated[e], truncated=truncated[e], outcome=outcome,
-            success=success, time_to_capture=first_capture[e], min_separation=float(min_sep[e]),
+            seed=seeds[e],
+            agent_ids=list(names),
+            length=length[e],
+            returns=returns[e],
+            captures=caps,
+            collided=collided[e],
+            terminated=terminated[e],
+            truncated=truncated[e],
+            outcome=outcome,
+            success=success,
+            time_to_capture=first_capture[e],
+            min_separation=float(min_sep[e]),
             obstacles=env.obstacles,
             positions={a: np.asarray(traj[e][a]["pos"], dtype=np.float64) for a in names},
         )
@@ -224,7 +234,9 @@ def run_episodes(
     return out
 
 
-def _separation(infos: Mapping[str, Mapping[str, Any]], p_names: Sequence[str], e_names: Sequence[str]) -> float:
+def _separation(
+    infos: Mapping[str, Mapping[str, Any]], p_names: Sequence[str], e_names: Sequence[str]
+) -> float:
     best = np.inf
     for p in p_names:
         if p not in infos:

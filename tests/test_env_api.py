@@ -65,8 +65,13 @@ def _rollout(seed, steps=500, **kw):
     return b"".join(chunks)
 
 
-@pytest.mark.parametrize("kw", [dict(n_pursuers=3, mode="game", evader="avoid", obstacles="random"),
-                                dict(n_pursuers=2, n_evaders=2, mode="train")])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(n_pursuers=3, mode="game", evader="avoid", obstacles="random"),
+        dict(n_pursuers=2, n_evaders=2, mode="train"),
+    ],
+)
 def test_same_seed_gives_byte_identical_streams_over_500_steps(kw):
     assert _rollout(7, **kw) == _rollout(7, **kw)
 

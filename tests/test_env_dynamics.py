@@ -72,8 +72,13 @@ def test_out_of_range_actions_are_clipped():
 @pytest.mark.parametrize("heading", [0.0, math.pi / 2, math.pi, -math.pi / 2, math.pi / 4])
 def test_full_speed_into_a_wall_never_leaves_the_site(heading):
     # safe_distance 0: no collision ends the episode, so the body really presses into the wall
-    env = _one(heading=heading, x=250.0 * math.cos(heading) * 0.5, y=150.0 * math.sin(heading) * 0.5,
-               safe_distance=0.0, max_steps=400)
+    env = _one(
+        heading=heading,
+        x=250.0 * math.cos(heading) * 0.5,
+        y=150.0 * math.sin(heading) * 0.5,
+        safe_distance=0.0,
+        max_steps=400,
+    )
     cfg = env.config
     while env.agents:
         _, _, _, _, infos = env.step({"pursuer_0": [1.0, 0.0]})
@@ -83,22 +88,27 @@ def test_full_speed_into_a_wall_never_leaves_the_site(heading):
 
 
 def test_bang_bang_into_every_obstacle_never_passes_through():
-    env = pursuit_evasion_v0.parallel_env(n_pursuers=4, mode="game", safe_distance=0.0, capture_distance=0.01,
-                                          evader="static", max_steps=3000)
+    env = pursuit_evasion_v0.parallel_env(
+        n_pursuers=4, mode="game", safe_distance=0.0, capture_distance=0.01, evader="static", max_steps=3000
+    )
     env.reset(seed=2)
     rng = np.random.default_rng(2)
     worst = np.inf
     while env.agents:
-        acts = {p: np.array([1.0, rng.choice([-1.0, 0.0, 1.0]) * float(rng.uniform() < 0.1)])
-                for p in env.agents if p.startswith("pursuer")}
+        acts = {
+            p: np.array([1.0, rng.choice([-1.0, 0.0, 1.0]) * float(rng.uniform() < 0.1)])
+            for p in env.agents
+            if p.startswith("pursuer")
+        }
         _, _, _, _, infos = env.step(acts)
         worst = min(worst, min(i["clearance"] for i in infos.values()))
     assert 0.0 < worst < 0.6  # bodies touched obstacles and walls, their centres never got inside
 
 
 def test_no_nan_leaves_the_environment_under_extreme_but_valid_use():
-    env = pursuit_evasion_v0.parallel_env(n_pursuers=4, mode="game", safe_distance=0.0, max_steps=300,
-                                          capture_distance=0.01, evader="flee")
+    env = pursuit_evasion_v0.parallel_env(
+        n_pursuers=4, mode="game", safe_distance=0.0, max_steps=300, capture_distance=0.01, evader="flee"
+    )
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     while env.agents:

@@ -24,8 +24,9 @@ def test_reward_function_precedence_collision_then_capture_then_approach():
     before = np.array([10.0, 10.0, 10.0, 10.0, 10.0])
     after = np.array([5.0, 5.0, 9.0, 11.0, 10.0])
     np.testing.assert_array_equal(pursuer_rewards(collided, captured, before, after), [-500, 80, 2, -2, 0])
-    np.testing.assert_array_equal(evader_rewards(np.array([True, False, False]), np.array([False, True, False])),
-                                  [-500, -500, 0])
+    np.testing.assert_array_equal(
+        evader_rewards(np.array([True, False, False]), np.array([False, True, False])), [-500, -500, 0]
+    )
 
 
 def test_approaching_gives_plus_two_retreating_minus_two_standing_zero():
@@ -33,7 +34,9 @@ def test_approaching_gives_plus_two_retreating_minus_two_standing_zero():
     env, *_ = _env(start, n_pursuers=1, evader="static")
     _, r, *_ = env.step({"pursuer_0": [1.0, 0.0]})
     assert r["pursuer_0"] == 2.0 and r["evader_0"] == 0.0
-    env, *_ = _env({"pursuer_0": [0.0, 0.0, math.pi], "evader_0": [100.0, 0.0, 0.0]}, n_pursuers=1, evader="static")
+    env, *_ = _env(
+        {"pursuer_0": [0.0, 0.0, math.pi], "evader_0": [100.0, 0.0, 0.0]}, n_pursuers=1, evader="static"
+    )
     _, r, *_ = env.step({"pursuer_0": [1.0, 0.0]})
     assert r["pursuer_0"] == -2.0
     env, *_ = _env(start, n_pursuers=1, evader="static")
@@ -64,8 +67,12 @@ def test_capture_happens_exactly_within_the_capture_distance(capture_distance):
 
 
 def test_train_mode_capture_respawns_the_evader_20_to_60_m_away_and_goes_on():
-    start = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [-100.0, 100.0, 0.0],
-             "evader_0": [7.0, 0.0, 0.0], "evader_1": [-100.0, 150.0, 0.0]}
+    start = {
+        "pursuer_0": [0.0, 0.0, 0.0],
+        "pursuer_1": [-100.0, 100.0, 0.0],
+        "evader_0": [7.0, 0.0, 0.0],
+        "evader_1": [-100.0, 150.0, 0.0],
+    }
     env, *_ = _env(start, n_pursuers=2, n_evaders=2, mode="train")
     _, r, term, _, infos = env.step({"pursuer_0": HOLD, "pursuer_1": HOLD})
     assert r["pursuer_0"] == 80.0 and r["evader_0"] == -500.0 and r["pursuer_1"] == 0.0
@@ -87,8 +94,12 @@ def test_train_mode_pursuer_i_chases_evader_i():
 
 
 def test_train_mode_any_collision_ends_the_episode_for_everyone():
-    start = {"pursuer_0": [298.5, 0.0, 0.0], "pursuer_1": [0.0, 0.0, 0.0],
-             "evader_0": [250.0, 100.0, 0.0], "evader_1": [0.0, 100.0, 0.0]}
+    start = {
+        "pursuer_0": [298.5, 0.0, 0.0],
+        "pursuer_1": [0.0, 0.0, 0.0],
+        "evader_0": [250.0, 100.0, 0.0],
+        "evader_1": [0.0, 100.0, 0.0],
+    }
     # pursuer_0 starts 6.5 m from the east wall, facing it
     env, *_ = _env(start, n_pursuers=2, n_evaders=2, mode="train")
     _, r, term, _, infos = env.step({"pursuer_0": [1.0, 0.0], "pursuer_1": HOLD})
@@ -97,8 +108,12 @@ def test_train_mode_any_collision_ends_the_episode_for_everyone():
 
 
 def test_game_mode_crashed_pursuer_leaves_and_the_others_go_on():
-    start = {"pursuer_0": [298.5, 0.0, 0.0], "pursuer_1": [0.0, 0.0, 0.0], "pursuer_2": [0.0, -50.0, 0.0],
-             "evader_0": [-200.0, 100.0, 0.0]}
+    start = {
+        "pursuer_0": [298.5, 0.0, 0.0],
+        "pursuer_1": [0.0, 0.0, 0.0],
+        "pursuer_2": [0.0, -50.0, 0.0],
+        "evader_0": [-200.0, 100.0, 0.0],
+    }
     env, *_ = _env(start, n_pursuers=3, evader="static")
     _, r, term, _, infos = env.step({"pursuer_0": [1.0, 0.0], "pursuer_1": HOLD, "pursuer_2": HOLD})
     assert r["pursuer_0"] == -500.0 and term["pursuer_0"]

@@ -8,13 +8,30 @@ import pytest
 from mmots.envs import ArenaConfig, pursuit_evasion_v0
 
 
-@pytest.mark.parametrize("field,value", [
-    ("n_pursuers", 0), ("n_pursuers", -2), ("n_evaders", 0), ("n_pursuers", 2.5),
-    ("capture_distance", -1.0), ("capture_distance", math.nan), ("safe_distance", -0.1),
-    ("lidar_range", 0.0), ("lidar_range", math.inf), ("site_width", -610.0), ("max_steps", 0),
-    ("dt", math.nan), ("mode", "duel"), ("start", "anywhere"), ("render_mode", "human"),
-    ("evader", "teleport"), ("substeps", 1), ("respawn_distance", (60.0, 20.0)), ("obstacles", "maze"),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("n_pursuers", 0),
+        ("n_pursuers", -2),
+        ("n_evaders", 0),
+        ("n_pursuers", 2.5),
+        ("capture_distance", -1.0),
+        ("capture_distance", math.nan),
+        ("safe_distance", -0.1),
+        ("lidar_range", 0.0),
+        ("lidar_range", math.inf),
+        ("site_width", -610.0),
+        ("max_steps", 0),
+        ("dt", math.nan),
+        ("mode", "duel"),
+        ("start", "anywhere"),
+        ("render_mode", "human"),
+        ("evader", "teleport"),
+        ("substeps", 1),
+        ("respawn_distance", (60.0, 20.0)),
+        ("obstacles", "maze"),
+    ],
+)
 def test_bad_configuration_names_the_field_and_the_value(field, value):
     with pytest.raises(ValueError) as err:
         ArenaConfig(**{field: value})
@@ -22,14 +39,17 @@ def test_bad_configuration_names_the_field_and_the_value(field, value):
     assert msg.startswith(field) and (repr(value) in msg or str(value) in msg or field == "substeps")
 
 
-@pytest.mark.parametrize("obstacle,where", [
-    ({"type": "circle", "center": [400.0, 0.0], "radius": 5.0}, "outside the site"),
-    ({"type": "circle", "center": [0.0, 0.0], "radius": -5.0}, "radius"),
-    ({"type": "circle", "center": [math.nan, 0.0], "radius": 5.0}, "center"),
-    ({"type": "polygon", "vertices": [[0, 0], [10, 0]]}, "vertices"),
-    ({"type": "polygon", "vertices": [[0, 0], [10, 0], [5, 2], [10, 10], [0, 10]]}, "convex"),
-    ({"type": "hexagon"}, "type"),
-])
+@pytest.mark.parametrize(
+    "obstacle,where",
+    [
+        ({"type": "circle", "center": [400.0, 0.0], "radius": 5.0}, "outside the site"),
+        ({"type": "circle", "center": [0.0, 0.0], "radius": -5.0}, "radius"),
+        ({"type": "circle", "center": [math.nan, 0.0], "radius": 5.0}, "center"),
+        ({"type": "polygon", "vertices": [[0, 0], [10, 0]]}, "vertices"),
+        ({"type": "polygon", "vertices": [[0, 0], [10, 0], [5, 2], [10, 10], [0, 10]]}, "convex"),
+        ({"type": "hexagon"}, "type"),
+    ],
+)
 def test_bad_obstacles_are_refused(obstacle, where):
     with pytest.raises(ValueError, match=r"obstacles\[0\]") as err:
         ArenaConfig(obstacles=[obstacle])
@@ -55,8 +75,9 @@ def test_starts_inside_obstacles_or_overlapping_them_are_refused():
 
 
 def test_obstacles_overlapping_the_fig6_starts_are_refused_at_reset():
-    env = pursuit_evasion_v0.parallel_env(n_pursuers=2, start="fig6",
-                                          obstacles=[{"type": "circle", "center": [280.0, 80.0], "radius": 4.0}])
+    env = pursuit_evasion_v0.parallel_env(
+        n_pursuers=2, start="fig6", obstacles=[{"type": "circle", "center": [280.0, 80.0], "radius": 4.0}]
+    )
     with pytest.raises(ValueError, match="pursuer_0"):
         env.reset(seed=0)
 
@@ -68,12 +89,15 @@ def env():
     return e
 
 
-@pytest.mark.parametrize("action,match", [
-    (np.zeros(3), r"actions\['pursuer_1'\]: expected shape \(2,\)"),
-    (np.array([np.nan, 0.0]), r"actions\['pursuer_1'\]: not finite"),
-    (np.array([np.inf, 0.0]), r"actions\['pursuer_1'\]: not finite"),
-    ("fast", r"actions\['pursuer_1'\]"),
-])
+@pytest.mark.parametrize(
+    "action,match",
+    [
+        (np.zeros(3), r"actions\['pursuer_1'\]: expected shape \(2,\)"),
+        (np.array([np.nan, 0.0]), r"actions\['pursuer_1'\]: not finite"),
+        (np.array([np.inf, 0.0]), r"actions\['pursuer_1'\]: not finite"),
+        ("fast", r"actions\['pursuer_1'\]"),
+    ],
+)
 def test_bad_actions_name_the_agent(env, action, match):
     with pytest.raises(ValueError, match=match):
         env.step({"pursuer_0": np.zeros(2), "pursuer_1": action})

@@ -45,9 +45,12 @@ def test_lidar_equals_pymunk_segment_queries_within_a_micrometre(obstacles):
 
 def test_lidar_hand_computed_wall_circle_and_polygon():
     scene = StaticScene.build(
-        [{"type": "circle", "center": [20.0, 0.0], "radius": 5.0},
-         {"type": "polygon", "vertices": [[-30.0, -5.0], [-20.0, -5.0], [-20.0, 5.0], [-30.0, 5.0]]}],
-        half_width=100.0, half_height=40.0,
+        [
+            {"type": "circle", "center": [20.0, 0.0], "radius": 5.0},
+            {"type": "polygon", "vertices": [[-30.0, -5.0], [-20.0, -5.0], [-20.0, 5.0], [-30.0, 5.0]]},
+        ],
+        half_width=100.0,
+        half_height=40.0,
     )
     d = lidar(scene, np.array([[0.0, 0.0]]), np.array([0.0]), 50.0)[0]
     assert d[0] == pytest.approx(15.0)  # straight ahead: circle surface at x = 15
@@ -77,9 +80,12 @@ def test_lidar_sees_other_uavs_but_not_itself():
 
 def test_static_clearance_is_exact_and_negative_inside():
     scene = StaticScene.build(
-        [{"type": "circle", "center": [20.0, 0.0], "radius": 5.0},
-         {"type": "polygon", "vertices": [[-30.0, -5.0], [-20.0, -5.0], [-20.0, 5.0], [-30.0, 5.0]]}],
-        half_width=100.0, half_height=40.0,
+        [
+            {"type": "circle", "center": [20.0, 0.0], "radius": 5.0},
+            {"type": "polygon", "vertices": [[-30.0, -5.0], [-20.0, -5.0], [-20.0, 5.0], [-30.0, 5.0]]},
+        ],
+        half_width=100.0,
+        half_height=40.0,
     )
     pts = np.array([[0.0, 0.0], [-25.0, 0.0], [20.0, 2.0], [0.0, 39.0], [-17.0, 9.0]])
     c = static_clearance(scene, pts)

@@ -11,8 +11,9 @@ from mmots.policies import ConstantPolicy
 
 @pytest.mark.parametrize("mode", ["train", "game"])
 def test_view_passes_the_gymnasium_checker(mode):
-    env = SingleAgentView(agent="pursuer_0", n_pursuers=2, n_evaders=2 if mode == "train" else 1, mode=mode,
-                          max_steps=50)
+    env = SingleAgentView(
+        agent="pursuer_0", n_pursuers=2, n_evaders=2 if mode == "train" else 1, mode=mode, max_steps=50
+    )
     gym_check_env(env, skip_render_check=True)
 
 
@@ -21,8 +22,13 @@ def test_view_passes_the_sb3_checker():
 
 
 def test_others_are_flown_by_the_given_policies():
-    still = SingleAgentView(agent="pursuer_0", n_pursuers=2, others={"pursuer": ConstantPolicy((-1.0, 0.0))},
-                            max_steps=20, evader="static")
+    still = SingleAgentView(
+        agent="pursuer_0",
+        n_pursuers=2,
+        others={"pursuer": ConstantPolicy((-1.0, 0.0))},
+        max_steps=20,
+        evader="static",
+    )
     still.reset(seed=0)
     for _ in range(5):
         still.step(np.zeros(2, dtype=np.float32))
@@ -42,6 +48,6 @@ def test_unknown_agent_is_refused():
 def test_episode_ends_when_the_viewed_agent_is_done():
     env = SingleAgentView(agent="pursuer_0", n_pursuers=2, max_steps=7, evader="static")
     env.reset(seed=0)
-    for t in range(7):
+    for _t in range(7):
         _, _, term, trunc, _ = env.step(np.array([-1.0, 0.0], dtype=np.float32))
     assert trunc and not term

@@ -8,7 +8,9 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="fly scripted pursuers against an evader; save a trajectory PNG (and a GIF)")
+    p = sub.add_parser(
+        "demo", help="fly scripted pursuers against an evader; save a trajectory PNG (and a GIF)"
+    )
     p.add_argument("--out", default="demo", help="output directory (default: ./demo)")
     p.add_argument("--pursuers", type=int, default=3, help="number of pursuers (default 3)")
     p.add_argument("--evader", default="avoid", choices=["static", "avoid", "flee"], help="evader behaviour")
@@ -16,7 +18,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--obstacles", default="default", help="layout name: default, random, empty")
     p.add_argument("--seed", type=int, default=0, help="episode seed")
     p.add_argument("--max-steps", type=int, default=3000, help="truncation (steps)")
-    p.add_argument("--gif", action="store_true", help="also write an animated GIF (needs imageio: pip install mmots[gif])")
+    p.add_argument(
+        "--gif",
+        action="store_true",
+        help="also write an animated GIF (needs imageio: pip install mmots[gif])",
+    )
     p.set_defaults(func=run_demo)
 
 
@@ -25,17 +31,33 @@ def run_demo(args: argparse.Namespace) -> int:
     from mmots.policies import load_policy
     from mmots.rollout import run_episodes
 
-    cfg = ArenaConfig(n_pursuers=args.pursuers, mode="game", evader=args.evader, start=args.start,
-                      start_jitter=5.0 if args.start == "fig6" else 0.0, obstacles=args.obstacles,
-                      max_steps=args.max_steps)
+    cfg = ArenaConfig(
+        n_pursuers=args.pursuers,
+        mode="game",
+        evader=args.evader,
+        start=args.start,
+        start_jitter=5.0 if args.start == "fig6" else 0.0,
+        obstacles=args.obstacles,
+        max_steps=args.max_steps,
+    )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (rec,) = run_episodes(cfg, load_policy("scripted"), [args.seed])
-    png = plot_trajectories(cfg, rec.obstacles, rec.positions, out / "trajectory.png",
-                            title=f"scripted pursuers vs '{args.evader}' evader: {rec.outcome} after {rec.length} steps",
-                            captured_at=rec.time_to_capture)
-    summary = {"outcome": rec.outcome, "length": rec.length, "returns": rec.returns, "seed": args.seed,
-               "png": str(png)}
+    png = plot_trajectories(
+        cfg,
+        rec.obstacles,
+        rec.positions,
+        out / "trajectory.png",
+        title=f"scripted pursuers vs '{args.evader}' evader: {rec.outcome} after {rec.length} steps",
+        captured_at=rec.time_to_capture,
+    )
+    summary = {
+        "outcome": rec.outcome,
+        "length": rec.length,
+        "returns": rec.returns,
+        "seed": args.seed,
+        "png": str(png),
+    }
     if args.gif:
         summary["gif"] = str(write_gif(cfg, rec, out / "episode.gif"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -56,8 +78,13 @@ def write_gif(cfg, rec, path: Path, every: int = 2) -> Path:
     names = rec.agent_ids
     n_p = len(rec.pursuers)
     T = max(len(rec.positions[a]) for a in names)
-    pos = np.stack([np.concatenate([rec.positions[a], np.repeat(rec.positions[a][-1:], T - len(rec.positions[a]), 0)])
-                    for a in names], axis=1)  # [T, M, 2]
+    pos = np.stack(
+        [
+            np.concatenate([rec.positions[a], np.repeat(rec.positions[a][-1:], T - len(rec.positions[a]), 0)])
+            for a in names
+        ],
+        axis=1,
+    )  # [T, M, 2]
     frames = []
     for t in range(0, T, every):
         d = pos[min(t + 1, T - 1)] - pos[t]

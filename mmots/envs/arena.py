@@ -55,8 +55,12 @@ class World:
             shape.friction = 0.0
             space.add(shape)
         w, h, t = cfg.half_width, cfg.half_height, _WALL_THICKNESS
-        for x0, y0, x1, y1 in ((-w - t, -h - t, w + t, -h), (-w - t, h, w + t, h + t),
-                               (-w - t, -h, -w, h), (w, -h, w + t, h)):
+        for x0, y0, x1, y1 in (
+            (-w - t, -h - t, w + t, -h),
+            (-w - t, h, w + t, h + t),
+            (-w - t, -h, -w, h),
+            (w, -h, w + t, h),
+        ):
             wall = pymunk.Poly(sb, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
             wall.friction = 0.0
             space.add(wall)
@@ -154,11 +158,22 @@ class World:
                 fwd = (vel.x * vxt[j] + vel.y * vyt[j]) / vst[j] if vst[j] > 0.0 else 0.0
                 if fwd < vst[j] - 1e-9:
                     v1 = np.array([max(fwd, 0.0)])
-                    sub = kinematics(v1, ws[t, j:j + 1].copy(), ps[t, j:j + 1].copy(), acc[j:j + 1],
-                                     yacc[j:j + 1], vmax[j:j + 1], wmax, k * h, h, n_sub, t + 1)
+                    sub = kinematics(
+                        v1,
+                        ws[t, j : j + 1].copy(),
+                        ps[t, j : j + 1].copy(),
+                        acc[j : j + 1],
+                        yacc[j : j + 1],
+                        vmax[j : j + 1],
+                        wmax,
+                        k * h,
+                        h,
+                        n_sub,
+                        t + 1,
+                    )
                     vs[t, j] = v1[0]
                     for arr, new in zip((vx, vy, vs, ws, ps), sub):
-                        arr[t + 1:, j] = new[t + 1:, 0]
+                        arr[t + 1 :, j] = new[t + 1 :, 0]
         for j, i in enumerate(idx.tolist()):
             p = bodies[j].position
             self.pos[i, 0], self.pos[i, 1] = p.x, p.y
@@ -167,7 +182,9 @@ class World:
     def _may_touch(self, idx: np.ndarray) -> list[int]:
         """Positions in ``idx`` of bodies close enough to an obstacle, a wall or a UAV to touch it this step."""
         reach = float(self.max_speed.max()) * self.cfg.dt + 2.0 * self.cfg.uav_radius
-        static, others = uav_clearance(self.scene, self.pos, self.alive, idx, self._no_pairs, self.cfg.uav_radius)
+        static, others = uav_clearance(
+            self.scene, self.pos, self.alive, idx, self._no_pairs, self.cfg.uav_radius
+        )
         return np.nonzero((static < reach) | (others < 2.0 * reach))[0].tolist()
 
     # -- sensing ------------------------------------------------------------------------------------
@@ -176,8 +193,15 @@ class World:
         alive = np.nonzero(self.alive)[0]
         lookup = np.full(len(self.alive), -1, dtype=np.intp)
         lookup[alive] = np.arange(len(alive))
-        return lidar(self.scene, self.pos[rows], self.heading[rows], self.cfg.lidar_range,
-                     uav_positions=self.pos[alive], uav_radius=self.cfg.uav_radius, self_index=lookup[rows])
+        return lidar(
+            self.scene,
+            self.pos[rows],
+            self.heading[rows],
+            self.cfg.lidar_range,
+            uav_positions=self.pos[alive],
+            uav_radius=self.cfg.uav_radius,
+            self_index=lookup[rows],
+        )
 
     def clearance(self, rows: np.ndarray, counts: np.ndarray) -> np.ndarray:
         """Exact clearance ``[len(rows)]`` (m): nearest obstacle/wall surface or counted living UAV body.

@@ -42,8 +42,15 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 class _Steering(Policy):
     """Shared steering: desired body-frame direction -> ``[accel, yaw-accel]`` fractions."""
 
-    def __init__(self, dt: float = 0.5, max_yaw_rate: float = 1.5, max_yaw_accel: float = 3.0,
-                 max_accel: float = 5.0, max_speed: float = 6.0, heading_gain: float = 1.0):
+    def __init__(
+        self,
+        dt: float = 0.5,
+        max_yaw_rate: float = 1.5,
+        max_yaw_accel: float = 3.0,
+        max_accel: float = 5.0,
+        max_speed: float = 6.0,
+        heading_gain: float = 1.0,
+    ):
         self.dt, self.max_yaw_rate, self.max_yaw_accel = dt, max_yaw_rate, max_yaw_accel
         self.max_accel, self.max_speed, self.heading_gain = max_accel, max_speed, heading_gain
         self._last_heading: np.ndarray | None = None
@@ -59,7 +66,9 @@ class _Steering(Policy):
         if self._last_heading is None or len(self._last_heading) != len(heading):
             omega = np.zeros(len(obs))
         else:
-            omega = np.clip(_wrap(heading - self._last_heading) / self.dt, -self.max_yaw_rate, self.max_yaw_rate)
+            omega = np.clip(
+                _wrap(heading - self._last_heading) / self.dt, -self.max_yaw_rate, self.max_yaw_rate
+            )
         self._last_heading = heading
         return omega
 
@@ -75,7 +84,9 @@ class _Steering(Policy):
         return np.clip((speed_target - speed) / (self.max_accel * self.dt), -1.0, 1.0)
 
     @staticmethod
-    def _repulsion(lidar: np.ndarray, radius: float, ignore: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def _repulsion(
+        lidar: np.ndarray, radius: float, ignore: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame push ``(x, y)`` away from returns closer than ``radius`` (stronger when closer)."""
         w = np.clip((radius - lidar) / radius, 0.0, 1.0) ** 2
         if ignore is not None:
@@ -99,7 +110,9 @@ class AvoidBehaviour(_Steering):
 
     name = "avoid"
 
-    def __init__(self, cruise_fraction: float = 0.5, avoid_radius: float = 30.0, wander_rate: float = 0.3, **kw: Any):
+    def __init__(
+        self, cruise_fraction: float = 0.5, avoid_radius: float = 30.0, wander_rate: float = 0.3, **kw: Any
+    ):
         super().__init__(**kw)
         if not 0.0 <= cruise_fraction <= 1.0:
             raise ValueError(f"cruise_fraction: expected a number in [0, 1], got {cruise_fraction!r}")
@@ -143,7 +156,9 @@ class FleeBehaviour(_Steering):
         for k in range(n):
             info = infos[k] if infos is not None else {}
             pos = np.asarray(info.get("position", (0.0, 0.0)), dtype=np.float64)
-            threats = np.asarray(info.get("pursuer_positions", np.zeros((0, 2))), dtype=np.float64).reshape(-1, 2)
+            threats = np.asarray(info.get("pursuer_positions", np.zeros((0, 2))), dtype=np.float64).reshape(
+                -1, 2
+            )
             if len(threats):
                 away = pos - threats
                 d = np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-6)

@@ -102,8 +102,20 @@ class ArenaConfig:
             raise ValueError(f"start: expected one of {STARTS}, got {self.start!r}")
         if self.render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode: expected one of {RENDER_MODES}, got {self.render_mode!r}")
-        for name in ("capture_distance", "lidar_range", "dt", "site_width", "site_height", "uav_radius",
-                     "mass", "inertia", "max_speed", "max_accel", "max_yaw_rate", "max_yaw_accel"):
+        for name in (
+            "capture_distance",
+            "lidar_range",
+            "dt",
+            "site_width",
+            "site_height",
+            "uav_radius",
+            "mass",
+            "inertia",
+            "max_speed",
+            "max_accel",
+            "max_yaw_rate",
+            "max_yaw_accel",
+        ):
             _check_float(self, name, positive=True)
         for name in ("safe_distance", "start_jitter", "drag_coefficient"):
             _check_float(self, name, positive=False)
@@ -117,13 +129,20 @@ class ArenaConfig:
                 f"more than its radius {self.uav_radius:.3g} m; use more substeps"
             )
         lo_hi = self.respawn_distance
-        if (not isinstance(lo_hi, Sequence) or len(lo_hi) != 2
-                or not all(_finite(v) for v in lo_hi) or not 0 < lo_hi[0] <= lo_hi[1]):
+        if (
+            not isinstance(lo_hi, Sequence)
+            or len(lo_hi) != 2
+            or not all(_finite(v) for v in lo_hi)
+            or not 0 < lo_hi[0] <= lo_hi[1]
+        ):
             raise ValueError(f"respawn_distance: expected (min, max) with 0 < min <= max, got {lo_hi!r}")
         object.__setattr__(self, "respawn_distance", (float(lo_hi[0]), float(lo_hi[1])))
         size = self.render_size
-        if (not isinstance(size, Sequence) or len(size) != 2
-                or not all(isinstance(v, int) and v >= 16 for v in size)):
+        if (
+            not isinstance(size, Sequence)
+            or len(size) != 2
+            or not all(isinstance(v, int) and v >= 16 for v in size)
+        ):
             raise ValueError(f"render_size: expected (width, height) ints >= 16, got {size!r}")
         object.__setattr__(self, "render_size", (int(size[0]), int(size[1])))
         if self.n_pursuers + self.n_evaders > 64:
@@ -135,7 +154,9 @@ class ArenaConfig:
                 f"paired_targets: needs n_evaders >= n_pursuers, got {self.n_evaders} < {self.n_pursuers}"
             )
         if self.start == "fig6" and self.n_pursuers > len(FIG6_PURSUERS):
-            raise ValueError(f"n_pursuers: the fig6 start has {len(FIG6_PURSUERS)} pursuers, got {self.n_pursuers}")
+            raise ValueError(
+                f"n_pursuers: the fig6 start has {len(FIG6_PURSUERS)} pursuers, got {self.n_pursuers}"
+            )
         ev = self.evader
         if ev is not None and not isinstance(ev, str) and not callable(ev):
             raise ValueError(f"evader: expected a behaviour name, a Policy or a callable, got {ev!r}")
@@ -147,7 +168,9 @@ class ArenaConfig:
         if not isinstance(self.obstacles, str):
             object.__setattr__(self, "obstacles", validate_obstacles(self.obstacles, self))
         elif self.obstacles not in ("default", "random", "empty"):
-            raise ValueError(f"obstacles: unknown layout {self.obstacles!r}; expected default, random, empty or a list")
+            raise ValueError(
+                f"obstacles: unknown layout {self.obstacles!r}; expected default, random, empty or a list"
+            )
         if not isinstance(self.extra, Mapping):
             raise ValueError(f"extra: expected a mapping, got {self.extra!r}")
 
@@ -175,7 +198,9 @@ class ArenaConfig:
 
     @property
     def agents(self) -> list[str]:
-        return [f"pursuer_{i}" for i in range(self.n_pursuers)] + [f"evader_{i}" for i in range(self.n_evaders)]
+        return [f"pursuer_{i}" for i in range(self.n_pursuers)] + [
+            f"evader_{i}" for i in range(self.n_evaders)
+        ]
 
     def replace(self, **changes: Any) -> ArenaConfig:
         """A copy with some fields changed (validated again)."""

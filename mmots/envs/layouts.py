@@ -30,8 +30,12 @@ def load_layout(name: str) -> tuple[dict[str, Any], ...]:
 
 
 def _finite_pair(v: Any) -> bool:
-    return (isinstance(v, Sequence) and not isinstance(v, str) and len(v) == 2
-            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v))
+    return (
+        isinstance(v, Sequence)
+        and not isinstance(v, str)
+        and len(v) == 2
+        and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v)
+    )
 
 
 def _normalise(o: Any, i: int) -> dict[str, Any]:
@@ -79,7 +83,9 @@ def validate_obstacles(obstacles: Any, cfg: ArenaConfig) -> tuple[dict[str, Any]
     for i, o in enumerate(out):
         x0, x1, y0, y1 = bounding_box(o)
         if x0 < -hw or x1 > hw or y0 < -hh or y1 > hh:
-            raise ValueError(f"obstacles[{i}]: lies outside the site x in [{-hw}, {hw}], y in [{-hh}, {hh}]: {o}")
+            raise ValueError(
+                f"obstacles[{i}]: lies outside the site x in [{-hw}, {hw}], y in [{-hh}, {hh}]: {o}"
+            )
     return out
 
 
@@ -111,7 +117,9 @@ def random_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str,
             half_w, half_h = size * 0.7071, size * float(rng.uniform(0.35, 0.7071))
             c, s = math.cos(a), math.sin(a)
             corners = [(-half_w, -half_h), (half_w, -half_h), (half_w, half_h), (-half_w, half_h)]
-            out.append({"type": "polygon", "vertices": [[x + c * u - s * v, y + s * u + c * v] for u, v in corners]})
+            out.append(
+                {"type": "polygon", "vertices": [[x + c * u - s * v, y + s * u + c * v] for u, v in corners]}
+            )
         placed.append((x, y, size))
     return tuple(_normalise(o, i) for i, o in enumerate(out))
 

@@ -42,7 +42,9 @@ class StaticScene:
     half_height: float
 
     @classmethod
-    def build(cls, obstacles: Sequence[Mapping[str, Any]], half_width: float, half_height: float) -> StaticScene:
+    def build(
+        cls, obstacles: Sequence[Mapping[str, Any]], half_width: float, half_height: float
+    ) -> StaticScene:
         circles = [(o["center"][0], o["center"][1], o["radius"]) for o in obstacles if o["type"] == "circle"]
         segs: list[tuple[float, float, float, float]] = []
         starts: list[int] = []
@@ -70,7 +72,9 @@ class StaticScene:
 
 
 @njit(cache=True, fastmath=False)
-def _lidar(circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b):  # pragma: no cover
+def _lidar(
+    circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b
+):  # pragma: no cover
     n, nb = px.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
     for i in range(n):
@@ -136,11 +140,23 @@ def lidar(
     """
     positions = np.asarray(positions, dtype=np.float64)
     n = len(positions)
-    upos = np.zeros((0, 2)) if uav_positions is None else np.ascontiguousarray(uav_positions, dtype=np.float64)
+    upos = (
+        np.zeros((0, 2)) if uav_positions is None else np.ascontiguousarray(uav_positions, dtype=np.float64)
+    )
     sidx = np.full(n, -1, dtype=np.int64) if self_index is None else np.asarray(self_index, dtype=np.int64)
-    return _lidar(scene.circles, scene.segments, np.ascontiguousarray(positions[:, 0]),
-                  np.ascontiguousarray(positions[:, 1]), np.asarray(headings, dtype=np.float64), float(max_range),
-                  upos, float(uav_radius), sidx, _COS_B, _SIN_B)
+    return _lidar(
+        scene.circles,
+        scene.segments,
+        np.ascontiguousarray(positions[:, 0]),
+        np.ascontiguousarray(positions[:, 1]),
+        np.asarray(headings, dtype=np.float64),
+        float(max_range),
+        upos,
+        float(uav_radius),
+        sidx,
+        _COS_B,
+        _SIN_B,
+    )
 
 
 @njit(cache=True)
@@ -193,8 +209,14 @@ def _uav_clearance(pos, alive, rows, counts, radius, static):  # pragma: no cove
     return out, nearest_any
 
 
-def uav_clearance(scene: StaticScene, pos: np.ndarray, alive: np.ndarray, rows: np.ndarray, counts: np.ndarray,
-                  radius: float) -> tuple[np.ndarray, np.ndarray]:
+def uav_clearance(
+    scene: StaticScene,
+    pos: np.ndarray,
+    alive: np.ndarray,
+    rows: np.ndarray,
+    counts: np.ndarray,
+    radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """Clearance ``[len(rows)]`` (m) of UAVs ``rows`` to obstacles, walls and the bodies of counted UAVs
     (``counts [M, M]`` bool), and each one's distance ``[len(rows)]`` to the nearest other body of any kind."""
     static = static_clearance(scene, pos[rows])
@@ -207,9 +229,16 @@ def static_clearance(scene: StaticScene, positions: np.ndarray) -> np.ndarray:
     Negative inside an obstacle or outside the site.
     """
     p = np.atleast_2d(np.asarray(positions, dtype=np.float64))
-    return _static_clearance(scene.circles, scene.segments, scene.poly_starts, scene.n_poly_edges,
-                             scene.half_width, scene.half_height, np.ascontiguousarray(p[:, 0]),
-                             np.ascontiguousarray(p[:, 1]))
+    return _static_clearance(
+        scene.circles,
+        scene.segments,
+        scene.poly_starts,
+        scene.n_poly_edges,
+        scene.half_width,
+        scene.half_height,
+        np.ascontiguousarray(p[:, 0]),
+        np.ascontiguousarray(p[:, 1]),
+    )
 
 
 @njit(cache=True)

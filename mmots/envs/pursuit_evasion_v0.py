@@ -102,9 +102,13 @@ CAPTURE_REWARD = 80.0
 APPROACH_REWARD = 2.0
 
 
-def pursuer_rewards(collided: np.ndarray, captured: np.ndarray, d_before: np.ndarray, d_after: np.ndarray) -> np.ndarray:
+def pursuer_rewards(
+    collided: np.ndarray, captured: np.ndarray, d_before: np.ndarray, d_after: np.ndarray
+) -> np.ndarray:
     """Eq. (22) with the precedence collision > capture > approach: ``float64 [n]`` rewards."""
-    shaping = np.where(d_after < d_before, APPROACH_REWARD, np.where(d_after > d_before, -APPROACH_REWARD, 0.0))
+    shaping = np.where(
+        d_after < d_before, APPROACH_REWARD, np.where(d_after > d_before, -APPROACH_REWARD, 0.0)
+    )
     return np.where(collided, COLLISION_REWARD, np.where(captured, CAPTURE_REWARD, shaping))
 
 
@@ -120,7 +124,12 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 class PursuitEvasionEnv(ParallelEnv):
     """The pursuit-evasion arena (see the module docstring for the full description)."""
 
-    metadata = {"name": "pursuit_evasion_v0", "render_modes": ["rgb_array"], "render_fps": 2, "is_parallelizable": True}
+    metadata = {
+        "name": "pursuit_evasion_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 2,
+        "is_parallelizable": True,
+    }
 
     def __init__(self, config: ArenaConfig | Mapping[str, Any] | None = None, **kwargs: Any):
         self.config = cfg = make_config(config, **kwargs)
@@ -162,11 +171,11 @@ class PursuitEvasionEnv(ParallelEnv):
             self._fixed_targets[:n_p] = n_p
 
     # -- spaces (the same object on every call) -------------------------------------------------------
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one entry per agent, lives as long as the env
+    @functools.cache  # noqa: B019 - one entry per agent, lives as long as the env
     def observation_space(self, agent: str) -> spaces.Box:
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
         return self._act_space
 
@@ -178,7 +187,9 @@ class PursuitEvasionEnv(ParallelEnv):
         options = dict(options or {})
         unknown = sorted(set(options) - {"start", "obstacles"})
         if unknown:  # PettingZoo's API test passes foreign keys: tolerate them, but say so
-            warnings.warn(f"reset: ignoring unknown option keys {unknown}; known: 'start', 'obstacles'", stacklevel=2)
+            warnings.warn(
+                f"reset: ignoring unknown option keys {unknown}; known: 'start', 'obstacles'", stacklevel=2
+            )
         if options.get("obstacles") is not None:
             self.obstacles = validate_obstacles(options["obstacles"], cfg)
         else:
@@ -193,7 +204,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.captures = np.zeros(m, dtype=np.int64)
         self._last_action = np.zeros((m, 2), dtype=np.float32)
         self._prev_pos = self.world.pos.copy()
-        self.evader_policy.reset(self.possible_agents[self.n_p:], self.np_random)
+        self.evader_policy.reset(self.possible_agents[self.n_p :], self.np_random)
         zeros = np.zeros(m, dtype=bool)
         obs, infos = self._observe(np.arange(m), zeros, zeros)
         self._last_obs, self._last_infos = obs, infos
@@ -219,7 +230,9 @@ class PursuitEvasionEnv(ParallelEnv):
                 try:
                     x, y, psi = (float(v) for v in s)
                 except (TypeError, ValueError):
-                    raise ValueError(f"options['start'][{a!r}]: expected [x, y, heading], got {s!r}") from None
+                    raise ValueError(
+                        f"options['start'][{a!r}]: expected [x, y, heading], got {s!r}"
+                    ) from None
                 if not all(math.isfinite(v) for v in (x, y, psi)):
                     raise ValueError(f"options['start'][{a!r}]: not finite: {s!r}")
                 out.append((x, y, psi))
@@ -230,7 +243,7 @@ class PursuitEvasionEnv(ParallelEnv):
             pts = list(FIG6_PURSUERS[: self.n_p]) + [FIG6_EVADER] * self.n_e
             out = []
             for x, y in pts:
-                dx, dy = (self.np_random.uniform(-jit, jit, 2) if jit > 0 else (0.0, 0.0))
+                dx, dy = self.np_random.uniform(-jit, jit, 2) if jit > 0 else (0.0, 0.0)
                 out.append((x + float(dx), y + float(dy), math.pi / 2))
             self._check_starts(out)
             return out
@@ -243,19 +256,29 @@ class PursuitEvasionEnv(ParallelEnv):
         clear = self.world.point_clearance(xy)
         for a, c, p in zip(self.possible_agents, clear, xy):
             if c < cfg.safe_distance:
-                where = "inside an obstacle or outside the site" if c < 0 else f"only {c:.3g} m from an obstacle or wall"
+                where = (
+                    "inside an obstacle or outside the site"
+                    if c < 0
+                    else f"only {c:.3g} m from an obstacle or wall"
+                )
                 raise ValueError(
                     f"start: {a} at {p.tolist()} is {where} (safe_distance is {cfg.safe_distance} m)"
                 )
 
-    def _random_point(self, near: np.ndarray | None, lo: float, hi: float, avoid: list[np.ndarray], sep: float) -> np.ndarray:
+    def _random_point(
+        self, near: np.ndarray | None, lo: float, hi: float, avoid: list[np.ndarray], sep: float
+    ) -> np.ndarray:
         cfg, world, rng = self.config, self.world, self.np_random
         assert world is not None
         margin = cfg.safe_distance + 4.0
         for _ in range(2000):
             if near is None:
-                p = np.array([rng.uniform(-cfg.half_width + margin, cfg.half_width - margin),
-                              rng.uniform(-cfg.half_height + margin, cfg.half_height - margin)])
+                p = np.array(
+                    [
+                        rng.uniform(-cfg.half_width + margin, cfg.half_width - margin),
+                        rng.uniform(-cfg.half_height + margin, cfg.half_height - margin),
+                    ]
+                )
             else:
                 r, a = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
                 p = near + r * np.array([math.cos(a), math.sin(a)])
@@ -303,7 +326,9 @@ class PursuitEvasionEnv(ParallelEnv):
             for r, v in zip(rows, vals):
                 shape = np.shape(v)
                 if shape != (2,):
-                    raise ValueError(f"actions[{self.possible_agents[r]!r}]: expected shape (2,), got {shape}")
+                    raise ValueError(
+                        f"actions[{self.possible_agents[r]!r}]: expected shape (2,), got {shape}"
+                    )
         if not np.isfinite(arr).all():
             bad = int(np.nonzero(~np.isfinite(arr).all(axis=1))[0][0])
             raise ValueError(f"actions[{self.possible_agents[rows[bad]]!r}]: not finite: {arr[bad].tolist()}")
@@ -324,7 +349,9 @@ class PursuitEvasionEnv(ParallelEnv):
             infos = [self._last_infos.get(a, {}) for a in ev_names]
             out = np.asarray(self.evader_policy.act(obs, infos), dtype=np.float64).reshape(len(ev_names), 2)
             if not np.isfinite(out).all():
-                raise ValueError(f"evader: the behaviour {self.evader_policy.name!r} returned non-finite actions")
+                raise ValueError(
+                    f"evader: the behaviour {self.evader_policy.name!r} returned non-finite actions"
+                )
             act[fly] = np.minimum(np.maximum(out[np.asarray(fly) - n_p], -1.0), 1.0)
         return act
 
@@ -443,8 +470,14 @@ class PursuitEvasionEnv(ParallelEnv):
             tgt[n_p:] = pu_alive[(dx * dx + dy * dy).argmin(axis=1)]
         return tgt
 
-    def _observe(self, rows: np.ndarray, captured: np.ndarray, collided: np.ndarray,
-                 clearance: np.ndarray | None = None, tgt: np.ndarray | None = None):
+    def _observe(
+        self,
+        rows: np.ndarray,
+        captured: np.ndarray,
+        collided: np.ndarray,
+        clearance: np.ndarray | None = None,
+        tgt: np.ndarray | None = None,
+    ):
         world = self.world
         assert world is not None
         names = self.possible_agents
@@ -473,7 +506,11 @@ class PursuitEvasionEnv(ParallelEnv):
         mat = np.minimum(np.maximum(mat, self._obs_low), self._obs_high).astype(np.float32)
         rl = rows.tolist()
         pos_rows = pos[rows]
-        heading_l, speed_l, yaw_l = heading[rows].tolist(), world.speed[rows].tolist(), world.yaw_rate[rows].tolist()
+        heading_l, speed_l, yaw_l = (
+            heading[rows].tolist(),
+            world.speed[rows].tolist(),
+            world.yaw_rate[rows].tolist(),
+        )
         clear_l, dist_l = clearance[rows].tolist(), mat[:, 24].tolist()
         cap_l, col_l, n_cap = captured[rows].tolist(), collided[rows].tolist(), self.captures[rows].tolist()
         tgt_l = tgt[rows].tolist()
@@ -512,8 +549,15 @@ class PursuitEvasionEnv(ParallelEnv):
         from mmots.envs.render import render_frame
 
         assert self.world is not None
-        return render_frame(self.config, self.obstacles, self.world.pos, self.world.heading, self.world.alive,
-                            self.n_p, np.asarray(self._trail))
+        return render_frame(
+            self.config,
+            self.obstacles,
+            self.world.pos,
+            self.world.heading,
+            self.world.alive,
+            self.n_p,
+            np.asarray(self._trail),
+        )
 
     def close(self) -> None:
         self.world = None

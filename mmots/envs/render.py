@@ -18,8 +18,15 @@ def _hex(c: str) -> tuple[int, int, int]:
     return int(c[1:3], 16), int(c[3:5], 16), int(c[5:7], 16)
 
 
-def render_frame(cfg: ArenaConfig, obstacles: Sequence[Mapping[str, Any]], pos: np.ndarray, heading: np.ndarray,
-                 alive: np.ndarray, n_pursuers: int, trail: np.ndarray | None = None) -> np.ndarray:
+def render_frame(
+    cfg: ArenaConfig,
+    obstacles: Sequence[Mapping[str, Any]],
+    pos: np.ndarray,
+    heading: np.ndarray,
+    alive: np.ndarray,
+    n_pursuers: int,
+    trail: np.ndarray | None = None,
+) -> np.ndarray:
     """One ``uint8 [H, W, 3]`` frame: obstacles grey, pursuers coloured, the evader red, trails thin."""
     from PIL import Image, ImageDraw
 
@@ -54,8 +61,14 @@ def render_frame(cfg: ArenaConfig, obstacles: Sequence[Mapping[str, Any]], pos: 
     return np.asarray(img, dtype=np.uint8)
 
 
-def plot_trajectories(cfg: ArenaConfig, obstacles: Sequence[Mapping[str, Any]], paths: Mapping[str, np.ndarray],
-                      path: str | Path, title: str | None = None, captured_at: int | None = None) -> Path:
+def plot_trajectories(
+    cfg: ArenaConfig,
+    obstacles: Sequence[Mapping[str, Any]],
+    paths: Mapping[str, np.ndarray],
+    path: str | Path,
+    title: str | None = None,
+    captured_at: int | None = None,
+) -> Path:
     """A Fig. 6-style trajectory plot saved as a PNG.
 
     ``paths[agent] = positions [T, 2]`` (m). Starts are marked with circles and ends with crosses.
@@ -67,8 +80,16 @@ def plot_trajectories(cfg: ArenaConfig, obstacles: Sequence[Mapping[str, Any]], 
     from matplotlib.patches import Circle, Polygon, Rectangle
 
     fig, ax = plt.subplots(figsize=(8.0, 8.0 * cfg.site_height / cfg.site_width + 0.6))
-    ax.add_patch(Rectangle((-cfg.half_width, -cfg.half_height), cfg.site_width, cfg.site_height,
-                           fill=False, lw=2, color="black"))
+    ax.add_patch(
+        Rectangle(
+            (-cfg.half_width, -cfg.half_height),
+            cfg.site_width,
+            cfg.site_height,
+            fill=False,
+            lw=2,
+            color="black",
+        )
+    )
     for o in obstacles:
         if o["type"] == "circle":
             ax.add_patch(Circle(o["center"], o["radius"], color="0.55"))

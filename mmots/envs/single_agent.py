@@ -33,8 +33,13 @@ class SingleAgentView(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
-    def __init__(self, config: ArenaConfig | Mapping[str, Any] | None = None, agent: str = "pursuer_0",
-                 others: Mapping[str, Policy | Any] | None = None, **kwargs: Any):
+    def __init__(
+        self,
+        config: ArenaConfig | Mapping[str, Any] | None = None,
+        agent: str = "pursuer_0",
+        others: Mapping[str, Policy | Any] | None = None,
+        **kwargs: Any,
+    ):
         self.parallel = PursuitEvasionEnv(config, **kwargs)
         if agent not in self.parallel.possible_agents:
             raise ValueError(f"agent: {agent!r} is not one of {self.parallel.possible_agents}")
