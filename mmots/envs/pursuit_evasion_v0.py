@@ -581,3 +581,23 @@ def env(config: ArenaConfig | Mapping[str, Any] | None = None, **kwargs: Any):
 
 
 raw_env = parallel_env
+
+
+if __name__ == "__main__":  # a heuristic demo: scripted pursuers against the avoiding evader
+    from mmots.envs.behaviours import make_behaviour
+
+    demo = parallel_env(n_pursuers=3, start="fig6", start_jitter=5.0)
+    observations, infos = demo.reset(seed=0)
+    pilot = make_behaviour("scripted")
+    pilot.reset([a for a in demo.agents if a.startswith("pursuer")], demo.np_random)
+    totals = dict.fromkeys(demo.possible_agents, 0.0)
+    while demo.agents:
+        pursuers = [f"pursuer_{i}" for i in range(demo.n_p)]
+        obs = np.stack([observations.get(a, np.zeros(28, np.float32)) for a in pursuers])
+        acts = pilot.act(obs)
+        observations, rewards, terminations, truncations, infos = demo.step(
+            {a: acts[i] for i, a in enumerate(pursuers) if a in demo.agents}
+        )
+        for a, r in rewards.items():
+            totals[a] += r
+    print(f"episode over after {demo.num_steps} steps; returns: {totals}")
