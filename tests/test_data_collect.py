@@ -211,3 +211,78 @@ def test_cli_collect_writes_a_dataset_and_records_its_command(tmp_path, capsys):
 def test_cli_bad_argument_exits_2_naming_the_field(tmp_path, capsys):
     assert cli_main(["collect", "--out", str(tmp_path / "ds"), "--episodes", "0"]) == 2
     assert "episodes" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def sac_run(tmp_path_factory):
+    """A stage-1 run directory with real (untrained) SAC models: best/, checkpoints/ep000002/, final/."""
+    from mmots.envs import pursuit_evasion_v0
+    from mmots.marl.callbacks import save_models
+    from mmots.marl.manager import MultiAgentSAC
+
+    run = tmp_path_factory.mktemp("sac_run")
+    arena = {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "evader": "static", "max_steps": 30}
+    env = pursuit_evasion_v0.parallel_env(**arena)
+    kw = {"learning_starts": 10, "buffer_size": 100, "policy_kwargs": {"net_arch": [8]}}
+    for seed, sub, episode, total in [
+        (1, "best", 5, 100.0),
+        (2, "checkpoints/ep000002", 1, 40.0),
+        (3, "final", 7, 90.0),
+    ]:
+        manager = MultiAgentSAC(env, sac_kwargs=kw, seed=seed)
+        save_models(manager, run / sub, {"episode": episode, "total_reward": total})
+    totals = [0.0, 40.0, 60.0, 70.0, 80.0, 100.0, 90.0, 90.0]
+    (run / "config.json").write_text(json.dumps({"arena": arena}))
+    with open(run / "episodes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["episode", "total_reward"])
+        w.writeheader()
+        w.writerows({"episode": e, "total_reward": t} for e, t in enumerate(totals))
+    return run
+
+
+def test_expert_and_medium_tiers_fly_the_saved_sac_models_and_hash_their_files(sac_run, tmp_path):
+    cfg = CollectConfig(policies=str(sac_run), tiers=("expert", "medium"), episodes=2, batch_episodes=2)
+    m = collect_to_disk(cfg, tmp_path / "ds", progress=False)
+    assert m["config"]["env"]["max_steps"] == 30  # the arena comes from the run's config.json
+    assert m["policies"]["expert"]["spec"] == f"sac:{sac_run / 'best'}"
+    assert "pursuer_0.zip" in m["policies"]["expert"]["files"]
+    # medium: window means ending at episode 1 -> 20, at episode 7 (final) -> 86; half the best is 50
+    assert m["policies"]["medium"]["selected"]["episode"] == 1
+    assert m["policies"]["medium"]["spec"].endswith("ep000002")
+    ds = load_dataset(tmp_path / "ds")
+    expert = np.asarray(ds["tier"]) == "expert"
+    acts = [r["actions"] for r in ds]
+    # different weights fly differently on the same seeded episodes
+    assert not np.array_equal(acts[int(np.flatnonzero(expert)[0])], acts[int(np.flatnonzero(~expert)[0])])
+
+
+def test_stochastic_sac_collection_is_reproducible_and_differs_from_deterministic(sac_run):
+    cfg = dict(policies=str(sac_run), tiers=("expert",), episodes=2, batch_episodes=2)
+    a = content_sha256(collect(CollectConfig(**cfg, stochastic=True), progress=False).dataset)
+    b = content_sha256(collect(CollectConfig(**cfg, stochastic=True), progress=False).dataset)
+    c = content_sha256(collect(CollectConfig(**cfg), progress=False).dataset)
+    assert a == b != c
+
+
+def test_a_fresh_process_regenerates_the_same_sha256(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    out = tmp_path / "ds"
+    script = (
+        "import sys; from mmots.data.collect import CollectConfig, collect_to_disk; "
+        "collect_to_disk(CollectConfig(tiers=('random',), episodes=2, arena={'max_steps': 30}, batch_episodes=2), "
+        "sys.argv[1], progress=False)"
+    )
+    env = {**os.environ, "PYTHONPATH": str(repo), "HF_HUB_OFFLINE": "1", "PYTHONHASHSEED": "123"}
+    subprocess.run(
+        [sys.executable, "-c", script, str(out)], check=True, env=env, cwd=repo, capture_output=True
+    )
+    here = collect(
+        CollectConfig(tiers=("random",), episodes=2, arena={"max_steps": 30}, batch_episodes=2),
+        progress=False,
+    )
+    assert read_manifest(out)["content_sha256"] == content_sha256(here.dataset)

@@ -216,3 +216,37 @@ def test_a_table_failing_integrity_is_never_written(tmp_path):
     with pytest.raises(IntegrityError):
         save_dataset(rows_to_dataset(rows), tmp_path / "ds")
     assert not (tmp_path / "ds").exists()
+
+
+def test_overwrite_without_atomic_exchange_falls_back_to_two_renames(tmp_path, monkeypatch):
+    _save(tmp_path / "ds", seed=0)
+    monkeypatch.setattr(data_io, "_exchange", lambda a, b: False)  # e.g. macOS, or an old kernel
+    _, m1 = _save(tmp_path / "ds", seed=1, overwrite=True)
+    assert content_sha256(load_dataset(tmp_path / "ds")) == m1["content_sha256"]
+    assert [p.name for p in tmp_path.iterdir()] == ["ds"]
+
+
+def test_missing_dataset_after_an_interrupted_fallback_swap_points_to_the_backup(tmp_path):
+    _save(tmp_path / "ds")
+    (tmp_path / "ds").rename(tmp_path / ".ds.old-999999-abcd")  # killed between the two renames
+    with pytest.raises(FileNotFoundError, match=r"previous dataset at '\.ds\.old-999999-abcd'"):
+        load_dataset(tmp_path / "ds")
+
+
+def test_selecting_pursuer_rows_writes_nothing_into_the_dataset_directory(tmp_path):
+    from mmots.data import select_rows
+
+    _save(tmp_path / "ds")
+    before = sorted(p.name for p in (tmp_path / "ds").iterdir())
+    pursuers = select_rows(load_dataset(tmp_path / "ds"), role="pursuer")
+    assert set(np.asarray(pursuers["role"]).tolist()) == {"pursuer"} and len(pursuers) == 6
+    assert sorted(p.name for p in (tmp_path / "ds").iterdir()) == before
+    load_dataset(tmp_path / "ds")  # still verifies
+
+
+def test_fast_load_skips_hashing_but_still_catches_a_truncated_file(tmp_path):
+    _save(tmp_path / "ds")
+    arrow = _arrow(tmp_path / "ds")
+    arrow.write_bytes(arrow.read_bytes()[:-1])
+    with pytest.raises(IntegrityError, match="corrupt"):
+        load_dataset(tmp_path / "ds", verify=False)

@@ -94,6 +94,17 @@ def test_content_hash_of_table_equals_hash_of_the_rows_it_was_built_from():
     assert content_sha256(rows_to_dataset(rows)) == rows_sha256(rows)
 
 
+def test_arrow_built_table_equals_the_from_dict_table():
+    import datasets
+
+    rows = synthetic_rows(5)
+    cols = {name: [r[name] for r in rows] for name in FEATURES}
+    reference = datasets.Dataset.from_dict(cols, features=FEATURES)
+    built = rows_to_dataset(rows, chunk_rows=2)  # several record batches
+    assert built.features == reference.features
+    assert content_sha256(built) == content_sha256(reference)
+
+
 def test_content_hash_changes_when_one_reward_changes():
     rows = synthetic_rows(3)
     before = rows_sha256(rows)

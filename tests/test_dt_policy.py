@@ -81,6 +81,26 @@ def test_one_forward_pass_per_act_for_all_slots(models):
     assert sizes == [8, 8, 8]
 
 
+def test_ended_slots_are_left_out_of_the_forward_pass(models):
+    p = DecisionTransformerPolicy.from_pretrained(models[0])
+    sizes = []
+    p.model.register_forward_hook(
+        lambda mod, args, kwargs, out: sizes.append(kwargs["states"].shape[0]), with_kwargs=True
+    )
+    ref = DecisionTransformerPolicy.from_pretrained(models[0])
+    p.reset(["pursuer_0", "pursuer_1", "pursuer_2"])
+    ref.reset(["pursuer_0", "pursuer_1", "pursuer_2"])
+    for step, (obs, rew) in enumerate(stream(3, 4)):
+        a, b = p.act(obs), ref.act(obs)
+        np.testing.assert_allclose(a[[0, 2]] if step >= 2 else a, b[[0, 2]] if step >= 2 else b, atol=1e-5)
+        if step >= 2:
+            assert np.all(a[1] == 0.0)
+        dones = np.array([False, step == 1, False])
+        p.observe(rew, dones)
+        ref.observe(rew, dones)
+    assert sizes == [3, 3, 2, 2]
+
+
 def test_save_and_load_give_identical_actions(models, tmp_path):
     a = DecisionTransformerPolicy.from_pretrained(models[0])
     a.model.save_pretrained(tmp_path)

@@ -177,3 +177,42 @@ def test_train_dt_command_writes_a_model(tmp_path, capsys):
     manifest = json.loads((tmp_path / "m" / "manifest.json").read_text())
     assert manifest["steps"] == 4 and manifest["kind"] == "mmots-maidt"
     assert "eval_loss" in capsys.readouterr().out
+
+
+def test_killed_run_resumes_from_its_last_checkpoint_with_identical_weights(data, tmp_path):
+    from transformers import TrainerCallback
+
+    class Crash(TrainerCallback):
+        def on_step_end(self, args, state, control, **kwargs):
+            if state.global_step == 17:
+                raise RuntimeError("simulated kill")
+
+    table, stats = data
+    cfg = TINY.replace(max_steps=25, save_steps=10)
+    whole = train_dt(table, tmp_path / "whole", cfg, progress=False, **stats)
+    with pytest.raises(RuntimeError, match="simulated kill"):
+        train_dt(table, tmp_path / "m", cfg, progress=False, callbacks=[Crash()], **stats)
+    assert not (tmp_path / "m").exists() and (tmp_path / ".m.work").is_dir()
+    resumed = train_dt(table, tmp_path / "m", cfg, progress=False, **stats)
+    manifest = json.loads((resumed.path / "manifest.json").read_text())
+    assert manifest["resumed_from_step"] == 10 and manifest["steps"] == 25
+    assert (resumed.path / "model.safetensors").read_bytes() == (
+        whole.path / "model.safetensors"
+    ).read_bytes()
+    assert not (tmp_path / ".m.work").exists()
+
+
+def test_work_directory_of_other_settings_is_not_resumed(data, tmp_path):
+    from transformers import TrainerCallback
+
+    class Crash(TrainerCallback):
+        def on_step_end(self, args, state, control, **kwargs):
+            if state.global_step == 12:
+                raise RuntimeError("simulated kill")
+
+    table, stats = data
+    cfg = TINY.replace(max_steps=20, save_steps=10)
+    with pytest.raises(RuntimeError):
+        train_dt(table, tmp_path / "m", cfg, progress=False, callbacks=[Crash()], **stats)
+    r = train_dt(table, tmp_path / "m", cfg.replace(learning_rate=2e-4), progress=False, **stats)
+    assert json.loads((r.path / "manifest.json").read_text())["resumed_from_step"] is None

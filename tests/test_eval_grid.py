@@ -15,8 +15,13 @@ from mmots.rollout import run_episodes
 def _starts_flown(policy, protocol, n_pursuers):
     """The start positions the environment actually used, per episode and agent."""
     specs = protocol.episode_specs(n_pursuers)
-    records = run_episodes(protocol.arena_config(8.0, n_pursuers), load_policy(policy), [s.seed for s in specs],
-                           options=[s.options for s in specs], record=False)
+    records = run_episodes(
+        protocol.arena_config(8.0, n_pursuers),
+        load_policy(policy),
+        [s.seed for s in specs],
+        options=[s.options for s in specs],
+        record=False,
+    )
     return [{a: rec.positions[a][0].tolist() for a in rec.agent_ids} for rec in records]
 
 
@@ -45,7 +50,9 @@ def test_fig6_starts_are_jittered_paper_positions_shared_by_every_team_size():
 
 def test_protocol_seeds_are_reproducible_and_distinct_between_protocol_seeds():
     assert Protocol(episodes=5, seed=1).episode_seeds() == Protocol(episodes=5, seed=1).episode_seeds()
-    assert not set(Protocol(episodes=5, seed=1).episode_seeds()) & set(Protocol(episodes=5, seed=2).episode_seeds())
+    assert not set(Protocol(episodes=5, seed=1).episode_seeds()) & set(
+        Protocol(episodes=5, seed=2).episode_seeds()
+    )
 
 
 def test_random_start_variant_leaves_starts_to_the_seeded_environment():
@@ -55,8 +62,14 @@ def test_random_start_variant_leaves_starts_to_the_seeded_environment():
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("episodes", 0), ("start", "corner"), ("evader", "dance"), ("max_steps", 0), ("start_jitter_m", -1.0),
-     ("arena", {"capture_distance": 3.0})],
+    [
+        ("episodes", 0),
+        ("start", "corner"),
+        ("evader", "dance"),
+        ("max_steps", 0),
+        ("start_jitter_m", -1.0),
+        ("arena", {"capture_distance": 3.0}),
+    ],
 )
 def test_bad_protocol_field_raises_value_error_naming_it(field, value):
     with pytest.raises(ValueError, match=field):
@@ -76,13 +89,22 @@ def test_policy_that_always_captures_scores_one_hundred_percent():
     grid = Grid((150.0,), (2, 3), Protocol(episodes=4, evader="static", max_steps=5))
     result = evaluate_grid("hover", grid, progress=False)
     for c in result.cells:
-        assert (c.metrics.success_rate, c.metrics.wilson_high, c.metrics.mean_steps_to_capture) == (1.0, 1.0, 1.0)
+        assert (c.metrics.success_rate, c.metrics.wilson_high, c.metrics.mean_steps_to_capture) == (
+            1.0,
+            1.0,
+            1.0,
+        )
 
 
 def test_grid_rows_are_a_tidy_table_one_row_per_cell():
     grid = Grid((6.0, 7.0), (2, 3), Protocol(episodes=2, max_steps=10))
     rows = evaluate_grid("hover", grid, name="hover", pipeline_seed=3, progress=False).rows()
-    assert [(r["capture_distance_m"], r["n_pursuers"]) for r in rows] == [(6.0, 2), (6.0, 3), (7.0, 2), (7.0, 3)]
+    assert [(r["capture_distance_m"], r["n_pursuers"]) for r in rows] == [
+        (6.0, 2),
+        (6.0, 3),
+        (7.0, 2),
+        (7.0, 3),
+    ]
     assert all(r["policy"] == "hover" and r["pipeline_seed"] == 3 and r["evader"] == "avoid" for r in rows)
 
 
@@ -92,7 +114,9 @@ def test_grid_result_round_trips_through_its_files(tmp_path):
     loaded = GridResult.load(result.save(tmp_path))
     assert json.dumps(loaded.rows()) == json.dumps(result.rows())  # NaN-aware: no capture within 10 steps
     assert loaded.cells[0].outcomes == result.cells[0].outcomes
-    assert np.array_equal(loaded.cells[0].sample.positions["evader_0"], result.cells[0].sample.positions["evader_0"])
+    assert np.array_equal(
+        loaded.cells[0].sample.positions["evader_0"], result.cells[0].sample.positions["evader_0"]
+    )
 
 
 def test_grid_in_worker_processes_equals_the_grid_in_process():

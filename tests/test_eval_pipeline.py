@@ -11,8 +11,18 @@ from mmots.eval.pipeline import PROFILES, Profile, get_profile, reproduce
 
 
 def _tiny(**changes):
-    base = Profile(name="test", seeds=(0,), capture_distances_m=(6.0, 8.0), n_pursuers=(2, 4), episodes=2,
-                   eval_max_steps=30, extra_evaders=("flee",), extra_policies=("dt",), extra_episodes=2, workers=1)
+    base = Profile(
+        name="test",
+        seeds=(0,),
+        capture_distances_m=(6.0, 8.0),
+        n_pursuers=(2, 4),
+        episodes=2,
+        eval_max_steps=30,
+        extra_evaders=("flee",),
+        extra_policies=("dt",),
+        extra_episodes=2,
+        workers=1,
+    )
     return base.replace(**changes)
 
 
@@ -31,9 +41,13 @@ class Stages:
                 raise KeyboardInterrupt(f"{name} interrupted")
             assert all(p for p in config["inputs"].values())  # upstream artefact paths are given
             if name == "sac":
-                (work / "episodes.csv").write_text("episode,return_pursuer_0,return_pursuer_1\n0,1,2\n1,3,4\n")
+                (work / "episodes.csv").write_text(
+                    "episode,return_pursuer_0,return_pursuer_1\n0,1,2\n1,3,4\n"
+                )
             if name == "dt":
-                (work / "log_history.json").write_text(json.dumps([{"step": 1, "loss": 1.0}, {"step": 2, "loss": 0.5}]))
+                (work / "log_history.json").write_text(
+                    json.dumps([{"step": 1, "loss": 1.0}, {"step": 2, "loss": 0.5}])
+                )
             return work
 
         return fn
@@ -41,8 +55,9 @@ class Stages:
     def _eval(self, config, work):
         self.calls["eval"] += 1
         grid = Grid.from_dict(config["grid"])
-        return evaluate_grid("scripted", grid, name=config["policy"], pipeline_seed=config["seed"],
-                             progress=False).save(work)
+        return evaluate_grid(
+            "scripted", grid, name=config["policy"], pipeline_seed=config["seed"], progress=False
+        ).save(work)
 
     def mapping(self):
         return {**{k: self._train(k) for k in ("sac", "data", "dt", "bc")}, "eval": self._eval}
@@ -61,8 +76,16 @@ def test_pipeline_writes_table_figures_and_run_json(tmp_path):
     with open(tmp_path / "table2.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4 + 4  # avoid rows, then the flee rows
-    assert {"dt_mean_pct", "bc_mean_pct", "sac_mean_pct", "scripted_mean_pct", "paper_mean_pct"} <= set(rows[0])
-    for name in ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate"):
+    assert {"dt_mean_pct", "bc_mean_pct", "sac_mean_pct", "scripted_mean_pct", "paper_mean_pct"} <= set(
+        rows[0]
+    )
+    for name in (
+        "fig4_sac_returns",
+        "fig5_dt_loss",
+        "fig6_trajectory",
+        "fig7_per_uav_returns",
+        "fig8_success_rate",
+    ):
         assert _png(tmp_path / f"{name}.png"), name
     run = json.loads((tmp_path / "run.json").read_text())
     assert {"profile", "git_commit", "versions", "machine", "stages"} <= set(run)
@@ -90,14 +113,23 @@ def test_changing_the_evaluation_reruns_only_the_evaluation(tmp_path):
 
 def test_scripted_alone_needs_no_training(tmp_path):
     stages = Stages()
-    reproduce(_tiny(policies=("scripted",), extra_policies=("scripted",)), tmp_path, stages=stages.mapping(),
-              progress=False, log=None)
+    reproduce(
+        _tiny(policies=("scripted",), extra_policies=("scripted",)),
+        tmp_path,
+        stages=stages.mapping(),
+        progress=False,
+        log=None,
+    )
     assert stages.calls == {"sac": 0, "data": 0, "dt": 0, "bc": 0, "eval": 2}
 
 
 def test_profiles_follow_the_protocol_sizes():
     full = get_profile("full")
-    assert (full.seeds, full.episodes, len(full.capture_distances_m) * len(full.n_pursuers)) == ((0, 1, 2), 100, 9)
+    assert (full.seeds, full.episodes, len(full.capture_distances_m) * len(full.n_pursuers)) == (
+        (0, 1, 2),
+        100,
+        9,
+    )
     assert set(PROFILES) == {"smoke", "quick", "full"}
     with pytest.raises(ValueError, match="profile"):
         get_profile("huge")
@@ -107,3 +139,21 @@ def test_profiles_follow_the_protocol_sizes():
 def test_bad_profile_raises_value_error_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         _tiny(**{field: value})
+
+
+def _picklable_stage(config, work):
+    """A module-level stage function (worker processes import it by name) that leaves a mark."""
+    (work / "seed.txt").write_text(str(config["seed"]))
+    return work
+
+
+def test_seeds_of_a_training_phase_run_in_parallel_processes_and_are_cached(tmp_path):
+    from mmots.eval.pipeline import _job, _run_phase
+
+    jobs = [_job("sac", {"seed": s}, {}) for s in (0, 1)]
+    fns = {"sac": _picklable_stage}
+    runs = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
+    assert [(r.artefact / "seed.txt").read_text() for r in runs] == ["0", "1"]
+    assert not any(r.cached for r in runs)
+    again = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
+    assert all(r.cached for r in again) and [r.root for r in again] == [r.root for r in runs]

@@ -14,18 +14,37 @@ from mmots.eval.tables import PAPER_TABLE2, table2_csv, table2_markdown, write_t
 
 def _row(policy, seed, cd, n, k, episodes=10, evader="avoid"):
     outcomes = [
-        EpisodeOutcome(seed=i, n_pursuers=n, success=i < k, steps=20, dt_s=0.5, pursuers_crashed=0,
-                       timeout=i >= k, min_separation_m=7.0)
+        EpisodeOutcome(
+            seed=i,
+            n_pursuers=n,
+            success=i < k,
+            steps=20,
+            dt_s=0.5,
+            pursuers_crashed=0,
+            timeout=i >= k,
+            min_separation_m=7.0,
+        )
         for i in range(episodes)
     ]
-    return {"policy": policy, "evader": evader, "start": "fig6", "pipeline_seed": seed,
-            "capture_distance_m": cd, "n_pursuers": n, **cell_metrics(outcomes).as_dict()}
+    return {
+        "policy": policy,
+        "evader": evader,
+        "start": "fig6",
+        "pipeline_seed": seed,
+        "capture_distance_m": cd,
+        "n_pursuers": n,
+        **cell_metrics(outcomes).as_dict(),
+    }
 
 
 def _grid_rows(policies=("dt", "scripted"), seeds=(0, 1), evaders=("avoid",)):
     return [
         _row(p, s, cd, n, k=min(10, n + s + (cd == 8.0)), evader=e)
-        for p in policies for s in seeds for e in evaders for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)
+        for p in policies
+        for s in seeds
+        for e in evaders
+        for cd in (6.0, 7.0, 8.0)
+        for n in (2, 3, 4)
     ]
 
 
@@ -56,7 +75,11 @@ def test_csv_table_is_wide_with_paper_numbers_and_every_policy():
             (float(r["capture_distance_m"]), int(r["n_pursuers"]))
         ]
         for p in ("dt", "bc", "sac", "scripted"):
-            assert float(r[f"{p}_wilson_low_pct"]) <= float(r[f"{p}_mean_pct"]) <= float(r[f"{p}_wilson_high_pct"])
+            assert (
+                float(r[f"{p}_wilson_low_pct"])
+                <= float(r[f"{p}_mean_pct"])
+                <= float(r[f"{p}_wilson_high_pct"])
+            )
             assert r[f"{p}_episodes"] == "20" and r[f"{p}_seeds"] == "2"
 
 

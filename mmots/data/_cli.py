@@ -57,6 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--evader", default=None, help="policy spec flying the evaders (default: the arena's behaviour)"
     )
     p.add_argument("--batch-episodes", type=int, default=8, help="episodes flown at once (default 8)")
+    p.add_argument("--stochastic", action="store_true", help="sample SAC actions instead of tanh(mean)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_collect)
@@ -88,6 +89,8 @@ def command_line(args: argparse.Namespace) -> str:
     if args.evader:
         parts += ["--evader", args.evader]
     parts += ["--batch-episodes", str(args.batch_episodes)]
+    if args.stochastic:
+        parts.append("--stochastic")
     return shlex.join(parts)
 
 
@@ -103,6 +106,7 @@ def run_collect(args: argparse.Namespace) -> int:
         arena=_arena(args.arena),
         evader=args.evader,
         batch_episodes=args.batch_episodes,
+        stochastic=args.stochastic,
     )
     m = collect_to_disk(
         config, args.out, overwrite=args.overwrite, command=command_line(args), progress=not args.no_progress

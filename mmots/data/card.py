@@ -78,7 +78,17 @@ def render_card(manifest: Mapping[str, Any]) -> str:
         "",
     ]
     for tier, p in (manifest.get("policies") or {}).items():
-        lines.append(f"- `{tier}`: `{p.get('spec')}` ({len(p.get('files', {}))} files)")
+        sel = p.get("selected") or {}
+        why = ", ".join(f"{k} {v}" for k, v in sel.items())
+        lines.append(
+            f"- `{tier}`: `{p.get('spec')}` ({len(p.get('files', {}))} files{'; ' + why if why else ''})"
+        )
+    lines += [
+        "",
+        "Tiers: `expert` = the stage-1 best policies (`best/`, the highest total training reward); `medium` = the",
+        "snapshot of the same run whose training total reward (mean of 5 episodes) is nearest half the best;",
+        "`random` = uniform random actions. Every tier flies the same seeded episodes.",
+    ]
     env = cfg.get("env", {})
     lines += [
         "",

@@ -32,11 +32,12 @@ is part of the recipe.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -78,12 +79,16 @@ class CollectConfig:
     """policy spec flying the evaders (default: the arena's evader behaviour)"""
     batch_episodes: int = 8
     """episodes flown at once by one batched ``run_episodes`` call"""
+    torch_threads: int = 1
+    """torch intra-op threads while collecting (1 measured 2x faster than 2 for these small nets on 2 cores)"""
+    stochastic: bool = False
+    """SAC tiers sample their actions (noise from the seeded generator) instead of the deterministic tanh(mean)"""
 
     def __post_init__(self) -> None:
         if isinstance(self.tiers, str):
             object.__setattr__(self, "tiers", (self.tiers,))
         object.__setattr__(self, "tiers", tuple(self.tiers))
-        for name in ("episodes", "batch_episodes"):
+        for name in ("episodes", "batch_episodes", "torch_threads"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
@@ -91,6 +96,8 @@ class CollectConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "seed", int(self.seed))
+        if not isinstance(self.stochastic, bool):
+            raise ValueError(f"stochastic: expected true or false, got {self.stochastic!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
         if not self.tiers:
@@ -303,8 +310,36 @@ class Collected:
     collection: dict[str, Any]
 
 
+@contextlib.contextmanager
+def _torch_threads(n: int, needed: bool) -> Iterator[None]:
+    """Set torch's intra-op threads for the block and restore them (only when a tier uses torch)."""
+    if not needed:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def collect(config: CollectConfig, *, progress: bool = True) -> Collected:
     """Roll out every tier of ``config`` and build the table (in memory; see :func:`collect_to_disk`)."""
+    with _torch_threads(config.torch_threads, any(_uses_torch(t) for t in config.tiers)):
+        return _collect(config, progress)
+
+
+def _uses_torch(text: str) -> bool:
+    tier, spec = parse_tier(text)
+    if spec is None:
+        return tier != "random"  # expert / medium fly SAC models
+    return spec.partition(":")[0].strip().lower() in ("sac", "dt", "bc")
+
+
+def _collect(config: CollectConfig, progress: bool) -> Collected:
     from mmots.envs import pursuit_evasion_v0
     from mmots.policies import load_policy
     from mmots.rollout import run_episodes
@@ -328,7 +363,8 @@ def collect(config: CollectConfig, *, progress: bool = True) -> Collected:
     joint_steps = 0
     t0 = time.perf_counter()
     for ti, t in enumerate(tiers):
-        policy = load_policy(t["spec"])
+        kind = t["spec"].partition(":")[0].strip().lower()
+        policy = load_policy(t["spec"], **({"deterministic": not config.stochastic} if kind == "sac" else {}))
         policies[t["tier"]] = {
             "spec": t["spec"],
             "name": getattr(policy, "name", type(policy).__name__),

@@ -92,6 +92,9 @@ class DTConfig:
     logging_steps: int = dataclasses.field(
         default=25, metadata=_help("log the training loss every this many steps")
     )
+    save_steps: int = dataclasses.field(
+        default=500, metadata=_help("checkpoint every this many steps so a killed run resumes; 0: never")
+    )
     seed: int = dataclasses.field(
         default=0, metadata=_help("seeds the split, the window order, init, dropout")
     )
@@ -116,7 +119,7 @@ class DTConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise bad(name, "must be a positive integer")
-        for name in ("warmup_steps", "seed"):
+        for name in ("warmup_steps", "save_steps", "seed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise bad(name, "must be a non-negative integer")

@@ -3,9 +3,10 @@
 Each slot (one pursuer in one episode) keeps its own context of the last ``K`` steps: returns-to-go, states
 (normalised with the stored statistics), actions, timesteps. This is decentralised execution: a slot sees
 only its own history, so a model trained on two-pursuer data flies a team of any size, one slot per
-pursuer. Every :meth:`~DecisionTransformerPolicy.act` runs ONE forward pass for all slots (every pursuer of
-every parallel episode); slots with shorter histories are left-padded and masked, which gives the same
-actions as flying each slot alone (tested to 1e-5).
+pursuer. Every :meth:`~DecisionTransformerPolicy.act` runs ONE forward pass for all live slots (every
+pursuer of every parallel episode; slots whose episode has ended are skipped and get zero actions); slots
+with shorter histories are left-padded and masked, which gives the same actions as flying each slot alone
+(tested to 1e-5).
 
 Return conditioning follows the paper: a slot starts from the target return (by default the highest
 stage-1 episode return, stored in the model) and :meth:`~DecisionTransformerPolicy.observe` subtracts each
@@ -110,19 +111,28 @@ class DecisionTransformerPolicy(Policy):
             self._rtg[:, -1, 0] = 0.0
         self._timesteps[:, -1] = np.minimum(self._t, self.max_ep_len - 1)
         self._mask[:, -1] = 1.0
+        actions = np.zeros((self._n, ACT_DIM), dtype=np.float32)
+        live = np.flatnonzero(~self._done)
+        if len(live) == 0:
+            return actions
+        # ended slots are skipped: the caller ignores their actions, and an evaluation batch is mostly
+        # ended slots once the quick episodes are over
+        rows = slice(None) if len(live) == self._n else live
         with torch.inference_mode():
             out = self.model(
-                states=torch.from_numpy(self._states).to(self.device),
-                actions=torch.from_numpy(self._actions).to(self.device),
-                returns_to_go=torch.from_numpy(self._rtg).to(self.device),
-                timesteps=torch.from_numpy(self._timesteps).to(self.device),
-                attention_mask=torch.from_numpy(self._mask).to(self.device),
+                states=self._tensor(self._states[rows]),
+                actions=self._tensor(self._actions[rows]),
+                returns_to_go=self._tensor(self._rtg[rows]),
+                timesteps=self._tensor(self._timesteps[rows]),
+                attention_mask=self._tensor(self._mask[rows]),
                 return_dict=True,
             )
-        actions = out.action_preds[:, -1].float().cpu().numpy()
-        actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
+        actions[live] = np.clip(out.action_preds[:, -1].float().cpu().numpy(), -1.0, 1.0)
         self._actions[:, -1] = actions
-        return actions.copy()
+        return actions
+
+    def _tensor(self, a: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(a)).to(self.device)
 
     def observe(self, rewards: np.ndarray, dones: np.ndarray) -> None:
         """Subtract each live slot's reward ``[n]`` from its return-to-go and advance its clock."""

@@ -15,6 +15,11 @@ The run writes, atomically (a temporary sibling renamed into place, ``manifest.j
     OUT/tensorboard/                     TensorBoard event files (train/loss, eval/loss, ...)
     OUT/manifest.json                    what was trained on, final losses, timings (written last)
 
+While it runs, Trainer checkpoints (weights, optimiser, scheduler, RNG states) go every ``save_steps`` to the
+work directory ``.OUT.work`` beside ``OUT``, each marked complete once written; a killed run started again
+with the same settings and data resumes from the newest complete one and ends with the same weights as an
+uninterrupted run. The work directory is deleted once the model is committed.
+
 Cost on the 2-core CPU (measured with ``benchmarks/perf_dt.py``, one torch thread): the default model
 (K = 10, 3 layers, 1 head, hidden 64; see :mod:`mmots.dt.config` for why) takes about 0.05 s per batch of 64
 windows, so the paper's 5000 iterations take about 4 minutes; the paper-sized model (``DTConfig.paper()``)
@@ -35,14 +40,17 @@ from typing import Any
 
 import numpy as np
 import torch
-from transformers import Trainer, TrainingArguments, set_seed
+from transformers import PrinterCallback, Trainer, TrainerCallback, TrainingArguments, set_seed
 from transformers.integrations import TensorBoardCallback
+from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR
 
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
 from mmots.dt.config import DTConfig
 from mmots.dt.model import ModelMeta, build_model
 
 MANIFEST_KIND = {True: "mmots-maidt", False: "mmots-bc"}
+#: written into a Trainer checkpoint once it is complete
+COMPLETE_MARK = "COMPLETE"
 
 
 def action_mse(
@@ -153,11 +161,31 @@ def resolve_dataset(
 def _atomic_dir(out: Path) -> Path:
     """A fresh temporary sibling of ``out`` to be renamed into place by :func:`_commit_dir`."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=out.parent))
     umask = os.umask(0)
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the model directory is an ordinary one
     return tmp
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale_tmp(out: Path) -> None:
+    """Delete temporary siblings of ``out`` left by killed runs (their process id is no longer alive)."""
+    if not out.parent.is_dir():
+        return
+    for p in out.parent.glob(f".{out.name}.tmp-*"):
+        pid = p.name[len(f".{out.name}.tmp-") :].split("-", 1)[0]
+        if pid.isdigit() and not _pid_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def _commit_dir(tmp: Path, out: Path) -> None:
@@ -212,7 +240,7 @@ def plot_loss_curve(log_history: Sequence[dict[str, Any]], path: str | Path, tit
 
 
 def training_arguments(config: DTConfig, output_dir: str | Path, progress: bool = True) -> TrainingArguments:
-    """The ``TrainingArguments`` of a run (CPU, no checkpoints, our own TensorBoard callback)."""
+    """The ``TrainingArguments`` of a run (CPU, checkpoints every ``save_steps``, our own TensorBoard callback)."""
     return TrainingArguments(
         output_dir=str(output_dir),
         max_steps=config.max_steps,
@@ -228,7 +256,9 @@ def training_arguments(config: DTConfig, output_dir: str | Path, progress: bool 
         logging_strategy="steps",
         logging_steps=config.logging_steps,
         logging_first_step=True,
-        save_strategy="no",
+        save_strategy="steps" if config.save_steps else "no",
+        save_steps=config.save_steps or 500,
+        save_total_limit=2,
         report_to="none",
         seed=config.seed,
         data_seed=config.seed,
@@ -281,6 +311,47 @@ def prepare(source: TableSource, config: DTConfig):
 
 
 # --------------------------------------------------------------------------------------------- training
+class _MarkComplete(TrainerCallback):
+    """Marks each Trainer checkpoint complete once fully written (the Trainer writes them in place)."""
+
+    def on_save(self, args, state, control, **kwargs):
+        ckpt = Path(args.output_dir) / f"{PREFIX_CHECKPOINT_DIR}-{state.global_step}"
+        if ckpt.is_dir():
+            (ckpt / COMPLETE_MARK).write_text(str(state.global_step))
+
+
+def _last_complete_checkpoint(trainer_dir: Path) -> Path | None:
+    """The newest checkpoint with its completion mark; incomplete ones (a run killed mid-save) are deleted."""
+    if not trainer_dir.is_dir():
+        return None
+    found = []
+    for ckpt in trainer_dir.glob(f"{PREFIX_CHECKPOINT_DIR}-*"):
+        if (ckpt / COMPLETE_MARK).is_file():
+            found.append((int(ckpt.name.rsplit("-", 1)[1]), ckpt))
+        else:
+            shutil.rmtree(ckpt, ignore_errors=True)
+    return max(found)[1] if found else None
+
+
+def _work_dir(out: Path, fingerprint: dict[str, Any]) -> tuple[Path, Path | None]:
+    """``(work, checkpoint)``: the persistent work directory of ``out`` and the checkpoint to resume from.
+
+    A work directory left by a run with other settings or data is discarded, never resumed.
+    """
+    work = out.parent / f".{out.name}.work"
+    stamp = work / "run.json"
+    if work.exists():
+        same = stamp.is_file() and json.loads(stamp.read_text()) == json.loads(
+            json.dumps(fingerprint, default=_json_default)
+        )
+        if not same:
+            shutil.rmtree(work)
+    work.mkdir(parents=True, exist_ok=True)
+    if not stamp.is_file():
+        _write_json(stamp, fingerprint)
+    return work, _last_complete_checkpoint(work / "trainer")
+
+
 def train_dt(
     dataset: Any,
     out: str | Path,
@@ -291,47 +362,66 @@ def train_dt(
     max_return: float | None = None,
     arena: dict[str, Any] | None = None,
     progress: bool = True,
+    callbacks: Sequence[TrainerCallback] = (),
 ) -> TrainResult:
     """Train a model on ``dataset`` (a dataset directory, or a ``datasets.Dataset`` plus its statistics).
 
     ``config.return_conditioned=False`` trains the behaviour-cloning baseline. Writes ``out`` atomically
     (see the module docstring) and returns a :class:`TrainResult`. Bit-identical for a seed on one machine.
+    Every ``config.save_steps`` a Trainer checkpoint goes to the work directory ``.OUT.work`` beside ``out``;
+    a run that was killed resumes from its last complete checkpoint, with the same final weights as a run
+    that was never interrupted. ``callbacks`` are extra ``TrainerCallback`` objects.
     """
     config = config or DTConfig()
     out = Path(out)
     source = resolve_dataset(dataset, obs_mean, obs_std, max_return, arena)
     traj, collator, train_ends, eval_ends, meta = prepare(source, config)
+    _remove_stale_tmp(out)
+    fingerprint = {
+        "config": config.to_dict(),
+        "dataset": source.provenance,
+        "train_windows": len(train_ends),
+        "states_sum": float(traj.states.sum(dtype=np.float64)),
+        "returns_sum": float(traj.returns_to_go.sum(dtype=np.float64)),
+    }
+    work, resume = _work_dir(out, fingerprint)
 
     # the Trainer seeds the global RNGs again; seeding here first makes the weight init part of the seed
     set_seed(config.seed)
     model = build_model(config, meta)
-    tmp = _atomic_dir(out)
-    try:
-        from torch.utils.tensorboard import SummaryWriter
+    from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(log_dir=str(tmp / "tensorboard"))
-        trainer = DTTrainer(
-            model=model,
-            args=training_arguments(config, tmp / "_trainer", progress),
-            train_dataset=WindowDataset(train_ends),
-            eval_dataset=WindowDataset(eval_ends),
-            data_collator=collator,
-            callbacks=[TensorBoardCallback(tb_writer=writer)],
-        )
-        t0 = time.perf_counter()
-        trainer.train()
+    writer = SummaryWriter(log_dir=str(work / "tensorboard"))
+    trainer = DTTrainer(
+        model=model,
+        args=training_arguments(config, work / "trainer", progress),
+        train_dataset=WindowDataset(train_ends),
+        eval_dataset=WindowDataset(eval_ends),
+        data_collator=collator,
+        callbacks=[TensorBoardCallback(tb_writer=writer), _MarkComplete(), *callbacks],
+    )
+    if not progress:
+        trainer.remove_callback(PrinterCallback)  # it prints every log dict when tqdm is off
+    t0 = time.perf_counter()
+    try:
+        trainer.train(resume_from_checkpoint=str(resume) if resume else None)
         wall = time.perf_counter() - t0
         evals = [h for h in trainer.state.log_history if "eval_loss" in h]
         if not evals or evals[-1].get("step") != trainer.state.global_step:
             trainer.evaluate()  # the final model's held-out loss, unless the last evaluation already was
+    finally:
         writer.close()
-        history = list(trainer.state.log_history)
-        train_losses = [h["loss"] for h in history if "loss" in h]
-        result_train = float(train_losses[-1]) if train_losses else float("nan")
-        result_eval = float([h["eval_loss"] for h in history if "eval_loss" in h][-1])
+    history = list(trainer.state.log_history)
+    train_losses = [h["loss"] for h in history if "loss" in h]
+    result_train = float(train_losses[-1]) if train_losses else float("nan")
+    result_eval = float([h["eval_loss"] for h in history if "eval_loss" in h][-1])
+    done_here = trainer.state.global_step - (int(resume.name.rsplit("-", 1)[1]) if resume else 0)
+    steps_per_s = done_here / wall if wall > 0 else float("nan")
 
-        shutil.rmtree(tmp / "_trainer", ignore_errors=True)
+    tmp = _atomic_dir(out)
+    try:
         trainer.model.save_pretrained(str(tmp))
+        shutil.copytree(work / "tensorboard", tmp / "tensorboard")
         _write_json(tmp / "train_config.json", config.to_dict())
         _write_json(tmp / "log_history.json", history)
         plot_loss_curve(history, tmp / "loss_curve.png", "MAIDT" if config.return_conditioned else "BC")
@@ -342,7 +432,8 @@ def train_dt(
             "train_loss": result_train,
             "eval_loss": result_eval,
             "wall_s": wall,
-            "steps_per_s": trainer.state.global_step / wall if wall > 0 else float("nan"),
+            "steps_per_s": steps_per_s,
+            "resumed_from_step": int(resume.name.rsplit("-", 1)[1]) if resume else None,
             "train_windows": len(train_ends),
             "eval_windows": len(eval_ends),
             "train_trajectories": int(len(np.unique(traj.traj_of_step[train_ends]))),
@@ -357,13 +448,14 @@ def train_dt(
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    shutil.rmtree(work, ignore_errors=True)  # the model is committed; its checkpoints are no longer needed
     return TrainResult(
         path=out,
         train_loss=result_train,
         eval_loss=result_eval,
         steps=manifest["steps"],
         wall_s=wall,
-        steps_per_s=manifest["steps_per_s"],
+        steps_per_s=steps_per_s,
         log_history=history,
     )
 

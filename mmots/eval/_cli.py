@@ -1,8 +1,8 @@
 """``mmots evaluate`` and ``mmots reproduce``: the Table 2 grid and the whole pipeline from the command line.
 
-    mmots evaluate --policy KIND:PATH [--capture-distance 6,7,8] [--pursuers 2,3,4] [--episodes 100]
-                   [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR] ...
-    mmots reproduce --profile smoke|quick|full --out DIR [--policies dt,bc,sac,scripted] [--seeds 0,1,2]
+mmots evaluate --policy KIND:PATH [--capture-distance 6,7,8] [--pursuers 2,3,4] [--episodes 100]
+               [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR] ...
+mmots reproduce --profile smoke|quick|full --out DIR [--policies dt,bc,sac,scripted] [--seeds 0,1,2]
 """
 
 from __future__ import annotations
@@ -30,12 +30,21 @@ def _evaluate(args: argparse.Namespace) -> int:
     from mmots.eval.protocol import Protocol
     from mmots.eval.tables import table2_markdown, write_table2
 
-    protocol = Protocol(episodes=args.episodes, seed=args.seed, start=args.start, start_jitter_m=args.jitter,
-                        evader=args.evader, max_steps=args.max_steps)
-    grid = Grid(_floats(args.capture_distance, "--capture-distance"), _ints(args.pursuers, "--pursuers"), protocol)
+    protocol = Protocol(
+        episodes=args.episodes,
+        seed=args.seed,
+        start=args.start,
+        start_jitter_m=args.jitter,
+        evader=args.evader,
+        max_steps=args.max_steps,
+    )
+    grid = Grid(
+        _floats(args.capture_distance, "--capture-distance"), _ints(args.pursuers, "--pursuers"), protocol
+    )
     name = args.name or args.policy.split(":", 1)[0]
-    result = evaluate_grid(args.policy, grid, name=name, pipeline_seed=args.seed, workers=args.workers,
-                           progress=not args.quiet)
+    result = evaluate_grid(
+        args.policy, grid, name=name, pipeline_seed=args.seed, workers=args.workers, progress=not args.quiet
+    )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {args.policy}"))
     if args.out:
@@ -71,18 +80,25 @@ def _reproduce(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``evaluate`` and ``reproduce`` to the ``mmots`` command line."""
     ev = subparsers.add_parser(
-        "evaluate", help="fly a policy over the Table 2 grid (capture distance x pursuers)",
+        "evaluate",
+        help="fly a policy over the Table 2 grid (capture distance x pursuers)",
         description="Evaluate a policy on the seeded Table 2 episodes (the same for every policy) and print "
-                    "the success rate per cell with its Wilson 95 %% interval.")
-    ev.add_argument("--policy", required=True,
-                    help="KIND[:PATH]: scripted, hover, random, sac:DIR, dt:DIR, bc:DIR")
+        "the success rate per cell with its Wilson 95 %% interval.",
+    )
+    ev.add_argument(
+        "--policy", required=True, help="KIND[:PATH]: scripted, hover, random, sac:DIR, dt:DIR, bc:DIR"
+    )
     ev.add_argument("--capture-distance", default="6,7,8", help="capture distances in m (default 6,7,8)")
     ev.add_argument("--pursuers", default="2,3,4", help="team sizes (default 2,3,4)")
     ev.add_argument("--episodes", type=int, default=100, help="episodes per cell (default 100)")
     ev.add_argument("--seed", type=int, default=0, help="protocol seed: fixes the episodes (default 0)")
     ev.add_argument("--evader", default="avoid", help="evader behaviour: avoid (default), flee, static")
-    ev.add_argument("--start", default="fig6", help="fig6 (the paper's starts with jitter, default) or random")
-    ev.add_argument("--jitter", type=float, default=5.0, help="fig6 start jitter per coordinate, m (default 5)")
+    ev.add_argument(
+        "--start", default="fig6", help="fig6 (the paper's starts with jitter, default) or random"
+    )
+    ev.add_argument(
+        "--jitter", type=float, default=5.0, help="fig6 start jitter per coordinate, m (default 5)"
+    )
     ev.add_argument("--max-steps", type=int, default=3000, help="step limit of an episode (default 3000)")
     ev.add_argument("--workers", type=int, default=1, help="worker processes over cells (default 1)")
     ev.add_argument("--name", default=None, help="column name in the table (default: the policy kind)")
@@ -91,11 +107,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.set_defaults(func=_evaluate)
 
     rp = subparsers.add_parser(
-        "reproduce", help="the whole pipeline (stage 1, dataset, stage 2, grid) -> Table 2 and figures",
+        "reproduce",
+        help="the whole pipeline (stage 1, dataset, stage 2, grid) -> Table 2 and figures",
         description="Run stage 1 -> dataset -> stage 2 (+BC) -> evaluation for every pipeline seed, caching "
-                    "and resuming every stage under OUT/stages, and write OUT/table2.md, table2.csv, the "
-                    "figures and run.json. Same as benchmarks/run_all.py.")
-    rp.add_argument("--profile", default="quick", help="smoke (<= 2 min), quick (<= 10 min, default), full (<= 3 h)")
+        "and resuming every stage under OUT/stages, and write OUT/table2.md, table2.csv, the "
+        "figures and run.json. Same as benchmarks/run_all.py.",
+    )
+    rp.add_argument(
+        "--profile", default="quick", help="smoke (<= 2 min), quick (<= 10 min, default), full (<= 3 h)"
+    )
     rp.add_argument("--out", required=True, help="output directory (rerun with the same one to resume)")
     rp.add_argument("--policies", default=None, help="comma-separated subset of dt,bc,sac,scripted")
     rp.add_argument("--seeds", default=None, help="comma-separated pipeline seeds (default: the profile's)")

@@ -24,6 +24,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: figures are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mmots.eval.io import atomic_write_bytes  # noqa: E402
 from mmots.eval.tables import PAPER_TABLE2, policy_label, policy_order, summarize_rows  # noqa: E402
@@ -56,14 +57,18 @@ def read_episode_returns(csv_path: str | Path) -> dict[str, np.ndarray]:
         rows = list(csv.DictReader(f))
     cols = [c for c in (rows[0].keys() if rows else []) if c.startswith("return_")]
     if rows and not cols:
-        raise ValueError(f"episodes_csv: {csv_path} has no return_<agent> columns (columns: {sorted(rows[0])})")
+        raise ValueError(
+            f"episodes_csv: {csv_path} has no return_<agent> columns (columns: {sorted(rows[0])})"
+        )
     return {c.removeprefix("return_"): np.array([float(r[c]) for r in rows], dtype=np.float64) for c in cols}
 
 
 def fig4_sac_returns(episodes_csvs: Sequence[str | Path], path: str | Path, *, smooth: int = 5) -> Path:
     """Fig. 4: stage-1 episode return of each pursuer (mean over the given runs, shaded min–max)."""
     runs = [read_episode_returns(p) for p in episodes_csvs]
-    agents = sorted({a for r in runs for a in r if a.startswith("pursuer")}) or sorted({a for r in runs for a in r})
+    agents = sorted({a for r in runs for a in r if a.startswith("pursuer")}) or sorted(
+        {a for r in runs for a in r}
+    )
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for agent in agents:
         curves = [r[agent] for r in runs if agent in r and len(r[agent])]
@@ -97,7 +102,9 @@ def _write_with(writer: Any, path: str | Path) -> Path:
     return path
 
 
-def fig5_dt_loss(log_history: Sequence[Mapping[str, Any]], path: str | Path, *, title: str = "Fig. 5 — MAIDT") -> Path:
+def fig5_dt_loss(
+    log_history: Sequence[Mapping[str, Any]], path: str | Path, *, title: str = "Fig. 5 — MAIDT"
+) -> Path:
     """Fig. 5: DT training and held-out loss against the gradient step (``mmots.dt.train.plot_loss_curve``).
 
     ``log_history`` is a ``transformers`` ``TrainerState.log_history`` (the ``log_history.json`` of a model).
@@ -112,20 +119,30 @@ def fig6_trajectory(record: Any, config: Any, path: str | Path, *, title: str | 
     from mmots.envs import plot_trajectories
 
     return _write_with(
-        lambda tmp: plot_trajectories(config, record.obstacles, record.positions, tmp, title=title,
-                                      captured_at=record.time_to_capture),
+        lambda tmp: plot_trajectories(
+            config, record.obstacles, record.positions, tmp, title=title, captured_at=record.time_to_capture
+        ),
         path,
     )
 
 
-def fig7_per_uav_returns(returns: Sequence[Mapping[str, float]], path: str | Path, *, title: str = "") -> Path:
+def fig7_per_uav_returns(
+    returns: Sequence[Mapping[str, float]], path: str | Path, *, title: str = ""
+) -> Path:
     """Fig. 7: each UAV's episode return over the evaluation episodes of one cell (one line per UAV)."""
     agents = sorted({a for r in returns for a in r}, key=lambda a: (not a.startswith("pursuer"), a))
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     x = np.arange(1, len(returns) + 1)
     for agent in agents:
         y = np.array([r.get(agent, math.nan) for r in returns], dtype=np.float64)
-        ax.plot(x, y, marker="." if len(x) <= 100 else None, linewidth=1, label=f"{agent} (mean {np.nanmean(y):.0f})")
+        ax.plot(
+            x,
+            y,
+            marker="." if len(x) <= 100 else None,
+            linewidth=1,
+            label=f"{agent} (mean {np.nanmean(y):.0f})",
+        )
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("evaluation episode")
     ax.set_ylabel("episode return")
     ax.set_title(title or "Fig. 7 — return of each UAV over the evaluation episodes")
@@ -146,8 +163,9 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
     distances = sorted({k[2] for k in summary})
     teams = sorted({k[3] for k in summary})
     width = 0.8 / max(len(teams), 1)
-    fig, axes = plt.subplots(1, max(len(policies), 1), figsize=(3.6 * max(len(policies), 1), 3.8), sharey=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        1, max(len(policies), 1), figsize=(3.6 * max(len(policies), 1), 3.8), sharey=True, squeeze=False
+    )
     for ax, policy in zip(axes[0], policies):
         for j, n in enumerate(teams):
             xs, ys, es, px, py, pe = [], [], [], [], [], []
@@ -164,8 +182,16 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
                     py.append(PAPER_TABLE2[(cd, n)][0])
                     pe.append(PAPER_TABLE2[(cd, n)][1])
             ax.bar(xs, ys, width * 0.95, yerr=es, capsize=2, label=f"{n} pursuers")
-            ax.errorbar(px, py, yerr=pe, fmt="D", color="black", markersize=3, elinewidth=0.8,
-                        label="paper" if j == 0 else None)
+            ax.errorbar(
+                px,
+                py,
+                yerr=pe,
+                fmt="D",
+                color="black",
+                markersize=3,
+                elinewidth=0.8,
+                label="paper" if j == 0 else None,
+            )
         ax.set_xticks(range(len(distances)), [f"{d:g} m" for d in distances])
         ax.set_title(policy_label(policy))
         ax.set_ylim(0, 105)

@@ -10,6 +10,7 @@ trajectory figure. The episodes of a cell run batched in one call; cells run in 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -17,7 +18,8 @@ import json
 import math
 import os
 import pickle
-from collections.abc import Sequence
+import sys
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -47,7 +49,9 @@ class Grid:
     def __post_init__(self) -> None:
         cds = tuple(float(c) for c in self.capture_distances_m)
         if not cds or not all(math.isfinite(c) and c > 0 for c in cds):
-            raise ValueError(f"capture_distances_m: expected positive numbers, got {self.capture_distances_m!r}")
+            raise ValueError(
+                f"capture_distances_m: expected positive numbers, got {self.capture_distances_m!r}"
+            )
         ns = tuple(self.n_pursuers)
         if not ns or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4 for n in ns):
             raise ValueError(f"n_pursuers: expected integers in 1..4, got {self.n_pursuers!r}")
@@ -59,8 +63,11 @@ class Grid:
         return [(cd, n) for cd in self.capture_distances_m for n in self.n_pursuers]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"capture_distances_m": list(self.capture_distances_m), "n_pursuers": list(self.n_pursuers),
-                "protocol": self.protocol.to_dict()}
+        return {
+            "capture_distances_m": list(self.capture_distances_m),
+            "n_pursuers": list(self.n_pursuers),
+            "protocol": self.protocol.to_dict(),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Grid:
@@ -98,9 +105,16 @@ class GridResult:
         """The tidy table: one dict per cell with the policy, evader, start, seed, cell and its metrics."""
         p = self.grid.protocol
         return [
-            {"policy": self.policy, "evader": p.evader, "start": p.start, "pipeline_seed": self.pipeline_seed,
-             "capture_distance_m": c.capture_distance_m, "n_pursuers": c.n_pursuers, **c.metrics.as_dict(),
-             "seconds": c.seconds}
+            {
+                "policy": self.policy,
+                "evader": p.evader,
+                "start": p.start,
+                "pipeline_seed": self.pipeline_seed,
+                "capture_distance_m": c.capture_distance_m,
+                "n_pursuers": c.n_pursuers,
+                **c.metrics.as_dict(),
+                "seconds": c.seconds,
+            }
             for c in self.cells
         ]
 
@@ -108,15 +122,25 @@ class GridResult:
         """Write ``cells.json``, ``cells.csv``, ``outcomes.jsonl`` and ``sample_episodes.pkl`` into ``out_dir``."""
         out = Path(out_dir)
         rows = self.rows()
-        atomic_write_json(out / "cells.json", {"policy": self.policy, "pipeline_seed": self.pipeline_seed,
-                                               "grid": self.grid.to_dict(), "rows": rows})
+        atomic_write_json(
+            out / "cells.json",
+            {
+                "policy": self.policy,
+                "pipeline_seed": self.pipeline_seed,
+                "grid": self.grid.to_dict(),
+                "rows": rows,
+            },
+        )
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
         w.writeheader()
         w.writerows(rows)
         atomic_write_text(out / "cells.csv", buf.getvalue())
-        lines = [json.dumps({"cell": [c.capture_distance_m, c.n_pursuers], "outcome": dataclasses.asdict(o)})
-                 for c in self.cells for o in c.outcomes]
+        lines = [
+            json.dumps({"cell": [c.capture_distance_m, c.n_pursuers], "outcome": dataclasses.asdict(o)})
+            for c in self.cells
+            for o in c.outcomes
+        ]
         atomic_write_text(out / "outcomes.jsonl", "\n".join(lines) + "\n")
         samples = {(c.capture_distance_m, c.n_pursuers): c.sample for c in self.cells if c.sample is not None}
         atomic_write_bytes(out / "sample_episodes.pkl", pickle.dumps(samples))
@@ -140,15 +164,25 @@ class GridResult:
         cells = []
         for r in meta["rows"]:
             key = (float(r["capture_distance_m"]), int(r["n_pursuers"]))
-            cells.append(CellResult(key[0], key[1], CellMetrics(**{k: r[k] for k in names}), outcomes.get(key, []),
-                                    samples.get(key), float(r.get("seconds", math.nan))))
+            cells.append(
+                CellResult(
+                    key[0],
+                    key[1],
+                    CellMetrics(**{k: r[k] for k in names}),
+                    outcomes.get(key, []),
+                    samples.get(key),
+                    float(r.get("seconds", math.nan)),
+                )
+            )
         return cls(meta["policy"], grid, int(meta["pipeline_seed"]), cells)
 
 
 def outcome_from_record(record: EpisodeRecord, dt_s: float) -> EpisodeOutcome:
     """Summarise one game-mode :class:`mmots.rollout.EpisodeRecord` (``dt_s``: seconds per env step)."""
     if record.outcome not in ("captured", "timeout", "pursuers_crashed", "evader_crashed"):
-        raise ValueError(f"record: outcome {record.outcome!r} is not a game-mode outcome (evaluate in game mode)")
+        raise ValueError(
+            f"record: outcome {record.outcome!r} is not a game-mode outcome (evaluate in game mode)"
+        )
     pursuers = record.pursuers
     return EpisodeOutcome(
         seed=int(record.seed),
@@ -181,14 +215,36 @@ def evaluate_cell(
     config = protocol.arena_config(capture_distance_m, n_pursuers)
     specs = protocol.episode_specs(n_pursuers)
     # record=False: outcomes, returns and positions only (observations of 100 x 3000 steps would not fit).
-    records = run_episodes(config, pol, [s.seed for s in specs], options=[s.options for s in specs],
-                           record=False, progress=progress)
+    records = run_episodes(
+        config,
+        pol,
+        [s.seed for s in specs],
+        options=[s.options for s in specs],
+        record=False,
+        progress=progress,
+    )
     outcomes = [outcome_from_record(r, config.dt) for r in records]
     sample = None
     if keep_sample:
         sample = next((r for r, o in zip(records, outcomes) if o.success), records[0])
-    return CellResult(capture_distance_m, n_pursuers, cell_metrics(outcomes), outcomes, sample,
-                      time.perf_counter() - t0)
+    return CellResult(
+        capture_distance_m, n_pursuers, cell_metrics(outcomes), outcomes, sample, time.perf_counter() - t0
+    )
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """Limit torch's intra-op threads to ``n`` inside the block, if torch is in use at all."""
+    torch = sys.modules.get("torch")
+    if n is None or torch is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _worker_init() -> None:
@@ -207,12 +263,16 @@ def evaluate_grid(
     workers: int = 1,
     progress: bool = True,
     sample_cells: Sequence[tuple[float, int]] = (FIGURE_CELL,),
+    torch_threads: int | None = 1,
 ) -> GridResult:
     """Run ``policy`` over every cell of ``grid``.
 
     ``policy`` is a ``KIND:PATH`` string (see :func:`mmots.policies.load_policy`) or a :class:`Policy`.
     ``workers > 1`` runs cells in that many processes; it needs a string (a policy object runs in this
     process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
+    ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
+    small model's per-step forward pass was 10x slower with 2 threads than with 1 on the shared 2-core
+    machine (0.5 s against 5.8 s for one cell).
     """
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
@@ -224,8 +284,10 @@ def evaluate_grid(
     if workers > 1 and isinstance(policy, str) and len(cells) > 1:
         ctx = get_context("spawn")  # fork after torch/pymunk are loaded is not safe
         with ProcessPoolExecutor(min(workers, len(cells)), mp_context=ctx, initializer=_worker_init) as ex:
-            futures = [ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
-                       for cd, n in cells]
+            futures = [
+                ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
+                for cd, n in cells
+            ]
             results = []
             for fut in futures:
                 results.append(fut.result())
@@ -233,9 +295,10 @@ def evaluate_grid(
     else:
         pol = load_policy(policy) if isinstance(policy, str) else policy
         results = []
-        for cd, n in cells:
-            results.append(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
-            bar.update(1)
+        with _torch_threads(torch_threads):
+            for cd, n in cells:
+                results.append(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
+                bar.update(1)
     bar.close()
     return GridResult(key, grid, pipeline_seed, results)
 
@@ -251,5 +314,13 @@ def default_workers() -> int:
     return max(1, min(4, os.cpu_count() or 1))
 
 
-__all__ = ["FIGURE_CELL", "CellResult", "Grid", "GridResult", "default_workers", "evaluate_cell", "evaluate_grid",
-           "outcome_from_record"]
+__all__ = [
+    "FIGURE_CELL",
+    "CellResult",
+    "Grid",
+    "GridResult",
+    "default_workers",
+    "evaluate_cell",
+    "evaluate_grid",
+    "outcome_from_record",
+]

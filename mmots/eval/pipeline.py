@@ -30,14 +30,16 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid
+from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, _worker_init, evaluate_grid
 from mmots.eval.io import atomic_write_json, atomic_write_text
 from mmots.eval.protocol import Protocol
-from mmots.eval.stages import StageFn, StageRun, run_stage
+from mmots.eval.stages import StageFn, StageRun, load_stage, run_stage
 from mmots.eval.tables import write_table2
 
 POLICIES = ("dt", "bc", "sac", "scripted")
@@ -78,6 +80,8 @@ class Profile:
     extra_episodes: int = 100
     workers: int = 2
     """evaluation worker processes"""
+    torch_threads: int = 1
+    """torch intra-op threads for the whole run (1 measured fastest for these small models on 2 shared cores)"""
 
     def __post_init__(self) -> None:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
@@ -87,7 +91,14 @@ class Profile:
                 raise ValueError(f"policies: unknown policy {p!r}; expected some of {POLICIES}")
         if not self.policies:
             raise ValueError("policies: at least one policy is needed")
-        for name in ("seeds", "policies", "capture_distances_m", "n_pursuers", "extra_evaders", "extra_policies"):
+        for name in (
+            "seeds",
+            "policies",
+            "capture_distances_m",
+            "n_pursuers",
+            "extra_evaders",
+            "extra_policies",
+        ):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         for name in ("arena", "sac", "data", "dt", "bc"):
             object.__setattr__(self, name, dict(getattr(self, name)))
@@ -121,14 +132,37 @@ PROFILES: dict[str, Profile] = {
         name="smoke",
         seeds=(0,),
         arena={"max_steps": 100},
-        sac={"timesteps": 300, "checkpoint_every": 1000,
-             "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 5000,
-                     "policy_kwargs": {"net_arch": [32, 32]}}},
+        sac={
+            "timesteps": 300,
+            "checkpoint_every": 1000,
+            "sac": {
+                "learning_starts": 100,
+                "batch_size": 32,
+                "buffer_size": 5000,
+                "policy_kwargs": {"net_arch": [32, 32]},
+            },
+        },
         data={"episodes": 2},
-        dt={"max_steps": 20, "batch_size": 8, "hidden_size": 32, "n_layer": 1, "context_length": 5,
-            "eval_steps": 10, "logging_steps": 5, "warmup_steps": 5},
-        bc={"max_steps": 20, "batch_size": 8, "hidden_size": 32, "n_layer": 1, "context_length": 5,
-            "eval_steps": 10, "logging_steps": 5, "warmup_steps": 5},
+        dt={
+            "max_steps": 20,
+            "batch_size": 8,
+            "hidden_size": 32,
+            "n_layer": 1,
+            "context_length": 5,
+            "eval_steps": 10,
+            "logging_steps": 5,
+            "warmup_steps": 5,
+        },
+        bc={
+            "max_steps": 20,
+            "batch_size": 8,
+            "hidden_size": 32,
+            "n_layer": 1,
+            "context_length": 5,
+            "eval_steps": 10,
+            "logging_steps": 5,
+            "warmup_steps": 5,
+        },
         episodes=2,
         eval_max_steps=100,
         extra_evaders=("flee",),
@@ -140,7 +174,8 @@ PROFILES: dict[str, Profile] = {
     "quick": Profile(
         name="quick",
         seeds=(0,),
-        sac={"episodes": 20},
+        arena={"max_steps": 1000},
+        sac={"timesteps": 5000, "checkpoint_every": 10},
         data={"episodes": 20},
         dt={"max_steps": 500},
         bc={"max_steps": 500},
@@ -148,8 +183,10 @@ PROFILES: dict[str, Profile] = {
         eval_max_steps=1000,
         extra_episodes=10,
     ),
-    # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h).
-    "full": Profile(name="full"),
+    # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h). Stage 1 gets the
+    # 100k joint steps of results/stage1/config.json (about 23 min per seed at 72 joint steps/s), stage 2
+    # the paper's 5000 iterations; collection and the SAC hyper-parameters are those packages' defaults.
+    "full": Profile(name="full", sac={"timesteps": 100_000}),
 }
 
 
@@ -175,8 +212,14 @@ def stage_sac(config: Mapping[str, Any], work: Path) -> Path:
 
     opts = dict(config["options"])
     arena = {**dict(opts.pop("arena", {})), **dict(config["arena"])}
-    cfg = TrainSACConfig.from_dict({**opts, "arena": arena, "seed": int(config["seed"]),
-                                    "progress_bar": bool(config.get("progress", False))})
+    cfg = TrainSACConfig.from_dict(
+        {
+            **opts,
+            "arena": arena,
+            "seed": int(config["seed"]),
+            "progress_bar": bool(config.get("progress", False)),
+        }
+    )
     out = work / "run"
     manifest = out / "manifest.json"
     if not (manifest.is_file() and json.loads(manifest.read_text()).get("status") == "complete"):
@@ -190,8 +233,9 @@ def stage_data(config: Mapping[str, Any], work: Path) -> Path:
 
     opts = dict(config["options"])
     arena = {**dict(opts.pop("arena", {})), **dict(config["arena"])}
-    cfg = CollectConfig(**{**opts, "policies": str(_input(config, "sac")), "seed": int(config["seed"]),
-                           "arena": arena})
+    cfg = CollectConfig(
+        **{**opts, "policies": str(_input(config, "sac")), "seed": int(config["seed"]), "arena": arena}
+    )
     out = work / "dataset"
     if not (out / "manifest.json").is_file():  # saved atomically: a manifest means a complete table
         collect_to_disk(cfg, out, overwrite=True, progress=bool(config.get("progress", False)))
@@ -205,8 +249,12 @@ def _train_stage2(config: Mapping[str, Any], work: Path, bc: bool) -> Path:
     fields = {**config["options"], "seed": int(config["seed"])}
     train = train_bc if bc else train_dt
     out = work / "model"
-    if not (out / "manifest.json").is_file():  # train_dt commits atomically: a manifest means a finished model
-        train(str(_input(config, "data")), out, DTConfig(**fields), progress=bool(config.get("progress", False)))
+    if not (
+        out / "manifest.json"
+    ).is_file():  # train_dt commits atomically: a manifest means a finished model
+        train(
+            str(_input(config, "data")), out, DTConfig(**fields), progress=bool(config.get("progress", False))
+        )
     return out
 
 
@@ -228,14 +276,23 @@ def policy_spec(policy: str, inputs: Mapping[str, str]) -> str:
 def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
     """Evaluate one policy over the grid; writes a :class:`~mmots.eval.grid.GridResult` into ``work``."""
     grid = Grid.from_dict(config["grid"])
-    result = evaluate_grid(policy_spec(config["policy"], config["inputs"]), grid, name=config["policy"],
-                           pipeline_seed=int(config["seed"]), workers=int(config.get("workers", 1)),
-                           progress=bool(config.get("progress", False)))
+    result = evaluate_grid(
+        policy_spec(config["policy"], config["inputs"]),
+        grid,
+        name=config["policy"],
+        pipeline_seed=int(config["seed"]),
+        workers=int(config.get("workers_per_grid", 1)),
+        progress=bool(config.get("progress", False)),
+    )
     return result.save(work)
 
 
 DEFAULT_STAGES: dict[str, StageFn] = {
-    "sac": stage_sac, "data": stage_data, "dt": stage_dt, "bc": stage_bc, "eval": stage_eval,
+    "sac": stage_sac,
+    "data": stage_data,
+    "dt": stage_dt,
+    "bc": stage_bc,
+    "eval": stage_eval,
 }
 
 
@@ -250,6 +307,56 @@ class ReproduceResult:
     files: dict[str, Path]
 
 
+@dataclass(frozen=True)
+class _Job:
+    """One stage to run: its cache key config (holding its inputs' keys) and its inputs' artefact paths."""
+
+    name: str
+    config: dict[str, Any]
+    inputs: dict[str, str]
+
+
+def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun]) -> _Job:
+    # The cache key holds the inputs' keys; the function gets their paths (which move with OUT).
+    keyed = {**config, "inputs": {k: r.key for k, r in inputs.items()}}
+    return _Job(name, keyed, {k: str(r.artefact) for k, r in inputs.items()})
+
+
+def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log: Any) -> StageRun:
+    """Run one job through the cache; ``extras`` (progress, workers) reach the function but not the key."""
+
+    def call(cfg: Mapping[str, Any], work: Path) -> Any:
+        return fn({**cfg, "inputs": job.inputs, **extras}, work)
+
+    return run_stage(root, job.name, job.config, call, log=log)
+
+
+def _run_phase(
+    root: Path,
+    jobs: Sequence[_Job],
+    fns: Mapping[str, StageFn],
+    extras: Mapping[str, Any],
+    workers: int,
+    log: Any,
+) -> list[StageRun]:
+    """Run independent jobs (e.g. stage 1 of every seed), in ``workers`` processes when more than one is due."""
+    done = {i: r for i, j in enumerate(jobs) if (r := load_stage(root, j.name, j.config)) is not None}
+    pending = [i for i in range(len(jobs)) if i not in done]
+    if log:
+        for r in done.values():
+            log(f"{r.name}: cached ({r.root.name})")
+    if workers > 1 and len(pending) > 1:
+        # Independent seeds train in parallel processes: one torch thread each beats two threads in one.
+        ctx = get_context("spawn")
+        with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx, initializer=_worker_init) as ex:
+            quiet = {**extras, "progress": False}  # bars of parallel workers would interleave
+            futures = {i: ex.submit(_run_job, root, jobs[i], fns[jobs[i].name], quiet, log) for i in pending}
+            done.update({i: f.result() for i, f in futures.items()})
+    else:
+        done.update({i: _run_job(root, jobs[i], fns[jobs[i].name], extras, log) for i in pending})
+    return [done[i] for i in range(len(jobs))]
+
+
 def reproduce(
     profile: str | Profile,
     out_dir: str | Path,
@@ -260,50 +367,66 @@ def reproduce(
 ) -> ReproduceResult:
     """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
 
-    ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``, ``bc``, ``eval``), e.g. in tests.
+    The stages of different seeds are independent: each training phase (stage 1, collection, stage 2 + BC)
+    runs its seeds in ``profile.workers`` processes; the evaluation runs grid by grid with its cells in
+    ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
+    ``bc``, ``eval``), e.g. in tests (with ``workers=1``: a replacement need not be picklable).
     """
     prof = get_profile(profile) if isinstance(profile, str) else profile
     fns = {**DEFAULT_STAGES, **(stages or {})}
+    import torch
+
+    torch.set_num_threads(prof.torch_threads)
     out = Path(out_dir)
     root = out / "stages"
     t_start = time.perf_counter()
     runs: list[StageRun] = []
-    grids: list[tuple[str, int, str, StageRun]] = []  # (policy, seed, evader, eval stage)
+    extras = {"progress": progress}
 
-    def stage(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun]) -> StageRun:
-        # The cache key holds the inputs' keys; the function gets their paths (which may move with OUT).
-        keyed = {**config, "inputs": {k: r.key for k, r in inputs.items()}}
-        fn = fns[name]
-
-        def call(cfg: Mapping[str, Any], work: Path) -> Any:
-            return fn({**cfg, "inputs": {k: str(r.artefact) for k, r in inputs.items()},
-                       "progress": progress}, work)
-
-        run = run_stage(root, name, keyed, call, log=log)
-        runs.append(run)
-        return run
+    def phase(jobs: Sequence[_Job], workers: int = prof.workers, **more: Any) -> list[StageRun]:
+        done = _run_phase(root, jobs, fns, {**extras, **more}, workers, log)
+        runs.extend(done)
+        return done
 
     evaluated = set(prof.policies) | set(prof.extra_policies if prof.extra_evaders else ())
     needed = {s for p in evaluated for s in _NEEDS[p]}
-    for seed in prof.seeds:
-        arena = dict(prof.arena)
-        trained: dict[str, StageRun] = {}
-        if "sac" in needed:
-            trained["sac"] = stage("sac", {"seed": seed, "arena": arena, "options": prof.sac}, {})
-        if "data" in needed:
-            trained["data"] = stage("data", {"seed": seed, "arena": arena, "options": prof.data},
-                                    {"sac": trained["sac"]})
-        for kind in ("dt", "bc"):
-            if kind in needed:
-                trained[kind] = stage(kind, {"seed": seed, "options": getattr(prof, kind)}, {"data": trained["data"]})
-        for evader in ("avoid", *prof.extra_evaders):
-            for policy in prof.policies if evader == "avoid" else prof.extra_policies:
-                inputs = {policy: trained[policy]} if policy in trained else {}
-                config = {"seed": seed, "policy": policy, "grid": prof.grid(seed, evader).to_dict(),
-                          "workers": prof.workers}
-                grids.append((policy, seed, evader, stage("eval", config, inputs)))
+    arena = dict(prof.arena)
+    trained: dict[int, dict[str, StageRun]] = {seed: {} for seed in prof.seeds}
+    if "sac" in needed:
+        jobs = [_job("sac", {"seed": s, "arena": arena, "options": prof.sac}, {}) for s in prof.seeds]
+        for s, r in zip(prof.seeds, phase(jobs)):
+            trained[s]["sac"] = r
+    if "data" in needed:
+        jobs = [
+            _job("data", {"seed": s, "arena": arena, "options": prof.data}, {"sac": trained[s]["sac"]})
+            for s in prof.seeds
+        ]
+        for s, r in zip(prof.seeds, phase(jobs)):
+            trained[s]["data"] = r
+    kinds = [k for k in ("dt", "bc") if k in needed]
+    pairs = [(s, k) for s in prof.seeds for k in kinds]
+    jobs = [_job(k, {"seed": s, "options": getattr(prof, k)}, {"data": trained[s]["data"]}) for s, k in pairs]
+    for (s, k), r in zip(pairs, phase(jobs)):
+        trained[s][k] = r
 
-    results = [GridResult.load(run.artefact) for *_, run in grids]
+    evals = [
+        (s, evader, policy)
+        for s in prof.seeds
+        for evader in ("avoid", *prof.extra_evaders)
+        for policy in (prof.policies if evader == "avoid" else prof.extra_policies)
+    ]
+    jobs = [
+        _job(
+            "eval",
+            {"seed": s, "policy": policy, "grid": prof.grid(s, evader).to_dict()},
+            {policy: trained[s][policy]} if policy in trained[s] else {},
+        )
+        for s, evader, policy in evals
+    ]
+    # One grid at a time, its cells in parallel (grid workers are not hashed: they do not change results).
+    eval_runs = phase(jobs, workers=1, workers_per_grid=prof.workers)
+
+    results = [GridResult.load(run.artefact) for run in eval_runs]
     rows = [r for g in results for r in g.rows()]
     files = write_report(out, prof, rows, results, runs, time.perf_counter() - t_start)
     if log:
@@ -332,7 +455,7 @@ def write_report(
     files["cells_csv"] = atomic_write_text(out / "cells.csv", buf.getvalue())
 
     sac_runs = [r for r in runs if r.name == "sac"]
-    csvs = [p for r in sac_runs for p in sorted(r.root.rglob("episodes.csv"))[:1]]
+    csvs = [r.artefact / "episodes.csv" for r in sac_runs if (r.artefact / "episodes.csv").is_file()]
     if csvs:
         files["fig4"] = figures.fig4_sac_returns(csvs, out / "fig4_sac_returns.png")
     dt_runs = [r for r in runs if r.name == "dt"]
@@ -346,11 +469,16 @@ def write_report(
         label = f"{featured.policy}, {cell.capture_distance_m:g} m, {cell.n_pursuers} pursuers, seed {featured.pipeline_seed}"
         if cell.sample is not None:
             files["fig6"] = figures.fig6_trajectory(
-                cell.sample, featured.grid.protocol.arena_config(cell.capture_distance_m, cell.n_pursuers),
-                out / "fig6_trajectory.png", title=f"Fig. 6 — one evaluation episode ({label})")
+                cell.sample,
+                featured.grid.protocol.arena_config(cell.capture_distance_m, cell.n_pursuers),
+                out / "fig6_trajectory.png",
+                title=f"Fig. 6 — one evaluation episode ({label})",
+            )
         files["fig7"] = figures.fig7_per_uav_returns(
-            [o.returns for o in cell.outcomes], out / "fig7_per_uav_returns.png",
-            title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})")
+            [o.returns for o in cell.outcomes],
+            out / "fig7_per_uav_returns.png",
+            title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})",
+        )
     files["fig8"] = figures.fig8_success_bars(rows, out / "fig8_success_rate.png")
     files["run_json"] = atomic_write_json(out / "run.json", run_info(prof, runs, wall_s))
     return files
@@ -372,9 +500,13 @@ def _featured(results: Sequence[GridResult], prof: Profile) -> GridResult | None
 def _git_commit() -> str:
     try:
         here = Path(__file__).resolve().parent
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
+        )
         commit = out.stdout.strip() if out.returncode == 0 else "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=here, capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain"], cwd=here, capture_output=True, text=True, timeout=10
+        )
         return commit + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -384,8 +516,18 @@ def library_versions() -> dict[str, str]:
     """Versions of the libraries a result depends on."""
     from importlib import metadata
 
-    names = ("mmots", "numpy", "torch", "stable-baselines3", "gymnasium", "pettingzoo", "pymunk", "transformers",
-             "datasets", "matplotlib")
+    names = (
+        "mmots",
+        "numpy",
+        "torch",
+        "stable-baselines3",
+        "gymnasium",
+        "pettingzoo",
+        "pymunk",
+        "transformers",
+        "datasets",
+        "matplotlib",
+    )
     out = {"python": sys.version.split()[0]}
     for n in names:
         try:
@@ -401,9 +543,15 @@ def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str
         "profile": prof.to_dict(),
         "git_commit": _git_commit(),
         "versions": library_versions(),
-        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                    "cpu_count": os.cpu_count(), "hostname": platform.node()},
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "hostname": platform.node(),
+        },
         "wall_s": wall_s,
-        "stages": [{"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds} for r in runs],
+        "stages": [
+            {"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds} for r in runs
+        ],
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }

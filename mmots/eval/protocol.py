@@ -80,7 +80,9 @@ class Protocol:
         reserved = {"capture_distance", "n_pursuers", "n_evaders", "mode", "start", "evader", "max_steps"}
         clash = sorted(reserved & set(self.arena))
         if clash:
-            raise ValueError(f"arena: {clash[0]!r} is set by the protocol, not by arena (value {self.arena[clash[0]]!r})")
+            raise ValueError(
+                f"arena: {clash[0]!r} is set by the protocol, not by arena (value {self.arena[clash[0]]!r})"
+            )
         object.__setattr__(self, "arena", dict(self.arena))
 
     def episode_seeds(self) -> list[int]:
@@ -92,7 +94,9 @@ class Protocol:
     def episode_specs(self, n_pursuers: int) -> list[EpisodeSpec]:
         """The episodes of an ``n_pursuers`` cell (the capture distance does not change them)."""
         if not isinstance(n_pursuers, int) or not 1 <= n_pursuers <= len(FIG6_PURSUERS):
-            raise ValueError(f"n_pursuers: expected an integer in 1..{len(FIG6_PURSUERS)}, got {n_pursuers!r}")
+            raise ValueError(
+                f"n_pursuers: expected an integer in 1..{len(FIG6_PURSUERS)}, got {n_pursuers!r}"
+            )
         seeds = self.episode_seeds()
         if self.start == "random":
             return [EpisodeSpec(s) for s in seeds]
@@ -100,9 +104,13 @@ class Protocol:
         specs = []
         for s in seeds:
             # Its own stream (not the env's), so the jitter does not depend on the team size.
-            jitter = np.random.default_rng([s, 0x5747]).uniform(-self.start_jitter_m, self.start_jitter_m, base.shape)
+            jitter = np.random.default_rng([s, 0x5747]).uniform(
+                -self.start_jitter_m, self.start_jitter_m, base.shape
+            )
             xy = base + jitter
-            start = {f"pursuer_{i}": (float(xy[i, 0]), float(xy[i, 1]), FIG6_HEADING) for i in range(n_pursuers)}
+            start = {
+                f"pursuer_{i}": (float(xy[i, 0]), float(xy[i, 1]), FIG6_HEADING) for i in range(n_pursuers)
+            }
             start["evader_0"] = (float(xy[-1, 0]), float(xy[-1, 1]), FIG6_HEADING)
             specs.append(EpisodeSpec(s, {"start": start}))
         return specs

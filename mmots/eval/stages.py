@@ -88,9 +88,13 @@ def run_stage(
     try:
         rel = artefact.resolve().relative_to(work.resolve())
     except ValueError as e:
-        raise ValueError(f"{name}: the stage returned {artefact}, which is not inside its directory {work}") from e
-    atomic_write_json(work / _MARKER, {"stage": name, "key": key, "config": config, "artefact": str(rel),
-                                       "seconds": seconds})
+        raise ValueError(
+            f"{name}: the stage returned {artefact}, which is not inside its directory {work}"
+        ) from e
+    atomic_write_json(
+        work / _MARKER,
+        {"stage": name, "key": key, "config": config, "artefact": str(rel), "seconds": seconds},
+    )
     if final.exists():  # a directory left without a marker by an older, broken run
         shutil.rmtree(final)
     os.replace(work, final)

@@ -72,7 +72,9 @@ def _cell_text(s: SeedSummary | None) -> str:
     return f"{100 * s.success_mean:.1f}{spread} [{_pct(s.pooled_wilson_low)}, {_pct(s.pooled_wilson_high)}]"
 
 
-def table2_markdown(rows: Sequence[Mapping[str, Any]], title: str = "Table 2 — pursuit success rate (%)") -> str:
+def table2_markdown(
+    rows: Sequence[Mapping[str, Any]], title: str = "Table 2 — pursuit success rate (%)"
+) -> str:
     """The Markdown table: one line per evader x start x capture distance x team size."""
     summary = summarize_rows(rows)
     policies = policy_order(p for per in summary.values() for p in per)
@@ -81,7 +83,8 @@ def table2_markdown(rows: Sequence[Mapping[str, Any]], title: str = "Table 2 —
     if "dt" in policies:
         head.append("MAIDT − paper (pts)")
     lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    seeds = episodes = 0
+    seeds = 0
+    episodes: dict[str, set[int]] = {}  # evader -> episodes per cell and seed
     for (evader, start, cd, n), per in summary.items():
         paper = PAPER_TABLE2.get((cd, n))
         cells = [evader, start, f"{cd:g}", str(n), f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "—"]
@@ -90,13 +93,16 @@ def table2_markdown(rows: Sequence[Mapping[str, Any]], title: str = "Table 2 —
             dt = per.get("dt")
             cells.append(f"{100 * dt.success_mean - paper[0]:+.1f}" if dt and paper else "—")
         lines.append("| " + " | ".join(cells) + " |")
-        first = next(iter(per.values()))
-        seeds, episodes = max(seeds, first.seeds), max(episodes, first.episodes // max(first.seeds, 1))
+        for s in per.values():
+            seeds = max(seeds, s.seeds)
+            episodes.setdefault(evader, set()).add(s.episodes // max(s.seeds, 1))
+    counts = ", ".join(f"{'/'.join(map(str, sorted(v)))} ({e} evader)" for e, v in episodes.items())
     lines += [
         "",
-        f"Ours: mean ± std of the success rate over {seeds} pipeline seed(s), {episodes} episodes per cell and "
-        "seed, [Wilson 95 % interval of the pooled episodes]. Every policy is flown on the same seeded "
-        "episodes. Paper: MMOTS (MAIDT), mean ± std as printed in its Table 2.",
+        f"Ours: mean ± std of the success rate over {seeds} pipeline seed(s) "
+        "[Wilson 95 % interval of the pooled episodes]; episodes per cell and seed: "
+        f"{counts}. Every policy is flown on the same seeded episodes. "
+        "Paper: MMOTS (MAIDT), mean ± std as printed in its Table 2.",
         "",
     ]
     return "\n".join(lines)
@@ -107,8 +113,17 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     summary = summarize_rows(rows)
     policies = policy_order(p for per in summary.values() for p in per)
     head = ["evader", "start", "capture_distance_m", "n_pursuers", "paper_mean_pct", "paper_std_pct"]
-    stats = ("mean_pct", "std_pct", "wilson_low_pct", "wilson_high_pct", "episodes", "seeds",
-             "time_to_capture_s", "collision_rate_pct", "timeout_rate_pct")
+    stats = (
+        "mean_pct",
+        "std_pct",
+        "wilson_low_pct",
+        "wilson_high_pct",
+        "episodes",
+        "seeds",
+        "time_to_capture_s",
+        "collision_rate_pct",
+        "timeout_rate_pct",
+    )
     head += [f"{p}_{s}" for p in policies for s in stats]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

@@ -53,7 +53,7 @@ DEFAULT_SAC_KWARGS: dict[str, Any] = {
     "learning_starts": 1000,
     "train_freq": 1,
     "gradient_steps": 1,
-    "policy_kwargs": {"net_arch": [256, 256]},
+    "policy_kwargs": {"net_arch": [64, 64]},
 }
 
 _SAC_PARAMS = set(inspect.signature(SAC.__init__).parameters) - {"self", "env", "_init_setup_model"}

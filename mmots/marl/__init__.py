@@ -1,0 +1,89 @@
+"""Stage 1, MAISAC: one stable-baselines3 ``SAC`` per UAV, trained in lock-step by a multi-agent manager.
+
+```python
+from mmots.envs import pursuit_evasion_v0
+from mmots.marl import MultiAgentSAC, TrainSACConfig, train_sac
+
+env = pursuit_evasion_v0.parallel_env(mode="train", n_pursuers=2, n_evaders=2)
+team = MultiAgentSAC(env, seed=0)              # one SAC per pursuer; static evaders flown by the env
+team.learn(episodes=10)
+team.models["pursuer_0"]                      # a real stable_baselines3.SAC (SAC.load opens its zip)
+
+train_sac(TrainSACConfig(seed=0, timesteps=100_000), "runs/sac0")   # what `mmots train-sac` runs
+```
+
+Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCallback`), ``callbacks``
+(episodes.csv, best policy, checkpoints, TensorBoard, progress bar), ``checkpoint`` (atomic whole-team
+checkpoints and resume), ``normalize`` (the fixed observation scaling inside each policy), ``policy``
+(:class:`SACPolicy`, the stage-1 experts behind the shared ``Policy`` interface), ``config``
+(:class:`TrainSACConfig`), ``train`` (:func:`train_sac`).
+
+Hyper-parameters. The paper's Table 1: learning rate 3e-4, gamma 0.99, tau 0.01, initial entropy
+coefficient 0.2 with automatic tuning (``ent_coef="auto_0.2"``, target entropy -2), replay buffer 5e5,
+batch 256. Our choices for the 2-core CPU, by measurement (``python /tmp/measure``-style sweeps with
+the real arena, 2 learners, 1000 joint steps after warm-up, one torch thread, machine otherwise lightly
+loaded; recorded in ``results/stage1/README.md``):
+
+============================  ==============================  ====================
+network (actor and critics)   update ratio                    joint steps/s
+============================  ==============================  ====================
+[64, 64]                      1 gradient step / env step      72   (139 s / 10k)
+[128, 128]                    1 / 1                           60   (166 s / 10k)
+[256, 256] (SB3 default)      1 / 1                           29   (345 s / 10k)
+[256, 256]                    1 / 2 env steps                 67   (149 s / 10k)
+[64, 64]                      1 / 2 env steps                 154  ( 65 s / 10k)
+============================  ==============================  ====================
+
+We use **[64, 64] hidden units, train_freq=1, gradient_steps=1** (one update per environment step, as in
+the paper's Algorithm 1): 2.4x cheaper than SB3's default width for an observation of only 28 numbers.
+**One torch thread** per process: two threads were 5-10x *slower* on the shared 2-core machine
+(13 vs 154 joint steps/s), so seeds run as parallel processes instead. ``learning_starts=1000`` uniform
+random steps fill the buffers first.
+
+Scaling a trained team to more pursuers: :class:`SACPolicy` routes ``pursuer_i`` to the model of trained
+pursuer ``i mod n_trained`` (and likewise for evaders).
+"""
+
+from mmots.marl.callbacks import (
+    BestPolicyCallback,
+    CheckpointCallback,
+    EpisodeCSVLogger,
+    TeamProgressBar,
+    TeamTensorBoard,
+    save_models,
+)
+from mmots.marl.checkpoint import (
+    CheckpointError,
+    latest_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+    verify_checkpoint,
+)
+from mmots.marl.config import STAGE1_ARENA, TrainSACConfig
+from mmots.marl.manager import DEFAULT_SAC_KWARGS, EpisodeRecord, MultiAgentSAC, TeamCallback
+from mmots.marl.normalize import ObsNormalizer
+from mmots.marl.policy import SACPolicy
+from mmots.marl.train import train_sac
+
+__all__ = [
+    "DEFAULT_SAC_KWARGS",
+    "STAGE1_ARENA",
+    "BestPolicyCallback",
+    "CheckpointCallback",
+    "CheckpointError",
+    "EpisodeCSVLogger",
+    "EpisodeRecord",
+    "MultiAgentSAC",
+    "ObsNormalizer",
+    "SACPolicy",
+    "TeamCallback",
+    "TeamProgressBar",
+    "TeamTensorBoard",
+    "TrainSACConfig",
+    "latest_checkpoint",
+    "load_checkpoint",
+    "save_checkpoint",
+    "save_models",
+    "train_sac",
+    "verify_checkpoint",
+]

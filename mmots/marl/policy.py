@@ -1,0 +1,120 @@
+"""The stage-1 experts behind the shared :class:`mmots.policies.Policy` interface.
+
+:meth:`SACPolicy.load` opens a policy set saved by the manager: a ``best/`` or ``final/`` folder
+(``<agent_id>.zip`` per trained UAV + ``normalization.json`` + ``manifest.json``) or a whole
+``train-sac`` output directory (whose ``best/`` it uses: the paper's pi*).
+
+Slot routing: a slot whose agent id was trained uses that UAV's model. For teams larger than the trained
+one, ``pursuer_i`` uses the model of trained pursuer ``i mod n_trained`` (pursuers sorted by index), and
+likewise for evaders; so a two-pursuer expert flies teams of 3 and 4 with models 0, 1, 0, 1.
+
+The observation normalisation is inside each model (its features extractor), so ``act`` takes physical
+observations. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
+Gaussian noise is drawn from the generator given to :meth:`reset` and from nothing else.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+
+from mmots.policies import ACT_DIM, OBS_DIM, Policy
+
+_AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
+
+
+def resolve_policy_dir(path: str | os.PathLike) -> Path:
+    """The folder holding the ``<agent_id>.zip`` files: ``path`` itself or ``path/best``."""
+    p = Path(path)
+    if not p.is_dir():
+        raise ValueError(f"path: no such directory {str(p)!r}")
+    if any(_AGENT.match(z.stem) for z in p.glob("*.zip")):
+        return p
+    if (p / "best").is_dir():
+        return resolve_policy_dir(p / "best")
+    raise ValueError(f"path: {str(p)!r} holds no <agent_id>.zip policies (nor a best/ folder)")
+
+
+class SACPolicy(Policy):
+    """Trained SB3 ``SAC`` models, one per UAV, flown slot by slot (see the module docstring)."""
+
+    name = "sac"
+
+    def __init__(self, models: Mapping[str, SAC], deterministic: bool = True):
+        if not models:
+            raise ValueError("models: at least one trained model is needed")
+        for a in models:
+            if not _AGENT.match(a):
+                raise ValueError(f"models: agent id {a!r} is not of the form pursuer_<i> / evader_<i>")
+        self.models = dict(models)
+        self.deterministic = bool(deterministic)
+        by_role: dict[str, list[str]] = {}
+        for a in sorted(self.models, key=lambda s: (s.split("_")[0], int(s.split("_")[1]))):
+            by_role.setdefault(a.split("_")[0], []).append(a)
+        self._by_role = by_role
+        self.agent_ids: list[str] = []
+        self.rng = None
+        self._slot_model: list[str] = []
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, deterministic: bool = True, device: str = "cpu") -> SACPolicy:
+        """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``."""
+        d = resolve_policy_dir(path)
+        models = {z.stem: SAC.load(z, device=device) for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem)}
+        policy = cls(models, deterministic=deterministic)
+        man = d / "manifest.json"
+        policy.manifest = json.loads(man.read_text()) if man.is_file() else {}
+        policy.path = d
+        return policy
+
+    def model_for(self, agent_id: str) -> str:
+        """The trained agent id whose model flies ``agent_id`` (own model, else index mod n_trained)."""
+        if agent_id in self.models:
+            return agent_id
+        m = _AGENT.match(agent_id)
+        if not m:
+            raise ValueError(f"agent_ids: {agent_id!r} is not of the form pursuer_<i> / evader_<i>")
+        role, idx = m.group(1), int(m.group(2))
+        trained = self._by_role.get(role)
+        if not trained:
+            raise ValueError(f"agent_ids: no trained {role} model for {agent_id!r} (have {sorted(self.models)})")
+        return trained[idx % len(trained)]
+
+    def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:
+        self.agent_ids = list(agent_ids)
+        self.rng = rng
+        self._slot_model = [self.model_for(a) for a in self.agent_ids]
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, infos: Sequence[Mapping[str, Any]] | None = None) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
+            raise ValueError(f"obs: expected float32 [n_slots, {OBS_DIM}], got shape {obs.shape}")
+        if len(obs) != len(self._slot_model):
+            raise ValueError(f"obs: {len(obs)} rows for {len(self._slot_model)} slots (call reset first)")
+        out = np.zeros((len(obs), ACT_DIM), dtype=np.float32)
+        slots = np.asarray(self._slot_model)
+        for key in dict.fromkeys(self._slot_model):
+            rows = np.flatnonzero(slots == key)
+            out[rows] = self._act_model(self.models[key], obs[rows])
+        return out
+
+    def _act_model(self, model: SAC, obs: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(obs)
+        mean, log_std, _ = model.actor.get_action_dist_params(x)
+        if self.deterministic:
+            a = torch.tanh(mean)
+        else:
+            rng = self.rng if self.rng is not None else np.random.default_rng()
+            eps = torch.as_tensor(rng.standard_normal(mean.shape).astype(np.float32))
+            a = torch.tanh(mean + log_std.exp() * eps)
+        # the action space is [-1, 1]^2, so SB3's unscale_action is the identity here
+        return np.clip(a.numpy(), -1.0, 1.0)

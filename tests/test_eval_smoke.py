@@ -1,0 +1,38 @@
+"""The smoke profile end to end with the real stages (CI runs it: ``pytest -m slow tests/test_eval_smoke.py``)."""
+
+import csv
+import json
+
+import pytest
+from PIL import Image
+
+from mmots.eval.pipeline import get_profile, reproduce
+
+FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
+
+
+@pytest.mark.slow
+def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_path):
+    profile = get_profile("smoke")
+    first = reproduce(profile, tmp_path, progress=False, log=None)
+
+    with open(tmp_path / "table2.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    cells = len(profile.capture_distances_m) * len(profile.n_pursuers)
+    assert len(rows) == cells * (1 + len(profile.extra_evaders))
+    assert [r["evader"] for r in rows[:cells]] == ["avoid"] * cells
+    for policy in profile.policies:
+        assert all(r[f"{policy}_episodes"] == str(profile.episodes) for r in rows[:cells]), policy
+    md = (tmp_path / "table2.md").read_text().splitlines()
+    assert sum(line.startswith("| avoid") for line in md) == cells
+    for name in FIGURES:
+        with Image.open(tmp_path / f"{name}.png") as im:
+            im.verify()
+            assert im.format == "PNG", name
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert {s["stage"] for s in run["stages"]} == {"sac", "data", "dt", "bc", "eval"}
+    assert not any(s.cached for s in first.stages)
+
+    again = reproduce(profile, tmp_path, progress=False, log=None)
+    assert all(s.cached for s in again.stages)  # nothing is recomputed
+    assert json.dumps(again.rows) == json.dumps(first.rows)  # NaN-aware
