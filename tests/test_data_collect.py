@@ -286,3 +286,15 @@ def test_a_fresh_process_regenerates_the_same_sha256(tmp_path):
         progress=False,
     )
     assert read_manifest(out)["content_sha256"] == content_sha256(here.dataset)
+
+
+@pytest.mark.slow
+def test_full_length_paper_setting_episodes_round_trip(tmp_path):
+    """Two 3000-step train-mode episodes (the paper's setting) with the scripted pursuer: saved, verified, loaded."""
+    m = collect_to_disk(
+        CollectConfig(tiers=("expert=scripted",), episodes=2), tmp_path / "ds", progress=False
+    )
+    assert m["config"]["env"]["max_steps"] == 3000 and m["config"]["env"]["n_evaders"] == 2
+    ds = load_dataset(tmp_path / "ds")
+    assert content_sha256(ds) == m["content_sha256"]
+    assert m["max_return"] > 0

@@ -135,7 +135,16 @@ def test_profiles_follow_the_protocol_sizes():
         get_profile("huge")
 
 
-@pytest.mark.parametrize(("field", "value"), [("policies", ("gpt",)), ("seeds", (1, 1)), ("episodes", 0)])
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("policies", ("gpt",)),
+        ("seeds", (1, 1)),
+        ("episodes", 0),
+        ("workers", 0),
+        ("extra_evaders", ("dance",)),
+    ],
+)
 def test_bad_profile_raises_value_error_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         _tiny(**{field: value})

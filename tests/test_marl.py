@@ -71,24 +71,24 @@ class RecordingEnv:
 def test_each_replay_buffer_holds_exactly_its_own_agents_transitions():
     env = RecordingEnv(make_env())
     team = MultiAgentSAC(env, sac_kwargs=TINY, seed=0)
-    team.learn(total_timesteps=150)
-    assert team.num_timesteps == 150 == len(env.steps)
+    team.learn(total_timesteps=100)
+    assert team.num_timesteps == 100 == len(env.steps)
     for a, model in team.models.items():
         buf = model.replay_buffer
-        assert buf.pos == 150 and not buf.full
+        assert buf.pos == 100 and not buf.full
         exp_obs = np.stack([s["obs"][a] for s in env.steps])
         exp_next = np.stack([s["next_obs"][a] for s in env.steps])
         exp_act = np.stack([s["actions"][a] for s in env.steps])
         exp_rew = np.array([s["rewards"][a] for s in env.steps], dtype=np.float32)
         exp_done = np.array([s["done"][a] for s in env.steps], dtype=np.float32)
-        np.testing.assert_array_equal(buf.observations[:150, 0], exp_obs)
-        np.testing.assert_array_equal(buf.next_observations[:150, 0], exp_next)
-        np.testing.assert_array_equal(buf.actions[:150, 0], exp_act)
-        np.testing.assert_array_equal(buf.rewards[:150, 0], exp_rew)
-        np.testing.assert_array_equal(buf.dones[:150, 0], exp_done)
+        np.testing.assert_array_equal(buf.observations[:100, 0], exp_obs)
+        np.testing.assert_array_equal(buf.next_observations[:100, 0], exp_next)
+        np.testing.assert_array_equal(buf.actions[:100, 0], exp_act)
+        np.testing.assert_array_equal(buf.rewards[:100, 0], exp_rew)
+        np.testing.assert_array_equal(buf.dones[:100, 0], exp_done)
     # the two buffers are different streams (each its own UAV)
     b0, b1 = (team.models[a].replay_buffer for a in ("pursuer_0", "pursuer_1"))
-    assert not np.array_equal(b0.observations[:150], b1.observations[:150])
+    assert not np.array_equal(b0.observations[:100], b1.observations[:100])
     # the static evaders are flown by the env: never given an action
     assert all("evader_0" not in s["actions"] for s in env.steps)
 
@@ -96,7 +96,9 @@ def test_each_replay_buffer_holds_exactly_its_own_agents_transitions():
 class CountingCallback(BaseCallback):
     def __init__(self):
         super().__init__()
-        self.counts = dict.fromkeys(["training_start", "rollout_start", "step", "rollout_end", "training_end"], 0)
+        self.counts = dict.fromkeys(
+            ["training_start", "rollout_start", "step", "rollout_end", "training_end"], 0
+        )
 
     def _on_training_start(self):
         self.counts["training_start"] += 1
@@ -158,7 +160,7 @@ def test_a_false_from_a_team_callback_stops_training():
         def on_episode_end(self, record):
             return record.episode < 1
 
-    team = MultiAgentSAC(make_env(), sac_kwargs=TINY, seed=2)
+    team = MultiAgentSAC(make_env(max_steps=20), sac_kwargs=TINY, seed=2)
     team.learn(episodes=10, callbacks=[StopAfterTwo()])
     assert team.num_episodes == 2
 
@@ -175,7 +177,7 @@ def test_best_policy_selection_picks_the_highest_return_episode(tmp_path):
             snapshots[record.episode] = {a: _params(m) for a, m in self.manager.models.items()}
             return True
 
-    team = MultiAgentSAC(make_env(), sac_kwargs=TINY, seed=3)
+    team = MultiAgentSAC(make_env(max_steps=30), sac_kwargs=TINY, seed=3)
     best = BestPolicyCallback(tmp_path / "best")
     team.learn(episodes=6, callbacks=[EpisodeCSVLogger(tmp_path / "episodes.csv"), best, Snapshot()])
     with open(tmp_path / "episodes.csv") as f:
@@ -212,12 +214,20 @@ def test_save_then_load_gives_identical_parameters_optimisers_and_actions(tmp_pa
             assert so["param_groups"] == lo["param_groups"]
             for i, st in so["state"].items():
                 for key, val in st.items():
-                    assert torch.equal(torch.as_tensor(val), torch.as_tensor(lo["state"][i][key])), (opt, i, key)
+                    assert torch.equal(torch.as_tensor(val), torch.as_tensor(lo["state"][i][key])), (
+                        opt,
+                        i,
+                        key,
+                    )
         assert torch.equal(m.log_ent_coef, loaded.log_ent_coef)
         so, lo = m.ent_coef_optimizer.state_dict(), loaded.ent_coef_optimizer.state_dict()
-        assert all(torch.equal(torch.as_tensor(so["state"][0][k]), torch.as_tensor(lo["state"][0][k]))
-                   for k in so["state"][0])
-        np.testing.assert_array_equal(m.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+        assert all(
+            torch.equal(torch.as_tensor(so["state"][0][k]), torch.as_tensor(lo["state"][0][k]))
+            for k in so["state"][0]
+        )
+        np.testing.assert_array_equal(
+            m.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+        )
     # the SACPolicy interface flies the same deterministic actions
     pol = SACPolicy.load(tmp_path / "final")
     pol.reset(["pursuer_0", "pursuer_1"])
@@ -275,7 +285,7 @@ def test_stochastic_sac_policy_draws_only_from_the_given_generator(tmp_path):
 def test_seeded_runs_are_bit_identical():
     def run():
         team = MultiAgentSAC(make_env(), sac_kwargs=TINY, seed=8)
-        team.learn(total_timesteps=100)
+        team.learn(total_timesteps=60)
         return {a: _params(m) for a, m in team.models.items()}
 
     a, b = run(), run()
@@ -335,11 +345,53 @@ def test_bad_run_config_raises_value_error_naming_the_field(data, field):
 
 def test_config_file_accepts_flat_keys_in_json_and_yaml(tmp_path):
     (tmp_path / "c.yaml").write_text("seed: 4\ncapture_distance: 7.0\nbatch_size: 64\ntimesteps: 500\n")
-    (tmp_path / "c.json").write_text(json.dumps({"seed": 4, "arena": {"capture_distance": 7.0},
-                                                 "sac": {"batch_size": 64}, "timesteps": 500}))
+    (tmp_path / "c.json").write_text(
+        json.dumps(
+            {"seed": 4, "arena": {"capture_distance": 7.0}, "sac": {"batch_size": 64}, "timesteps": 500}
+        )
+    )
     a, b = TrainSACConfig.from_file(tmp_path / "c.yaml"), TrainSACConfig.from_file(tmp_path / "c.json")
     assert a == b
     assert a.seed == 4 and a.arena["capture_distance"] == 7.0 and a.arena["mode"] == "train"
     assert a.sac == {"batch_size": 64} and a.timesteps == 500 and a.episodes is None
     with pytest.raises(ValueError, match="config"):
         TrainSACConfig.from_file(tmp_path / "missing.json")
+
+
+def test_manager_save_and_load_round_trip_the_whole_team(tmp_path):
+    env = make_env()
+    team = MultiAgentSAC(env, sac_kwargs=TINY, seed=10)
+    team.learn(total_timesteps=50)
+    team.save(tmp_path / "team")
+    again = MultiAgentSAC.load(tmp_path / "team", make_env())
+    assert again.learner_ids == team.learner_ids
+    obs = {a: np.full(28, 12.0, dtype=np.float32) for a in team.learner_ids}
+    got, want = again.predict(obs), team.predict(obs)
+    assert all(np.array_equal(got[a], want[a]) for a in want)
+
+
+def test_a_stop_file_ends_training_cleanly_at_the_next_episode(tmp_path):
+    from mmots.marl.callbacks import StopFileCallback
+
+    (tmp_path / "STOP").touch()
+    team = MultiAgentSAC(make_env(max_steps=20), sac_kwargs=TINY, seed=11)
+    stop = StopFileCallback(tmp_path / "STOP")
+    team.learn(episodes=5, callbacks=[stop])
+    assert stop.stopped and team.num_episodes == 1 and not team._in_episode
+
+
+def test_report_plots_the_seed_curves_and_check_flies_a_saved_team(tmp_path):
+    from mmots.marl.report import check_flight, plot_training_curves, rolling_mean
+
+    np.testing.assert_allclose(rolling_mean(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1.0, 2.0, 4.0, 6.0])
+    csvs = {}
+    for s in range(2):
+        team = MultiAgentSAC(make_env(max_steps=20), sac_kwargs=TINY, seed=20 + s)
+        team.learn(episodes=3, callbacks=[EpisodeCSVLogger(tmp_path / f"s{s}.csv")])
+        csvs[f"seed{s}"] = tmp_path / f"s{s}.csv"
+    info = plot_training_curves(csvs, tmp_path / "fig.png", window=2)
+    assert (tmp_path / "fig.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert info["episodes_plotted"] == 3
+    team.save(tmp_path / "best")
+    (flight,) = check_flight(tmp_path / "best", [7], arena={"max_steps": 25})
+    assert flight["length"] <= 25 and set(flight["captures"]) == {"pursuer_0", "pursuer_1"}

@@ -73,6 +73,11 @@ class DTTrainer(Trainer):
         loss = action_mse(outputs.action_preds, inputs["actions"], inputs["attention_mask"])
         return (loss, outputs) if return_outputs else loss
 
+    def floating_point_ops(self, inputs) -> int:
+        # The Trainer's FLOP estimate counts ``input_ids`` tokens, which a Decision Transformer has none of
+        # (it would always report 0), yet walks every module on every step to count parameters: skip it.
+        return 0
+
 
 @dataclasses.dataclass
 class TrainResult:
@@ -256,6 +261,7 @@ def training_arguments(config: DTConfig, output_dir: str | Path, progress: bool 
         logging_strategy="steps",
         logging_steps=config.logging_steps,
         logging_first_step=True,
+        logging_nan_inf_filter=False,  # a NaN loss should show in the log, not be replaced by the running mean
         save_strategy="steps" if config.save_steps else "no",
         save_steps=config.save_steps or 500,
         save_total_limit=2,

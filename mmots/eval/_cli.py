@@ -8,6 +8,7 @@ mmots reproduce --profile smoke|quick|full --out DIR [--policies dt,bc,sac,scrip
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 
@@ -25,7 +26,21 @@ def _ints(text: str, option: str) -> tuple[int, ...]:
         raise ValueError(f"{option}: expected comma-separated integers, got {text!r}") from None
 
 
+def _quiet_libraries() -> None:
+    # --quiet also silences the progress bars of datasets and transformers (set in the environment, so that
+    # the spawned worker processes inherit it; read when those libraries are first imported).
+    os.environ["HF_DATASETS_DISABLE_PROGRESS_BARS"] = "1"
+    os.environ["HF_HUB_DISABLE_PROGRESS_BARS"] = "1"
+    import datasets  # already imported by the other subcommands' parsers in this process
+    from huggingface_hub.utils import disable_progress_bars
+
+    datasets.disable_progress_bars()
+    disable_progress_bars()
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    if args.quiet:
+        _quiet_libraries()
     from mmots.eval.grid import Grid, evaluate_grid
     from mmots.eval.protocol import Protocol
     from mmots.eval.tables import table2_markdown, write_table2
@@ -59,6 +74,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    if args.quiet:
+        _quiet_libraries()
     from mmots.eval.pipeline import get_profile, reproduce
 
     profile = get_profile(args.profile)

@@ -80,6 +80,7 @@ def fig4_sac_returns(episodes_csvs: Sequence[str | Path], path: str | Path, *, s
         (line,) = ax.plot(x, stack.mean(axis=0), label=agent)
         if len(curves) > 1:
             ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("training episode")
     ax.set_ylabel("episode return")
     ax.set_title(f"Fig. 4 — MAISAC return per pursuer ({len(runs)} seed(s), {smooth}-episode average)")

@@ -13,12 +13,14 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import functools
 import io
 import json
 import math
 import os
 import pickle
 import sys
+import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -208,10 +210,8 @@ def evaluate_cell(
     progress: bool = False,
 ) -> CellResult:
     """Fly ``policy`` on the protocol's episodes of one cell (all episodes batched in one call)."""
-    import time
-
     t0 = time.perf_counter()
-    pol = load_policy(policy) if isinstance(policy, str) else policy
+    pol = _load_policy(policy) if isinstance(policy, str) else policy
     config = protocol.arena_config(capture_distance_m, n_pursuers)
     specs = protocol.episode_specs(n_pursuers)
     # record=False: outcomes, returns and positions only (observations of 100 x 3000 steps would not fit).
@@ -230,6 +230,13 @@ def evaluate_cell(
     return CellResult(
         capture_distance_m, n_pursuers, cell_metrics(outcomes), outcomes, sample, time.perf_counter() - t0
     )
+
+
+@functools.lru_cache(maxsize=1)
+def _load_policy(spec: str) -> Policy:
+    # A worker process flies several cells of the same policy: load its weights once, not once per cell
+    # (every run_episodes call resets the policy, so reuse is safe).
+    return load_policy(spec)
 
 
 @contextlib.contextmanager

@@ -38,7 +38,7 @@ from typing import Any
 
 from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, _worker_init, evaluate_grid
 from mmots.eval.io import atomic_write_json, atomic_write_text
-from mmots.eval.protocol import Protocol
+from mmots.eval.protocol import EVADERS, Protocol
 from mmots.eval.stages import StageFn, StageRun, load_stage, run_stage
 from mmots.eval.tables import write_table2
 
@@ -79,7 +79,7 @@ class Profile:
     """the policies evaluated against the extra evaders"""
     extra_episodes: int = 100
     workers: int = 2
-    """evaluation worker processes"""
+    """worker processes: the seeds of a training phase, the cells of an evaluation grid"""
     torch_threads: int = 1
     """torch intra-op threads for the whole run (1 measured fastest for these small models on 2 shared cores)"""
 
@@ -102,6 +102,13 @@ class Profile:
             object.__setattr__(self, name, tuple(getattr(self, name)))
         for name in ("arena", "sac", "data", "dt", "bc"):
             object.__setattr__(self, name, dict(getattr(self, name)))
+        for name in ("workers", "torch_threads"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+        for evader in self.extra_evaders:
+            if evader not in EVADERS or evader == "avoid":
+                raise ValueError(f"extra_evaders: expected some of flee, static, got {evader!r}")
         self.protocol(0)  # validates the evaluation fields
 
     def protocol(self, seed: int, evader: str = "avoid") -> Protocol:
@@ -170,7 +177,8 @@ PROFILES: dict[str, Profile] = {
         extra_episodes=2,
         workers=1,
     ),
-    # A real but small run (<= 10 min): one seed, short training, 20 episodes per cell.
+    # A real but small run (<= 10 min on an idle 2-core machine, estimated; not yet measured there): one
+    # seed, 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
     "quick": Profile(
         name="quick",
         seeds=(0,),
@@ -180,7 +188,7 @@ PROFILES: dict[str, Profile] = {
         dt={"max_steps": 500},
         bc={"max_steps": 500},
         episodes=20,
-        eval_max_steps=1000,
+        eval_max_steps=600,
         extra_episodes=10,
     ),
     # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h). Stage 1 gets the

@@ -20,9 +20,9 @@ checkpoints and resume), ``normalize`` (the fixed observation scaling inside eac
 
 Hyper-parameters. The paper's Table 1: learning rate 3e-4, gamma 0.99, tau 0.01, initial entropy
 coefficient 0.2 with automatic tuning (``ent_coef="auto_0.2"``, target entropy -2), replay buffer 5e5,
-batch 256. Our choices for the 2-core CPU, by measurement (``python /tmp/measure``-style sweeps with
-the real arena, 2 learners, 1000 joint steps after warm-up, one torch thread, machine otherwise lightly
-loaded; recorded in ``results/stage1/README.md``):
+batch 256. Our choices for the 2-core CPU, by measurement (sweeps of ``MultiAgentSAC.learn`` on the real
+arena, 2 learners, 1000 joint steps after a 300-step warm-up, one torch thread, at 14:40 when the shared
+machine was still lightly loaded; see ``results/stage1/README.md``):
 
 ============================  ==============================  ====================
 network (actor and critics)   update ratio                    joint steps/s

@@ -14,12 +14,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(+ normalization.json), DIR/final/, DIR/checkpoints/, DIR/episodes.csv and DIR/tensorboard/.",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--config", metavar="FILE", help="JSON/YAML: ArenaConfig fields, SAC kwargs and run settings")
+    p.add_argument(
+        "--config", metavar="FILE", help="JSON/YAML: ArenaConfig fields, SAC kwargs and run settings"
+    )
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--episodes", type=int, metavar="N", help="total budget in joint episodes")
     budget.add_argument("--timesteps", type=int, metavar="N", help="total budget in joint env steps")
     p.add_argument("--seed", type=int, metavar="S", help="run seed (overrides the config)")
-    p.add_argument("--resume", action="store_true", help="continue from the newest complete checkpoint in DIR")
+    p.add_argument(
+        "--resume", action="store_true", help="continue from the newest complete checkpoint in DIR"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train_sac)
 

@@ -76,8 +76,11 @@ class FakePursuitEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]):
         self.t += 1
-        before = {a: float(np.linalg.norm(self.pos[self._target(a)] - self.pos[i]))
-                  for i, a in enumerate(self.possible_agents) if a.startswith("pursuer")}
+        before = {
+            a: float(np.linalg.norm(self.pos[self._target(a)] - self.pos[i]))
+            for i, a in enumerate(self.possible_agents)
+            if a.startswith("pursuer")
+        }
         for i, a in enumerate(self.possible_agents):
             if a.startswith("pursuer"):
                 act = np.clip(np.asarray(actions[a], dtype=np.float64).reshape(2), -1, 1)
@@ -98,7 +101,9 @@ class FakePursuitEnv(ParallelEnv):
                     self.captures[a] += 1
                     ang = self.np_random.uniform(-math.pi, math.pi)
                     self.pos[self._target(a)] = self.pos[i] + 30.0 * np.array([math.cos(ang), math.sin(ang)])
-                    self.pos[self._target(a)] = np.clip(self.pos[self._target(a)], -0.9 * self.half, 0.9 * self.half)
+                    self.pos[self._target(a)] = np.clip(
+                        self.pos[self._target(a)], -0.9 * self.half, 0.9 * self.half
+                    )
                 else:
                     r = 2.0 if d < before[a] else (-2.0 if d > before[a] else 0.0)
             else:

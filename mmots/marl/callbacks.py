@@ -162,7 +162,10 @@ class BestPolicyCallback(TeamCallback):
 
     def state_dict(self) -> dict[str, Any]:
         best = self.best_total_reward
-        return {"best_total_reward": None if best == float("-inf") else best, "best_episode": self.best_episode}
+        return {
+            "best_total_reward": None if best == float("-inf") else best,
+            "best_episode": self.best_episode,
+        }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         v = state.get("best_total_reward")
@@ -250,7 +253,9 @@ class TeamProgressBar(TeamCallback):
         from tqdm.auto import tqdm
 
         done = self.manager.num_timesteps if self.unit == "step" else self.manager.num_episodes
-        self.bar = tqdm(total=self.total, initial=done, unit=self.unit, disable=self.disable, dynamic_ncols=True)
+        self.bar = tqdm(
+            total=self.total, initial=done, unit=self.unit, disable=self.disable, dynamic_ncols=True
+        )
 
     def on_step(self) -> bool:
         if self.unit == "step":
@@ -267,6 +272,21 @@ class TeamProgressBar(TeamCallback):
     def on_training_end(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+class StopFileCallback(TeamCallback):
+    """Stop training cleanly at the next episode end once the file ``path`` exists (``touch DIR/STOP``):
+    the run then takes its final checkpoint and writes ``final/`` and its manifest, ready to resume."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.stopped = False
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        if self.path.exists():
+            self.stopped = True
+            return False
+        return True
 
 
 def read_best_manifest(directory: str | os.PathLike) -> dict[str, Any]:

@@ -82,7 +82,9 @@ def load_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
                 arr = z[k]
                 target = getattr(buffer, k)
                 if arr.shape[1:] != target.shape[1:] or len(arr) > len(target):
-                    raise CheckpointError(f"{path}: replay field {k} has shape {arr.shape}, buffer {target.shape}")
+                    raise CheckpointError(
+                        f"{path}: replay field {k} has shape {arr.shape}, buffer {target.shape}"
+                    )
                 target[: len(arr)] = arr
     buffer.pos, buffer.full = pos, full
 
@@ -184,7 +186,9 @@ def verify_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     except (ValueError, KeyError, TypeError) as e:
         raise CheckpointError(f"checkpoint {path}: unreadable {MANIFEST} ({e})") from e
     if manifest.get("format") != FORMAT_VERSION:
-        raise CheckpointError(f"checkpoint {path}: format {manifest.get('format')!r}, expected {FORMAT_VERSION}")
+        raise CheckpointError(
+            f"checkpoint {path}: format {manifest.get('format')!r}, expected {FORMAT_VERSION}"
+        )
     for fn, digest in files.items():
         fp = path / fn
         if not fp.is_file():
@@ -230,8 +234,12 @@ def load_checkpoint(
         load_replay_buffer(m.replay_buffer, path / f"{a}.replay.npz")
         models[a] = m
     manager = MultiAgentSAC(
-        env, learners=state["learners"], seed=int(state["seed"]), models=models,
-        tensorboard_log=tensorboard_log, **manager_kwargs,
+        env,
+        learners=state["learners"],
+        seed=int(state["seed"]),
+        models=models,
+        tensorboard_log=tensorboard_log,
+        **manager_kwargs,
     )
     manager.load_state(state)
     with open(path / "rng.pkl", "rb") as f:

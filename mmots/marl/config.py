@@ -20,7 +20,7 @@ class TrainSACConfig:
     """A stage-1 MAISAC run: arena, SAC hyper-parameters, who learns, budget and run settings."""
 
     arena: Mapping[str, Any] = field(default_factory=lambda: dict(STAGE1_ARENA))
-    """``ArenaConfig`` fields (default: the paper's stage-1 2 v 2 train setting)"""
+    """``ArenaConfig`` fields over :data:`STAGE1_ARENA` (the paper's stage-1 2 v 2 train setting)"""
     sac: Mapping[str, Any] = field(default_factory=dict)
     """SAC keyword arguments shared by all learners, over ``mmots.marl.DEFAULT_SAC_KWARGS``"""
     agent_sac: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -51,6 +51,8 @@ class TrainSACConfig:
 
         if not isinstance(self.arena, Mapping):
             raise ValueError(f"arena: expected a mapping of ArenaConfig fields, got {self.arena!r}")
+        # the stage-1 setting is the base: a config names only what it changes
+        object.__setattr__(self, "arena", {**STAGE1_ARENA, **dict(self.arena)})
         try:
             ArenaConfig.from_dict(dict(self.arena))
         except ValueError as e:
@@ -70,7 +72,9 @@ class TrainSACConfig:
         if not isinstance(self.fixed_policies, Mapping) or not all(
             isinstance(v, str) for v in self.fixed_policies.values()
         ):
-            raise ValueError(f"fixed_policies: expected {{agent_id: 'KIND[:PATH]'}}, got {self.fixed_policies!r}")
+            raise ValueError(
+                f"fixed_policies: expected {{agent_id: 'KIND[:PATH]'}}, got {self.fixed_policies!r}"
+            )
         for name in ("seed",):
             _int(self, name, 0)
         for name in ("checkpoint_every", "keep_checkpoints", "log_interval", "torch_threads"):
@@ -125,8 +129,10 @@ class TrainSACConfig:
             elif k in _SAC_PARAMS:
                 sac[k] = v
             else:
-                raise ValueError(f"{k}: unknown config key (value {v!r}); expected a run setting, an ArenaConfig "
-                                 "field or a SAC argument")
+                raise ValueError(
+                    f"{k}: unknown config key (value {v!r}); expected a run setting, an ArenaConfig "
+                    "field or a SAC argument"
+                )
         if "train_freq" in sac and isinstance(sac["train_freq"], list):
             sac["train_freq"] = tuple(sac["train_freq"])
         return cls(arena=arena, sac=sac, **kwargs)
@@ -142,7 +148,9 @@ class TrainSACConfig:
             try:
                 import yaml
             except ImportError as e:  # pragma: no cover - PyYAML ships with most environments
-                raise ValueError("config: reading YAML needs PyYAML (pip install pyyaml); use JSON instead") from e
+                raise ValueError(
+                    "config: reading YAML needs PyYAML (pip install pyyaml); use JSON instead"
+                ) from e
             data = yaml.safe_load(text) or {}
         elif path.suffix.lower() == ".json":
             data = json.loads(text)

@@ -25,6 +25,7 @@ boundary needs no environment state to resume. Fixed (non-learning) policies get
 from __future__ import annotations
 
 import inspect
+import json
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -102,7 +103,9 @@ def _check_sac_values(kw: Mapping[str, Any]) -> None:
         ok = ok and v >= lo and (hi is None or v <= hi) and (not integer or float(v).is_integer())
         if not ok:
             rng = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
-            raise ValueError(f"sac_kwargs.{name}: expected a {'integer' if integer else 'number'} {rng}, got {v!r}")
+            raise ValueError(
+                f"sac_kwargs.{name}: expected a {'integer' if integer else 'number'} {rng}, got {v!r}"
+            )
 
     if not callable(kw.get("learning_rate")):
         num("learning_rate", 1e-12)
@@ -118,11 +121,15 @@ def _check_sac_values(kw: Mapping[str, Any]) -> None:
         unit_ok = len(tf) == 2 and tf[1] in ("step", "episode")
         tf = tf[0] if len(tf) else None
     if not unit_ok or not isinstance(tf, int) or isinstance(tf, bool) or tf < 1:
-        raise ValueError(f"sac_kwargs.train_freq: expected an int >= 1 or (int, 'step'|'episode'), got {kw.get('train_freq')!r}")
+        raise ValueError(
+            f"sac_kwargs.train_freq: expected an int >= 1 or (int, 'step'|'episode'), got {kw.get('train_freq')!r}"
+        )
     ec = kw.get("ent_coef", "auto")
     if isinstance(ec, str):
         if not (ec == "auto" or (ec.startswith("auto_") and _is_pos_float(ec[5:]))):
-            raise ValueError(f"sac_kwargs.ent_coef: expected 'auto', 'auto_<float>' or a number > 0, got {ec!r}")
+            raise ValueError(
+                f"sac_kwargs.ent_coef: expected 'auto', 'auto_<float>' or a number > 0, got {ec!r}"
+            )
     elif not (isinstance(ec, (int, float)) and ec > 0):
         raise ValueError(f"sac_kwargs.ent_coef: expected 'auto', 'auto_<float>' or a number > 0, got {ec!r}")
     arch = kw.get("policy_kwargs", {}).get("net_arch")
@@ -288,7 +295,9 @@ class MultiAgentSAC:
             if a not in learners:
                 raise ValueError(f"agent_sac_kwargs: {a!r} is not a learner ({learners})")
         self.sac_kwargs = merge_sac_kwargs(DEFAULT_SAC_KWARGS, sac_kwargs)
-        self.agent_sac_kwargs = {a: merge_sac_kwargs(self.sac_kwargs, agent_sac_kwargs.get(a)) for a in learners}
+        self.agent_sac_kwargs = {
+            a: merge_sac_kwargs(self.sac_kwargs, agent_sac_kwargs.get(a)) for a in learners
+        }
         self.arena = arena
         if models is not None:
             missing = [a for a in learners if a not in models]
@@ -309,6 +318,34 @@ class MultiAgentSAC:
         self.team_callbacks: list[TeamCallback] = []
         self._wall_offset = 0.0  # training wall-clock (s) of earlier processes of a resumed run
         self._learn_t0: float | None = None
+
+    @classmethod
+    def from_arena(cls, arena: Any | None = None, **kwargs: Any) -> MultiAgentSAC:
+        """Build on ``pursuit_evasion_v0.parallel_env(config=arena)`` (an ``ArenaConfig``, a dict or None)."""
+        from mmots.envs import pursuit_evasion_v0
+        from mmots.envs.config import make_config
+
+        cfg = make_config(arena)
+        return cls(pursuit_evasion_v0.parallel_env(config=cfg), arena=cfg, **kwargs)
+
+    def save(self, directory: str | Any, info: Mapping[str, Any] | None = None) -> Any:
+        """Save every learner as ``<agent_id>.zip`` + ``normalization.json`` + ``manifest.json`` (atomic)."""
+        from mmots.marl.callbacks import save_models
+
+        return save_models(
+            self, directory, {"num_timesteps": self.num_timesteps, "seed": self.seed, **(info or {})}
+        )
+
+    @classmethod
+    def load(cls, directory: str | Any, env: Any, **kwargs: Any) -> MultiAgentSAC:
+        """Rebuild a manager on ``env`` from a folder written by :meth:`save` (models only: empty replay
+        buffers and fresh counters; use :func:`mmots.marl.load_checkpoint` to continue a run exactly)."""
+        from pathlib import Path
+
+        d = Path(directory)
+        learners = json.loads((d / "manifest.json").read_text())["learners"]
+        models = {a: SAC.load(d / f"{a}.zip", env=placeholder_env(env, a), device="cpu") for a in learners}
+        return cls(env, learners=learners, models=models, **kwargs)
 
     # -- construction ---------------------------------------------------------------------------------
     def _build(self, agent: str, index: int) -> SAC:
@@ -398,7 +435,7 @@ class MultiAgentSAC:
                 record = self._last_record
                 for tc in team:
                     go = tc.on_episode_end(record) is not False and go
-        for a, cb in sb3_cbs.items():
+        for cb in sb3_cbs.values():
             cb.on_training_end()
         for tc in team:
             tc.on_training_end()
@@ -484,8 +521,15 @@ class MultiAgentSAC:
             chunk[0] += 1
             cb = sb3_cbs[a]
             cb.update_locals(
-                {"self": m, "new_obs": new_obs, "rewards": reward_arr, "dones": dones, "infos": [info],
-                 "actions": actions[a][None], "buffer_actions": buffer_actions[a]}
+                {
+                    "self": m,
+                    "new_obs": new_obs,
+                    "rewards": reward_arr,
+                    "dones": dones,
+                    "infos": [info],
+                    "actions": actions[a][None],
+                    "buffer_actions": buffer_actions[a],
+                }
             )
             if not cb.on_step():
                 go = False  # as in collect_rollouts: stop before storing this transition
@@ -533,15 +577,17 @@ class MultiAgentSAC:
         self._last_record = record
         self.num_episodes += 1
         self._in_episode = False
-        for a, m in self.models.items():
+        for m in self.models.values():
             m._last_obs = None
 
     # -- inference ------------------------------------------------------------------------------------
     def predict(self, obs: Mapping[str, np.ndarray], deterministic: bool = True) -> dict[str, np.ndarray]:
         """Actions ``{agent_id: float32 [2]}`` of the learners for physical observations ``{agent_id: [28]}``."""
         return {
-            a: np.asarray(self.models[a].predict(np.asarray(obs[a], dtype=np.float32), deterministic=deterministic)[0],
-                          dtype=np.float32)
+            a: np.asarray(
+                self.models[a].predict(np.asarray(obs[a], dtype=np.float32), deterministic=deterministic)[0],
+                dtype=np.float32,
+            )
             for a in self.learner_ids
             if a in obs
         }
@@ -583,4 +629,3 @@ def set_torch_threads(n: int | None) -> None:
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"torch_threads: expected an integer >= 1, got {n!r}")
     torch.set_num_threads(n)
-

@@ -85,7 +85,9 @@ class SACPolicy(Policy):
         role, idx = m.group(1), int(m.group(2))
         trained = self._by_role.get(role)
         if not trained:
-            raise ValueError(f"agent_ids: no trained {role} model for {agent_id!r} (have {sorted(self.models)})")
+            raise ValueError(
+                f"agent_ids: no trained {role} model for {agent_id!r} (have {sorted(self.models)})"
+            )
         return trained[idx % len(trained)]
 
     def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:

@@ -27,6 +27,7 @@ from mmots.marl.callbacks import (
     BestPolicyCallback,
     CheckpointCallback,
     EpisodeCSVLogger,
+    StopFileCallback,
     TeamProgressBar,
     TeamTensorBoard,
     callback_key,
@@ -37,6 +38,9 @@ from mmots.marl.config import TrainSACConfig
 from mmots.marl.manager import MultiAgentSAC, TeamCallback, set_torch_threads
 
 log = logging.getLogger(__name__)
+
+#: ``touch DIR/STOP`` ends a running ``train-sac`` cleanly at the next episode end (removed on resume)
+STOP_FILE = "STOP"
 
 
 def make_env(config: TrainSACConfig) -> Any:
@@ -63,8 +67,11 @@ def train_sac(
     out = Path(out_dir)
     ckroot = out / "checkpoints"
     if not resume and list_checkpoints(ckroot):
-        raise ValueError(f"out: {str(out)!r} already holds a run; pass resume=True (--resume) or another --out")
+        raise ValueError(
+            f"out: {str(out)!r} already holds a run; pass resume=True (--resume) or another --out"
+        )
     out.mkdir(parents=True, exist_ok=True)
+    (out / STOP_FILE).unlink(missing_ok=True)
     set_torch_threads(config.torch_threads)
     t0 = time.perf_counter()
     env = make_env(config) if env is None else env
@@ -79,9 +86,12 @@ def train_sac(
     best_cb = BestPolicyCallback(out / "best")
     tb_cb = TeamTensorBoard(out / "tensorboard" / "team")
     total = config.episodes if config.episodes is not None else config.timesteps
-    bar_cb = TeamProgressBar(total, "episode" if config.episodes is not None else "step", disable=not config.progress_bar)
+    bar_cb = TeamProgressBar(
+        total, "episode" if config.episodes is not None else "step", disable=not config.progress_bar
+    )
     ck_cb = CheckpointCallback(ckroot, config.checkpoint_every, config.keep_checkpoints)
-    team: list[TeamCallback] = [csv_cb, best_cb, tb_cb, bar_cb, *extra_callbacks, ck_cb]
+    stop_cb = StopFileCallback(out / STOP_FILE)
+    team: list[TeamCallback] = [csv_cb, best_cb, tb_cb, bar_cb, *extra_callbacks, stop_cb, ck_cb]
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
@@ -90,10 +100,13 @@ def train_sac(
         for i, cb in enumerate(team):
             cb.load_state_dict(states.get(callback_key(cb, i), {}))
         resumed_from = path.name
-        log.info("resumed from %s (episode %d, %d joint steps)", path, manager.num_episodes, manager.num_timesteps)
+        log.info(
+            "resumed from %s (episode %d, %d joint steps)", path, manager.num_episodes, manager.num_timesteps
+        )
     else:
-        manager = MultiAgentSAC(env, learners=config.learners, seed=config.seed, tensorboard_log=tb,
-                                **manager_kwargs)
+        manager = MultiAgentSAC(
+            env, learners=config.learners, seed=config.seed, tensorboard_log=tb, **manager_kwargs
+        )
     write_json_atomic(out / "config.json", config.to_dict())
     manager.learn(
         total_timesteps=config.timesteps,
@@ -104,18 +117,24 @@ def train_sac(
     )
     wall = manager.wall_s
     setup_s = time.perf_counter() - t0 - (wall - manager._wall_offset)
-    save_models(manager, out / "final", {"episode": manager.num_episodes - 1, "num_timesteps": manager.num_timesteps,
-                                         "seed": manager.seed})
+    save_models(
+        manager,
+        out / "final",
+        {"episode": manager.num_episodes - 1, "num_timesteps": manager.num_timesteps, "seed": manager.seed},
+    )
     manifest = {
         "kind": "mmots.train-sac",
-        "status": "complete",
+        "status": "stopped" if stop_cb.stopped else "complete",
         "config": "config.json",
         "learners": list(manager.learner_ids),
         "seed": manager.seed,
         "episodes": manager.num_episodes,
         "num_timesteps": manager.num_timesteps,
-        "best": {"dir": "best", "episode": best_cb.best_episode,
-                 "total_reward": best_cb.state_dict()["best_total_reward"]},
+        "best": {
+            "dir": "best",
+            "episode": best_cb.best_episode,
+            "total_reward": best_cb.state_dict()["best_total_reward"],
+        },
         "final": "final",
         "episodes_csv": "episodes.csv",
         "checkpoints": "checkpoints",
