@@ -12,8 +12,8 @@
 
 1 and 2 use the default model (``DTConfig()``: K = 10, 3 layers, 1 head, hidden 64) on a synthetic table in
 the dataset schema. Times are CPU seconds of this process (``time.process_time``), not wall time, and the
-two training paths alternate (A B A B ...) with the median of the repeats reported, because the 2-core
-machine is shared: under load, wall time measures the neighbours. With more than one torch thread CPU time
+two training paths alternate (A B A B ...); every step is timed and the median step is reported (the mean
+beside it), because the 2-core machine is shared: under load, wall time measures the neighbours. With more than one torch thread CPU time
 adds up over threads; ``--threads 1`` (the default here) gives the cost of one core.
 
     python benchmarks/perf_dt.py [--quick] [--threads N]        (prints a JSON dict)
@@ -41,18 +41,21 @@ from mmots.dt.train import DTTrainer, action_mse, prepare, resolve_dataset, trai
 
 
 class _StepClock(TrainerCallback):
-    """Times the training steps after the first ``skip`` (warm-up), excluding evaluation and saving."""
+    """Per-step durations after the first ``skip`` (warm-up) steps: one full step cycle each (data loading,
+    forward, backward, clipping, optimiser, scheduler, the Trainer's bookkeeping), from one ``on_step_end``
+    to the next."""
 
     def __init__(self, skip: int, clock=time.process_time):
         self.skip = skip
         self.clock = clock
-        self.t0: float | None = None
-        self.t1: float | None = None
+        self.last: float | None = None
+        self.durations: list[float] = []
 
     def on_step_end(self, args, state, control, **kwargs):
-        if state.global_step == self.skip:
-            self.t0 = self.clock()
-        self.t1 = self.clock()
+        now = self.clock()
+        if state.global_step > self.skip and self.last is not None:
+            self.durations.append(now - self.last)
+        self.last = now
 
 
 def _trainer(config: DTConfig, source, workdir: Path, callbacks=()):
@@ -72,14 +75,17 @@ def _trainer(config: DTConfig, source, workdir: Path, callbacks=()):
     return trainer, meta
 
 
-def trainer_steps_per_s(config: DTConfig, source, steps: int, skip: int, clock=time.process_time) -> float:
-    """Steps per second of ``clock`` of ``DTTrainer.train()`` over ``steps`` steps after ``skip`` warm-up steps."""
-    clock = _StepClock(skip, clock)
+def trainer_step_times(
+    config: DTConfig, source, steps: int, skip: int, clock=time.process_time
+) -> list[float]:
+    """Seconds (of ``clock``) of each of ``steps`` steps of ``DTTrainer.train()`` after ``skip`` warm-up steps."""
+    timer = _StepClock(skip, clock)
     with tempfile.TemporaryDirectory() as d:
-        cfg = config.replace(max_steps=skip + steps, eval_steps=10 * (skip + steps), logging_steps=25)
-        trainer, _ = _trainer(cfg, source, Path(d), [clock])
+        never = 10 * (skip + steps + 1)  # no evaluation or logging inside the timed steps
+        cfg = config.replace(max_steps=skip + steps + 1, eval_steps=never, logging_steps=never, save_steps=0)
+        trainer, _ = _trainer(cfg, source, Path(d), [timer])
         trainer.train()
-    return steps / (clock.t1 - clock.t0)
+    return timer.durations[:steps]
 
 
 def trainer_batches(config: DTConfig, source, n: int) -> list[dict[str, torch.Tensor]]:
@@ -94,18 +100,17 @@ def trainer_batches(config: DTConfig, source, n: int) -> list[dict[str, torch.Te
     return out
 
 
-def plain_steps_per_s(config: DTConfig, source, batches, skip: int, clock=time.process_time) -> float:
-    """Steps per second of ``clock`` of a hand-written loop over ``batches`` (the first ``skip`` are warm-up)."""
+def plain_step_times(config: DTConfig, source, batches, skip: int, clock=time.process_time) -> list[float]:
+    """Seconds (of ``clock``) of each step of a hand-written loop over ``batches`` after ``skip`` warm-up steps."""
     _, _, _, _, meta = prepare(source, config)
     set_seed(config.seed)
     model = build_model(config, meta).train()
     opt = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     warm = max(1, config.warmup_steps)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / warm))
-    t0 = None
+    durations = []
     for i, b in enumerate(batches):
-        if i == skip:
-            t0 = clock()
+        t0 = clock()
         out = model(
             states=b["states"],
             actions=b["actions"],
@@ -120,7 +125,9 @@ def plain_steps_per_s(config: DTConfig, source, batches, skip: int, clock=time.p
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm)
         opt.step()
         sched.step()
-    return (len(batches) - skip) / (clock() - t0)
+        if i >= skip:
+            durations.append(clock() - t0)
+    return durations
 
 
 def policy_ms_per_action(model_dir: Path, episodes: int, pursuers: int, steps: int) -> dict[str, float]:
@@ -221,24 +228,27 @@ def run(quick: bool = False, threads: int | None = 1) -> dict:
     config = DTConfig(seed=0)
     table, stats = synthetic_table(n_episodes=12, n_pursuers=2, length=(200, 400), seed=0)
     source = resolve_dataset(table, **stats)
-    steps, skip, repeats = (10, 3, 1) if quick else (40, 5, 3)
+    steps, skip, repeats = (10, 3, 1) if quick else (60, 5, 5)
 
     batches = trainer_batches(config, source, skip + steps)
     ours, plain = [], []
     for _ in range(repeats):  # alternate so that a burst of load elsewhere hits both sides
-        ours.append(trainer_steps_per_s(config, source, steps, skip))
-        plain.append(plain_steps_per_s(config, source, batches, skip))
+        ours += trainer_step_times(config, source, steps, skip)
+        plain += plain_step_times(config, source, batches, skip)
+    # the median step is robust to the bursts of a shared machine; the mean is reported beside it
+    med_ours, med_plain = statistics.median(ours), statistics.median(plain)
     train = {
         "batch_size": config.batch_size,
         "context_length": config.context_length,
         "hidden_size": config.hidden_size,
         "n_layer": config.n_layer,
-        "trainer_steps_per_s": statistics.median(ours),
-        "plain_steps_per_s": statistics.median(plain),
-        "ratio": statistics.median(ours) / statistics.median(plain),
-        "cpu_s_per_step": 1.0 / statistics.median(ours),
-        "cpu_minutes_for_max_steps": config.max_steps / statistics.median(ours) / 60.0,
-        "repeats": repeats,
+        "timed_steps_each": len(ours),
+        "trainer_steps_per_s": 1.0 / med_ours,
+        "plain_steps_per_s": 1.0 / med_plain,
+        "ratio": med_plain / med_ours,
+        "ratio_of_means": statistics.fmean(plain) / statistics.fmean(ours),
+        "cpu_s_per_step": med_ours,
+        "cpu_minutes_for_max_steps": config.max_steps * med_ours / 60.0,
     }
     with tempfile.TemporaryDirectory() as d:
         set_seed(0)

@@ -20,7 +20,7 @@ from mmots.dt import DecisionTransformerPolicy, DTConfig, train_dt
 from mmots.rollout import run_episodes
 
 
-def demo_dataset(out: Path, episodes: int = 8, max_steps: int = 200):
+def demo_dataset(episodes: int = 8, max_steps: int = 200):
     """A small two-pursuer dataset flown by the scripted pursuer; returns ``(table, stats, arena)``."""
     from mmots.data import make_row, rows_to_dataset
     from mmots.policies import load_policy
@@ -68,7 +68,7 @@ def main() -> None:
 
     config = DTConfig(max_steps=args.steps, eval_steps=max(1, args.steps // 5))
     if args.demo:
-        table, stats, arena = demo_dataset(Path(args.out))
+        table, stats, arena = demo_dataset()
         result = train_dt(table, args.out, config, arena=arena, **stats)
     else:
         result = train_dt(args.dataset, args.out, config)

@@ -97,10 +97,10 @@ def test_tiny_model_overfits_a_tiny_dataset(tmp_path):
     table, stats = synthetic_table(n_episodes=3, n_pursuers=1, length=12, seed=2, with_evader=False)
     cfg = TINY.replace(
         dropout=0.0,
-        learning_rate=3e-3,
-        max_steps=250,
+        learning_rate=5e-3,
+        max_steps=150,
         warmup_steps=10,
-        eval_steps=250,
+        eval_steps=150,
         logging_steps=25,
         weight_decay=0.0,
         max_grad_norm=1.0,
@@ -124,6 +124,26 @@ def test_failed_run_leaves_no_output(data, tmp_path):
     with pytest.raises(ValueError, match="batch_size"):
         train_dt(table, tmp_path / "m", TINY.replace(batch_size=100000), progress=False, **stats)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_existing_directory_that_is_not_a_model_is_never_replaced(data, tmp_path):
+    table, stats = data
+    keep = tmp_path / "notes"
+    keep.mkdir()
+    (keep / "thesis.tex").write_text("precious")
+    with pytest.raises(ValueError, match="out"):
+        train_dt(table, keep, TINY, progress=False, **stats)
+    assert (keep / "thesis.tex").read_text() == "precious"
+
+
+def test_retraining_replaces_a_previous_model(data, trained, tmp_path):
+    import shutil
+
+    table, stats = data
+    out = tmp_path / "m"
+    shutil.copytree(trained.path, out)
+    r = train_dt(table, out, TINY.replace(max_steps=5, eval_steps=5), progress=False, **stats)
+    assert json.loads((r.path / "manifest.json").read_text())["steps"] == 5
 
 
 def test_missing_statistics_raise_naming_them(data, tmp_path):

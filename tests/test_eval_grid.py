@@ -8,7 +8,7 @@ import pytest
 from mmots.envs import FIG6_EVADER, FIG6_PURSUERS
 from mmots.eval.grid import Grid, GridResult, evaluate_grid
 from mmots.eval.protocol import Protocol
-from mmots.policies import load_policy
+from mmots.policies import Policy, load_policy
 from mmots.rollout import run_episodes
 
 
@@ -133,3 +133,31 @@ def test_bad_grid_raises_value_error_naming_the_field():
         Grid(capture_distances_m=(0.0,))
     with pytest.raises(ValueError, match="workers"):
         evaluate_grid("hover", Grid(), workers=0)
+
+
+class _CountingHover(Policy):
+    """Brakes in place; counts the cells it is flown on (one ``reset`` per cell) and can fail at one."""
+
+    name = "counting"
+
+    def __init__(self, fail_at=None):
+        self.resets, self.fail_at = 0, fail_at
+
+    def reset(self, agent_ids, rng=None):
+        self.resets += 1
+        if self.resets == self.fail_at:
+            raise KeyboardInterrupt("interrupted")
+        super().reset(agent_ids, rng)
+
+    def act(self, obs, infos=None):
+        return np.tile(np.array([-1.0, 0.0], dtype=np.float32), (len(obs), 1))
+
+
+def test_interrupted_grid_resumes_cell_by_cell_from_its_checkpoints(tmp_path):
+    grid = Grid((6.0, 8.0), (2,), Protocol(episodes=2, max_steps=5))
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_grid(_CountingHover(fail_at=2), grid, progress=False, checkpoint_dir=tmp_path)
+    resumed = _CountingHover()
+    result = evaluate_grid(resumed, grid, progress=False, checkpoint_dir=tmp_path)
+    assert resumed.resets == 1  # only the 8 m cell ran again
+    assert [(c.capture_distance_m, c.metrics.episodes) for c in result.cells] == [(6.0, 2), (8.0, 2)]

@@ -20,10 +20,12 @@ work directory ``.OUT.work`` beside ``OUT``, each marked complete once written; 
 with the same settings and data resumes from the newest complete one and ends with the same weights as an
 uninterrupted run. The work directory is deleted once the model is committed.
 
-Cost on the 2-core CPU (measured with ``benchmarks/perf_dt.py``, one torch thread): the default model
-(K = 10, 3 layers, 1 head, hidden 64; see :mod:`mmots.dt.config` for why) takes about 0.05 s per batch of 64
-windows, so the paper's 5000 iterations take about 4 minutes; the paper-sized model (``DTConfig.paper()``)
-about 0.2 s per step, 17 minutes. Training is bit-identical for a seed on one machine.
+Cost on the 2-core CPU (``benchmarks/perf_dt.py``, CPU time of one torch thread on the shared machine): the
+default model (K = 10, 3 layers, 1 head, hidden 64; see :mod:`mmots.dt.config` for why) takes about 0.06 s
+per batch of 64 windows, so the paper's 5000 iterations take about 5 minutes; the paper-sized model
+(``DTConfig.paper()``) about 0.25 s per step, 20 minutes. The Trainer path runs at 1.02x the steps/s of a
+plain forward/backward loop on the same batches (its fused AdamW more than pays for its bookkeeping).
+Training is bit-identical for a seed on one machine.
 """
 
 from __future__ import annotations
@@ -191,6 +193,25 @@ def _remove_stale_tmp(out: Path) -> None:
         pid = p.name[len(f".{out.name}.tmp-") :].split("-", 1)[0]
         if pid.isdigit() and not _pid_alive(int(pid)):
             shutil.rmtree(p, ignore_errors=True)
+
+
+def _check_replaceable(out: Path) -> None:
+    """Refuse to train into ``out`` if it holds something other than an mmots model (it would be replaced)."""
+    if not out.exists():
+        return
+    if out.is_dir() and not any(out.iterdir()):
+        return
+    manifest = out / "manifest.json"
+    kind = None
+    if manifest.is_file():
+        try:
+            kind = json.loads(manifest.read_text()).get("kind")
+        except (json.JSONDecodeError, AttributeError):
+            kind = None
+    if kind not in MANIFEST_KIND.values():
+        raise ValueError(
+            f"out: {str(out)!r} exists and is not an mmots model directory; refusing to replace it"
+        )
 
 
 def _commit_dir(tmp: Path, out: Path) -> None:
@@ -380,6 +401,7 @@ def train_dt(
     """
     config = config or DTConfig()
     out = Path(out)
+    _check_replaceable(out)
     source = resolve_dataset(dataset, obs_mean, obs_std, max_return, arena)
     traj, collator, train_ends, eval_ends, meta = prepare(source, config)
     _remove_stale_tmp(out)

@@ -271,6 +271,7 @@ def evaluate_grid(
     progress: bool = True,
     sample_cells: Sequence[tuple[float, int]] = (FIGURE_CELL,),
     torch_threads: int | None = 1,
+    checkpoint_dir: str | Path | None = None,
 ) -> GridResult:
     """Run ``policy`` over every cell of ``grid``.
 
@@ -279,35 +280,58 @@ def evaluate_grid(
     process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
     ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
     small model's per-step forward pass was 10x slower with 2 threads than with 1 on the shared 2-core
-    machine (0.5 s against 5.8 s for one cell).
+    machine (0.5 s against 5.8 s for one cell). With ``checkpoint_dir`` every finished cell is saved there
+    and an interrupted grid run again with the same arguments only runs the cells it had not finished.
     """
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
     key = name or (policy.split(":", 1)[0] if isinstance(policy, str) else getattr(policy, "name", "policy"))
-    cells = grid.cells
     keep = {(float(cd), int(n)) for cd, n in sample_cells}
-    results: list[CellResult]
-    bar = _progress(len(cells), f"eval {key}", progress)
-    if workers > 1 and isinstance(policy, str) and len(cells) > 1:
+    ident = {
+        "policy": policy if isinstance(policy, str) else key,
+        "grid": grid.to_dict(),
+        "keep": sorted(keep),
+    }
+    ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
+    done = _load_cells(ckpt, ident) if ckpt is not None else {}
+    todo = [c for c in grid.cells if c not in done]
+    bar = _progress(len(grid.cells), f"eval {key}", progress)
+    bar.update(len(done))
+
+    def finish(res: CellResult) -> None:
+        done[(res.capture_distance_m, res.n_pursuers)] = res
+        if ckpt is not None:
+            name = f"cell_{res.capture_distance_m:g}m_{res.n_pursuers}p.pkl"
+            atomic_write_bytes(ckpt / name, pickle.dumps({"ident": ident, "cell": res}))
+        bar.update(1)
+
+    if workers > 1 and isinstance(policy, str) and len(todo) > 1:
         ctx = get_context("spawn")  # fork after torch/pymunk are loaded is not safe
-        with ProcessPoolExecutor(min(workers, len(cells)), mp_context=ctx, initializer=_worker_init) as ex:
+        with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=_worker_init) as ex:
             futures = [
                 ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
-                for cd, n in cells
+                for cd, n in todo
             ]
-            results = []
             for fut in futures:
-                results.append(fut.result())
-                bar.update(1)
-    else:
+                finish(fut.result())
+    elif todo:
         pol = load_policy(policy) if isinstance(policy, str) else policy
-        results = []
         with _torch_threads(torch_threads):
-            for cd, n in cells:
-                results.append(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
-                bar.update(1)
+            for cd, n in todo:
+                finish(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
     bar.close()
-    return GridResult(key, grid, pipeline_seed, results)
+    return GridResult(key, grid, pipeline_seed, [done[c] for c in grid.cells])
+
+
+def _load_cells(ckpt: Path, ident: dict[str, Any]) -> dict[tuple[float, int], CellResult]:
+    """The finished cells saved in ``ckpt`` by a run with the same policy and grid (others are ignored)."""
+    out: dict[tuple[float, int], CellResult] = {}
+    for path in sorted(ckpt.glob("cell_*.pkl")):
+        saved = pickle.loads(path.read_bytes())
+        if saved["ident"] == ident:
+            res = saved["cell"]
+            out[(res.capture_distance_m, res.n_pursuers)] = res
+    return out
 
 
 def _progress(total: int, desc: str, enabled: bool) -> Any:
@@ -316,17 +340,11 @@ def _progress(total: int, desc: str, enabled: bool) -> Any:
     return tqdm(total=total, desc=desc, unit="cell", disable=not enabled or None, leave=False)
 
 
-def default_workers() -> int:
-    """Worker processes worth using on this machine (one per core, at most four)."""
-    return max(1, min(4, os.cpu_count() or 1))
-
-
 __all__ = [
     "FIGURE_CELL",
     "CellResult",
     "Grid",
     "GridResult",
-    "default_workers",
     "evaluate_cell",
     "evaluate_grid",
     "outcome_from_record",

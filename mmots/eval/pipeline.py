@@ -189,6 +189,7 @@ PROFILES: dict[str, Profile] = {
         bc={"max_steps": 500},
         episodes=20,
         eval_max_steps=600,
+        extra_evaders=("flee",),
         extra_episodes=10,
     ),
     # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h). Stage 1 gets the
@@ -290,6 +291,7 @@ def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
         name=config["policy"],
         pipeline_seed=int(config["seed"]),
         workers=int(config.get("workers_per_grid", 1)),
+        checkpoint_dir=work / "cells",  # an interrupted grid resumes cell by cell
         progress=bool(config.get("progress", False)),
     )
     return result.save(work)
