@@ -16,7 +16,8 @@ Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCa
 (episodes.csv, best policy, checkpoints, TensorBoard, progress bar), ``checkpoint`` (atomic whole-team
 checkpoints and resume), ``normalize`` (the fixed observation scaling inside each policy), ``policy``
 (:class:`SACPolicy`, the stage-1 experts behind the shared ``Policy`` interface), ``config``
-(:class:`TrainSACConfig`), ``train`` (:func:`train_sac`).
+(:class:`TrainSACConfig`), ``train`` (:func:`train_sac`, ``touch DIR/STOP`` ends a run cleanly), ``report``
+(the Fig. 4-style curve and check flights of ``results/stage1``).
 
 Hyper-parameters. The paper's Table 1: learning rate 3e-4, gamma 0.99, tau 0.01, initial entropy
 coefficient 0.2 with automatic tuning (``ent_coef="auto_0.2"``, target entropy -2), replay buffer 5e5,
@@ -36,8 +37,9 @@ network (actor and critics)   update ratio                    joint steps/s
 
 We use **[64, 64] hidden units, train_freq=1, gradient_steps=1** (one update per environment step, as in
 the paper's Algorithm 1): 2.4x cheaper than SB3's default width for an observation of only 28 numbers.
-**One torch thread** per process: two threads were 5-10x *slower* on the shared 2-core machine
-(13 vs 154 joint steps/s), so seeds run as parallel processes instead. ``learning_starts=1000`` uniform
+**One torch thread** per process: two threads were 5-10x *slower* on the shared, busy 2-core machine
+(13 vs 154 joint steps/s), so seeds run as parallel processes instead. Measured cost: 117 s of CPU per
+10k joint steps (``benchmarks/perf_marl.py``), about 250 s of wall per 10k with three seeds in parallel. ``learning_starts=1000`` uniform
 random steps fill the buffers first.
 
 Scaling a trained team to more pursuers: :class:`SACPolicy` routes ``pursuer_i`` to the model of trained
