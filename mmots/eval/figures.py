@@ -182,7 +182,7 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
                     px.append(x)
                     py.append(PAPER_TABLE2[(cd, n)][0])
                     pe.append(PAPER_TABLE2[(cd, n)][1])
-            ax.bar(xs, ys, width * 0.95, yerr=es, capsize=2, label=f"{n} pursuers")
+            ax.bar(xs, ys, width * 0.95, yerr=es if any(es) else None, capsize=2, label=f"{n} pursuers")
             ax.errorbar(
                 px,
                 py,
