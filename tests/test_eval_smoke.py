@@ -1,9 +1,8 @@
-"""The smoke profile end to end with the real stages (CI runs it: ``pytest -m slow tests/test_eval_smoke.py``)."""
+"""The smoke profile end to end with the real stages (part of the default suite, so CI runs it)."""
 
 import csv
 import json
 
-import pytest
 from PIL import Image
 
 from mmots.eval.pipeline import get_profile, reproduce
@@ -11,7 +10,6 @@ from mmots.eval.pipeline import get_profile, reproduce
 FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
 
 
-@pytest.mark.slow
 def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_path):
     profile = get_profile("smoke")
     first = reproduce(profile, tmp_path, progress=False, log=None)
