@@ -32,12 +32,11 @@ is part of the recipe.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
 import json
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,6 +44,7 @@ from typing import Any
 import datasets
 import numpy as np
 
+from mmots._util import torch_threads
 from mmots.data.hashing import tree_sha256
 from mmots.data.io import check_out_path, save_dataset
 from mmots.data.schema import TIERS, make_row, rows_to_dataset
@@ -310,25 +310,9 @@ class Collected:
     collection: dict[str, Any]
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int, needed: bool) -> Iterator[None]:
-    """Set torch's intra-op threads for the block and restore them (only when a tier uses torch)."""
-    if not needed:
-        yield
-        return
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 def collect(config: CollectConfig, *, progress: bool = True) -> Collected:
     """Roll out every tier of ``config`` and build the table (in memory; see :func:`collect_to_disk`)."""
-    with _torch_threads(config.torch_threads, any(_uses_torch(t) for t in config.tiers)):
+    with torch_threads(config.torch_threads if any(_uses_torch(t) for t in config.tiers) else None):
         return _collect(config, progress)
 
 

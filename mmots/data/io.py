@@ -18,19 +18,18 @@ import ctypes
 import errno
 import json
 import os
-import platform
 import secrets
 import shutil
 import sys
 import time
 from collections.abc import Mapping
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import datasets
 import numpy as np
 
+from mmots._util import library_versions, pid_alive
 from mmots.data.card import render_card
 from mmots.data.hashing import content_sha256, file_sha256
 from mmots.data.integrity import IntegrityError, check_dataset
@@ -40,29 +39,6 @@ from mmots.data.stats import dataset_statistics
 MANIFEST = "manifest.json"
 CARD = "README.md"
 FORMAT = "mmots-dataset"
-_LIBRARIES = (
-    "mmots",
-    "numpy",
-    "datasets",
-    "pyarrow",
-    "torch",
-    "stable-baselines3",
-    "gymnasium",
-    "pettingzoo",
-    "pymunk",
-    "transformers",
-)
-
-
-def library_versions() -> dict[str, str]:
-    """Versions of Python and of the libraries that shape the data (read from package metadata, no imports)."""
-    out = {"python": platform.python_version()}
-    for name in _LIBRARIES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 def _json_default(x: Any) -> Any:
@@ -143,16 +119,6 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, f"renameat2 exchange of {a} and {b} failed: {os.strerror(err)}")
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _remove_stale_siblings(path: Path) -> None:
     """Delete ``.NAME.tmp-PID-*`` / ``.NAME.old-PID-*`` left by saves whose process has died."""
     for kind in ("tmp", "old"):
@@ -161,7 +127,7 @@ def _remove_stale_siblings(path: Path) -> None:
                 pid = int(p.name.rsplit(f".{kind}-", 1)[1].split("-", 1)[0])
             except (IndexError, ValueError):
                 continue
-            if pid != os.getpid() and not _pid_alive(pid) and p.is_dir():
+            if pid != os.getpid() and not pid_alive(pid) and p.is_dir():
                 shutil.rmtree(p, ignore_errors=True)
 
 

@@ -46,6 +46,7 @@ from transformers import PrinterCallback, Trainer, TrainerCallback, TrainingArgu
 from transformers.integrations import TensorBoardCallback
 from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR
 
+from mmots._util import pid_alive
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
 from mmots.dt.config import DTConfig
 from mmots.dt.model import ModelMeta, build_model
@@ -175,23 +176,13 @@ def _atomic_dir(out: Path) -> Path:
     return tmp
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _remove_stale_tmp(out: Path) -> None:
     """Delete temporary siblings of ``out`` left by killed runs (their process id is no longer alive)."""
     if not out.parent.is_dir():
         return
     for p in out.parent.glob(f".{out.name}.tmp-*"):
         pid = p.name[len(f".{out.name}.tmp-") :].split("-", 1)[0]
-        if pid.isdigit() and not _pid_alive(int(pid)):
+        if pid.isdigit() and not pid_alive(int(pid)):
             shutil.rmtree(p, ignore_errors=True)
 
 

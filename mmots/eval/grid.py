@@ -10,7 +10,6 @@ trajectory figure. The episodes of a cell run batched in one call; cells run in 
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
 import functools
@@ -19,15 +18,15 @@ import json
 import math
 import os
 import pickle
-import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from mmots.eval.metrics import CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol
@@ -239,21 +238,6 @@ def _load_policy(spec: str) -> Policy:
     return load_policy(spec)
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int | None) -> Iterator[None]:
-    """Limit torch's intra-op threads to ``n`` inside the block, if torch is in use at all."""
-    torch = sys.modules.get("torch")
-    if n is None or torch is None:
-        yield
-        return
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 def _worker_init() -> None:
     # One thread per worker (two workers with two torch threads each would thrash two cores). Set before
     # torch is imported, which a worker does only if its policy needs it.
@@ -316,7 +300,7 @@ def evaluate_grid(
                 finish(fut.result())
     elif todo:
         pol = load_policy(policy) if isinstance(policy, str) else policy
-        with _torch_threads(torch_threads):
+        with limit_torch_threads(torch_threads):
             for cd, n in todo:
                 finish(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
     bar.close()

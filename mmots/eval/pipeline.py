@@ -27,7 +27,6 @@ import json
 import os
 import platform
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -36,6 +35,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from mmots._util import library_versions
 from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, _worker_init, evaluate_grid
 from mmots.eval.io import atomic_write_json, atomic_write_text
 from mmots.eval.protocol import EVADERS, Protocol
@@ -520,31 +520,6 @@ def _git_commit() -> str:
         return commit + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-
-
-def library_versions() -> dict[str, str]:
-    """Versions of the libraries a result depends on."""
-    from importlib import metadata
-
-    names = (
-        "mmots",
-        "numpy",
-        "torch",
-        "stable-baselines3",
-        "gymnasium",
-        "pettingzoo",
-        "pymunk",
-        "transformers",
-        "datasets",
-        "matplotlib",
-    )
-    out = {"python": sys.version.split()[0]}
-    for n in names:
-        try:
-            out[n] = metadata.version(n)
-        except metadata.PackageNotFoundError:
-            out[n] = "not installed"
-    return out
 
 
 def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str, Any]:
