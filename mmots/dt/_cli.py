@@ -51,9 +51,14 @@ def _run(args: argparse.Namespace) -> int:
     if not args.dataset or not args.out:
         raise ValueError("train-dt: --dataset and --out are required")
     config = config_from_args(args)
+    if args.threads < 1:
+        raise ValueError(f"--threads: expected an integer >= 1, got {args.threads}")
+    from mmots._util import torch_threads
     from mmots.dt.train import train_dt
 
-    result = train_dt(args.dataset, args.out, config, progress=not args.quiet)
+    # one thread: measured ~10x faster than torch's default on the shared 2-core machine (see mmots.dt.config)
+    with torch_threads(args.threads):
+        result = train_dt(args.dataset, args.out, config, progress=not args.quiet)
     kind = "MAIDT" if config.return_conditioned else "BC"
     print(
         f"{kind}: {result.steps} steps in {result.wall_s:.1f} s ({result.steps_per_s:.2f} steps/s); "
@@ -78,6 +83,7 @@ def _add(subparsers, name: str, bc: bool) -> None:
         "--set", action="append", metavar="FIELD=VALUE", help="override one DTConfig field (repeatable)"
     )
     p.add_argument("--bc", action="store_true", default=bc, help="train the behaviour-cloning baseline")
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1, measured fastest)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--list-fields", action="store_true", help="print the DTConfig fields and exit")
     p.set_defaults(func=_run)
