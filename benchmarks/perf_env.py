@@ -1,7 +1,9 @@
 """Speed of the arena: joint steps/s with 2 and 5 UAVs, and the lidar against a loop of pymunk queries.
 
 Run alone (``python benchmarks/perf_env.py``) or through ``benchmarks/perf.py``. Numbers are medians over
-repeats; the lidar comparison runs both implementations on the same scenes in the same process.
+repeats of this process's CPU time (``time.process_time``): on a shared machine wall time mostly measures the
+neighbours, CPU time measures one core's worth of work. The lidar comparison runs both implementations on the
+same scenes in the same process.
 """
 
 from __future__ import annotations
@@ -26,13 +28,13 @@ def joint_steps_per_second(n_pursuers: int, n_evaders: int, mode: str, steps: in
     rates = []
     for r in range(repeats + 1):
         env.reset(seed=r)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for k in range(steps):
             if not env.agents:
                 env.reset()
             env.step({a: acts[k, i] for i, a in enumerate(names) if a in env._alive_set})
         if r:  # the first repeat warms up (numba compiles, caches fill)
-            rates.append(steps / (time.perf_counter() - t0))
+            rates.append(steps / (time.process_time() - t0))
     return statistics.median(rates)
 
 
@@ -72,11 +74,11 @@ def lidar_comparison(n_scenes: int = 200, repeats: int = 5) -> dict[str, float]:
             for i in np.nonzero(alive)[0]:
                 w.place(int(i), pos[i, 0], pos[i, 1], heading[i])
             rows = np.nonzero(w.alive)[0]
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             ours = w.lidar(rows)
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             ref = np.stack([pymunk_lidar(env, int(r)) for r in rows])
-            t2 = time.perf_counter()
+            t2 = time.process_time()
             a += t1 - t0
             b += t2 - t1
             max_diff = max(max_diff, float(np.abs(ours - ref).max()))

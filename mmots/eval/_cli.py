@@ -58,7 +58,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     )
     name = args.name or args.policy.split(":", 1)[0]
     result = evaluate_grid(
-        args.policy, grid, name=name, pipeline_seed=args.seed, workers=args.workers, progress=not args.quiet
+        args.policy,
+        grid,
+        name=name,
+        pipeline_seed=args.seed if args.pipeline_seed is None else args.pipeline_seed,
+        workers=args.workers,
+        progress=not args.quiet,
     )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {args.policy}"))
@@ -100,7 +105,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "evaluate",
         help="fly a policy over the Table 2 grid (capture distance x pursuers)",
         description="Evaluate a policy on the seeded Table 2 episodes (the same for every policy) and print "
-        "the success rate per cell with its Wilson 95 %% interval.",
+        "the success rate per cell with its Wilson 95 % interval.",
     )
     ev.add_argument(
         "--policy", required=True, help="KIND[:PATH]: scripted, hover, random, sac:DIR, dt:DIR, bc:DIR"
@@ -109,6 +114,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--pursuers", default="2,3,4", help="team sizes (default 2,3,4)")
     ev.add_argument("--episodes", type=int, default=100, help="episodes per cell (default 100)")
     ev.add_argument("--seed", type=int, default=0, help="protocol seed: fixes the episodes (default 0)")
+    ev.add_argument(
+        "--pipeline-seed",
+        type=int,
+        default=None,
+        help="label of the training pipeline seed the policy came from, for mean ± std over seeds (default: --seed)",
+    )
     ev.add_argument("--evader", default="avoid", help="evader behaviour: avoid (default), flee, static")
     ev.add_argument(
         "--start", default="fig6", help="fig6 (the paper's starts with jitter, default) or random"
