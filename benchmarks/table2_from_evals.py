@@ -43,10 +43,17 @@ def main(argv: list[str] | None = None) -> int:
     cell = max(featured.cells, key=lambda c: (c.capture_distance_m, c.n_pursuers))
     label = f"{featured.policy}, {cell.capture_distance_m:g} m, {cell.n_pursuers} pursuers"
     if cell.sample is not None:
-        figures.fig6_trajectory(cell.sample, featured.grid.protocol.arena_config(cell.capture_distance_m, cell.n_pursuers),
-                                out / "fig6_trajectory.png", title=f"Fig. 6 — one evaluation episode ({label})")
-    figures.fig7_per_uav_returns([o.returns for o in cell.outcomes], out / "fig7_per_uav_returns.png",
-                                 title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})")
+        figures.fig6_trajectory(
+            cell.sample,
+            featured.grid.protocol.arena_config(cell.capture_distance_m, cell.n_pursuers),
+            out / "fig6_trajectory.png",
+            title=f"Fig. 6 — one evaluation episode ({label})",
+        )
+    figures.fig7_per_uav_returns(
+        [o.returns for o in cell.outcomes],
+        out / "fig7_per_uav_returns.png",
+        title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})",
+    )
     print(f"wrote {out}/table2.md, table2.csv and the figures")
     return 0
 

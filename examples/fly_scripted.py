@@ -27,8 +27,13 @@ def main() -> None:
         mean = sum(steps) / len(steps) if steps else float("nan")
         print(f"{evader:6s}: captured {wins}/{len(records)}, mean time to capture {mean:.0f} steps")
         first = records[0]
-        plot_trajectories(cfg, first.obstacles, first.positions, out / f"scripted_vs_{evader}.png",
-                          title=f"scripted pursuers vs '{evader}' evader: {first.outcome}")
+        plot_trajectories(
+            cfg,
+            first.obstacles,
+            first.positions,
+            out / f"scripted_vs_{evader}.png",
+            title=f"scripted pursuers vs '{evader}' evader: {first.outcome}",
+        )
 
 
 if __name__ == "__main__":

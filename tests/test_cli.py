@@ -13,7 +13,9 @@ def test_help_lists_every_stage_command():
 
 
 def test_python_dash_m_mmots_runs_the_console_script():
-    out = subprocess.run([sys.executable, "-m", "mmots", "--help"], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "mmots", "--help"], capture_output=True, text=True, check=True
+    )
     assert "demo" in out.stdout
 
 

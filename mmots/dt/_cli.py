@@ -83,7 +83,9 @@ def _add(subparsers, name: str, bc: bool) -> None:
         "--set", action="append", metavar="FIELD=VALUE", help="override one DTConfig field (repeatable)"
     )
     p.add_argument("--bc", action="store_true", default=bc, help="train the behaviour-cloning baseline")
-    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1, measured fastest)")
+    p.add_argument(
+        "--threads", type=int, default=1, help="torch intra-op threads (default 1, measured fastest)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--list-fields", action="store_true", help="print the DTConfig fields and exit")
     p.set_defaults(func=_run)

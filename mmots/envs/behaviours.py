@@ -191,7 +191,9 @@ class ScriptedPursuer(_Steering):
         lidar, dist, bearing = obs64[:, :24], obs64[:, 24:25], obs64[:, 27:28]
         # returns that are the target itself (near its bearing, at about its distance) are not obstacles
         # (a return well short of the target distance is something else: another pursuer, an obstacle)
-        own = (np.abs(_wrap(BEAM_ANGLES[None, :] - bearing)) < np.deg2rad(25.0)) & (np.abs(lidar - dist) < 2.0)
+        own = (np.abs(_wrap(BEAM_ANGLES[None, :] - bearing)) < np.deg2rad(25.0)) & (
+            np.abs(lidar - dist) < 2.0
+        )
         rx, ry = self._repulsion(lidar, self.avoid_radius, ignore=own)
         gain = 2.5
         gx = np.cos(bearing[:, 0]) + gain * rx
