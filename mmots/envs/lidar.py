@@ -72,9 +72,7 @@ class StaticScene:
 
 
 @njit(cache=True, fastmath=False)
-def _lidar(
-    circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b
-):  # pragma: no cover
+def _lidar(circles, segments, px, py, heading, max_range, self_index, cos_b, sin_b):  # pragma: no cover
     n, nb = px.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
     for i in range(n):
@@ -85,23 +83,12 @@ def _lidar(
             dy = sh * cos_b[k] + ch * sin_b[k]
             best = max_range
             for c in range(circles.shape[0]):
+                if c == self_index[i]:
+                    continue  # a UAV's own body
                 fx, fy = ox - circles[c, 0], oy - circles[c, 1]
                 cc = fx * fx + fy * fy - circles[c, 2] * circles[c, 2]
                 if cc < 0.0:
                     continue  # inside: a beam from within a body sees out of it
-                b = fx * dx + fy * dy
-                disc = b * b - cc
-                if disc >= 0.0:
-                    t = -b - math.sqrt(disc)
-                    if 0.0 <= t < best:
-                        best = t
-            for u in range(upos.shape[0]):
-                if u == self_index[i]:
-                    continue
-                fx, fy = ox - upos[u, 0], oy - upos[u, 1]
-                cc = fx * fx + fy * fy - radius * radius
-                if cc < 0.0:
-                    continue
                 b = fx * dx + fy * dy
                 disc = b * b - cc
                 if disc >= 0.0:
@@ -140,19 +127,24 @@ def lidar(
     """
     positions = np.asarray(positions, dtype=np.float64)
     n = len(positions)
-    upos = (
-        np.zeros((0, 2)) if uav_positions is None else np.ascontiguousarray(uav_positions, dtype=np.float64)
-    )
-    sidx = np.full(n, -1, dtype=np.int64) if self_index is None else np.asarray(self_index, dtype=np.int64)
+    circles = scene.circles
+    sidx = np.full(n, -1, dtype=np.int64)
+    if uav_positions is not None and len(uav_positions):
+        # UAV bodies are circles too: one list, with each caster's own body skipped by its index
+        bodies = np.column_stack(
+            [np.asarray(uav_positions, dtype=np.float64), np.full(len(uav_positions), uav_radius)]
+        )
+        circles = np.ascontiguousarray(np.concatenate([circles, bodies]))
+        if self_index is not None:
+            own = np.asarray(self_index, dtype=np.int64)
+            sidx = np.where(own >= 0, own + len(scene.circles), -1)
     return _lidar(
-        scene.circles,
+        circles,
         scene.segments,
         np.ascontiguousarray(positions[:, 0]),
         np.ascontiguousarray(positions[:, 1]),
         np.asarray(headings, dtype=np.float64),
         float(max_range),
-        upos,
-        float(uav_radius),
         sidx,
         _COS_B,
         _SIN_B,

@@ -133,6 +133,18 @@ class Profile:
         return dataclasses.asdict(self)
 
 
+#: the smoke profile's stage-2 models (MAIDT and BC alike): a few seconds of training
+_TINY_DT = {
+    "max_steps": 20,
+    "batch_size": 8,
+    "hidden_size": 32,
+    "n_layer": 1,
+    "context_length": 5,
+    "eval_steps": 10,
+    "logging_steps": 5,
+    "warmup_steps": 5,
+}
+
 PROFILES: dict[str, Profile] = {
     # CI: every stage runs, tiny; checks plumbing, not results (<= 2 min on the 2-core machine).
     "smoke": Profile(
@@ -150,26 +162,8 @@ PROFILES: dict[str, Profile] = {
             },
         },
         data={"episodes": 2},
-        dt={
-            "max_steps": 20,
-            "batch_size": 8,
-            "hidden_size": 32,
-            "n_layer": 1,
-            "context_length": 5,
-            "eval_steps": 10,
-            "logging_steps": 5,
-            "warmup_steps": 5,
-        },
-        bc={
-            "max_steps": 20,
-            "batch_size": 8,
-            "hidden_size": 32,
-            "n_layer": 1,
-            "context_length": 5,
-            "eval_steps": 10,
-            "logging_steps": 5,
-            "warmup_steps": 5,
-        },
+        dt=dict(_TINY_DT),
+        bc=dict(_TINY_DT),
         episodes=2,
         eval_max_steps=100,
         extra_evaders=("flee",),
