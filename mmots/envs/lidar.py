@@ -22,6 +22,7 @@ N_BEAMS = 24
 #: beam k points at heading + k * 15 degrees (counter-clockwise, k = 0 straight ahead)
 BEAM_ANGLES = np.arange(N_BEAMS) * (2.0 * np.pi / N_BEAMS)
 _COS_B, _SIN_B = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
+_NO_UAVS = np.zeros((0, 2))
 
 
 @dataclass(frozen=True)
@@ -71,8 +72,26 @@ class StaticScene:
         )
 
 
+@njit(cache=True, inline="always")
+def _hit_circle(ox, oy, dx, dy, cx, cy, r, best):  # pragma: no cover
+    """Distance along the unit ray to a circle's surface if it is nearer than ``best``, else ``best``."""
+    fx, fy = ox - cx, oy - cy
+    cc = fx * fx + fy * fy - r * r
+    if cc < 0.0:
+        return best  # inside: a beam from within a body sees out of it
+    b = fx * dx + fy * dy
+    disc = b * b - cc
+    if disc >= 0.0:
+        t = -b - math.sqrt(disc)
+        if 0.0 <= t < best:
+            return t
+    return best
+
+
 @njit(cache=True, fastmath=False)
-def _lidar(circles, segments, px, py, heading, max_range, self_index, cos_b, sin_b):  # pragma: no cover
+def _lidar(
+    circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b
+):  # pragma: no cover
     n, nb = px.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
     for i in range(n):
@@ -83,18 +102,10 @@ def _lidar(circles, segments, px, py, heading, max_range, self_index, cos_b, sin
             dy = sh * cos_b[k] + ch * sin_b[k]
             best = max_range
             for c in range(circles.shape[0]):
-                if c == self_index[i]:
-                    continue  # a UAV's own body
-                fx, fy = ox - circles[c, 0], oy - circles[c, 1]
-                cc = fx * fx + fy * fy - circles[c, 2] * circles[c, 2]
-                if cc < 0.0:
-                    continue  # inside: a beam from within a body sees out of it
-                b = fx * dx + fy * dy
-                disc = b * b - cc
-                if disc >= 0.0:
-                    t = -b - math.sqrt(disc)
-                    if 0.0 <= t < best:
-                        best = t
+                best = _hit_circle(ox, oy, dx, dy, circles[c, 0], circles[c, 1], circles[c, 2], best)
+            for u in range(upos.shape[0]):
+                if u != self_index[i]:  # a UAV's own body
+                    best = _hit_circle(ox, oy, dx, dy, upos[u, 0], upos[u, 1], radius, best)
             for s in range(segments.shape[0]):
                 ex, ey = segments[s, 2], segments[s, 3]
                 denom = dx * ey - dy * ex
@@ -127,24 +138,17 @@ def lidar(
     """
     positions = np.asarray(positions, dtype=np.float64)
     n = len(positions)
-    circles = scene.circles
-    sidx = np.full(n, -1, dtype=np.int64)
-    if uav_positions is not None and len(uav_positions):
-        # UAV bodies are circles too: one list, with each caster's own body skipped by its index
-        bodies = np.column_stack(
-            [np.asarray(uav_positions, dtype=np.float64), np.full(len(uav_positions), uav_radius)]
-        )
-        circles = np.ascontiguousarray(np.concatenate([circles, bodies]))
-        if self_index is not None:
-            own = np.asarray(self_index, dtype=np.int64)
-            sidx = np.where(own >= 0, own + len(scene.circles), -1)
+    upos = _NO_UAVS if uav_positions is None else np.ascontiguousarray(uav_positions, dtype=np.float64)
+    sidx = np.full(n, -1, dtype=np.int64) if self_index is None else np.asarray(self_index, dtype=np.int64)
     return _lidar(
-        circles,
+        scene.circles,
         scene.segments,
         np.ascontiguousarray(positions[:, 0]),
         np.ascontiguousarray(positions[:, 1]),
         np.asarray(headings, dtype=np.float64),
         float(max_range),
+        upos,
+        float(uav_radius),
         sidx,
         _COS_B,
         _SIN_B,
