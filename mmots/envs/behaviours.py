@@ -35,6 +35,11 @@ _COS, _SIN = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
 _FRONT = np.cos(BEAM_ANGLES) > np.cos(np.deg2rad(50.0))  # beams within +-45 deg of straight ahead
 
 
+def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    # np.clip's Python-level dispatch costs more than the arithmetic on these few-element arrays
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
@@ -66,7 +71,7 @@ class _Steering(Policy):
         if self._last_heading is None or len(self._last_heading) != len(heading):
             omega = np.zeros(len(obs))
         else:
-            omega = np.clip(
+            omega = _clip(
                 _wrap(heading - self._last_heading) / self.dt, -self.max_yaw_rate, self.max_yaw_rate
             )
         self._last_heading = heading
@@ -74,21 +79,21 @@ class _Steering(Policy):
 
     def _steer(self, turn: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """Angular-acceleration fraction that drives the yaw rate toward ``gain * turn``."""
-        target = np.clip(self.heading_gain * turn, -self.max_yaw_rate, self.max_yaw_rate)
-        return np.clip((target - omega) / (self.max_yaw_accel * self.dt), -1.0, 1.0)
+        target = _clip(self.heading_gain * turn, -self.max_yaw_rate, self.max_yaw_rate)
+        return _clip((target - omega) / (self.max_yaw_accel * self.dt), -1.0, 1.0)
 
     def _throttle(self, speed_target: np.ndarray, infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray:
         if infos is None or not all("speed" in i for i in infos):
             return np.where(speed_target > 0.0, 1.0, -1.0)
         speed = np.array([i["speed"] for i in infos])
-        return np.clip((speed_target - speed) / (self.max_accel * self.dt), -1.0, 1.0)
+        return _clip((speed_target - speed) / (self.max_accel * self.dt), -1.0, 1.0)
 
     @staticmethod
     def _repulsion(
         lidar: np.ndarray, radius: float, ignore: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame push ``(x, y)`` away from returns closer than ``radius`` (stronger when closer)."""
-        w = np.clip((radius - lidar) / radius, 0.0, 1.0) ** 2
+        w = _clip((radius - lidar) / radius, 0.0, 1.0) ** 2
         if ignore is not None:
             w = np.where(ignore, 0.0, w)
         return -(w * _COS).sum(axis=1), -(w * _SIN).sum(axis=1)
