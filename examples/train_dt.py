@@ -22,28 +22,14 @@ from mmots.rollout import run_episodes
 
 def demo_dataset(episodes: int = 8, max_steps: int = 200):
     """A small two-pursuer dataset flown by the scripted pursuer; returns ``(table, stats, arena)``."""
-    from mmots.data import make_row, rows_to_dataset
+    from mmots.data import rows_to_dataset
+    from mmots.data.collect import episode_rows
     from mmots.policies import load_policy
 
     arena = {"n_pursuers": 2, "mode": "game", "max_steps": max_steps}
     records = run_episodes(arena, load_policy("scripted"), seeds=list(range(episodes)))
     rows = [
-        make_row(
-            observations=r.observations[a],
-            actions=r.actions[a],
-            rewards=r.rewards[a],
-            terminated=r.terminated[a],
-            truncated=not r.terminated[a],
-            episode_id=e,
-            agent_id=a,
-            role="pursuer",
-            tier="expert",
-            seed=r.seed,
-            captures=r.captures[a],
-            collided=r.collided[a],
-        )
-        for e, r in enumerate(records)
-        for a in r.pursuers
+        row for e, r in enumerate(records) for row in episode_rows(r, e, "expert") if row["role"] == "pursuer"
     ]
     obs = np.concatenate([row["observations"] for row in rows]).astype(np.float64)
     stats = {

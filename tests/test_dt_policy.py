@@ -168,25 +168,12 @@ def test_models_of_the_other_kind_and_bad_observations_are_refused(models):
 def test_a_team_of_four_flies_a_model_trained_on_two_pursuers(tmp_path):
     rollout = pytest.importorskip("mmots.rollout")
     data = pytest.importorskip("mmots.data")
+    from mmots.data.collect import episode_rows
+
     arena = {"n_pursuers": 2, "mode": "game", "max_steps": 25}
     recs = rollout.run_episodes(arena, load_policy("scripted"), seeds=[0, 1, 2])
     rows = [
-        data.make_row(
-            observations=r.observations[a],
-            actions=r.actions[a],
-            rewards=r.rewards[a],
-            terminated=r.terminated[a],
-            truncated=not r.terminated[a],
-            episode_id=e,
-            agent_id=a,
-            role="pursuer",
-            tier="expert",
-            seed=r.seed,
-            captures=r.captures[a],
-            collided=r.collided[a],
-        )
-        for e, r in enumerate(recs)
-        for a in r.pursuers
+        row for e, r in enumerate(recs) for row in episode_rows(r, e, "expert") if row["role"] == "pursuer"
     ]
     obs = np.concatenate([row["observations"] for row in rows])
     table = data.rows_to_dataset(rows)
