@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -65,7 +65,7 @@ class FunctionPolicy(Policy):
 
     def __init__(self, fn: Callable[..., np.ndarray], name: str | None = None):
         self.fn = fn
-        self.name = name or getattr(fn, "__name__", "function")
+        self.name = name or cast(str, getattr(fn, "__name__", "function"))
 
     def act(self, obs, infos=None):
         return np.asarray(self.fn(obs, infos), dtype=np.float32).reshape(len(obs), ACT_DIM)

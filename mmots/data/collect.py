@@ -236,6 +236,7 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
         info: dict[str, Any] = {}
         if spec is None:
             if tier == "expert":
+                assert config.policies is not None  # CollectConfig requires it for this tier
                 d = expert_dir(config.policies)
                 spec = f"sac:{d}"
                 info = {
@@ -244,6 +245,7 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
                     if k in ("episode", "total_reward")
                 }
             elif tier == "medium":
+                assert config.policies is not None  # CollectConfig requires it for this tier
                 d, info = medium_snapshot(config.policies)
                 spec = f"sac:{d}"
             else:

@@ -199,7 +199,7 @@ def _arrow_chunk(rows: Sequence[Mapping[str, Any]]) -> pa.Table:
     for name in FEATURES:
         if name in _SEQ_DTYPES:
             dtype = _SEQ_DTYPES[name]
-            parts = [np.asarray(r[name], dtype=dtype) for r in rows]
+            parts: list[np.ndarray] = [np.asarray(r[name], dtype=dtype) for r in rows]
             lens = np.array([len(x) for x in parts], dtype=np.int64)
             offsets = pa.array(np.r_[0, np.cumsum(lens)].astype(np.int32))
             flat = pa.array(np.concatenate([x.reshape(-1) for x in parts]))
@@ -212,7 +212,7 @@ def _arrow_chunk(rows: Sequence[Mapping[str, Any]]) -> pa.Table:
             else:
                 arrays.append(pa.ListArray.from_arrays(offsets, flat).cast(schema.field(name).type))
         elif name in _SCALAR_DTYPES:
-            values = np.array([r[name] for r in rows], dtype=_SCALAR_DTYPES[name])
+            values: np.ndarray = np.array([r[name] for r in rows], dtype=_SCALAR_DTYPES[name])
             arrays.append(pa.array(values, type=schema.field(name).type))
         else:
             arrays.append(pa.array([str(r[name]) for r in rows], type=pa.string()))
@@ -243,7 +243,7 @@ def canonical_row(row: Mapping[str, Any]) -> dict[str, Any]:
     for name in FEATURES:
         v = row[name]
         if name in _SEQ_DTYPES:
-            arr = np.asarray(v, dtype=_SEQ_DTYPES[name])
+            arr: np.ndarray = np.asarray(v, dtype=_SEQ_DTYPES[name])
             if name == "observations":
                 arr = arr.reshape(-1, OBS_DIM)
             elif name == "actions":

@@ -24,7 +24,9 @@ from mmots.policies import ACT_DIM, OBS_DIM
 STD_FLOOR = 1e-6
 
 
-def normalise_stats(obs_mean: Sequence[float], obs_std: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def normalise_stats(
+    obs_mean: Sequence[float] | np.ndarray, obs_std: Sequence[float] | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Validate the stored statistics and return ``float32 [28]`` mean and floored std."""
     mean = np.asarray(obs_mean, dtype=np.float32).reshape(-1)
     std = np.asarray(obs_std, dtype=np.float32).reshape(-1)
@@ -67,8 +69,8 @@ class Trajectories:
     def from_table(
         cls,
         table,
-        obs_mean: Sequence[float],
-        obs_std: Sequence[float],
+        obs_mean: Sequence[float] | np.ndarray,
+        obs_std: Sequence[float] | np.ndarray,
         return_scale: float,
         role: str | None = "pursuer",
     ) -> Trajectories:

@@ -96,7 +96,8 @@ def build_model(config: DTConfig, meta: ModelMeta) -> DecisionTransformerModel:
             f"ModelMeta.context_length: {meta.context_length!r} differs from DTConfig.context_length "
             f"{config.context_length!r}"
         )
-    hf_config = DecisionTransformerConfig(
+    # the @strict dataclass stub lists no extra fields; at runtime ``mmots`` is kept as a config attribute
+    hf_config = DecisionTransformerConfig(  # type: ignore[call-arg]
         state_dim=OBS_DIM,
         act_dim=ACT_DIM,
         hidden_size=config.hidden_size,
@@ -138,4 +139,4 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> Decision
             f"model: state_dim/act_dim {model.config.state_dim}/{model.config.act_dim} do not match the "
             f"arena's {OBS_DIM}/{ACT_DIM}"
         )
-    return model.to(device).eval()
+    return model.to(device).eval()  # type: ignore[arg-type]  # transformers' @wraps(Module.to) hides self

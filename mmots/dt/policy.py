@@ -53,7 +53,7 @@ class DecisionTransformerPolicy(Policy):
             )
         if target_return is not None and not np.isfinite(target_return):
             raise ValueError(f"target_return: must be finite, got {target_return!r}")
-        self.model = model.to(device).eval()
+        self.model = model.to(device).eval()  # type: ignore[arg-type]  # transformers' @wraps(Module.to) hides self
         self.device = torch.device(device)
         self.meta = meta
         self.context_length = int(meta.context_length)

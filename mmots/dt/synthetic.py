@@ -6,7 +6,7 @@ obstacles), so a model can learn them; rewards are ``+2``/``-2`` by whether the 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import datasets
 import numpy as np
@@ -57,7 +57,11 @@ def synthetic_table(
     }
     pursuer_obs = []
     for ep in range(n_episodes):
-        T = int(length) if np.isscalar(length) else int(rng.integers(length[0], length[1] + 1))
+        if np.isscalar(length):
+            T = int(cast(int, length))
+        else:
+            span = cast("tuple[int, int]", length)
+            T = int(rng.integers(span[0], span[1] + 1))
         agents = [(f"pursuer_{i}", "pursuer") for i in range(n_pursuers)]
         if with_evader:
             agents.append(("evader_0", "evader"))

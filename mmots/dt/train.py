@@ -36,9 +36,9 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
@@ -50,6 +50,9 @@ from mmots._util import pid_alive
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
 from mmots.dt.config import DTConfig
 from mmots.dt.model import ModelMeta, build_model
+
+if TYPE_CHECKING:  # pragma: no cover
+    from transformers import PreTrainedModel
 
 MANIFEST_KIND = {True: "mmots-maidt", False: "mmots-bc"}
 #: written into a Trainer checkpoint once it is complete
@@ -114,6 +117,7 @@ def _read_dataset_dir(path: Path):
     if not manifest_path.is_file():
         raise ValueError(f"dataset: {str(path)!r} has no manifest.json (is it a complete mmots dataset?)")
     manifest = json.loads(manifest_path.read_text())
+    load_dataset: Callable[..., Any] | None
     try:
         from mmots.data import load_dataset  # the dataset package's loader checks integrity
     except ImportError:
@@ -155,6 +159,7 @@ def resolve_dataset(
     for name, value in (("obs_mean", obs_mean), ("obs_std", obs_std), ("max_return", max_return)):
         if value is None:
             raise ValueError(f"dataset: {name} is missing; pass it explicitly or use a dataset directory")
+    assert obs_mean is not None and obs_std is not None and max_return is not None  # checked just above
     mean, std = normalise_stats(obs_mean, obs_std)
     if not np.isfinite(float(max_return)):
         raise ValueError(f"max_return: must be finite, got {max_return!r}")
@@ -232,7 +237,7 @@ def _json_default(o: Any) -> Any:
     return repr(o)
 
 
-def plot_loss_curve(log_history: Sequence[dict[str, Any]], path: str | Path, title: str = "MAIDT") -> None:
+def plot_loss_curve(log_history: Sequence[Mapping[str, Any]], path: str | Path, title: str = "MAIDT") -> None:
     """Write a Fig. 5-style PNG: training loss (and held-out ``eval_loss``) against the gradient step."""
     import matplotlib
 
@@ -439,7 +444,8 @@ def train_dt(
 
     tmp = _atomic_dir(out)
     try:
-        trainer.model.save_pretrained(str(tmp))
+        trained = cast("PreTrainedModel", trainer.model)  # the model given to the Trainer above
+        trained.save_pretrained(str(tmp))
         shutil.copytree(work / "tensorboard", tmp / "tensorboard")
         _write_json(tmp / "train_config.json", config.to_dict())
         _write_json(tmp / "log_history.json", history)
@@ -459,7 +465,7 @@ def train_dt(
             "dataset": source.provenance,
             "target_return": meta.target_return,
             "return_scale": meta.return_scale,
-            "parameters": int(sum(p.numel() for p in trainer.model.parameters())),
+            "parameters": int(sum(p.numel() for p in trained.parameters())),
             "torch": torch.__version__,
         }
         _write_json(tmp / "manifest.json", manifest)  # last: its presence marks a complete model

@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pragma: no cover
+    from numpy.typing import ArrayLike
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -85,7 +89,7 @@ def write_gif(cfg, rec, path: Path, every: int = 2) -> Path:
         ],
         axis=1,
     )  # [T, M, 2]
-    frames = []
+    frames: list[ArrayLike] = []
     for t in range(0, T, every):
         d = pos[min(t + 1, T - 1)] - pos[t]
         heading = np.arctan2(d[:, 1], d[:, 0])

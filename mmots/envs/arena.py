@@ -47,6 +47,7 @@ class World:
         space.collision_bias = 1e-6  # fraction of an overlap left after 1 s
         space.collision_slop = 0.01
         sb = space.static_body
+        shape: pymunk.Shape
         for o in self.obstacles:
             if o["type"] == "circle":
                 shape = pymunk.Circle(sb, o["radius"], offset=tuple(o["center"]))

@@ -12,7 +12,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from importlib import resources
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeGuard
 
 import numpy as np
 
@@ -25,11 +25,11 @@ FIG6_ZONE = (170.0, 300.0, 60.0, 180.0)
 
 def load_layout(name: str) -> tuple[dict[str, Any], ...]:
     """The obstacles of a shipped layout file ``obstacle_layouts/<name>.json``."""
-    text = resources.files("mmots.envs").joinpath("obstacle_layouts", f"{name}.json").read_text()
+    text = resources.files("mmots.envs").joinpath("obstacle_layouts").joinpath(f"{name}.json").read_text()
     return tuple(_normalise(o, i) for i, o in enumerate(json.loads(text)["obstacles"]))
 
 
-def _finite_pair(v: Any) -> bool:
+def _finite_pair(v: Any) -> TypeGuard[Sequence[Any]]:
     return (
         isinstance(v, Sequence)
         and not isinstance(v, str)

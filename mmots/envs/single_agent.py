@@ -61,8 +61,9 @@ class SingleAgentView(gym.Env):
         self._obs: dict[str, np.ndarray] = {}
         self._infos: dict[str, dict[str, Any]] = {}
 
-    @property
-    def np_random(self) -> np.random.Generator:  # one generator: the arena's
+    # read-only on purpose (gymnasium's is settable): the single generator is the arena's
+    @property  # type: ignore[misc]
+    def np_random(self) -> np.random.Generator:
         return self.parallel.np_random
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

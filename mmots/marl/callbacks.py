@@ -15,11 +15,15 @@ import os
 import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mmots.marl.checkpoint import save_checkpoint, write_json_atomic
 from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
 from mmots.marl.normalize import normalization_of, write_normalization
+
+if TYPE_CHECKING:  # pragma: no cover
+    from stable_baselines3.common.logger import Logger
+    from tqdm.auto import tqdm
 
 BEST_MANIFEST = "manifest.json"
 
@@ -215,7 +219,7 @@ class TeamTensorBoard(TeamCallback):
 
     def __init__(self, log_dir: str | os.PathLike):
         self.log_dir = str(log_dir)
-        self.logger = None
+        self.logger: Logger | None = None
 
     def on_training_start(self) -> None:
         from stable_baselines3.common.logger import configure
@@ -224,6 +228,7 @@ class TeamTensorBoard(TeamCallback):
 
     def on_episode_end(self, record: EpisodeRecord) -> bool:
         lg = self.logger
+        assert lg is not None  # set in on_training_start
         lg.record("team/total_reward", record.total_reward)
         lg.record("team/length", record.length)
         lg.record("team/captures", sum(record.captures[a] for a in self.manager.learner_ids))
@@ -246,7 +251,7 @@ class TeamProgressBar(TeamCallback):
         if unit not in ("step", "episode"):
             raise ValueError(f"unit: expected 'step' or 'episode', got {unit!r}")
         self.total, self.unit, self.disable = total, unit, disable
-        self.bar = None
+        self.bar: tqdm | None = None
         self.best = float("-inf")
 
     def on_training_start(self) -> None:
@@ -259,11 +264,13 @@ class TeamProgressBar(TeamCallback):
 
     def on_step(self) -> bool:
         if self.unit == "step":
+            assert self.bar is not None  # set in on_training_start
             self.bar.update(1)
         return True
 
     def on_episode_end(self, record: EpisodeRecord) -> bool:
         self.best = max(self.best, record.total_reward)
+        assert self.bar is not None  # set in on_training_start
         if self.unit == "episode":
             self.bar.update(1)
         self.bar.set_postfix(ep=record.episode, total=round(record.total_reward), best=round(self.best))

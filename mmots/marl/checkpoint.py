@@ -137,6 +137,7 @@ def save_checkpoint(
     tmp.mkdir()
     for a, m in manager.models.items():
         m.save(tmp / f"{a}.zip")
+        assert m.replay_buffer is not None  # SAC builds its buffer in _setup_model
         save_replay_buffer(m.replay_buffer, tmp / f"{a}.replay.npz")
     with open(tmp / "rng.pkl", "wb") as f:
         pickle.dump(rng_state(manager), f)
@@ -231,6 +232,7 @@ def load_checkpoint(
     models: dict[str, SAC] = {}
     for a in state["learners"]:
         m = SAC.load(path / f"{a}.zip", env=placeholder_env(env, a), device="cpu")
+        assert m.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
         load_replay_buffer(m.replay_buffer, path / f"{a}.replay.npz")
         models[a] = m
     manager = MultiAgentSAC(

@@ -29,7 +29,7 @@ import json
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypedDict, cast
 
 import gymnasium as gym
 import numpy as np
@@ -157,7 +157,8 @@ class _SpacesOnlyEnv(gym.Env):
         self.action_space = action_space
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        return np.zeros(self.observation_space.shape, dtype=self.observation_space.dtype), {}
+        shape = cast("tuple[int, ...]", self.observation_space.shape)  # the agents' spaces are Boxes
+        return np.zeros(shape, dtype=self.observation_space.dtype), {}
 
     def step(self, action):
         raise RuntimeError("this placeholder env is stepped by MultiAgentSAC, not by SB3")
@@ -168,6 +169,20 @@ def placeholder_env(env: Any, agent: str) -> _SpacesOnlyEnv:
     import copy
 
     return _SpacesOnlyEnv(copy.deepcopy(env.observation_space(agent)), copy.deepcopy(env.action_space(agent)))
+
+
+class _EpisodeTally(TypedDict):
+    """The running totals of the joint episode in progress (``MultiAgentSAC._ep``)."""
+
+    seed: int
+    length: int
+    returns: dict[str, float]
+    captures: dict[str, int]
+    collisions: dict[str, int]
+    lengths: dict[str, int]
+    t0: float
+    terminated: bool
+    truncated: bool
 
 
 @dataclass
@@ -404,7 +419,11 @@ class MultiAgentSAC:
             set_random_seed(self.seed)
         self._started = True
         max_steps = int(getattr(getattr(self.env, "config", None), "max_steps", 3000))
-        budget = total_timesteps if total_timesteps is not None else episodes * max_steps
+        if total_timesteps is not None:
+            budget = total_timesteps
+        else:
+            assert episodes is not None  # exactly one of the two is given (checked above)
+            budget = episodes * max_steps
         team = list(callbacks or [])
         self.team_callbacks = team
         self._learn_t0 = time.perf_counter()
@@ -422,6 +441,7 @@ class MultiAgentSAC:
         def budget_left() -> bool:
             if total_timesteps is not None:
                 return self.num_timesteps < total_timesteps
+            assert episodes is not None
             return self.num_episodes < episodes
 
         go = True
@@ -453,7 +473,7 @@ class MultiAgentSAC:
             pol.reset([a], rng=np.random.default_rng([self.seed, self.num_episodes, k]))
         self._active = set(self.learner_ids)
         agents = list(self.env.possible_agents)
-        self._ep = {
+        self._ep: _EpisodeTally = {
             "seed": ep_seed,
             "length": 0,
             "returns": dict.fromkeys(agents, 0.0),
@@ -514,7 +534,8 @@ class MultiAgentSAC:
             ep["truncated"] |= trunc
             if done:
                 info["episode"] = {"r": ep["returns"][a], "l": ep["lengths"][a], "t": 0.0}
-            new_obs = np.asarray(obs.get(a, m._last_obs[0]), dtype=np.float32)[None]
+            last_obs = cast(np.ndarray, m._last_obs)  # set by _reset_episode for the episode in progress
+            new_obs = np.asarray(obs.get(a, last_obs[0]), dtype=np.float32)[None]
             reward_arr = np.array([rewards.get(a, 0.0)], dtype=np.float32)
             dones = np.array([done])
             m.num_timesteps += 1
@@ -535,6 +556,7 @@ class MultiAgentSAC:
                 go = False  # as in collect_rollouts: stop before storing this transition
                 continue
             m._update_info_buffer([info], dones)
+            assert m.replay_buffer is not None  # SAC builds its buffer in _setup_model
             m._store_transition(m.replay_buffer, buffer_actions[a], new_obs, reward_arr, dones, [info])
             m._update_current_progress_remaining(m.num_timesteps, m._total_timesteps)
             m._on_step()

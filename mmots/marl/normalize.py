@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,10 @@ NORMALIZATION_FILE = "normalization.json"
 
 class ObsNormalizer(BaseFeaturesExtractor):
     """SB3 features extractor: ``float32 [B, 28]`` physical observations -> ``(obs - offset) / scale``."""
+
+    # registered buffers (``register_buffer`` in ``__init__``)
+    offset: torch.Tensor
+    scale: torch.Tensor
 
     def __init__(self, observation_space: spaces.Box, offset: Sequence[float], scale: Sequence[float]):
         dim = int(np.prod(observation_space.shape))
@@ -73,7 +77,7 @@ def physical_bounds(arena: Any | None = None) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
-def scaling_from_space(space: spaces.Box, arena: Any | None = None) -> tuple[list[float], list[float]]:
+def scaling_from_space(space: spaces.Space, arena: Any | None = None) -> tuple[list[float], list[float]]:
     """``(offset, scale)`` lists (28 each) from a Box's bounds; infinite bounds use :func:`physical_bounds`."""
     if not isinstance(space, spaces.Box) or tuple(space.shape) != (OBS_DIM,):
         raise ValueError(f"observation_space: expected Box of shape ({OBS_DIM},), got {space!r}")
@@ -107,14 +111,14 @@ def normalization_of(model: Any) -> dict[str, list[float]]:
     return {"offset": fe.offset.tolist(), "scale": fe.scale.tolist()}
 
 
-def apply_normalization(obs: np.ndarray, norm: dict[str, Sequence[float]]) -> np.ndarray:
+def apply_normalization(obs: np.ndarray, norm: Mapping[str, Sequence[float]]) -> np.ndarray:
     """Apply a saved normalisation to ``float32 [..., 28]`` observations (what the networks see)."""
     off = np.asarray(norm["offset"], dtype=np.float32)
     sc = np.asarray(norm["scale"], dtype=np.float32)
     return ((np.asarray(obs, dtype=np.float32) - off) / sc).astype(np.float32)
 
 
-def write_normalization(directory: str | os.PathLike, norm: dict[str, Sequence[float]]) -> Path:
+def write_normalization(directory: str | os.PathLike, norm: Mapping[str, Sequence[float]]) -> Path:
     """Write ``normalization.json`` (kind, formula, offset, scale) into ``directory``; returns the path."""
     path = Path(directory) / NORMALIZATION_FILE
     payload = {

@@ -47,6 +47,9 @@ class SACPolicy(Policy):
     """Trained SB3 ``SAC`` models, one per UAV, flown slot by slot (see the module docstring)."""
 
     name = "sac"
+    #: set by :meth:`load`: the folder's ``manifest.json`` (``{}`` when it has none) and the folder itself
+    manifest: dict[str, Any]
+    path: Path
 
     def __init__(self, models: Mapping[str, SAC], deterministic: bool = True):
         if not models:

@@ -86,6 +86,7 @@ def train_sac(
     best_cb = BestPolicyCallback(out / "best")
     tb_cb = TeamTensorBoard(out / "tensorboard" / "team")
     total = config.episodes if config.episodes is not None else config.timesteps
+    assert total is not None  # TrainSACConfig sets episodes when neither is given
     bar_cb = TeamProgressBar(
         total, "episode" if config.episodes is not None else "step", disable=not config.progress_bar
     )
