@@ -57,6 +57,8 @@ class EpisodeRecord:
     """``float32 [T_a, 2]``: the action applied (clipped), for pursuers and evaders alike"""
     rewards: dict[str, np.ndarray] = field(default_factory=dict)
     """``float32 [T_a]``"""
+    collided_with: dict[str, str] = field(default_factory=dict)
+    """what each agent's first collision was with (``"uav"``, ``"wall"``, ``"obstacle"``; ``""``: none)"""
 
     @property
     def pursuers(self) -> list[str]:
@@ -125,6 +127,7 @@ def run_episodes(
     ]
     returns = [dict.fromkeys(names, 0.0) for _ in range(E)]
     collided = [dict.fromkeys(names, False) for _ in range(E)]
+    collided_with = [dict.fromkeys(names, "") for _ in range(E)]
     terminated = [dict.fromkeys(names, False) for _ in range(E)]
     truncated = [dict.fromkeys(names, False) for _ in range(E)]
     first_capture: list[int | None] = [None] * E
@@ -169,7 +172,9 @@ def run_episodes(
                     t["rew"].append(rw[a])
                 t["pos"].append(inf[a]["position"])
                 returns[e][a] += rw[a]
-                collided[e][a] |= inf[a]["collided"]
+                if inf[a]["collided"] and not collided[e][a]:
+                    collided[e][a] = True
+                    collided_with[e][a] = inf[a].get("collided_with", "")
                 terminated[e][a] = te[a]
                 truncated[e][a] = tr[a]
                 last_obs[(e, a)] = ob[a]
@@ -222,6 +227,7 @@ def run_episodes(
             min_separation=float(min_sep[e]),
             obstacles=env.obstacles,
             positions={a: np.asarray(traj[e][a]["pos"], dtype=np.float64) for a in names},
+            collided_with=collided_with[e],
         )
         if record:
             for a in names:

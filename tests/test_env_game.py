@@ -139,6 +139,30 @@ def test_pursuers_too_close_to_each_other_collide():
     assert r["pursuer_0"] == -500.0 and all(term.values())  # every pursuer crashed
 
 
+def test_collided_with_names_what_each_crashed_uav_came_too_close_to():
+    # pursuer_0 drives into the east wall, pursuer_1 and pursuer_2 into each other, pursuer_3 into a circle
+    start = {
+        "pursuer_0": [298.5, 0.0, 0.0],
+        "pursuer_1": [0.0, 0.0, 0.0],
+        "pursuer_2": [7.5, 0.0, math.pi],
+        "pursuer_3": [-100.0, -100.0, 0.0],
+        "evader_0": [0.0, 150.0, 0.0],
+    }
+    circle = [{"type": "circle", "center": [-88.5, -100.0], "radius": 5.0}]
+    env, _, infos = _env(start, n_pursuers=4, evader="static", obstacles=circle)
+    assert all(infos[a]["collided_with"] == "" for a in start)
+    _, _, _, _, infos = env.step({a: [1.0, 0.0] for a in start if a.startswith("pursuer")})
+    causes = {a: infos[a]["collided_with"] for a in start}
+    assert causes == {
+        "pursuer_0": "wall",
+        "pursuer_1": "uav",
+        "pursuer_2": "uav",
+        "pursuer_3": "obstacle",
+        "evader_0": "",
+    }
+    assert all(infos[a]["collided"] == bool(causes[a]) for a in start)
+
+
 def test_truncation_at_max_steps():
     env = pursuit_evasion_v0.parallel_env(n_pursuers=2, max_steps=5, evader="static", obstacles="empty")
     env.reset(seed=0)

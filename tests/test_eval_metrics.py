@@ -68,6 +68,23 @@ def test_cell_metrics_counts_successes_timeouts_and_crashes():
     assert m.min_separation_m == 0.5
 
 
+def test_cell_metrics_crash_cause_rates_count_episodes_not_pursuers():
+    causes = [{"uav": 2, "obstacle": 0, "wall": 0}, {"uav": 1, "obstacle": 1, "wall": 0}, {}, {}]
+    outcomes = [EpisodeOutcome(0, 2, False, 10, 0.5, 2, False, 9.0, crash_causes=c) for c in causes[:2]] + [
+        EpisodeOutcome(0, 2, True, 10, 0.5, 0, False, 5.0, crash_causes=c) for c in causes[2:]
+    ]
+    m = cell_metrics(outcomes)
+    assert (m.uav_collision_rate, m.obstacle_collision_rate, m.wall_collision_rate) == (0.5, 0.25, 0.0)
+    pooled = summarize_seeds([m, cell_metrics(outcomes[2:])])
+    assert pooled.uav_collision_rate == pytest.approx(2 / 6)
+
+
+def test_cell_metrics_crash_causes_not_recorded_are_nan_not_zero():
+    m = cell_metrics([_outcome(success=False, crashed=2)])  # an outcome saved before causes were recorded
+    assert math.isnan(m.uav_collision_rate) and math.isnan(m.wall_collision_rate)
+    assert math.isnan(summarize_seeds([m]).uav_collision_rate)
+
+
 def test_cell_metrics_time_to_capture_is_nan_without_captures():
     m = cell_metrics([_outcome(success=False, timeout=True)] * 3)
     assert m.success_rate == 0.0

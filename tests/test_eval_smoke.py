@@ -34,3 +34,24 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     again = reproduce(profile, tmp_path, progress=False, log=None)
     assert all(s.cached for s in again.stages)  # nothing is recomputed
     assert json.dumps(again.rows) == json.dumps(first.rows)  # NaN-aware
+
+    # benchmarks/publish_run.py keeps the report and loadable small artefacts, not the bulky ones
+    import importlib.util
+    from pathlib import Path
+
+    from mmots.policies import load_policy
+
+    spec = importlib.util.spec_from_file_location(
+        "publish_run", Path(__file__).parents[1] / "benchmarks" / "publish_run.py"
+    )
+    publish_run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(publish_run)
+    out = tmp_path / "published"
+    assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 0
+    assert (out / "table2.md").read_text() == (tmp_path / "table2.md").read_text()
+    assert all((out / f"{name}.png").is_file() for name in FIGURES)
+    assert not list(out.rglob("*.arrow")) and not list(out.rglob("checkpoints"))
+    for kind, rel in (("dt", "model"), ("bc", "model"), ("sac", "run")):
+        (stage,) = (out / "stages").glob(f"{kind}-*")
+        assert load_policy(f"{kind}:{stage / rel}").name
+    assert publish_run.main(["--run", str(tmp_path / "nothing"), "--out", str(out)]) == 2

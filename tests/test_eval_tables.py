@@ -116,3 +116,39 @@ def test_episode_csv_without_return_column_is_rejected(tmp_path):
     bad.write_text("episode,length\n0,3\n")
     with pytest.raises(ValueError, match="return"):
         fig4_sac_returns([bad], tmp_path / "fig4.png")
+
+
+def test_crash_cause_table_pools_runs_and_marks_unrecorded_causes(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    from mmots.eval.grid import CellResult, Grid, GridResult
+    from mmots.eval.protocol import Protocol
+
+    spec = importlib.util.spec_from_file_location(
+        "crash_causes", Path(__file__).parents[1] / "benchmarks" / "crash_causes.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def grid_dir(name, causes):
+        crashed = [2 if c is None else sum(c.values()) for c in causes]
+        outs = [
+            EpisodeOutcome(i, 2, k == 0, 10, 0.5, k, False, 9.0, crash_causes=c)
+            for i, (k, c) in enumerate(zip(crashed, causes))
+        ]
+        cell = CellResult(8.0, 2, cell_metrics(outs), outs)
+        res = GridResult("dt", Grid((8.0,), (2,), Protocol(episodes=len(outs))), 0, [cell])
+        return str(res.save(tmp_path / name))
+
+    uav, wall = {"uav": 2, "obstacle": 0, "wall": 0}, {"uav": 0, "obstacle": 0, "wall": 2}
+    ok = {"uav": 0, "obstacle": 0, "wall": 0}
+    a, b = grid_dir("a", [uav, uav, ok, ok]), grid_dir("b", [wall, ok, ok, ok])
+    out = tmp_path / "causes.md"
+    assert mod.main(["--evals", a, b, "--out", str(out)]) == 0
+    (line,) = [row for row in out.read_text().splitlines() if row.startswith("| dt")]
+    assert line == "| dt | avoid | 8 | 2 | 8 | 62.5 | 37.5 | 25.0 | 0.0 | 12.5 |"
+    old = grid_dir("old", [None, None])  # outcomes saved before causes were recorded
+    assert mod.main(["--evals", old, "--out", str(out)]) == 0
+    assert "| — | — | — |" in out.read_text()
+    assert mod.main(["--evals", str(tmp_path / "missing")]) == 2

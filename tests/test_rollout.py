@@ -57,6 +57,23 @@ def test_outcomes_capture_and_timeout():
     assert recs[1].min_separation == 200.0
 
 
+def test_records_say_what_each_crashed_pursuer_hit_and_the_grid_counts_it():
+    from mmots.eval.grid import outcome_from_record
+
+    cfg = ArenaConfig(n_pursuers=3, obstacles="empty", evader="static", mode="game", max_steps=30)
+    start = {
+        "pursuer_0": [0.0, 0.0, 0.0],  # flies head-on into pursuer_1
+        "pursuer_1": [7.5, 0.0, np.pi],
+        "pursuer_2": [298.5, 100.0, 0.0],  # into the east wall
+        "evader_0": [0.0, 150.0, 0.0],
+    }
+    (rec,) = run_episodes(cfg, ConstantPolicy((1.0, 0.0)), [0], options={"start": start})
+    assert rec.outcome == "pursuers_crashed"
+    assert rec.collided_with == {"pursuer_0": "uav", "pursuer_1": "uav", "pursuer_2": "wall", "evader_0": ""}
+    outcome = outcome_from_record(rec, cfg.dt)
+    assert outcome.crash_causes == {"uav": 2, "obstacle": 0, "wall": 1}
+
+
 def test_train_mode_records_captures_per_pursuer():
     cfg = ArenaConfig(n_pursuers=2, n_evaders=2, mode="train", max_steps=300)
     (rec,) = run_episodes(cfg, load_policy("scripted"), [0])

@@ -58,7 +58,8 @@ is left out is flown by the ``evader`` behaviour (``static``, ``avoid``, ``flee`
 
 **Infos.** ``infos[agent]``: ``position`` (m, ``float64 [2]``), ``heading`` (rad), ``speed`` (m/s),
 ``yaw_rate`` (rad/s), ``clearance`` (m), ``target`` (agent id), ``target_distance`` (m), ``captured`` and
-``collided`` (events of this step), ``captures`` (count so far), ``action`` (the clipped action applied this
+``collided`` (events of this step), ``collided_with`` (what a colliding UAV came within ``safe_distance`` of:
+``"uav"``, ``"wall"`` or ``"obstacle"``, the nearest one; ``""`` without a collision), ``captures`` (count so far), ``action`` (the clipped action applied this
 step), ``role``; evaders also get ``pursuer_positions`` (``[k, 2]``, the living pursuers: the paper's radar).
 
 **Arguments.** The fields of :class:`mmots.envs.ArenaConfig` as keyword arguments (or ``config=``). Start states:
@@ -74,7 +75,8 @@ Fig. 6 starts fit; its 3-D dynamics are reduced to the fixed-altitude unicycle a
 Gazebo scene is unknown, so a layout is shipped (``obstacle_layouts/default.json``); clearance is computed
 exactly instead of from the 15-degree beams; pursuer-evader proximity is a capture, not a collision.
 
-**Version history.** v0: first release.
+**Version history.** v0: first release; the ``collided_with`` info key was added later without changing the
+dynamics, rewards or observations.
 """
 
 from __future__ import annotations
@@ -412,7 +414,8 @@ class PursuitEvasionEnv(ParallelEnv):
                     term[:] = True
         trunc = ~term if self.num_steps >= cfg.max_steps else np.zeros(m, dtype=bool)
 
-        obs, infos = self._observe(live_rows, captured_by | evader_captured, collided, clearance, tgt)
+        causes = self._collision_causes(collided, clearance) if collided.any() else None
+        obs, infos = self._observe(live_rows, captured_by | evader_captured, collided, clearance, tgt, causes)
         names = self.possible_agents
         live = live_rows.tolist()
         rew_l, term_l, trunc_l = rewards.tolist(), term.tolist(), trunc.tolist()
@@ -470,6 +473,27 @@ class PursuitEvasionEnv(ParallelEnv):
             tgt[n_p:] = pu_alive[(dx * dx + dy * dy).argmin(axis=1)]
         return tgt
 
+    def _collision_causes(self, collided: np.ndarray, clearance: np.ndarray) -> list[str]:
+        """What each colliding UAV came too close to: ``"uav"``, ``"wall"`` or ``"obstacle"`` (``""`` if none).
+
+        The nearest surface decides: a UAV body when the clearance is below the static clearance, else
+        the site wall or an obstacle, whichever is nearer (computed only on steps with a collision).
+        """
+        world = self.world
+        assert world is not None
+        causes = [""] * len(collided)
+        rows = np.nonzero(collided)[0]
+        xy = world.pos[rows]
+        static = world.point_clearance(xy)
+        hw, hh = world.scene.half_width, world.scene.half_height
+        wall = np.minimum(np.minimum(xy[:, 0] + hw, hw - xy[:, 0]), np.minimum(xy[:, 1] + hh, hh - xy[:, 1]))
+        for k, i in enumerate(rows.tolist()):
+            if clearance[i] < static[k]:
+                causes[i] = "uav"
+            else:
+                causes[i] = "wall" if wall[k] <= static[k] else "obstacle"
+        return causes
+
     def _observe(
         self,
         rows: np.ndarray,
@@ -477,6 +501,7 @@ class PursuitEvasionEnv(ParallelEnv):
         collided: np.ndarray,
         clearance: np.ndarray | None = None,
         tgt: np.ndarray | None = None,
+        causes: list[str] | None = None,
     ):
         world = self.world
         assert world is not None
@@ -497,8 +522,8 @@ class PursuitEvasionEnv(ParallelEnv):
         else:  # a pursuer removed this very step keeps its last reading
             if seen.any():
                 mat[seen, :24] = world.lidar(rows[seen])
-            for k in np.nonzero(~seen)[0]:
-                mat[k, :24] = self._last_obs[names[rows[k]]][:24]
+            for j in np.nonzero(~seen)[0]:
+                mat[j, :24] = self._last_obs[names[rows[j]]][:24]
         mat[:, 24] = np.hypot(delta[:, 0], delta[:, 1])
         mat[:, 25] = mat[:, :24].min(axis=1)
         mat[:, 26] = heading[rows]
@@ -531,6 +556,7 @@ class PursuitEvasionEnv(ParallelEnv):
                 "target_distance": dist_l[k],
                 "captured": cap_l[k],
                 "collided": col_l[k],
+                "collided_with": causes[i] if causes is not None else "",
                 "captures": n_cap[k],
                 "action": acts[k],
                 "role": "pursuer" if i < self.n_p else "evader",

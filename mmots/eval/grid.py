@@ -24,11 +24,11 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.io import atomic_write_bytes, atomic_write_json, atomic_write_text
-from mmots.eval.metrics import CellMetrics, EpisodeOutcome, cell_metrics
+from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol
 from mmots.policies import Policy, load_policy
 from mmots.rollout import EpisodeRecord, run_episodes
@@ -169,7 +169,7 @@ class GridResult:
                 CellResult(
                     key[0],
                     key[1],
-                    CellMetrics(**{k: r[k] for k in names}),
+                    CellMetrics(**{k: r[k] for k in names if k in r}),
                     outcomes.get(key, []),
                     samples.get(key),
                     float(r.get("seconds", math.nan)),
@@ -196,6 +196,10 @@ def outcome_from_record(record: EpisodeRecord, dt_s: float) -> EpisodeOutcome:
         min_separation_m=float(record.min_separation),
         evader_crashed=record.outcome == "evader_crashed",
         returns={a: float(v) for a, v in record.returns.items()},
+        crash_causes={
+            kind: sum(record.collided_with.get(a) == kind for a in pursuers if record.collided[a])
+            for kind in CRASH_CAUSES
+        },
     )
 
 
@@ -269,7 +273,9 @@ def evaluate_grid(
     """
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
-    key = name or (policy.split(":", 1)[0] if isinstance(policy, str) else getattr(policy, "name", "policy"))
+    key = name or (
+        policy.split(":", 1)[0] if isinstance(policy, str) else cast(str, getattr(policy, "name", "policy"))
+    )
     keep = {(float(cd), int(n)) for cd, n in sample_cells}
     ident = {
         "policy": policy if isinstance(policy, str) else key,

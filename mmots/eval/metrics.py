@@ -18,6 +18,8 @@ import numpy as np
 
 #: two-sided 95 % normal quantile, Phi^-1(0.975)
 Z_95 = 1.959963984540054
+#: what a crashed pursuer can have hit (the environment's ``collided_with`` info)
+CRASH_CAUSES = ("uav", "obstacle", "wall")
 
 
 def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
@@ -61,6 +63,8 @@ class EpisodeOutcome:
     min_separation_m: float  #: smallest pursuer-evader centroid distance over the episode (m)
     evader_crashed: bool = False  #: the evader collided (ends the episode without a capture)
     returns: Mapping[str, float] = field(default_factory=dict)  #: episode return of every agent
+    crash_causes: Mapping[str, int] | None = None
+    """crashed pursuers by what they hit: ``{"uav": k, "wall": k, "obstacle": k}`` (None: not recorded)"""
 
     @property
     def all_crashed(self) -> bool:
@@ -91,6 +95,10 @@ class CellMetrics:
     evader_crash_rate: float
     mean_min_separation_m: float  #: mean over episodes of the smallest pursuer-evader distance (m)
     min_separation_m: float  #: the smallest pursuer-evader distance of any episode (m)
+    uav_collision_rate: float = math.nan
+    """fraction of episodes in which a pursuer crashed into another UAV (NaN: causes not recorded)"""
+    obstacle_collision_rate: float = math.nan  #: ... into an obstacle
+    wall_collision_rate: float = math.nan  #: ... into the site wall
 
     def as_dict(self) -> dict[str, float | int]:
         return asdict(self)
@@ -128,6 +136,15 @@ def cell_metrics(outcomes: Sequence[EpisodeOutcome]) -> CellMetrics:
         evader_crash_rate=sum(o.evader_crashed for o in outcomes) / n,
         mean_min_separation_m=_nanmean(seps),
         min_separation_m=float(np.nanmin(seps)) if not np.all(np.isnan(seps)) else math.nan,
+        **{f"{kind}_collision_rate": _cause_rate(outcomes, kind) for kind in CRASH_CAUSES},
+    )
+
+
+def _cause_rate(outcomes: Sequence[EpisodeOutcome], kind: str) -> float:
+    if any(o.crash_causes is None for o in outcomes):
+        return math.nan
+    return sum(bool(o.crash_causes.get(kind, 0)) for o in outcomes if o.crash_causes is not None) / len(
+        outcomes
     )
 
 
@@ -145,6 +162,8 @@ class SeedSummary:
     mean_time_to_capture_s: float  #: over all successful episodes of all seeds
     collision_rate: float  #: pooled
     timeout_rate: float  #: pooled
+    uav_collision_rate: float = math.nan
+    """pooled fraction of episodes in which a pursuer crashed into another UAV (NaN: not recorded)"""
 
     def as_dict(self) -> dict[str, float | int]:
         return asdict(self)
@@ -180,4 +199,5 @@ def summarize_seeds(cells: Sequence[CellMetrics]) -> SeedSummary:
         mean_time_to_capture_s=mean_ttc,
         collision_rate=sum(c.collision_rate * c.episodes for c in cells) / n,
         timeout_rate=sum(c.timeout_rate * c.episodes for c in cells) / n,
+        uav_collision_rate=sum(float(c.uav_collision_rate) * c.episodes for c in cells) / n,
     )

@@ -54,7 +54,7 @@ def summarize_rows(rows: Sequence[Mapping[str, Any]]) -> dict[tuple, dict[str, S
     groups: dict[tuple, dict[str, list[CellMetrics]]] = {}
     for row in rows:
         key = (row["evader"], row["start"], float(row["capture_distance_m"]), int(row["n_pursuers"]))
-        cell = CellMetrics(**{f: row[f] for f in _CELL_FIELDS})
+        cell = CellMetrics(**{f: row[f] for f in _CELL_FIELDS if f in row})  # older rows lack new fields
         groups.setdefault(key, {}).setdefault(row["policy"], []).append(cell)
     evader_rank = {"avoid": 0, "flee": 1, "static": 2}
     ordered = sorted(groups, key=lambda k: (evader_rank.get(k[0], 9), k[0], k[1], k[2], k[3]))
@@ -123,6 +123,7 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
         "time_to_capture_s",
         "collision_rate_pct",
         "timeout_rate_pct",
+        "uav_collision_rate_pct",
     )
     head += [f"{p}_{s}" for p in policies for s in stats]
     buf = io.StringIO()
@@ -146,6 +147,7 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
                 "" if math.isnan(s.mean_time_to_capture_s) else round(s.mean_time_to_capture_s, 2),
                 round(100 * s.collision_rate, 2),
                 round(100 * s.timeout_rate, 2),
+                "" if math.isnan(s.uav_collision_rate) else round(100 * s.uav_collision_rate, 2),
             ]
         w.writerow(line)
     return buf.getvalue()

@@ -1,0 +1,65 @@
+"""What the crashed pursuers hit: a Markdown table from ``mmots evaluate`` runs (one directory per run).
+
+    python benchmarks/crash_causes.py --evals runs/diag/dt_seed0 runs/diag/dt_seed1 ... --out crash_causes.md
+
+For every policy x evader x capture distance x team size, pooled over the runs given (e.g. the pipeline
+seeds): the success rate, the share of episodes in which some pursuer crashed, and the share in which some
+pursuer crashed into another UAV (its teammate: pursuer-evader closeness is a capture, never a collision),
+into an obstacle, into the site wall. Causes come from the environment's ``collided_with`` info; grids
+evaluated before it existed show "—".
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+from mmots.eval.grid import GridResult
+from mmots.eval.metrics import CRASH_CAUSES
+
+
+def crash_table(results: list[GridResult]) -> str:
+    """The Markdown table of the pooled crash causes of ``results``."""
+    pooled: dict[tuple, list] = defaultdict(list)
+    for res in results:
+        for cell in res.cells:
+            key = (res.policy, res.grid.protocol.evader, cell.capture_distance_m, cell.n_pursuers)
+            pooled[key].extend(cell.outcomes)
+    head = ["policy", "evader", "capture distance (m)", "pursuers", "episodes", "success %", "any crash %"]
+    head += [f"crash into {kind} %" for kind in CRASH_CAUSES]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for (policy, evader, cd, n), outs in sorted(pooled.items()):
+        k = len(outs)
+        row = [policy, evader, f"{cd:g}", str(n), str(k)]
+        row.append(f"{100 * sum(o.success for o in outs) / k:.1f}")
+        row.append(f"{100 * sum(o.pursuers_crashed > 0 for o in outs) / k:.1f}")
+        for kind in CRASH_CAUSES:
+            if any(o.crash_causes is None for o in outs):
+                row.append("—")
+            else:
+                row.append(f"{100 * sum(bool(o.crash_causes.get(kind)) for o in outs) / k:.1f}")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--evals", nargs="+", required=True, help="output directories of `mmots evaluate`")
+    p.add_argument("--out", default=None, help="Markdown file to write (default: print)")
+    args = p.parse_args(argv)
+    missing = [d for d in args.evals if not (Path(d) / "cells.json").is_file()]
+    if missing:
+        print(f"crash_causes: evals: no cells.json in {', '.join(missing)}", file=sys.stderr)
+        return 2
+    text = crash_table([GridResult.load(d) for d in args.evals])
+    if args.out:
+        Path(args.out).write_text(text)
+    else:
+        print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
