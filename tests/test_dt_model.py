@@ -99,6 +99,17 @@ def test_saved_model_describes_itself_to_plain_from_pretrained(model, tmp_path):
     torch.testing.assert_close(predict(plain, x), predict(model, x), rtol=0, atol=0)
 
 
+def test_load_model_is_quiet_and_leaves_transformers_progress_bars_as_they_were(model, tmp_path, capfd):
+    from transformers.utils import logging as hf_logging
+
+    model.save_pretrained(tmp_path)
+    capfd.readouterr()
+    loaded = load_model(tmp_path)
+    assert capfd.readouterr().err == ""  # no "Loading weights" bar in every evaluation worker
+    assert hf_logging.is_progress_bar_enabled()
+    torch.testing.assert_close(predict(loaded, inputs(6)), predict(model, inputs(6)), rtol=0, atol=0)
+
+
 def test_loading_a_directory_without_a_model_raises(tmp_path):
     with pytest.raises(ValueError, match="config.json"):
         load_model(tmp_path)

@@ -132,7 +132,16 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> Decision
     path = Path(path)
     if not (path / "config.json").is_file():
         raise ValueError(f"model: {str(path)!r} is not a saved model directory (no config.json)")
-    model = DecisionTransformerModel.from_pretrained(str(path))
+    from transformers.utils import logging as hf_logging
+
+    # A tiny local model: transformers' per-load "Loading weights" bar would only clutter every worker's output.
+    bar_was_on = hf_logging.is_progress_bar_enabled()
+    hf_logging.disable_progress_bar()
+    try:
+        model = DecisionTransformerModel.from_pretrained(str(path))
+    finally:
+        if bar_was_on:
+            hf_logging.enable_progress_bar()
     model_meta(model)
     if model.config.state_dim != OBS_DIM or model.config.act_dim != ACT_DIM:
         raise ValueError(
