@@ -55,3 +55,28 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
         (stage,) = (out / "stages").glob(f"{kind}-*")
         assert load_policy(f"{kind}:{stage / rel}").name
     assert publish_run.main(["--run", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+
+
+def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_same_grid(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "ablation", Path(__file__).parents[1] / "benchmarks" / "ablation_shared_target.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    prof = mod.shared_target_profile("smoke", (0,))
+    base = get_profile("smoke")
+    assert prof.grid(0).to_dict() == base.grid(0).to_dict()  # the same evaluation episodes
+    assert prof.dt == base.dt and prof.data == base.data
+
+    assert mod.main(["--base", "smoke", "--seeds", "0", "--out", str(tmp_path), "--quiet"]) == 0
+    (sac,) = (tmp_path / "stages").glob("sac-*")
+    assert json.loads((sac / "run" / "config.json").read_text())["arena"]["n_evaders"] == 1
+    (data,) = (tmp_path / "stages").glob("data-*")
+    assert json.loads((data / "dataset" / "manifest.json").read_text())["config"]["env"]["n_evaders"] == 1
+    with open(tmp_path / "table2.csv", newline="") as f:
+        head = next(csv.reader(f))
+    assert "dt_mean_pct" in head and "sac_mean_pct" in head and "bc_mean_pct" not in head
+    assert mod.main(["--base", "nope", "--out", str(tmp_path)]) == 2
