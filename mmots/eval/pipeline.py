@@ -40,7 +40,7 @@ from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, _worker_init, evaluat
 from mmots.eval.io import atomic_write_json, atomic_write_text
 from mmots.eval.protocol import EVADERS, Protocol
 from mmots.eval.stages import StageFn, StageRun, load_stage, run_stage
-from mmots.eval.tables import write_table2
+from mmots.eval.tables import policy_label, write_table2
 
 POLICIES = ("dt", "bc", "sac", "scripted")
 #: which training stages a policy's evaluation needs
@@ -470,7 +470,7 @@ def write_report(
     featured = _featured(results, prof)
     if featured is not None:
         cell = featured.cell(*FIGURE_CELL) if FIGURE_CELL in _cells(featured) else featured.cells[-1]
-        label = f"{featured.policy}, {cell.capture_distance_m:g} m, {cell.n_pursuers} pursuers, seed {featured.pipeline_seed}"
+        label = f"{policy_label(featured.policy)}, {cell.capture_distance_m:g} m, {cell.n_pursuers} pursuers, seed {featured.pipeline_seed}"
         if cell.sample is not None:
             files["fig6"] = figures.fig6_trajectory(
                 cell.sample,
