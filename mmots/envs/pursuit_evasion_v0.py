@@ -59,8 +59,8 @@ is left out is flown by the ``evader`` behaviour (``static``, ``avoid``, ``flee`
 **Infos.** ``infos[agent]``: ``position`` (m, ``float64 [2]``), ``heading`` (rad), ``speed`` (m/s),
 ``yaw_rate`` (rad/s), ``clearance`` (m), ``target`` (agent id), ``target_distance`` (m), ``captured`` and
 ``collided`` (events of this step), ``collided_with`` (what a colliding UAV came within ``safe_distance`` of:
-``"uav"``, ``"wall"`` or ``"obstacle"``, the nearest one; ``""`` without a collision), ``captures`` (count so far), ``action`` (the clipped action applied this
-step), ``role``; evaders also get ``pursuer_positions`` (``[k, 2]``, the living pursuers: the paper's radar).
+``"uav"``, ``"wall"`` or ``"obstacle"``, the nearest one; ``""`` without a collision), ``captures`` (count so
+far), ``action`` (the clipped action applied this step), ``role``; evaders also get ``pursuer_positions`` (``[k, 2]``, the living pursuers: the paper's radar).
 
 **Arguments.** The fields of :class:`mmots.envs.ArenaConfig` as keyword arguments (or ``config=``). Start states:
 ``reset(seed, options={"start": {agent: [x, y, heading], ...}})`` places agents exactly (every agent must be
