@@ -171,8 +171,8 @@ PROFILES: dict[str, Profile] = {
         extra_episodes=2,
         workers=1,
     ),
-    # A real but small run (<= 10 min on an idle 2-core machine, estimated; not yet measured there): one
-    # seed, 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
+    # A real but small run (<= 10 min; 228 s and 250 s measured on the idle 2-core machine): one seed,
+    # 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
     "quick": Profile(
         name="quick",
         seeds=(0,),
@@ -186,9 +186,10 @@ PROFILES: dict[str, Profile] = {
         extra_evaders=("flee",),
         extra_episodes=10,
     ),
-    # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h). Stage 1 gets the
-    # 100k joint steps of results/stage1/config.json (about 23 min per seed at 72 joint steps/s), stage 2
-    # the paper's 5000 iterations; collection and the SAC hyper-parameters are those packages' defaults.
+    # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h; 3,722 s measured with
+    # --workers 3 on the 2-core machine, results/run.json). Stage 1 gets the 100k joint steps of
+    # results/stage1/config.json, stage 2 the paper's 5000 iterations; collection and the SAC
+    # hyper-parameters are those packages' defaults.
     "full": Profile(name="full", sac={"timesteps": 100_000}),
 }
 
