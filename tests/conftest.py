@@ -1,6 +1,10 @@
 """Shared test settings: offline Hugging Face libraries, one torch thread, small arenas."""
 
+import importlib.util
 import os
+from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
@@ -13,3 +17,18 @@ try:
     torch.set_num_threads(1)
 except ImportError:  # pragma: no cover
     pass
+
+
+@pytest.fixture
+def load_benchmark():
+    """``load_benchmark("publish_run")``: a script of ``benchmarks/`` imported as a module (not a package)."""
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(
+            name, Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
+        )
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    return load

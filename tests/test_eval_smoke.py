@@ -10,7 +10,7 @@ from mmots.eval.pipeline import get_profile, reproduce
 FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
 
 
-def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_path):
+def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_path, load_benchmark):
     profile = get_profile("smoke")
     first = reproduce(profile, tmp_path, progress=False, log=None)
 
@@ -36,16 +36,9 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert json.dumps(again.rows) == json.dumps(first.rows)  # NaN-aware
 
     # benchmarks/publish_run.py keeps the report and loadable small artefacts, not the bulky ones
-    import importlib.util
-    from pathlib import Path
-
     from mmots.policies import load_policy
 
-    spec = importlib.util.spec_from_file_location(
-        "publish_run", Path(__file__).parents[1] / "benchmarks" / "publish_run.py"
-    )
-    publish_run = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(publish_run)
+    publish_run = load_benchmark("publish_run")
     out = tmp_path / "published"
     assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 0
     assert (out / "table2.md").read_text() == (tmp_path / "table2.md").read_text()
@@ -57,15 +50,10 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert publish_run.main(["--run", str(tmp_path / "nothing"), "--out", str(out)]) == 2
 
 
-def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_same_grid(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location(
-        "ablation", Path(__file__).parents[1] / "benchmarks" / "ablation_shared_target.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_same_grid(
+    tmp_path, load_benchmark
+):
+    mod = load_benchmark("ablation_shared_target")
     prof = mod.shared_target_profile("smoke", (0,))
     base = get_profile("smoke")
     assert prof.grid(0).to_dict() == base.grid(0).to_dict()  # the same evaluation episodes

@@ -118,18 +118,11 @@ def test_episode_csv_without_return_column_is_rejected(tmp_path):
         fig4_sac_returns([bad], tmp_path / "fig4.png")
 
 
-def test_crash_cause_table_pools_runs_and_marks_unrecorded_causes(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
+def test_crash_cause_table_pools_runs_and_marks_unrecorded_causes(tmp_path, load_benchmark):
     from mmots.eval.grid import CellResult, Grid, GridResult
     from mmots.eval.protocol import Protocol
 
-    spec = importlib.util.spec_from_file_location(
-        "crash_causes", Path(__file__).parents[1] / "benchmarks" / "crash_causes.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_benchmark("crash_causes")
 
     def grid_dir(name, causes):
         crashed = [2 if c is None else sum(c.values()) for c in causes]
