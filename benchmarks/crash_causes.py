@@ -12,12 +12,13 @@ evaluated before it existed show "—".
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections import defaultdict
 from pathlib import Path
 
 from mmots.eval.grid import GridResult
-from mmots.eval.metrics import CRASH_CAUSES
+from mmots.eval.metrics import CRASH_CAUSES, cell_metrics
 
 
 def crash_table(results: list[GridResult]) -> str:
@@ -31,15 +32,12 @@ def crash_table(results: list[GridResult]) -> str:
     head += [f"crash into {kind} %" for kind in CRASH_CAUSES]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (policy, evader, cd, n), outs in sorted(pooled.items()):
-        k = len(outs)
-        row = [policy, evader, f"{cd:g}", str(n), str(k)]
-        row.append(f"{100 * sum(o.success for o in outs) / k:.1f}")
-        row.append(f"{100 * sum(o.pursuers_crashed > 0 for o in outs) / k:.1f}")
-        for kind in CRASH_CAUSES:
-            if any(o.crash_causes is None for o in outs):
-                row.append("—")
-            else:
-                row.append(f"{100 * sum(bool(o.crash_causes.get(kind)) for o in outs) / k:.1f}")
+        m = cell_metrics(outs)  # the metrics of the pooled episodes: one definition of every rate
+        rates = [m.success_rate, m.collision_rate] + [
+            getattr(m, f"{kind}_collision_rate") for kind in CRASH_CAUSES
+        ]
+        row = [policy, evader, f"{cd:g}", str(n), str(m.episodes)]
+        row += ["—" if math.isnan(r) else f"{100 * r:.1f}" for r in rates]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
