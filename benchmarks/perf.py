@@ -35,9 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="results/perf.json", help="JSON output path")
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    import torch
+    from mmots._util import set_torch_threads
 
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     results: dict[str, float] = {}
     timing: dict[str, float] = {}
     for name in args.sections.split(","):

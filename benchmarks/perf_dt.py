@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from transformers import PrinterCallback, TrainerCallback, set_seed
 
+from mmots._util import set_torch_threads
 from mmots.dt.collator import WindowDataset
 from mmots.dt.config import DTConfig
 from mmots.dt.model import ModelMeta, build_model
@@ -224,7 +225,7 @@ def sizing(steps: int = 5, slots: int = 400) -> list[dict[str, float]]:
 def run(quick: bool = False, threads: int | None = 1) -> dict:
     """Run both measurements; returns a JSON-serialisable dict (``quick``: fewer steps, a few seconds)."""
     if threads is not None:
-        torch.set_num_threads(threads)
+        set_torch_threads(threads)
     config = DTConfig(seed=0)
     table, stats = synthetic_table(n_episodes=12, n_pursuers=2, length=(200, 400), seed=0)
     source = resolve_dataset(table, **stats)

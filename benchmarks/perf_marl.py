@@ -23,8 +23,6 @@ from __future__ import annotations
 import statistics
 import time
 
-import torch
-
 
 def _settings(quick: bool) -> tuple[dict, int, int]:
     from mmots.marl import DEFAULT_SAC_KWARGS
@@ -39,12 +37,13 @@ def run(quick: bool = False) -> dict[str, float]:
     """Measure and return ``{metric: value}`` (see the module docstring)."""
     from stable_baselines3 import SAC
 
+    from mmots._util import set_torch_threads
     from mmots.envs import SingleAgentView, pursuit_evasion_v0
     from mmots.marl import MultiAgentSAC
     from mmots.marl.normalize import normalizer_policy_kwargs, scaling_from_space
     from mmots.policies import ConstantPolicy
 
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     kw, steps, rounds = _settings(quick)
     arena = {"mode": "train", "n_pursuers": 2, "n_evaders": 2}
 

@@ -12,8 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 
-import torch
-
+from mmots._util import set_torch_threads
 from mmots.marl import SACPolicy, TrainSACConfig, train_sac
 from mmots.marl.report import check_flight
 
@@ -25,7 +24,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true")
     args = p.parse_args()
-    torch.set_num_threads(1)
+    set_torch_threads(1)
 
     # the paper's stage-1 setting (2 pursuers, 2 static evaders, train mode) with Table 1's SAC
     # hyper-parameters; only the budget and the warm-up are changed for a short demo

@@ -6,17 +6,14 @@ from pathlib import Path
 
 import pytest
 
+from mmots._util import set_torch_threads
+
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-try:
-    import torch
-
-    torch.set_num_threads(1)
-except ImportError:  # pragma: no cover
-    pass
+set_torch_threads(1)  # every test module runs with one torch thread (the one place that sets it)
 
 
 @pytest.fixture

@@ -15,6 +15,7 @@ import datasets
 import numpy as np
 import pytest
 
+from mmots import _fs
 from mmots.data import (
     IntegrityError,
     content_sha256,
@@ -88,14 +89,15 @@ def test_a_directory_that_is_not_a_dataset_is_never_replaced(tmp_path):
     assert (tmp_path / "ds" / "precious.txt").read_text() == "keep me"
 
 
-@pytest.mark.parametrize("stage", ["render_card", "write_json_atomic"])
+@pytest.mark.parametrize("stage", ["render_card", "atomic_write_json"])
 def test_save_interrupted_by_an_exception_leaves_the_previous_dataset(tmp_path, monkeypatch, stage):
     _, m0 = _save(tmp_path / "ds", seed=0)
 
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(data_io, stage, boom)
+    # the card is rendered by mmots.data.io, the manifest written by mmots._fs (last)
+    monkeypatch.setattr(data_io if stage == "render_card" else _fs, stage, boom)
     with pytest.raises(RuntimeError, match="disk full"):
         _save(tmp_path / "ds", seed=1, overwrite=True)
     assert content_sha256(load_dataset(tmp_path / "ds")) == m0["content_sha256"]
@@ -107,10 +109,10 @@ _KILL_SCRIPT = textwrap.dedent(
     import sys, time
     from pathlib import Path
     import numpy as np
-    from mmots.data import io as data_io, rows_to_dataset, save_dataset
+    from mmots import _fs
+    from mmots.data import rows_to_dataset, save_dataset
     from mmots.data.testing import synthetic_rows
     path, stage, ready = Path(sys.argv[1]), sys.argv[2], Path(sys.argv[3])
-    real = {"save_to_disk": None, "write_json_atomic": data_io.write_json_atomic}
 
     def hang():
         ready.write_text("x")
@@ -125,17 +127,17 @@ _KILL_SCRIPT = textwrap.dedent(
             hang()
         datasets.Dataset.save_to_disk = slow_save
     else:
-        def slow_manifest(p, obj):
+        def slow_manifest(p, obj, **k):
             Path(p).write_text('{"format": "mmots-dataset", "rows": ')  # torn write
             hang()
-        data_io.write_json_atomic = slow_manifest
+        _fs.atomic_write_json = slow_manifest
     ds = rows_to_dataset(synthetic_rows(3, seed=1))
     save_dataset(ds, path, overwrite=True)
     """
 )
 
 
-@pytest.mark.parametrize("stage", ["save_to_disk", "write_json_atomic"])
+@pytest.mark.parametrize("stage", ["save_to_disk", "atomic_write_json"])
 def test_save_killed_midway_leaves_the_previous_dataset_readable(tmp_path, stage):
     _, m0 = _save(tmp_path / "ds", seed=0)
     ready = tmp_path / "ready"
@@ -220,7 +222,7 @@ def test_a_table_failing_integrity_is_never_written(tmp_path):
 
 def test_overwrite_without_atomic_exchange_falls_back_to_two_renames(tmp_path, monkeypatch):
     _save(tmp_path / "ds", seed=0)
-    monkeypatch.setattr(data_io, "_exchange", lambda a, b: False)  # e.g. macOS, or an old kernel
+    monkeypatch.setattr(_fs, "_exchange", lambda a, b: False)  # e.g. macOS, or an old kernel
     _, m1 = _save(tmp_path / "ds", seed=1, overwrite=True)
     assert content_sha256(load_dataset(tmp_path / "ds")) == m1["content_sha256"]
     assert [p.name for p in tmp_path.iterdir()] == ["ds"]

@@ -9,8 +9,6 @@ import torch
 
 from mmots.dt.collator import Trajectories, WindowCollator
 
-torch.set_num_threads(1)
-
 OBS_MEAN = np.full(28, 1.0, dtype=np.float32)
 OBS_STD = np.full(28, 2.0, dtype=np.float32)
 SCALE = 10.0

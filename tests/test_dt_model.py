@@ -10,7 +10,6 @@ from transformers import DecisionTransformerModel
 from mmots.dt.config import DTConfig
 from mmots.dt.model import ModelMeta, build_model, load_model, model_meta
 
-torch.set_num_threads(1)
 K = 6
 
 

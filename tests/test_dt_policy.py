@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from mmots.dt.config import DTConfig
 from mmots.dt.policy import BCPolicy, DecisionTransformerPolicy
 from mmots.dt.synthetic import synthetic_table
 from mmots.dt.train import train_bc, train_dt
 from mmots.policies import load_policy
-
-torch.set_num_threads(1)
 
 K = 4
 TINY = DTConfig(

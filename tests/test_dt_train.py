@@ -12,8 +12,6 @@ from mmots.dt.config import DTConfig
 from mmots.dt.synthetic import synthetic_table
 from mmots.dt.train import action_mse, train_bc, train_dt
 
-torch.set_num_threads(1)
-
 TINY = DTConfig(
     context_length=4,
     hidden_size=32,

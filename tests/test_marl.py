@@ -23,8 +23,6 @@ from mmots.marl import (
 )
 from mmots.marl.normalize import ObsNormalizer, read_normalization, scaling_from_space
 
-torch.set_num_threads(1)
-
 TINY = {
     "learning_starts": 20,
     "batch_size": 16,

@@ -27,8 +27,6 @@ from mmots.marl import (
 )
 from mmots.marl.checkpoint import list_checkpoints
 
-torch.set_num_threads(1)
-
 TINY = {
     "learning_starts": 20,
     "batch_size": 16,
@@ -88,7 +86,7 @@ def test_split_run_resumed_in_a_new_process_equals_a_straight_run(tmp_path):
     straight = train_sac(tiny_config(), tmp_path / "straight")
     split = tmp_path / "split"
     common = f"""
-        import torch; torch.set_num_threads(1)
+        from mmots._util import set_torch_threads; set_torch_threads(1)
         from mmots.marl import TrainSACConfig, train_sac
         cfg = TrainSACConfig(arena={ARENA!r}, sac={TINY!r}, seed=5, checkpoint_every=1, progress_bar=False,
                              episodes=EPISODES)

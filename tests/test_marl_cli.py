@@ -5,12 +5,9 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import torch
 
 from mmots.cli import main
 from mmots.policies import load_policy
-
-torch.set_num_threads(1)
 
 TINY_YAML = """\
 seed: 3

@@ -44,8 +44,8 @@ from typing import Any
 import datasets
 import numpy as np
 
+from mmots._fs import tree_sha256
 from mmots._util import torch_threads
-from mmots.data.hashing import tree_sha256
 from mmots.data.io import check_out_path, save_dataset
 from mmots.data.schema import TIERS, make_row, rows_to_dataset
 

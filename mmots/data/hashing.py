@@ -1,4 +1,4 @@
-"""SHA-256 of a table's canonical content and of files on disk.
+"""SHA-256 of a table's canonical content (files on disk: :func:`mmots._fs.file_sha256`).
 
 The content hash identifies *what is in the table*, independent of how ``datasets`` stored it: it is not
 the ``datasets`` cache fingerprint (which depends on the history of transforms and may be random), nor a
@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import struct
 from collections.abc import Iterable, Mapping
-from pathlib import Path
 from typing import Any
 
 import datasets
@@ -59,25 +58,3 @@ def content_sha256(ds: datasets.Dataset) -> str:
     if missing:
         raise ValueError(f"dataset: missing columns {sorted(missing)}")
     return rows_sha256(ds.with_format("numpy"))
-
-
-def file_sha256(path: str | Path, chunk_bytes: int = 1 << 20) -> str:
-    """Hex SHA-256 of a file's bytes, read in ``chunk_bytes`` pieces."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(chunk_bytes):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def tree_sha256(root: str | Path, exclude: Iterable[str] = ()) -> dict[str, str]:
-    """``{relative posix path: sha256}`` for every regular file under ``root`` (sorted; ``exclude`` by name)."""
-    root = Path(root)
-    skip = set(exclude)
-    if root.is_file():
-        return {root.name: file_sha256(root)}
-    out: dict[str, str] = {}
-    for p in sorted(root.rglob("*")):
-        if p.is_file() and p.name not in skip and "__pycache__" not in p.parts:
-            out[p.relative_to(root).as_posix()] = file_sha256(p)
-    return out

@@ -2,11 +2,11 @@
 
 A dataset directory holds what ``datasets.Dataset.save_to_disk`` writes (Arrow shards, ``state.json``,
 ``dataset_info.json``), a ``README.md`` dataset card and ``manifest.json``. ``save_to_disk`` is not atomic
-(see STYLE.md), so :func:`save_dataset` writes everything into a temporary sibling ``.NAME.tmp-PID-XXXX``,
-writes ``manifest.json`` last (it lists every other file with its size and SHA-256), and only then moves
-the directory into place: on Linux by atomically exchanging it with the previous dataset
-(``renameat2(RENAME_EXCHANGE)``), elsewhere by two renames. A save interrupted at any moment leaves the
-previous dataset readable at ``NAME`` (in the two-rename fallback, for an instant at ``.NAME.old-*``).
+(see STYLE.md), so :func:`save_dataset` builds the directory with :func:`mmots._fs.atomic_dir`: everything
+goes into a temporary sibling ``.NAME.tmp-PID-XXXXXXXX``, ``manifest.json`` is written last (it lists every
+other file with its size and SHA-256), and only then is the directory swapped into place, atomically on
+Linux, elsewhere by two renames. A save interrupted at any moment leaves the previous dataset readable at
+``NAME`` (in the two-rename fallback, for an instant at ``.NAME.old-*``).
 
 :func:`load_dataset` refuses a directory that is incomplete (no manifest), whose files are missing or
 changed, or whose table fails :func:`mmots.data.integrity.check_dataset` or its content hash.
@@ -14,13 +14,7 @@ changed, or whose table fails :func:`mmots.data.integrity.check_dataset` or its 
 
 from __future__ import annotations
 
-import ctypes
-import errno
 import json
-import os
-import secrets
-import shutil
-import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -29,26 +23,16 @@ from typing import Any
 import datasets
 import numpy as np
 
-from mmots._util import library_versions, pid_alive
+from mmots._fs import MANIFEST, atomic_dir, file_sha256
+from mmots._util import library_versions
 from mmots.data.card import render_card
-from mmots.data.hashing import content_sha256, file_sha256
+from mmots.data.hashing import content_sha256
 from mmots.data.integrity import IntegrityError, check_dataset
 from mmots.data.schema import ACT_DIM, OBS_DIM, SCHEMA_VERSION
 from mmots.data.stats import dataset_statistics
 
-MANIFEST = "manifest.json"
 CARD = "README.md"
 FORMAT = "mmots-dataset"
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, Path):
-        return str(x)
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
 def _finite_or_none(values: Any) -> list[float | None]:
@@ -59,76 +43,6 @@ def _finite_or_none(values: Any) -> list[float | None]:
 def space_bounds(low: Any, high: Any) -> dict[str, list[float | None]]:
     """``{"low": [...], "high": [...]}`` of a Box space for the manifest (``null`` = unbounded)."""
     return {"low": _finite_or_none(low), "high": _finite_or_none(high)}
-
-
-def write_json_atomic(path: str | Path, obj: Any) -> None:
-    """Write ``obj`` as indented JSON to ``path`` through a temporary sibling, fsync'd, renamed into place."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(obj, f, indent=1, sort_keys=False, default=_json_default, allow_nan=False)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _fsync_tree(root: Path) -> None:
-    for p in sorted(root.rglob("*")):
-        if p.is_file():
-            fd = os.open(p, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-    _fsync_dir(root)
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass  # some filesystems refuse fsync on directories; the rename is still atomic
-    finally:
-        os.close(fd)
-
-
-def _exchange(a: Path, b: Path) -> bool:
-    """Atomically swap two paths with Linux ``renameat2(RENAME_EXCHANGE)``; False where unsupported."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        fn = libc.renameat2
-    except (OSError, AttributeError):
-        return False
-    at_fdcwd, rename_exchange = -100, 2
-    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
-    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
-        return True
-    err = ctypes.get_errno()
-    if err in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
-        return False
-    raise OSError(err, f"renameat2 exchange of {a} and {b} failed: {os.strerror(err)}")
-
-
-def _remove_stale_siblings(path: Path) -> None:
-    """Delete ``.NAME.tmp-PID-*`` / ``.NAME.old-PID-*`` left by saves whose process has died."""
-    for kind in ("tmp", "old"):
-        for p in path.parent.glob(f".{path.name}.{kind}-*"):
-            try:
-                pid = int(p.name.rsplit(f".{kind}-", 1)[1].split("-", 1)[0])
-            except (IndexError, ValueError):
-                continue
-            if pid != os.getpid() and not pid_alive(pid) and p.is_dir():
-                shutil.rmtree(p, ignore_errors=True)
 
 
 def is_dataset_dir(path: str | Path) -> bool:
@@ -208,10 +122,8 @@ def save_dataset(
         "versions": library_versions(),
     }
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale_siblings(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
-    try:
+    with atomic_dir(path, allow_nan=False) as staged:
+        tmp = staged.path
         ds.save_to_disk(str(tmp))
         files: dict[str, dict[str, Any]] = {}
         for p in sorted(tmp.rglob("*")):
@@ -222,28 +134,8 @@ def save_dataset(
         (tmp / CARD).write_text(card, encoding="utf-8")
         files[CARD] = {"bytes": (tmp / CARD).stat().st_size, "sha256": file_sha256(tmp / CARD)}
         manifest["files"] = files
-        _fsync_tree(tmp)
-        write_json_atomic(tmp / MANIFEST, manifest)  # last: its presence marks the directory complete
-        _fsync_dir(tmp)
-        _move_into_place(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        staged.manifest = manifest  # written last: its presence marks the directory complete
     return manifest
-
-
-def _move_into_place(tmp: Path, path: Path) -> None:
-    """Put the finished directory ``tmp`` at ``path``; what was at ``path`` ends up in ``tmp`` (deleted by caller)."""
-    if not path.exists():
-        os.rename(tmp, path)
-    elif _exchange(tmp, path):
-        pass
-    else:
-        old = path.with_name(f".{path.name}.old-{os.getpid()}-{secrets.token_hex(4)}")
-        os.rename(path, old)
-        os.rename(tmp, path)
-        shutil.rmtree(old, ignore_errors=True)
-    _fsync_dir(path.parent)
 
 
 def read_manifest(path: str | Path) -> dict[str, Any]:

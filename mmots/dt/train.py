@@ -34,9 +34,8 @@ import dataclasses
 import json
 import os
 import shutil
-import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -46,7 +45,8 @@ from transformers import PrinterCallback, Trainer, TrainerCallback, TrainingArgu
 from transformers.integrations import TensorBoardCallback
 from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR
 
-from mmots._util import pid_alive
+from mmots._fs import atomic_dir, atomic_write_json, atomic_write_text, json_default
+from mmots.data import load_dataset, read_manifest
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
 from mmots.dt.config import DTConfig
 from mmots.dt.model import ModelMeta, build_model
@@ -111,26 +111,9 @@ class TableSource:
     provenance: dict[str, Any]
 
 
-def _read_dataset_dir(path: Path):
-    """``(table, manifest)`` of a dataset directory, through ``mmots.data.load_dataset`` when it exists."""
-    manifest_path = path / "manifest.json"
-    if not manifest_path.is_file():
-        raise ValueError(f"dataset: {str(path)!r} has no manifest.json (is it a complete mmots dataset?)")
-    manifest = json.loads(manifest_path.read_text())
-    load_dataset: Callable[..., Any] | None
-    try:
-        from mmots.data import load_dataset  # the dataset package's loader checks integrity
-    except ImportError:
-        load_dataset = None
-    if load_dataset is not None:
-        loaded = load_dataset(path)
-        table = loaded[0] if isinstance(loaded, tuple) else getattr(loaded, "table", loaded)
-    else:
-        import datasets
-
-        sub = path / "data"
-        table = datasets.load_from_disk(str(sub if sub.is_dir() else path))
-    return table, manifest
+def _read_dataset_dir(path: Path) -> tuple[Any, dict[str, Any]]:
+    """``(table, manifest)`` of a dataset directory, loaded and checked by :func:`mmots.data.load_dataset`."""
+    return load_dataset(path), read_manifest(path)
 
 
 def resolve_dataset(
@@ -171,26 +154,6 @@ def resolve_dataset(
 
 
 # --------------------------------------------------------------------------------------------- helpers
-def _atomic_dir(out: Path) -> Path:
-    """A fresh temporary sibling of ``out`` to be renamed into place by :func:`_commit_dir`."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the model directory is an ordinary one
-    return tmp
-
-
-def _remove_stale_tmp(out: Path) -> None:
-    """Delete temporary siblings of ``out`` left by killed runs (their process id is no longer alive)."""
-    if not out.parent.is_dir():
-        return
-    for p in out.parent.glob(f".{out.name}.tmp-*"):
-        pid = p.name[len(f".{out.name}.tmp-") :].split("-", 1)[0]
-        if pid.isdigit() and not pid_alive(int(pid)):
-            shutil.rmtree(p, ignore_errors=True)
-
-
 def _check_replaceable(out: Path) -> None:
     """Refuse to train into ``out`` if it holds something other than an mmots model (it would be replaced)."""
     if not out.exists():
@@ -208,33 +171,6 @@ def _check_replaceable(out: Path) -> None:
         raise ValueError(
             f"out: {str(out)!r} exists and is not an mmots model directory; refusing to replace it"
         )
-
-
-def _commit_dir(tmp: Path, out: Path) -> None:
-    """Replace ``out`` by ``tmp`` (an existing ``out`` is moved aside first, then deleted)."""
-    old = None
-    if out.exists():
-        old = out.parent / f".{out.name}.old-{os.getpid()}-{time.time_ns()}"
-        os.replace(out, old)
-    os.replace(tmp, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_json_default))
-    os.replace(tmp, path)
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    return repr(o)
 
 
 def plot_loss_curve(log_history: Sequence[Mapping[str, Any]], path: str | Path, title: str = "MAIDT") -> None:
@@ -340,7 +276,7 @@ class _MarkComplete(TrainerCallback):
     def on_save(self, args, state, control, **kwargs):
         ckpt = Path(args.output_dir) / f"{PREFIX_CHECKPOINT_DIR}-{state.global_step}"
         if ckpt.is_dir():
-            (ckpt / COMPLETE_MARK).write_text(str(state.global_step))
+            atomic_write_text(ckpt / COMPLETE_MARK, str(state.global_step))
 
 
 def _last_complete_checkpoint(trainer_dir: Path) -> Path | None:
@@ -365,13 +301,13 @@ def _work_dir(out: Path, fingerprint: dict[str, Any]) -> tuple[Path, Path | None
     stamp = work / "run.json"
     if work.exists():
         same = stamp.is_file() and json.loads(stamp.read_text()) == json.loads(
-            json.dumps(fingerprint, default=_json_default)
+            json.dumps(fingerprint, default=json_default)
         )
         if not same:
             shutil.rmtree(work)
     work.mkdir(parents=True, exist_ok=True)
     if not stamp.is_file():
-        _write_json(stamp, fingerprint)
+        atomic_write_json(stamp, fingerprint)
     return work, _last_complete_checkpoint(work / "trainer")
 
 
@@ -400,7 +336,6 @@ def train_dt(
     _check_replaceable(out)
     source = resolve_dataset(dataset, obs_mean, obs_std, max_return, arena)
     traj, collator, train_ends, eval_ends, meta = prepare(source, config)
-    _remove_stale_tmp(out)
     fingerprint = {
         "config": config.to_dict(),
         "dataset": source.provenance,
@@ -442,13 +377,13 @@ def train_dt(
     done_here = trainer.state.global_step - (int(resume.name.rsplit("-", 1)[1]) if resume else 0)
     steps_per_s = done_here / wall if wall > 0 else float("nan")
 
-    tmp = _atomic_dir(out)
-    try:
+    with atomic_dir(out) as staged:  # temporaries of killed runs are removed first
+        tmp = staged.path
         trained = cast("PreTrainedModel", trainer.model)  # the model given to the Trainer above
         trained.save_pretrained(str(tmp))
         shutil.copytree(work / "tensorboard", tmp / "tensorboard")
-        _write_json(tmp / "train_config.json", config.to_dict())
-        _write_json(tmp / "log_history.json", history)
+        atomic_write_json(tmp / "train_config.json", config.to_dict())
+        atomic_write_json(tmp / "log_history.json", history)
         plot_loss_curve(history, tmp / "loss_curve.png", "MAIDT" if config.return_conditioned else "BC")
         manifest = {
             "kind": MANIFEST_KIND[config.return_conditioned],
@@ -468,11 +403,7 @@ def train_dt(
             "parameters": int(sum(p.numel() for p in trained.parameters())),
             "torch": torch.__version__,
         }
-        _write_json(tmp / "manifest.json", manifest)  # last: its presence marks a complete model
-        _commit_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        staged.manifest = manifest  # written last: its presence marks a complete model
     shutil.rmtree(work, ignore_errors=True)  # the model is committed; its checkpoints are no longer needed
     return TrainResult(
         path=out,

@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,7 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from mmots.eval.io import atomic_write_bytes  # noqa: E402
+from mmots._fs import atomic_file, atomic_write_bytes  # noqa: E402
 from mmots.eval.tables import PAPER_TABLE2, policy_label, policy_order, summarize_rows  # noqa: E402
 
 _DPI = 120
@@ -92,15 +91,9 @@ def fig4_sac_returns(episodes_csvs: Sequence[str | Path], path: str | Path, *, s
 
 def _write_with(writer: Any, path: str | Path) -> Path:
     """Let ``writer(tmp_path)`` draw a PNG, then rename it into place (the other packages' plotters save directly)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    try:
+    with atomic_file(path) as tmp:
         writer(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return Path(path)
 
 
 def fig5_dt_loss(

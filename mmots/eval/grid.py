@@ -16,7 +16,6 @@ import functools
 import io
 import json
 import math
-import os
 import pickle
 import time
 from collections.abc import Sequence
@@ -26,8 +25,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, cast
 
+from mmots._fs import atomic_write_bytes, atomic_write_json, atomic_write_text
+from mmots._util import one_thread_per_worker
 from mmots._util import torch_threads as limit_torch_threads
-from mmots.eval.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol
 from mmots.policies import Policy, load_policy
@@ -242,13 +242,6 @@ def _load_policy(spec: str) -> Policy:
     return load_policy(spec)
 
 
-def _worker_init() -> None:
-    # One thread per worker (two workers with two torch threads each would thrash two cores). Set before
-    # torch is imported, which a worker does only if its policy needs it.
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
-
-
 def evaluate_grid(
     policy: str | Policy,
     grid: Grid,
@@ -297,7 +290,9 @@ def evaluate_grid(
 
     if workers > 1 and isinstance(policy, str) and len(todo) > 1:
         ctx = get_context("spawn")  # fork after torch/pymunk are loaded is not safe
-        with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=_worker_init) as ex:
+        with ProcessPoolExecutor(
+            min(workers, len(todo)), mp_context=ctx, initializer=one_thread_per_worker
+        ) as ex:
             futures = [
                 ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
                 for cd, n in todo

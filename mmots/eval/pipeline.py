@@ -35,9 +35,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from mmots._util import library_versions
-from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, _worker_init, evaluate_grid
-from mmots.eval.io import atomic_write_json, atomic_write_text
+from mmots._fs import atomic_write_json, atomic_write_text
+from mmots._util import library_versions, one_thread_per_worker, set_torch_threads
+from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid
 from mmots.eval.protocol import EVADERS, Protocol
 from mmots.eval.stages import StageFn, StageRun, load_stage, run_stage
 from mmots.eval.tables import policy_label, write_table2
@@ -353,7 +353,9 @@ def _run_phase(
     if workers > 1 and len(pending) > 1:
         # Independent seeds train in parallel processes: one torch thread each beats two threads in one.
         ctx = get_context("spawn")
-        with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx, initializer=_worker_init) as ex:
+        with ProcessPoolExecutor(
+            min(workers, len(pending)), mp_context=ctx, initializer=one_thread_per_worker
+        ) as ex:
             quiet = {**extras, "progress": False}  # bars of parallel workers would interleave
             futures = {i: ex.submit(_run_job, root, jobs[i], fns[jobs[i].name], quiet, log) for i in pending}
             done.update({i: f.result() for i, f in futures.items()})
@@ -379,9 +381,7 @@ def reproduce(
     """
     prof = get_profile(profile) if isinstance(profile, str) else profile
     fns = {**DEFAULT_STAGES, **(stages or {})}
-    import torch
-
-    torch.set_num_threads(prof.torch_threads)
+    set_torch_threads(prof.torch_threads)
     out = Path(out_dir)
     root = out / "stages"
     t_start = time.perf_counter()

@@ -16,15 +16,13 @@ changing stage 1 reruns everything after it and nothing before it.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mmots.eval.io import atomic_write_json, config_hash
+from mmots._fs import atomic_write_json, config_hash, replace_dir
 
 StageFn = Callable[[Mapping[str, Any], Path], "Path | str | None"]
 
@@ -95,7 +93,5 @@ def run_stage(
         work / _MARKER,
         {"stage": name, "key": key, "config": config, "artefact": str(rel), "seconds": seconds},
     )
-    if final.exists():  # a directory left without a marker by an older, broken run
-        shutil.rmtree(final)
-    os.replace(work, final)
+    replace_dir(work, final)  # replaces a directory left without a marker by an older, broken run
     return StageRun(name, key, final, final / rel, False, seconds)

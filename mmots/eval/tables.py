@@ -16,7 +16,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmots.eval.io import atomic_write_text
+from mmots._fs import atomic_write_text
 from mmots.eval.metrics import CellMetrics, SeedSummary, summarize_seeds
 
 #: the paper's Table 2 (MMOTS success rate, %): (capture distance m, pursuers) -> (mean, std)

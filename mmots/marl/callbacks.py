@@ -12,12 +12,12 @@ import csv
 import io
 import json
 import os
-import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mmots.marl.checkpoint import save_checkpoint, write_json_atomic
+from mmots._fs import atomic_dir, atomic_write_text
+from mmots.marl.checkpoint import save_checkpoint
 from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
 from mmots.marl.normalize import normalization_of, write_normalization
 
@@ -78,9 +78,7 @@ class EpisodeCSVLogger(TeamCallback):
         w = csv.DictWriter(buf, fieldnames=self.columns)
         w.writeheader()
         w.writerows(rows)
-        tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
-        tmp.write_text(buf.getvalue())
-        os.replace(tmp, self.path)
+        atomic_write_text(self.path, buf.getvalue())
         self.rows = len(rows)
 
     def on_episode_end(self, record: EpisodeRecord) -> bool:
@@ -101,35 +99,21 @@ def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapp
     """Save every learner as ``<agent_id>.zip`` + ``normalization.json`` + ``manifest.json`` (last),
     atomically replacing ``directory`` (written to a temporary sibling, then swapped in)."""
     directory = Path(directory)
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    tmp = directory.with_name(f".{directory.name}.tmp-{os.getpid()}")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    norms = {}
-    for a, m in manager.models.items():
-        m.save(tmp / f"{a}.zip")
-        norms[a] = normalization_of(m)
-    first = next(iter(norms.values()))
-    write_normalization(tmp, first)
-    manifest = {
-        "kind": "mmots.marl.policies",
-        "learners": list(manager.learner_ids),
-        "files": {a: f"{a}.zip" for a in manager.learner_ids},
-        "normalization": "normalization.json",
-        "same_normalization": all(n == first for n in norms.values()),
-        **dict(info),
-    }
-    write_json_atomic(tmp / BEST_MANIFEST, manifest)
-    if directory.exists():
-        old = directory.with_name(f".{directory.name}.old-{os.getpid()}")
-        if old.exists():
-            shutil.rmtree(old)
-        os.replace(directory, old)
-        os.replace(tmp, directory)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, directory)
+    with atomic_dir(directory, manifest_name=BEST_MANIFEST) as staged:
+        norms = {}
+        for a, m in manager.models.items():
+            m.save(staged.path / f"{a}.zip")
+            norms[a] = normalization_of(m)
+        first = next(iter(norms.values()))
+        write_normalization(staged.path, first)
+        staged.manifest = {
+            "kind": "mmots.marl.policies",
+            "learners": list(manager.learner_ids),
+            "files": {a: f"{a}.zip" for a in manager.learner_ids},
+            "normalization": "normalization.json",
+            "same_normalization": all(n == first for n in norms.values()),
+            **dict(info),
+        }
     return directory
 
 

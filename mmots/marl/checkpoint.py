@@ -17,7 +17,6 @@ warning about (and skipping) incomplete or corrupt newer ones; :func:`verify_che
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import pickle
@@ -34,35 +33,16 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 
+from mmots._fs import MANIFEST, atomic_dir, atomic_write_json, file_sha256
 from mmots.marl.manager import MultiAgentSAC, placeholder_env
 
 FORMAT_VERSION = 1
-MANIFEST = "manifest.json"
 _NAME = re.compile(r"^ep(\d{6,})$")
 _BUFFER_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
 class CheckpointError(ValueError):
     """A checkpoint is missing, incomplete or corrupt (the message says which file and why)."""
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def write_json_atomic(path: str | os.PathLike, data: Any) -> None:
-    """Write JSON to a temporary sibling and rename it into place."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, sort_keys=True)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def save_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
@@ -130,35 +110,26 @@ def save_checkpoint(
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     name = f"ep{manager.num_episodes:06d}"
+    # a checkpoint of the same episode (e.g. taken again after a resume) is swapped out whole
+    with atomic_dir(root / name) as staged:
+        tmp = staged.path
+        for a, m in manager.models.items():
+            m.save(tmp / f"{a}.zip")
+            assert m.replay_buffer is not None  # SAC builds its buffer in _setup_model
+            save_replay_buffer(m.replay_buffer, tmp / f"{a}.replay.npz")
+        with open(tmp / "rng.pkl", "wb") as f:
+            pickle.dump(rng_state(manager), f)
+        atomic_write_json(tmp / "manager.json", {"manager": manager.state(), "extra": dict(extra or {})})
+        files = sorted(p.name for p in tmp.iterdir() if not p.name.startswith("."))
+        staged.manifest = {
+            "format": FORMAT_VERSION,
+            "kind": "mmots.marl.checkpoint",
+            "episode": manager.num_episodes,
+            "num_timesteps": manager.num_timesteps,
+            "learners": list(manager.learner_ids),
+            "files": {fn: file_sha256(tmp / fn) for fn in files},
+        }
     final = root / name
-    tmp = root / f".tmp-{name}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    for a, m in manager.models.items():
-        m.save(tmp / f"{a}.zip")
-        assert m.replay_buffer is not None  # SAC builds its buffer in _setup_model
-        save_replay_buffer(m.replay_buffer, tmp / f"{a}.replay.npz")
-    with open(tmp / "rng.pkl", "wb") as f:
-        pickle.dump(rng_state(manager), f)
-    write_json_atomic(tmp / "manager.json", {"manager": manager.state(), "extra": dict(extra or {})})
-    files = sorted(p.name for p in tmp.iterdir() if not p.name.startswith("."))
-    manifest = {
-        "format": FORMAT_VERSION,
-        "kind": "mmots.marl.checkpoint",
-        "episode": manager.num_episodes,
-        "num_timesteps": manager.num_timesteps,
-        "learners": list(manager.learner_ids),
-        "files": {fn: _sha256(tmp / fn) for fn in files},
-    }
-    write_json_atomic(tmp / MANIFEST, manifest)
-    if final.exists():  # same episode checkpointed again (e.g. after a resume): swap it out
-        old = root / f".old-{name}-{os.getpid()}"
-        os.replace(final, old)
-        os.replace(tmp, final)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, final)
     for stale in list_checkpoints(root)[:-keep]:
         shutil.rmtree(stale, ignore_errors=True)
     return final
@@ -194,7 +165,7 @@ def verify_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         fp = path / fn
         if not fp.is_file():
             raise CheckpointError(f"checkpoint {path}: file {fn} is missing")
-        if _sha256(fp) != digest:
+        if file_sha256(fp) != digest:
             raise CheckpointError(f"checkpoint {path}: file {fn} is corrupt (SHA-256 mismatch)")
     return manifest
 

@@ -33,7 +33,6 @@ from typing import Any, TypedDict, cast
 
 import gymnasium as gym
 import numpy as np
-import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger, configure
@@ -642,12 +641,3 @@ class MultiAgentSAC:
         self._wall_offset = float(state.get("wall_s", 0.0))
         self._in_episode = False
         self._started = True
-
-
-def set_torch_threads(n: int | None) -> None:
-    """Set torch's intra-op threads (``None`` leaves torch's default)."""
-    if n is None:
-        return
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise ValueError(f"torch_threads: expected an integer >= 1, got {n!r}")
-    torch.set_num_threads(n)

@@ -35,6 +35,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from mmots._fs import atomic_write_json
 from mmots.policies import OBS_DIM
 
 NORMALIZATION_FILE = "normalization.json"
@@ -127,10 +128,7 @@ def write_normalization(directory: str | os.PathLike, norm: Mapping[str, Sequenc
         "offset": [float(v) for v in norm["offset"]],
         "scale": [float(v) for v in norm["scale"]],
     }
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=1))
-    os.replace(tmp, path)
-    return path
+    return atomic_write_json(path, payload)
 
 
 def read_normalization(directory: str | os.PathLike) -> dict[str, list[float]]:

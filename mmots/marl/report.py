@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from mmots._fs import atomic_file, atomic_write_json
+
 
 def read_episodes(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """``episodes.csv`` as ``{column: float64 [n_episodes]}``."""
@@ -73,11 +75,9 @@ def plot_training_curves(
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    out_png = Path(out_png)
-    tmp = out_png.with_name(f".{out_png.stem}.tmp-{os.getpid()}{out_png.suffix}")
-    fig.savefig(tmp)
+    with atomic_file(out_png) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
-    os.replace(tmp, out_png)
     return {
         "episodes_plotted": n,
         "final_mean": float(mean[-1]),
@@ -129,8 +129,6 @@ def assemble_stage1_results(
     import json
     import shutil
 
-    from mmots.marl.checkpoint import write_json_atomic
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {"runs": {}, "paper_best_total_reward": 22514.0}
@@ -173,8 +171,8 @@ def assemble_stage1_results(
         if f.suffix in (".zip", ".json"):
             shutil.copyfile(f, dst / f.name)
     summary["best_run"] = top
-    write_json_atomic(out / "check_flights.json", {k: v["flights"] for k, v in summary["runs"].items()})
-    write_json_atomic(out / "summary.json", summary)
+    atomic_write_json(out / "check_flights.json", {k: v["flights"] for k, v in summary["runs"].items()})
+    atomic_write_json(out / "summary.json", summary)
     return summary
 
 

@@ -23,6 +23,8 @@ from typing import Any
 
 from stable_baselines3.common.type_aliases import MaybeCallback
 
+from mmots._fs import atomic_write_json
+from mmots._util import set_torch_threads
 from mmots.marl.callbacks import (
     BestPolicyCallback,
     CheckpointCallback,
@@ -33,9 +35,9 @@ from mmots.marl.callbacks import (
     callback_key,
     save_models,
 )
-from mmots.marl.checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, write_json_atomic
+from mmots.marl.checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint
 from mmots.marl.config import TrainSACConfig
-from mmots.marl.manager import MultiAgentSAC, TeamCallback, set_torch_threads
+from mmots.marl.manager import MultiAgentSAC, TeamCallback
 
 log = logging.getLogger(__name__)
 
@@ -108,7 +110,7 @@ def train_sac(
         manager = MultiAgentSAC(
             env, learners=config.learners, seed=config.seed, tensorboard_log=tb, **manager_kwargs
         )
-    write_json_atomic(out / "config.json", config.to_dict())
+    atomic_write_json(out / "config.json", config.to_dict())
     manager.learn(
         total_timesteps=config.timesteps,
         episodes=config.episodes,
@@ -145,5 +147,5 @@ def train_sac(
         "wall_s_note": "training wall-clock (s) over all processes of the run (resumes included)",
         "setup_s": round(setup_s, 2),
     }
-    write_json_atomic(out / "manifest.json", manifest)
+    atomic_write_json(out / "manifest.json", manifest)
     return manifest

@@ -1,0 +1,316 @@
+"""Files as every stage writes them: atomic files, atomic directories (manifest last), SHA-256 and JSON.
+
+This module imports nothing of the project; every stage imports it. Decisions:
+
+- **A file** is written to a temporary sibling ``.NAME.tmp-PID-XXXXXXXX`` (plus ``NAME``'s suffix; the same directory, so that the
+  rename is atomic on POSIX), flushed and fsync'd, then renamed over ``NAME`` (``os.replace``). A failure at
+  any point removes the temporary and leaves the previous ``NAME`` as it was.
+- **A directory** is built in a temporary sibling ``.NAME.tmp-PID-XXXXXXXX``; every file in it is fsync'd,
+  its manifest is written last (its presence marks a complete directory) and the directory is then swapped
+  into place: on Linux by exchanging the two paths atomically (``renameat2(RENAME_EXCHANGE)``, through
+  ``ctypes``: Python has no binding), elsewhere, or where the filesystem refuses, by two renames (the
+  previous directory is moved to ``.NAME.old-PID-XXXXXXXX`` and the new one renamed to ``NAME``). ``NAME``
+  is therefore always either the complete previous directory or the complete new one, never a half; in the
+  two-rename fallback it is absent for the instant between the renames. The previous directory is deleted.
+- **Leftovers** of a writer killed mid-way carry its process id: :func:`remove_stale_temporaries` deletes
+  only names of exactly that pattern whose process is no longer alive (never a live writer's, never
+  anything else).
+- **JSON**: :func:`dumps_json` is the encoding of every JSON file (indent 2, sorted keys, a final newline);
+  :func:`canonical_json` the encoding configurations are hashed in (sorted keys, no whitespace), and
+  :func:`config_hash` its SHA-256. Both convert numpy scalars and arrays, paths, mappings, sets and tuples
+  with :func:`json_default`. The canonical form names the cache folders of pipeline stages: changing it
+  changes every stage key (``tests/test_stage_keys.py``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import hashlib
+import json
+import os
+import re
+import secrets
+import shutil
+import sys
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+#: the file name of a directory's manifest, written last
+MANIFEST = "manifest.json"
+_TEMP_KINDS = ("tmp", "old")
+
+
+# ------------------------------------------------------------------------------------------------ JSON
+def json_default(o: Any) -> Any:
+    """``json.dumps``' ``default``: paths as strings, mappings as dicts, sets/tuples as lists, numpy via ``tolist``."""
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, Mapping):
+        return dict(o)
+    if isinstance(o, (set, frozenset, tuple)):
+        return list(o)
+    if hasattr(o, "tolist"):  # numpy scalars and arrays
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {o!r}")
+
+
+def dumps_json(obj: Any, *, allow_nan: bool = True) -> str:
+    """The text of a JSON file: indented by 2, keys sorted, a final newline.
+
+    ``allow_nan=False`` raises ``ValueError`` on NaN/inf (which strict JSON readers reject).
+    """
+    return json.dumps(obj, indent=2, sort_keys=True, default=json_default, allow_nan=allow_nan) + "\n"
+
+
+def canonical_json(obj: Any) -> str:
+    """The canonical text of a configuration (key order does not matter): what :func:`config_hash` hashes."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default)
+
+
+def config_hash(obj: Any, length: int = 12) -> str:
+    """A stable hex digest (the first ``length`` hex digits of a SHA-256) of a JSON-serialisable configuration."""
+    return hashlib.sha256(canonical_json(obj).encode("utf-8")).hexdigest()[:length]
+
+
+# ------------------------------------------------------------------------------------------------ SHA-256
+def bytes_sha256(data: bytes) -> str:
+    """Hex SHA-256 of ``data``."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def file_sha256(path: str | os.PathLike[str], chunk_bytes: int = 1 << 20) -> str:
+    """Hex SHA-256 of a file's bytes, read in ``chunk_bytes`` pieces."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(chunk_bytes):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def tree_sha256(root: str | os.PathLike[str], exclude: Iterable[str] = ()) -> dict[str, str]:
+    """``{relative posix path: sha256}`` of every regular file under ``root`` (sorted; ``exclude`` by name).
+
+    A file ``root`` gives ``{its name: sha256}``; ``__pycache__`` folders are skipped.
+    """
+    root = Path(root)
+    skip = set(exclude)
+    if root.is_file():
+        return {root.name: file_sha256(root)}
+    out: dict[str, str] = {}
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and p.name not in skip and "__pycache__" not in p.parts:
+            out[p.relative_to(root).as_posix()] = file_sha256(p)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ temporaries
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id exists (tells a killed writer's leftovers from a live one's)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def temp_sibling(path: str | os.PathLike[str], kind: str = "tmp") -> Path:
+    """A fresh name ``.NAME.<kind>-PID-XXXXXXXX<suffix>`` beside ``path``; nothing is created.
+
+    ``kind`` is ``tmp`` (being written) or ``old`` (being replaced). The name ends with ``path``'s suffix,
+    so writers that infer a format from it (``savefig``) write the right one.
+    """
+    if kind not in _TEMP_KINDS:
+        raise ValueError(f"kind: expected one of {_TEMP_KINDS}, got {kind!r}")
+    path = Path(path)
+    return path.with_name(f".{path.name}.{kind}-{os.getpid()}-{secrets.token_hex(4)}{path.suffix}")
+
+
+def _temp_pattern(path: Path) -> re.Pattern[str]:
+    kinds = "|".join(_TEMP_KINDS)
+    return re.compile(rf"^\.{re.escape(path.name)}\.(?:{kinds})-(\d+)-[0-9a-f]{{8}}{re.escape(path.suffix)}$")
+
+
+def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporaries of ``path`` (:func:`temp_sibling` names) left by writers that have died.
+
+    Only names of exactly that pattern are touched, and only when their process id is neither this
+    process nor a live one. Returns what was deleted.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        return []
+    pattern = _temp_pattern(path)
+    removed = []
+    for p in sorted(path.parent.iterdir()):
+        m = pattern.match(p.name)
+        if m is None:
+            continue
+        pid = int(m.group(1))
+        if pid == os.getpid() or pid_alive(pid):
+            continue
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+        removed.append(p)
+    return removed
+
+
+# ------------------------------------------------------------------------------------------------ files
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some filesystems refuse fsync on directories; the rename is still atomic
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(root: Path) -> None:
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and not p.is_symlink():
+            fd = os.open(p, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+    for d in sorted((p for p in root.rglob("*") if p.is_dir()), reverse=True):
+        _fsync_dir(d)
+    _fsync_dir(root)
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary sibling of ``path`` to write; on success it is fsync'd and renamed over ``path``.
+
+    For writers that want a file name (``fig.savefig(tmp)``, ``np.savez(tmp, ...)``). On an exception the
+    temporary is removed and ``path`` is left as it was. The parent directory is created if missing.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_sibling(path)
+    try:
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary sibling, fsync, rename); returns ``path``."""
+    path = Path(path)
+    with atomic_file(path) as tmp, open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """:func:`atomic_write_bytes` of UTF-8 text."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, allow_nan: bool = True) -> Path:
+    """:func:`atomic_write_text` of :func:`dumps_json` ``(obj)``."""
+    return atomic_write_text(path, dumps_json(obj, allow_nan=allow_nan))
+
+
+# ------------------------------------------------------------------------------------------------ directories
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths with Linux ``renameat2(RENAME_EXCHANGE)``; False where unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, f"renameat2 exchange of {a} and {b} failed: {os.strerror(err)}")
+
+
+def replace_dir(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Path:
+    """Move the finished directory ``src`` to ``dst`` (a sibling), replacing whatever ``dst`` was; returns ``dst``.
+
+    ``dst`` is at every instant either what it was or ``src``'s content (see the module docstring).
+    """
+    src, dst = Path(src), Path(dst)
+    if not dst.exists() and not dst.is_symlink():
+        os.rename(src, dst)
+    elif _exchange(src, dst):
+        _remove(src)  # now the previous dst
+    else:
+        old = temp_sibling(dst, "old")
+        os.rename(dst, old)
+        os.rename(src, dst)
+        _remove(old)
+    _fsync_dir(dst.parent)
+    return dst
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        p.unlink(missing_ok=True)
+
+
+@dataclass
+class StagedDir:
+    """The directory being built by :func:`atomic_dir`: write files under ``path``, then set ``manifest``."""
+
+    path: Path
+    """the temporary sibling to write into"""
+    manifest: Mapping[str, Any] | None = None
+    """written as ``MANIFEST_NAME`` last, when the ``with`` block ends; ``None`` aborts the directory"""
+
+
+@contextlib.contextmanager
+def atomic_dir(
+    path: str | os.PathLike[str], *, manifest_name: str = MANIFEST, allow_nan: bool = True
+) -> Iterator[StagedDir]:
+    """Build a directory that appears at ``path`` complete or not at all, its manifest written last.
+
+    ``with atomic_dir(out) as d:`` write files under ``d.path``, then set ``d.manifest``. When the block
+    ends, every file is fsync'd, ``d.manifest`` is written as ``manifest_name`` and the directory replaces
+    ``path`` (:func:`replace_dir`). An exception in the block, or a block that sets no manifest
+    (``ValueError``), leaves ``path`` as it was and deletes the temporary. Temporaries left by dead
+    writers of ``path`` are removed first. The caller decides whether ``path`` may be replaced.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(path)
+    staged = StagedDir(temp_sibling(path))
+    staged.path.mkdir()
+    try:
+        yield staged
+        if staged.manifest is None:
+            raise ValueError(f"atomic_dir: no manifest was set for {str(path)!r}; nothing was committed")
+        _fsync_tree(staged.path)
+        atomic_write_json(staged.path / manifest_name, staged.manifest, allow_nan=allow_nan)
+        _fsync_dir(staged.path)
+        replace_dir(staged.path, path)
+    finally:
+        if staged.path.exists():
+            shutil.rmtree(staged.path, ignore_errors=True)
