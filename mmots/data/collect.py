@@ -48,12 +48,11 @@ from mmots._fs import tree_sha256
 from mmots._util import torch_threads
 from mmots.data.io import check_out_path, save_dataset
 from mmots.data.schema import TIERS, make_row, rows_to_dataset
+from mmots.envs.config import STAGE1_ARENA
 
 MODES = ("train", "game")
 #: training episodes averaged (ending at a snapshot) to score it for the medium tier
 MEDIUM_WINDOW = 5
-#: the paper's stage-1 arena, used when no stage-1 run directory gives one
-DEFAULT_TRAIN_ARENA: dict[str, Any] = {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "evader": "static"}
 _DATA_STREAM = (
     0x6D6D6F7473  # "mmots": keeps collection seeds apart from stage 1's SeedSequence([seed, episode])
 )
@@ -259,7 +258,7 @@ def arena_for(config: CollectConfig) -> Any:
     """The ``ArenaConfig`` episodes are collected in (stage-1 arena, then the mode, then ``config.arena``)."""
     from mmots.envs import make_config
 
-    base = dict(DEFAULT_TRAIN_ARENA)
+    base = dict(STAGE1_ARENA)  # when no stage-1 run directory gives its arena
     if config.policies is not None:
         base.update(_read_json(Path(config.policies) / "config.json").get("arena", {}) or {})
     if config.mode == "game":

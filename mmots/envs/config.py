@@ -12,6 +12,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 MODES = ("train", "game")
@@ -21,6 +22,12 @@ RENDER_MODES = (None, "rgb_array")
 #: the paper's Fig. 6 start positions (m): pursuers 0..3 and the evader
 FIG6_PURSUERS = ((280.0, 80.0), (250.0, 80.0), (190.0, 80.0), (220.0, 84.0))
 FIG6_EVADER = (235.0, 160.0)
+
+#: the paper's stage-1 arena (``ArenaConfig`` fields over the defaults): train mode, 2 pursuers each chasing
+#: its own static evader. Stage 1 trains in it; collection falls back to it when no stage-1 run gives its own.
+STAGE1_ARENA: Mapping[str, Any] = MappingProxyType(
+    {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "evader": "static"}
+)
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mmots.envs.config import STAGE1_ARENA
 from mmots.marl.manager import _SAC_PARAMS, merge_sac_kwargs
-
-#: the paper's stage-1 setting: train mode, 2 pursuers each chasing its own static evader
-STAGE1_ARENA: dict[str, Any] = {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "evader": "static"}
 
 
 @dataclass(frozen=True)
