@@ -67,8 +67,9 @@ far), ``action`` (the clipped action applied this step), ``role``; evaders also 
 given); otherwise ``start="random"`` draws clear starts from the seed (pursuers at least 2 * l_min apart; in
 train mode evader i 20-60 m from pursuer i, in game mode the evader at least 40 m from every pursuer) and
 ``start="fig6"`` uses the paper's Fig. 6 positions (pursuers (280, 80), (250, 80), (190, 80), (220, 84), evader
-(235, 160), all facing +y) with ``start_jitter`` metres of uniform jitter. ``options={"obstacles": [...]}``
-replaces the layout for that episode.
+(235, 160), all facing +y) with ``start_jitter`` metres of uniform jitter per coordinate, drawn as the evaluation
+protocol draws it (``mmots.envs.starts.fig6_starts``: ``reset(seed=s)`` starts where the protocol's episode of
+seed ``s`` does). ``options={"obstacles": [...]}`` replaces the layout for that episode.
 
 **Choices where the paper is ambiguous.** The paper's 430 x 610 m site is laid out 610 m along x so that its
 Fig. 6 starts fit; its 3-D dynamics are reduced to the fixed-altitude unicycle above; the obstacle layout of its
@@ -76,7 +77,8 @@ Gazebo scene is unknown, so a layout is shipped (``obstacle_layouts/default.json
 exactly instead of from the 15-degree beams; pursuer-evader proximity is a capture, not a collision.
 
 **Version history.** v0: first release; the ``collided_with`` info key was added later without changing the
-dynamics, rewards or observations.
+dynamics, rewards or observations; the ``start="fig6"`` jitter was later drawn as the evaluation protocol draws
+it (a seeded ``fig6`` reset now starts elsewhere than before; explicit starts and ``start="random"`` unchanged).
 """
 
 from __future__ import annotations
@@ -95,8 +97,9 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 
 from mmots.envs.arena import World
 from mmots.envs.behaviours import make_behaviour
-from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig, make_config
+from mmots.envs.config import ArenaConfig, make_config
 from mmots.envs.layouts import resolve_obstacles, validate_obstacles
+from mmots.envs.starts import fig6_starts
 from mmots.policies import Policy, as_policy
 
 COLLISION_REWARD = -500.0
@@ -198,7 +201,7 @@ class PursuitEvasionEnv(ParallelEnv):
             self.obstacles = resolve_obstacles(cfg, self.np_random)
         self.world = World(cfg, self.obstacles, self._max_speeds)
         m = len(self.possible_agents)
-        starts = self._starts(options.get("start"))
+        starts = self._starts(options.get("start"), seed)
         for i, (x, y, psi) in enumerate(starts):
             self.world.place(i, x, y, psi)
         self._set_agents(list(self.possible_agents))
@@ -214,7 +217,7 @@ class PursuitEvasionEnv(ParallelEnv):
             self._trail: list[np.ndarray] = [self.world.pos.copy()]
         return obs, infos
 
-    def _starts(self, start: Any) -> list[tuple[float, float, float]]:
+    def _starts(self, start: Any, seed: int | None) -> list[tuple[float, float, float]]:
         cfg, world = self.config, self.world
         assert world is not None
         if start is not None:
@@ -241,12 +244,11 @@ class PursuitEvasionEnv(ParallelEnv):
             self._check_starts(out)
             return out
         if cfg.start == "fig6":
-            jit = cfg.start_jitter
-            pts = list(FIG6_PURSUERS[: self.n_p]) + [FIG6_EVADER] * self.n_e
-            out = []
-            for x, y in pts:
-                dx, dy = self.np_random.uniform(-jit, jit, 2) if jit > 0 else (0.0, 0.0)
-                out.append((x + float(dx), y + float(dy), math.pi / 2))
+            # the evaluation protocol's draw (mmots.envs.starts): reset(seed=s) starts where the protocol's
+            # episode of seed s does; an unseeded reset takes the jitter's seed from the env's stream
+            if seed is None:
+                seed = int(self.np_random.integers(2**32))
+            out = fig6_starts(seed, self.n_p, self.n_e, cfg.start_jitter)
             self._check_starts(out)
             return out
         return self._random_starts()

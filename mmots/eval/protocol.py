@@ -5,9 +5,10 @@ An evaluation *cell* is one capture distance x one team size. Its episodes are f
 
 - ``start="fig6"``: explicit start states, the paper's Fig. 6 positions (``mmots.envs.FIG6_PURSUERS``, the
   first ``n``, and ``FIG6_EVADER``, all facing +y) each moved by a uniform jitter of ``start_jitter_m`` per
-  coordinate. The jitter is drawn from the episode's own generator for all four pursuers and the evader,
-  so an ``n``-pursuer episode is the 4-pursuer episode with pursuers ``n..3`` left out: along the grid only
-  the capture distance and the team size change.
+  coordinate, by :func:`mmots.envs.starts.fig6_starts` (the env's ``start="fig6"`` draws the same): the
+  jitter is drawn from the episode seed's own generator for all four pursuers and the evader, so an
+  ``n``-pursuer episode is the 4-pursuer episode with pursuers ``n..3`` left out: along the grid only the
+  capture distance and the team size change.
 - ``start="random"``: no start options; the environment draws clear random starts from the episode seed.
 
 The environment draws the obstacle layout and the evader's own randomness from the episode seed at
@@ -24,12 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig
+from mmots.envs.config import FIG6_PURSUERS, ArenaConfig
+from mmots.envs.starts import fig6_starts
 
 EVADERS = ("avoid", "flee", "static")
 STARTS = ("fig6", "random")
-#: heading of every Fig. 6 start (rad): facing +y, toward the evader, as in ``start="fig6"`` of the env
-FIG6_HEADING = float(np.pi / 2)
 
 
 @dataclass(frozen=True)
@@ -100,18 +100,12 @@ class Protocol:
         seeds = self.episode_seeds()
         if self.start == "random":
             return [EpisodeSpec(s) for s in seeds]
-        base = np.array([*FIG6_PURSUERS, FIG6_EVADER], dtype=np.float64)
         specs = []
         for s in seeds:
-            # Its own stream (not the env's), so the jitter does not depend on the team size.
-            jitter = np.random.default_rng([s, 0x5747]).uniform(
-                -self.start_jitter_m, self.start_jitter_m, base.shape
-            )
-            xy = base + jitter
-            start = {
-                f"pursuer_{i}": (float(xy[i, 0]), float(xy[i, 1]), FIG6_HEADING) for i in range(n_pursuers)
-            }
-            start["evader_0"] = (float(xy[-1, 0]), float(xy[-1, 1]), FIG6_HEADING)
+            # its own stream (not the env's), so the jitter does not depend on the team size
+            xyh = fig6_starts(s, n_pursuers, 1, self.start_jitter_m)
+            start = {f"pursuer_{i}": xyh[i] for i in range(n_pursuers)}
+            start["evader_0"] = xyh[-1]
             specs.append(EpisodeSpec(s, {"start": start}))
         return specs
 
