@@ -181,3 +181,16 @@ def test_integrity_check_refuses_counts_that_disagree_with_the_manifest():
     counts = check_dataset(ds)
     with pytest.raises(IntegrityError, match="steps: the table has"):
         check_dataset(ds, {**counts, "steps": counts["steps"] + 1})
+
+
+@pytest.mark.parametrize("with_evader", [True, False])
+def test_stage2_synthetic_tables_satisfy_the_dataset_contract(with_evader):
+    from mmots.dt.synthetic import synthetic_table
+
+    table, stats = synthetic_table(n_episodes=3, n_pursuers=2, length=(5, 9), seed=1, with_evader=with_evader)
+    counts = check_dataset(table)  # the dataset's own check: schema, per-row and per-episode rules
+    assert counts["rows"] == 3 * (3 if with_evader else 2)
+    assert content_sha256(table)  # hashable like a collected table (every column of the schema)
+    assert stats["max_return"] == max(
+        r for r, role in zip(table["episode_return"], table["role"]) if role == "pursuer"
+    )

@@ -1,7 +1,10 @@
 """Small synthetic tables in the dataset schema (docs/CONTRACTS.md), for tests, benchmarks and the example.
 
+Rows are made by :func:`mmots.data.make_row` and the table by :func:`mmots.data.rows_to_dataset`, so a
+synthetic table satisfies the dataset contract (:func:`mmots.data.check_dataset`) like a collected one.
 The actions are a fixed smooth function of the observation (steer toward the bearing, brake near
 obstacles), so a model can learn them; rewards are ``+2``/``-2`` by whether the distance to the target shrank.
+Every row ends truncated (by the time limit), tier ``expert``.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from typing import Any, cast
 import datasets
 import numpy as np
 
-from mmots.policies import ACT_DIM, OBS_DIM
+from mmots.data.schema import OBS_DIM, make_row, rows_to_dataset
 
 
 def expert_action(obs: np.ndarray) -> np.ndarray:
@@ -36,25 +39,7 @@ def synthetic_table(
     ``n_pursuers`` pursuer rows (and one evader row with ``with_evader``).
     """
     rng = np.random.default_rng(seed)
-    cols: dict[str, list[Any]] = {
-        k: []
-        for k in (
-            "observations",
-            "actions",
-            "rewards",
-            "returns_to_go",
-            "timesteps",
-            "terminals",
-            "episode_id",
-            "agent_id",
-            "role",
-            "seed",
-            "captures",
-            "collided",
-            "length",
-            "episode_return",
-        )
-    }
+    rows: list[dict[str, Any]] = []
     pursuer_obs = []
     for ep in range(n_episodes):
         if np.isscalar(length):
@@ -74,48 +59,28 @@ def synthetic_table(
             obs[:, 25] = obs[:, :24].min(axis=1)
             obs[:, 26] = np.angle(np.exp(1j * 0.3 * walk[:, 26]))
             obs[:, 27] = np.angle(np.exp(1j * 0.3 * walk[:, 27]))
-            act = expert_action(obs)
             dist = obs[:, 24]
-            rew = np.where(np.diff(dist, append=dist[-1]) < 0, 2.0, -2.0).astype(np.float32)
-            rtg = np.cumsum(rew[::-1].astype(np.float64))[::-1].astype(np.float32)
-            terminals = np.zeros(T, dtype=bool)
-            cols["observations"].append(obs)
-            cols["actions"].append(act)
-            cols["rewards"].append(rew)
-            cols["returns_to_go"].append(rtg)
-            cols["timesteps"].append(np.arange(T, dtype=np.int64))
-            cols["terminals"].append(terminals)
-            cols["episode_id"].append(ep)
-            cols["agent_id"].append(agent_id)
-            cols["role"].append(role)
-            cols["seed"].append(seed * 1000 + ep)
-            cols["captures"].append(0)
-            cols["collided"].append(False)
-            cols["length"].append(T)
-            cols["episode_return"].append(float(rtg[0]))
+            rows.append(
+                make_row(
+                    observations=obs,
+                    actions=expert_action(obs),
+                    rewards=np.where(np.diff(dist, append=dist[-1]) < 0, 2.0, -2.0),
+                    terminated=False,
+                    truncated=True,
+                    episode_id=ep,
+                    agent_id=agent_id,
+                    role=role,
+                    tier="expert",
+                    seed=seed * 1000 + ep,
+                    captures=0,
+                    collided=False,
+                )
+            )
             if role == "pursuer":
                 pursuer_obs.append(obs)
-    features = datasets.Features(
-        {
-            "observations": datasets.Array2D(shape=(None, OBS_DIM), dtype="float32"),
-            "actions": datasets.Array2D(shape=(None, ACT_DIM), dtype="float32"),
-            "rewards": datasets.Sequence(datasets.Value("float32")),
-            "returns_to_go": datasets.Sequence(datasets.Value("float32")),
-            "timesteps": datasets.Sequence(datasets.Value("int64")),
-            "terminals": datasets.Sequence(datasets.Value("bool")),
-            "episode_id": datasets.Value("int64"),
-            "agent_id": datasets.Value("string"),
-            "role": datasets.Value("string"),
-            "seed": datasets.Value("int64"),
-            "captures": datasets.Value("int64"),
-            "collided": datasets.Value("bool"),
-            "length": datasets.Value("int64"),
-            "episode_return": datasets.Value("float32"),
-        }
-    )
-    table = datasets.Dataset.from_dict(cols, features=features)
+    table = rows_to_dataset(rows)
     allobs = np.concatenate(pursuer_obs).astype(np.float64)
-    pursuer_returns = [r for r, role in zip(cols["episode_return"], cols["role"]) if role == "pursuer"]
+    pursuer_returns = [r["episode_return"] for r in rows if r["role"] == "pursuer"]
     stats = {
         "obs_mean": allobs.mean(axis=0).astype(np.float32),
         "obs_std": allobs.std(axis=0).astype(np.float32),
