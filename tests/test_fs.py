@@ -117,7 +117,9 @@ def test_the_directory_swap_never_exposes_a_half_directory(tmp_path, monkeypatch
     )
     _build(path, "new")
     assert json.loads((path / "manifest.json").read_text()) == {"content": "new"}
-    assert seen and all(s is None or json.loads(s["manifest.json"])["content"] in ("old", "new") for s in seen)
+    # after each rename a reader finds the new directory, or (between the fallback's two renames) none
+    contents = [None if s is None else json.loads(s["manifest.json"])["content"] for s in seen]
+    assert contents == (["new"] if exchange else [None, "new"])
     assert [p.name for p in tmp_path.iterdir()] == ["model"]  # the previous directory is gone
 
 
