@@ -17,6 +17,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from mmots._fs import atomic_write_text
 from mmots.eval.grid import GridResult
 from mmots.eval.metrics import CRASH_CAUSES, cell_metrics
 
@@ -53,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     text = crash_table([GridResult.load(d) for d in args.evals])
     if args.out:
-        Path(args.out).write_text(text)
+        atomic_write_text(args.out, text)
     else:
         print(text, end="")
     return 0

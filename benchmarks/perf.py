@@ -35,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="results/perf.json", help="JSON output path")
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from mmots._fs import atomic_write_text
     from mmots._util import set_torch_threads
 
     set_torch_threads(1)
@@ -64,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         "section_seconds": timing,
         "load_average": os.getloadavg(),
     }
-    out.write_text(json.dumps({"results": results, "targets": TARGETS, "meta": meta}, indent=2))
+    # insertion order kept (the sections in the order they ran), so not _fs.dumps_json's sorted keys
+    atomic_write_text(out, json.dumps({"results": results, "targets": TARGETS, "meta": meta}, indent=2))
     print(f"wrote {out}")
     return 0
 
