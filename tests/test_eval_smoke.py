@@ -35,8 +35,9 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert all(s.cached for s in again.stages)  # nothing is recomputed
     assert json.dumps(again.rows) == json.dumps(first.rows)  # NaN-aware
 
-    # benchmarks/publish_run.py keeps the report and loadable small artefacts, not the bulky ones
+    # benchmarks/publish_run.py keeps the report and the small artefacts under semantic names; models still fly
     from mmots.policies import load_policy
+    from mmots.rollout import run_episodes
 
     publish_run = load_benchmark("publish_run")
     out = tmp_path / "published"
@@ -44,9 +45,22 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert (out / "table2.md").read_text() == (tmp_path / "table2.md").read_text()
     assert all((out / f"{name}.png").is_file() for name in FIGURES)
     assert not list(out.rglob("*.arrow")) and not list(out.rglob("checkpoints"))
-    for kind, rel in (("dt", "model"), ("bc", "model"), ("sac", "run")):
-        (stage,) = (out / "stages").glob(f"{kind}-*")
-        assert load_policy(f"{kind}:{stage / rel}").name
+    assert not list(out.rglob("outcomes.jsonl")) and not (out / "stages").exists()
+    (seed,) = profile.seeds
+    assert json.loads((out / f"datasets/seed{seed}/manifest.json").read_text())["content_sha256"]
+    arena = profile.grid(seed).protocol.arena_config(profile.capture_distances_m[0], profile.n_pursuers[0])
+    for kind, folder in (("dt", "maidt"), ("bc", "bc"), ("sac", "sac-experts")):
+        model = out / "models" / f"{folder}-seed{seed}"
+        assert json.loads((model / "stage.json").read_text())["config"]["seed"] == seed
+        (record,) = run_episodes(arena.replace(max_steps=5), load_policy(f"{kind}:{model}"), seeds=[0])
+        assert record.length <= 5
+    assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 0  # the same run again: a no-op
+    (out / "table2.md").write_text("edited")
+    assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 2  # never overwrites
+    bare = tmp_path / "bare"
+    assert publish_run.main(["--run", str(tmp_path), "--out", str(bare), "--no-weights"]) == 0
+    assert not list(bare.rglob("*.zip")) and not list(bare.rglob("*.safetensors"))
+    assert (bare / f"models/sac-experts-seed{seed}/episodes.csv").is_file()
     assert publish_run.main(["--run", str(tmp_path / "nothing"), "--out", str(out)]) == 2
 
 
