@@ -1,6 +1,10 @@
 """What the crashed pursuers hit: a Markdown table from ``mmots evaluate`` runs (one directory per run).
 
     python benchmarks/crash_causes.py --evals runs/diag/dt_seed0 runs/diag/dt_seed1 ... --out crash_causes.md
+    python benchmarks/crash_causes.py --evals runs/full/stages/eval-*       # the grids of a reproduce run
+
+The outcomes are read from those directories, never from ``results/`` (which keeps no outcomes):
+``results/diagnostics/run.sh`` evaluates the published models afresh and then calls this script.
 
 For every policy x evader x capture distance x team size, pooled over the runs given (e.g. the pipeline
 seeds): the success rate, the share of episodes in which some pursuer crashed, and the share in which some

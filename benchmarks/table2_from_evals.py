@@ -1,10 +1,10 @@
 """Assemble Table 2 and the figures from separate ``mmots evaluate`` runs (one directory per policy).
 
-    python benchmarks/table2_from_evals.py --evals runs/eval/maidt runs/eval/bc ... --out results/table2 \
-        [--stage1 results/stage1] [--dt-model runs/models/maidt_seed0] [--featured MAIDT]
+    python benchmarks/table2_from_evals.py --evals runs/eval/maidt runs/eval/bc ... --out runs/table2 \
+        [--stage1 runs/stage1] [--dt-model runs/models/maidt_seed0] [--featured MAIDT]
 
 ``mmots reproduce`` writes the same files for a whole pipeline run; this script is for policies that were
-trained and evaluated step by step (as the committed ``results/table2`` was: see its README).
+trained and evaluated step by step (as the first session's ``results/table2`` was, in git at 83284cc).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 
 The same as ``mmots train-sac --out DIR --timesteps N --seed S``, plus a check flight of ``DIR/best``.
 A few thousand steps only show the machinery; the stage-1 results used 180,000 joint steps per seed
-(``results/stage1/README.md``).
+(``git show 83284cc:results/stage1/README.md``).
 """
 
 from __future__ import annotations

@@ -188,7 +188,7 @@ PROFILES: dict[str, Profile] = {
     ),
     # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h; 3,722 s measured with
     # --workers 3 on the 2-core machine, results/run.json). Stage 1 gets the 100k joint steps of
-    # results/stage1/config.json, stage 2 the paper's 5000 iterations; collection and the SAC
+    # results/models/sac-experts-seed0/config.json, stage 2 the paper's 5000 iterations; collection and the SAC
     # hyper-parameters are those packages' defaults.
     "full": Profile(name="full", sac={"timesteps": 100_000}),
 }

@@ -17,13 +17,13 @@ Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCa
 checkpoints and resume), ``normalize`` (the fixed observation scaling inside each policy), ``policy``
 (:class:`SACPolicy`, the stage-1 experts behind the shared ``Policy`` interface), ``config``
 (:class:`TrainSACConfig`), ``train`` (:func:`train_sac`, ``touch DIR/STOP`` ends a run cleanly), ``report``
-(the Fig. 4-style curve and check flights of ``results/stage1``).
+(the Fig. 4-style curve and check flights of a set of ``train-sac`` runs).
 
 Hyper-parameters. The paper's Table 1: learning rate 3e-4, gamma 0.99, tau 0.01, initial entropy
 coefficient 0.2 with automatic tuning (``ent_coef="auto_0.2"``, target entropy -2), replay buffer 5e5,
 batch 256. Our choices for the 2-core CPU, by measurement (sweeps of ``MultiAgentSAC.learn`` on the real
 arena, 2 learners, 1000 joint steps after a 300-step warm-up, one torch thread, at 14:40 when the shared
-machine was still lightly loaded; see ``results/stage1/README.md``):
+machine was still lightly loaded; see ``git show 83284cc:results/stage1/README.md``):
 
 ============================  ==============================  ====================
 network (actor and critics)   update ratio                    joint steps/s

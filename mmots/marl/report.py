@@ -182,8 +182,8 @@ if __name__ == "__main__":
     import argparse
     import json
 
-    p = argparse.ArgumentParser(description="assemble results/stage1 from train-sac runs")
-    p.add_argument("out", help="output folder, e.g. results/stage1")
+    p = argparse.ArgumentParser(description="assemble a stage-1 report from train-sac runs")
+    p.add_argument("out", help="output folder, e.g. runs/stage1/report")
     p.add_argument("runs", nargs="+", help="LABEL=DIR, e.g. seed0=runs/stage1/seed0")
     p.add_argument("--flight-seeds", default="10000", help="comma-separated reset seeds of the check flights")
     a = p.parse_args()
