@@ -100,7 +100,7 @@ def plan(run: Path, weights: bool = True) -> tuple[list[tuple[Path, Path]], dict
 
 
 def publish(run: Path, out: Path, weights: bool = True) -> tuple[list[Path], dict[str, str]]:
-    """Copy the report and the small stage artefacts of ``run`` into ``out``; returns the files written and
+    """Copy the report and the small stage artefacts of ``run`` into ``out``; returns the published files and
     the published folder of every stage (see :func:`plan`)."""
     pairs, folders = plan(run, weights)
     clash = [
