@@ -2,13 +2,13 @@
 
 :class:`MultiAgentSAC` steps a PettingZoo ``ParallelEnv`` and gives every learner exactly the
 transitions of its own UAV. It does not re-implement SAC: each step replays, per learner, what
-``OffPolicyAlgorithm.collect_rollouts`` / ``learn`` do for a single environment —
-``_sample_action`` -> (joint ``env.step``) -> ``num_timesteps += 1`` -> per-agent ``callback.on_step`` ->
-``_update_info_buffer`` -> ``_store_transition`` (so ``replay_buffer.add``) ->
-``_update_current_progress_remaining`` -> ``_on_step`` -> episode bookkeeping / ``dump_logs``, and at the
-end of every ``train_freq`` chunk ``on_rollout_end`` + ``train(gradient_steps, batch_size)``. Each learner
-keeps its own networks, replay buffer, entropy coefficient, logger and SB3 callbacks; ``SAC.load`` opens
-its saved zip.
+``OffPolicyAlgorithm.collect_rollouts`` / ``learn`` do for a single environment, through the functions of
+:mod:`mmots.marl._sb3` (the one module that touches SB3's private members, written against the pinned SB3
+minor version) — sample an action -> (joint ``env.step``) -> count the step, per-agent
+``callback.on_step``, store the transition (``replay_buffer.add``) -> episode bookkeeping / ``dump_logs``,
+and at the end of every ``train_freq`` chunk ``on_rollout_end`` + ``train(gradient_steps, batch_size)``.
+Each learner keeps its own networks, replay buffer, entropy coefficient, logger and SB3 callbacks;
+``SAC.load`` opens its saved zip.
 
 Each SAC is built on a placeholder Gymnasium env that only carries the agent's spaces (the manager, not
 SB3, steps the real environment). Observations reach the networks normalised by
@@ -24,7 +24,6 @@ boundary needs no environment state to resume. Fixed (non-learning) policies get
 
 from __future__ import annotations
 
-import inspect
 import json
 import time
 from collections.abc import Mapping, Sequence
@@ -37,9 +36,10 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger, configure
-from stable_baselines3.common.type_aliases import MaybeCallback, TrainFreq
-from stable_baselines3.common.utils import set_random_seed, should_collect_more_steps
+from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.utils import set_random_seed
 
+from mmots.marl import _sb3
 from mmots.marl.normalize import normalizer_policy_kwargs, scaling_from_space
 from mmots.policies import Policy, as_policy
 
@@ -57,8 +57,8 @@ DEFAULT_SAC_KWARGS: dict[str, Any] = {
     "policy_kwargs": {"net_arch": [64, 64]},
 }
 
-_SAC_PARAMS = set(inspect.signature(SAC.__init__).parameters) - {"self", "env", "_init_setup_model"}
-_FORBIDDEN = {"env", "_init_setup_model", "device", "tensorboard_log"}
+_SAC_PARAMS = _sb3.sac_arguments() - {"env"}
+_FORBIDDEN = {"env", "device", "tensorboard_log"}
 
 
 def learner_seed(seed: int, index: int) -> int:
@@ -429,9 +429,10 @@ class MultiAgentSAC:
         self._learn_t0 = time.perf_counter()
         sb3_cbs: dict[str, BaseCallback] = {}
         for a, m in self.models.items():
-            _, cb = m._setup_learn(budget, agent_callbacks.get(a), reset_num_timesteps=fresh, tb_log_name=a)
-            m._total_timesteps = budget  # the run's budget, the same for straight and resumed runs
-            sb3_cbs[a] = cb
+            # the run's budget, the same for straight and resumed runs
+            sb3_cbs[a] = _sb3.setup_learn(
+                m, budget, agent_callbacks.get(a), reset_num_timesteps=fresh, tb_log_name=a
+            )
         for a, cb in sb3_cbs.items():
             cb.on_training_start({"self": self.models[a], "total_timesteps": budget}, globals())
         for tc in team:
@@ -467,8 +468,7 @@ class MultiAgentSAC:
         self._obs = obs
         self._infos = infos
         for a, m in self.models.items():
-            m._last_obs = np.asarray(obs[a], dtype=np.float32)[None].copy()
-            m._last_episode_starts = np.ones((1,), dtype=bool)
+            _sb3.begin_episode(m, obs[a])
         for k, (a, pol) in enumerate(self.fixed_policies.items()):
             pol.reset([a], rng=np.random.default_rng([self.seed, self.num_episodes, k]))
         self._active = set(self.learner_ids)
@@ -496,14 +496,9 @@ class MultiAgentSAC:
             m = self.models[a]
             chunk = self._chunk[a]
             if chunk[2]:  # start of a train_freq chunk: what collect_rollouts does on entry
-                m.policy.set_training_mode(False)
-                if m.use_sde:
-                    m.actor.reset_noise(1)
-                sb3_cbs[a].on_rollout_start()
+                _sb3.begin_rollout(m, sb3_cbs[a])
                 chunk[2] = 0
-            if m.use_sde and m.sde_sample_freq > 0 and chunk[0] % m.sde_sample_freq == 0:
-                m.actor.reset_noise(1)
-            act, buf = m._sample_action(m.learning_starts, m.action_noise, 1)
+            act, buf = _sb3.sample_action(m, chunk[0])
             actions[a] = act[0]
             buffer_actions[a] = buf
         for a, pol in self.fixed_policies.items():
@@ -534,47 +529,29 @@ class MultiAgentSAC:
             ep["truncated"] |= trunc
             if done:
                 info["episode"] = {"r": ep["returns"][a], "l": ep["lengths"][a], "t": 0.0}
-            last_obs = cast(np.ndarray, m._last_obs)  # set by _reset_episode for the episode in progress
-            new_obs = np.asarray(obs.get(a, last_obs[0]), dtype=np.float32)[None]
-            reward_arr = np.array([rewards.get(a, 0.0)], dtype=np.float32)
-            dones = np.array([done])
-            m.num_timesteps += 1
+            # an agent that left the env (it crashed) ends its episode where it was
+            new_obs = np.asarray(obs[a], dtype=np.float32)[None] if a in obs else _sb3.last_obs(m)
             chunk[0] += 1
             cb = sb3_cbs[a]
-            cb.update_locals(
-                {
-                    "self": m,
-                    "new_obs": new_obs,
-                    "rewards": reward_arr,
-                    "dones": dones,
-                    "infos": [info],
-                    "actions": actions[a][None],
-                    "buffer_actions": buffer_actions[a],
-                }
+            stored = _sb3.record_step(
+                m,
+                cb,
+                action=actions[a][None],
+                buffer_action=buffer_actions[a],
+                new_obs=new_obs,
+                reward=rewards.get(a, 0.0),
+                done=done,
+                info=info,
+                log_interval=log_interval,
             )
-            if not cb.on_step():
+            if not stored:
                 go = False  # as in collect_rollouts: stop before storing this transition
                 continue
-            m._update_info_buffer([info], dones)
-            assert m.replay_buffer is not None  # SAC builds its buffer in _setup_model
-            m._store_transition(m.replay_buffer, buffer_actions[a], new_obs, reward_arr, dones, [info])
-            m._update_current_progress_remaining(m.num_timesteps, m._total_timesteps)
-            m._on_step()
             if done:
                 chunk[1] += 1
-                m._episode_num += 1
                 self._active.discard(a)
-                if m.action_noise is not None:
-                    m.action_noise.reset()
-                if m._episode_num % log_interval == 0:
-                    m.dump_logs()
-            assert isinstance(m.train_freq, TrainFreq)
-            if not should_collect_more_steps(m.train_freq, chunk[0], chunk[1]):
-                cb.on_rollout_end()
-                if m.num_timesteps > 0 and m.num_timesteps > m.learning_starts:
-                    gs = m.gradient_steps if m.gradient_steps >= 0 else chunk[0]
-                    if gs > 0:
-                        m.train(batch_size=m.batch_size, gradient_steps=gs)
+            if _sb3.rollout_complete(m, chunk[0], chunk[1]):
+                _sb3.end_rollout(m, cb, chunk[0])
                 chunk[:] = [0, 0, 1]
         self._obs, self._infos = obs, infos
         if not self._active or not self.env.agents:
@@ -600,7 +577,7 @@ class MultiAgentSAC:
         self.num_episodes += 1
         self._in_episode = False
         for m in self.models.values():
-            m._last_obs = None
+            _sb3.end_episode(m)
 
     # -- inference ------------------------------------------------------------------------------------
     def predict(self, obs: Mapping[str, np.ndarray], deterministic: bool = True) -> dict[str, np.ndarray]:

@@ -1,0 +1,195 @@
+"""The one module of mmots that reaches inside stable-baselines3: SB3's off-policy loop, one step at a time.
+
+Written against **stable-baselines3 2.9** (``>=2.9,<2.10``, the range ``setup.cfg`` pins): the range on
+which ``tests/test_marl_sb3_adapter.py`` shows that a ``SAC`` driven through these functions ends bit for
+bit where ``SAC.learn`` ends (replay buffer, counters, network and optimiser state). Nothing else in mmots
+touches a private member (a leading underscore) of an SB3 object; moving to another SB3 minor version is
+re-reading ``common/off_policy_algorithm.py`` and ``common/base_class.py`` against this file, then running
+that test.
+
+Why it exists: ``OffPolicyAlgorithm.learn`` owns its (vectorised) environment, while the lock-step manager
+(:class:`mmots.marl.manager.MultiAgentSAC`) steps one joint PettingZoo environment for several learners. So
+the manager runs SB3's own loop inside out: per learner and per joint step it calls the pieces below, each
+one stretch of SB3's code in SB3's order, for a single environment (``n_envs = 1``):
+
+==========================  =================================================================================
+function                    mirrors (SB3 2.9)
+==========================  =================================================================================
+:func:`sac_arguments`       the keyword arguments of ``SAC.__init__`` (without SB3's private
+                            ``_init_setup_model``)
+:func:`setup_learn`         ``OffPolicyAlgorithm.learn``'s first call, ``_setup_learn`` (which ends in
+                            ``BaseAlgorithm._setup_learn``: counters, ``ep_info_buffer``, logger, callbacks)
+:func:`begin_episode`       ``_setup_learn``'s ``env.reset()`` and the VecEnv's automatic reset: sets
+                            ``_last_obs`` / ``_last_episode_starts``
+:func:`last_obs`            reads ``_last_obs`` (the observation the next action is drawn from)
+:func:`end_episode`         clears ``_last_obs`` between episodes (the next :func:`begin_episode` sets it)
+:func:`begin_rollout`       ``collect_rollouts`` on entry: ``policy.set_training_mode(False)``, gSDE
+                            ``reset_noise``, ``callback.on_rollout_start()``
+:func:`sample_action`       ``collect_rollouts``' loop head: gSDE resampling every ``sde_sample_freq`` steps,
+                            ``_sample_action(learning_starts, action_noise, 1)``
+:func:`record_step`         ``collect_rollouts``' loop body after ``env.step``: ``num_timesteps += 1``,
+                            ``callback.update_locals`` / ``on_step``, ``_update_info_buffer``,
+                            ``_store_transition``, ``_update_current_progress_remaining``, ``_on_step``, and
+                            on ``done`` ``_episode_num += 1``, ``action_noise.reset()``, ``dump_logs()``
+:func:`rollout_complete`    ``collect_rollouts``' loop condition, ``should_collect_more_steps``
+:func:`end_rollout`         ``collect_rollouts`` on exit (``callback.on_rollout_end()``) and ``learn``'s loop
+                            tail: ``train(gradient_steps, batch_size)`` once past ``learning_starts``
+:func:`episode_count`       reads ``_episode_num`` (``time/episodes``)
+:func:`update_count`        reads ``_n_updates`` (``train/n_updates``)
+==========================  =================================================================================
+
+Two deliberate differences from ``learn``, both the manager's choice: :func:`setup_learn` takes the
+budget as a total counted from the start of the run (SB3 adds ``num_timesteps`` to it when
+``reset_num_timesteps=False``), so a resumed run schedules its learning rate like a straight one; and the
+environment never resets itself, so ``new_obs`` at the end of an episode is the last observation of that
+episode (SB3 reads it from ``info["terminal_observation"]``) and the next episode starts with
+:func:`begin_episode`.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping
+from typing import Any, cast
+
+import numpy as np
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.type_aliases import MaybeCallback, TrainFreq
+from stable_baselines3.common.utils import should_collect_more_steps
+
+#: the stable-baselines3 versions this module is written against (the pin in ``setup.cfg``)
+SB3_VERSIONS = ">=2.9,<2.10"
+
+
+def sac_arguments() -> frozenset[str]:
+    """The public keyword arguments of ``SAC.__init__`` (``policy``, ``env``, ``learning_rate``, ...)."""
+    params = inspect.signature(SAC.__init__).parameters
+    return frozenset(p for p in params if p != "self" and not p.startswith("_"))
+
+
+def setup_learn(
+    model: SAC, total_timesteps: int, callback: MaybeCallback, *, reset_num_timesteps: bool, tb_log_name: str
+) -> BaseCallback:
+    """``_setup_learn`` for a run of ``total_timesteps`` env steps in all (counted from the run's start).
+
+    Returns the learner's callback (SB3 wraps ``callback`` into a ``CallbackList`` and inits it); the
+    caller then calls its ``on_training_start`` as ``learn`` does.
+    """
+    _, cb = model._setup_learn(
+        total_timesteps, callback, reset_num_timesteps=reset_num_timesteps, tb_log_name=tb_log_name
+    )
+    model._total_timesteps = total_timesteps  # the run's budget, the same for straight and resumed runs
+    return cb
+
+
+def begin_episode(model: SAC, obs: np.ndarray) -> None:
+    """Start an episode at observation ``obs`` (``[obs_dim]``, stored as float32 ``[1, obs_dim]``)."""
+    model._last_obs = np.asarray(obs, dtype=np.float32)[None].copy()
+    model._last_episode_starts = np.ones((1,), dtype=bool)
+
+
+def last_obs(model: SAC) -> np.ndarray:
+    """The observation the learner acts on next, float32 ``[1, obs_dim]`` (an episode is running)."""
+    obs = model._last_obs
+    if obs is None:
+        raise ValueError("model: no episode in progress (begin_episode was not called)")
+    return cast(np.ndarray, obs)
+
+
+def end_episode(model: SAC) -> None:
+    """Forget the last observation: the next action needs a :func:`begin_episode` first."""
+    model._last_obs = None
+
+
+def begin_rollout(model: SAC, callback: BaseCallback) -> None:
+    """What ``collect_rollouts`` does on entry, before its first step of a ``train_freq`` chunk."""
+    model.policy.set_training_mode(False)
+    if model.use_sde:
+        model.actor.reset_noise(1)
+    callback.on_rollout_start()
+
+
+def sample_action(model: SAC, steps_in_rollout: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(action, buffer_action)``, each ``[1, act_dim]``: the action for the env (in the action space's
+    bounds) and the one the replay buffer keeps (scaled to [-1, 1]); ``steps_in_rollout`` = steps already
+    collected in this ``train_freq`` chunk."""
+    if model.use_sde and model.sde_sample_freq > 0 and steps_in_rollout % model.sde_sample_freq == 0:
+        model.actor.reset_noise(1)  # a new gSDE noise matrix
+    return model._sample_action(model.learning_starts, model.action_noise, 1)
+
+
+def record_step(
+    model: SAC,
+    callback: BaseCallback,
+    *,
+    action: np.ndarray,
+    buffer_action: np.ndarray,
+    new_obs: np.ndarray,
+    reward: float,
+    done: bool,
+    info: Mapping[str, Any],
+    log_interval: int | None,
+) -> bool:
+    """Count one env step and store its transition, as ``collect_rollouts`` does after ``env.step``.
+
+    ``new_obs`` (float32 ``[1, obs_dim]``) is the observation after the step (the episode's last one when
+    ``done``); ``info`` should carry ``TimeLimit.truncated`` (the replay buffer's timeout flag) and, when
+    ``done``, ``episode`` (``{"r", "l", "t"}``, for ``rollout/ep_rew_mean``). Returns False when the
+    callback's ``on_step`` stops training: the transition is then not stored, as in SB3.
+    """
+    infos = [dict(info)]
+    rewards = np.array([reward], dtype=np.float32)
+    dones = np.array([done])
+    model.num_timesteps += 1
+    callback.update_locals(
+        {
+            "self": model,
+            "new_obs": new_obs,
+            "rewards": rewards,
+            "dones": dones,
+            "infos": infos,
+            "actions": action,
+            "buffer_actions": buffer_action,
+        }
+    )
+    if not callback.on_step():
+        return False
+    model._update_info_buffer(infos, dones)
+    assert model.replay_buffer is not None  # SAC builds its buffer in _setup_model
+    model._store_transition(model.replay_buffer, buffer_action, new_obs, rewards, dones, infos)
+    model._update_current_progress_remaining(model.num_timesteps, model._total_timesteps)
+    model._on_step()
+    if done:
+        model._episode_num += 1
+        if model.action_noise is not None:
+            model.action_noise.reset()
+        if log_interval is not None and model._episode_num % log_interval == 0:
+            model.dump_logs()
+    return True
+
+
+def rollout_complete(model: SAC, steps_in_rollout: int, episodes_in_rollout: int) -> bool:
+    """True when the ``train_freq`` chunk is complete (``steps``/``episodes`` collected in it so far)."""
+    assert isinstance(model.train_freq, TrainFreq)  # SB3 converts it in _setup_model
+    return not should_collect_more_steps(model.train_freq, steps_in_rollout, episodes_in_rollout)
+
+
+def end_rollout(model: SAC, callback: BaseCallback, steps_in_rollout: int) -> None:
+    """Close a complete ``train_freq`` chunk of ``steps_in_rollout`` steps: ``on_rollout_end``, then the
+    gradient steps ``learn`` takes after ``collect_rollouts`` (none before ``learning_starts``)."""
+    callback.on_rollout_end()
+    if model.num_timesteps > 0 and model.num_timesteps > model.learning_starts:
+        gradient_steps = model.gradient_steps if model.gradient_steps >= 0 else steps_in_rollout
+        if gradient_steps > 0:
+            model.train(batch_size=model.batch_size, gradient_steps=gradient_steps)
+
+
+def episode_count(model: SAC) -> int:
+    """Episodes the learner has finished since its counters were last reset (SB3's ``time/episodes``)."""
+    return int(model._episode_num)
+
+
+def update_count(model: SAC) -> int:
+    """Gradient steps the learner has taken over its life (SB3's ``train/n_updates``)."""
+    return int(model._n_updates)
