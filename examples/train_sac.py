@@ -14,7 +14,7 @@ import json
 
 import torch
 
-from mmots.marl import SACPolicy, TrainSACConfig, train_sac
+from mmots.marl import SACExpertPolicy, TrainSACConfig, train_sac
 from mmots.marl.report import check_flight
 
 
@@ -34,7 +34,7 @@ def main() -> None:
     print("trained:", json.dumps(manifest["best"]), f"in {manifest['wall_s']:.0f} s")
 
     # the best policy set behind the shared Policy interface (also: load_policy("sac:DIR"))
-    policy = SACPolicy.load(args.out)
+    policy = SACExpertPolicy.load(args.out)
     print("best/ holds", sorted(policy.models), "from episode", policy.manifest["episode"])
     for flight in check_flight(args.out, seeds=[10_000]):
         print("check flight:", json.dumps(flight))

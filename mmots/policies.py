@@ -125,9 +125,9 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
     if not path:
         raise ValueError(f"policy: kind {kind!r} needs a path, as in '{kind}:DIR' (got {spec!r})")
     if kind == "sac":
-        from mmots.marl.policy import SACPolicy
+        from mmots.marl.policy import SACExpertPolicy
 
-        return SACPolicy.load(path, **kwargs)
+        return SACExpertPolicy.load(path, **kwargs)
     if kind == "dt":
         from mmots.dt.policy import DecisionTransformerPolicy
 

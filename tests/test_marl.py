@@ -16,7 +16,7 @@ from mmots.marl import (
     BestPolicyCallback,
     EpisodeCSVLogger,
     MultiAgentSAC,
-    SACPolicy,
+    SACExpertPolicy,
     TeamCallback,
     TrainSACConfig,
     _sb3,
@@ -229,8 +229,8 @@ def test_save_then_load_gives_identical_parameters_optimisers_and_actions(tmp_pa
         np.testing.assert_array_equal(
             m.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
         )
-    # the SACPolicy interface flies the same deterministic actions
-    pol = SACPolicy.load(tmp_path / "final")
+    # the SACExpertPolicy interface flies the same deterministic actions
+    pol = SACExpertPolicy.load(tmp_path / "final")
     pol.reset(["pursuer_0", "pursuer_1"])
     got = pol.act(obs[:2])
     for k, a in enumerate(["pursuer_0", "pursuer_1"]):
@@ -255,7 +255,7 @@ def test_normalisation_is_saved_with_the_policies_and_maps_the_bounds_to_unit_ra
 def test_sac_policy_routes_extra_pursuers_to_model_index_mod_n_trained(tmp_path):
     team = MultiAgentSAC(make_env(), sac_kwargs=TINY, seed=6)
     save_models(team, tmp_path / "best", {})
-    pol = SACPolicy.load(tmp_path)  # a train-sac style dir: uses its best/
+    pol = SACExpertPolicy.load(tmp_path)  # a train-sac style dir: uses its best/
     pol.reset(["pursuer_0", "pursuer_1", "pursuer_2", "pursuer_3"])
     assert pol._slot_model == ["pursuer_0", "pursuer_1", "pursuer_0", "pursuer_1"]
     obs = np.tile(np.linspace(1, 40, 28, dtype=np.float32), (4, 1))
@@ -271,7 +271,7 @@ def test_sac_policy_routes_extra_pursuers_to_model_index_mod_n_trained(tmp_path)
 def test_stochastic_sac_policy_draws_only_from_the_given_generator(tmp_path):
     team = MultiAgentSAC(make_env(), sac_kwargs=TINY, seed=7)
     save_models(team, tmp_path / "best", {})
-    pol = SACPolicy.load(tmp_path / "best", deterministic=False)
+    pol = SACExpertPolicy.load(tmp_path / "best", deterministic=False)
     obs = np.full((2, 28), 20.0, dtype=np.float32)
     obs[:, 26:] = 0.1
     runs = []

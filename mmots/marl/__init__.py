@@ -15,7 +15,7 @@ train_sac(TrainSACConfig(seed=0, timesteps=100_000), "runs/sac0")   # what `mmot
 Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCallback`), ``callbacks``
 (episodes.csv, best policy, checkpoints, TensorBoard, progress bar), ``checkpoint`` (atomic whole-team
 checkpoints and resume), ``normalize`` (the fixed observation scaling inside each policy), ``policy``
-(:class:`SACPolicy`, the stage-1 experts behind the shared ``Policy`` interface), ``config``
+(:class:`SACExpertPolicy`, the stage-1 experts behind the shared ``Policy`` interface), ``config``
 (:class:`TrainSACConfig`), ``train`` (:func:`train_sac`, ``touch DIR/STOP`` ends a run cleanly), ``report``
 (the Fig. 4-style curve and check flights of ``results/stage1``).
 
@@ -42,14 +42,14 @@ the paper's Algorithm 1): 2.4x cheaper than SB3's default width for an observati
 10k joint steps (``benchmarks/perf_marl.py``), about 250 s of wall per 10k with three seeds in parallel. ``learning_starts=1000`` uniform
 random steps fill the buffers first.
 
-Scaling a trained team to more pursuers: :class:`SACPolicy` routes ``pursuer_i`` to the model of trained
-pursuer ``i mod n_trained`` (and likewise for evaders).
+Scaling a trained team to more pursuers: :class:`SACExpertPolicy` routes ``pursuer_i`` to the model of
+trained pursuer ``i mod n_trained`` (and likewise for evaders).
 """
 
 from mmots.marl.callbacks import (
     BestPolicyCallback,
-    CheckpointCallback,
     EpisodeCSVLogger,
+    TeamCheckpointCallback,
     TeamProgressBar,
     TeamTensorBoard,
     save_models,
@@ -64,21 +64,21 @@ from mmots.marl.checkpoint import (
 from mmots.marl.config import STAGE1_ARENA, TrainSACConfig
 from mmots.marl.manager import DEFAULT_SAC_KWARGS, EpisodeRecord, MultiAgentSAC, TeamCallback
 from mmots.marl.normalize import ObsNormalizer
-from mmots.marl.policy import SACPolicy
+from mmots.marl.policy import SACExpertPolicy
 from mmots.marl.train import train_sac
 
 __all__ = [
     "DEFAULT_SAC_KWARGS",
     "STAGE1_ARENA",
     "BestPolicyCallback",
-    "CheckpointCallback",
     "CheckpointError",
     "EpisodeCSVLogger",
     "EpisodeRecord",
     "MultiAgentSAC",
     "ObsNormalizer",
-    "SACPolicy",
+    "SACExpertPolicy",
     "TeamCallback",
+    "TeamCheckpointCallback",
     "TeamProgressBar",
     "TeamTensorBoard",
     "TrainSACConfig",

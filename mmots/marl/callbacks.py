@@ -177,8 +177,12 @@ class BestPolicyCallback(TeamCallback):
         self.best_episode = int(state.get("best_episode", -1))
 
 
-class CheckpointCallback(TeamCallback):
+class TeamCheckpointCallback(TeamCallback):
     """Write a whole-team checkpoint every ``every_episodes`` episodes and at the end of training.
+
+    Unlike SB3's ``CheckpointCallback`` (one model's zip every n steps, in place, no RNG state), this saves
+    every learner, replay buffer and RNG state as one atomic unit at an episode boundary
+    (:func:`mmots.marl.checkpoint.save_checkpoint`), so a run resumes from it exactly.
 
     The other team callbacks of the run (``manager.team_callbacks``) have their ``state_dict`` stored in it.
     """

@@ -1,6 +1,6 @@
 """The stage-1 experts behind the shared :class:`mmots.policies.Policy` interface.
 
-:meth:`SACPolicy.load` opens a policy set saved by the manager: a ``best/`` or ``final/`` folder
+:meth:`SACExpertPolicy.load` opens a policy set saved by the manager: a ``best/`` or ``final/`` folder
 (``<agent_id>.zip`` per trained UAV + ``normalization.json`` + ``manifest.json``) or a whole
 ``train-sac`` output directory (whose ``best/`` it uses: the paper's pi*).
 
@@ -43,8 +43,12 @@ def resolve_policy_dir(path: str | os.PathLike) -> Path:
     raise ValueError(f"path: {str(p)!r} holds no <agent_id>.zip policies (nor a best/ folder)")
 
 
-class SACPolicy(Policy):
-    """Trained SB3 ``SAC`` models, one per UAV, flown slot by slot (see the module docstring)."""
+class SACExpertPolicy(Policy):
+    """Trained SB3 ``SAC`` models, one per UAV, flown slot by slot (see the module docstring).
+
+    The stage-1 experts as an mmots :class:`~mmots.policies.Policy` (the ``sac`` policy kind); not to be
+    confused with SB3's ``SACPolicy``, the actor-critic network module inside each ``SAC``.
+    """
 
     name = "sac"
     #: set by :meth:`load`: the folder's ``manifest.json`` (``{}`` when it has none) and the folder itself
@@ -68,7 +72,9 @@ class SACPolicy(Policy):
         self._slot_model: list[str] = []
 
     @classmethod
-    def load(cls, path: str | os.PathLike, deterministic: bool = True, device: str = "cpu") -> SACPolicy:
+    def load(
+        cls, path: str | os.PathLike, deterministic: bool = True, device: str = "cpu"
+    ) -> SACExpertPolicy:
         """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``."""
         d = resolve_policy_dir(path)
         models = {z.stem: SAC.load(z, device=device) for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem)}

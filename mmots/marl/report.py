@@ -94,11 +94,11 @@ def check_flight(
     """Fly the saved policy set deterministically for one full train-mode episode per seed (the
     stage-1 arena by default) through :func:`mmots.rollout.run_episodes`; returns one summary each."""
     from mmots.marl.config import STAGE1_ARENA
-    from mmots.marl.policy import SACPolicy
+    from mmots.marl.policy import SACExpertPolicy
     from mmots.rollout import run_episodes
 
     cfg = {**STAGE1_ARENA, **dict(arena or {})}
-    policy = SACPolicy.load(policy_dir)
+    policy = SACExpertPolicy.load(policy_dir)
     out = []
     for rec in run_episodes(cfg, policy, list(seeds), record=False):
         pursuers = [a for a in rec.agent_ids if a.startswith("pursuer")]

@@ -25,9 +25,9 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mmots.marl.callbacks import (
     BestPolicyCallback,
-    CheckpointCallback,
     EpisodeCSVLogger,
     StopFileCallback,
+    TeamCheckpointCallback,
     TeamProgressBar,
     TeamTensorBoard,
     callback_key,
@@ -90,7 +90,7 @@ def train_sac(
     bar_cb = TeamProgressBar(
         total, "episode" if config.episodes is not None else "step", disable=not config.progress_bar
     )
-    ck_cb = CheckpointCallback(ckroot, config.checkpoint_every, config.keep_checkpoints)
+    ck_cb = TeamCheckpointCallback(ckroot, config.checkpoint_every, config.keep_checkpoints)
     stop_cb = StopFileCallback(out / STOP_FILE)
     team: list[TeamCallback] = [csv_cb, best_cb, tb_cb, bar_cb, *extra_callbacks, stop_cb, ck_cb]
     resumed_from = None
