@@ -12,7 +12,8 @@ team.models["pursuer_0"]                      # a real stable_baselines3.SAC (SA
 train_sac(TrainSACConfig(seed=0, timesteps=100_000), "runs/sac0")   # what `mmots train-sac` runs
 ```
 
-Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCallback`), ``callbacks``
+Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCallback`), ``_sb3`` (the
+one adapter over SB3's private members, for the pinned SB3 minor version), ``callbacks``
 (episodes.csv, best policy, checkpoints, TensorBoard, progress bar), ``checkpoint`` (atomic whole-team
 checkpoints and resume), ``normalize`` (the fixed observation scaling inside each policy), ``policy``
 (:class:`SACExpertPolicy`, the stage-1 experts behind the shared ``Policy`` interface), ``config``
