@@ -1,11 +1,11 @@
 """The one module of mmots that reaches inside stable-baselines3: SB3's off-policy loop, one step at a time.
 
-Written against **stable-baselines3 2.9** (``>=2.9,<2.10``, the range ``setup.cfg`` pins): the range on
-which ``tests/test_marl_sb3_adapter.py`` shows that a ``SAC`` driven through these functions ends bit for
-bit where ``SAC.learn`` ends (replay buffer, counters, network and optimiser state). Nothing else in mmots
-touches a private member (a leading underscore) of an SB3 object; moving to another SB3 minor version is
-re-reading ``common/off_policy_algorithm.py`` and ``common/base_class.py`` against this file, then running
-that test.
+Written against **stable-baselines3 2.9** (``>=2.9,<2.10``, the range ``setup.cfg`` pins): the range
+on which ``tests/test_marl_sb3_adapter.py`` shows that a ``SAC`` driven through these functions ends bit
+for bit where ``SAC.learn`` ends (replay buffer, counters, networks, optimisers, random generators).
+Nothing else in mmots touches a private member (a leading underscore) of an SB3 object; moving to another
+SB3 minor version is re-reading ``common/off_policy_algorithm.py`` and ``common/base_class.py`` against
+this file, then running that test.
 
 Why it exists: ``OffPolicyAlgorithm.learn`` owns its (vectorised) environment, while the lock-step manager
 (:class:`mmots.marl.manager.MultiAgentSAC`) steps one joint PettingZoo environment for several learners. So
@@ -38,12 +38,13 @@ function                    mirrors (SB3 2.9)
 :func:`update_count`        reads ``_n_updates`` (``train/n_updates``)
 ==========================  =================================================================================
 
-Two deliberate differences from ``learn``, both the manager's choice: :func:`setup_learn` takes the
+Deliberate differences from ``learn``, all the caller's choice: :func:`setup_learn` takes the
 budget as a total counted from the start of the run (SB3 adds ``num_timesteps`` to it when
 ``reset_num_timesteps=False``), so a resumed run schedules its learning rate like a straight one; and the
 environment never resets itself, so ``new_obs`` at the end of an episode is the last observation of that
 episode (SB3 reads it from ``info["terminal_observation"]``) and the next episode starts with
-:func:`begin_episode`.
+:func:`begin_episode`; and the caller decides when to stop (``learn`` checks its budget only between
+``train_freq`` chunks, the manager after every joint step).
 """
 
 from __future__ import annotations
