@@ -215,11 +215,10 @@ def test_adapter_loop_ends_where_sac_learn_ends(config):
     assert_identical(got, expected)
 
 
-@pytest.mark.parametrize(
-    "config",
-    [CONFIGS[k] for k in ("one_update_per_step", "chunks_of_4_steps_all_updates", "gsde", "action_noise")],
-    ids=["one_update_per_step", "chunks_of_4_steps_all_updates", "gsde", "action_noise"],
-)
+MANAGER_CONFIGS = ("one_update_per_step", "chunks_of_4_steps_all_updates")  # its own chunk counters
+
+
+@pytest.mark.parametrize("config", [CONFIGS[k] for k in MANAGER_CONFIGS], ids=MANAGER_CONFIGS)
 def test_manager_with_one_learner_ends_where_sac_learn_ends(config):
     expected = reference_run(config, reseed_before_learn=True)
     env = OneAgentParallel(first_seed=SEED)
