@@ -16,9 +16,10 @@ from mmots.marl import (
     BestPolicyCallback,
     EpisodeCSVLogger,
     MultiAgentSAC,
-    SACPolicy,
+    SACExpertPolicy,
     TeamCallback,
     TrainSACConfig,
+    _sb3,
     save_models,
 )
 from mmots.marl.normalize import ObsNormalizer, read_normalization, scaling_from_space
@@ -150,7 +151,7 @@ def test_per_agent_and_team_callbacks_fire_the_right_number_of_times():
         assert c["step"] == steps == team.models[a].num_timesteps  # train mode: every pursuer every step
         assert c["rollout_end"] == steps // 5  # one train_freq chunk per 5 steps
         assert c["rollout_start"] == -(-steps // 5)  # plus the chunk still open at the end
-        assert team.models[a]._episode_num == 4
+        assert _sb3.episode_count(team.models[a]) == 4
 
 
 def test_a_false_from_a_team_callback_stops_training():
@@ -226,8 +227,8 @@ def test_save_then_load_gives_identical_parameters_optimisers_and_actions(tmp_pa
         np.testing.assert_array_equal(
             m.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
         )
-    # the SACPolicy interface flies the same deterministic actions
-    pol = SACPolicy.load(tmp_path / "final")
+    # the SACExpertPolicy interface flies the same deterministic actions
+    pol = SACExpertPolicy.load(tmp_path / "final")
     pol.reset(["pursuer_0", "pursuer_1"])
     got = pol.act(obs[:2])
     for k, a in enumerate(["pursuer_0", "pursuer_1"]):
@@ -252,7 +253,7 @@ def test_normalisation_is_saved_with_the_policies_and_maps_the_bounds_to_unit_ra
 def test_sac_policy_routes_extra_pursuers_to_model_index_mod_n_trained(tmp_path):
     team = MultiAgentSAC(make_env(), sac_kwargs=TINY, seed=6)
     save_models(team, tmp_path / "best", {})
-    pol = SACPolicy.load(tmp_path)  # a train-sac style dir: uses its best/
+    pol = SACExpertPolicy.load(tmp_path)  # a train-sac style dir: uses its best/
     pol.reset(["pursuer_0", "pursuer_1", "pursuer_2", "pursuer_3"])
     assert pol._slot_model == ["pursuer_0", "pursuer_1", "pursuer_0", "pursuer_1"]
     obs = np.tile(np.linspace(1, 40, 28, dtype=np.float32), (4, 1))
@@ -268,7 +269,7 @@ def test_sac_policy_routes_extra_pursuers_to_model_index_mod_n_trained(tmp_path)
 def test_stochastic_sac_policy_draws_only_from_the_given_generator(tmp_path):
     team = MultiAgentSAC(make_env(), sac_kwargs=TINY, seed=7)
     save_models(team, tmp_path / "best", {})
-    pol = SACPolicy.load(tmp_path / "best", deterministic=False)
+    pol = SACExpertPolicy.load(tmp_path / "best", deterministic=False)
     obs = np.full((2, 28), 20.0, dtype=np.float32)
     obs[:, 26:] = 0.1
     runs = []
