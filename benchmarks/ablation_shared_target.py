@@ -22,8 +22,7 @@ from mmots.eval.pipeline import Profile, get_profile, reproduce
 def shared_target_profile(base: str = "full", seeds: tuple[int, ...] = (0, 1)) -> Profile:
     """The ``base`` profile with one evader shared by the pursuers in stage 1."""
     prof = get_profile(base)
-    sac = dict(prof.sac)
-    sac["arena"] = {**dict(sac.get("arena", {}) or {}), "n_evaders": 1}
+    sac = prof.sac.replace(arena={**prof.sac.arena, "n_evaders": 1})
     return prof.replace(
         name=f"{base}-shared-target", seeds=seeds, sac=sac, policies=("dt", "sac"), extra_evaders=()
     )

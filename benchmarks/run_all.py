@@ -1,6 +1,6 @@
 """Reproduce the paper's Table 2 and figures: the same as ``mmots reproduce``.
 
-    python benchmarks/run_all.py --profile smoke|quick|full --out DIR [--policies dt,bc,sac,scripted]
+    python benchmarks/run_all.py --profile smoke|quick|full --out DIR [--policies dt bc sac scripted]
 
 Every stage is cached under ``DIR/stages``; run the same command again to resume an interrupted run.
 """

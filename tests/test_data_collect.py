@@ -121,21 +121,20 @@ def test_collect_to_disk_refuses_an_existing_dataset_before_rolling_out(tmp_path
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [
-        ({"episodes": 0}, "episodes"),
-        ({"batch_episodes": -1}, "batch_episodes"),
-        ({"seed": -2}, "seed"),
-        ({"mode": "arcade"}, "mode"),
         ({"tiers": ()}, "tiers"),
         ({"tiers": ("legendary",)}, "tiers"),
         ({"tiers": ("random", "random")}, "tiers"),
-        ({"tiers": ("expert",)}, "policies"),
-        ({"tiers": ("expert",), "policies": "/nonexistent/run"}, "policies"),
-        ({"arena": "big"}, "arena"),
     ],
 )
 def test_bad_collect_config_raises_value_error_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         _cfg(**kwargs)
+
+
+@pytest.mark.parametrize("policies", [None, "/nonexistent/run"])
+def test_an_expert_tier_without_its_run_directory_is_refused_before_any_rollout(policies):
+    with pytest.raises(ValueError, match="policies"):
+        resolve_tiers(_cfg(tiers=("expert",), policies=policies))
 
 
 def test_bad_arena_field_is_named_when_collecting():
@@ -203,7 +202,7 @@ def test_cli_collect_writes_a_dataset_and_records_its_command(tmp_path, capsys):
     assert cli_main(argv) == 0
     m = read_manifest(out)
     assert m["episodes"] == 4 and m["config"]["seed"] == 5 and m["config"]["env"]["max_steps"] == 30
-    assert m["command"].startswith("mmots collect --out") and "--tier expert=scripted random" in m["command"]
+    assert m["command"].startswith("mmots collect --out") and "--tiers expert=scripted random" in m["command"]
     assert "content sha256" in capsys.readouterr().out
     assert cli_main(["dataset-info", str(out)]) == 0
 

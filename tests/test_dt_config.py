@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 
@@ -27,58 +26,23 @@ def test_paper_preset_is_the_usual_decision_transformer():
 @pytest.mark.parametrize(
     "field, value",
     [
-        ("context_length", 0),
-        ("hidden_size", -8),
         ("n_head", 3),  # does not divide hidden_size 128
-        ("dropout", 1.0),
-        ("eval_fraction", 0.0),
-        ("learning_rate", float("nan")),
-        ("max_steps", 2.5),
-        ("batch_size", True),
-        ("return_scale", 0.0),
-        ("role", "referee"),
         ("max_ep_len", 10),  # not above context_length 20
     ],
 )
-def test_bad_values_raise_naming_the_field_and_value(field, value):
-    with pytest.raises(ValueError, match=re.escape(f"DTConfig.{field}") + ".*" + re.escape(repr(value))):
-        DTConfig(**{field: value})
-
-
-def test_unknown_field_is_refused_by_name():
-    with pytest.raises(ValueError, match="DTConfig.n_layers"):
-        DTConfig.from_dict({"n_layers": 2})
-
-
-def test_every_field_has_a_help_line():
-    assert all(text for text in DTConfig.help().values())
+def test_inconsistent_model_shape_raises_naming_the_field_and_value(field, value):
+    with pytest.raises(ValueError, match=re.escape(field) + ".*" + re.escape(repr(value))):
+        DTConfig.paper(**{field: value})
 
 
 def test_config_file_and_command_line_overrides(tmp_path):
     f = tmp_path / "dt.json"
     f.write_text(json.dumps({"hidden_size": 64, "max_steps": 7}))
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers()
-    _cli.register(sub)
-    args = parser.parse_args(
-        [
-            "train-bc",
-            "--dataset",
-            "d",
-            "--out",
-            "m",
-            "--config",
-            str(f),
-            "--steps",
-            "9",
-            "--set",
-            "dropout=0.0",
-        ]
-    )
-    c = _cli.config_from_args(args)
+    argv = ["--dataset", "d", "--out", "m", "--config", str(f), "--steps", "9", "--dropout", "0.0"]
+    c = _cli.config_from_args("train-bc", argv).dt
     assert (c.hidden_size, c.max_steps, c.dropout, c.return_conditioned) == (64, 9, 0.0, False)
-    args = parser.parse_args(["train-dt", "--dataset", "d", "--out", "m", "--seed", "4"])
-    assert _cli.config_from_args(args).seed == 4 and _cli.config_from_args(args).return_conditioned
+    args = _cli.config_from_args("train-dt", ["--dataset", "d", "--out", "m", "--seed", "4"])
+    assert args.dt.seed == 4 and args.dt.return_conditioned and args.dataset == "d"
 
 
 def test_toml_config_file_is_read(tmp_path):

@@ -164,36 +164,18 @@ def test_trains_from_a_dataset_directory(tmp_path):
 
 
 def test_train_dt_command_writes_a_model(tmp_path, capsys):
-    import argparse
-
     data = pytest.importorskip("mmots.data")
+    from mmots.cli import main
     from mmots.data.testing import synthetic_rows
-    from mmots.dt import _cli
 
     data.save_dataset(
         data.rows_to_dataset(synthetic_rows(n_episodes=3, min_len=8, max_len=12)), tmp_path / "ds"
     )
-    parser = argparse.ArgumentParser()
-    _cli.register(parser.add_subparsers())
     cfg = tmp_path / "tiny.json"
     cfg.write_text(json.dumps({k: v for k, v in TINY.to_dict().items() if k != "max_steps"}))
-    args = parser.parse_args(
-        [
-            "train-dt",
-            "--dataset",
-            str(tmp_path / "ds"),
-            "--out",
-            str(tmp_path / "m"),
-            "--config",
-            str(cfg),
-            "--steps",
-            "4",
-            "--seed",
-            "3",
-            "--quiet",
-        ]
-    )
-    assert args.func(args) == 0
+    argv = ["train-dt", "--dataset", str(tmp_path / "ds"), "--out", str(tmp_path / "m"),
+            "--config", str(cfg), "--steps", "4", "--seed", "3", "--quiet"]  # fmt: skip
+    assert main(argv) == 0
     manifest = json.loads((tmp_path / "m" / "manifest.json").read_text())
     assert manifest["steps"] == 4 and manifest["kind"] == "mmots-maidt"
     assert "eval_loss" in capsys.readouterr().out

@@ -10,26 +10,12 @@ from mmots.envs import ArenaConfig, pursuit_evasion_v0
 
 @pytest.mark.parametrize(
     "field,value",
-    [
-        ("n_pursuers", 0),
-        ("n_pursuers", -2),
-        ("n_evaders", 0),
-        ("n_pursuers", 2.5),
-        ("capture_distance", -1.0),
-        ("capture_distance", math.nan),
-        ("safe_distance", -0.1),
-        ("lidar_range", 0.0),
-        ("lidar_range", math.inf),
-        ("site_width", -610.0),
-        ("max_steps", 0),
-        ("dt", math.nan),
-        ("mode", "duel"),
-        ("start", "anywhere"),
-        ("render_mode", "human"),
+    [  # the checks across fields (types and ranges: tests/test_configs.py)
         ("evader", "teleport"),
         ("substeps", 1),
         ("respawn_distance", (60.0, 20.0)),
         ("obstacles", "maze"),
+        ("n_evaders", 2),  # game mode has one evader
     ],
 )
 def test_bad_configuration_names_the_field_and_the_value(field, value):

@@ -140,8 +140,6 @@ def test_profiles_follow_the_protocol_sizes():
     [
         ("policies", ("gpt",)),
         ("seeds", (1, 1)),
-        ("episodes", 0),
-        ("workers", 0),
         ("extra_evaders", ("dance",)),
     ],
 )

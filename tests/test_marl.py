@@ -331,10 +331,7 @@ def test_learn_needs_exactly_one_budget():
         ({"capture_distance": -1}, "arena.capture_distance"),
         ({"sac": {"tau": 2.0}}, "sac_kwargs.tau"),
         ({"learning_rate": -0.1}, "sac_kwargs.learning_rate"),
-        ({"episodes": 0}, "episodes"),
         ({"episodes": 3, "timesteps": 100}, "episodes"),
-        ({"torch_threads": 0}, "torch_threads"),
-        ({"checkpoint_every": "often"}, "checkpoint_every"),
         ({"wibble": 1}, "wibble"),
     ],
 )

@@ -1,121 +1,87 @@
-"""``mmots collect``: roll policies out into an offline dataset directory; ``mmots dataset-info``: check one."""
+"""``mmots collect``: roll policies out into an offline dataset directory; ``mmots dataset-info``: check one.
+
+``collect``'s options after ``--out``, ``--overwrite`` and ``--no-progress`` are the fields of
+:class:`~mmots.data.config.CollectConfig` (``--tier`` is accepted for ``--tiers``).
+"""
 
 from __future__ import annotations
 
-import argparse
 import json
 import shlex
-from typing import Any
+from dataclasses import dataclass
+from typing import Annotated, Any
+
+import tyro
+
+from mmots.cli import parse
+from mmots.data.config import CollectConfig
 
 
-def _value(text: str) -> Any:
-    """``KEY=VALUE`` values are JSON when they parse (numbers, true/false, lists), else strings."""
-    try:
-        return json.loads(text)
-    except ValueError:
-        return text
+@dataclass(frozen=True)
+class CollectArgs:
+    """Roll the stage-1 policies (or scripted/random ones) out over seeded episodes and save one row per
+    (episode, UAV) with returns-to-go, a manifest and a dataset card."""
+
+    out: str
+    """dataset directory to write"""
+    overwrite: bool = False
+    """replace an existing dataset at --out"""
+    no_progress: bool = False
+    """no progress bar"""
+    collection: Annotated[CollectConfig, tyro.conf.OmitArgPrefixes] = CollectConfig()
+    """what to collect: tiers are expert (POLICIES/best), medium (an earlier snapshot), random, or
+    TIER=POLICY_SPEC (e.g. expert=scripted); several give one mixed table"""
 
 
-def _arena(pairs: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"arena: expected KEY=VALUE, got {pair!r}")
-        out[key.strip()] = _value(value)
-    return out
+@dataclass(frozen=True)
+class DatasetInfoArgs:
+    """Verify a dataset directory and print its manifest summary."""
+
+    path: tyro.conf.Positional[str]
+    """dataset directory"""
+    fast: bool = False
+    """skip the full checks (file sizes only)"""
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "collect",
-        help="roll policies out over seeded episodes into a datasets table (the offline dataset)",
-        description="Roll the stage-1 policies (or scripted/random ones) out over seeded episodes and save one "
-        "row per (episode, UAV) with returns-to-go, a manifest and a dataset card.",
-    )
-    p.add_argument("--policies", default=None, help="stage-1 run directory (train-sac output with best/)")
-    p.add_argument("--out", required=True, help="dataset directory to write")
-    p.add_argument("--episodes", type=int, default=100, help="seeded episodes per tier (default 100)")
-    p.add_argument("--mode", default="train", choices=["train", "game"], help="episode mode (default train)")
-    p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    p.add_argument(
-        "--tier",
-        nargs="+",
-        default=["expert"],
-        metavar="TIER[=SPEC]",
-        help="expert (POLICIES/best), medium (an earlier snapshot), random; or TIER=POLICY_SPEC, e.g. "
-        "expert=scripted. Several give one mixed table (default: expert)",
-    )
-    p.add_argument(
-        "--arena",
-        nargs="*",
-        default=[],
-        metavar="KEY=VALUE",
-        help="ArenaConfig overrides, e.g. max_steps=500",
-    )
-    p.add_argument(
-        "--evader", default=None, help="policy spec flying the evaders (default: the arena's behaviour)"
-    )
-    p.add_argument("--batch-episodes", type=int, default=8, help="episodes flown at once (default 8)")
-    p.add_argument("--stochastic", action="store_true", help="sample SAC actions instead of tanh(mean)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_collect)
-
-    q = sub.add_parser("dataset-info", help="verify a dataset directory and print its manifest summary")
-    q.add_argument("path", help="dataset directory")
-    q.add_argument("--fast", action="store_true", help="skip the full checks (file sizes only)")
-    q.set_defaults(func=run_info)
+def main(command: str, argv: list[str]) -> int:
+    if command == "dataset-info":
+        return run_info(parse(DatasetInfoArgs, command, argv))
+    return run_collect(parse(CollectArgs, command, argv, aliases={"--tier": "--tiers"}))
 
 
-def command_line(args: argparse.Namespace) -> str:
+def command_line(args: CollectArgs) -> str:
     """The canonical ``mmots collect ...`` command that reproduces ``args`` (stored in the manifest)."""
+    c = args.collection
     parts = ["mmots", "collect"]
-    if args.policies is not None:
-        parts += ["--policies", args.policies]
-    parts += [
-        "--out",
-        args.out,
-        "--episodes",
-        str(args.episodes),
-        "--mode",
-        args.mode,
-        "--seed",
-        str(args.seed),
-    ]
-    parts += ["--tier", *args.tier]
-    if args.arena:
-        parts += ["--arena", *args.arena]
-    if args.evader:
-        parts += ["--evader", args.evader]
-    parts += ["--batch-episodes", str(args.batch_episodes)]
-    if args.stochastic:
+    if c.policies is not None:
+        parts += ["--policies", c.policies]
+    parts += ["--out", args.out, "--episodes", str(c.episodes), "--mode", c.mode, "--seed", str(c.seed)]
+    parts += ["--tiers", *c.tiers]
+    if c.arena:
+        parts += ["--arena", *(f"{k}={json.dumps(v)}" for k, v in c.arena.items())]
+    if c.evader:
+        parts += ["--evader", c.evader]
+    parts += ["--batch-episodes", str(c.batch_episodes)]
+    if c.stochastic:
         parts.append("--stochastic")
     return shlex.join(parts)
 
 
-def run_collect(args: argparse.Namespace) -> int:
-    from mmots.data.collect import CollectConfig, collect_to_disk
+def run_collect(args: CollectArgs) -> int:
+    from mmots.data.collect import collect_to_disk
 
-    config = CollectConfig(
-        policies=args.policies,
-        episodes=args.episodes,
-        mode=args.mode,
-        seed=args.seed,
-        tiers=tuple(args.tier),
-        arena=_arena(args.arena),
-        evader=args.evader,
-        batch_episodes=args.batch_episodes,
-        stochastic=args.stochastic,
-    )
     m = collect_to_disk(
-        config, args.out, overwrite=args.overwrite, command=command_line(args), progress=not args.no_progress
+        args.collection,
+        args.out,
+        overwrite=args.overwrite,
+        command=command_line(args),
+        progress=not args.no_progress,
     )
     print(_summary(m, args.out))
     return 0
 
 
-def run_info(args: argparse.Namespace) -> int:
+def run_info(args: DatasetInfoArgs) -> int:
     from mmots.data.io import load_dataset, read_manifest
 
     load_dataset(args.path, verify=not args.fast)

@@ -33,11 +33,9 @@ is part of the recipe.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,11 +43,11 @@ import datasets
 import numpy as np
 
 from mmots._util import torch_threads
+from mmots.data.config import CollectConfig, parse_tier
 from mmots.data.hashing import tree_sha256
 from mmots.data.io import check_out_path, save_dataset
-from mmots.data.schema import TIERS, make_row, rows_to_dataset
+from mmots.data.schema import make_row, rows_to_dataset
 
-MODES = ("train", "game")
 #: training episodes averaged (ending at a snapshot) to score it for the medium tier
 MEDIUM_WINDOW = 5
 #: the paper's stage-1 arena, used when no stage-1 run directory gives one
@@ -57,88 +55,6 @@ DEFAULT_TRAIN_ARENA: dict[str, Any] = {"mode": "train", "n_pursuers": 2, "n_evad
 _DATA_STREAM = (
     0x6D6D6F7473  # "mmots": keeps collection seeds apart from stage 1's SeedSequence([seed, episode])
 )
-
-
-@dataclass(frozen=True)
-class CollectConfig:
-    """What to collect (dumped into the manifest; together with the policy files it regenerates the table)."""
-
-    policies: str | None = None
-    """stage-1 run directory (a ``train-sac`` output holding ``best/``); needed by ``expert`` and ``medium``"""
-    episodes: int = 100
-    """seeded episodes per tier"""
-    mode: str = "train"
-    """``"train"`` (the paper's collection setting) or ``"game"`` (the evaluation game)"""
-    seed: int = 0
-    """base seed: episode reset seeds and stochastic policies derive from it"""
-    tiers: tuple[str, ...] = ("expert",)
-    """tiers to collect, each ``TIER`` or ``TIER=POLICY_SPEC``; several give one mixed table"""
-    arena: Mapping[str, Any] = field(default_factory=dict)
-    """``ArenaConfig`` overrides on top of the stage-1 run's arena (e.g. ``{"max_steps": 500}``)"""
-    evader: str | None = None
-    """policy spec flying the evaders (default: the arena's evader behaviour)"""
-    batch_episodes: int = 8
-    """episodes flown at once by one batched ``run_episodes`` call"""
-    torch_threads: int = 1
-    """torch intra-op threads while collecting (1 measured 2x faster than 2 for these small nets on 2 cores)"""
-    stochastic: bool = False
-    """SAC tiers sample their actions (noise from the seeded generator) instead of the deterministic tanh(mean)"""
-
-    def __post_init__(self) -> None:
-        if isinstance(self.tiers, str):
-            object.__setattr__(self, "tiers", (self.tiers,))
-        object.__setattr__(self, "tiers", tuple(self.tiers))
-        for name in ("episodes", "batch_episodes", "torch_threads"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
-            object.__setattr__(self, name, int(v))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
-        object.__setattr__(self, "seed", int(self.seed))
-        if not isinstance(self.stochastic, bool):
-            raise ValueError(f"stochastic: expected true or false, got {self.stochastic!r}")
-        if self.mode not in MODES:
-            raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
-        if not self.tiers:
-            raise ValueError("tiers: expected at least one of expert, medium, random")
-        names = [parse_tier(t)[0] for t in self.tiers]
-        if len(set(names)) != len(names):
-            raise ValueError(f"tiers: each tier at most once, got {list(self.tiers)!r}")
-        if not isinstance(self.arena, Mapping):
-            raise ValueError(f"arena: expected a mapping of ArenaConfig fields, got {self.arena!r}")
-        object.__setattr__(self, "arena", dict(self.arena))
-        if self.policies is not None:
-            object.__setattr__(self, "policies", str(self.policies))
-        for t in self.tiers:
-            tier, spec = parse_tier(t)
-            if spec is None and tier in ("expert", "medium"):
-                if self.policies is None:
-                    raise ValueError(
-                        f"policies: tier {tier!r} needs the stage-1 run directory (--policies DIR), "
-                        f"or an explicit policy as '{tier}=SPEC'"
-                    )
-                if not Path(self.policies).is_dir():
-                    raise ValueError(f"policies: {self.policies!r} is not a directory")
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["tiers"] = list(self.tiers)
-        return json.loads(json.dumps(d))
-
-
-def parse_tier(text: str) -> tuple[str, str | None]:
-    """``"expert"`` -> ``("expert", None)``; ``"expert=scripted"`` -> ``("expert", "scripted")``."""
-    if not isinstance(text, str):
-        raise ValueError(f"tiers: expected strings like 'expert' or 'expert=SPEC', got {text!r}")
-    tier, sep, spec = text.partition("=")
-    tier = tier.strip().lower()
-    if tier not in TIERS:
-        raise ValueError(f"tiers: unknown tier {tier!r} in {text!r}; expected one of {', '.join(TIERS)}")
-    spec = spec.strip()
-    if sep and not spec:
-        raise ValueError(f"tiers: empty policy spec in {text!r}")
-    return tier, (spec or None)
 
 
 def collection_seed(seed: int, episode: int) -> int:
@@ -233,10 +149,18 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
     out = []
     for t in config.tiers:
         tier, spec = parse_tier(t)
+        if spec is None and tier in ("expert", "medium"):
+            if config.policies is None:
+                raise ValueError(
+                    f"policies: tier {tier!r} needs the stage-1 run directory (--policies DIR), "
+                    f"or an explicit policy as '{tier}=SPEC'"
+                )
+            if not Path(config.policies).is_dir():
+                raise ValueError(f"policies: {config.policies!r} is not a directory")
         info: dict[str, Any] = {}
         if spec is None:
             if tier == "expert":
-                assert config.policies is not None  # CollectConfig requires it for this tier
+                assert config.policies is not None  # checked above
                 d = expert_dir(config.policies)
                 spec = f"sac:{d}"
                 info = {
@@ -245,7 +169,7 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
                     if k in ("episode", "total_reward")
                 }
             elif tier == "medium":
-                assert config.policies is not None  # CollectConfig requires it for this tier
+                assert config.policies is not None  # checked above
                 d, info = medium_snapshot(config.policies)
                 spec = f"sac:{d}"
             else:

@@ -17,12 +17,14 @@ import datasets
 import numpy as np
 import pyarrow as pa
 
+from mmots.data.config import TIERS as COLLECTION_TIERS
+
 OBS_DIM = 28
 ACT_DIM = 2
 #: bump when a column is added, removed or changes meaning; stored in the manifest
 SCHEMA_VERSION = 1
 ROLES = ("pursuer", "evader")
-TIERS = ("expert", "medium", "random")
+TIERS = COLLECTION_TIERS  # the `tier` column takes the tiers a collection run knows
 
 #: the table's features (``datasets.Features``), one row per (episode, agent)
 FEATURES = datasets.Features(

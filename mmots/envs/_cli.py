@@ -2,48 +2,47 @@
 
 from __future__ import annotations
 
-import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
+
+import tyro
+
+from mmots.cli import parse
+from mmots.envs.config import ArenaConfig
 
 if TYPE_CHECKING:  # pragma: no cover
     from numpy.typing import ArrayLike
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "demo", help="fly scripted pursuers against an evader; save a trajectory PNG (and a GIF)"
+@dataclass(frozen=True)
+class DemoArgs:
+    """Fly scripted pursuers against an evader; save a trajectory PNG (and a GIF)."""
+
+    out: str = "demo"
+    """output directory"""
+    seed: int = 0
+    """episode seed"""
+    gif: bool = False
+    """also write an animated GIF (needs imageio: pip install mmots[gif])"""
+    arena: Annotated[ArenaConfig, tyro.conf.OmitArgPrefixes] = ArenaConfig(
+        n_pursuers=3, mode="game", evader="avoid", start="fig6", start_jitter=5.0
     )
-    p.add_argument("--out", default="demo", help="output directory (default: ./demo)")
-    p.add_argument("--pursuers", type=int, default=3, help="number of pursuers (default 3)")
-    p.add_argument("--evader", default="avoid", choices=["static", "avoid", "flee"], help="evader behaviour")
-    p.add_argument("--start", default="fig6", choices=["fig6", "random"], help="start states (default fig6)")
-    p.add_argument("--obstacles", default="default", help="layout name: default, random, empty")
-    p.add_argument("--seed", type=int, default=0, help="episode seed")
-    p.add_argument("--max-steps", type=int, default=3000, help="truncation (steps)")
-    p.add_argument(
-        "--gif",
-        action="store_true",
-        help="also write an animated GIF (needs imageio: pip install mmots[gif])",
-    )
-    p.set_defaults(func=run_demo)
+    """the arena and its game (the demo's defaults: 3 pursuers, game mode, the paper's jittered Fig. 6 starts)"""
 
 
-def run_demo(args: argparse.Namespace) -> int:
-    from mmots.envs import ArenaConfig, plot_trajectories
+def main(command: str, argv: list[str]) -> int:
+    args = parse(DemoArgs, command, argv, aliases={"--pursuers": "--n-pursuers"})
+    return run_demo(args)
+
+
+def run_demo(args: DemoArgs) -> int:
+    from mmots.envs import plot_trajectories
     from mmots.policies import load_policy
     from mmots.rollout import run_episodes
 
-    cfg = ArenaConfig(
-        n_pursuers=args.pursuers,
-        mode="game",
-        evader=args.evader,
-        start=args.start,
-        start_jitter=5.0 if args.start == "fig6" else 0.0,
-        obstacles=args.obstacles,
-        max_steps=args.max_steps,
-    )
+    cfg = args.arena
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (rec,) = run_episodes(cfg, load_policy("scripted"), [args.seed])
@@ -52,7 +51,7 @@ def run_demo(args: argparse.Namespace) -> int:
         rec.obstacles,
         rec.positions,
         out / "trajectory.png",
-        title=f"scripted pursuers vs '{args.evader}' evader: {rec.outcome} after {rec.length} steps",
+        title=f"scripted pursuers vs '{cfg.evader_behaviour}' evader: {rec.outcome} after {rec.length} steps",
         captured_at=rec.time_to_capture,
     )
     summary = {

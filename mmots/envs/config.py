@@ -1,18 +1,33 @@
 """The arena's configuration: one validated, frozen dataclass.
 
-Every field has a default taken from the paper (Table 1) or from ``DESIGN.md``; units are in the field
-names or the help text. Bad values raise ``ValueError`` naming the field and the value, at construction,
-so nothing fails later deep inside the physics.
+Every field has a default taken from the paper (Table 1) or from the design notes; units are in the field
+names or the help text. Types and ranges are declared in the annotations and checked by pydantic at
+construction (:mod:`mmots._config`); ``_check`` adds the physics that no library knows (a UAV may not
+move more than its radius per substep, a paired target needs as many evaders as pursuers, ...). Bad values
+raise ``ValueError`` naming the field and the value, so nothing fails later deep inside the physics.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
-import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from collections.abc import Callable, Mapping
+from dataclasses import field
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
+
+from mmots._config import (
+    CONFIG,
+    Lax,
+    NonNegativeFloat,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+    config,
+    describe,
+)
 
 MODES = ("train", "game")
 STARTS = ("random", "fig6")
@@ -23,104 +38,77 @@ FIG6_PURSUERS = ((280.0, 80.0), (250.0, 80.0), (190.0, 80.0), (220.0, 84.0))
 FIG6_EVADER = (235.0, 160.0)
 
 
-@dataclass(frozen=True)
+@config
 class ArenaConfig:
     """Everything that defines a pursuit-evasion arena and its game (lengths in m, times in s, angles in rad)."""
 
-    n_pursuers: int = 2
+    n_pursuers: PositiveInt = 2
     """number of pursuing UAVs (``pursuer_0..``)"""
-    n_evaders: int = 1
+    n_evaders: PositiveInt = 1
     """number of evading UAVs (``evader_0..``); the paper uses 2 in training and 1 in the game"""
-    mode: str = "game"
+    mode: Literal["train", "game"] = "game"
     """``"train"`` (stage 1: respawn on capture, any collision resets) or ``"game"`` (first capture ends it)"""
-    capture_distance: float = 8.0
+    capture_distance: PositiveFloat = 8.0
     """l_max: a pursuer within this centroid distance of its target captures it (m)"""
-    safe_distance: float = 6.0
+    safe_distance: NonNegativeFloat = 6.0
     """l_min: clearance to an obstacle, wall or other UAV below this is a collision (m)"""
-    lidar_range: float = 50.0
+    lidar_range: PositiveFloat = 50.0
     """maximum lidar distance (m); beams that hit nothing read this value"""
-    max_steps: int = 3000
+    max_steps: PositiveInt = 3000
     """episodes are truncated after this many environment steps"""
-    dt: float = 0.5
+    dt: PositiveFloat = 0.5
     """environment step (s)"""
-    substeps: int = 6
+    substeps: PositiveInt = 6
     """physics substeps per environment step; limits are enforced on every substep"""
-    site_width: float = 610.0
+    site_width: PositiveFloat = 610.0
     """site extent along x (m); x in [-site_width/2, site_width/2]"""
-    site_height: float = 430.0
+    site_height: PositiveFloat = 430.0
     """site extent along y (m); y in [-site_height/2, site_height/2]"""
     obstacles: Any = "default"
     """a layout name (``"default"``, ``"random"``, ``"empty"``) or a list of obstacle dicts
     ``{"type": "circle", "center": [x, y], "radius": r}`` / ``{"type": "polygon", "vertices": [[x, y], ...]}``"""
-    n_random_obstacles: int = 14
+    n_random_obstacles: NonNegativeInt = 14
     """number of obstacles in a ``"random"`` layout (drawn from the reset seed)"""
-    evader: Any = None
+    evader: str | Callable[..., Any] | None = None
     """evader behaviour: ``"static"``, ``"avoid"``, ``"flee"``, a Policy or a callable; ``None`` means
     ``"static"`` in train mode and ``"avoid"`` in game mode"""
-    evader_max_speed: float | None = None
+    evader_max_speed: PositiveFloat | None = None
     """speed limit of evaders (m/s); ``None`` means the same as pursuers"""
-    start: str = "random"
+    start: Literal["random", "fig6"] = "random"
     """start states when ``reset`` gets none: ``"random"`` clear points or the paper's ``"fig6"`` positions"""
-    start_jitter: float = 0.0
+    start_jitter: NonNegativeFloat = 0.0
     """uniform jitter (m) added to each ``"fig6"`` start coordinate, drawn from the reset seed"""
-    respawn_distance: tuple[float, float] = (20.0, 60.0)
-    """train mode: a captured evader respawns this far (m) from its pursuer"""
+    respawn_distance: Annotated[tuple[PositiveFloat, PositiveFloat], Lax] = (20.0, 60.0)
+    """train mode: a captured evader respawns this far (m) from its pursuer, (min, max)"""
     paired_targets: bool | None = None
     """pursuer i chases evader i (``None``: in train mode when there are as many evaders as pursuers)"""
-    uav_radius: float = 0.5
+    uav_radius: PositiveFloat = 0.5
     """collision radius of a UAV body (m)"""
-    mass: float = 0.85
+    mass: PositiveFloat = 0.85
     """UAV mass (kg)"""
-    inertia: float = 0.001
+    inertia: PositiveFloat = 0.001
     """UAV yaw moment of inertia (kg m^2)"""
-    max_speed: float = 6.0
+    max_speed: PositiveFloat = 6.0
     """v_max (m/s); speed is kept in [0, v_max]"""
-    max_accel: float = 5.0
+    max_accel: PositiveFloat = 5.0
     """a_max (m/s^2): action[0] = 1 is full forward acceleration along the heading"""
-    max_yaw_rate: float = 1.5
+    max_yaw_rate: PositiveFloat = 1.5
     """omega_max (rad/s)"""
-    max_yaw_accel: float = 3.0
+    max_yaw_accel: PositiveFloat = 3.0
     """varsigma_max (rad/s^2): action[1] = 1 is full counter-clockwise angular acceleration"""
-    drag_coefficient: float = 0.0139
+    drag_coefficient: NonNegativeFloat = 0.0139
     """quadratic air drag k (1/m): deceleration k v^2, 0.5 m/s^2 at 6 m/s"""
-    render_mode: str | None = None
+    render_mode: Literal["rgb_array"] | None = None
     """``None`` or ``"rgb_array"`` (uint8 H x W x 3)"""
-    render_size: tuple[int, int] = (610, 430)
+    render_size: Annotated[tuple[Annotated[int, Field(ge=16)], Annotated[int, Field(ge=16)]], Lax] = (
+        610,
+        430,
+    )
     """rgb_array frame size in pixels (width, height)"""
     extra: Mapping[str, Any] = field(default_factory=dict)
     """free-form metadata carried along (not used by the physics)"""
 
-    def __post_init__(self) -> None:
-        _check_int(self, "n_pursuers", 1)
-        _check_int(self, "n_evaders", 1)
-        _check_int(self, "max_steps", 1)
-        _check_int(self, "substeps", 1)
-        _check_int(self, "n_random_obstacles", 0)
-        if self.mode not in MODES:
-            raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
-        if self.start not in STARTS:
-            raise ValueError(f"start: expected one of {STARTS}, got {self.start!r}")
-        if self.render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode: expected one of {RENDER_MODES}, got {self.render_mode!r}")
-        for name in (
-            "capture_distance",
-            "lidar_range",
-            "dt",
-            "site_width",
-            "site_height",
-            "uav_radius",
-            "mass",
-            "inertia",
-            "max_speed",
-            "max_accel",
-            "max_yaw_rate",
-            "max_yaw_accel",
-        ):
-            _check_float(self, name, positive=True)
-        for name in ("safe_distance", "start_jitter", "drag_coefficient"):
-            _check_float(self, name, positive=False)
-        if self.evader_max_speed is not None:
-            _check_float(self, "evader_max_speed", positive=True)
+    def _check(self) -> None:
         fastest = max(self.max_speed, self.evader_max_speed or 0.0)
         if fastest * self.dt / self.substeps > self.uav_radius + 1e-9:
             # pymunk has no continuous collision detection: bound the distance moved per substep
@@ -128,23 +116,10 @@ class ArenaConfig:
                 f"substeps: {self.substeps} lets a UAV move {fastest * self.dt / self.substeps:.3g} m per substep, "
                 f"more than its radius {self.uav_radius:.3g} m; use more substeps"
             )
-        lo_hi = self.respawn_distance
-        if (
-            not isinstance(lo_hi, Sequence)
-            or len(lo_hi) != 2
-            or not all(_finite(v) for v in lo_hi)
-            or not 0 < lo_hi[0] <= lo_hi[1]
-        ):
-            raise ValueError(f"respawn_distance: expected (min, max) with 0 < min <= max, got {lo_hi!r}")
-        object.__setattr__(self, "respawn_distance", (float(lo_hi[0]), float(lo_hi[1])))
-        size = self.render_size
-        if (
-            not isinstance(size, Sequence)
-            or len(size) != 2
-            or not all(isinstance(v, int) and v >= 16 for v in size)
-        ):
-            raise ValueError(f"render_size: expected (width, height) ints >= 16, got {size!r}")
-        object.__setattr__(self, "render_size", (int(size[0]), int(size[1])))
+        if self.respawn_distance[0] > self.respawn_distance[1]:
+            raise ValueError(
+                f"respawn_distance: expected (min, max) with min <= max, got {self.respawn_distance!r}"
+            )
         if self.n_pursuers + self.n_evaders > 64:
             raise ValueError(f"n_pursuers: at most 64 UAVs in all, got {self.n_pursuers + self.n_evaders}")
         if self.mode == "game" and self.n_evaders != 1:
@@ -158,8 +133,6 @@ class ArenaConfig:
                 f"n_pursuers: the fig6 start has {len(FIG6_PURSUERS)} pursuers, got {self.n_pursuers}"
             )
         ev = self.evader
-        if ev is not None and not isinstance(ev, str) and not callable(ev):
-            raise ValueError(f"evader: expected a behaviour name, a Policy or a callable, got {ev!r}")
         if isinstance(ev, str) and ev not in ("static", "avoid", "flee", "scripted"):
             raise ValueError(f"evader: unknown behaviour {ev!r}; expected static, avoid or flee")
         # obstacles are checked (and normalised to a tuple of dicts) by the layouts module
@@ -171,8 +144,6 @@ class ArenaConfig:
             raise ValueError(
                 f"obstacles: unknown layout {self.obstacles!r}; expected default, random, empty or a list"
             )
-        if not isinstance(self.extra, Mapping):
-            raise ValueError(f"extra: expected a mapping, got {self.extra!r}")
 
     # -- derived values -------------------------------------------------------------------------------
     @property
@@ -228,28 +199,37 @@ class ArenaConfig:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ArenaConfig:
         """Build from a dict such as :meth:`to_dict` gives; unknown keys raise ``ValueError``."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"{unknown[0]}: unknown ArenaConfig field (value {d[unknown[0]]!r})")
         return cls(**dict(d))
 
 
-def _finite(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+def check_arena_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``overrides`` as a dict, once every key is an :class:`ArenaConfig` field and every value passes that
+    field's own check; else ``ValueError`` naming the field. The checks across fields (game mode has one
+    evader, ...) wait for the whole arena, which the consumer builds on top of its own base."""
+    out = dict(overrides)
+    for key, value in out.items():
+        if key not in _ARENA_FIELDS:
+            raise ValueError(f"{key}: unknown ArenaConfig field (value {value!r})")
+        try:
+            _field_adapter(key).validate_python(value)
+        except ValidationError as e:
+            raise ValueError(describe(e, "ArenaConfig", prefix=key)) from None
+    return out
 
 
-def _check_int(cfg: ArenaConfig, name: str, minimum: int) -> None:
-    v = getattr(cfg, name)
-    if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
-        raise ValueError(f"{name}: expected an integer >= {minimum}, got {v!r}")
+_ARENA_FIELDS = {f.name for f in dataclasses.fields(ArenaConfig)}
 
 
-def _check_float(cfg: ArenaConfig, name: str, positive: bool) -> None:
-    v = getattr(cfg, name)
-    if not _finite(v) or (v <= 0 if positive else v < 0):
-        raise ValueError(f"{name}: expected a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
-    object.__setattr__(cfg, name, float(v))
+@functools.cache
+def _field_adapter(name: str) -> TypeAdapter[Any]:
+    info = ArenaConfig.__pydantic_fields__[name]  # type: ignore[attr-defined]
+    params = (info.annotation, *info.metadata)
+    kind: Any = Annotated[params] if info.metadata else info.annotation  # type: ignore[valid-type]
+    return TypeAdapter(kind, config=CONFIG)
+
+
+#: a partial :class:`ArenaConfig` (``{"max_steps": 100}``), validated where it is given
+ArenaOverrides = Annotated[Mapping[str, Any], AfterValidator(check_arena_overrides)]
 
 
 def make_config(config: ArenaConfig | Mapping[str, Any] | None = None, **kwargs: Any) -> ArenaConfig:

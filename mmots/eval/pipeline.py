@@ -28,62 +28,82 @@ import os
 import platform
 import subprocess
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
+from mmots._config import Lax, NonNegativeInt, PositiveFloat, PositiveInt, config, from_mapping, overrides
 from mmots._util import library_versions
+from mmots.data.config import CollectConfig
+from mmots.dt.config import DTConfig
+from mmots.envs.config import ArenaOverrides
 from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, _worker_init, evaluate_grid
 from mmots.eval.io import atomic_write_json, atomic_write_text
 from mmots.eval.protocol import EVADERS, Protocol
 from mmots.eval.stages import StageFn, StageRun, load_stage, run_stage
 from mmots.eval.tables import policy_label, write_table2
+from mmots.marl.config import TrainSACConfig
 
 POLICIES = ("dt", "bc", "sac", "scripted")
 #: which training stages a policy's evaluation needs
 _NEEDS = {"dt": ("sac", "data", "dt"), "bc": ("sac", "data", "bc"), "sac": ("sac",), "scripted": ()}
 
 
-@dataclass(frozen=True)
+@config
 class Profile:
-    """Everything a reproduce run does; the presets are in :data:`PROFILES`."""
+    """Everything a reproduce run does; the presets are in :data:`PROFILES`.
+
+    ``sac``, ``data``, ``dt`` and ``bc`` are the stages' own typed configs (a dict is accepted and converted,
+    so a misspelled key fails here, not when its stage starts); the pipeline sets their seed, arena and
+    inputs per run. A stage's cache key holds only what its config changes from the defaults
+    (:func:`mmots._config.overrides`, :meth:`options`).
+    """
 
     name: str
-    seeds: tuple[int, ...] = (0, 1, 2)
+    """profile name (``smoke``, ``quick``, ``full``, or your own)"""
+    seeds: Annotated[tuple[NonNegativeInt, ...], Lax] = (0, 1, 2)
     """pipeline seeds (each one trains, collects, trains stage 2 and evaluates anew)"""
-    policies: tuple[str, ...] = POLICIES
+    policies: Annotated[tuple[str, ...], Lax] = POLICIES
     """policies evaluated side by side (``dt`` MAIDT, ``bc``, ``sac`` experts, ``scripted``)"""
-    arena: Mapping[str, Any] = field(default_factory=dict)
+    arena: ArenaOverrides = field(default_factory=dict)
     """``ArenaConfig`` fields shared by every stage (e.g. a shorter ``max_steps`` in the smoke profile)"""
-    sac: Mapping[str, Any] = field(default_factory=dict)
-    """stage-1 options (``mmots.marl``)"""
-    data: Mapping[str, Any] = field(default_factory=dict)
-    """collection options (``mmots.data``)"""
-    dt: Mapping[str, Any] = field(default_factory=dict)
-    """``DTConfig`` fields for MAIDT"""
-    bc: Mapping[str, Any] = field(default_factory=dict)
-    """``DTConfig`` fields for the behaviour-cloning baseline"""
-    capture_distances_m: tuple[float, ...] = (6.0, 7.0, 8.0)
-    n_pursuers: tuple[int, ...] = (2, 3, 4)
-    episodes: int = 100
+    sac: Annotated[TrainSACConfig, from_mapping(TrainSACConfig, TrainSACConfig.from_dict)] = field(
+        default_factory=TrainSACConfig
+    )
+    """stage 1 (``mmots.marl``); its seed and arena are the pipeline's"""
+    data: Annotated[CollectConfig, from_mapping(CollectConfig)] = field(default_factory=CollectConfig)
+    """the collection (``mmots.data``); its policies, seed and arena are the pipeline's"""
+    dt: Annotated[DTConfig, from_mapping(DTConfig)] = field(default_factory=DTConfig)
+    """stage 2, MAIDT; its seed is the pipeline's"""
+    bc: Annotated[DTConfig, from_mapping(DTConfig)] = field(default_factory=DTConfig)
+    """the behaviour-cloning baseline (a ``DTConfig``; ``return_conditioned`` is forced off)"""
+    capture_distances_m: Annotated[tuple[PositiveFloat, ...], Lax] = (6.0, 7.0, 8.0)
+    """capture distances of the grid (m)"""
+    n_pursuers: Annotated[tuple[PositiveInt, ...], Lax] = (2, 3, 4)
+    """team sizes of the grid"""
+    episodes: PositiveInt = 100
     """evaluation episodes per cell and seed"""
-    start: str = "fig6"
+    start: Literal["fig6", "random"] = "fig6"
+    """evaluation start states (``Protocol.start``)"""
     start_jitter_m: float = 5.0
-    eval_max_steps: int = 3000
-    extra_evaders: tuple[str, ...] = ("flee", "static")
+    """fig6 start jitter per coordinate (m, ``Protocol.start_jitter_m``)"""
+    eval_max_steps: PositiveInt = 3000
+    """step limit of an evaluation episode"""
+    extra_evaders: Annotated[tuple[str, ...], Lax] = ("flee", "static")
     """evader behaviours evaluated as extra rows, besides the default ``avoid``"""
-    extra_policies: tuple[str, ...] = ("dt", "scripted")
+    extra_policies: Annotated[tuple[str, ...], Lax] = ("dt", "scripted")
     """the policies evaluated against the extra evaders"""
-    extra_episodes: int = 100
-    workers: int = 2
+    extra_episodes: PositiveInt = 100
+    """evaluation episodes per cell and seed of the extra rows"""
+    workers: PositiveInt = 2
     """worker processes: the seeds of a training phase, the cells of an evaluation grid"""
-    torch_threads: int = 1
+    torch_threads: PositiveInt = 1
     """torch intra-op threads for the whole run (1 measured fastest for these small models on 2 shared cores)"""
 
-    def __post_init__(self) -> None:
+    def _check(self) -> None:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds: expected distinct pipeline seeds, got {self.seeds!r}")
         for p in (*self.policies, *self.extra_policies):
@@ -91,25 +111,15 @@ class Profile:
                 raise ValueError(f"policies: unknown policy {p!r}; expected some of {POLICIES}")
         if not self.policies:
             raise ValueError("policies: at least one policy is needed")
-        for name in (
-            "seeds",
-            "policies",
-            "capture_distances_m",
-            "n_pursuers",
-            "extra_evaders",
-            "extra_policies",
-        ):
-            object.__setattr__(self, name, tuple(getattr(self, name)))
-        for name in ("arena", "sac", "data", "dt", "bc"):
-            object.__setattr__(self, name, dict(getattr(self, name)))
-        for name in ("workers", "torch_threads"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
         for evader in self.extra_evaders:
             if evader not in EVADERS or evader == "avoid":
                 raise ValueError(f"extra_evaders: expected some of flee, static, got {evader!r}")
         self.protocol(0)  # validates the evaluation fields
+
+    def options(self, stage: str) -> dict[str, Any]:
+        """The part of stage ``stage``'s cache key that this profile sets: its config's changes from the
+        defaults (``{"max_steps": 500}``; ``{}`` for a preset that changes nothing)."""
+        return overrides(getattr(self, stage))
 
     def protocol(self, seed: int, evader: str = "avoid") -> Protocol:
         """The evaluation protocol of pipeline seed ``seed``."""
@@ -130,68 +140,94 @@ class Profile:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The profile as ``run.json`` records it: every stage config as its :meth:`options`."""
+        d = dataclasses.asdict(self)
+        d.update({stage: self.options(stage) for stage in ("sac", "data", "dt", "bc")})
+        return d
 
 
 #: the smoke profile's stage-2 models (MAIDT and BC alike): a few seconds of training
-_TINY_DT = {
-    "max_steps": 20,
-    "batch_size": 8,
-    "hidden_size": 32,
-    "n_layer": 1,
-    "context_length": 5,
-    "eval_steps": 10,
-    "logging_steps": 5,
-    "warmup_steps": 5,
-}
+_TINY_DT = DTConfig(
+    max_steps=20,
+    batch_size=8,
+    hidden_size=32,
+    n_layer=1,
+    context_length=5,
+    eval_steps=10,
+    logging_steps=5,
+    warmup_steps=5,
+)
 
-PROFILES: dict[str, Profile] = {
-    # CI: every stage runs, tiny; checks plumbing, not results (<= 2 min on the 2-core machine).
-    "smoke": Profile(
-        name="smoke",
-        seeds=(0,),
-        arena={"max_steps": 100},
-        sac={
-            "timesteps": 300,
-            "checkpoint_every": 1000,
-            "sac": {
-                "learning_starts": 100,
-                "batch_size": 32,
-                "buffer_size": 5000,
-                "policy_kwargs": {"net_arch": [32, 32]},
-            },
-        },
-        data={"episodes": 2},
-        dt=dict(_TINY_DT),
-        bc=dict(_TINY_DT),
-        episodes=2,
-        eval_max_steps=100,
-        extra_evaders=("flee",),
-        extra_policies=("scripted",),
-        extra_episodes=2,
-        workers=1,
-    ),
-    # A real but small run (<= 10 min; 228 s and 250 s measured on the idle 2-core machine): one seed,
-    # 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
-    "quick": Profile(
-        name="quick",
-        seeds=(0,),
-        arena={"max_steps": 1000},
-        sac={"timesteps": 5000, "checkpoint_every": 10},
-        data={"episodes": 20},
-        dt={"max_steps": 500},
-        bc={"max_steps": 500},
-        episodes=20,
-        eval_max_steps=600,
-        extra_evaders=("flee",),
-        extra_episodes=10,
-    ),
-    # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h; 3,722 s measured with
-    # --workers 3 on the 2-core machine, results/run.json). Stage 1 gets the 100k joint steps of
-    # results/stage1/config.json, stage 2 the paper's 5000 iterations; collection and the SAC
-    # hyper-parameters are those packages' defaults.
-    "full": Profile(name="full", sac={"timesteps": 100_000}),
-}
+
+class _Presets(Mapping[str, Profile]):
+    """The preset profiles, each built (and validated) when first asked for: the smoke preset's SAC
+    arguments are checked against stable-baselines3, which importing this module should not pay for."""
+
+    def __init__(self, factories: Mapping[str, Callable[[], Profile]]) -> None:
+        self._factories = dict(factories)
+        self._built: dict[str, Profile] = {}
+
+    def __getitem__(self, name: str) -> Profile:
+        if name not in self._built:
+            self._built[name] = self._factories[name]()
+        return self._built[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._factories)
+
+    def __len__(self) -> int:
+        return len(self._factories)
+
+
+PROFILES: Mapping[str, Profile] = _Presets(
+    {
+        # CI: every stage runs, tiny; checks plumbing, not results (<= 2 min on the 2-core machine).
+        "smoke": lambda: Profile(
+            name="smoke",
+            seeds=(0,),
+            arena={"max_steps": 100},
+            sac=TrainSACConfig(
+                timesteps=300,
+                checkpoint_every=1000,
+                sac={
+                    "learning_starts": 100,
+                    "batch_size": 32,
+                    "buffer_size": 5000,
+                    "policy_kwargs": {"net_arch": [32, 32]},
+                },
+            ),
+            data=CollectConfig(episodes=2),
+            dt=_TINY_DT,
+            bc=_TINY_DT,
+            episodes=2,
+            eval_max_steps=100,
+            extra_evaders=("flee",),
+            extra_policies=("scripted",),
+            extra_episodes=2,
+            workers=1,
+        ),
+        # A real but small run (<= 10 min; 228 s and 250 s measured on the idle 2-core machine): one seed,
+        # 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
+        "quick": lambda: Profile(
+            name="quick",
+            seeds=(0,),
+            arena={"max_steps": 1000},
+            sac=TrainSACConfig(timesteps=5000, checkpoint_every=10),
+            data=CollectConfig(episodes=20),
+            dt=DTConfig(max_steps=500),
+            bc=DTConfig(max_steps=500),
+            episodes=20,
+            eval_max_steps=600,
+            extra_evaders=("flee",),
+            extra_episodes=10,
+        ),
+        # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h; 3,722 s measured with
+        # --workers 3 on the 2-core machine, results/run.json). Stage 1 gets the 100k joint steps of
+        # results/stage1/config.json, stage 2 the paper's 5000 iterations; collection and the SAC
+        # hyper-parameters are those packages' defaults.
+        "full": lambda: Profile(name="full", sac=TrainSACConfig(timesteps=100_000)),
+    }
+)
 
 
 def get_profile(name: str) -> Profile:
@@ -398,19 +434,25 @@ def reproduce(
     arena = dict(prof.arena)
     trained: dict[int, dict[str, StageRun]] = {seed: {} for seed in prof.seeds}
     if "sac" in needed:
-        jobs = [_job("sac", {"seed": s, "arena": arena, "options": prof.sac}, {}) for s in prof.seeds]
+        jobs = [
+            _job("sac", {"seed": s, "arena": arena, "options": prof.options("sac")}, {}) for s in prof.seeds
+        ]
         for s, r in zip(prof.seeds, phase(jobs)):
             trained[s]["sac"] = r
     if "data" in needed:
         jobs = [
-            _job("data", {"seed": s, "arena": arena, "options": prof.data}, {"sac": trained[s]["sac"]})
+            _job(
+                "data",
+                {"seed": s, "arena": arena, "options": prof.options("data")},
+                {"sac": trained[s]["sac"]},
+            )
             for s in prof.seeds
         ]
         for s, r in zip(prof.seeds, phase(jobs)):
             trained[s]["data"] = r
     kinds = [k for k in ("dt", "bc") if k in needed]
     pairs = [(s, k) for s in prof.seeds for k in kinds]
-    jobs = [_job(k, {"seed": s, "options": getattr(prof, k)}, {"data": trained[s]["data"]}) for s, k in pairs]
+    jobs = [_job(k, {"seed": s, "options": prof.options(k)}, {"data": trained[s]["data"]}) for s, k in pairs]
     for (s, k), r in zip(pairs, phase(jobs)):
         trained[s][k] = r
 

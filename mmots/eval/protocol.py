@@ -18,13 +18,14 @@ states, and the same evader stream for as long as its pursuers do the same thing
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import Field
 
-from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig
+from mmots._config import NonNegativeInt, PositiveInt, config
+from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig, ArenaOverrides
 
 EVADERS = ("avoid", "flee", "static")
 STARTS = ("fig6", "random")
@@ -44,46 +45,34 @@ class EpisodeSpec:
         return None if self.options is None else self.options["start"]
 
 
-@dataclass(frozen=True)
+@config
 class Protocol:
     """The seeded episodes of one evaluation (identical for every policy evaluated with it)."""
 
-    episodes: int = 100
+    episodes: PositiveInt = 100
     """episodes per cell"""
-    seed: int = 0
+    seed: NonNegativeInt = 0
     """protocol seed; the per-episode environment seeds are derived from it"""
-    start: str = "fig6"
+    start: Literal["fig6", "random"] = "fig6"
     """``"fig6"``: the paper's Fig. 6 starts with per-episode jitter; ``"random"``: random clear starts"""
-    start_jitter_m: float = 5.0
+    start_jitter_m: Annotated[float, Field(ge=0, lt=50)] = 5.0
     """``"fig6"`` only: uniform jitter (m) of each start coordinate, drawn per episode from its seed"""
     evader: str = "avoid"
     """evader behaviour: ``"avoid"`` (the default protocol), ``"flee"`` or ``"static"``"""
-    max_steps: int = 3000
+    max_steps: PositiveInt = 3000
     """step limit of an episode (0.5 s steps; 3000 as in the paper)"""
-    arena: Mapping[str, Any] = field(default_factory=dict)
+    arena: ArenaOverrides = field(default_factory=dict)
     """further ``ArenaConfig`` fields (e.g. ``{"obstacles": "empty"}``); the grid sets the rest"""
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.episodes, int) or isinstance(self.episodes, bool) or self.episodes < 1:
-            raise ValueError(f"episodes: expected an integer >= 1, got {self.episodes!r}")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
-        if self.start not in STARTS:
-            raise ValueError(f"start: expected one of {STARTS}, got {self.start!r}")
+    def _check(self) -> None:
         if self.evader not in EVADERS:
             raise ValueError(f"evader: expected one of {EVADERS}, got {self.evader!r}")
-        if not isinstance(self.max_steps, int) or isinstance(self.max_steps, bool) or self.max_steps < 1:
-            raise ValueError(f"max_steps: expected an integer >= 1, got {self.max_steps!r}")
-        jitter = self.start_jitter_m
-        if not isinstance(jitter, (int, float)) or isinstance(jitter, bool) or not 0 <= jitter < 50:
-            raise ValueError(f"start_jitter_m: expected a number in [0, 50) m, got {jitter!r}")
         reserved = {"capture_distance", "n_pursuers", "n_evaders", "mode", "start", "evader", "max_steps"}
         clash = sorted(reserved & set(self.arena))
         if clash:
             raise ValueError(
                 f"arena: {clash[0]!r} is set by the protocol, not by arena (value {self.arena[clash[0]]!r})"
             )
-        object.__setattr__(self, "arena", dict(self.arena))
 
     def episode_seeds(self) -> list[int]:
         """The ``episodes`` environment seeds (uint32), the same for every cell and every policy."""

@@ -44,28 +44,59 @@ random steps fill the buffers first.
 
 Scaling a trained team to more pursuers: :class:`SACPolicy` routes ``pursuer_i`` to the model of trained
 pursuer ``i mod n_trained`` (and likewise for evaders).
+
+Names are imported lazily, so that reading a ``TrainSACConfig`` does not pay for stable-baselines3 and torch.
 """
 
-from mmots.marl.callbacks import (
-    BestPolicyCallback,
-    CheckpointCallback,
-    EpisodeCSVLogger,
-    TeamProgressBar,
-    TeamTensorBoard,
-    save_models,
-)
-from mmots.marl.checkpoint import (
-    CheckpointError,
-    latest_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-    verify_checkpoint,
-)
-from mmots.marl.config import STAGE1_ARENA, TrainSACConfig
-from mmots.marl.manager import DEFAULT_SAC_KWARGS, EpisodeRecord, MultiAgentSAC, TeamCallback
-from mmots.marl.normalize import ObsNormalizer
-from mmots.marl.policy import SACPolicy
-from mmots.marl.train import train_sac
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the names as type checkers see them
+    from mmots.marl.callbacks import (
+        BestPolicyCallback,
+        CheckpointCallback,
+        EpisodeCSVLogger,
+        TeamProgressBar,
+        TeamTensorBoard,
+        save_models,
+    )
+    from mmots.marl.checkpoint import (
+        CheckpointError,
+        latest_checkpoint,
+        load_checkpoint,
+        save_checkpoint,
+        verify_checkpoint,
+    )
+    from mmots.marl.config import STAGE1_ARENA, TrainSACConfig
+    from mmots.marl.manager import DEFAULT_SAC_KWARGS, EpisodeRecord, MultiAgentSAC, TeamCallback
+    from mmots.marl.normalize import ObsNormalizer
+    from mmots.marl.policy import SACPolicy
+    from mmots.marl.train import train_sac
+
+_EXPORTS = {
+    "BestPolicyCallback": "mmots.marl.callbacks",
+    "CheckpointCallback": "mmots.marl.callbacks",
+    "EpisodeCSVLogger": "mmots.marl.callbacks",
+    "TeamProgressBar": "mmots.marl.callbacks",
+    "TeamTensorBoard": "mmots.marl.callbacks",
+    "save_models": "mmots.marl.callbacks",
+    "CheckpointError": "mmots.marl.checkpoint",
+    "latest_checkpoint": "mmots.marl.checkpoint",
+    "load_checkpoint": "mmots.marl.checkpoint",
+    "save_checkpoint": "mmots.marl.checkpoint",
+    "verify_checkpoint": "mmots.marl.checkpoint",
+    "STAGE1_ARENA": "mmots.marl.config",
+    "TrainSACConfig": "mmots.marl.config",
+    "DEFAULT_SAC_KWARGS": "mmots.marl.manager",
+    "EpisodeRecord": "mmots.marl.manager",
+    "MultiAgentSAC": "mmots.marl.manager",
+    "TeamCallback": "mmots.marl.manager",
+    "ObsNormalizer": "mmots.marl.normalize",
+    "SACPolicy": "mmots.marl.policy",
+    "train_sac": "mmots.marl.train",
+}
 
 __all__ = [
     "DEFAULT_SAC_KWARGS",
@@ -89,3 +120,9 @@ __all__ = [
     "train_sac",
     "verify_checkpoint",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'mmots.marl' has no attribute {name!r}")

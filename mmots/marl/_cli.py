@@ -1,66 +1,53 @@
-"""``mmots train-sac``: stage 1 from the command line (see :func:`mmots.marl.train.train_sac`)."""
+"""``mmots train-sac``: stage 1 from the command line (see :func:`mmots.marl.train.train_sac`).
+
+Writes DIR/manifest.json, DIR/best/<agent_id>.zip (+ normalization.json), DIR/final/, DIR/checkpoints/,
+DIR/episodes.csv and DIR/tensorboard/. The options after ``--out``, ``--config`` and ``--resume`` are the
+fields of :class:`~mmots.marl.config.TrainSACConfig`; ``--config FILE`` gives their defaults.
+"""
 
 from __future__ import annotations
 
-import argparse
 import json
+from dataclasses import dataclass
+from typing import Annotated
+
+import tyro
+
+from mmots.cli import parse, pre_parse
+from mmots.marl.config import TrainSACConfig
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "train-sac",
-        help="stage 1: train one SAC per pursuer (MAISAC) and save best/, checkpoints, episodes.csv",
-        description="Train the stage-1 MAISAC experts. Writes DIR/manifest.json, DIR/best/<agent_id>.zip "
-        "(+ normalization.json), DIR/final/, DIR/checkpoints/, DIR/episodes.csv and DIR/tensorboard/.",
-    )
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument(
-        "--config", metavar="FILE", help="JSON/YAML: ArenaConfig fields, SAC kwargs and run settings"
-    )
-    budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--episodes", type=int, metavar="N", help="total budget in joint episodes")
-    budget.add_argument("--timesteps", type=int, metavar="N", help="total budget in joint env steps")
-    p.add_argument("--seed", type=int, metavar="S", help="run seed (overrides the config)")
-    p.add_argument(
-        "--resume", action="store_true", help="continue from the newest complete checkpoint in DIR"
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_train_sac)
+@dataclass(frozen=True)
+class TrainSACArgs:
+    """Train the stage-1 MAISAC experts."""
+
+    out: Annotated[str, tyro.conf.arg(metavar="DIR")]
+    """output directory"""
+    config: Annotated[str | None, tyro.conf.arg(metavar="FILE")] = None
+    """JSON, TOML or YAML: ArenaConfig fields, SAC kwargs and run settings (the defaults of the options below)"""
+    resume: bool = False
+    """continue from the newest complete checkpoint in DIR"""
+    run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
+    """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 
 
-def build_config(args: argparse.Namespace):
-    """The :class:`TrainSACConfig` from ``--config`` plus command-line overrides."""
-    from mmots.marl.config import TrainSACConfig
-
-    cfg = TrainSACConfig.from_file(args.config) if args.config else TrainSACConfig()
-    changes: dict = {}
-    if args.seed is not None:
-        changes["seed"] = args.seed
-    if args.episodes is not None:
-        changes.update(episodes=args.episodes, timesteps=None)
-    if args.timesteps is not None:
-        changes.update(timesteps=args.timesteps, episodes=None)
-    if getattr(args, "no_progress", False):
-        changes["progress_bar"] = False
-    return cfg.replace(**changes) if changes else cfg
+def build_config(argv: list[str]) -> TrainSACConfig:
+    """The defaults of ``train-sac``'s config options: ``--config FILE`` with a budget given on the command
+    line replacing the file's other budget (``--timesteps`` clears ``episodes`` and back)."""
+    pre = pre_parse(argv, "--config", "--episodes", "--timesteps")
+    cfg = TrainSACConfig.from_file(pre.config) if pre.config else TrainSACConfig()
+    if pre.episodes is not None:
+        cfg = cfg.replace(episodes=int(pre.episodes), timesteps=None)
+    elif pre.timesteps is not None:
+        cfg = cfg.replace(timesteps=int(pre.timesteps), episodes=None)
+    return cfg
 
 
-def run_train_sac(args: argparse.Namespace) -> int:
+def main(command: str, argv: list[str]) -> int:
+    default = TrainSACArgs(out=tyro.MISSING, run=build_config(argv))  # type: ignore[arg-type]
+    args = parse(TrainSACArgs, command, argv, default=default, aliases={"--no-progress": "--no-progress-bar"})
     from mmots.marl.train import train_sac
 
-    cfg = build_config(args)
-    manifest = train_sac(cfg, args.out, resume=args.resume)
+    manifest = train_sac(args.run, args.out, resume=args.resume)
     print(json.dumps({k: manifest[k] for k in ("episodes", "num_timesteps", "best", "wall_s")}, indent=1))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Run ``train-sac`` alone (``python -m mmots.marl._cli train-sac ...``)."""
-    parser = argparse.ArgumentParser(prog="mmots")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return int(args.func(args))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,0 +1,76 @@
+"""What a collection run rolls out: :class:`CollectConfig` (kept apart from :mod:`mmots.data.collect`, so
+that reading or validating it imports no ``datasets``; see that module for what each tier means)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import field
+from typing import Annotated, Any, Literal
+
+from pydantic import BeforeValidator
+
+from mmots._config import Lax, NonNegativeInt, PositiveInt, config
+from mmots.envs.config import ArenaOverrides
+
+#: the quality labels of a collection (D4RL/Minari style), the values of the table's ``tier`` column
+TIERS = ("expert", "medium", "random")
+
+
+def _tier_tuple(value: Any) -> Any:
+    return (value,) if isinstance(value, str) else value
+
+
+@config
+class CollectConfig:
+    """What to collect (dumped into the manifest; together with the policy files it regenerates the table)."""
+
+    policies: (
+        Annotated[str, BeforeValidator(lambda v: str(v) if isinstance(v, os.PathLike) else v)] | None
+    ) = None
+    """stage-1 run directory (a ``train-sac`` output holding ``best/``); needed by ``expert`` and ``medium``"""
+    episodes: PositiveInt = 100
+    """seeded episodes per tier"""
+    mode: Literal["train", "game"] = "train"
+    """``"train"`` (the paper's collection setting) or ``"game"`` (the evaluation game)"""
+    seed: NonNegativeInt = 0
+    """base seed: episode reset seeds and stochastic policies derive from it"""
+    tiers: Annotated[tuple[str, ...], Lax, BeforeValidator(_tier_tuple)] = ("expert",)
+    """tiers to collect, each ``TIER`` or ``TIER=POLICY_SPEC``; several give one mixed table"""
+    arena: ArenaOverrides = field(default_factory=dict)
+    """``ArenaConfig`` overrides on top of the stage-1 run's arena (e.g. ``{"max_steps": 500}``)"""
+    evader: str | None = None
+    """policy spec flying the evaders (default: the arena's evader behaviour)"""
+    batch_episodes: PositiveInt = 8
+    """episodes flown at once by one batched ``run_episodes`` call"""
+    torch_threads: PositiveInt = 1
+    """torch intra-op threads while collecting (1 measured 2x faster than 2 for these small nets on 2 cores)"""
+    stochastic: bool = False
+    """SAC tiers sample their actions (noise from the seeded generator) instead of the deterministic tanh(mean)"""
+
+    def _check(self) -> None:
+        if not self.tiers:
+            raise ValueError("tiers: expected at least one of expert, medium, random")
+        names = [parse_tier(t)[0] for t in self.tiers]
+        if len(set(names)) != len(names):
+            raise ValueError(f"tiers: each tier at most once, got {list(self.tiers)!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["tiers"] = list(self.tiers)
+        return json.loads(json.dumps(d))
+
+
+def parse_tier(text: str) -> tuple[str, str | None]:
+    """``"expert"`` -> ``("expert", None)``; ``"expert=scripted"`` -> ``("expert", "scripted")``."""
+    if not isinstance(text, str):
+        raise ValueError(f"tiers: expected strings like 'expert' or 'expert=SPEC', got {text!r}")
+    tier, sep, spec = text.partition("=")
+    tier = tier.strip().lower()
+    if tier not in TIERS:
+        raise ValueError(f"tiers: unknown tier {tier!r} in {text!r}; expected one of {', '.join(TIERS)}")
+    spec = spec.strip()
+    if sep and not spec:
+        raise ValueError(f"tiers: empty policy spec in {text!r}")
+    return tier, (spec or None)
