@@ -86,6 +86,8 @@ def describe(error: ValidationError, owner: str, prefix: str = "") -> str:
         value = e.get("input")
         if e["type"] == "unexpected_keyword_argument":
             lines.append(f"{loc}: unknown {owner} field (value {value!r})")
+        elif e["type"] in ("missing", "missing_argument"):
+            lines.append(f"{loc}: required by {owner}, not given")
         elif e["type"] == "value_error":  # raised by a nested config or a validator: already worded
             msg = str(e["ctx"]["error"]) if "ctx" in e else e["msg"]
             lines.append(
