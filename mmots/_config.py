@@ -10,10 +10,11 @@ Either way a bad value raises a ``ValueError`` with one line per problem, ``fiel
 (pydantic's ``ValidationError`` reworded: nested fields as ``dt.hidden_size``, an unknown key as
 ``field: unknown DTConfig field``).
 
-Why pydantic dataclasses, decided by trying both on these configs: a small generic ``isinstance`` checker over
-the standard dataclasses needed its own code for ``Literal``, ``X | None``, nested tuples, ranges and finite
-floats (the ~290 lines it replaces were exactly that, written eight times); pydantic (v2, already installed
-with the Hugging Face stack) does all of it from the annotations, its ``ValidationError`` is a ``ValueError``
+Why pydantic dataclasses (tried on these configs: types, ``Literal``, ``X | None``, ranges, unknown keys, the
+messages, ``replace``/``asdict``/pickle, tyro): the alternative, a small generic ``isinstance`` checker over
+standard dataclasses, would need its own code for each of those (the hand-written ``__post_init__`` checks it
+replaces were exactly that, once per config); pydantic (v2, already installed with the Hugging Face stack) does
+all of it from the annotations, its ``ValidationError`` is a ``ValueError``
 whose message names the field, the offending value and the rule, and the classes stay plain dataclasses, so
 the CLI (tyro, :mod:`mmots.cli`) reads them as dataclasses with their attribute docstrings. ``strict=True``
 keeps the old strictness: ``True`` is not an integer, ``2.5`` or ``"3"`` not a step count (an ``int`` is
