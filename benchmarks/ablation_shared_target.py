@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mmots.eval.pipeline import Profile, get_profile, reproduce
+from mmots.pipeline import Profile, get_profile, reproduce
 
 
 def shared_target_profile(base: str = "full", seeds: tuple[int, ...] = (0, 1)) -> Profile:

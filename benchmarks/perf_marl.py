@@ -42,7 +42,7 @@ def run(quick: bool = False) -> dict[str, float]:
     from mmots.envs import SingleAgentView, pursuit_evasion_v0
     from mmots.marl import MultiAgentSAC
     from mmots.marl.normalize import normalizer_policy_kwargs, scaling_from_space
-    from mmots.policies import ConstantPolicy
+    from mmots.policy import ConstantPolicy
 
     torch.set_num_threads(1)
     kw, steps, rounds = _settings(quick)

@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 
 from mmots.envs import ArenaConfig, plot_trajectories
-from mmots.policies import load_policy
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
 

@@ -24,7 +24,7 @@ def demo_dataset(episodes: int = 8, max_steps: int = 200):
     """A small two-pursuer dataset flown by the scripted pursuer; returns ``(table, stats, arena)``."""
     from mmots.data import rows_to_dataset
     from mmots.data.collect import episode_rows
-    from mmots.policies import load_policy
+    from mmots.registry import load_policy
 
     arena = {"n_pursuers": 2, "mode": "game", "max_steps": max_steps}
     records = run_episodes(arena, load_policy("scripted"), seeds=list(range(episodes)))

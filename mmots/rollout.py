@@ -1,6 +1,6 @@
 """The one batched episode loop of mmots, used by data collection and evaluation alike.
 
-:func:`run_episodes` flies one :class:`~mmots.policies.Policy` for every pursuer of ``len(seeds)``
+:func:`run_episodes` flies one :class:`~mmots.policy.Policy` for every pursuer of ``len(seeds)``
 environments at once, in lock-step: on every step the observations of all pursuer slots (episode-major:
 slot ``e * n_pursuers + i`` is ``pursuer_i`` of episode ``e``) go through **one** ``act`` call, so a
 batched policy (the Decision Transformer) makes one forward pass per step for all of them. Evaders are
@@ -22,7 +22,7 @@ import numpy as np
 
 from mmots.envs.config import ArenaConfig, make_config
 from mmots.envs.pursuit_evasion_v0 import PursuitEvasionEnv
-from mmots.policies import Policy, as_policy
+from mmots.policy import Policy, as_policy
 
 
 @dataclass

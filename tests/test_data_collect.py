@@ -20,7 +20,7 @@ from mmots.data.collect import (
     medium_snapshot,
     resolve_tiers,
 )
-from mmots.policies import load_policy
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
 SHORT = {"max_steps": 40}

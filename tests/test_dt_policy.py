@@ -10,7 +10,7 @@ from mmots.dt.config import DTConfig
 from mmots.dt.policy import BCPolicy, DecisionTransformerPolicy
 from mmots.dt.synthetic import synthetic_table
 from mmots.dt.train import train_bc, train_dt
-from mmots.policies import load_policy
+from mmots.registry import load_policy
 
 torch.set_num_threads(1)
 

@@ -8,7 +8,8 @@ import pytest
 from mmots.envs import FIG6_EVADER, FIG6_PURSUERS
 from mmots.eval.grid import Grid, GridResult, evaluate_grid
 from mmots.eval.protocol import Protocol
-from mmots.policies import Policy, load_policy
+from mmots.policy import Policy
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
 

@@ -1,4 +1,4 @@
-"""Specifications of the reproduce pipeline (mmots.eval.pipeline) with stand-in training stages."""
+"""Specifications of the reproduce pipeline (mmots.pipeline) with stand-in training stages."""
 
 import csv
 import json
@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 from mmots.eval.grid import Grid, evaluate_grid
-from mmots.eval.pipeline import PROFILES, Profile, get_profile, reproduce
+from mmots.pipeline import PROFILES, Profile, get_profile, reproduce
 
 
 def _tiny(**changes):
@@ -157,7 +157,7 @@ def _picklable_stage(config, work):
 
 
 def test_seeds_of_a_training_phase_run_in_parallel_processes_and_are_cached(tmp_path):
-    from mmots.eval.pipeline import _job, _run_phase
+    from mmots.pipeline.run import _job, _run_phase
 
     jobs = [_job("sac", {"seed": s}, {}) for s in (0, 1)]
     fns = {"sac": _picklable_stage}

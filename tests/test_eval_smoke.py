@@ -5,7 +5,7 @@ import json
 
 from PIL import Image
 
-from mmots.eval.pipeline import get_profile, reproduce
+from mmots.pipeline import get_profile, reproduce
 
 FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
 
@@ -36,7 +36,7 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert json.dumps(again.rows) == json.dumps(first.rows)  # NaN-aware
 
     # benchmarks/publish_run.py keeps the report and loadable small artefacts, not the bulky ones
-    from mmots.policies import load_policy
+    from mmots.registry import load_policy
 
     publish_run = load_benchmark("publish_run")
     out = tmp_path / "published"

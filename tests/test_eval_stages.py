@@ -1,10 +1,10 @@
-"""Specifications of the cached, resumable pipeline stages (mmots.eval.stages)."""
+"""Specifications of the cached, resumable pipeline stages (mmots.pipeline.stages)."""
 
 import json
 
 import pytest
 
-from mmots.eval.stages import load_stage, run_stage
+from mmots.pipeline.stages import load_stage, run_stage
 
 
 class Counter:

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from mmots.cli import main
-from mmots.policies import load_policy
+from mmots.registry import load_policy
 
 torch.set_num_threads(1)
 

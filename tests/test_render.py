@@ -7,7 +7,7 @@ from PIL import Image
 
 from mmots.cli import main
 from mmots.envs import ArenaConfig, plot_trajectories, pursuit_evasion_v0
-from mmots.policies import load_policy
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
 

@@ -3,7 +3,8 @@
 import numpy as np
 
 from mmots.envs import ArenaConfig
-from mmots.policies import ConstantPolicy, Policy, load_policy
+from mmots.policy import ConstantPolicy, Policy
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
 

@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from mmots.envs import SingleAgentView
-from mmots.policies import ConstantPolicy
+from mmots.policy import ConstantPolicy
 
 
 @pytest.mark.parametrize("mode", ["train", "game"])

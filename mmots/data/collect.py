@@ -14,9 +14,9 @@ mixed table, tier after tier, every tier on the *same* seeded episodes (so tiers
   whose training total reward, averaged over the :data:`MEDIUM_WINDOW` episodes that end at it
   (``episodes.csv``), is nearest **half the best total reward**; ties go to the earlier snapshot. Without
   ``episodes.csv`` the middle snapshot (by episode) is taken. The chosen snapshot is in the manifest;
-- ``random``: uniform random actions (:class:`mmots.policies.RandomPolicy`).
+- ``random``: uniform random actions (:class:`mmots.policy.RandomPolicy`).
 
-A tier can name its policy explicitly as ``TIER=SPEC`` (any :func:`mmots.policies.load_policy` spec, e.g.
+A tier can name its policy explicitly as ``TIER=SPEC`` (any :func:`mmots.registry.load_policy` spec, e.g.
 ``expert=scripted`` or ``medium=sac:runs/s0/checkpoints/ep000050``).
 
 **Episodes**: ``mode="train"`` is the paper's collection setting (the stage-1 arena: 2 pursuers, 2 static
@@ -32,7 +32,6 @@ is part of the recipe.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import time
@@ -147,68 +146,35 @@ def collection_seed(seed: int, episode: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
-# -- the stage-1 run directory ------------------------------------------------------------------------------
+# -- the stage-1 run directory (read through mmots.marl.outputs) -------------------------------------------
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-
-
-def _episode_totals(run: Path) -> dict[int, float]:
-    """``{episode: total_reward}`` from the run's ``episodes.csv`` (empty if missing)."""
-    path = run / "episodes.csv"
-    if not path.is_file():
-        return {}
-    with open(path, newline="") as f:
-        return {int(r["episode"]): float(r["total_reward"]) for r in csv.DictReader(f)}
-
-
-def _snapshots(run: Path) -> list[tuple[int, Path]]:
-    """Complete snapshots ``(last finished episode (0-based), dir)`` of a stage-1 run, oldest first."""
-    out: list[tuple[int, Path]] = []
-    ck = run / "checkpoints"
-    if ck.is_dir():
-        for p in sorted(ck.iterdir()):
-            if (
-                p.is_dir()
-                and p.name.startswith("ep")
-                and p.name[2:].isdigit()
-                and (p / "manifest.json").is_file()
-            ):
-                out.append((int(p.name[2:]) - 1, p))  # epNNNNNN counts finished episodes
-    final = _read_json(run / "final" / "manifest.json")
-    if final and "episode" in final:
-        out.append((int(final["episode"]), run / "final"))
-    return sorted(out, key=lambda x: (x[0], x[1].name))
+# Imported inside the functions: ``mmots.marl`` loads stable-baselines3 and torch, which most users of
+# this module (the dataset tools) never need.
 
 
 def expert_dir(policies: str | Path) -> Path:
     """``POLICIES/best`` (or ``POLICIES`` itself when it is already a saved policy set)."""
-    run = Path(policies)
-    best = run / "best"
-    if best.is_dir():
-        return best
-    if (run / "manifest.json").is_file() and any(run.glob("*.zip")):
-        return run
-    raise ValueError(f"policies: {str(run)!r} has no best/ directory (expected a train-sac output)")
+    from mmots.marl.outputs import best_policy_dir
+
+    return best_policy_dir(policies)
 
 
 def medium_snapshot(policies: str | Path) -> tuple[Path, dict[str, Any]]:
     """The snapshot of the ``medium`` tier (rule in the module docstring) and why it was chosen."""
+    from mmots.marl.outputs import episode_totals, policy_manifest, policy_snapshots
+
     run = Path(policies)
-    best = _read_json(expert_dir(run) / "manifest.json")
+    best = policy_manifest(expert_dir(run))
     best_ep = best.get("episode")
     best_total = best.get("total_reward")
-    snaps = [(ep, p) for ep, p in _snapshots(run) if ep != best_ep]
+    snaps = [(ep, p) for ep, p in policy_snapshots(run) if ep != best_ep]
     if not snaps:
         raise ValueError(
             f"policies: {str(run)!r} has no snapshot other than best/ for the medium tier "
             "(no checkpoints/epNNNNNN or final/); name one with 'medium=sac:DIR'"
         )
-    totals = _episode_totals(run)
+    totals = episode_totals(run)
     if totals and best_total is not None:
         target = 0.5 * float(best_total)
         scored = []
@@ -230,6 +196,8 @@ def medium_snapshot(policies: str | Path) -> tuple[Path, dict[str, Any]]:
 
 def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
     """``[{"tier", "spec", "dir", "info"}]``: the policy each tier flies (``dir`` is hashed into the manifest)."""
+    from mmots.marl import outputs
+
     out = []
     for t in config.tiers:
         tier, spec = parse_tier(t)
@@ -240,9 +208,7 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
                 d = expert_dir(config.policies)
                 spec = f"sac:{d}"
                 info = {
-                    k: v
-                    for k, v in _read_json(d / "manifest.json").items()
-                    if k in ("episode", "total_reward")
+                    k: v for k, v in outputs.policy_manifest(d).items() if k in ("episode", "total_reward")
                 }
             elif tier == "medium":
                 assert config.policies is not None  # CollectConfig requires it for this tier
@@ -258,10 +224,11 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
 def arena_for(config: CollectConfig) -> Any:
     """The ``ArenaConfig`` episodes are collected in (stage-1 arena, then the mode, then ``config.arena``)."""
     from mmots.envs import make_config
+    from mmots.marl.outputs import run_arena
 
     base = dict(DEFAULT_TRAIN_ARENA)
     if config.policies is not None:
-        base.update(_read_json(Path(config.policies) / "config.json").get("arena", {}) or {})
+        base.update(run_arena(config.policies))
     if config.mode == "game":
         base.update({"mode": "game", "n_evaders": 1, "evader": None, "paired_targets": None})
     else:
@@ -327,7 +294,7 @@ def _uses_torch(text: str) -> bool:
 
 def _collect(config: CollectConfig, progress: bool) -> Collected:
     from mmots.envs import pursuit_evasion_v0
-    from mmots.policies import load_policy
+    from mmots.registry import load_policy
     from mmots.rollout import run_episodes
 
     arena = arena_for(config)

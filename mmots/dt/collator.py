@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from mmots.policies import ACT_DIM, OBS_DIM
+from mmots.policy import ACT_DIM, OBS_DIM
 
 #: the std floor used when normalising states (a constant feature would divide by zero)
 STD_FLOOR = 1e-6

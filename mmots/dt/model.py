@@ -23,7 +23,7 @@ import torch
 from transformers import DecisionTransformerConfig, DecisionTransformerModel
 
 from mmots.dt.config import DTConfig
-from mmots.policies import ACT_DIM, OBS_DIM
+from mmots.policy import ACT_DIM, OBS_DIM
 
 #: version of the ``mmots`` metadata block stored in the model config
 META_VERSION = 1

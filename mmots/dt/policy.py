@@ -1,4 +1,4 @@
-"""Flying a trained MAIDT (or behaviour-cloning) model: a stateful, batched :class:`~mmots.policies.Policy`.
+"""Flying a trained MAIDT (or behaviour-cloning) model: a stateful, batched :class:`~mmots.policy.Policy`.
 
 Each slot (one pursuer in one episode) keeps its own context of the last ``K`` steps: returns-to-go, states
 (normalised with the stored statistics), actions, timesteps. This is decentralised execution: a slot sees
@@ -25,7 +25,7 @@ import torch
 from transformers import DecisionTransformerModel
 
 from mmots.dt.model import load_model, model_meta
-from mmots.policies import ACT_DIM, OBS_DIM, Policy
+from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 
 class DecisionTransformerPolicy(Policy):
@@ -37,6 +37,7 @@ class DecisionTransformerPolicy(Policy):
     name = "maidt"
     #: whether the models this class flies are return-conditioned (False: behaviour cloning)
     return_conditioned = True
+    needs_path = True
 
     def __init__(
         self,
@@ -70,6 +71,11 @@ class DecisionTransformerPolicy(Policy):
     ) -> DecisionTransformerPolicy:
         """Load a saved model directory (``save_pretrained`` output; nothing else is needed)."""
         return cls(load_model(path, device), target_return=target_return, device=device)
+
+    @classmethod
+    def from_spec(cls, path: str, **kwargs: Any) -> Policy:
+        """The ``dt:DIR`` (``bc:DIR``) policy kind: :meth:`from_pretrained` ``DIR``."""
+        return cls.from_pretrained(path, **kwargs)
 
     # ------------------------------------------------------------------------------------------ episodes
     def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:

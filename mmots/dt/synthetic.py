@@ -11,7 +11,7 @@ from typing import Any, cast
 import datasets
 import numpy as np
 
-from mmots.policies import ACT_DIM, OBS_DIM
+from mmots.policy import ACT_DIM, OBS_DIM
 
 
 def expert_action(obs: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -112,25 +112,14 @@ class TableSource:
 
 
 def _read_dataset_dir(path: Path):
-    """``(table, manifest)`` of a dataset directory, through ``mmots.data.load_dataset`` when it exists."""
+    """``(table, manifest)`` of a dataset directory, loaded (and verified) by :func:`mmots.data.load_dataset`."""
+    from mmots.data.io import load_dataset  # imported when needed: ``datasets`` is slow to import
+
     manifest_path = path / "manifest.json"
     if not manifest_path.is_file():
         raise ValueError(f"dataset: {str(path)!r} has no manifest.json (is it a complete mmots dataset?)")
     manifest = json.loads(manifest_path.read_text())
-    load_dataset: Callable[..., Any] | None
-    try:
-        from mmots.data import load_dataset  # the dataset package's loader checks integrity
-    except ImportError:
-        load_dataset = None
-    if load_dataset is not None:
-        loaded = load_dataset(path)
-        table = loaded[0] if isinstance(loaded, tuple) else getattr(loaded, "table", loaded)
-    else:
-        import datasets
-
-        sub = path / "data"
-        table = datasets.load_from_disk(str(sub if sub.is_dir() else path))
-    return table, manifest
+    return load_dataset(path), manifest
 
 
 def resolve_dataset(

@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_demo(args: argparse.Namespace) -> int:
     from mmots.envs import ArenaConfig, plot_trajectories
-    from mmots.policies import load_policy
+    from mmots.registry import load_policy
     from mmots.rollout import run_episodes
 
     cfg = ArenaConfig(

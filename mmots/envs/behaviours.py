@@ -1,4 +1,8 @@
-"""Scripted behaviours as :class:`~mmots.policies.Policy` objects: evaders and the scripted pursuer.
+"""Scripted behaviours as :class:`~mmots.policy.Policy` objects: evaders and the scripted pursuer.
+
+The evader behaviours are registered by name in :data:`mmots.registry.EVADER_BEHAVIOURS` (a new one is a
+``Policy`` subclass plus one ``EVADER_BEHAVIOURS.register(name, cls)``); the scripted pursuer is the
+``scripted`` kind of :data:`mmots.registry.POLICY_KINDS`.
 
 All of them steer the same way: a desired direction in the body frame is turned into a yaw-rate set point,
 and a proportional controller on the yaw rate gives the angular-acceleration action. They read the
@@ -29,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from mmots.envs.lidar import BEAM_ANGLES
-from mmots.policies import Policy
+from mmots.policy import Policy
+from mmots.registry import EVADER_BEHAVIOURS
 
 _COS, _SIN = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
 _FRONT = np.cos(BEAM_ANGLES) > np.cos(np.deg2rad(50.0))  # beams within +-45 deg of straight ahead
@@ -210,16 +215,8 @@ class ScriptedPursuer(_Steering):
         return out.astype(np.float32)
 
 
-BEHAVIOURS: dict[str, type[Policy]] = {
-    "static": StaticBehaviour,
-    "avoid": AvoidBehaviour,
-    "flee": FleeBehaviour,
-    "scripted": ScriptedPursuer,
-}
-
-
 def make_behaviour(name: str, **kwargs: Any) -> Policy:
-    """A fresh behaviour policy by name (``static``, ``avoid``, ``flee``, ``scripted``)."""
-    if name not in BEHAVIOURS:
-        raise ValueError(f"behaviour: unknown name {name!r}; expected one of {sorted(BEHAVIOURS)}")
-    return BEHAVIOURS[name](**kwargs)
+    """A fresh evader behaviour by its :data:`mmots.registry.EVADER_BEHAVIOURS` name (``static``, ``avoid``, ...)."""
+    if not isinstance(name, str) or name not in EVADER_BEHAVIOURS:
+        raise ValueError(f"behaviour: unknown name {name!r}; known: {', '.join(EVADER_BEHAVIOURS.names())}")
+    return EVADER_BEHAVIOURS.get(name)(**kwargs)

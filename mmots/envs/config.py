@@ -14,6 +14,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS
+
 MODES = ("train", "game")
 STARTS = ("random", "fig6")
 RENDER_MODES = (None, "rgb_array")
@@ -160,16 +162,19 @@ class ArenaConfig:
         ev = self.evader
         if ev is not None and not isinstance(ev, str) and not callable(ev):
             raise ValueError(f"evader: expected a behaviour name, a Policy or a callable, got {ev!r}")
-        if isinstance(ev, str) and ev not in ("static", "avoid", "flee", "scripted"):
-            raise ValueError(f"evader: unknown behaviour {ev!r}; expected static, avoid or flee")
+        if isinstance(ev, str) and ev not in EVADER_BEHAVIOURS:
+            raise ValueError(
+                f"evader: unknown behaviour {ev!r}; known: {', '.join(EVADER_BEHAVIOURS.names())}"
+            )
         # obstacles are checked (and normalised to a tuple of dicts) by the layouts module
         from mmots.envs.layouts import validate_obstacles
 
         if not isinstance(self.obstacles, str):
             object.__setattr__(self, "obstacles", validate_obstacles(self.obstacles, self))
-        elif self.obstacles not in ("default", "random", "empty"):
+        elif self.obstacles not in OBSTACLE_LAYOUTS:
             raise ValueError(
-                f"obstacles: unknown layout {self.obstacles!r}; expected default, random, empty or a list"
+                f"obstacles: unknown layout {self.obstacles!r}; known: "
+                f"{', '.join(OBSTACLE_LAYOUTS.names())} (or a list of obstacle dicts)"
             )
         if not isinstance(self.extra, Mapping):
             raise ValueError(f"extra: expected a mapping, got {self.extra!r}")

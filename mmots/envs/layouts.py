@@ -1,5 +1,9 @@
 """Obstacle layouts: the shipped ``default`` (a data file in ``obstacle_layouts/``), seeded ``random`` ones, or a user list.
 
+Layout names are registered in :data:`mmots.registry.OBSTACLE_LAYOUTS` as functions
+``fn(config, rng) -> obstacles`` (``default``, ``random``, ``empty`` here); a new layout is one such function
+plus one registration.
+
 An obstacle is a dict, ``{"type": "circle", "center": [x, y], "radius": r}`` or
 ``{"type": "polygon", "vertices": [[x, y], ...]}`` (convex, listed in either orientation), in metres with
 the origin at the centre of the site. :func:`validate_obstacles` checks a user list;
@@ -15,6 +19,8 @@ from importlib import resources
 from typing import TYPE_CHECKING, Any, TypeGuard
 
 import numpy as np
+
+from mmots.registry import OBSTACLE_LAYOUTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from mmots.envs.config import ArenaConfig
@@ -124,12 +130,22 @@ def random_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str,
     return tuple(_normalise(o, i) for i, o in enumerate(out))
 
 
+def default_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+    """The ``default`` layout: the shipped ``obstacle_layouts/default.json`` (draws nothing from ``rng``)."""
+    return load_layout("default")
+
+
+def empty_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+    """The ``empty`` layout: no obstacles, only the walls."""
+    return ()
+
+
 def resolve_obstacles(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
-    """The obstacle list of one episode for ``cfg.obstacles`` (a random layout draws from ``rng``)."""
+    """The obstacle list of one episode for ``cfg.obstacles`` (a random layout draws from ``rng``).
+
+    A name is looked up in :data:`mmots.registry.OBSTACLE_LAYOUTS` and its function's obstacles are
+    validated against the site like a user list.
+    """
     if isinstance(cfg.obstacles, str):
-        if cfg.obstacles == "random":
-            return random_layout(cfg, rng)
-        if cfg.obstacles == "empty":
-            return ()
-        return load_layout(cfg.obstacles)
+        return validate_obstacles(OBSTACLE_LAYOUTS.get(cfg.obstacles)(cfg, rng), cfg)
     return tuple(cfg.obstacles)

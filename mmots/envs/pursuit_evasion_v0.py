@@ -97,7 +97,7 @@ from mmots.envs.arena import World
 from mmots.envs.behaviours import make_behaviour
 from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig, make_config
 from mmots.envs.layouts import resolve_obstacles, validate_obstacles
-from mmots.policies import Policy, as_policy
+from mmots.policy import Policy, as_policy
 
 COLLISION_REWARD = -500.0
 CAPTURE_REWARD = 80.0
@@ -610,11 +610,11 @@ raw_env = parallel_env
 
 
 if __name__ == "__main__":  # a heuristic demo: scripted pursuers against the avoiding evader
-    from mmots.envs.behaviours import make_behaviour
+    from mmots.envs.behaviours import ScriptedPursuer
 
     demo = parallel_env(n_pursuers=3, start="fig6", start_jitter=5.0)
     observations, infos = demo.reset(seed=0)
-    pilot = make_behaviour("scripted")
+    pilot = ScriptedPursuer()
     pilot.reset([a for a in demo.agents if a.startswith("pursuer")], demo.np_random)
     totals = dict.fromkeys(demo.possible_agents, 0.0)
     while demo.agents:

@@ -7,7 +7,7 @@ obs, info = env.reset(seed=0)
 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 ```
 
-``others`` maps agent ids (or the roles ``"pursuer"``/``"evader"``) to the :class:`~mmots.policies.Policy`
+``others`` maps agent ids (or the roles ``"pursuer"``/``"evader"``) to the :class:`~mmots.policy.Policy`
 that flies them; other pursuers default to the scripted pursuer and evaders to the arena's ``evader``
 behaviour. The episode ends when the viewed agent is terminated or truncated (in train mode any collision
 ends it for everyone). This is the view that a single SB3 learner trains on; it is also registered with
@@ -22,10 +22,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mmots.envs.behaviours import make_behaviour
+from mmots.envs.behaviours import ScriptedPursuer
 from mmots.envs.config import ArenaConfig
 from mmots.envs.pursuit_evasion_v0 import PursuitEvasionEnv
-from mmots.policies import Policy, as_policy
+from mmots.policy import Policy, as_policy
 
 
 class SingleAgentView(gym.Env):
@@ -55,7 +55,7 @@ class SingleAgentView(gym.Env):
             role = "pursuer" if a.startswith("pursuer") else "evader"
             pol = others.get(a, others.get(role))
             if pol is None and role == "pursuer":
-                pol = make_behaviour("scripted")
+                pol = ScriptedPursuer()
             if pol is not None:
                 self._drivers[a] = as_policy(pol)
         self._obs: dict[str, np.ndarray] = {}

@@ -1,4 +1,4 @@
-"""Evaluation: the Table 2 grid, metrics with confidence intervals, tables, figures and the reproduce pipeline.
+"""Evaluation: the Table 2 grid, metrics with confidence intervals, tables and figures.
 
 - :mod:`mmots.eval.protocol` — :class:`Protocol`: the seeded episodes every policy is flown on
   (the paper's Fig. 6 starts with per-episode jitter, or random starts; ``avoid``/``flee``/``static`` evader)
@@ -7,10 +7,10 @@
 - :mod:`mmots.eval.metrics` — Wilson 95 % intervals, per-cell metrics, mean ± std over pipeline seeds
 - :mod:`mmots.eval.tables` — Table 2 as Markdown and CSV with the paper's numbers beside ours
 - :mod:`mmots.eval.figures` — Figs. 4-8 as PNG
-- :mod:`mmots.eval.pipeline` — :func:`reproduce`: stage 1 -> dataset -> stage 2 (+BC) -> grid, cached and
-  resumable per stage (:mod:`mmots.eval.stages`); profiles ``smoke``, ``quick``, ``full``
 
-Command line: ``mmots evaluate --policy KIND:PATH ...`` and ``mmots reproduce --profile quick --out DIR``.
+The pipeline that trains the policies and evaluates them all is :mod:`mmots.pipeline`, a layer above.
+
+Command line: ``mmots evaluate --policy KIND:PATH ...``.
 """
 
 from mmots.eval.grid import Grid, GridResult, evaluate_grid
@@ -22,25 +22,20 @@ from mmots.eval.metrics import (
     summarize_seeds,
     wilson_interval,
 )
-from mmots.eval.pipeline import PROFILES, Profile, get_profile, reproduce
 from mmots.eval.protocol import EpisodeSpec, Protocol
 from mmots.eval.tables import PAPER_TABLE2, table2_csv, table2_markdown, write_table2
 
 __all__ = [
     "PAPER_TABLE2",
-    "PROFILES",
     "CellMetrics",
     "EpisodeOutcome",
     "EpisodeSpec",
     "Grid",
     "GridResult",
-    "Profile",
     "Protocol",
     "SeedSummary",
     "cell_metrics",
     "evaluate_grid",
-    "get_profile",
-    "reproduce",
     "summarize_seeds",
     "table2_csv",
     "table2_markdown",

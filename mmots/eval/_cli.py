@@ -81,7 +81,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     if args.quiet:
         _quiet_libraries()
-    from mmots.eval.pipeline import get_profile, reproduce
+    from mmots.pipeline import get_profile, reproduce
 
     profile = get_profile(args.profile)
     changes: dict = {}

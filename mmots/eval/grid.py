@@ -30,7 +30,8 @@ from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol
-from mmots.policies import Policy, load_policy
+from mmots.policy import Policy
+from mmots.registry import load_policy
 from mmots.rollout import EpisodeRecord, run_episodes
 
 #: the cell whose episodes feed Figs. 6 and 7 (the paper's example: 8 m, four pursuers)
@@ -44,7 +45,7 @@ class Grid:
     capture_distances_m: tuple[float, ...] = (6.0, 7.0, 8.0)
     """capture distances l_max (m)"""
     n_pursuers: tuple[int, ...] = (2, 3, 4)
-    """team sizes (1..4: the Fig. 6 starts have four pursuers)"""
+    """team sizes (at most 4 with the Fig. 6 starts, which have four pursuers; any with random starts)"""
     protocol: Protocol = field(default_factory=Protocol)
 
     def __post_init__(self) -> None:
@@ -54,8 +55,10 @@ class Grid:
                 f"capture_distances_m: expected positive numbers, got {self.capture_distances_m!r}"
             )
         ns = tuple(self.n_pursuers)
-        if not ns or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4 for n in ns):
-            raise ValueError(f"n_pursuers: expected integers in 1..4, got {self.n_pursuers!r}")
+        if not ns:
+            raise ValueError(f"n_pursuers: expected at least one team size, got {self.n_pursuers!r}")
+        for n in ns:
+            self.protocol.check_team_size(n)  # the start layout limits the team (Fig. 6: four pursuers)
         object.__setattr__(self, "capture_distances_m", cds)
         object.__setattr__(self, "n_pursuers", ns)
 
@@ -242,7 +245,8 @@ def _load_policy(spec: str) -> Policy:
     return load_policy(spec)
 
 
-def _worker_init() -> None:
+def worker_init() -> None:
+    """The initializer of evaluation (and pipeline) worker processes."""
     # One thread per worker (two workers with two torch threads each would thrash two cores). Set before
     # torch is imported, which a worker does only if its policy needs it.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -263,7 +267,7 @@ def evaluate_grid(
 ) -> GridResult:
     """Run ``policy`` over every cell of ``grid``.
 
-    ``policy`` is a ``KIND:PATH`` string (see :func:`mmots.policies.load_policy`) or a :class:`Policy`.
+    ``policy`` is a ``KIND:PATH`` string (see :func:`mmots.registry.load_policy`) or a :class:`Policy`.
     ``workers > 1`` runs cells in that many processes; it needs a string (a policy object runs in this
     process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
     ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
@@ -297,7 +301,7 @@ def evaluate_grid(
 
     if workers > 1 and isinstance(policy, str) and len(todo) > 1:
         ctx = get_context("spawn")  # fork after torch/pymunk are loaded is not safe
-        with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=_worker_init) as ex:
+        with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=worker_init) as ex:
             futures = [
                 ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
                 for cd, n in todo

@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from mmots.envs.config import FIG6_EVADER, FIG6_PURSUERS, ArenaConfig
+from mmots.registry import EVADER_BEHAVIOURS
 
-EVADERS = ("avoid", "flee", "static")
 STARTS = ("fig6", "random")
 #: heading of every Fig. 6 start (rad): facing +y, toward the evader, as in ``start="fig6"`` of the env
 FIG6_HEADING = float(np.pi / 2)
@@ -57,7 +57,8 @@ class Protocol:
     start_jitter_m: float = 5.0
     """``"fig6"`` only: uniform jitter (m) of each start coordinate, drawn per episode from its seed"""
     evader: str = "avoid"
-    """evader behaviour: ``"avoid"`` (the default protocol), ``"flee"`` or ``"static"``"""
+    """evader behaviour (a :data:`mmots.registry.EVADER_BEHAVIOURS` name): ``"avoid"`` (the default protocol),
+    ``"flee"``, ``"static"``, ..."""
     max_steps: int = 3000
     """step limit of an episode (0.5 s steps; 3000 as in the paper)"""
     arena: Mapping[str, Any] = field(default_factory=dict)
@@ -70,8 +71,10 @@ class Protocol:
             raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
         if self.start not in STARTS:
             raise ValueError(f"start: expected one of {STARTS}, got {self.start!r}")
-        if self.evader not in EVADERS:
-            raise ValueError(f"evader: expected one of {EVADERS}, got {self.evader!r}")
+        if not isinstance(self.evader, str) or self.evader not in EVADER_BEHAVIOURS:
+            raise ValueError(
+                f"evader: unknown behaviour {self.evader!r}; known: {', '.join(EVADER_BEHAVIOURS.names())}"
+            )
         if not isinstance(self.max_steps, int) or isinstance(self.max_steps, bool) or self.max_steps < 1:
             raise ValueError(f"max_steps: expected an integer >= 1, got {self.max_steps!r}")
         jitter = self.start_jitter_m
@@ -91,12 +94,21 @@ class Protocol:
         state = np.random.SeedSequence([self.seed, 0x7AB1E2]).generate_state(self.episodes, dtype=np.uint32)
         return [int(s) for s in state]
 
+    def check_team_size(self, n_pursuers: Any) -> None:
+        """Raise ``ValueError`` unless the start layout has room for ``n_pursuers`` (Fig. 6 has four starts)."""
+        limit = len(FIG6_PURSUERS) if self.start == "fig6" else None
+        if (
+            not isinstance(n_pursuers, int)
+            or isinstance(n_pursuers, bool)
+            or n_pursuers < 1
+            or (limit is not None and n_pursuers > limit)
+        ):
+            allowed = f"1..{limit} (the {self.start} start has {limit} pursuers)" if limit else ">= 1"
+            raise ValueError(f"n_pursuers: expected an integer in {allowed}, got {n_pursuers!r}")
+
     def episode_specs(self, n_pursuers: int) -> list[EpisodeSpec]:
         """The episodes of an ``n_pursuers`` cell (the capture distance does not change them)."""
-        if not isinstance(n_pursuers, int) or not 1 <= n_pursuers <= len(FIG6_PURSUERS):
-            raise ValueError(
-                f"n_pursuers: expected an integer in 1..{len(FIG6_PURSUERS)}, got {n_pursuers!r}"
-            )
+        self.check_team_size(n_pursuers)
         seeds = self.episode_seeds()
         if self.start == "random":
             return [EpisodeSpec(s) for s in seeds]

@@ -18,6 +18,7 @@ from typing import Any
 
 from mmots.eval.io import atomic_write_text
 from mmots.eval.metrics import CellMetrics, SeedSummary, summarize_seeds
+from mmots.registry import EVADER_BEHAVIOURS, PIPELINE_POLICIES
 
 #: the paper's Table 2 (MMOTS success rate, %): (capture distance m, pursuers) -> (mean, std)
 PAPER_TABLE2: dict[tuple[float, int], tuple[float, float]] = {
@@ -32,20 +33,19 @@ PAPER_TABLE2: dict[tuple[float, int], tuple[float, float]] = {
     (8.0, 4): (88.9, 2.4),
 }
 
-#: preferred column order and display names of the policies the pipeline evaluates
-POLICY_LABELS = {"dt": "MAIDT", "bc": "BC", "sac": "SAC experts", "scripted": "scripted"}
-
 _CELL_FIELDS = [f.name for f in dataclasses.fields(CellMetrics)]
 
 
 def policy_label(policy: str) -> str:
-    """Display name of a policy key (``"dt"`` -> ``"MAIDT"``); unknown keys are shown as they are."""
-    return POLICY_LABELS.get(policy, policy)
+    """Display name of a policy key: its :data:`mmots.registry.PIPELINE_POLICIES` label (``"dt"`` -> ``"MAIDT"``);
+    other keys are shown as they are."""
+    return PIPELINE_POLICIES.get(policy).label if policy in PIPELINE_POLICIES else policy
 
 
 def policy_order(policies: Iterable[str]) -> list[str]:
-    """The policies in table order (MAIDT, BC, SAC experts, scripted, then others by name)."""
-    known = list(POLICY_LABELS)
+    """The policies in table order: the pipeline policies as registered (MAIDT, BC, SAC experts, scripted,
+    ...), then others by name."""
+    known = PIPELINE_POLICIES.names()
     return sorted(set(policies), key=lambda p: (known.index(p) if p in known else len(known), p))
 
 
@@ -56,8 +56,9 @@ def summarize_rows(rows: Sequence[Mapping[str, Any]]) -> dict[tuple, dict[str, S
         key = (row["evader"], row["start"], float(row["capture_distance_m"]), int(row["n_pursuers"]))
         cell = CellMetrics(**{f: row[f] for f in _CELL_FIELDS if f in row})  # older rows lack new fields
         groups.setdefault(key, {}).setdefault(row["policy"], []).append(cell)
-    evader_rank = {"avoid": 0, "flee": 1, "static": 2}
-    ordered = sorted(groups, key=lambda k: (evader_rank.get(k[0], 9), k[0], k[1], k[2], k[3]))
+    evaders = EVADER_BEHAVIOURS.names()  # registration order: avoid, flee, static, then plugins
+    rank = {e: i for i, e in enumerate(evaders)}
+    ordered = sorted(groups, key=lambda k: (rank.get(k[0], len(evaders)), k[0], k[1], k[2], k[3]))
     return {k: {p: summarize_seeds(c) for p, c in groups[k].items()} for k in ordered}
 
 

@@ -41,7 +41,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback, TrainFreq
 from stable_baselines3.common.utils import set_random_seed, should_collect_more_steps
 
 from mmots.marl.normalize import normalizer_policy_kwargs, scaling_from_space
-from mmots.policies import Policy, as_policy
+from mmots.policy import Policy, as_policy
 
 #: SAC keyword arguments of the paper's Table 1 plus our measured choices (see ``mmots.marl``).
 DEFAULT_SAC_KWARGS: dict[str, Any] = {
@@ -292,7 +292,7 @@ class MultiAgentSAC:
             if a in learners:
                 raise ValueError(f"fixed_policies: agent {a!r} is also a learner")
             if isinstance(pol, str):
-                from mmots.policies import load_policy
+                from mmots.registry import load_policy
 
                 self.fixed_specs[a] = pol
                 pol = load_policy(pol)

@@ -35,7 +35,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from mmots.policies import OBS_DIM
+from mmots.policy import OBS_DIM
 
 NORMALIZATION_FILE = "normalization.json"
 

@@ -1,4 +1,4 @@
-"""The stage-1 experts behind the shared :class:`mmots.policies.Policy` interface.
+"""The stage-1 experts behind the shared :class:`mmots.policy.Policy` interface.
 
 :meth:`SACPolicy.load` opens a policy set saved by the manager: a ``best/`` or ``final/`` folder
 (``<agent_id>.zip`` per trained UAV + ``normalization.json`` + ``manifest.json``) or a whole
@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 
-from mmots.policies import ACT_DIM, OBS_DIM, Policy
+from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
 
@@ -50,6 +50,12 @@ class SACPolicy(Policy):
     #: set by :meth:`load`: the folder's ``manifest.json`` (``{}`` when it has none) and the folder itself
     manifest: dict[str, Any]
     path: Path
+    needs_path = True
+
+    @classmethod
+    def from_spec(cls, path: str, **kwargs: Any) -> Policy:
+        """The ``sac:DIR`` policy kind: :meth:`load` ``DIR``."""
+        return cls.load(path, **kwargs)
 
     def __init__(self, models: Mapping[str, SAC], deterministic: bool = True):
         if not models:

@@ -8,10 +8,16 @@
 4. ``eval``  the Table 2 grid for every policy of the profile (``dt``, ``bc``, ``sac``, ``scripted``) on the
    protocol seeded with ``s``, plus the extra evader rows (``flee``, ``static``).
 
-Every stage is a function ``(config, work_dir) -> artefact_dir`` run through :func:`mmots.eval.stages.run_stage`:
+Every stage is a function ``(config, work_dir) -> artefact_dir`` run through :func:`mmots.pipeline.stages.run_stage`:
 cached by a hash of its configuration (which includes the hashes of its inputs) under ``OUT/stages/`` and
 resumed from its saved artefacts, so an interrupted run continues where it stopped and a finished stage is
 never recomputed. Only the stages the chosen policies need are run (``scripted`` alone needs no training).
+
+The training stages and the policies are the registered ones: :data:`mmots.registry.PIPELINE_STAGES`
+(``sac``, ``data``, ``dt``, ``bc``) and :data:`mmots.registry.PIPELINE_POLICIES` (``dt``, ``bc``, ``sac``,
+``scripted``). An offline algorithm is one module with its stage function plus two registrations: a
+:class:`~mmots.registry.PipelineStage` reading ``data`` and a :class:`~mmots.registry.PipelinePolicy` flying
+its artefact; a profile then lists it among its ``policies``.
 
 The run then writes ``OUT/table2.md``, ``OUT/table2.csv``, ``OUT/cells.csv`` (the tidy per-seed table),
 the figures ``OUT/fig4_sac_returns.png`` .. ``OUT/fig8_success_rate.png`` and ``OUT/run.json``
@@ -36,15 +42,15 @@ from pathlib import Path
 from typing import Any
 
 from mmots._util import library_versions
-from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, _worker_init, evaluate_grid
+from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid, worker_init
 from mmots.eval.io import atomic_write_json, atomic_write_text
-from mmots.eval.protocol import EVADERS, Protocol
-from mmots.eval.stages import StageFn, StageRun, load_stage, run_stage
+from mmots.eval.protocol import Protocol
 from mmots.eval.tables import policy_label, write_table2
+from mmots.pipeline.stages import StageFn, StageRun, load_stage, run_stage
+from mmots.registry import EVADER_BEHAVIOURS, PIPELINE_POLICIES, PIPELINE_STAGES
 
+#: the policies of the paper's Table 2 (the default of :attr:`Profile.policies`)
 POLICIES = ("dt", "bc", "sac", "scripted")
-#: which training stages a policy's evaluation needs
-_NEEDS = {"dt": ("sac", "data", "dt"), "bc": ("sac", "data", "bc"), "sac": ("sac",), "scripted": ()}
 
 
 @dataclass(frozen=True)
@@ -55,7 +61,8 @@ class Profile:
     seeds: tuple[int, ...] = (0, 1, 2)
     """pipeline seeds (each one trains, collects, trains stage 2 and evaluates anew)"""
     policies: tuple[str, ...] = POLICIES
-    """policies evaluated side by side (``dt`` MAIDT, ``bc``, ``sac`` experts, ``scripted``)"""
+    """policies evaluated side by side (:data:`mmots.registry.PIPELINE_POLICIES` names: ``dt`` MAIDT, ``bc``,
+    ``sac`` experts, ``scripted``, ...)"""
     arena: Mapping[str, Any] = field(default_factory=dict)
     """``ArenaConfig`` fields shared by every stage (e.g. a shorter ``max_steps`` in the smoke profile)"""
     sac: Mapping[str, Any] = field(default_factory=dict)
@@ -87,8 +94,10 @@ class Profile:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds: expected distinct pipeline seeds, got {self.seeds!r}")
         for p in (*self.policies, *self.extra_policies):
-            if p not in POLICIES:
-                raise ValueError(f"policies: unknown policy {p!r}; expected some of {POLICIES}")
+            if p not in PIPELINE_POLICIES:
+                raise ValueError(
+                    f"policies: unknown pipeline policy {p!r}; known: {', '.join(PIPELINE_POLICIES.names())}"
+                )
         if not self.policies:
             raise ValueError("policies: at least one policy is needed")
         for name in (
@@ -107,8 +116,9 @@ class Profile:
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
         for evader in self.extra_evaders:
-            if evader not in EVADERS or evader == "avoid":
-                raise ValueError(f"extra_evaders: expected some of flee, static, got {evader!r}")
+            if evader not in EVADER_BEHAVIOURS or evader == "avoid":
+                others = [e for e in EVADER_BEHAVIOURS.names() if e != "avoid"]
+                raise ValueError(f"extra_evaders: expected some of {', '.join(others)}, got {evader!r}")
         self.protocol(0)  # validates the evaluation fields
 
     def protocol(self, seed: int, evader: str = "avoid") -> Protocol:
@@ -273,8 +283,41 @@ def stage_bc(config: Mapping[str, Any], work: Path) -> Path:
 
 
 def policy_spec(policy: str, inputs: Mapping[str, str]) -> str:
-    """The ``KIND:PATH`` string of ``policy`` given the artefact paths of its training stages."""
-    return policy if policy == "scripted" else f"{policy}:{inputs[policy]}"
+    """The ``KIND:PATH`` string of pipeline policy ``policy`` given the artefact paths of its training stages."""
+    entry = PIPELINE_POLICIES.get(policy)
+    return entry.spec.format(artefact=inputs[entry.stage]) if entry.stage else entry.spec
+
+
+def needed_stages(policies: Sequence[str]) -> list[str]:
+    """The training stages that ``policies`` need, inputs first (in registration order within a level)."""
+    need: set[str] = set()
+    todo = [s for p in policies if (s := PIPELINE_POLICIES.get(p).stage)]
+    while todo:
+        stage = todo.pop()
+        if stage not in need:
+            need.add(stage)
+            todo.extend(PIPELINE_STAGES.get(stage).inputs)
+    return [s for s in PIPELINE_STAGES.names() if s in need]
+
+
+def stage_levels(stages: Sequence[str]) -> list[list[str]]:
+    """``stages`` grouped into phases: a stage runs in the phase after the last of its inputs."""
+    level: dict[str, int] = {}
+
+    def depth(stage: str, path: tuple[str, ...] = ()) -> int:
+        if stage in path:
+            raise ValueError(f"stages: the inputs of {stage!r} form a cycle: {' -> '.join((*path, stage))}")
+        if stage not in level:
+            inputs = PIPELINE_STAGES.get(stage).inputs
+            level[stage] = 1 + max((depth(s, (*path, stage)) for s in inputs), default=-1)
+        return level[stage]
+
+    for s in stages:
+        depth(s)
+    phases: list[list[str]] = [[] for _ in range(1 + max((level[s] for s in stages), default=-1))]
+    for s in stages:
+        phases[level[s]].append(s)
+    return phases
 
 
 def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
@@ -292,13 +335,8 @@ def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
     return result.save(work)
 
 
-DEFAULT_STAGES: dict[str, StageFn] = {
-    "sac": stage_sac,
-    "data": stage_data,
-    "dt": stage_dt,
-    "bc": stage_bc,
-    "eval": stage_eval,
-}
+#: the evaluation stage (the training stages are in :data:`mmots.registry.PIPELINE_STAGES`)
+EVAL_STAGE = "eval"
 
 
 # --------------------------------------------------------------------------------------------- the run
@@ -319,6 +357,16 @@ class _Job:
     name: str
     config: dict[str, Any]
     inputs: dict[str, str]
+
+
+def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
+    """The configuration of training stage ``stage`` for pipeline seed ``seed`` (its cache key, less inputs)."""
+    entry = PIPELINE_STAGES.get(stage)
+    config: dict[str, Any] = {"seed": seed}
+    if entry.arena:
+        config["arena"] = dict(prof.arena)
+    config["options"] = dict(entry.options(prof)) if entry.options is not None else {}
+    return config
 
 
 def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun]) -> _Job:
@@ -353,7 +401,7 @@ def _run_phase(
     if workers > 1 and len(pending) > 1:
         # Independent seeds train in parallel processes: one torch thread each beats two threads in one.
         ctx = get_context("spawn")
-        with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx, initializer=_worker_init) as ex:
+        with ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx, initializer=worker_init) as ex:
             quiet = {**extras, "progress": False}  # bars of parallel workers would interleave
             futures = {i: ex.submit(_run_job, root, jobs[i], fns[jobs[i].name], quiet, log) for i in pending}
             done.update({i: f.result() for i, f in futures.items()})
@@ -375,10 +423,14 @@ def reproduce(
     The stages of different seeds are independent: each training phase (stage 1, collection, stage 2 + BC)
     runs its seeds in ``profile.workers`` processes; the evaluation runs grid by grid with its cells in
     ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
-    ``bc``, ``eval``), e.g. in tests (with ``workers=1``: a replacement need not be picklable).
+    ``bc``, ``eval``, or any registered stage), e.g. in tests (with ``workers=1``: a replacement need not be
+    picklable).
     """
     prof = get_profile(profile) if isinstance(profile, str) else profile
-    fns = {**DEFAULT_STAGES, **(stages or {})}
+    evaluated = list(dict.fromkeys((*prof.policies, *(prof.extra_policies if prof.extra_evaders else ()))))
+    needed = needed_stages(evaluated)
+    fns: dict[str, StageFn] = {s: PIPELINE_STAGES.get(s).function() for s in needed}
+    fns = {**fns, EVAL_STAGE: stage_eval, **(stages or {})}
     import torch
 
     torch.set_num_threads(prof.torch_threads)
@@ -393,26 +445,16 @@ def reproduce(
         runs.extend(done)
         return done
 
-    evaluated = set(prof.policies) | set(prof.extra_policies if prof.extra_evaders else ())
-    needed = {s for p in evaluated for s in _NEEDS[p]}
-    arena = dict(prof.arena)
     trained: dict[int, dict[str, StageRun]] = {seed: {} for seed in prof.seeds}
-    if "sac" in needed:
-        jobs = [_job("sac", {"seed": s, "arena": arena, "options": prof.sac}, {}) for s in prof.seeds]
-        for s, r in zip(prof.seeds, phase(jobs)):
-            trained[s]["sac"] = r
-    if "data" in needed:
+    # One phase per level of the stage graph (sac; data; dt and bc), the seeds of a phase side by side.
+    for level in stage_levels(needed):
+        pairs = [(s, k) for s in prof.seeds for k in level]
         jobs = [
-            _job("data", {"seed": s, "arena": arena, "options": prof.data}, {"sac": trained[s]["sac"]})
-            for s in prof.seeds
+            _job(k, stage_config(prof, k, s), {i: trained[s][i] for i in PIPELINE_STAGES.get(k).inputs})
+            for s, k in pairs
         ]
-        for s, r in zip(prof.seeds, phase(jobs)):
-            trained[s]["data"] = r
-    kinds = [k for k in ("dt", "bc") if k in needed]
-    pairs = [(s, k) for s in prof.seeds for k in kinds]
-    jobs = [_job(k, {"seed": s, "options": getattr(prof, k)}, {"data": trained[s]["data"]}) for s, k in pairs]
-    for (s, k), r in zip(pairs, phase(jobs)):
-        trained[s][k] = r
+        for (s, k), r in zip(pairs, phase(jobs)):
+            trained[s][k] = r
 
     evals = [
         (s, evader, policy)
@@ -422,9 +464,9 @@ def reproduce(
     ]
     jobs = [
         _job(
-            "eval",
+            EVAL_STAGE,
             {"seed": s, "policy": policy, "grid": prof.grid(s, evader).to_dict()},
-            {policy: trained[s][policy]} if policy in trained[s] else {},
+            {stage: trained[s][stage]} if (stage := PIPELINE_POLICIES.get(policy).stage) else {},
         )
         for s, evader, policy in evals
     ]

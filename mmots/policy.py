@@ -23,14 +23,17 @@ policies through these three calls:
     flags, so that a return-conditioned policy (the Decision Transformer) can decrease its return-to-go.
     The default does nothing.
 
-Policies are constructed from ``KIND:PATH`` strings by :func:`load_policy`.
+Policies are built from ``KIND[:PATH]`` strings by :func:`mmots.registry.load_policy`, which looks ``KIND``
+up in :data:`mmots.registry.POLICY_KINDS` and calls the class's :meth:`Policy.from_spec`.
+
+This module is the base of the project's layers: it imports nothing of mmots.
 """
 
 from __future__ import annotations
 
 import abc
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -43,6 +46,16 @@ class Policy(abc.ABC):
 
     #: short name used in tables and logs
     name: str = "policy"
+    #: whether the ``KIND:PATH`` spec of this policy kind needs a ``PATH`` (a saved model's directory)
+    needs_path: ClassVar[bool] = False
+
+    @classmethod
+    def from_spec(cls, path: str, **kwargs: Any) -> Policy:
+        """Build from the ``PATH`` of a ``KIND[:PATH]`` spec (``""`` when it has none): ``cls(**kwargs)``.
+
+        A kind that loads saved weights sets :attr:`needs_path` and overrides this.
+        """
+        return cls(**kwargs)
 
     def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:
         """Start new episodes for ``len(agent_ids)`` slots; the default only remembers the ids."""
@@ -82,6 +95,15 @@ class ConstantPolicy(Policy):
         return np.broadcast_to(self.action, (len(obs), ACT_DIM)).copy()
 
 
+class HoverPolicy(ConstantPolicy):
+    """Brakes to a standstill and stays (the ``hover`` policy kind)."""
+
+    name = "hover"
+
+    def __init__(self) -> None:
+        super().__init__((-1.0, 0.0), name="hover")
+
+
 class RandomPolicy(Policy):
     """Uniform random actions drawn from the generator given to :meth:`reset` (the ``random`` data tier)."""
 
@@ -102,41 +124,3 @@ def as_policy(obj: Policy | Callable[..., np.ndarray]) -> Policy:
     if callable(obj):
         return FunctionPolicy(obj)
     raise ValueError(f"policy: expected a Policy or a callable, got {obj!r}")
-
-
-def load_policy(spec: str, **kwargs: Any) -> Policy:
-    """Build a policy from ``KIND[:PATH]``.
-
-    Kinds: ``scripted`` (pursuit with lidar avoidance), ``random``, ``hover`` (brakes and stays),
-    ``static``/``avoid``/``flee`` (the evader behaviours), ``sac:DIR`` (the stage-1 experts in ``DIR``,
-    a ``train-sac`` output or its ``best/`` folder), ``dt:DIR`` (a saved MAIDT model) and ``bc:DIR``
-    (a saved behaviour-cloning model).
-    """
-    kind, _, path = spec.partition(":")
-    kind = kind.strip().lower()
-    if kind in ("scripted", "static", "avoid", "flee"):
-        from mmots.envs.behaviours import make_behaviour
-
-        return make_behaviour(kind, **kwargs)
-    if kind == "random":
-        return RandomPolicy(**kwargs)
-    if kind == "hover":
-        return ConstantPolicy((-1.0, 0.0), name="hover")
-    if not path:
-        raise ValueError(f"policy: kind {kind!r} needs a path, as in '{kind}:DIR' (got {spec!r})")
-    if kind == "sac":
-        from mmots.marl.policy import SACPolicy
-
-        return SACPolicy.load(path, **kwargs)
-    if kind == "dt":
-        from mmots.dt.policy import DecisionTransformerPolicy
-
-        return DecisionTransformerPolicy.from_pretrained(path, **kwargs)
-    if kind == "bc":
-        from mmots.dt.policy import BCPolicy
-
-        return BCPolicy.from_pretrained(path, **kwargs)
-    raise ValueError(
-        f"policy: unknown kind {kind!r} in {spec!r}; expected one of scripted, random, hover, static, "
-        "avoid, flee, sac:DIR, dt:DIR, bc:DIR"
-    )

@@ -1,0 +1,83 @@
+"""The ``train-sac`` output directory, read through functions (other stages never parse its layout).
+
+``train_sac(config, RUN)`` writes::
+
+    RUN/config.json             the TrainSACConfig (its ``arena`` is the stage-1 arena)
+    RUN/episodes.csv            one row per training episode (``episode``, ``total_reward``, per-agent returns)
+    RUN/best/                   the policy set of the highest total episode reward (the paper's pi*)
+    RUN/final/                  the policy set at the end of the run
+    RUN/checkpoints/epNNNNNN/   whole-team checkpoints (``NNNNNN`` = finished episodes), manifest last
+    RUN/manifest.json           the run's manifest (written last)
+
+A *policy set* (``best/``, ``final/``, a checkpoint) holds ``<agent_id>.zip`` per learner and
+``manifest.json``; ``sac:DIR`` (:class:`mmots.marl.policy.SACPolicy`) flies any of them.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def best_policy_dir(run: str | os.PathLike) -> Path:
+    """``RUN/best`` (or ``RUN`` itself when it is already a saved policy set); ``ValueError`` otherwise."""
+    run = Path(run)
+    best = run / "best"
+    if best.is_dir():
+        return best
+    if (run / "manifest.json").is_file() and any(run.glob("*.zip")):
+        return run
+    raise ValueError(f"policies: {str(run)!r} has no best/ directory (expected a train-sac output)")
+
+
+def policy_manifest(policy_dir: str | os.PathLike) -> dict[str, Any]:
+    """The ``manifest.json`` of a saved policy set (``{}`` when it has none): ``episode``, ``total_reward``, ..."""
+    return _read_json(Path(policy_dir) / "manifest.json")
+
+
+def policy_snapshots(run: str | os.PathLike) -> list[tuple[int, Path]]:
+    """Complete snapshots ``(last finished episode (0-based), dir)`` of a run, oldest first.
+
+    The whole-team checkpoints with a manifest and ``final/``; ``best/`` is not among them.
+    """
+    run = Path(run)
+    out: list[tuple[int, Path]] = []
+    ck = run / "checkpoints"
+    if ck.is_dir():
+        for p in sorted(ck.iterdir()):
+            if (
+                p.is_dir()
+                and p.name.startswith("ep")
+                and p.name[2:].isdigit()
+                and (p / "manifest.json").is_file()
+            ):
+                out.append((int(p.name[2:]) - 1, p))  # epNNNNNN counts finished episodes
+    final = policy_manifest(run / "final")
+    if final and "episode" in final:
+        out.append((int(final["episode"]), run / "final"))
+    return sorted(out, key=lambda x: (x[0], x[1].name))
+
+
+def episode_totals(run: str | os.PathLike) -> dict[int, float]:
+    """``{episode: total_reward}`` of the run's training episodes (empty without ``episodes.csv``)."""
+    path = Path(run) / "episodes.csv"
+    if not path.is_file():
+        return {}
+    with open(path, newline="") as f:
+        return {int(r["episode"]): float(r["total_reward"]) for r in csv.DictReader(f)}
+
+
+def run_arena(run: str | os.PathLike) -> dict[str, Any]:
+    """The ``ArenaConfig`` fields the run trained in (its ``config.json``; ``{}`` when there is none)."""
+    return dict(_read_json(Path(run) / "config.json").get("arena", {}) or {})
