@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mmots.marl.manager import _SAC_PARAMS, merge_sac_kwargs
+from mmots.marl.manager import SAC_PARAMS, merge_sac_kwargs
 
 #: the paper's stage-1 setting: train mode, 2 pursuers each chasing its own static evader
 STAGE1_ARENA: dict[str, Any] = {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "evader": "static"}
@@ -126,7 +126,7 @@ class TrainSACConfig:
                 kwargs[k] = v
             elif k in arena_fields:
                 arena[k] = v
-            elif k in _SAC_PARAMS:
+            elif k in SAC_PARAMS:
                 sac[k] = v
             else:
                 raise ValueError(

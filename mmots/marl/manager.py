@@ -57,7 +57,8 @@ DEFAULT_SAC_KWARGS: dict[str, Any] = {
     "policy_kwargs": {"net_arch": [64, 64]},
 }
 
-_SAC_PARAMS = set(inspect.signature(SAC.__init__).parameters) - {"self", "env", "_init_setup_model"}
+#: the keyword arguments of SAC.__init__ that a config may set
+SAC_PARAMS = set(inspect.signature(SAC.__init__).parameters) - {"self", "env", "_init_setup_model"}
 _FORBIDDEN = {"env", "_init_setup_model", "device", "tensorboard_log"}
 
 
@@ -82,7 +83,7 @@ def merge_sac_kwargs(*layers: Mapping[str, Any] | None) -> dict[str, Any]:
         for key, value in layer.items():
             if key in _FORBIDDEN:
                 raise ValueError(f"sac_kwargs.{key}: set by the manager, not allowed here (got {value!r})")
-            if key not in _SAC_PARAMS:
+            if key not in SAC_PARAMS:
                 raise ValueError(f"sac_kwargs.{key}: not a stable_baselines3.SAC argument (got {value!r})")
             if key == "policy_kwargs":
                 if value is not None and not isinstance(value, Mapping):
