@@ -36,6 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from mmots.registry import load_plugins
+
+    load_plugins()  # plugins register their policy kinds, behaviours, layouts before the parser is built
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

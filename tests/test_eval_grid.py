@@ -136,6 +136,14 @@ def test_bad_grid_raises_value_error_naming_the_field():
         evaluate_grid("hover", Grid(), workers=0)
 
 
+def test_team_size_is_limited_by_the_start_layout_only():
+    with pytest.raises(ValueError, match="n_pursuers.*fig6 start has 4"):
+        Grid(n_pursuers=(5,), protocol=Protocol(start="fig6"))
+    grid = Grid((8.0,), (6,), Protocol(episodes=1, start="random", max_steps=5))
+    (row,) = evaluate_grid("scripted", grid, progress=False).rows()
+    assert row["n_pursuers"] == 6 and row["episodes"] == 1
+
+
 class _CountingHover(Policy):
     """Brakes in place; counts the cells it is flown on (one ``reset`` per cell) and can fail at one."""
 
