@@ -17,7 +17,7 @@ ROOT = Path(mmots.__file__).resolve().parent
 
 #: the layers, lowest first: a module may import its own layer (without a cycle) and the layers below
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("mmots", "mmots.policy", "mmots.registry", "mmots._util", "mmots._fs"),
+    ("mmots", "mmots.policy", "mmots.registry", "mmots._util", "mmots._fs", "mmots._lazy"),
     ("mmots.envs",),
     ("mmots.rollout",),
     ("mmots.marl", "mmots.data"),

@@ -47,6 +47,7 @@ from mmots._util import torch_threads
 from mmots.data.hashing import tree_sha256
 from mmots.data.io import check_out_path, save_dataset
 from mmots.data.schema import TIERS, make_row, rows_to_dataset
+from mmots.marl import outputs  # the train-sac directory, read through its functions
 
 MODES = ("train", "game")
 #: training episodes averaged (ending at a snapshot) to score it for the medium tier
@@ -149,32 +150,24 @@ def collection_seed(seed: int, episode: int) -> int:
 # -- the stage-1 run directory (read through mmots.marl.outputs) -------------------------------------------
 
 
-# Imported inside the functions: ``mmots.marl`` loads stable-baselines3 and torch, which most users of
-# this module (the dataset tools) never need.
-
-
 def expert_dir(policies: str | Path) -> Path:
     """``POLICIES/best`` (or ``POLICIES`` itself when it is already a saved policy set)."""
-    from mmots.marl.outputs import best_policy_dir
-
-    return best_policy_dir(policies)
+    return outputs.best_policy_dir(policies)
 
 
 def medium_snapshot(policies: str | Path) -> tuple[Path, dict[str, Any]]:
     """The snapshot of the ``medium`` tier (rule in the module docstring) and why it was chosen."""
-    from mmots.marl.outputs import episode_totals, policy_manifest, policy_snapshots
-
     run = Path(policies)
-    best = policy_manifest(expert_dir(run))
+    best = outputs.policy_manifest(expert_dir(run))
     best_ep = best.get("episode")
     best_total = best.get("total_reward")
-    snaps = [(ep, p) for ep, p in policy_snapshots(run) if ep != best_ep]
+    snaps = [(ep, p) for ep, p in outputs.policy_snapshots(run) if ep != best_ep]
     if not snaps:
         raise ValueError(
             f"policies: {str(run)!r} has no snapshot other than best/ for the medium tier "
             "(no checkpoints/epNNNNNN or final/); name one with 'medium=sac:DIR'"
         )
-    totals = episode_totals(run)
+    totals = outputs.episode_totals(run)
     if totals and best_total is not None:
         target = 0.5 * float(best_total)
         scored = []
@@ -196,8 +189,6 @@ def medium_snapshot(policies: str | Path) -> tuple[Path, dict[str, Any]]:
 
 def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
     """``[{"tier", "spec", "dir", "info"}]``: the policy each tier flies (``dir`` is hashed into the manifest)."""
-    from mmots.marl import outputs
-
     out = []
     for t in config.tiers:
         tier, spec = parse_tier(t)
@@ -224,11 +215,10 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
 def arena_for(config: CollectConfig) -> Any:
     """The ``ArenaConfig`` episodes are collected in (stage-1 arena, then the mode, then ``config.arena``)."""
     from mmots.envs import make_config
-    from mmots.marl.outputs import run_arena
 
     base = dict(DEFAULT_TRAIN_ARENA)
     if config.policies is not None:
-        base.update(run_arena(config.policies))
+        base.update(outputs.run_arena(config.policies))
     if config.mode == "game":
         base.update({"mode": "game", "n_evaders": 1, "evader": None, "paired_targets": None})
     else:

@@ -13,17 +13,43 @@ The pipeline that trains the policies and evaluates them all is :mod:`mmots.pipe
 Command line: ``mmots evaluate --policy KIND:PATH ...``.
 """
 
-from mmots.eval.grid import Grid, GridResult, evaluate_grid
-from mmots.eval.metrics import (
-    CellMetrics,
-    EpisodeOutcome,
-    SeedSummary,
-    cell_metrics,
-    summarize_seeds,
-    wilson_interval,
-)
-from mmots.eval.protocol import EpisodeSpec, Protocol
-from mmots.eval.tables import PAPER_TABLE2, table2_csv, table2_markdown, write_table2
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mmots._lazy import lazy_exports
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mmots.eval.grid import Grid, GridResult, evaluate_grid
+    from mmots.eval.metrics import (
+        CellMetrics,
+        EpisodeOutcome,
+        SeedSummary,
+        cell_metrics,
+        summarize_seeds,
+        wilson_interval,
+    )
+    from mmots.eval.protocol import EpisodeSpec, Protocol
+    from mmots.eval.tables import PAPER_TABLE2, table2_csv, table2_markdown, write_table2
+
+_EXPORTS = {
+    "Grid": "mmots.eval.grid",
+    "GridResult": "mmots.eval.grid",
+    "evaluate_grid": "mmots.eval.grid",
+    "CellMetrics": "mmots.eval.metrics",
+    "EpisodeOutcome": "mmots.eval.metrics",
+    "SeedSummary": "mmots.eval.metrics",
+    "cell_metrics": "mmots.eval.metrics",
+    "summarize_seeds": "mmots.eval.metrics",
+    "wilson_interval": "mmots.eval.metrics",
+    "EpisodeSpec": "mmots.eval.protocol",
+    "Protocol": "mmots.eval.protocol",
+    "PAPER_TABLE2": "mmots.eval.tables",
+    "table2_csv": "mmots.eval.tables",
+    "table2_markdown": "mmots.eval.tables",
+    "write_table2": "mmots.eval.tables",
+}
+__getattr__ = lazy_exports(__name__, _EXPORTS)
 
 __all__ = [
     "PAPER_TABLE2",

@@ -46,26 +46,57 @@ Scaling a trained team to more pursuers: :class:`SACPolicy` routes ``pursuer_i``
 pursuer ``i mod n_trained`` (and likewise for evaders).
 """
 
-from mmots.marl.callbacks import (
-    BestPolicyCallback,
-    CheckpointCallback,
-    EpisodeCSVLogger,
-    TeamProgressBar,
-    TeamTensorBoard,
-    save_models,
-)
-from mmots.marl.checkpoint import (
-    CheckpointError,
-    latest_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-    verify_checkpoint,
-)
-from mmots.marl.config import STAGE1_ARENA, TrainSACConfig
-from mmots.marl.manager import DEFAULT_SAC_KWARGS, EpisodeRecord, MultiAgentSAC, TeamCallback
-from mmots.marl.normalize import ObsNormalizer
-from mmots.marl.policy import SACPolicy
-from mmots.marl.train import train_sac
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mmots._lazy import lazy_exports
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mmots.marl.callbacks import (
+        BestPolicyCallback,
+        CheckpointCallback,
+        EpisodeCSVLogger,
+        TeamProgressBar,
+        TeamTensorBoard,
+        save_models,
+    )
+    from mmots.marl.checkpoint import (
+        CheckpointError,
+        latest_checkpoint,
+        load_checkpoint,
+        save_checkpoint,
+        verify_checkpoint,
+    )
+    from mmots.marl.config import STAGE1_ARENA, TrainSACConfig
+    from mmots.marl.manager import DEFAULT_SAC_KWARGS, EpisodeRecord, MultiAgentSAC, TeamCallback
+    from mmots.marl.normalize import ObsNormalizer
+    from mmots.marl.policy import SACPolicy
+    from mmots.marl.train import train_sac
+
+_EXPORTS = {
+    "BestPolicyCallback": "mmots.marl.callbacks",
+    "CheckpointCallback": "mmots.marl.callbacks",
+    "EpisodeCSVLogger": "mmots.marl.callbacks",
+    "TeamProgressBar": "mmots.marl.callbacks",
+    "TeamTensorBoard": "mmots.marl.callbacks",
+    "save_models": "mmots.marl.callbacks",
+    "CheckpointError": "mmots.marl.checkpoint",
+    "latest_checkpoint": "mmots.marl.checkpoint",
+    "load_checkpoint": "mmots.marl.checkpoint",
+    "save_checkpoint": "mmots.marl.checkpoint",
+    "verify_checkpoint": "mmots.marl.checkpoint",
+    "STAGE1_ARENA": "mmots.marl.config",
+    "TrainSACConfig": "mmots.marl.config",
+    "DEFAULT_SAC_KWARGS": "mmots.marl.manager",
+    "EpisodeRecord": "mmots.marl.manager",
+    "MultiAgentSAC": "mmots.marl.manager",
+    "TeamCallback": "mmots.marl.manager",
+    "ObsNormalizer": "mmots.marl.normalize",
+    "SACPolicy": "mmots.marl.policy",
+    "train_sac": "mmots.marl.train",
+}
+__getattr__ = lazy_exports(__name__, _EXPORTS)
 
 __all__ = [
     "DEFAULT_SAC_KWARGS",
