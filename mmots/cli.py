@@ -80,6 +80,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     ns = parser.parse_args(args[:1])
+    from mmots.registry import load_plugins
+
+    load_plugins()  # plugins register their policy kinds, behaviours, layouts before a command's parser is built
     module = importlib.import_module(COMMANDS[ns.command][0])
     try:
         return int(module.main(ns.command, args[1:]) or 0)

@@ -14,9 +14,9 @@ from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
 from mmots.envs.config import ArenaConfig
 from mmots.eval.grid import Grid, evaluate_grid
-from mmots.eval.pipeline import Profile, get_profile, reproduce
 from mmots.eval.protocol import Protocol
 from mmots.marl.config import TrainSACConfig
+from mmots.pipeline import Profile, get_profile, reproduce
 
 
 def _profile(**kw):

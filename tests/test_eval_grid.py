@@ -8,7 +8,8 @@ import pytest
 from mmots.envs import FIG6_EVADER, FIG6_PURSUERS
 from mmots.eval.grid import Grid, GridResult, evaluate_grid
 from mmots.eval.protocol import Protocol
-from mmots.policies import Policy, load_policy
+from mmots.policy import Policy
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
 
@@ -129,6 +130,14 @@ def test_bad_grid_raises_value_error_naming_the_field():
         Grid(capture_distances_m=(0.0,))
     with pytest.raises(ValueError, match="workers"):
         evaluate_grid("hover", Grid(), workers=0)
+
+
+def test_team_size_is_limited_by_the_start_layout_only():
+    with pytest.raises(ValueError, match="n_pursuers.*fig6 start has 4"):
+        Grid(n_pursuers=(5,), protocol=Protocol(start="fig6"))
+    grid = Grid((8.0,), (6,), Protocol(episodes=1, start="random", max_steps=5))
+    (row,) = evaluate_grid("scripted", grid, progress=False).rows()
+    assert row["n_pursuers"] == 6 and row["episodes"] == 1
 
 
 class _CountingHover(Policy):

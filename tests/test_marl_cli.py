@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from mmots.cli import main
-from mmots.policies import load_policy
+from mmots.registry import load_policy
 
 TINY_YAML = """\
 seed: 3

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from mmots.envs.config import ArenaConfig
-from mmots.policies import load_policy
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
 RESULTS = Path(__file__).parents[1] / "results"

@@ -14,8 +14,9 @@ Names are imported lazily, so that reading a ``CollectConfig`` does not pay for 
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from mmots._lazy import lazy_exports
 
 if TYPE_CHECKING:  # the names as type checkers see them
     from mmots.data.collect import collect_to_disk
@@ -44,6 +45,7 @@ _EXPORTS = {
     "rows_to_dataset": "mmots.data.schema",
     "dataset_statistics": "mmots.data.stats",
 }
+__getattr__ = lazy_exports(__name__, _EXPORTS)
 
 __all__ = [
     "CollectConfig",
@@ -63,9 +65,3 @@ __all__ = [
     "save_dataset",
     "select_rows",
 ]
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'mmots.data' has no attribute {name!r}")

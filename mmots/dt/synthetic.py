@@ -14,7 +14,8 @@ from typing import Any, cast
 import datasets
 import numpy as np
 
-from mmots.data.schema import OBS_DIM, make_row, rows_to_dataset
+from mmots.data.schema import make_row, rows_to_dataset
+from mmots.policy import OBS_DIM
 
 
 def expert_action(obs: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ def main(command: str, argv: list[str]) -> int:
 
 def run_demo(args: DemoArgs) -> int:
     from mmots.envs import plot_trajectories
-    from mmots.policies import load_policy
+    from mmots.registry import load_policy
     from mmots.rollout import run_episodes
 
     cfg = args.arena

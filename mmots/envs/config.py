@@ -29,6 +29,7 @@ from mmots._config import (
     config,
     describe,
 )
+from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS
 
 MODES = ("train", "game")
 STARTS = ("random", "fig6")
@@ -140,16 +141,19 @@ class ArenaConfig:
                 f"n_pursuers: the fig6 start has {len(FIG6_PURSUERS)} pursuers, got {self.n_pursuers}"
             )
         ev = self.evader
-        if isinstance(ev, str) and ev not in ("static", "avoid", "flee", "scripted"):
-            raise ValueError(f"evader: unknown behaviour {ev!r}; expected static, avoid or flee")
+        if isinstance(ev, str) and ev not in EVADER_BEHAVIOURS:
+            raise ValueError(
+                f"evader: unknown behaviour {ev!r}; known: {', '.join(EVADER_BEHAVIOURS.names())}"
+            )
         # obstacles are checked (and normalised to a tuple of dicts) by the layouts module
         from mmots.envs.layouts import validate_obstacles
 
         if not isinstance(self.obstacles, str):
             object.__setattr__(self, "obstacles", validate_obstacles(self.obstacles, self))
-        elif self.obstacles not in ("default", "random", "empty"):
+        elif self.obstacles not in OBSTACLE_LAYOUTS:
             raise ValueError(
-                f"obstacles: unknown layout {self.obstacles!r}; expected default, random, empty or a list"
+                f"obstacles: unknown layout {self.obstacles!r}; known: "
+                f"{', '.join(OBSTACLE_LAYOUTS.names())} (or a list of obstacle dicts)"
             )
 
     # -- derived values -------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ mmots reproduce --profile smoke|quick|full --out DIR [--policies dt bc sac scrip
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is
 accepted for ``--start-jitter-m``); ``reproduce``'s options are the fields of the chosen
-:class:`~mmots.eval.pipeline.Profile`, whose values are their defaults, with each stage's config nested
+:class:`~mmots.pipeline.Profile`, whose values are their defaults, with each stage's config nested
 under its name (``--sac.timesteps``, ``--data.episodes``, ``--dt.hidden-size``, ``--bc.max-steps``).
 """
 
@@ -21,8 +21,8 @@ from typing import Annotated
 import tyro
 
 from mmots.cli import parse, pre_parse
-from mmots.eval.pipeline import Profile
 from mmots.eval.protocol import Protocol
+from mmots.pipeline import Profile
 
 
 def _quiet_libraries() -> None:
@@ -114,7 +114,7 @@ def _evaluate(args: EvaluateArgs) -> int:
 
 
 def _reproduce(argv: list[str]) -> int:
-    from mmots.eval.pipeline import get_profile, reproduce
+    from mmots.pipeline import get_profile, reproduce
 
     base = get_profile(pre_parse(argv, "--profile").profile or "quick")
     default = ReproduceArgs(out=tyro.MISSING, profile=base.name, run=base)  # type: ignore[arg-type]

@@ -51,8 +51,9 @@ Names are imported lazily, so that reading a ``TrainSACConfig`` does not pay for
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from mmots._lazy import lazy_exports
 
 if TYPE_CHECKING:  # the names as type checkers see them
     from mmots.marl.callbacks import (
@@ -98,6 +99,7 @@ _EXPORTS = {
     "SACExpertPolicy": "mmots.marl.policy",
     "train_sac": "mmots.marl.train",
 }
+__getattr__ = lazy_exports(__name__, _EXPORTS)
 
 __all__ = [
     "DEFAULT_SAC_KWARGS",
@@ -121,9 +123,3 @@ __all__ = [
     "train_sac",
     "verify_checkpoint",
 ]
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'mmots.marl' has no attribute {name!r}")

@@ -88,7 +88,7 @@ class TrainSACConfig:
         """Build from nested ``{"arena": {...}, "sac": {...}, "seed": ...}`` or flat keys: an ArenaConfig
         field goes to ``arena``, a SAC argument to ``sac``; anything else raises ``ValueError``."""
         from mmots.envs import ArenaConfig
-        from mmots.marl.manager import _SAC_PARAMS
+        from mmots.marl.manager import SAC_PARAMS
 
         if not isinstance(d, Mapping):
             raise ValueError(f"config: expected a mapping, got {type(d).__name__}")
@@ -105,7 +105,7 @@ class TrainSACConfig:
                 kwargs[k] = v
             elif k in arena_fields:
                 arena[k] = v
-            elif k in _SAC_PARAMS:
+            elif k in SAC_PARAMS:
                 sac[k] = v
             else:
                 raise ValueError(

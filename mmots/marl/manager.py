@@ -40,7 +40,7 @@ from stable_baselines3.common.utils import set_random_seed
 
 from mmots.marl import _sb3
 from mmots.marl.normalize import normalizer_policy_kwargs, scaling_from_space
-from mmots.policies import Policy, as_policy
+from mmots.policy import Policy, as_policy
 
 #: SAC keyword arguments of the paper's Table 1 plus our measured choices (see ``mmots.marl``).
 DEFAULT_SAC_KWARGS: dict[str, Any] = {
@@ -56,7 +56,8 @@ DEFAULT_SAC_KWARGS: dict[str, Any] = {
     "policy_kwargs": {"net_arch": [64, 64]},
 }
 
-_SAC_PARAMS = _sb3.sac_arguments() - {"env"}
+#: the keyword arguments of SAC.__init__ that a config may set
+SAC_PARAMS = _sb3.sac_arguments() - {"env"}
 _FORBIDDEN = {"env", "device", "tensorboard_log"}
 
 
@@ -81,7 +82,7 @@ def merge_sac_kwargs(*layers: Mapping[str, Any] | None) -> dict[str, Any]:
         for key, value in layer.items():
             if key in _FORBIDDEN:
                 raise ValueError(f"sac_kwargs.{key}: set by the manager, not allowed here (got {value!r})")
-            if key not in _SAC_PARAMS:
+            if key not in SAC_PARAMS:
                 raise ValueError(f"sac_kwargs.{key}: not a stable_baselines3.SAC argument (got {value!r})")
             if key == "policy_kwargs":
                 if value is not None and not isinstance(value, Mapping):
@@ -291,7 +292,7 @@ class MultiAgentSAC:
             if a in learners:
                 raise ValueError(f"fixed_policies: agent {a!r} is also a learner")
             if isinstance(pol, str):
-                from mmots.policies import load_policy
+                from mmots.registry import load_policy
 
                 self.fixed_specs[a] = pol
                 pol = load_policy(pol)

@@ -36,7 +36,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from mmots._fs import atomic_write_json
-from mmots.policies import OBS_DIM
+from mmots.policy import OBS_DIM
 
 NORMALIZATION_FILE = "normalization.json"
 
