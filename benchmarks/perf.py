@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 SECTIONS = ("env", "marl", "dt", "cli")
-TARGETS = {  # the budgets of DESIGN.md, as (key, minimum)
+TARGETS = {  # the performance budgets of the project (README speed table), as (key, minimum)
     "env_steps_per_s_5uav_game": 5000.0,
     "lidar_speedup": 3.0,
     "manager_overhead_ratio": 0.95,

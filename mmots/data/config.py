@@ -45,7 +45,7 @@ class CollectConfig:
     batch_episodes: PositiveInt = 8
     """episodes flown at once by one batched ``run_episodes`` call"""
     torch_threads: PositiveInt = 1
-    """torch intra-op threads while collecting (1 measured 2x faster than 2 for these small nets on 2 cores)"""
+    """torch intra-op threads while collecting (1 is fastest for these small nets on 2 cores)"""
     stochastic: bool = False
     """SAC tiers sample their actions (noise from the seeded generator) instead of the deterministic tanh(mean)"""
 

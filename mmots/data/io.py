@@ -2,7 +2,7 @@
 
 A dataset directory holds what ``datasets.Dataset.save_to_disk`` writes (Arrow shards, ``state.json``,
 ``dataset_info.json``), a ``README.md`` dataset card and ``manifest.json``. ``save_to_disk`` is not atomic
-(see STYLE.md), so :func:`save_dataset` builds the directory with :func:`mmots._fs.atomic_dir`: everything
+(it writes in place), so :func:`save_dataset` builds the directory with :func:`mmots._fs.atomic_dir`: everything
 goes into a temporary sibling ``.NAME.tmp-PID-XXXXXXXX``, ``manifest.json`` is written last (it lists every
 other file with its size and SHA-256), and only then is the directory swapped into place, atomically on
 Linux, elsewhere by two renames. A save interrupted at any moment leaves the previous dataset readable at

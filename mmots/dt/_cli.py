@@ -54,7 +54,7 @@ def main(command: str, argv: list[str]) -> int:
     from mmots._util import torch_threads
     from mmots.dt.train import train_dt
 
-    # one thread: measured ~10x faster than torch's default on the shared 2-core machine (see mmots.dt.config)
+    # one thread: much faster than torch's default on a 2-core machine (results/sizing.md)
     with torch_threads(args.threads):
         result = train_dt(args.dataset, args.out, args.dt, progress=not args.quiet)
     kind = "MAIDT" if args.dt.return_conditioned else "BC"

@@ -5,28 +5,14 @@ checked at construction by pydantic (:mod:`mmots._config`), bad values raise ``V
 and the value. A config is dumped next to the model it trained (``train_config.json``) and can be read back
 from a JSON or TOML file (``DTConfig.from_file``) for ``mmots train-dt --config FILE``.
 
-Defaults, chosen by measurement on the 2-core CPU (``python benchmarks/perf_dt.py``, its ``sizing`` block:
-CPU time of one torch thread, measured while the machine was shared, so absolute numbers are pessimistic).
-The paper (Table 1: 5000 iterations) used "the usual Decision Transformer settings" of Chen et al.: K = 20,
-3 layers, 1 head, hidden 128, lr 1e-4 with warm-up, dropout 0.1, batch 64. We keep the depth, head count,
-learning rate, warm-up, dropout, batch size and the 5000 iterations, and halve the context (K = 10) and the
-width (hidden 64), because flight, not training, is what the budget cannot afford: the evaluation grid flies
-every pursuer of 100 parallel episodes for up to 3000 steps, and the cost of one action grows with
-K x hidden^2 (plus K^2 x hidden for attention).
-
-=====================  ======================  ==================  ====================================
-model                  train, batch 64         5000 steps          flight, 400 slots in one pass
-=====================  ======================  ==================  ====================================
-K 20, hidden 128, L 3  233 ms / step           19 min              1.24 ms per slot-step
-K 20, hidden 64, L 3   117 ms / step           10 min              0.50 ms per slot-step
-K 10, hidden 128, L 3  141 ms / step           12 min              0.72 ms per slot-step
-K 10, hidden 64, L 3   57 ms / step (default)  4.7 min             0.28 ms per slot-step
-=====================  ======================  ==================  ====================================
-
-The full protocol trains 6 models (MAIDT and BC x 3 pipeline seeds) and flies about 1.6 M slot-steps per
-seed (9 cells x 100 episodes x 3 pursuers on average x ~300 steps, MAIDT and BC): about 1.9 h of training and
-1.7 h of flight with the paper's model, over the 3 h budget before stage 1 has even run, against about 0.5 h
-and 0.4 h with the default. ``DTConfig.paper()`` gives the paper's settings for a run that can afford them.
+Defaults, chosen by measurement on the 2-core CPU (``python benchmarks/perf_dt.py``, its ``sizing`` block;
+the table is in ``results/sizing.md``). The paper (Table 1: 5000 iterations) used "the usual Decision
+Transformer settings" of Chen et al.: K = 20, 3 layers, 1 head, hidden 128, lr 1e-4 with warm-up, dropout 0.1,
+batch 64. We keep the depth, head count, learning rate, warm-up, dropout, batch size and the 5000 iterations,
+and halve the context (K = 10) and the width (hidden 64), because flight, not training, is what the budget
+cannot afford: the evaluation grid flies every pursuer of 100 parallel episodes for up to 3000 steps, and the
+cost of one action grows with K x hidden^2 (plus K^2 x hidden for attention). ``DTConfig.paper()`` gives the
+paper's settings for a run that can afford them.
 """
 
 from __future__ import annotations

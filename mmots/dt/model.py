@@ -149,3 +149,21 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> Decision
             f"arena's {OBS_DIM}/{ACT_DIM}"
         )
     return model.to(device).eval()  # type: ignore[arg-type]  # transformers' @wraps(Module.to) hides self
+
+
+def is_model_dir(path: str | Path) -> bool:
+    """Whether ``path`` is a finished model directory of ``train_dt``/``train_bc`` (committed with its manifest
+    last, so a manifest means a complete model)."""
+    return (Path(path) / "manifest.json").is_file()
+
+
+def training_history(path: str | Path) -> list[dict[str, Any]]:
+    """The Trainer's log of a model directory (``log_history.json``: loss, eval_loss, learning rate per
+    logged step); empty when it has none."""
+    import json
+
+    f = Path(path) / "log_history.json"
+    if not f.is_file():
+        return []
+    data = json.loads(f.read_text())
+    return list(data) if isinstance(data, list) else []

@@ -20,11 +20,7 @@ work directory ``.OUT.work`` beside ``OUT``, each marked complete once written; 
 with the same settings and data resumes from the newest complete one and ends with the same weights as an
 uninterrupted run. The work directory is deleted once the model is committed.
 
-Cost on the 2-core CPU (``benchmarks/perf_dt.py``, CPU time of one torch thread on the shared machine): the
-default model (K = 10, 3 layers, 1 head, hidden 64; see :mod:`mmots.dt.config` for why) takes about 0.06 s
-per batch of 64 windows, so the paper's 5000 iterations take about 5 minutes; the paper-sized model
-(``DTConfig.paper()``) about 0.25 s per step, 20 minutes. The Trainer path runs at 1.02x the steps/s of a
-plain forward/backward loop on the same batches (its fused AdamW more than pays for its bookkeeping).
+Its cost is measured by ``benchmarks/perf_dt.py`` (the README's speed table; ``results/sizing.md``).
 Training is bit-identical for a seed on one machine.
 """
 

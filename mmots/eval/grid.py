@@ -263,8 +263,8 @@ def evaluate_grid(
     ``workers > 1`` runs cells in that many processes; it needs a string (a policy object runs in this
     process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
     ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
-    small model's per-step forward pass was 10x slower with 2 threads than with 1 on the shared 2-core
-    machine (0.5 s against 5.8 s for one cell). With ``checkpoint_dir`` every finished cell is saved there
+    small model's per-step forward pass is much slower with 2 threads than with 1 on a 2-core machine
+    (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there
     and an interrupted grid run again with the same arguments only runs the cells it had not finished.
     """
     if not isinstance(workers, int) or workers < 1:

@@ -22,26 +22,11 @@ checkpoints and resume), ``normalize`` (the fixed observation scaling inside eac
 
 Hyper-parameters. The paper's Table 1: learning rate 3e-4, gamma 0.99, tau 0.01, initial entropy
 coefficient 0.2 with automatic tuning (``ent_coef="auto_0.2"``, target entropy -2), replay buffer 5e5,
-batch 256. Our choices for the 2-core CPU, by measurement (sweeps of ``MultiAgentSAC.learn`` on the real
-arena, 2 learners, 1000 joint steps after a 300-step warm-up, one torch thread, at 14:40 when the shared
-machine was still lightly loaded; see ``git show 83284cc:results/stage1/README.md``):
-
-============================  ==============================  ====================
-network (actor and critics)   update ratio                    joint steps/s
-============================  ==============================  ====================
-[64, 64]                      1 gradient step / env step      72   (139 s / 10k)
-[128, 128]                    1 / 1                           60   (166 s / 10k)
-[256, 256] (SB3 default)      1 / 1                           29   (345 s / 10k)
-[256, 256]                    1 / 2 env steps                 67   (149 s / 10k)
-[64, 64]                      1 / 2 env steps                 154  ( 65 s / 10k)
-============================  ==============================  ====================
-
-We use **[64, 64] hidden units, train_freq=1, gradient_steps=1** (one update per environment step, as in
-the paper's Algorithm 1): 2.4x cheaper than SB3's default width for an observation of only 28 numbers.
-**One torch thread** per process: two threads were 5-10x *slower* on the shared, busy 2-core machine
-(13 vs 154 joint steps/s), so seeds run as parallel processes instead. Measured cost: 117 s of CPU per
-10k joint steps (``benchmarks/perf_marl.py``), about 250 s of wall per 10k with three seeds in parallel. ``learning_starts=1000`` uniform
-random steps fill the buffers first.
+batch 256. Our choices for the 2-core CPU, by measurement (the sweep is in ``results/sizing.md``):
+**[64, 64] hidden units, train_freq=1, gradient_steps=1** (one update per environment step, as in the paper's
+Algorithm 1), cheaper than SB3's default width for an observation of only 28 numbers; **one torch thread** per
+process (more threads were slower on 2 cores), so seeds run as parallel processes instead.
+``learning_starts=1000`` uniform random steps fill the buffers first.
 
 Scaling a trained team to more pursuers: :class:`SACExpertPolicy` routes ``pursuer_i`` to the model of
 trained pursuer ``i mod n_trained`` (and likewise for evaders).

@@ -193,7 +193,7 @@ class TeamCheckpointCallback(TeamCallback):
         return True
 
     def on_training_end(self) -> None:
-        if not self.manager._in_episode and self.last_saved != self.manager.num_episodes:
+        if not self.manager.in_episode and self.last_saved != self.manager.num_episodes:
             self._save()
 
 

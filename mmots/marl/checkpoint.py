@@ -9,7 +9,7 @@ last, ``manifest.json`` with the SHA-256 of every file. Everything goes into a t
 directory first, which is renamed into place only when complete, so a run killed at any moment leaves
 either the old set of checkpoints or the new one.
 
-SB3's own ``save``/``save_replay_buffer`` write in place and keep no RNG state (see ``STYLE.md``); this
+SB3's own ``save``/``save_replay_buffer`` write in place and keep no RNG state; this
 module wraps them into one unit. :func:`latest_checkpoint` returns the newest checkpoint that verifies,
 warning about (and skipping) incomplete or corrupt newer ones; :func:`verify_checkpoint` raises
 :class:`CheckpointError` naming what is wrong.
@@ -103,7 +103,7 @@ def save_checkpoint(
     Call at an episode boundary. ``extra`` (JSON-able, e.g. team callback states) goes into
     ``manager.json``. Returns the checkpoint directory.
     """
-    if manager._in_episode:
+    if manager.in_episode:
         raise ValueError("manager: checkpoints are taken at episode boundaries (an episode is running)")
     if not isinstance(keep, int) or keep < 1:
         raise ValueError(f"keep: expected an integer >= 1, got {keep!r}")

@@ -604,6 +604,16 @@ class MultiAgentSAC:
         }
 
     @property
+    def in_episode(self) -> bool:
+        """Whether a joint episode is under way (checkpoints are taken only between episodes)."""
+        return self._in_episode
+
+    @property
+    def wall_offset_s(self) -> float:
+        """Training wall-clock (s) of the earlier processes of a resumed run."""
+        return self._wall_offset
+
+    @property
     def wall_s(self) -> float:
         """Training wall-clock of the run so far (s), across resumed processes."""
         now = 0.0 if self._learn_t0 is None else time.perf_counter() - self._learn_t0

@@ -78,6 +78,17 @@ def episode_totals(run: str | os.PathLike) -> dict[int, float]:
         return {int(r["episode"]): float(r["total_reward"]) for r in csv.DictReader(f)}
 
 
+def run_complete(run: str | os.PathLike) -> bool:
+    """Whether ``run`` is a finished ``train-sac`` output (its manifest says ``"status": "complete"``)."""
+    return _read_json(Path(run) / "manifest.json").get("status") == "complete"
+
+
+def episodes_csv(run: str | os.PathLike) -> Path | None:
+    """The run's training log, one row per episode (``None`` when it has none)."""
+    path = Path(run) / "episodes.csv"
+    return path if path.is_file() else None
+
+
 def run_arena(run: str | os.PathLike) -> dict[str, Any]:
     """The ``ArenaConfig`` fields the run trained in (its ``config.json``; ``{}`` when there is none)."""
     return dict(_read_json(Path(run) / "config.json").get("arena", {}) or {})

@@ -119,7 +119,7 @@ def train_sac(
         log_interval=config.log_interval,
     )
     wall = manager.wall_s
-    setup_s = time.perf_counter() - t0 - (wall - manager._wall_offset)
+    setup_s = time.perf_counter() - t0 - (wall - manager.wall_offset_s)
     save_models(
         manager,
         out / "final",

@@ -29,7 +29,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import json
 import os
 import platform
 import subprocess
@@ -191,7 +190,7 @@ class _Presets(Mapping[str, Profile]):
 
 PROFILES: Mapping[str, Profile] = _Presets(
     {
-        # CI: every stage runs, tiny; checks plumbing, not results (<= 2 min on the 2-core machine).
+        # CI: every stage runs, tiny; checks plumbing, not results (budget: <= 2 min on the 2-core machine).
         "smoke": lambda: Profile(
             name="smoke",
             seeds=(0,),
@@ -216,8 +215,8 @@ PROFILES: Mapping[str, Profile] = _Presets(
             extra_episodes=2,
             workers=1,
         ),
-        # A real but small run (<= 10 min; 228 s and 250 s measured on the idle 2-core machine): one seed,
-        # 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
+        # A real but small run (budget: <= 10 min; its wall-clock is in the README): one seed, 5k joint steps
+        # of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
         "quick": lambda: Profile(
             name="quick",
             seeds=(0,),
@@ -231,10 +230,10 @@ PROFILES: Mapping[str, Profile] = _Presets(
             extra_evaders=("flee",),
             extra_episodes=10,
         ),
-        # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (<= 3 h; 3,722 s measured with
-        # --workers 3 on the 2-core machine, results/run.json). Stage 1 gets the 100k joint steps of
-        # results/models/sac-experts-seed0/config.json, stage 2 the paper's 5000 iterations; collection and the SAC
-        # hyper-parameters are those packages' defaults.
+        # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (budget: <= 3 h; the committed run's
+        # wall-clock is in results/run.json). Stage 1 gets the 100k joint steps of
+        # results/models/sac-experts-seed0/config.json, stage 2 the paper's 5000 iterations; collection and the
+        # SAC hyper-parameters are those packages' defaults.
         "full": lambda: Profile(name="full", sac=TrainSACConfig(timesteps=100_000)),
     }
 )
@@ -270,9 +269,10 @@ def stage_sac(config: Mapping[str, Any], work: Path) -> Path:
             "progress_bar": bool(config.get("progress", False)),
         }
     )
+    from mmots.marl.outputs import run_complete
+
     out = work / "run"
-    manifest = out / "manifest.json"
-    if not (manifest.is_file() and json.loads(manifest.read_text()).get("status") == "complete"):
+    if not run_complete(out):
         train_sac(cfg, out, resume=True)  # with no checkpoint yet, resume=True starts fresh
     return out
 
@@ -286,8 +286,10 @@ def stage_data(config: Mapping[str, Any], work: Path) -> Path:
     cfg = CollectConfig(
         **{**opts, "policies": str(_input(config, "sac")), "seed": int(config["seed"]), "arena": arena}
     )
+    from mmots.data.io import is_dataset_dir
+
     out = work / "dataset"
-    if not (out / "manifest.json").is_file():  # saved atomically: a manifest means a complete table
+    if not is_dataset_dir(out):  # saved atomically: a manifest means a complete table
         collect_to_disk(cfg, out, overwrite=True, progress=bool(config.get("progress", False)))
     return out
 
@@ -298,10 +300,10 @@ def _train_stage2(config: Mapping[str, Any], work: Path, bc: bool) -> Path:
 
     fields = {**config["options"], "seed": int(config["seed"])}
     train = train_bc if bc else train_dt
+    from mmots.dt.model import is_model_dir
+
     out = work / "model"
-    if not (
-        out / "manifest.json"
-    ).is_file():  # train_dt commits atomically: a manifest means a finished model
+    if not is_model_dir(out):  # train_dt commits atomically: a manifest means a finished model
         train(
             str(_input(config, "data")), out, DTConfig(**fields), progress=bool(config.get("progress", False))
         )
@@ -538,12 +540,15 @@ def write_report(
     files["cells_csv"] = atomic_write_text(out / "cells.csv", buf.getvalue())
 
     sac_runs = [r for r in runs if r.name == "sac"]
-    csvs = [r.artefact / "episodes.csv" for r in sac_runs if (r.artefact / "episodes.csv").is_file()]
+    from mmots.dt.model import training_history
+    from mmots.marl.outputs import episodes_csv
+
+    csvs = [p for r in sac_runs if (p := episodes_csv(r.artefact)) is not None]
     if csvs:
         files["fig4"] = figures.fig4_sac_returns(csvs, out / "fig4_sac_returns.png")
     dt_runs = [r for r in runs if r.name == "dt"]
-    if dt_runs and (dt_runs[0].artefact / "log_history.json").is_file():
-        history = json.loads((dt_runs[0].artefact / "log_history.json").read_text())
+    history = training_history(dt_runs[0].artefact) if dt_runs else []
+    if history:
         files["fig5"] = figures.fig5_dt_loss(history, out / "fig5_dt_loss.png")
     # Figs. 6 and 7 show MAIDT (the paper's subject) on the paper's example cell, else the first policy.
     featured = _featured(results, prof)
