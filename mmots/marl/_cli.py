@@ -25,6 +25,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--resume", action="store_true", help="continue from the newest complete checkpoint in DIR"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--sharing",
+        choices=("independent", "shared"),
+        default="independent",
+        help="independent: one SAC per pursuer (MAISAC, the paper's); shared: one SAC for every pursuer "
+        "through SuperSuit (mmots.marl.shared)",
+    )
     p.set_defaults(func=run_train_sac)
 
 
@@ -49,7 +56,12 @@ def run_train_sac(args: argparse.Namespace) -> int:
     from mmots.marl.train import train_sac
 
     cfg = build_config(args)
-    manifest = train_sac(cfg, args.out, resume=args.resume)
+    if getattr(args, "sharing", "independent") == "shared":  # one SAC for all pursuers (mmots.marl.shared)
+        from mmots.marl.shared import train_shared_sac
+
+        manifest = train_shared_sac(cfg, args.out, resume=args.resume)
+    else:
+        manifest = train_sac(cfg, args.out, resume=args.resume)
     print(json.dumps({k: manifest[k] for k in ("episodes", "num_timesteps", "best", "wall_s")}, indent=1))
     return 0
 

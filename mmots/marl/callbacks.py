@@ -114,12 +114,14 @@ def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapp
     write_normalization(tmp, first)
     manifest = {
         "kind": "mmots.marl.policies",
-        "learners": list(manager.learner_ids),
-        "files": {a: f"{a}.zip" for a in manager.learner_ids},
+        "learners": list(manager.models),
+        "files": {a: f"{a}.zip" for a in manager.models},
         "normalization": "normalization.json",
         "same_normalization": all(n == first for n in norms.values()),
         **dict(info),
     }
+    if list(manager.learner_ids) != list(manager.models):  # one shared network (mmots.marl.shared)
+        manifest["trained_on"] = list(manager.learner_ids)
     write_json_atomic(tmp / BEST_MANIFEST, manifest)
     if directory.exists():
         old = directory.with_name(f".{directory.name}.old-{os.getpid()}")

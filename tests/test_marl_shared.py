@@ -1,0 +1,253 @@
+"""The parameter-sharing baseline (mmots.marl.shared): one SB3 SAC for every pursuer through SuperSuit."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import supersuit as ss
+import torch
+from gymnasium import spaces
+from stable_baselines3 import SAC
+
+from mmots.envs import pursuit_evasion_v0
+from mmots.marl import TeamCallback, TrainSACConfig
+from mmots.marl.manager import episode_seed
+from mmots.marl.shared import (
+    EPISODE_INFO,
+    SHARED_ID,
+    SharedPursuersEnv,
+    SharedSAC,
+    make_shared_vec_env,
+    shared_sac_kwargs,
+    train_shared_sac,
+)
+from mmots.policies import load_policy
+from mmots.rollout import run_episodes
+
+torch.set_num_threads(1)
+
+TINY = {"learning_starts": 10, "batch_size": 16, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}}
+ARENA = {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "max_steps": 30}
+
+
+def make_env(**changes):
+    return pursuit_evasion_v0.parallel_env(**{**ARENA, **changes})
+
+
+def tiny_config(**changes) -> TrainSACConfig:
+    base = TrainSACConfig(arena=ARENA, sac=TINY, seed=3, episodes=4, checkpoint_every=1, progress_bar=False)
+    return base.replace(**changes)
+
+
+def _weights(model: SAC) -> dict[str, torch.Tensor]:
+    out = {f"policy.{k}": v.clone() for k, v in model.policy.state_dict().items()}
+    out["log_ent_coef"] = model.log_ent_coef.detach().clone()
+    return out
+
+
+def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_the_vector_env_has_one_sub_env_per_pursuer_with_sb3_conforming_spaces():
+    env = make_env(n_pursuers=3, n_evaders=3)
+    vec = make_shared_vec_env(env, seed=0)
+    assert vec.num_envs == 3
+    obs_space, act_space = vec.observation_space, vec.action_space
+    # what SB3's env checker asks of a Box: float32, a fixed shape, a symmetric [-1, 1] action box
+    assert isinstance(obs_space, spaces.Box) and obs_space.dtype == np.float32 and obs_space.shape == (28,)
+    assert isinstance(act_space, spaces.Box) and act_space.dtype == np.float32 and act_space.shape == (2,)
+    np.testing.assert_array_equal(act_space.low, -1.0)
+    np.testing.assert_array_equal(act_space.high, 1.0)
+    obs = vec.reset()
+    assert obs.shape == (3, 28) and obs.dtype == np.float32
+    assert all(obs_space.contains(o) for o in obs)
+    vec.step_async(np.stack([act_space.sample() for _ in range(3)]))
+    obs, rew, dones, infos = vec.step_wait()
+    assert obs.shape == (3, 28) and rew.shape == (3,) and dones.shape == (3,) and len(infos) == 3
+    assert all(obs_space.contains(o) for o in obs) and np.isfinite(rew).all()
+    assert [i["role"] for i in infos] == ["pursuer"] * 3  # the evaders are not learners
+    assert vec.seed(5) == [None] * 3  # SuperSuit 3.11 cannot seed; episode seeds come from the wrapper
+    SAC("MlpPolicy", vec, **{k: v for k, v in TINY.items() if k != "learning_starts"}, seed=0)
+
+
+def test_one_shared_network_receives_every_pursuers_transitions():
+    run = SharedSAC(make_env(), sac_kwargs=TINY, seed=1)
+    run.learn(total_timesteps=45)  # crosses at least one episode end (max_steps 30)
+    buf = run.model.replay_buffer
+    assert list(run.models) == [SHARED_ID] and run.model is run.models[SHARED_ID]
+    assert buf.n_envs == 2 and buf.pos == run.num_timesteps == 45
+    assert run.model.num_timesteps == 45 * 2  # transitions: one per pursuer per joint step
+    # column i of the buffer is pursuer i: the first row is each pursuer's start in episode 0
+    first, _ = make_env().reset(seed=episode_seed(1, 0))
+    for i, a in enumerate(run.learner_ids):
+        np.testing.assert_array_equal(buf.observations[0, i], first[a])
+    assert not np.array_equal(buf.observations[:45, 0], buf.observations[:45, 1])
+    # the update-to-data ratio of MAISAC: one gradient step per transition
+    assert run.model.gradient_steps == 2 and run.model.learning_starts == 20
+    assert run.model._n_updates == (45 - 10) * 2
+
+
+def test_shared_kwargs_scale_warm_up_and_gradient_steps_by_the_number_of_pursuers():
+    kw = shared_sac_kwargs({"learning_starts": 100, "gradient_steps": 3}, 4)
+    assert kw["learning_starts"] == 400 and kw["gradient_steps"] == 12
+    with pytest.raises(ValueError, match="train_freq"):
+        shared_sac_kwargs({"train_freq": (1, "episode")}, 2)
+
+
+def test_seeded_runs_are_bit_identical_and_seeds_differ():
+    def run(seed):
+        r = SharedSAC(make_env(), sac_kwargs=TINY, seed=seed)
+        r.learn(total_timesteps=40)
+        buf = r.model.replay_buffer
+        return _weights(r.model), buf.observations[: buf.pos].copy(), buf.actions[: buf.pos].copy()
+
+    a, b, c = run(4), run(4), run(5)
+    assert _same(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_array_equal(a[2], b[2])
+    assert not _same(a[0], c[0])
+
+
+def test_a_collision_ends_the_episode_for_every_pursuer_and_supersuit_resets_to_the_next_seed():
+    # full throttle straight ahead: some pursuer hits a wall, an obstacle or the other pursuer
+    vec = make_shared_vec_env(make_env(max_steps=400), seed=2)
+    vec.reset()
+    for _ in range(400):
+        vec.step_async(np.tile([1.0, 0.0], (2, 1)).astype(np.float32))
+        obs, _, dones, infos = vec.step_wait()
+        if dones.any():
+            break
+    assert dones.all(), "in train mode every pursuer ends together"
+    tally = infos[0][EPISODE_INFO]
+    assert tally["terminated"] and not tally["truncated"] and sum(tally["collisions"].values()) >= 1
+    assert all("terminal_observation" in i for i in infos)  # SB3 stores it as the next observation
+    assert not any(i["TimeLimit.truncated"] for i in infos)
+    # SuperSuit reset the env itself: the new observation is episode 1's start state
+    nxt, _ = make_env(max_steps=400).reset(seed=episode_seed(2, 1))
+    np.testing.assert_array_equal(obs, np.stack([nxt["pursuer_0"], nxt["pursuer_1"]]))
+
+
+def test_the_time_limit_is_stored_as_a_timeout_not_a_terminal_state():
+    run = SharedSAC(make_env(max_steps=5), sac_kwargs=TINY, seed=0)
+    run.learn(total_timesteps=5)
+    buf = run.model.replay_buffer
+    assert buf.dones[4].all() and buf.timeouts[4].all()  # handle_timeout_termination bootstraps there
+    assert not buf.dones[:4].any()
+
+
+def test_supersuit_rejects_agents_that_leave_so_only_train_mode_is_accepted():
+    # game mode: a crashed pursuer leaves; SuperSuit 3.11's MarkovVectorEnv then fails an assertion
+    game = pursuit_evasion_v0.parallel_env(mode="game", n_pursuers=2, max_steps=400)
+    vec = ss.pettingzoo_env_to_vec_env_v1(game)
+    # pursuer_0 15 m from the east wall, flying at it; pursuer_1 and the evader brake where they are
+    start = {
+        "pursuer_0": [290.0, 0.0, 0.0],
+        "pursuer_1": [-250.0, -150.0, 1.57],
+        "evader_0": [-200.0, 150.0, 0.0],
+    }
+    vec.reset(seed=0, options={"start": start})
+    actions = np.array([[1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0]], dtype=np.float32)
+    with pytest.raises(AssertionError, match="agent death|varying numbers"):
+        for _ in range(50):
+            vec.step(actions)
+    assert game.agents == ["pursuer_1", "evader_0"]  # pursuer_0 crashed and left; the game went on
+    with pytest.raises(ValueError, match="arena.mode"):
+        SharedPursuersEnv(pursuit_evasion_v0.parallel_env(mode="game", n_pursuers=2), seed=0)
+
+
+class _Crash(TeamCallback):
+    """Raises at the end of episode ``at`` (before that episode's checkpoint): a killed run."""
+
+    def __init__(self, at: int):
+        self.at = at
+
+    def on_episode_end(self, record) -> bool:
+        if record.episode == self.at:
+            raise KeyboardInterrupt("killed")
+        return True
+
+
+def test_a_killed_run_resumes_from_its_last_checkpoint_and_equals_a_straight_run(tmp_path):
+    straight = train_shared_sac(tiny_config(), tmp_path / "straight")
+    with pytest.raises(KeyboardInterrupt):
+        train_shared_sac(tiny_config(), tmp_path / "split", extra_callbacks=[_Crash(2)])
+    assert sorted(p.name for p in (tmp_path / "split" / "checkpoints").iterdir()) == ["ep000001", "ep000002"]
+    resumed = train_shared_sac(tiny_config(), tmp_path / "split", resume=True)
+    assert resumed["resumed_from"] == "ep000002"
+    assert resumed["episodes"] == straight["episodes"] == 4
+    assert resumed["num_timesteps"] == straight["num_timesteps"]
+    for d in ("final", "best"):
+        a = SAC.load(tmp_path / "straight" / d / f"{SHARED_ID}.zip", device="cpu")
+        b = SAC.load(tmp_path / "split" / d / f"{SHARED_ID}.zip", device="cpu")
+        assert _same(_weights(a), _weights(b)), d
+
+    def rows(p: Path) -> list[dict]:
+        with open(p / "episodes.csv", newline="") as f:
+            return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
+
+    assert rows(tmp_path / "split") == rows(tmp_path / "straight")
+    with pytest.raises(ValueError, match="already holds a run"):
+        train_shared_sac(tiny_config(), tmp_path / "straight")
+
+
+def test_train_shared_sac_writes_the_train_sac_layout(tmp_path):
+    man = train_shared_sac(tiny_config(episodes=2), tmp_path)
+    assert man["sharing"] == "shared" and man["learners"] == ["pursuer_0", "pursuer_1"]
+    assert man["transitions"] == 2 * man["num_timesteps"]
+    for d in ("best", "final"):
+        m = json.loads((tmp_path / d / "manifest.json").read_text())
+        assert m["learners"] == [SHARED_ID] and m["files"] == {SHARED_ID: f"{SHARED_ID}.zip"}
+        assert m["trained_on"] == ["pursuer_0", "pursuer_1"]
+        assert sorted(p.name for p in (tmp_path / d).iterdir()) == [
+            "manifest.json",
+            "normalization.json",
+            f"{SHARED_ID}.zip",
+        ]
+    with open(tmp_path / "episodes.csv", newline="") as f:
+        header = next(csv.reader(f))
+    assert "return_pursuer_1" in header and "return_evader_1" in header
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_the_sac_loader_flies_a_team_of_any_size_with_the_one_shared_network(tmp_path, n):
+    train_shared_sac(tiny_config(episodes=1), tmp_path)
+    policy = load_policy(f"sac:{tmp_path}")
+    agents = [f"pursuer_{i}" for i in range(n)]
+    policy.reset(agents)
+    assert policy._slot_model == [SHARED_ID] * n
+    model = SAC.load(tmp_path / "best" / f"{SHARED_ID}.zip", device="cpu")
+    obs = np.stack([np.linspace(1.0 + i, 40.0, 28, dtype=np.float32) for i in range(n)])
+    obs[:, 26:] = 0.2
+    np.testing.assert_allclose(policy.act(obs), model.predict(obs, deterministic=True)[0], atol=1e-6)
+    cfg = {"mode": "game", "n_pursuers": n, "max_steps": 20, "start": "fig6"}
+    recs = run_episodes(cfg, policy, seeds=[0, 1], record=False)
+    assert [r.length for r in recs] and all(1 <= r.length <= 20 for r in recs)
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"learners": ("pursuer_0",)}, "learners"),
+        ({"fixed_policies": {"pursuer_1": "hover"}}, "fixed_policies"),
+        ({"agent_sac": {"pursuer_0": {"gamma": 0.9}}}, "agent_sac"),
+    ],
+)
+def test_settings_a_shared_network_cannot_have_raise_value_error(tmp_path, changes, field):
+    with pytest.raises(ValueError, match=field):
+        train_shared_sac(tiny_config(**changes), tmp_path)
+
+
+def test_the_cli_trains_a_shared_run(tmp_path):
+    from mmots.marl._cli import main
+
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"arena": ARENA, "sac": TINY, "checkpoint_every": 1}))
+    out = tmp_path / "run"
+    args = ["train-sac", "--sharing", "shared", "--config", str(cfg), "--episodes", "1", "--no-progress"]
+    assert main([*args, "--out", str(out)]) == 0
+    assert json.loads((out / "manifest.json").read_text())["sharing"] == "shared"
