@@ -1,8 +1,8 @@
 """Speed of mmots against its peers, section by section; prints a table and writes JSON.
 
-    python benchmarks/perf.py [--quick] [--sections env,marl,dt] [--out results/perf.json]
+    python benchmarks/perf.py [--quick] [--sections env,marl,dt,shared] [--out results/perf.json]
 
-Each section lives in its own module (``perf_env.py``, ``perf_marl.py``, ``perf_dt.py``) with a
+Each section lives in its own module (``perf_env.py``, ``perf_marl.py``, ``perf_dt.py``, ``perf_shared.py``) with a
 ``run(quick) -> dict`` function, and compares against a peer measured in the same process (pymunk segment
 queries, a lone SB3 SAC, a plain DecisionTransformerModel loop). Timings are medians over repeats; the
 machine is shared, so compare the ratios, not the absolute numbers, across runs.
@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-SECTIONS = ("env", "marl", "dt")
+SECTIONS = ("env", "marl", "dt", "shared")
 TARGETS = {  # the budgets of DESIGN.md, as (key, minimum)
     "env_steps_per_s_5uav_game": 5000.0,
     "lidar_speedup": 3.0,
