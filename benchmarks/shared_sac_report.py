@@ -23,7 +23,6 @@ import json
 import sys
 from pathlib import Path
 
-
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_KEY = "shared_sac"
 SHARED_LABEL = "shared SAC"
