@@ -11,7 +11,8 @@ Inputs: each ``--shared-evals`` directory is an ``mmots evaluate --name shared_s
 ``episodes.csv`` and ``manifest.json``). The committed columns come from ``--cells`` (default
 ``results/cells.csv``: MAIDT, BC, the independent SAC experts, scripted) and the independent stage-1 curves
 from ``--independent-runs`` (default: the full run's ``results/full_run/sac-*/run``). Only the grid points
-the shared learner was evaluated on (evader, start) are tabulated. Writes ``table.md``, ``table.csv`` and
+the shared learner was evaluated on (evader, start, pipeline seed) are tabulated, so every column
+is flown on the same seeded episodes. Writes ``table.md``, ``table.csv`` and
 ``fig4_shared_vs_independent.png`` into ``--out``; prints the table.
 """
 
@@ -42,8 +43,9 @@ def build_table(cells: Path, evals: list[Path]) -> tuple[str, str, list[dict]]:
         for r in _read_rows(d / "cells.csv"):
             r["policy"] = SHARED_KEY
             shared.append(r)
-    points = {(r["evader"], r["start"]) for r in shared}
-    committed = [r for r in _read_rows(cells) if (r["evader"], r["start"]) in points]
+    # the same grid points and pipeline seeds (so the same seeded episodes) for every column
+    points = {(r["evader"], r["start"], r["pipeline_seed"]) for r in shared}
+    committed = [r for r in _read_rows(cells) if (r["evader"], r["start"], r["pipeline_seed"]) in points]
     rows = committed + shared
     for r in rows:  # CSV strings -> the numbers CellMetrics holds
         for k, v in list(r.items()):
@@ -84,7 +86,7 @@ def plot_curves(independent: list[Path], shared: list[Path], out_png: Path, wind
                 color=color,
                 lw=1.6,
                 alpha=0.9,
-                label=f"{label}, seed {seed}" if k == 0 else f"_seed {seed}",
+                label=f"{label}, {len(runs)} seed(s)" if k == 0 else f"_seed {seed}",
             )
             finals.append(
                 {
