@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -27,6 +27,9 @@ class TrainSACArgs:
     """JSON, TOML or YAML: ArenaConfig fields, SAC kwargs and run settings (the defaults of the options below)"""
     resume: bool = False
     """continue from the newest complete checkpoint in DIR"""
+    sharing: Literal["independent", "shared"] = "independent"
+    """independent: one SAC per pursuer (MAISAC, the paper's); shared: one SAC for every pursuer through
+    SuperSuit (mmots.marl.shared)"""
     run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
     """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 
@@ -48,6 +51,11 @@ def main(command: str, argv: list[str]) -> int:
     args = parse(TrainSACArgs, command, argv, default=default, aliases={"--no-progress": "--no-progress-bar"})
     from mmots.marl.train import train_sac
 
-    manifest = train_sac(args.run, args.out, resume=args.resume)
+    if args.sharing == "shared":  # one SAC for all pursuers (mmots.marl.shared)
+        from mmots.marl.shared import train_shared_sac
+
+        manifest = train_shared_sac(args.run, args.out, resume=args.resume)
+    else:
+        manifest = train_sac(args.run, args.out, resume=args.resume)
     print(json.dumps({k: manifest[k] for k in ("episodes", "num_timesteps", "best", "wall_s")}, indent=1))
     return 0

@@ -108,12 +108,14 @@ def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapp
         write_normalization(staged.path, first)
         staged.manifest = {
             "kind": "mmots.marl.policies",
-            "learners": list(manager.learner_ids),
-            "files": {a: f"{a}.zip" for a in manager.learner_ids},
+            "learners": list(manager.models),
+            "files": {a: f"{a}.zip" for a in manager.models},
             "normalization": "normalization.json",
             "same_normalization": all(n == first for n in norms.values()),
             **dict(info),
         }
+        if list(manager.learner_ids) != list(manager.models):  # one shared network (mmots.marl.shared)
+            staged.manifest["trained_on"] = list(manager.learner_ids)
     return directory
 
 
