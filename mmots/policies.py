@@ -110,7 +110,8 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
     Kinds: ``scripted`` (pursuit with lidar avoidance), ``random``, ``hover`` (brakes and stays),
     ``static``/``avoid``/``flee`` (the evader behaviours), ``sac:DIR`` (the stage-1 experts in ``DIR``,
     a ``train-sac`` output or its ``best/`` folder), ``dt:DIR`` (a saved MAIDT model) and ``bc:DIR``
-    (a saved behaviour-cloning model).
+    (a saved behaviour-cloning model); ``shielded:SPEC`` flies ``SPEC`` behind the collision shield of
+    :mod:`mmots.safety` (``shielded:dt:DIR``).
     """
     kind, _, path = spec.partition(":")
     kind = kind.strip().lower()
@@ -124,6 +125,10 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
         return ConstantPolicy((-1.0, 0.0), name="hover")
     if not path:
         raise ValueError(f"policy: kind {kind!r} needs a path, as in '{kind}:DIR' (got {spec!r})")
+    if kind == "shielded":  # the collision shield around any other spec (mmots.safety)
+        from mmots.safety import Shielded
+
+        return Shielded(load_policy(path, **kwargs))
     if kind == "sac":
         from mmots.marl.policy import SACPolicy
 
@@ -138,5 +143,5 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
         return BCPolicy.from_pretrained(path, **kwargs)
     raise ValueError(
         f"policy: unknown kind {kind!r} in {spec!r}; expected one of scripted, random, hover, static, "
-        "avoid, flee, sac:DIR, dt:DIR, bc:DIR"
+        "avoid, flee, sac:DIR, dt:DIR, bc:DIR, shielded:SPEC"
     )

@@ -57,8 +57,11 @@ def _evaluate(args: argparse.Namespace) -> int:
         _floats(args.capture_distance, "--capture-distance"), _ints(args.pursuers, "--pursuers"), protocol
     )
     name = args.name or args.policy.split(":", 1)[0]
+    spec = args.policy
+    if args.shield:  # the collision shield of mmots.safety around the policy (a spec: workers load it)
+        spec, name = f"shielded:{spec}", args.name or f"{name}+shield"
     result = evaluate_grid(
-        args.policy,
+        spec,
         grid,
         name=name,
         pipeline_seed=args.seed if args.pipeline_seed is None else args.pipeline_seed,
@@ -66,7 +69,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     rows = result.rows()
-    print(table2_markdown(rows, title=f"success rate (%) of {args.policy}"))
+    print(table2_markdown(rows, title=f"success rate (%) of {spec}"))
     if args.out:
         out = Path(args.out)
         result.save(out)
@@ -132,6 +135,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--name", default=None, help="column name in the table (default: the policy kind)")
     ev.add_argument("--out", default=None, help="directory for cells.csv, outcomes.jsonl, table2.md/.csv")
     ev.add_argument("--quiet", action="store_true", help="no progress bars")
+    ev.add_argument(
+        "--shield",
+        action="store_true",
+        help="fly the policy behind the decentralised collision shield (mmots.safety; as --policy shielded:SPEC)",
+    )
     ev.set_defaults(func=_evaluate)
 
     rp = subparsers.add_parser(
