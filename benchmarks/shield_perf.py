@@ -3,7 +3,8 @@
 Flies one Table 2 cell (Fig. 6 starts, ``avoid`` evader) twice on the same seeded episodes: the policy
 alone, then ``Shielded(policy)``, timing every ``act`` call (one call = every pursuer slot of every
 episode). Reports milliseconds per call and per slot action of the policy, of the shield's filter and of
-both, the fraction of slot decisions the shield changed, and the cell's outcome, as JSON.
+both, the fraction of slot decisions the shield changed and by how much (Euclidean distance in the action
+box, over the changed ones), and the cell's outcome, as JSON.
 
     python benchmarks/shield_perf.py --policy dt:results/full_run/dt-dbb011e431eb/model --episodes 20
 """
@@ -52,11 +53,14 @@ class _TimedShield(Shielded):
     def __init__(self, policy: Policy, config: ShieldConfig | None = None):
         super().__init__(policy, config)
         self.filter_calls: list[float] = []
+        self.changes: list[float] = []
 
     def filter(self, obs, proposed, infos=None):
         t0 = time.perf_counter()
         out = super().filter(obs, proposed, infos)
         self.filter_calls.append(time.perf_counter() - t0)
+        delta = np.hypot(*(out - np.clip(proposed, -1.0, 1.0)).T)
+        self.changes += delta[delta > 0].tolist()
         return out
 
 
@@ -112,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
             [t + f for (t, _), f in zip(inner.calls, shield.filter_calls)], slots
         )
         report["shielded"]["intervention_rate"] = shield.interventions / max(shield.decisions, 1)
+        report["shielded"]["mean_action_change"] = float(np.mean(shield.changes)) if shield.changes else 0.0
         report["shielded"]["mode"] = args.mode
     text = json.dumps(report, indent=1)
     print(text)
