@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# The collision shield's results (issue 16): every command behind results/shield/, in order.
+#   bash results/shield/run.sh      (from the repository root, in the project's venv; ~1.5 h on the 2-core box)
+# The published run flew the Table 2 grids cell by cell (`--capture-distance C --pursuers N`, one process per
+# cell, two processes at a time) and seed 0's MAIDT grid whole; the episodes are the same either way.
+set -euo pipefail
+export OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1
+stage() {  # stage() KIND SEED -> the published stage folder of that kind and pipeline seed
+  for f in results/full_run/"$1"-*/stage.json; do
+    if python -c "import json,sys; sys.exit(json.load(open('$f'))['config']['seed'] != $2)"; then dirname "$f"; fi
+  done
+}
+out=runs/shield_table2
+# 1. Table 2 protocol (Fig. 6 starts, 5 m jitter, `avoid`, 100 episodes, protocol seed = pipeline seed),
+#    MAIDT and the SAC experts of the full run behind the shield
+for s in 0 1 2; do
+  mmots evaluate --quiet --shield --policy "dt:$(stage dt $s)/model" --seed $s --pipeline-seed $s \
+    --episodes 100 --workers 2 --out $out/dt_seed$s
+  mmots evaluate --quiet --shield --policy "sac:$(stage sac $s)/run" --seed $s --pipeline-seed $s \
+    --episodes 100 --workers 2 --out $out/sac_seed$s
+done
+python benchmarks/shield_tables.py --out results/shield/table2_shielded \
+  --unshielded results/full_run/eval-* --shielded $out/*_seed? \
+  --causes results/diagnostics/crash_causes.md \
+  --title "Table 2 protocol: shielded beside unshielded (3 pipeline seeds, 100 episodes per cell and seed)"
+
+# 2. Where nothing was tuned: random starts, the random layout of seed 1000, the `flee` evader, protocol seed
+#    1000; seed-0 models
+DT=$(stage dt 0)/model SAC=$(stage sac 0)/run
+python benchmarks/shield_untuned.py --out runs/shield_untuned/seed0 --seed 1000 --layout-seed 1000 \
+  --pipeline-seed 0 --episodes 20 --max-steps 600 --capture-distance 8 --pursuers 2,3,4 \
+  --policy dt=dt:$DT --policy dt+shield=shielded:dt:$DT --policy sac=sac:$SAC --policy sac+shield=shielded:sac:$SAC
+python benchmarks/shield_tables.py --out results/shield/untuned \
+  --unshielded runs/shield_untuned/seed0/{dt,sac} --shielded runs/shield_untuned/seed0/{dt,sac}+shield \
+  --title "Where nothing was tuned: random starts, a seeded random layout, the flee evader (seed-0 models)"
+
+# 3. What it costs and why it is built the way it is (development protocol seed 500, never used for a table)
+for mode in search backup; do
+  python benchmarks/shield_perf.py --policy dt:$DT --episodes 100 --seed 500 --mode $mode \
+    --out results/shield/perf_dt_$mode.json
+done
+python benchmarks/shield_blind_spots.py --policy dt:$DT --episodes 50 --seed 500 > results/shield/blind_spots.json
