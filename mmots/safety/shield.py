@@ -256,8 +256,8 @@ class Shielded(Policy):
         gap_now = dist - np.where(moving, self._reach(cfg.horizon_s + reach_age), 0.0)
         relevant = gap_now < cfg.required_m + own_reach + 1e-6
         near = relevant.any(axis=1)
-        finite = np.isfinite(out).all(axis=1)
-        ok_box = finite & (np.abs(out) <= 1.0).all(axis=1)
+        finite = np.asarray(np.isfinite(out).all(axis=1))
+        ok_box: np.ndarray = finite & (np.abs(out) <= 1.0).all(axis=1)
         rows = np.nonzero(near | ~ok_box)[0]
         if len(rows):
             # only the returns some path could reach (the rest cannot lower a margin); rows padded far away

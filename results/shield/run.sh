@@ -22,19 +22,24 @@ done
 python benchmarks/shield_tables.py --out results/shield/table2_shielded \
   --unshielded results/full_run/eval-* --shielded $out/*_seed? \
   --causes results/diagnostics/crash_causes.md \
-  --title "Table 2 protocol: shielded beside unshielded (3 pipeline seeds, 100 episodes per cell and seed)"
+  --title "Table 2 protocol: shielded beside unshielded (3 pipeline seeds, 100 episodes per cell and seed)" \
+  --caption "..."   # the caption of table2_shielded.md
 
 # 2. Where nothing was tuned: random starts, the random layout of seed 1000, the `flee` evader, protocol seed
-#    1000; seed-0 models
-DT=$(stage dt 0)/model SAC=$(stage sac 0)/run
-python benchmarks/shield_untuned.py --out runs/shield_untuned/seed0 --seed 1000 --layout-seed 1000 \
-  --pipeline-seed 0 --episodes 20 --max-steps 600 --capture-distance 8 --pursuers 2,3,4 \
-  --policy dt=dt:$DT --policy dt+shield=shielded:dt:$DT --policy sac=sac:$SAC --policy sac+shield=shielded:sac:$SAC
+#    1000 + pipeline seed; each seed's models; 8 m only and a 600-step limit (the CPU budget)
+U=runs/shield_untuned50
+for s in 0 1 2; do
+  D=$(stage dt $s)/model S=$(stage sac $s)/run
+  python benchmarks/shield_untuned.py --out $U/seed$s --seed $((1000 + s)) --layout-seed 1000 --pipeline-seed $s \
+    --episodes 50 --max-steps 600 --capture-distance 8 --pursuers 2,3,4 \
+    --policy dt=dt:$D --policy dt+shield=shielded:dt:$D --policy sac=sac:$S --policy sac+shield=shielded:sac:$S
+done
 python benchmarks/shield_tables.py --out results/shield/untuned \
-  --unshielded runs/shield_untuned/seed0/{dt,sac} --shielded runs/shield_untuned/seed0/{dt,sac}+shield \
-  --title "Where nothing was tuned: random starts, a seeded random layout, the flee evader (seed-0 models)"
+  --unshielded $U/seed{0,1,2}/dt $U/seed{0,1,2}/sac --shielded $U/seed{0,1,2}/dt+shield $U/seed{0,1,2}/sac+shield \
+  --title "Where nothing was tuned: ..." --caption "..."   # the title and caption of untuned.md
 
 # 3. What it costs and why it is built the way it is (development protocol seed 500, never used for a table)
+DT=$(stage dt 0)/model
 for mode in search backup; do
   python benchmarks/shield_perf.py --policy dt:$DT --episodes 100 --seed 500 --mode $mode \
     --out results/shield/perf_dt_$mode.json
