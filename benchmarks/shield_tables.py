@@ -3,7 +3,7 @@
 Reads saved grids (the folders ``mmots evaluate --out`` and ``benchmarks/shield_untuned.py`` write, or the
 committed ``results/full_run/eval-*``), keeps of every unshielded cell exactly the episodes its shielded twin
 was flown on, and writes
-``OUT.md`` and ``OUT.csv``: success (mean ± std over seeds), the pooled rates of episodes in which a
+``OUT.md``, ``OUT.csv`` and ``OUT_cells.csv`` (every per-seed cell behind them): success (mean ± std over seeds), the pooled rates of episodes in which a
 pursuer crashed (any, into a UAV, an obstacle, the wall) and the mean time to capture (over the captures
 of all seeds).
 
@@ -290,6 +290,13 @@ def main(argv: list[str] | None = None) -> int:
     w.writerow(csv_head())
     w.writerows(table)
     atomic_write_text(out.with_suffix(".csv"), buf.getvalue())
+    # every per-seed cell behind the table (shielded and the same episodes unshielded)
+    per_seed = unshielded + shielded
+    buf = io.StringIO()
+    w2 = csv.DictWriter(buf, fieldnames=list(per_seed[0]), lineterminator="\n")
+    w2.writeheader()
+    w2.writerows(per_seed)
+    atomic_write_text(out.parent / f"{out.name}_cells.csv", buf.getvalue())
     print("\n".join(text))
     return 0
 

@@ -264,3 +264,14 @@ def test_config_from_arena_copies_the_kinematics():
     cfg = ShieldConfig.from_arena(ArenaConfig(safe_distance=4.0, max_speed=5.0), margin_m=2.0)
     assert (cfg.safe_distance_m, cfg.max_speed_mps, cfg.margin_m, cfg.required_m) == (4.0, 5.0, 2.0, 6.0)
     assert ShieldConfig.from_arena() == ShieldConfig()
+
+
+def test_evaluate_shield_flag_flies_the_shielded_spec(tmp_path):
+    import json
+
+    from mmots.cli import main
+
+    args = ["evaluate", "--quiet", "--shield", "--policy", "hover", "--episodes", "1", "--max-steps", "5"]
+    args += ["--capture-distance", "8", "--pursuers", "2", "--out", str(tmp_path)]
+    assert main(args) == 0
+    assert json.loads((tmp_path / "cells.json").read_text())["policy"] == "hover+shield"
