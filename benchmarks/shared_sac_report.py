@@ -10,7 +10,7 @@ Inputs: each ``--shared-evals`` directory is an ``mmots evaluate --name shared_s
 ``cells.csv``); each ``--shared-runs`` directory a ``train-sac --sharing shared`` output (its
 ``episodes.csv`` and ``manifest.json``). The committed columns come from ``--cells`` (default
 ``results/cells.csv``: MAIDT, BC, the independent SAC experts, scripted) and the independent stage-1 curves
-from ``--independent-runs`` (default: the full run's ``results/full_run/sac-*/run``). Only the grid points
+from ``--independent-runs`` (default: the full run's ``results/models/sac-experts-seed*``). Only the grid points
 the shared learner was evaluated on (evader, start, pipeline seed) are tabulated, so every column
 is flown on the same seeded episodes. Writes ``table.md``, ``table.csv`` and
 ``fig4_shared_vs_independent.png`` into ``--out``; prints the table.
@@ -120,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cells", default=str(ROOT / "results" / "cells.csv"), help="committed cells.csv")
     p.add_argument(
         "--independent-runs",
-        default=",".join(str(d) for d in sorted((ROOT / "results" / "full_run").glob("sac-*/run"))),
-        help="comma-separated independent train-sac dirs (default: results/full_run/sac-*/run)",
+        default=",".join(str(d) for d in sorted((ROOT / "results" / "models").glob("sac-experts-seed*"))),
+        help="comma-separated independent train-sac dirs (default: results/models/sac-experts-seed*)",
     )
     p.add_argument("--out", required=True, help="output directory")
     args = p.parse_args(argv)

@@ -244,6 +244,7 @@ POLICY_KINDS.register("hover", "mmots.policy:HoverPolicy")
 POLICY_KINDS.register("sac", "mmots.marl.policy:SACExpertPolicy")
 POLICY_KINDS.register("dt", "mmots.dt.policy:DecisionTransformerPolicy")
 POLICY_KINDS.register("bc", "mmots.dt.policy:BCPolicy")
+POLICY_KINDS.register("shielded", "mmots.safety:Shielded")  # shielded:SPEC, the collision shield around SPEC
 
 # Registration order is the row order of the tables (the default protocol's ``avoid`` first).
 EVADER_BEHAVIOURS.register("avoid", "mmots.envs.behaviours:AvoidBehaviour")

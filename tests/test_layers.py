@@ -19,7 +19,7 @@ ROOT = Path(mmots.__file__).resolve().parent
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("mmots", "mmots.policy", "mmots.registry", "mmots._util", "mmots._fs", "mmots._lazy", "mmots._config"),
     ("mmots.envs",),
-    ("mmots.rollout",),
+    ("mmots.rollout", "mmots.safety"),
     ("mmots.marl", "mmots.data"),
     ("mmots.dt",),
     ("mmots.eval",),

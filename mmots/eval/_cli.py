@@ -43,7 +43,7 @@ class EvaluateArgs:
     rate per cell with its Wilson 95 % interval."""
 
     policy: str
-    """KIND[:PATH]: scripted, hover, random, sac:DIR, dt:DIR, bc:DIR"""
+    """KIND[:PATH]: scripted, hover, random, sac:DIR, dt:DIR, bc:DIR, shielded:SPEC (mmots.registry.POLICY_KINDS)"""
     capture_distance: tuple[float, ...] = (6.0, 7.0, 8.0)
     """capture distances of the grid (m)"""
     pursuers: tuple[int, ...] = (2, 3, 4)
@@ -58,6 +58,8 @@ class EvaluateArgs:
     """directory for cells.csv, outcomes.jsonl, table2.md/.csv"""
     quiet: bool = False
     """no progress bars"""
+    shield: bool = False
+    """fly the policy behind the decentralised collision shield (mmots.safety; as --policy shielded:SPEC)"""
     protocol: Annotated[Protocol, tyro.conf.arg(name="")] = Protocol()
     """the seeded episodes of every cell"""
 
@@ -92,8 +94,11 @@ def _evaluate(args: EvaluateArgs) -> int:
 
     grid = Grid(args.capture_distance, args.pursuers, args.protocol)
     name = args.name or args.policy.split(":", 1)[0]
+    spec = args.policy
+    if args.shield:  # the collision shield of mmots.safety around the policy (a spec: workers load it)
+        spec, name = f"shielded:{spec}", args.name or f"{name}+shield"
     result = evaluate_grid(
-        args.policy,
+        spec,
         grid,
         name=name,
         pipeline_seed=args.protocol.seed if args.pipeline_seed is None else args.pipeline_seed,
@@ -101,7 +106,7 @@ def _evaluate(args: EvaluateArgs) -> int:
         progress=not args.quiet,
     )
     rows = result.rows()
-    print(table2_markdown(rows, title=f"success rate (%) of {args.policy}"))
+    print(table2_markdown(rows, title=f"success rate (%) of {spec}"))
     if args.out:
         out = Path(args.out)
         result.save(out)
