@@ -19,16 +19,15 @@ from __future__ import annotations
 import statistics
 import time
 
-import torch
-
 
 def run(quick: bool = False) -> dict[str, float]:
     """Measure and return ``{metric: value}`` (see the module docstring)."""
+    from mmots._util import set_torch_threads
     from mmots.envs import pursuit_evasion_v0
     from mmots.marl import DEFAULT_SAC_KWARGS, MultiAgentSAC
     from mmots.marl.shared import SharedSAC
 
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     kw = {**DEFAULT_SAC_KWARGS, "learning_starts": 300, "buffer_size": 50_000}
     steps = 200 if quick else 1000
     rounds = 2 if quick else 5

@@ -24,10 +24,11 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.utils import set_random_seed
 
+from mmots._util import set_torch_threads
 from mmots.marl import MultiAgentSAC, _sb3
 from mmots.marl.manager import placeholder_env
 
-torch.set_num_threads(1)
+set_torch_threads(1)
 
 SEED = 7
 STEPS = 200

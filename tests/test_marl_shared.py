@@ -13,6 +13,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3 import SAC
 
+from mmots._util import set_torch_threads
 from mmots.envs import pursuit_evasion_v0
 from mmots.marl import TeamCallback, TrainSACConfig
 from mmots.marl._sb3 import update_count
@@ -29,7 +30,7 @@ from mmots.marl.shared import (
 from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
-torch.set_num_threads(1)
+set_torch_threads(1)
 
 TINY = {"learning_starts": 10, "batch_size": 16, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}}
 ARENA = {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "max_steps": 30}
