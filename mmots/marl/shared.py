@@ -87,7 +87,6 @@ from mmots.marl.callbacks import (
     TeamProgressBar,
     TeamTensorBoard,
     callback_key,
-    save_models,
 )
 from mmots.marl.checkpoint import (
     latest_checkpoint,
@@ -506,7 +505,7 @@ def train_shared_sac(
     ``learners``, ``fixed_policies`` and ``agent_sac`` must be unset (every pursuer learns, with one
     network); ``resume`` continues from the newest complete checkpoint to the same total budget.
     """
-    from mmots.marl.train import STOP_FILE, make_env
+    from mmots.marl.train import STOP_FILE, finish_run, make_env
 
     if config.learners is not None:
         raise ValueError(f"learners: a shared run trains every pursuer, got {config.learners!r}")
@@ -562,40 +561,12 @@ def train_shared_sac(
         callbacks=team,
         log_interval=config.log_interval,
     )
-    wall = run.wall_s
-    setup_s = time.perf_counter() - t0 - (wall - run.wall_offset_s)
-    save_models(
-        cast(MultiAgentSAC, run),
-        out / "final",
-        {"episode": run.num_episodes - 1, "num_timesteps": run.num_timesteps, "seed": run.seed},
-    )
-    manifest = {
-        "kind": "mmots.train-sac",
+    extra = {
         "sharing": "shared",
-        "status": "stopped" if stop_cb.stopped else "complete",
-        "config": "config.json",
-        "learners": list(run.learner_ids),
         "models": list(run.models),
-        "seed": run.seed,
-        "episodes": run.num_episodes,
-        "num_timesteps": run.num_timesteps,
         "transitions": run.num_timesteps * run.n,
         "sac_kwargs": json.loads(
             json.dumps(run.sac_kwargs, default=lambda o: getattr(o, "__name__", repr(o)))
         ),
-        "best": {
-            "dir": "best",
-            "episode": best_cb.best_episode,
-            "total_reward": best_cb.state_dict()["best_total_reward"],
-        },
-        "final": "final",
-        "episodes_csv": "episodes.csv",
-        "checkpoints": "checkpoints",
-        "tensorboard": "tensorboard",
-        "resumed_from": resumed_from,
-        "wall_s": round(wall, 2),
-        "wall_s_note": "training wall-clock (s) over all processes of the run (resumes included)",
-        "setup_s": round(setup_s, 2),
     }
-    atomic_write_json(out / "manifest.json", manifest)
-    return manifest
+    return finish_run(out, run, best_cb, stop_cb, resumed_from, t0, extra)

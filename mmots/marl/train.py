@@ -118,6 +118,24 @@ def train_sac(
         agent_callbacks=agent_callbacks,
         log_interval=config.log_interval,
     )
+    return finish_run(out, manager, best_cb, stop_cb, resumed_from, t0)
+
+
+def finish_run(
+    out: Path,
+    manager: Any,
+    best_cb: Any,
+    stop_cb: Any,
+    resumed_from: Any,
+    t0: float,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Save ``final/`` and write the run's ``manifest.json`` (last): what every stage-1 trainer ends with.
+
+    ``manager`` is a :class:`~mmots.marl.manager.MultiAgentSAC` or anything with its counters, ``models`` and
+    ``wall_s``/``wall_offset_s`` (the shared learner of :mod:`mmots.marl.shared`); ``t0`` the
+    ``time.perf_counter()`` at the start of the call (for ``setup_s``); ``extra`` more manifest keys.
+    """
     wall = manager.wall_s
     setup_s = time.perf_counter() - t0 - (wall - manager.wall_offset_s)
     save_models(
@@ -127,6 +145,7 @@ def train_sac(
     )
     manifest = {
         "kind": "mmots.train-sac",
+        **dict(extra or {}),
         "status": "stopped" if stop_cb.stopped else "complete",
         "config": "config.json",
         "learners": list(manager.learner_ids),
