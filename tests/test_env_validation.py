@@ -104,3 +104,63 @@ def test_a_bad_action_changes_nothing(env):
         env.step({"pursuer_0": np.zeros(2), "pursuer_1": np.array([np.nan, 0.0])})
     np.testing.assert_array_equal(env.world.pos, before)
     assert env.num_steps == 0
+
+
+def _pentagram(cx=100.0, cy=0.0, r=20.0):
+    return [
+        [
+            cx + r * math.cos(math.pi / 2 + 4 * math.pi * k / 5),
+            cy + r * math.sin(math.pi / 2 + 4 * math.pi * k / 5),
+        ]
+        for k in range(5)
+    ]
+
+
+@pytest.mark.parametrize(
+    "vertices,where",
+    [
+        (_pentagram(), "self-intersecting"),  # every turn has one sign: it passed the convexity check
+        ([[0, 0], [10, 0], [10, 10], [0, 10], [0, 0]], "repeated vertex [0, 0] (positions 0 and 4"),
+        ([[0, 0], [10, 0], [10, 0], [10, 10], [0, 10]], "repeated vertex [10, 0] (positions 1 and 2"),
+        ([[0, 0], [10, 0], [10, 10], [10, 0], [0, 10]], "repeated vertex [10, 0] (positions 1 and 3"),
+    ],
+)
+def test_stars_and_repeated_vertices_are_refused_at_construction(vertices, where):
+    with pytest.raises(ValueError, match=r"obstacles\[1\]\.vertices") as err:
+        ArenaConfig(
+            obstacles=[
+                {"type": "circle", "center": [-100.0, 0.0], "radius": 5.0},
+                {"type": "polygon", "vertices": vertices},
+            ]
+        )
+    assert where in str(err.value)
+
+
+def test_a_simple_convex_polygon_in_either_orientation_is_accepted():
+    square = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]
+    for vertices in (square, square[::-1]):
+        (o,) = ArenaConfig(obstacles=[{"type": "polygon", "vertices": vertices}]).obstacles
+        assert len(o["vertices"]) == 4
+
+
+@pytest.mark.parametrize(
+    "action,what",
+    [
+        (["0.5", "0.1"], "strings"),
+        (np.array(["0.5", "0.1"]), "strings"),
+        ([0.5 + 1j, 0.1], "complex numbers"),
+        (np.array([0.5, 0.1], dtype=np.complex128), "complex numbers"),
+        ([b"1", b"0"], "bytes"),
+    ],
+)
+def test_actions_that_are_not_real_numbers_are_refused(env, action, what):
+    before = env.world.pos.copy()
+    with pytest.raises(ValueError, match=rf"actions\['pursuer_1'\]: expected real numbers, got {what}"):
+        env.step({"pursuer_0": np.zeros(2, dtype=np.float32), "pursuer_1": action})
+    np.testing.assert_array_equal(env.world.pos, before)
+    assert env.num_steps == 0
+
+
+def test_integer_and_float_actions_of_any_width_are_accepted(env):
+    env.step({"pursuer_0": [1, 0], "pursuer_1": np.array([0.5, -0.5], dtype=np.float16)})
+    assert env.num_steps == 1

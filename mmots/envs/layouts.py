@@ -5,7 +5,8 @@ Layout names are registered in :data:`mmots.registry.OBSTACLE_LAYOUTS` as functi
 plus one registration.
 
 An obstacle is a dict, ``{"type": "circle", "center": [x, y], "radius": r}`` or
-``{"type": "polygon", "vertices": [[x, y], ...]}`` (convex, listed in either orientation), in metres with
+``{"type": "polygon", "vertices": [[x, y], ...]}`` (convex and simple, each corner once, in either
+orientation; a repeated vertex or a star is refused), in metres with
 the origin at the centre of the site. :func:`validate_obstacles` checks a user list;
 :func:`resolve_obstacles` turns a config's ``obstacles`` field into the list for one episode.
 """
@@ -59,6 +60,14 @@ def _normalise(o: Any, i: int) -> dict[str, Any]:
     if not isinstance(vs, Sequence) or len(vs) < 3 or not all(_finite_pair(v) for v in vs):
         raise ValueError(f"{where}.vertices: expected >= 3 finite [x, y] points, got {vs!r}")
     pts = np.asarray(vs, dtype=np.float64)
+    gaps = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+    same = np.argwhere(np.triu(gaps < 1e-9, k=1))
+    if len(same):
+        j, k = (int(x) for x in same[0])
+        raise ValueError(
+            f"{where}.vertices: repeated vertex {vs[j]!r} (positions {j} and {k}; list each corner once, "
+            f"without closing the ring): {vs!r}"
+        )
     area2 = float(np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1]))
     if abs(area2) < 1e-9:
         raise ValueError(f"{where}.vertices: the polygon has zero area: {vs!r}")
@@ -67,8 +76,42 @@ def _normalise(o: Any, i: int) -> dict[str, Any]:
     e = np.roll(pts, -1, axis=0) - pts
     cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
     if np.any(cross < -1e-9):
+        if _edges_cross(pts):
+            raise ValueError(f"{where}.vertices: the polygon is self-intersecting (two edges cross): {vs!r}")
         raise ValueError(f"{where}.vertices: the polygon must be convex (split it into convex parts): {vs!r}")
+    # every turn has one sign; a simple convex polygon turns once around (2 pi), a star (pentagram) twice
+    dot = e[:, 0] * np.roll(e, -1, axis=0)[:, 0] + e[:, 1] * np.roll(e, -1, axis=0)[:, 1]
+    turning = float(np.sum(np.arctan2(cross, dot)))
+    if abs(turning) > 2 * math.pi * (1 + 1e-6):
+        raise ValueError(
+            f"{where}.vertices: the polygon is self-intersecting (it winds {abs(turning) / (2 * math.pi):.0f} "
+            f"times around, as a star does): {vs!r}"
+        )
     return {"type": "polygon", "vertices": [[float(x), float(y)] for x, y in pts]}
+
+
+def _edges_cross(pts: np.ndarray) -> bool:
+    """Whether two non-adjacent edges of the closed polygon ``pts`` intersect (error path only: O(n^2))."""
+    n = len(pts)
+
+    def orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+    for i in range(n):
+        a, b = pts[i], pts[(i + 1) % n]
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue  # adjacent through the closing edge
+            c, d = pts[j], pts[(j + 1) % n]
+            d1, d2, d3, d4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+            if d1 * d2 <= 0 and d3 * d4 <= 0 and not (d1 == d2 == 0 and d3 == d4 == 0):
+                return True
+            if d1 == d2 == d3 == d4 == 0:  # collinear: overlapping projections
+                lo, hi = sorted((float(np.dot(a, b - a)), float(np.dot(b, b - a))))
+                p, q = sorted((float(np.dot(c, b - a)), float(np.dot(d, b - a))))
+                if max(lo, p) <= min(hi, q):
+                    return True
+    return False
 
 
 def bounding_box(o: Mapping[str, Any]) -> tuple[float, float, float, float]:

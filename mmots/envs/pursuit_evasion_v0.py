@@ -309,6 +309,22 @@ class PursuitEvasionEnv(ParallelEnv):
         return [(float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi))) for p in pts]
 
     # -- step ----------------------------------------------------------------------------------------
+    def _refuse_action_types(self, rows: list[int], vals: list[Any]) -> None:
+        """Raise for the first action that is not real numbers (strings, complex); ragged ones pass on.
+
+        Booleans are numbers to numpy (0/1) and are accepted as such, alone or mixed with floats alike.
+        """
+        for r, v in zip(rows, vals):
+            try:
+                kind = np.asarray(v).dtype.kind
+            except (ValueError, TypeError):
+                continue  # ragged: the shape check names it
+            if kind not in "fiubO":
+                what = {"U": "strings", "S": "bytes", "c": "complex numbers"}.get(kind, repr(kind))
+                raise ValueError(
+                    f"actions[{self.possible_agents[r]!r}]: expected real numbers, got {what}: {v!r}"
+                )
+
     def _actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         """Validate and clip the step's actions into ``[M, 2]``; fly the evaders that were left out."""
         if not isinstance(actions, Mapping):
@@ -323,12 +339,20 @@ class PursuitEvasionEnv(ParallelEnv):
                 rows.append(i)
                 vals.append(v)
         try:
-            arr = np.array(vals, dtype=np.float64).reshape(len(vals), -1)
-        except (ValueError, TypeError):
+            arr = np.asarray(vals)
+            if arr.dtype.kind not in "fiub":  # strings, complex, ragged lists: named per agent below
+                self._refuse_action_types(rows, vals)
+            arr = np.asarray(arr, dtype=np.float64).reshape(len(vals), -1)
+        except (ValueError, TypeError) as e:
+            if str(e).startswith("actions["):
+                raise
             arr = np.zeros((0, 0))
         if arr.shape != (len(vals), 2):
             for r, v in zip(rows, vals):
-                shape = np.shape(v)
+                try:
+                    shape = np.shape(v)
+                except ValueError:
+                    shape = "a ragged sequence"
                 if shape != (2,):
                     raise ValueError(
                         f"actions[{self.possible_agents[r]!r}]: expected shape (2,), got {shape}"
