@@ -314,3 +314,89 @@ def atomic_dir(
     finally:
         if staged.path.exists():
             shutil.rmtree(staged.path, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------------------------ output dirs
+#: the marker a command writes into an output directory it claims: ``{"kind": "mmots.<command>"}``
+OUTPUT_MARKER = ".mmots-output.json"
+
+
+def output_kind(path: str | os.PathLike[str]) -> str | None:
+    """The kind (``"mmots.train-sac"``, ...) recorded in a directory's :data:`OUTPUT_MARKER`, or ``None``."""
+    try:
+        data = json.loads((Path(path) / OUTPUT_MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    kind = data.get("kind") if isinstance(data, dict) else None
+    return kind if isinstance(kind, str) else None
+
+
+def claim_output_dir(
+    path: str | os.PathLike[str],
+    kind: str,
+    owned: Iterable[str],
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    legacy: Any = None,
+    option: str = "out",
+    flags: tuple[str, ...] = ("--resume", "--overwrite"),
+) -> str:
+    """Check and claim ``path`` as the output directory of a command of ``kind``, before any work.
+
+    The one rule of every writer: no command deletes or overwrites what it did not write.
+
+    - a missing path or an empty directory is claimed (``"fresh"``);
+    - a path that is not a directory (or lies under a file) is refused;
+    - a non-empty directory that is not a run of ``kind`` is refused (its marker names another kind, or it has
+      none and ``legacy(path)``, a predicate recognising outputs written before the marker, is not true);
+    - a run of ``kind`` needs ``resume`` (``"resume"``: the caller continues it; nothing is removed) or
+      ``overwrite`` (``"overwrite"``: the entries named in ``owned`` are deleted, and only them; refused when
+      the directory holds any other entry, listed in the message).
+
+    ``owned`` are the top-level names the writer creates (files or folders); the marker and the temporaries
+    of owned names (:func:`temp_sibling`) are owned too. ``flags`` name the options of the refusal message.
+    Raises ``ValueError`` naming ``option`` and the path. Returns ``"fresh"``, ``"resume"`` or ``"overwrite"``.
+    """
+    path = Path(path)
+    owned = set(owned) | {OUTPUT_MARKER}
+    where = f"{option}: {str(path)!r}"
+    for parent in (path, *path.parents):
+        if parent.exists() or parent.is_symlink():
+            if parent != path and not parent.is_dir():
+                raise ValueError(f"{where} lies under {str(parent)!r}, which is not a directory")
+            break
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{where} is an existing file, not a directory; choose another {option}")
+    entries = sorted(p.name for p in path.iterdir()) if path.is_dir() else []
+    if not entries:
+        state = "fresh"
+    else:
+        found = output_kind(path)
+        ours = found == kind or (found is None and legacy is not None and bool(legacy(path)))
+        if not ours:
+            what = f"an output of {found}" if found else "not an mmots output directory"
+            raise ValueError(
+                f"{where} is not empty and is {what}; refusing to write into it (choose another {option})"
+            )
+        if resume:
+            state = "resume"
+        elif overwrite:
+            temps = [_temp_pattern(path / name) for name in owned]
+            foreign = [e for e in entries if e not in owned and not any(t.match(e) for t in temps)]
+            if foreign:
+                raise ValueError(
+                    f"{where} holds files this command did not write ({', '.join(foreign)}); "
+                    "refusing to overwrite it (move them or choose another " + option + ")"
+                )
+            for e in entries:
+                _remove(path / e)
+            state = "overwrite"
+        else:
+            raise ValueError(
+                f"{where} already holds a {kind} output; pass {' or '.join(flags)} or another {option}"
+            )
+    path.mkdir(parents=True, exist_ok=True)
+    if output_kind(path) != kind:
+        atomic_write_json(path / OUTPUT_MARKER, {"kind": kind})
+    return state

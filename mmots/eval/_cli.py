@@ -55,7 +55,10 @@ class EvaluateArgs:
     name: str | None = None
     """column name in the table (default: the policy kind)"""
     out: str | None = None
-    """directory for cells.csv, outcomes.jsonl, table2.md/.csv"""
+    """directory for cells.csv, outcomes.jsonl, table2.md/.csv (checked before the episodes run: a file or a
+    non-empty directory that is not an evaluate output is refused)"""
+    overwrite: bool = False
+    """replace the evaluate output in --out (deletes only what evaluate wrote; refused if it holds other files)"""
     quiet: bool = False
     """no progress bars"""
     shield: bool = False
@@ -86,7 +89,37 @@ def main(command: str, argv: list[str]) -> int:
     return _reproduce(argv)
 
 
+#: the kind of an ``evaluate --out`` directory and the names it writes (``--overwrite`` deletes only these)
+EVALUATE_KIND = "mmots.evaluate"
+EVALUATE_OWNED = (
+    "cells.json",
+    "cells.csv",
+    "outcomes.jsonl",
+    "sample_episodes.pkl",
+    "table2.md",
+    "table2.csv",
+    "fig8_success_rate.png",
+)
+
+
+def _legacy_evaluate_dir(path: Path) -> bool:
+    """An evaluate output written before the output marker: only its own files, ``cells.json`` among them."""
+    names = {p.name for p in path.iterdir()}
+    return "cells.json" in names and names <= set(EVALUATE_OWNED)
+
+
 def _evaluate(args: EvaluateArgs) -> int:
+    if args.out:  # before any episode runs
+        from mmots._fs import claim_output_dir
+
+        claim_output_dir(
+            args.out,
+            EVALUATE_KIND,
+            EVALUATE_OWNED,
+            overwrite=args.overwrite,
+            legacy=_legacy_evaluate_dir,
+            flags=("--overwrite",),
+        )
     if args.quiet:
         _quiet_libraries()
     from mmots.eval.grid import Grid, evaluate_grid

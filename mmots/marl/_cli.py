@@ -26,7 +26,10 @@ class TrainSACArgs:
     config: Annotated[str | None, tyro.conf.arg(metavar="FILE")] = None
     """JSON, TOML or YAML: ArenaConfig fields, SAC kwargs and run settings (the defaults of the options below)"""
     resume: bool = False
-    """continue from the newest complete checkpoint in DIR"""
+    """continue the run in DIR from its newest complete checkpoint (the configuration must be the saved
+    config.json's but for the budget)"""
+    overwrite: bool = False
+    """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     sharing: Literal["independent", "shared"] = "independent"
     """independent: one SAC per pursuer (MAISAC, the paper's); shared: one SAC for every pursuer through
     SuperSuit (mmots.marl.shared)"""
@@ -54,8 +57,8 @@ def main(command: str, argv: list[str]) -> int:
     if args.sharing == "shared":  # one SAC for all pursuers (mmots.marl.shared)
         from mmots.marl.shared import train_shared_sac
 
-        manifest = train_shared_sac(args.run, args.out, resume=args.resume)
+        manifest = train_shared_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
     else:
-        manifest = train_sac(args.run, args.out, resume=args.resume)
+        manifest = train_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
     print(json.dumps({k: manifest[k] for k in ("episodes", "num_timesteps", "best", "wall_s")}, indent=1))
     return 0

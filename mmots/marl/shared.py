@@ -499,13 +499,14 @@ def train_shared_sac(
     resume: bool = False,
     extra_callbacks: Sequence[TeamCallback] = (),
     env: Any | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """:func:`mmots.marl.train_sac` with one shared SAC: the same ``out_dir`` layout and manifest.
 
     ``learners``, ``fixed_policies`` and ``agent_sac`` must be unset (every pursuer learns, with one
     network); ``resume`` continues from the newest complete checkpoint to the same total budget.
     """
-    from mmots.marl.train import STOP_FILE, finish_run, make_env
+    from mmots.marl.train import STOP_FILE, finish_run, make_env, prepare_out_dir
 
     if config.learners is not None:
         raise ValueError(f"learners: a shared run trains every pursuer, got {config.learners!r}")
@@ -517,11 +518,7 @@ def train_shared_sac(
         raise ValueError(f"agent_sac: one shared network has no per-agent settings, got {config.agent_sac!r}")
     out = Path(out_dir)
     ckroot = out / "checkpoints"
-    if not resume and list_checkpoints(ckroot):
-        raise ValueError(
-            f"out: {str(out)!r} already holds a run; pass resume=True (--resume) or another --out"
-        )
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out_dir(config, out, resume, overwrite)  # the rules of train_sac's out_dir
     (out / STOP_FILE).unlink(missing_ok=True)
     set_torch_threads(config.torch_threads)
     t0 = time.perf_counter()

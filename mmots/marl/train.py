@@ -14,6 +14,7 @@ Layout of ``out_dir``::
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import time
@@ -23,7 +24,7 @@ from typing import Any
 
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from mmots._fs import atomic_write_json
+from mmots._fs import atomic_write_json, claim_output_dir
 from mmots._util import set_torch_threads
 from mmots.marl.callbacks import (
     BestPolicyCallback,
@@ -44,6 +45,78 @@ log = logging.getLogger(__name__)
 #: ``touch DIR/STOP`` ends a running ``train-sac`` cleanly at the next episode end (removed on resume)
 STOP_FILE = "STOP"
 
+#: the kind of a ``train-sac`` output directory (its marker and ``manifest.json`` say so)
+KIND = "mmots.train-sac"
+#: the top-level names a run writes: ``--overwrite`` deletes these and nothing else
+OWNED = (
+    "config.json",
+    "manifest.json",
+    "episodes.csv",
+    "best",
+    "final",
+    "checkpoints",
+    "tensorboard",
+    STOP_FILE,
+)
+#: the fields a resumed run may change: its budget (a resume continues to the new total) and display
+RESUMABLE_CHANGES = ("episodes", "timesteps", "progress_bar")
+
+
+def _legacy_run(path: Path) -> bool:
+    """A run written before the output marker: its manifest says so, or it has checkpoints and a config."""
+    try:
+        if json.loads((path / "manifest.json").read_text()).get("kind") == KIND:
+            return True
+    except (OSError, ValueError, AttributeError):
+        pass
+    return (path / "checkpoints").is_dir() and (path / "config.json").is_file()
+
+
+def _differences(saved: Any, new: Any, prefix: str = "") -> list[str]:
+    """Dotted names of the fields where two JSON configurations differ (``arena.capture_distance``)."""
+    if isinstance(saved, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for k in sorted(set(saved) | set(new), key=str):
+            if k not in saved or k not in new:
+                out.append(f"{prefix}{k}")
+            else:
+                out.extend(_differences(saved[k], new[k], f"{prefix}{k}."))
+        return out
+    return [] if saved == new else [prefix.rstrip(".")]
+
+
+def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: bool) -> str:
+    """Claim ``out`` for a stage-1 run before any work (:func:`mmots._fs.claim_output_dir`).
+
+    A non-empty directory that is not a ``train-sac`` run is refused; an existing run needs ``resume`` or
+    ``overwrite`` (which deletes only :data:`OWNED`, refusing a directory with other files), and ``resume``
+    refuses a configuration that differs from the saved ``config.json`` in anything but
+    :data:`RESUMABLE_CHANGES`, naming the field. Returns ``"fresh"``, ``"resume"`` or ``"overwrite"``.
+    """
+    if resume and overwrite:
+        raise ValueError("overwrite: give resume or overwrite, not both")
+    state = claim_output_dir(out, KIND, OWNED, resume=resume, overwrite=overwrite, legacy=_legacy_run)
+    saved_path = out / "config.json"
+    if state == "resume" and saved_path.is_file():
+        try:
+            saved = json.loads(saved_path.read_text())
+        except ValueError as e:
+            raise ValueError(f"resume: {str(saved_path)!r} is not valid JSON ({e})") from e
+        new = config.to_dict()
+        if isinstance(saved, dict):
+            for k in RESUMABLE_CHANGES:
+                saved.pop(k, None)
+                new.pop(k, None)
+        changed = _differences(saved, new)
+        if changed:
+            name = changed[0]
+            raise ValueError(
+                f"{name}: differs from the run's saved {str(saved_path)!r} "
+                f"(changed: {', '.join(changed)}); a resumed run may change only its budget "
+                "(episodes/timesteps); use another --out or --overwrite"
+            )
+    return state
+
 
 def make_env(config: TrainSACConfig) -> Any:
     """The PettingZoo env of a run."""
@@ -59,20 +132,18 @@ def train_sac(
     agent_callbacks: Mapping[str, MaybeCallback] | None = None,
     extra_callbacks: Sequence[TeamCallback] = (),
     env: Any | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Run (or, with ``resume``, continue) stage 1 into ``out_dir``; returns the final manifest.
 
     ``resume`` continues from the newest complete checkpoint under ``out_dir/checkpoints`` to the
-    same total budget; with no checkpoint at all it starts fresh. A fresh run refuses an ``out_dir``
-    that already holds checkpoints. ``env`` overrides the environment built from ``config.arena``.
+    same total budget; with no checkpoint at all it starts fresh. ``out_dir`` is checked first
+    (:func:`prepare_out_dir`): a fresh run refuses a directory that holds a run (``overwrite`` replaces it)
+    or anything else. ``env`` overrides the environment built from ``config.arena``.
     """
     out = Path(out_dir)
     ckroot = out / "checkpoints"
-    if not resume and list_checkpoints(ckroot):
-        raise ValueError(
-            f"out: {str(out)!r} already holds a run; pass resume=True (--resume) or another --out"
-        )
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out_dir(config, out, resume, overwrite)
     (out / STOP_FILE).unlink(missing_ok=True)
     set_torch_threads(config.torch_threads)
     t0 = time.perf_counter()

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from mmots._config import Lax, NonNegativeInt, PositiveFloat, PositiveInt, config, from_mapping, overrides
-from mmots._fs import atomic_write_json, atomic_write_text
+from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir
 from mmots._util import library_versions, one_thread_per_worker, set_torch_threads
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
@@ -376,6 +376,26 @@ def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
 #: the evaluation stage (the training stages are in :data:`mmots.registry.PIPELINE_STAGES`)
 EVAL_STAGE = "eval"
 
+#: the kind of a ``reproduce`` output directory and the top-level names it writes
+REPRODUCE_KIND = "mmots.reproduce"
+REPRODUCE_OWNED = (
+    "stages",
+    "table2.md",
+    "table2.csv",
+    "cells.csv",
+    "run.json",
+    "fig4_sac_returns.png",
+    "fig5_dt_loss.png",
+    "fig6_trajectory.png",
+    "fig7_per_uav_returns.png",
+    "fig8_success_rate.png",
+)
+
+
+def _legacy_reproduce_dir(path: Path) -> bool:
+    """A reproduce output written before the output marker: it has the stage cache ``stages/``."""
+    return (path / "stages").is_dir()
+
 
 # --------------------------------------------------------------------------------------------- the run
 @dataclass
@@ -464,15 +484,19 @@ def reproduce(
     runs its seeds in ``profile.workers`` processes; the evaluation runs grid by grid with its cells in
     ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
     ``bc``, ``eval``, or any registered stage), e.g. in tests (with ``workers=1``: a replacement need not be
-    picklable).
+    picklable). ``out_dir`` is checked first (:func:`mmots._fs.claim_output_dir`): it must be missing,
+    empty, or an earlier ``reproduce`` output (which is resumed).
     """
     prof = get_profile(profile) if isinstance(profile, str) else profile
     evaluated = list(dict.fromkeys((*prof.policies, *(prof.extra_policies if prof.extra_evaders else ()))))
     needed = needed_stages(evaluated)
     fns: dict[str, StageFn] = {s: PIPELINE_STAGES.get(s).function() for s in needed}
     fns = {**fns, EVAL_STAGE: stage_eval, **(stages or {})}
-    set_torch_threads(prof.torch_threads)
     out = Path(out_dir)
+    # before any work: a file, or a non-empty directory that is not a reproduce run, is refused; an earlier
+    # run of this command is resumed (its stage cache), never deleted
+    claim_output_dir(out, REPRODUCE_KIND, REPRODUCE_OWNED, resume=True, legacy=_legacy_reproduce_dir)
+    set_torch_threads(prof.torch_threads)
     root = out / "stages"
     t_start = time.perf_counter()
     runs: list[StageRun] = []
