@@ -394,7 +394,7 @@ def claim_output_dir(
             state = "overwrite"
         else:
             raise ValueError(
-                f"{where} already holds a {kind} output; pass {' or '.join(flags)} or another {option}"
+                f"{where} already holds a run of {kind}; pass {' or '.join(flags)} (or choose another {option})"
             )
     path.mkdir(parents=True, exist_ok=True)
     if output_kind(path) != kind:

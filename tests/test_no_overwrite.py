@@ -67,7 +67,7 @@ def test_an_own_output_needs_a_flag_and_overwrite_deletes_only_what_it_wrote(tmp
     (d / "table.csv").write_text("old")
     (d / "models").mkdir()
     (d / "models" / "m.bin").write_bytes(b"0")
-    with pytest.raises(ValueError, match="already holds a mmots.x output; pass --resume or --overwrite"):
+    with pytest.raises(ValueError, match="already holds a run of mmots.x; pass --resume or --overwrite"):
         _fs.claim_output_dir(d, "mmots.x", ("table.csv", "models"))
     assert _fs.claim_output_dir(d, "mmots.x", ("table.csv", "models"), resume=True) == "resume"
     assert (d / "table.csv").read_text() == "old"  # resuming removes nothing

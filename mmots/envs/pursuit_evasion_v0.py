@@ -350,7 +350,7 @@ class PursuitEvasionEnv(ParallelEnv):
         if arr.shape != (len(vals), 2):
             for r, v in zip(rows, vals):
                 try:
-                    shape = np.shape(v)
+                    shape: Any = np.shape(v)
                 except ValueError:
                     shape = "a ragged sequence"
                 if shape != (2,):

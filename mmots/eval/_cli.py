@@ -99,6 +99,7 @@ EVALUATE_OWNED = (
     "table2.md",
     "table2.csv",
     "fig8_success_rate.png",
+    "cells",  # the per-cell checkpoints docs/CONTRACTS.md promises
 )
 
 

@@ -10,6 +10,7 @@ Layout of ``out_dir``::
     checkpoints/epNNNNNN/  whole-team checkpoints (models, replay buffers, RNG states, counters)
     tensorboard/<agent_id>/ and tensorboard/team/
     manifest.json          written last: status, budget, counts, best, wall-clock
+    .mmots-output.json     the output marker ``{"kind": "mmots.train-sac"}`` (:func:`prepare_out_dir`)
 """
 
 from __future__ import annotations
