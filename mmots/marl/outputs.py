@@ -10,7 +10,7 @@
     RUN/manifest.json           the run's manifest (written last)
 
 A *policy set* (``best/``, ``final/``, a checkpoint) holds ``<agent_id>.zip`` per learner and
-``manifest.json``; ``sac:DIR`` (:class:`mmots.marl.policy.SACPolicy`) flies any of them.
+``manifest.json``; ``sac:DIR`` (:class:`mmots.marl.policy.SACExpertPolicy`) flies any of them.
 """
 
 from __future__ import annotations
