@@ -107,6 +107,27 @@ def tree_sha256(root: str | os.PathLike[str], exclude: Iterable[str] = ()) -> di
     return out
 
 
+# ------------------------------------------------------------------------------------------------ what a directory is
+def describe_dir(path: str | os.PathLike[str]) -> str:
+    """A phrase for error messages saying what ``path`` is, from its manifest's ``kind`` or ``format``.
+
+    ``"a 'mmots.train-sac' directory"``, ``"a 'mmots-dataset' directory"``, ``"a directory with no mmots
+    manifest"``, ``"not a directory"`` or ``"missing"``: so that a loader pointed at the wrong kind of
+    directory can say what it found as well as what it expected. Reads only ``manifest.json`` (JSON).
+    """
+    p = Path(path)
+    if not p.exists():
+        return "missing"
+    if not p.is_dir():
+        return "not a directory"
+    try:
+        manifest = json.loads((p / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return "a directory with no mmots manifest"
+    kind = manifest.get("kind") or manifest.get("format") if isinstance(manifest, dict) else None
+    return f"a {kind!r} directory" if isinstance(kind, str) else "a directory with no mmots manifest"
+
+
 # ------------------------------------------------------------------------------------------------ temporaries
 def pid_alive(pid: int) -> bool:
     """Whether a process with this id exists (tells a killed writer's leftovers from a live one's)."""

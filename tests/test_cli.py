@@ -3,6 +3,7 @@
 import dataclasses
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -64,3 +65,82 @@ def test_bad_input_gives_an_error_naming_the_field_and_exit_code_2(tmp_path, cap
     assert "n_pursuers" in err and "Traceback" not in err
     assert main(["evaluate", "--policy", "scripted", "--episodes", "many"]) == 2
     assert "--episodes" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ user errors: one line, no traceback
+RESULTS = Path(__file__).parents[1] / "results"
+SAC_RUN, MAIDT, BC = (RESULTS / "models" / n for n in ("sac-experts-seed0", "maidt-seed0", "bc-seed0"))
+
+
+def _one_line_error(capsys, argv, *expected):
+    """``mmots ARGV`` returns 2 and writes one stderr line that starts with ``mmots CMD: error:`` once."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and err.count("error:") == 1, err
+    assert lines[0].startswith(f"mmots {argv[0]}: error: "), err
+    for text in expected:
+        assert text in lines[0], (text, err)
+    return lines[0]
+
+
+def test_dataset_info_on_a_missing_directory_names_the_path(tmp_path, capsys):
+    _one_line_error(
+        capsys, ["dataset-info", str(tmp_path / "nope")], str(tmp_path / "nope"), "does not exist"
+    )
+
+
+@pytest.mark.parametrize("kind", ["dt", "bc"])
+def test_a_dt_or_bc_policy_pointed_at_a_sac_run_says_what_the_directory_is(kind, capsys):
+    _one_line_error(
+        capsys,
+        ["evaluate", "--policy", f"{kind}:{SAC_RUN}", "--episodes", "1"],
+        str(SAC_RUN),
+        "'mmots.train-sac' directory",
+        "expected a DT/BC model directory",
+    )
+
+
+def test_a_dt_policy_pointed_at_a_dataset_says_it_is_a_dataset(capsys):
+    ds = RESULTS / "datasets" / "seed0"
+    _one_line_error(capsys, ["evaluate", "--policy", f"dt:{ds}"], "'mmots-dataset' directory")
+
+
+def test_a_sac_policy_pointed_at_a_dt_model_says_what_the_directory_is(capsys):
+    _one_line_error(
+        capsys,
+        ["evaluate", "--policy", f"sac:{MAIDT}", "--episodes", "1"],
+        str(MAIDT),
+        "'mmots-maidt' directory",
+        "expected a stage-1 SAC run",
+    )
+
+
+@pytest.mark.parametrize(
+    ("kind", "model", "found", "hint"),
+    [("bc", MAIDT, "MAIDT", "'dt:'"), ("dt", BC, "behaviour-cloning", "'bc:'")],
+)
+def test_dt_and_bc_swapped_name_the_model_and_the_right_kind(kind, model, found, hint, capsys):
+    _one_line_error(
+        capsys, ["evaluate", "--policy", f"{kind}:{model}", "--episodes", "1"], str(model), found, hint
+    )
+
+
+def test_demo_with_an_output_path_that_cannot_be_a_directory(capsys):
+    _one_line_error(capsys, ["demo", "--out", "/dev/null/x"], "out:", "'/dev/null/x'")
+
+
+def test_an_unknown_policy_kind_lists_the_known_kinds(capsys):
+    from mmots.registry import POLICY_KINDS
+
+    line = _one_line_error(capsys, ["evaluate", "--policy", "foo"], "'foo'")
+    for name in POLICY_KINDS.names():
+        assert name in line
+
+
+def test_train_dt_shows_dataset_and_out_as_required(capsys):
+    assert main(["train-dt", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--dataset DS dataset directory written by mmots collection (required)" in text
+    assert "--out M model directory to write (replaced atomically) (required)" in text

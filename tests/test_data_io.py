@@ -172,7 +172,7 @@ def test_directory_without_manifest_is_refused_as_incomplete(tmp_path):
 
 
 def test_missing_directory_raises_file_not_found(tmp_path):
-    with pytest.raises(FileNotFoundError, match="does not exist"):
+    with pytest.raises(IntegrityError, match="does not exist"):
         load_dataset(tmp_path / "nope")
 
 
@@ -231,7 +231,7 @@ def test_overwrite_without_atomic_exchange_falls_back_to_two_renames(tmp_path, m
 def test_missing_dataset_after_an_interrupted_fallback_swap_points_to_the_backup(tmp_path):
     _save(tmp_path / "ds")
     (tmp_path / "ds").rename(tmp_path / ".ds.old-999999-abcd")  # killed between the two renames
-    with pytest.raises(FileNotFoundError, match=r"previous dataset at '\.ds\.old-999999-abcd'"):
+    with pytest.raises(IntegrityError, match=r"previous dataset at '\.ds\.old-999999-abcd'"):
         load_dataset(tmp_path / "ds")
 
 

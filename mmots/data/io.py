@@ -139,14 +139,15 @@ def save_dataset(
 
 
 def read_manifest(path: str | Path) -> dict[str, Any]:
-    """The parsed ``manifest.json`` of a dataset directory; :class:`IntegrityError` if missing or unreadable."""
+    """The parsed ``manifest.json`` of a dataset directory; :class:`IntegrityError` (a ``ValueError``, so the CLI
+    prints one line) if the directory is missing, is not a dataset, or its manifest is unreadable."""
     path = Path(path)
     if not path.exists():
         leftovers = (
             sorted(p.name for p in path.parent.glob(f".{path.name}.old-*")) if path.parent.exists() else []
         )
         hint = f"; an interrupted save left the previous dataset at {leftovers[0]!r}" if leftovers else ""
-        raise FileNotFoundError(f"dataset: {str(path)!r} does not exist{hint}")
+        raise IntegrityError(f"dataset: {str(path)!r} does not exist{hint}")
     if not path.is_dir():
         raise IntegrityError(f"dataset: {str(path)!r} is not a directory")
     mpath = path / MANIFEST

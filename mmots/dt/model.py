@@ -15,6 +15,7 @@ makes transformers warn on every load.
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 from transformers import DecisionTransformerConfig, DecisionTransformerModel
 
+from mmots._fs import describe_dir
 from mmots.dt.config import DTConfig
 from mmots.policy import ACT_DIM, OBS_DIM
 
@@ -127,11 +129,24 @@ def model_meta(model: DecisionTransformerModel) -> ModelMeta:
     return ModelMeta.from_dict(d)
 
 
+def _model_type(path: Path) -> str | None:
+    """``config.json``'s ``model_type`` (``None`` when there is no readable one): tells a DT/BC model from a
+    SAC run, whose ``config.json`` is its training configuration."""
+    try:
+        config = json.loads((path / "config.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return config.get("model_type") if isinstance(config, dict) else None
+
+
 def load_model(path: str | Path, device: str | torch.device = "cpu") -> DecisionTransformerModel:
     """Load a saved model directory in eval mode, checking that it carries our metadata and sizes."""
     path = Path(path)
-    if not (path / "config.json").is_file():
-        raise ValueError(f"model: {str(path)!r} is not a saved model directory (no config.json)")
+    if _model_type(path) != "decision_transformer":
+        raise ValueError(
+            f"model: {str(path)!r} is {describe_dir(path)}; expected a DT/BC model directory written by "
+            "train-dt/train-bc (a config.json with model_type 'decision_transformer')"
+        )
     from transformers.utils import logging as hf_logging
 
     # A tiny local model: transformers' per-load "Loading weights" bar would only clutter every worker's output.

@@ -47,10 +47,13 @@ class DecisionTransformerPolicy(Policy):
     ):
         meta = model_meta(model)
         if meta.return_conditioned != self.return_conditioned:
+            found = "a MAIDT" if meta.return_conditioned else "a behaviour-cloning"
+            expected = "a MAIDT" if self.return_conditioned else "a behaviour-cloning"
             other = "DecisionTransformerPolicy ('dt:')" if meta.return_conditioned else "BCPolicy ('bc:')"
+            where = getattr(model, "name_or_path", "") or "model"
             raise ValueError(
-                f"model: return_conditioned={meta.return_conditioned} does not fit {type(self).__name__}; "
-                f"load it with {other}"
+                f"model: {str(where)!r} is {found} model (return_conditioned={meta.return_conditioned}); "
+                f"{type(self).__name__} expects {expected} model; load it with {other}"
             )
         if target_return is not None and not np.isfinite(target_return):
             raise ValueError(f"target_return: must be finite, got {target_return!r}")

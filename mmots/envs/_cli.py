@@ -44,7 +44,10 @@ def run_demo(args: DemoArgs) -> int:
 
     cfg = args.arena
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:  # checked before the episode is flown, so a bad --out costs nothing
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"out: cannot create the directory {str(out)!r} ({e.strerror or e})") from e
     (rec,) = run_episodes(cfg, load_policy("scripted"), [args.seed])
     png = plot_trajectories(
         cfg,

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 
+from mmots._fs import describe_dir
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
@@ -40,7 +41,10 @@ def resolve_policy_dir(path: str | os.PathLike) -> Path:
         return p
     if (p / "best").is_dir():
         return resolve_policy_dir(p / "best")
-    raise ValueError(f"path: {str(p)!r} holds no <agent_id>.zip policies (nor a best/ folder)")
+    raise ValueError(
+        f"path: {str(p)!r} is {describe_dir(p)} with no <agent_id>.zip policies (nor a best/ folder); "
+        "expected a stage-1 SAC run written by train-sac"
+    )
 
 
 class SACExpertPolicy(Policy):
