@@ -3,11 +3,12 @@
 This module imports nothing of the project; every stage imports it. Decisions:
 
 - **A file** is written to a temporary sibling ``.NAME.tmp-PID-XXXXXXXX`` (plus ``NAME``'s suffix; the same directory, so that the
-  rename is atomic on POSIX), flushed and fsync'd, then renamed over ``NAME`` (``os.replace``). A failure at
+  rename is atomic on POSIX), flushed and fsync'd, given the user's mode ``0o666 & ~umask`` (:func:`file_mode`;
+  a writer may have made it 0600), then renamed over ``NAME`` (``os.replace``). A failure at
   any point removes the temporary and leaves the previous ``NAME`` as it was.
-- **A directory** is built in a temporary sibling ``.NAME.tmp-PID-XXXXXXXX``; every file in it is fsync'd,
-  its manifest is written last (its presence marks a complete directory) and the directory is then swapped
-  into place: on Linux by exchanging the two paths atomically (``renameat2(RENAME_EXCHANGE)``, through
+- **A directory** is built in a temporary sibling ``.NAME.tmp-PID-XXXXXXXX``; every file in it gets the
+  same mode and is fsync'd, its manifest is written last (its presence marks a complete directory) and the
+  directory is then swapped into place: on Linux by exchanging the two paths atomically (``renameat2(RENAME_EXCHANGE)``, through
   ``ctypes``: Python has no binding), elsewhere, or where the filesystem refuses, by two renames (the
   previous directory is moved to ``.NAME.old-PID-XXXXXXXX`` and the new one renamed to ``NAME``). ``NAME``
   is therefore always either the complete previous directory or the complete new one, never a half; in the
@@ -27,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import functools
 import hashlib
 import json
 import os
@@ -210,6 +212,26 @@ def _fsync_tree(root: Path) -> None:
     _fsync_dir(root)
 
 
+@functools.cache
+def file_mode() -> int:
+    """The mode of every file this module commits: ``0o666 & ~umask``, as ``open()`` would create it.
+
+    Writers that ``atomic_file`` hands a name to may create it more restrictively (``tempfile.mkstemp``
+    uses 0600), so the mode is set explicitly before the rename. The umask is read once, from
+    ``/proc/self/status`` where Linux gives it; elsewhere by the ``os.umask`` set-and-restore, which is
+    process-wide and so could race with a thread creating files: done once, it races at most once.
+    """
+    umask: int | None = None
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                umask = int(line.split()[1], 8)
+    if umask is None:
+        umask = os.umask(0o022)
+        os.umask(umask)
+    return 0o666 & ~umask
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary sibling of ``path`` to write; on success it is fsync'd and renamed over ``path``.
@@ -227,6 +249,7 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[Path]:
             os.fsync(fd)
         finally:
             os.close(fd)
+        os.chmod(tmp, file_mode())  # whatever the writer created it with (mkstemp: 0600)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -328,6 +351,9 @@ def atomic_dir(
         yield staged
         if staged.manifest is None:
             raise ValueError(f"atomic_dir: no manifest was set for {str(path)!r}; nothing was committed")
+        for p in staged.path.rglob("*"):  # the user's mode, whichever library wrote the file
+            if p.is_file() and not p.is_symlink():
+                os.chmod(p, file_mode())
         _fsync_tree(staged.path)
         atomic_write_json(staged.path / manifest_name, staged.manifest, allow_nan=allow_nan)
         _fsync_dir(staged.path)

@@ -199,3 +199,49 @@ def test_a_directory_build_clears_the_temporaries_of_a_killed_build(tmp_path):
     (leftover / "weights.bin").write_text("half")
     _build(tmp_path / "model", "x")
     assert [p.name for p in tmp_path.iterdir()] == ["model"]
+
+
+@pytest.fixture
+def umask():
+    """``umask(0o022)``: set the process umask for one test (and drop the cached file mode), restored after."""
+    saved = os.umask(0o022)
+    os.umask(saved)
+
+    def set_umask(value: int) -> None:
+        os.umask(value)
+        _fs.file_mode.cache_clear()
+
+    yield set_umask
+    os.umask(saved)
+    _fs.file_mode.cache_clear()
+
+
+def _mode(path: Path) -> int:
+    return path.stat().st_mode & 0o777
+
+
+@pytest.mark.parametrize(("mask", "expected"), [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_files_are_written_with_the_users_umask(tmp_path, umask, mask, expected):
+    umask(mask)
+    assert _mode(_fs.atomic_write_text(tmp_path / "a.txt", "x")) == expected
+    assert _mode(_fs.atomic_write_json(tmp_path / "a.json", {"a": 1})) == expected
+
+
+def test_a_writer_that_creates_its_file_0600_still_commits_the_umask_mode(tmp_path, umask):
+    umask(0o022)
+    with _fs.atomic_file(tmp_path / "fig.png") as tmp:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)  # as tempfile.mkstemp does
+        os.write(fd, b"png")
+        os.close(fd)
+    assert _mode(tmp_path / "fig.png") == 0o644
+
+
+def test_the_files_of_a_directory_are_committed_with_the_umask_mode(tmp_path, umask):
+    umask(0o022)
+    with _fs.atomic_dir(tmp_path / "d") as d:
+        (d.path / "sub").mkdir()
+        (d.path / "sub" / "w.bin").write_bytes(b"w")
+        os.chmod(d.path / "sub" / "w.bin", 0o600)
+        d.manifest = {"ok": True}
+    assert _mode(tmp_path / "d" / "sub" / "w.bin") == 0o644
+    assert _mode(tmp_path / "d" / _fs.MANIFEST) == 0o644
