@@ -1,12 +1,16 @@
-"""Small helpers shared by the stages: library versions for manifests and the one place torch threads are set."""
+"""Small helpers shared by the stages: library versions for manifests, the one place torch threads are set,
+and progress that suits both a terminal and a log file."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import platform
+import sys
+import time
 from collections.abc import Iterator
 from importlib import metadata
+from typing import Any, TextIO
 
 #: the libraries whose versions shape every artefact (written into manifests and run.json)
 LIBRARIES = (
@@ -71,3 +75,54 @@ def one_thread_per_worker() -> None:
     would thrash two cores). It takes effect because a worker imports torch only after it runs, if at all."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+
+
+# ------------------------------------------------------------------------------------------------ progress
+class LineProgress:
+    """Progress for a stream that is not a terminal (a log file, a pipe, CI): plain lines, a bounded number.
+
+    ``update`` writes ``DESC: DONE/TOTAL UNITs[, POSTFIX], ELAPSED s`` when the count reaches the next of
+    ``max_lines`` evenly spaced steps, and always at the last; so a log holds at most ``max_lines`` lines
+    however many updates there are (a tqdm bar redrawn into a file writes one per refresh). The methods are
+    the part of tqdm's interface the stages use.
+    """
+
+    def __init__(self, total: int, desc: str, unit: str, file: TextIO, max_lines: int = 20) -> None:
+        self.total, self.desc, self.unit, self.file = max(int(total), 0), desc, unit, file
+        self.n = 0
+        self._every = max(1, -(-self.total // max(1, max_lines)))  # ceil(total / max_lines)
+        self._postfix = ""
+        self._t0 = time.perf_counter()
+
+    def update(self, n: int = 1) -> None:
+        before, self.n = self.n, self.n + n
+        if n and (self.n // self._every > before // self._every or self.n == self.total):
+            postfix = f", {self._postfix}" if self._postfix else ""
+            elapsed = time.perf_counter() - self._t0
+            line = f"{self.desc}: {self.n}/{self.total} {self.unit}s{postfix}, {elapsed:.0f} s\n"
+            self.file.write(line)
+            self.file.flush()
+
+    def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
+        self._postfix = s
+
+    def close(self) -> None:
+        pass
+
+
+def progress_bar(
+    total: int, desc: str, *, unit: str, enabled: bool = True, file: TextIO | None = None, max_lines: int = 20
+) -> Any:
+    """A tqdm bar on a terminal, :class:`LineProgress` lines anywhere else, nothing when not ``enabled``.
+
+    ``file`` is the stream (default ``sys.stderr``, where tqdm writes).
+    """
+    from tqdm.auto import tqdm
+
+    stream = sys.stderr if file is None else file
+    if not enabled:
+        return tqdm(total=total, disable=True)
+    isatty = getattr(stream, "isatty", None)
+    if callable(isatty) and isatty():
+        return tqdm(total=total, desc=desc, unit=unit, file=stream, leave=False, dynamic_ncols=True)
+    return LineProgress(total, desc, unit, stream, max_lines)

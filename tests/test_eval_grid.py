@@ -1,10 +1,12 @@
 """Specifications of the evaluation protocol and grid (mmots.eval.protocol, mmots.eval.grid)."""
 
+import io
 import json
 
 import numpy as np
 import pytest
 
+from mmots._util import LineProgress
 from mmots.envs import FIG6_EVADER, FIG6_PURSUERS
 from mmots.eval.grid import Grid, GridResult, evaluate_grid
 from mmots.eval.protocol import Protocol
@@ -166,3 +168,22 @@ def test_interrupted_grid_resumes_cell_by_cell_from_its_checkpoints(tmp_path):
     result = evaluate_grid(resumed, grid, progress=False, checkpoint_dir=tmp_path)
     assert resumed.resets == 1  # only the 8 m cell ran again
     assert [(c.capture_distance_m, c.metrics.episodes) for c in result.cells] == [(6.0, 2), (8.0, 2)]
+
+
+def test_grid_progress_to_a_log_file_is_one_line_per_cell_naming_policy_evader_and_seed():
+    stream = io.StringIO()  # not a terminal: plain lines, no bar redraws
+    grid = Grid((6.0, 8.0), (2, 3), Protocol(episodes=2, max_steps=3, evader="flee"))
+    evaluate_grid("scripted", grid, pipeline_seed=7, progress=True, progress_file=stream)
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == len(grid.cells) and "\r" not in stream.getvalue()
+    assert all(line.startswith("eval scripted vs flee, seed 7: ") for line in lines)
+    assert "4/4 cells" in lines[-1] and "1/4 cells" in lines[0] and "pursuers:" in lines[0]
+
+
+def test_line_progress_writes_a_bounded_number_of_lines_however_many_updates():
+    stream = io.StringIO()
+    bar = LineProgress(10_000, "train", "step", stream, max_lines=20)
+    for _ in range(10_000):
+        bar.update(1)
+    lines = stream.getvalue().splitlines()
+    assert len(lines) <= 20 and lines[-1].startswith("train: 10000/10000 steps")

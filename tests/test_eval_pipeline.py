@@ -164,3 +164,18 @@ def test_seeds_of_a_training_phase_run_in_parallel_processes_and_are_cached(tmp_
     assert not any(r.cached for r in runs)
     again = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
     assert all(r.cached for r in again) and [r.root for r in again] == [r.root for r in runs]
+
+
+def test_the_pipeline_logs_stages_done_out_of_total_and_names_each_grid(tmp_path):
+    lines = []
+    reproduce(_tiny(), tmp_path, stages=Stages().mapping(), progress=False, log=lines.append)
+    done = [line for line in lines if "stages done" in line]
+    assert len(done) == 4 + 5  # sac, data, dt, bc; four avoid grids and one flee grid
+    assert done[0].startswith("reproduce: 1/9 stages done (sac seed 0: ") and done[-1].startswith(
+        "reproduce: 9/9 stages done"
+    )
+    assert any(line.startswith("eval dt vs flee, seed 0: running (eval-") for line in lines)
+    assert any("(eval scripted vs avoid, seed 0: " in line for line in done)
+    lines.clear()
+    reproduce(_tiny(), tmp_path, stages=Stages().mapping(), progress=False, log=lines.append)
+    assert "reproduce: 9/9 stages done (eval dt vs flee, seed 0: cached)" in lines

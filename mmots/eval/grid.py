@@ -23,10 +23,10 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, TextIO, cast
 
 from mmots._fs import atomic_write_bytes, atomic_write_json, atomic_write_text
-from mmots._util import one_thread_per_worker
+from mmots._util import one_thread_per_worker, progress_bar
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol
@@ -253,6 +253,7 @@ def evaluate_grid(
     pipeline_seed: int = 0,
     workers: int = 1,
     progress: bool = True,
+    progress_file: TextIO | None = None,
     sample_cells: Sequence[tuple[float, int]] = (FIGURE_CELL,),
     torch_threads: int | None = 1,
     checkpoint_dir: str | Path | None = None,
@@ -266,6 +267,8 @@ def evaluate_grid(
     small model's per-step forward pass is much slower with 2 threads than with 1 on a 2-core machine
     (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there
     and an interrupted grid run again with the same arguments only runs the cells it had not finished.
+    ``progress`` shows cells done/total under :func:`grid_label` on ``progress_file`` (default stderr): a
+    bar on a terminal, one line per cell elsewhere (:func:`mmots._util.progress_bar`).
     """
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
@@ -281,14 +284,21 @@ def evaluate_grid(
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
     done = _load_cells(ckpt, ident) if ckpt is not None else {}
     todo = [c for c in grid.cells if c not in done]
-    bar = _progress(len(grid.cells), f"eval {key}", progress)
-    bar.update(len(done))
+    label = grid_label(key, grid, pipeline_seed)
+    bar = progress_bar(len(grid.cells), label, unit="cell", enabled=progress, file=progress_file)
+    if done:
+        bar.set_postfix_str(f"{len(done)} resumed")
+        bar.update(len(done))
 
     def finish(res: CellResult) -> None:
         done[(res.capture_distance_m, res.n_pursuers)] = res
         if ckpt is not None:
             name = f"cell_{res.capture_distance_m:g}m_{res.n_pursuers}p.pkl"
             atomic_write_bytes(ckpt / name, pickle.dumps({"ident": ident, "cell": res}))
+        m = res.metrics
+        bar.set_postfix_str(
+            f"last {res.capture_distance_m:g} m x {res.n_pursuers} pursuers: {m.success_rate:.0%} success"
+        )
         bar.update(1)
 
     if workers > 1 and isinstance(policy, str) and len(todo) > 1:
@@ -322,10 +332,9 @@ def _load_cells(ckpt: Path, ident: dict[str, Any]) -> dict[tuple[float, int], Ce
     return out
 
 
-def _progress(total: int, desc: str, enabled: bool) -> Any:
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, unit="cell", disable=not enabled or None, leave=False)
+def grid_label(policy: str, grid: Grid, pipeline_seed: int) -> str:
+    """What a grid's progress is called: ``eval dt vs avoid, seed 0`` (policy, evader, pipeline seed)."""
+    return f"eval {policy} vs {grid.protocol.evader}, seed {pipeline_seed}"
 
 
 __all__ = [

@@ -34,7 +34,7 @@ import platform
 import subprocess
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -46,7 +46,7 @@ from mmots._util import library_versions, one_thread_per_worker, set_torch_threa
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
 from mmots.envs.config import ArenaOverrides
-from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid
+from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid, grid_label
 from mmots.eval.protocol import Protocol
 from mmots.eval.tables import policy_label, write_table2
 from mmots.marl.config import TrainSACConfig
@@ -395,6 +395,8 @@ class _Job:
     name: str
     config: dict[str, Any]
     inputs: dict[str, str]
+    label: str = ""
+    """what log lines call it (``dt seed 0``, ``eval dt vs avoid, seed 0``); not part of the key"""
 
 
 def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
@@ -407,10 +409,10 @@ def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
     return config
 
 
-def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun]) -> _Job:
+def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun], label: str = "") -> _Job:
     # The cache key holds the inputs' keys; the function gets their paths (which move with OUT).
     keyed = {**config, "inputs": {k: r.key for k, r in inputs.items()}}
-    return _Job(name, keyed, {k: str(r.artefact) for k, r in inputs.items()})
+    return _Job(name, keyed, {k: str(r.artefact) for k, r in inputs.items()}, label or name)
 
 
 def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log: Any) -> StageRun:
@@ -419,7 +421,7 @@ def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log:
     def call(cfg: Mapping[str, Any], work: Path) -> Any:
         return fn({**cfg, "inputs": job.inputs, **extras}, work)
 
-    return run_stage(root, job.name, job.config, call, log=log)
+    return run_stage(root, job.name, job.config, call, log=log, label=job.label or None)
 
 
 def _run_phase(
@@ -429,13 +431,19 @@ def _run_phase(
     extras: Mapping[str, Any],
     workers: int,
     log: Any,
+    on_done: Callable[[_Job, StageRun], None] | None = None,
 ) -> list[StageRun]:
-    """Run independent jobs (e.g. stage 1 of every seed), in ``workers`` processes when more than one is due."""
+    """Run independent jobs (e.g. stage 1 of every seed), in ``workers`` processes when more than one is due.
+
+    ``on_done(job, run)`` is called in this process as each job finishes (cached ones first).
+    """
     done = {i: r for i, j in enumerate(jobs) if (r := load_stage(root, j.name, j.config)) is not None}
     pending = [i for i in range(len(jobs)) if i not in done]
-    if log:
-        for r in done.values():
-            log(f"{r.name}: cached ({r.root.name})")
+    for i, r in done.items():
+        if log:
+            log(f"{jobs[i].label or r.name}: cached ({r.root.name})")
+        if on_done:
+            on_done(jobs[i], r)
     if workers > 1 and len(pending) > 1:
         # Independent seeds train in parallel processes: one torch thread each beats two threads in one.
         ctx = get_context("spawn")
@@ -443,10 +451,16 @@ def _run_phase(
             min(workers, len(pending)), mp_context=ctx, initializer=one_thread_per_worker
         ) as ex:
             quiet = {**extras, "progress": False}  # bars of parallel workers would interleave
-            futures = {i: ex.submit(_run_job, root, jobs[i], fns[jobs[i].name], quiet, log) for i in pending}
-            done.update({i: f.result() for i, f in futures.items()})
+            futures = {ex.submit(_run_job, root, jobs[i], fns[jobs[i].name], quiet, log): i for i in pending}
+            for fut in as_completed(futures):
+                done[futures[fut]] = fut.result()
+                if on_done:
+                    on_done(jobs[futures[fut]], done[futures[fut]])
     else:
-        done.update({i: _run_job(root, jobs[i], fns[jobs[i].name], extras, log) for i in pending})
+        for i in pending:
+            done[i] = _run_job(root, jobs[i], fns[jobs[i].name], extras, log)
+            if on_done:
+                on_done(jobs[i], done[i])
     return [done[i] for i in range(len(jobs))]
 
 
@@ -477,34 +491,50 @@ def reproduce(
     t_start = time.perf_counter()
     runs: list[StageRun] = []
     extras = {"progress": progress}
-
-    def phase(jobs: Sequence[_Job], workers: int = prof.workers, **more: Any) -> list[StageRun]:
-        done = _run_phase(root, jobs, fns, {**extras, **more}, workers, log)
-        runs.extend(done)
-        return done
-
-    trained: dict[int, dict[str, StageRun]] = {seed: {} for seed in prof.seeds}
-    # One phase per level of the stage graph (sac; data; dt and bc), the seeds of a phase side by side.
-    for level in stage_levels(needed):
-        pairs = [(s, k) for s in prof.seeds for k in level]
-        jobs = [
-            _job(k, stage_config(prof, k, s), {i: trained[s][i] for i in PIPELINE_STAGES.get(k).inputs})
-            for s, k in pairs
-        ]
-        for (s, k), r in zip(pairs, phase(jobs)):
-            trained[s][k] = r
-
+    levels = stage_levels(needed)
     evals = [
         (s, evader, policy)
         for s in prof.seeds
         for evader in ("avoid", *prof.extra_evaders)
         for policy in (prof.policies if evader == "avoid" else prof.extra_policies)
     ]
+    total = len(prof.seeds) * sum(len(level) for level in levels) + len(evals)
+    finished = 0
+
+    def count(job: _Job, run: StageRun) -> None:  # the pipeline's own progress: stages done/total
+        nonlocal finished
+        finished += 1
+        if log:
+            how = "cached" if run.cached else f"{run.seconds:.0f} s"
+            log(f"reproduce: {finished}/{total} stages done ({job.label}: {how})")
+
+    def phase(jobs: Sequence[_Job], workers: int = prof.workers, **more: Any) -> list[StageRun]:
+        done = _run_phase(root, jobs, fns, {**extras, **more}, workers, log, on_done=count)
+        runs.extend(done)
+        return done
+
+    trained: dict[int, dict[str, StageRun]] = {seed: {} for seed in prof.seeds}
+    # One phase per level of the stage graph (sac; data; dt and bc), the seeds of a phase side by side.
+    for level in levels:
+        pairs = [(s, k) for s in prof.seeds for k in level]
+        jobs = [
+            _job(
+                k,
+                stage_config(prof, k, s),
+                {i: trained[s][i] for i in PIPELINE_STAGES.get(k).inputs},
+                label=f"{k} seed {s}",
+            )
+            for s, k in pairs
+        ]
+        for (s, k), r in zip(pairs, phase(jobs)):
+            trained[s][k] = r
+
     jobs = [
         _job(
             EVAL_STAGE,
             {"seed": s, "policy": policy, "grid": prof.grid(s, evader).to_dict()},
             {stage: trained[s][stage]} if (stage := PIPELINE_POLICIES.get(policy).stage) else {},
+            label=grid_label(policy, prof.grid(s, evader), s),
         )
         for s, evader, policy in evals
     ]

@@ -64,21 +64,24 @@ def run_stage(
     fn: StageFn,
     *,
     log: Callable[[str], None] | None = None,
+    label: str | None = None,
 ) -> StageRun:
     """Run stage ``name`` with ``config`` unless its finished artefact exists; return where it is.
 
-    ``config`` must be JSON-serialisable: it is the cache key and is saved in ``stage.json``.
+    ``config`` must be JSON-serialisable: it is the cache key and is saved in ``stage.json``. ``label``
+    names the stage in ``log`` lines (``eval dt vs avoid, seed 0``; default ``name``); it is not hashed.
     """
+    label = label or name
     done = load_stage(root, name, config)
     if done is not None:
         if log:
-            log(f"{name}: cached ({done.root.name})")
+            log(f"{label}: cached ({done.root.name})")
         return done
     key, final = stage_dir(root, name, config)
     work = final.with_name(final.name + ".partial")
     work.mkdir(parents=True, exist_ok=True)
     if log:
-        log(f"{name}: running ({final.name})")
+        log(f"{label}: running ({final.name})")
     t0 = time.perf_counter()
     out = fn(config, work)
     seconds = time.perf_counter() - t0
