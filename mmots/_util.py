@@ -87,9 +87,11 @@ class LineProgress:
     the part of tqdm's interface the stages use.
     """
 
-    def __init__(self, total: int, desc: str, unit: str, file: TextIO, max_lines: int = 20) -> None:
+    def __init__(
+        self, total: int, desc: str, unit: str, file: TextIO, max_lines: int = 20, initial: int = 0
+    ) -> None:
         self.total, self.desc, self.unit, self.file = max(int(total), 0), desc, unit, file
-        self.n = 0
+        self.n = int(initial)
         self._every = max(1, -(-self.total // max(1, max_lines)))  # ceil(total / max_lines)
         self._postfix = ""
         self._t0 = time.perf_counter()
@@ -106,23 +108,37 @@ class LineProgress:
     def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
         self._postfix = s
 
+    def set_postfix(self, refresh: bool = True, **values: Any) -> None:
+        self._postfix = ", ".join(f"{k}={v}" for k, v in values.items())
+
     def close(self) -> None:
         pass
 
 
 def progress_bar(
-    total: int, desc: str, *, unit: str, enabled: bool = True, file: TextIO | None = None, max_lines: int = 20
+    total: int,
+    desc: str,
+    *,
+    unit: str,
+    enabled: bool = True,
+    file: TextIO | None = None,
+    max_lines: int = 20,
+    initial: int = 0,
+    leave: bool = False,
 ) -> Any:
     """A tqdm bar on a terminal, :class:`LineProgress` lines anywhere else, nothing when not ``enabled``.
 
-    ``file`` is the stream (default ``sys.stderr``, where tqdm writes).
+    ``file`` is the stream (default ``sys.stderr``, where tqdm writes); ``initial`` the count already done
+    (a resumed run).
     """
     from tqdm.auto import tqdm
 
     stream = sys.stderr if file is None else file
     if not enabled:
-        return tqdm(total=total, disable=True)
+        return tqdm(total=total, initial=initial, disable=True)
     isatty = getattr(stream, "isatty", None)
     if callable(isatty) and isatty():
-        return tqdm(total=total, desc=desc, unit=unit, file=stream, leave=False, dynamic_ncols=True)
-    return LineProgress(total, desc, unit, stream, max_lines)
+        return tqdm(
+            total=total, initial=initial, desc=desc, unit=unit, file=stream, leave=leave, dynamic_ncols=True
+        )
+    return LineProgress(total, desc, unit, stream, max_lines, initial=initial)

@@ -297,3 +297,9 @@ def test_full_length_paper_setting_episodes_round_trip(tmp_path):
     ds = load_dataset(tmp_path / "ds")
     assert content_sha256(ds) == m["content_sha256"]
     assert m["max_return"] > 0
+
+
+def test_collection_progress_in_a_log_file_is_one_line_per_batch_at_most(capsys):
+    collect(_cfg(episodes=4, batch_episodes=1, tiers=("random",)), progress=True)  # stderr: not a terminal
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("collect")]
+    assert len(lines) == 4 and lines[-1].startswith("collect: 4/4 episodes, tier=random, steps_per_s=")

@@ -391,3 +391,13 @@ def test_report_plots_the_seed_curves_and_check_flies_a_saved_team(tmp_path):
     team.save(tmp_path / "best")
     (flight,) = check_flight(tmp_path / "best", [7], arena={"max_steps": 25})
     assert flight["length"] <= 25 and set(flight["captures"]) == {"pursuer_0", "pursuer_1"}
+
+
+def test_training_progress_in_a_log_file_is_a_bounded_number_of_plain_lines(capsys):
+    from mmots.marl import TeamProgressBar
+
+    team = MultiAgentSAC(make_env(), sac_kwargs={**TINY, "train_freq": (5, "step")}, seed=1)
+    team.learn(total_timesteps=200, callbacks=[TeamProgressBar(200)])  # pytest's stderr is no terminal
+    lines = capsys.readouterr().err.splitlines()
+    assert 1 <= len(lines) <= 20 and "\r" not in "".join(lines)
+    assert lines[-1].startswith("train-sac: 200/200 steps, ") and "best=" in lines[-1]

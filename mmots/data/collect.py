@@ -41,7 +41,7 @@ import datasets
 import numpy as np
 
 from mmots._fs import tree_sha256
-from mmots._util import torch_threads
+from mmots._util import progress_bar, torch_threads
 from mmots.data.config import CollectConfig, parse_tier
 from mmots.data.io import check_out_path, save_dataset
 from mmots.data.schema import make_row, rows_to_dataset
@@ -219,10 +219,8 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
     seeds = [collection_seed(config.seed, k) for k in range(config.episodes)]
 
     bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=config.episodes * len(tiers), unit="episode", desc="collect", dynamic_ncols=True)
+    if progress:  # a bar on a terminal, at most 20 plain lines in a log file
+        bar = progress_bar(config.episodes * len(tiers), "collect", unit="episode", leave=True)
     rows: list[dict[str, Any]] = []
     policies: dict[str, Any] = {}
     joint_steps = 0

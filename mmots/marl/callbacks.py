@@ -17,13 +17,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mmots._fs import atomic_dir, atomic_write_text
+from mmots._util import progress_bar
 from mmots.marl.checkpoint import save_checkpoint
 from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
 from mmots.marl.normalize import normalization_of, write_normalization
 
 if TYPE_CHECKING:  # pragma: no cover
     from stable_baselines3.common.logger import Logger
-    from tqdm.auto import tqdm
 
 BEST_MANIFEST = "manifest.json"
 
@@ -235,21 +235,21 @@ class TeamTensorBoard(TeamCallback):
 
 
 class TeamProgressBar(TeamCallback):
-    """A tqdm progress bar over joint steps (``unit="step"``) or episodes (``unit="episode"``)."""
+    """Progress over joint steps (``unit="step"``) or episodes (``unit="episode"``): a tqdm bar on a terminal,
+    at most 20 plain lines in a log file."""
 
     def __init__(self, total: int, unit: str = "step", disable: bool = False):
         if unit not in ("step", "episode"):
             raise ValueError(f"unit: expected 'step' or 'episode', got {unit!r}")
         self.total, self.unit, self.disable = total, unit, disable
-        self.bar: tqdm | None = None
+        self.bar: Any = None  # a tqdm bar or mmots._util.LineProgress
         self.best = float("-inf")
 
     def on_training_start(self) -> None:
-        from tqdm.auto import tqdm
-
         done = self.manager.num_timesteps if self.unit == "step" else self.manager.num_episodes
-        self.bar = tqdm(
-            total=self.total, initial=done, unit=self.unit, disable=self.disable, dynamic_ncols=True
+        # a bar on a terminal, at most 20 plain lines in a log file (mmots._util.progress_bar)
+        self.bar = progress_bar(
+            self.total, "train-sac", unit=self.unit, enabled=not self.disable, initial=done, leave=True
         )
 
     def on_step(self) -> bool:
