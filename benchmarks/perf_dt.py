@@ -63,7 +63,7 @@ def _trainer(config: DTConfig, source, workdir: Path, callbacks=()):
     _, collator, train_ends, eval_ends, meta = prepare(source, config)
     set_seed(config.seed)
     model = build_model(config, meta)
-    args = training_arguments(config, workdir, progress=False)
+    args = training_arguments(config, workdir)
     trainer = DTTrainer(
         model=model,
         args=args,

@@ -81,7 +81,7 @@ def one_thread_per_worker() -> None:
 class LineProgress:
     """Progress for a stream that is not a terminal (a log file, a pipe, CI): plain lines, a bounded number.
 
-    ``update`` writes ``DESC: DONE/TOTAL UNITs[, POSTFIX], ELAPSED s`` when the count reaches the next of
+    ``update`` writes ``DESC: DONE/TOTAL UNITs[, POSTFIX], ELAPSED s (RATE UNITs/s, ETA S s)`` when the count reaches the next of
     ``max_lines`` evenly spaced steps, and always at the last; so a log holds at most ``max_lines`` lines
     however many updates there are (a tqdm bar redrawn into a file writes one per refresh). The methods are
     the part of tqdm's interface the stages use.
@@ -91,7 +91,7 @@ class LineProgress:
         self, total: int, desc: str, unit: str, file: TextIO, max_lines: int = 20, initial: int = 0
     ) -> None:
         self.total, self.desc, self.unit, self.file = max(int(total), 0), desc, unit, file
-        self.n = int(initial)
+        self.n = self._initial = int(initial)
         self._every = max(1, -(-self.total // max(1, max_lines)))  # ceil(total / max_lines)
         self._postfix = ""
         self._t0 = time.perf_counter()
@@ -101,7 +101,12 @@ class LineProgress:
         if n and (self.n // self._every > before // self._every or self.n == self.total):
             postfix = f", {self._postfix}" if self._postfix else ""
             elapsed = time.perf_counter() - self._t0
-            line = f"{self.desc}: {self.n}/{self.total} {self.unit}s{postfix}, {elapsed:.0f} s\n"
+            rate = (self.n - self._initial) / elapsed if elapsed > 0 else 0.0
+            eta = f", ETA {(self.total - self.n) / rate:.0f} s" if rate > 0 and self.n < self.total else ""
+            line = (
+                f"{self.desc}: {self.n}/{self.total} {self.unit}s{postfix}, {elapsed:.0f} s"
+                f" ({rate:.3g} {self.unit}s/s{eta})\n"
+            )
             self.file.write(line)
             self.file.flush()
 

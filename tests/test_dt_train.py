@@ -216,3 +216,15 @@ def test_work_directory_of_other_settings_is_not_resumed(data, tmp_path):
         train_dt(table, tmp_path / "m", cfg, progress=False, callbacks=[Crash()], **stats)
     r = train_dt(table, tmp_path / "m", cfg.replace(learning_rate=2e-4), progress=False, **stats)
     assert json.loads((r.path / "manifest.json").read_text())["resumed_from_step"] is None
+
+
+def test_training_progress_in_a_log_file_is_bounded_lines_with_loss_rate_and_eta(data, tmp_path, capsys):
+    table, stats = data
+    capsys.readouterr()
+    cfg = TINY.replace(max_steps=60, eval_steps=30, logging_steps=5)
+    train_bc(table, tmp_path / "bc", cfg, progress=True, **stats)  # pytest's stderr is not a terminal
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("train-bc: ")]
+    assert 1 <= len(lines) <= 20 and "\r" not in err and "{'loss'" not in err
+    assert "steps/s" in lines[0] and "ETA" in lines[0] and "loss=" in lines[-1]
+    assert lines[-1].startswith("train-bc: 60/60 steps")

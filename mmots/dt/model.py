@@ -14,8 +14,10 @@ makes transformers warn on every load.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -129,6 +131,21 @@ def model_meta(model: DecisionTransformerModel) -> ModelMeta:
     return ModelMeta.from_dict(d)
 
 
+@contextlib.contextmanager
+def hf_progress_bars_off() -> Iterator[None]:
+    """transformers' own progress bars ("Loading weights", "Writing model shards") off inside the block: for a
+    model of a few MB they only add redraws to every log; restored after."""
+    from transformers.utils import logging as hf_logging
+
+    bar_was_on = hf_logging.is_progress_bar_enabled()
+    hf_logging.disable_progress_bar()
+    try:
+        yield
+    finally:
+        if bar_was_on:
+            hf_logging.enable_progress_bar()
+
+
 def _model_type(path: Path) -> str | None:
     """``config.json``'s ``model_type`` (``None`` when there is no readable one): tells a DT/BC model from a
     SAC run, whose ``config.json`` is its training configuration."""
@@ -147,16 +164,9 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> Decision
             f"model: {str(path)!r} is {describe_dir(path)}; expected a DT/BC model directory written by "
             "train-dt/train-bc (a config.json with model_type 'decision_transformer')"
         )
-    from transformers.utils import logging as hf_logging
-
     # A tiny local model: transformers' per-load "Loading weights" bar would only clutter every worker's output.
-    bar_was_on = hf_logging.is_progress_bar_enabled()
-    hf_logging.disable_progress_bar()
-    try:
+    with hf_progress_bars_off():
         model = DecisionTransformerModel.from_pretrained(str(path))
-    finally:
-        if bar_was_on:
-            hf_logging.enable_progress_bar()
     model_meta(model)
     if model.config.state_dim != OBS_DIM or model.config.act_dim != ACT_DIM:
         raise ValueError(

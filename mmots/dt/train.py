@@ -42,10 +42,11 @@ from transformers.integrations import TensorBoardCallback
 from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR
 
 from mmots._fs import atomic_dir, atomic_write_json, atomic_write_text, json_default
+from mmots._util import progress_bar
 from mmots.data import load_dataset, read_manifest
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
 from mmots.dt.config import DTConfig
-from mmots.dt.model import ModelMeta, build_model
+from mmots.dt.model import ModelMeta, build_model, hf_progress_bars_off
 
 if TYPE_CHECKING:  # pragma: no cover
     from transformers import PreTrainedModel
@@ -193,7 +194,7 @@ def plot_loss_curve(log_history: Sequence[Mapping[str, Any]], path: str | Path, 
     plt.close(fig)
 
 
-def training_arguments(config: DTConfig, output_dir: str | Path, progress: bool = True) -> TrainingArguments:
+def training_arguments(config: DTConfig, output_dir: str | Path) -> TrainingArguments:
     """The ``TrainingArguments`` of a run (CPU, checkpoints every ``save_steps``, our own TensorBoard callback)."""
     return TrainingArguments(
         output_dir=str(output_dir),
@@ -223,7 +224,7 @@ def training_arguments(config: DTConfig, output_dir: str | Path, progress: bool 
         remove_unused_columns=False,
         label_names=["actions"],
         prediction_loss_only=True,
-        disable_tqdm=not progress,
+        disable_tqdm=True,  # _TrainProgress shows progress (bounded lines in a log file)
     )
 
 
@@ -273,6 +274,36 @@ class _MarkComplete(TrainerCallback):
         ckpt = Path(args.output_dir) / f"{PREFIX_CHECKPOINT_DIR}-{state.global_step}"
         if ckpt.is_dir():
             atomic_write_text(ckpt / COMPLETE_MARK, str(state.global_step))
+
+
+class _TrainProgress(TrainerCallback):
+    """Training progress as :func:`mmots._util.progress_bar` shows it: a bar on a terminal, at most 20 plain
+    lines in a log file, with the last training and held-out loss, steps/s and ETA (replacing the Trainer's
+    own bar, which redraws into a log file at every step, and its printer of raw log dicts)."""
+
+    def __init__(self, desc: str) -> None:
+        self.desc = desc
+        self.bar: Any = None
+
+    def on_train_begin(self, args, state, control, **kwargs):
+        self.bar = progress_bar(
+            state.max_steps, self.desc, unit="step", initial=state.global_step, leave=True
+        )
+
+    def on_log(self, args, state, control, logs=None, **kwargs):
+        if self.bar is not None and logs:
+            shown = {k: f"{logs[k]:.4g}" for k in ("loss", "eval_loss") if isinstance(logs.get(k), float)}
+            if shown:
+                self.bar.set_postfix(**shown)
+
+    def on_step_end(self, args, state, control, **kwargs):
+        if self.bar is not None:
+            self.bar.update(state.global_step - self.bar.n)
+
+    def on_train_end(self, args, state, control, **kwargs):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _last_complete_checkpoint(trainer_dir: Path) -> Path | None:
@@ -349,17 +380,19 @@ def train_dt(
     writer = SummaryWriter(log_dir=str(work / "tensorboard"))
     trainer = DTTrainer(
         model=model,
-        args=training_arguments(config, work / "trainer", progress),
+        args=training_arguments(config, work / "trainer"),
         train_dataset=WindowDataset(train_ends),
         eval_dataset=WindowDataset(eval_ends),
         data_collator=collator,
         callbacks=[TensorBoardCallback(tb_writer=writer), _MarkComplete(), *callbacks],
     )
-    if not progress:
-        trainer.remove_callback(PrinterCallback)  # it prints every log dict when tqdm is off
+    trainer.remove_callback(PrinterCallback)  # it prints every log dict when tqdm is off
+    if progress:
+        trainer.add_callback(_TrainProgress("train-dt" if config.return_conditioned else "train-bc"))
     t0 = time.perf_counter()
     try:
-        trainer.train(resume_from_checkpoint=str(resume) if resume else None)
+        with hf_progress_bars_off():  # its checkpoints' "Writing model shards" bars
+            trainer.train(resume_from_checkpoint=str(resume) if resume else None)
         wall = time.perf_counter() - t0
         evals = [h for h in trainer.state.log_history if "eval_loss" in h]
         if not evals or evals[-1].get("step") != trainer.state.global_step:
@@ -376,7 +409,8 @@ def train_dt(
     with atomic_dir(out) as staged:  # temporaries of killed runs are removed first
         tmp = staged.path
         trained = cast("PreTrainedModel", trainer.model)  # the model given to the Trainer above
-        trained.save_pretrained(str(tmp))
+        with hf_progress_bars_off():
+            trained.save_pretrained(str(tmp))
         shutil.copytree(work / "tensorboard", tmp / "tensorboard")
         atomic_write_json(tmp / "train_config.json", config.to_dict())
         atomic_write_json(tmp / "log_history.json", history)
