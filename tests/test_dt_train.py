@@ -226,5 +226,5 @@ def test_training_progress_in_a_log_file_is_bounded_lines_with_loss_rate_and_eta
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.startswith("train-bc: ")]
     assert 1 <= len(lines) <= 20 and "\r" not in err and "{'loss'" not in err
-    assert "steps/s" in lines[0] and "ETA" in lines[0] and "loss=" in lines[-1]
+    assert "steps/s" in lines[0] and "ETA" in lines[0] and "loss=" in lines[-1] and "eval_loss=" in lines[-1]
     assert lines[-1].startswith("train-bc: 60/60 steps")

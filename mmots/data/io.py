@@ -124,7 +124,13 @@ def save_dataset(
 
     with atomic_dir(path, allow_nan=False) as staged:
         tmp = staged.path
-        ds.save_to_disk(str(tmp))
+        bar_was_on = datasets.is_progress_bar_enabled()
+        datasets.disable_progress_bars()  # "Saving the dataset" redraws into every log for a few MB
+        try:
+            ds.save_to_disk(str(tmp))
+        finally:
+            if bar_was_on:
+                datasets.enable_progress_bars()
         files: dict[str, dict[str, Any]] = {}
         for p in sorted(tmp.rglob("*")):
             if p.is_file():

@@ -284,6 +284,7 @@ class _TrainProgress(TrainerCallback):
     def __init__(self, desc: str) -> None:
         self.desc = desc
         self.bar: Any = None
+        self.shown: dict[str, str] = {}
 
     def on_train_begin(self, args, state, control, **kwargs):
         self.bar = progress_bar(
@@ -292,9 +293,11 @@ class _TrainProgress(TrainerCallback):
 
     def on_log(self, args, state, control, logs=None, **kwargs):
         if self.bar is not None and logs:
-            shown = {k: f"{logs[k]:.4g}" for k in ("loss", "eval_loss") if isinstance(logs.get(k), float)}
-            if shown:
-                self.bar.set_postfix(**shown)
+            self.shown.update(
+                {k: f"{logs[k]:.4g}" for k in ("loss", "eval_loss") if isinstance(logs.get(k), float)}
+            )
+            if self.shown:
+                self.bar.set_postfix(**self.shown)  # the last of each
 
     def on_step_end(self, args, state, control, **kwargs):
         if self.bar is not None:
