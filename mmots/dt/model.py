@@ -14,7 +14,10 @@ makes transformers warn on every load.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +25,7 @@ import numpy as np
 import torch
 from transformers import DecisionTransformerConfig, DecisionTransformerModel
 
+from mmots._fs import describe_dir
 from mmots.dt.config import DTConfig
 from mmots.policy import ACT_DIM, OBS_DIM
 
@@ -127,21 +131,42 @@ def model_meta(model: DecisionTransformerModel) -> ModelMeta:
     return ModelMeta.from_dict(d)
 
 
-def load_model(path: str | Path, device: str | torch.device = "cpu") -> DecisionTransformerModel:
-    """Load a saved model directory in eval mode, checking that it carries our metadata and sizes."""
-    path = Path(path)
-    if not (path / "config.json").is_file():
-        raise ValueError(f"model: {str(path)!r} is not a saved model directory (no config.json)")
+@contextlib.contextmanager
+def hf_progress_bars_off() -> Iterator[None]:
+    """transformers' own progress bars ("Loading weights", "Writing model shards") off inside the block: for a
+    model of a few MB they only add redraws to every log; restored after."""
     from transformers.utils import logging as hf_logging
 
-    # A tiny local model: transformers' per-load "Loading weights" bar would only clutter every worker's output.
     bar_was_on = hf_logging.is_progress_bar_enabled()
     hf_logging.disable_progress_bar()
     try:
-        model = DecisionTransformerModel.from_pretrained(str(path))
+        yield
     finally:
         if bar_was_on:
             hf_logging.enable_progress_bar()
+
+
+def _model_type(path: Path) -> str | None:
+    """``config.json``'s ``model_type`` (``None`` when there is no readable one): tells a DT/BC model from a
+    SAC run, whose ``config.json`` is its training configuration."""
+    try:
+        config = json.loads((path / "config.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return config.get("model_type") if isinstance(config, dict) else None
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu") -> DecisionTransformerModel:
+    """Load a saved model directory in eval mode, checking that it carries our metadata and sizes."""
+    path = Path(path)
+    if _model_type(path) != "decision_transformer":
+        raise ValueError(
+            f"model: {str(path)!r} is {describe_dir(path)}; expected a DT/BC model directory written by "
+            "train-dt/train-bc (a config.json with model_type 'decision_transformer')"
+        )
+    # A tiny local model: transformers' per-load "Loading weights" bar would only clutter every worker's output.
+    with hf_progress_bars_off():
+        model = DecisionTransformerModel.from_pretrained(str(path))
     model_meta(model)
     if model.config.state_dim != OBS_DIM or model.config.act_dim != ACT_DIM:
         raise ValueError(
