@@ -236,7 +236,36 @@ class TeamCallback:
         pass
 
 
-class MultiAgentSAC:
+class RunClock:
+    """The episode flag and the training wall-clock of a stage-1 learner, across resumed processes.
+
+    Shared by :class:`MultiAgentSAC` and :class:`mmots.marl.shared.SharedSAC`; a subclass sets
+    ``_in_episode``, ``_wall_offset`` (s of earlier processes) and ``_learn_t0`` (``perf_counter`` at the
+    start of this process's learning, or ``None``).
+    """
+
+    _in_episode: bool = False
+    _wall_offset: float = 0.0
+    _learn_t0: float | None = None
+
+    @property
+    def in_episode(self) -> bool:
+        """Whether a joint episode is under way (checkpoints are taken only between episodes)."""
+        return self._in_episode
+
+    @property
+    def wall_offset_s(self) -> float:
+        """Training wall-clock (s) of the earlier processes of a resumed run."""
+        return self._wall_offset
+
+    @property
+    def wall_s(self) -> float:
+        """Training wall-clock of the run so far (s), across resumed processes."""
+        now = 0.0 if self._learn_t0 is None else time.perf_counter() - self._learn_t0
+        return self._wall_offset + now
+
+
+class MultiAgentSAC(RunClock):
     """Independent SB3 ``SAC`` learners (one per agent in ``learners``) trained in lock-step on ``env``.
 
     Args:
@@ -602,22 +631,6 @@ class MultiAgentSAC:
             "chunk": {a: list(c) for a, c in self._chunk.items()},
             "wall_s": round(self.wall_s, 3),
         }
-
-    @property
-    def in_episode(self) -> bool:
-        """Whether a joint episode is under way (checkpoints are taken only between episodes)."""
-        return self._in_episode
-
-    @property
-    def wall_offset_s(self) -> float:
-        """Training wall-clock (s) of the earlier processes of a resumed run."""
-        return self._wall_offset
-
-    @property
-    def wall_s(self) -> float:
-        """Training wall-clock of the run so far (s), across resumed processes."""
-        now = 0.0 if self._learn_t0 is None else time.perf_counter() - self._learn_t0
-        return self._wall_offset + now
 
     def load_state(self, state: Mapping[str, Any]) -> None:
         """Restore counters written by :meth:`state` (the models are restored separately)."""

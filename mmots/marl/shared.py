@@ -100,6 +100,7 @@ from mmots.marl.manager import (
     DEFAULT_SAC_KWARGS,
     EpisodeRecord,
     MultiAgentSAC,
+    RunClock,
     TeamCallback,
     episode_seed,
     learner_seed,
@@ -265,7 +266,7 @@ class _Bridge(BaseCallback):
         self.owner._flush()
 
 
-class SharedSAC:
+class SharedSAC(RunClock):
     """One SB3 ``SAC`` for all pursuers of a train-mode env, with the manager's team-callback interface.
 
     The attributes the team callbacks and :func:`mmots.marl.checkpoint.save_checkpoint` read are those
@@ -437,22 +438,6 @@ class SharedSAC:
         self._wall_offset = float(state.get("wall_s", 0.0))
         self._in_episode = False
         self._started = True
-
-    @property
-    def in_episode(self) -> bool:
-        """Whether a joint episode is under way (checkpoints are taken only between episodes)."""
-        return self._in_episode
-
-    @property
-    def wall_offset_s(self) -> float:
-        """Training wall-clock (s) of the earlier processes of a resumed run."""
-        return self._wall_offset
-
-    @property
-    def wall_s(self) -> float:
-        """Training wall-clock of the run so far (s), across resumed processes."""
-        now = 0.0 if self._learn_t0 is None else time.perf_counter() - self._learn_t0
-        return self._wall_offset + now
 
     def predict(self, obs: Mapping[str, np.ndarray], deterministic: bool = True) -> dict[str, np.ndarray]:
         """Actions ``{agent_id: float32 [2]}`` of the shared network for ``{agent_id: [28]}`` observations."""
