@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     text = json.dumps(report, indent=1)
     print(text)
     if args.out:
-        from mmots.eval.io import atomic_write_text
+        from mmots._fs import atomic_write_text
 
         atomic_write_text(args.out, text + "\n")
     return 0

@@ -22,8 +22,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmots.eval.io import atomic_write_text
-
+from mmots._fs import atomic_write_text
 from mmots.eval.grid import GridResult
 from mmots.eval.metrics import cell_metrics
 from mmots.eval.tables import policy_label
@@ -55,14 +54,7 @@ def read_evals(
         for c in res.cells:
             outcomes = c.outcomes
             if only is not None:
-                key = (
-                    _base(res.policy),
-                    p.evader,
-                    p.start,
-                    res.pipeline_seed,
-                    c.capture_distance_m,
-                    c.n_pursuers,
-                )
+                key = _cell_key(res, c)
                 if key not in only:
                     continue
                 seeds = only[key]
@@ -83,6 +75,12 @@ def read_evals(
     return rows
 
 
+def _cell_key(res, c) -> tuple:
+    """The episodes' identity of a cell: (base policy, evader, start, pipeline seed, capture distance, team)."""
+    p = res.grid.protocol
+    return (_base(res.policy), p.evader, p.start, res.pipeline_seed, c.capture_distance_m, c.n_pursuers)
+
+
 def _base(policy: str) -> str:
     return policy.removesuffix("+shield")
 
@@ -95,16 +93,8 @@ def episode_seeds(dirs: Iterable[str | Path]) -> dict[Key, list[int]]:
     out = {}
     for d in dirs:
         res = GridResult.load(d)
-        p = res.grid.protocol
         for c in res.cells:
-            key = (
-                _base(res.policy),
-                p.evader,
-                p.start,
-                res.pipeline_seed,
-                c.capture_distance_m,
-                c.n_pursuers,
-            )
+            key = _cell_key(res, c)
             out[key] = [o.seed for o in c.outcomes]
     return out
 

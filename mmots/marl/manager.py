@@ -236,6 +236,18 @@ class TeamCallback:
         pass
 
 
+def check_budget(total_timesteps: int | None, episodes: int | None) -> None:
+    """A stage-1 budget is exactly one of ``total_timesteps`` (joint env steps) and ``episodes``, an integer >= 1."""
+    if (total_timesteps is None) == (episodes is None):
+        raise ValueError(
+            f"total_timesteps: give exactly one of total_timesteps and episodes "
+            f"(got total_timesteps={total_timesteps!r}, episodes={episodes!r})"
+        )
+    for name, v in (("total_timesteps", total_timesteps), ("episodes", episodes)):
+        if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
+            raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+
+
 class RunClock:
     """The episode flag and the training wall-clock of a stage-1 learner, across resumed processes.
 
@@ -423,14 +435,7 @@ class MultiAgentSAC(RunClock):
         ``agent_callbacks[agent_id]`` are ordinary SB3 callbacks (a ``BaseCallback``, a list, or a
         ``CallbackList``) for that learner; ``callbacks`` are :class:`TeamCallback` objects.
         """
-        if (total_timesteps is None) == (episodes is None):
-            raise ValueError(
-                f"total_timesteps: give exactly one of total_timesteps and episodes "
-                f"(got total_timesteps={total_timesteps!r}, episodes={episodes!r})"
-            )
-        for name, v in (("total_timesteps", total_timesteps), ("episodes", episodes)):
-            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
-                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+        check_budget(total_timesteps, episodes)
         if not isinstance(log_interval, int) or log_interval < 1:
             raise ValueError(f"log_interval: expected an integer >= 1, got {log_interval!r}")
         agent_callbacks = dict(agent_callbacks or {})

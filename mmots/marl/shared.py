@@ -102,6 +102,7 @@ from mmots.marl.manager import (
     MultiAgentSAC,
     RunClock,
     TeamCallback,
+    check_budget,
     episode_seed,
     learner_seed,
     merge_sac_kwargs,
@@ -331,14 +332,7 @@ class SharedSAC(RunClock):
         log_interval: int = 1,
     ) -> SharedSAC:
         """Train to ``total_timesteps`` joint steps or ``episodes`` joint episodes in all (run totals)."""
-        if (total_timesteps is None) == (episodes is None):
-            raise ValueError(
-                f"total_timesteps: give exactly one of total_timesteps and episodes "
-                f"(got total_timesteps={total_timesteps!r}, episodes={episodes!r})"
-            )
-        for name, v in (("total_timesteps", total_timesteps), ("episodes", episodes)):
-            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
-                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+        check_budget(total_timesteps, episodes)
         fresh = not self._started
         if fresh:
             set_random_seed(self.seed)  # as MultiAgentSAC.learn: one seeding point for SB3's global draws
