@@ -244,6 +244,7 @@ POLICY_KINDS.register("hover", "mmots.policy:HoverPolicy")
 POLICY_KINDS.register("sac", "mmots.marl.policy:SACExpertPolicy")
 POLICY_KINDS.register("dt", "mmots.dt.policy:DecisionTransformerPolicy")
 POLICY_KINDS.register("bc", "mmots.dt.policy:BCPolicy")
+POLICY_KINDS.register("team", "mmots.dt.team:TeamPolicy")  # team:DIR, one dt/bc model per team size
 POLICY_KINDS.register("shielded", "mmots.safety:Shielded")  # shielded:SPEC, the collision shield around SPEC
 
 # Registration order is the row order of the tables (the default protocol's ``avoid`` first).
@@ -270,9 +271,32 @@ PIPELINE_STAGES.register(
 PIPELINE_STAGES.register(
     "bc", PipelineStage("mmots.pipeline.run:stage_bc", ("data",), options=methodcaller("options", "bc"))
 )
+PIPELINE_STAGES.register(
+    "team_data",
+    PipelineStage(
+        "mmots.pipeline.run:stage_team_data", ("sac",), options=methodcaller("team_options"), arena=True
+    ),
+)
+PIPELINE_STAGES.register(
+    "team_dt",
+    PipelineStage("mmots.pipeline.run:stage_team_dt", ("team_data",), options=methodcaller("options", "dt")),
+)
+PIPELINE_STAGES.register(
+    "team_bc",
+    PipelineStage("mmots.pipeline.run:stage_team_bc", ("team_data",), options=methodcaller("options", "bc")),
+)
+PIPELINE_STAGES.register(
+    "team_bc10",
+    PipelineStage(
+        "mmots.pipeline.run:stage_team_bc", ("team_data",), options=methodcaller("options", "bc10")
+    ),
+)
 
 # Registration order is the column order of the tables.
-PIPELINE_POLICIES.register("dt", PipelinePolicy("MAIDT", "dt:{artefact}", "dt"))
-PIPELINE_POLICIES.register("bc", PipelinePolicy("BC", "bc:{artefact}", "bc"))
+PIPELINE_POLICIES.register("dt-team", PipelinePolicy("MAIDT", "team:{artefact}", "team_dt"))
+PIPELINE_POLICIES.register("bc-team", PipelinePolicy("BC", "team:{artefact}", "team_bc"))
+PIPELINE_POLICIES.register("bc10-team", PipelinePolicy("10 % BC", "team:{artefact}", "team_bc10"))
+PIPELINE_POLICIES.register("dt", PipelinePolicy("MAIDT, paper-literal", "dt:{artefact}", "dt"))
+PIPELINE_POLICIES.register("bc", PipelinePolicy("BC, paper-literal", "bc:{artefact}", "bc"))
 PIPELINE_POLICIES.register("sac", PipelinePolicy("SAC experts", "sac:{artefact}", "sac"))
 PIPELINE_POLICIES.register("scripted", PipelinePolicy("scripted", "scripted"))

@@ -85,7 +85,8 @@ def test_numbers_keep_their_json_type():
     assert type(d["start_jitter_m"]) is float and d["sac"]["sac"]["policy_kwargs"] == {"net_arch": [32, 32]}
 
 
-#: ``ls results/full_run`` at commit 83284cc: the stage directories of the committed full run
+#: ``ls results/full_run`` at commit 83284cc: the stage directories of the committed full run of that time,
+#: whose profile is now ``paper-literal``
 FULL_RUN = """
 bc-48a35619362f bc-5d66795f5dfe bc-955886327e7a data-398ff853f975 data-da7f811f1d20 data-f75d4dea1005
 dt-5fbd295a4645 dt-6ee476adfada dt-dbb011e431eb eval-1a03e88737e6 eval-2d7086611206 eval-46a51e35a437
@@ -96,7 +97,7 @@ eval-e1373ab089bf eval-e609b3a82fa7 eval-fd1619892d77 sac-428e9a9299b9 sac-e680c
 """.split()
 
 
-def test_full_profile_stage_keys_are_the_committed_run_directories(tmp_path):
+def test_paper_literal_profile_stage_keys_are_the_committed_run_directories(tmp_path):
     """The keys come from the pipeline itself: stand-in stages, each grid flown for one step of one cell."""
 
     def train(config, work):
@@ -111,6 +112,6 @@ def test_full_profile_stage_keys_are_the_committed_run_directories(tmp_path):
 
     stages = {"sac": train, "data": train, "dt": train, "bc": train, "eval": one_step_grid}
     result = reproduce(
-        get_profile("full").replace(workers=1), tmp_path, stages=stages, progress=False, log=None
+        get_profile("paper-literal").replace(workers=1), tmp_path, stages=stages, progress=False, log=None
     )
     assert sorted(f"{run.name}-{run.key}" for run in result.stages) == FULL_RUN

@@ -134,8 +134,9 @@ def resolve_tiers(config: CollectConfig) -> list[dict[str, Any]]:
     return out
 
 
-def arena_for(config: CollectConfig) -> Any:
-    """The ``ArenaConfig`` episodes are collected in (stage-1 arena, then the mode, then ``config.arena``)."""
+def arena_for(config: CollectConfig, evader: str | None = None) -> Any:
+    """The ``ArenaConfig`` episodes are collected in (stage-1 arena, then the mode, then ``config.arena``,
+    then ``evader``: one of ``config.evaders``)."""
     from mmots.envs import make_config
 
     base = dict(STAGE1_ARENA)  # when no stage-1 run directory gives its arena
@@ -146,6 +147,8 @@ def arena_for(config: CollectConfig) -> Any:
     else:
         base["mode"] = "train"
     base.update(config.arena)
+    if evader is not None:
+        base["evader"] = evader
     try:
         return make_config(base)
     except ValueError as e:
@@ -216,11 +219,18 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
     space = env.observation_space(arena.agents[0])
     obs_space = (np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64))
     env.close()
-    seeds = [collection_seed(config.seed, k) for k in range(config.episodes)]
+    # One block of episodes per evader behaviour (one block of the arena's own evader without ``evaders``);
+    # block j flies episodes j * episodes .. (j + 1) * episodes - 1 of the seed stream, so blocks never
+    # share an episode and block 0 is exactly the table collected without ``evaders``.
+    blocks: list[tuple[int, str | None, Any]] = [
+        (j, ev, arena_for(config, evader=ev)) for j, ev in enumerate(config.evaders)
+    ] or [(0, None, arena)]
+    n_blocks = len(blocks)
+    seeds = [collection_seed(config.seed, k) for k in range(config.episodes * n_blocks)]
 
     bar = None
     if progress:  # a bar on a terminal, at most 20 plain lines in a log file
-        bar = progress_bar(config.episodes * len(tiers), "collect", unit="episode", leave=True)
+        bar = progress_bar(config.episodes * len(tiers) * n_blocks, "collect", unit="episode", leave=True)
     rows: list[dict[str, Any]] = []
     policies: dict[str, Any] = {}
     joint_steps = 0
@@ -234,16 +244,25 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
             **({"selected": t["info"]} if t["info"] else {}),
             "files": tree_sha256(t["dir"]) if t["dir"] else {},
         }
-        for b, start in enumerate(range(0, config.episodes, config.batch_episodes)):
-            batch = seeds[start : start + config.batch_episodes]
-            rng = np.random.default_rng([config.seed, ti, b, _DATA_STREAM])
-            records = run_episodes(arena, policy, batch, evader_policy=evader, record=True, policy_rng=rng)
-            for k, rec in enumerate(records):
-                rows.extend(episode_rows(rec, ti * config.episodes + start + k, t["tier"]))
-                joint_steps += rec.length
-            if bar is not None:
-                bar.update(len(batch))
-                bar.set_postfix(tier=t["tier"], steps_per_s=round(joint_steps / (time.perf_counter() - t0)))
+        for j, ev, block_arena in blocks:
+            first = j * config.episodes
+            for b, start in enumerate(range(0, config.episodes, config.batch_episodes)):
+                batch = seeds[first + start : first + start + config.batch_episodes]
+                key = [config.seed, ti, b, _DATA_STREAM] if j == 0 else [config.seed, ti, b, j, _DATA_STREAM]
+                rng = np.random.default_rng(key)
+                records = run_episodes(
+                    block_arena, policy, batch, evader_policy=evader, record=True, policy_rng=rng
+                )
+                for k, rec in enumerate(records):
+                    episode_id = (ti * n_blocks + j) * config.episodes + start + k
+                    rows.extend(episode_rows(rec, episode_id, t["tier"]))
+                    joint_steps += rec.length
+                if bar is not None:
+                    bar.update(len(batch))
+                    bar.set_postfix(
+                        tier=t["tier"] if ev is None else f"{t['tier']} vs {ev}",
+                        steps_per_s=round(joint_steps / (time.perf_counter() - t0)),
+                    )
     rollout_s = time.perf_counter() - t0
     if bar is not None:
         bar.close()

@@ -42,6 +42,9 @@ class CollectConfig:
     """``ArenaConfig`` overrides on top of the stage-1 run's arena (e.g. ``{"max_steps": 500}``)"""
     evader: str | None = None
     """policy spec flying the evaders (default: the arena's evader behaviour)"""
+    evaders: Annotated[tuple[str, ...], Lax] = ()
+    """evader behaviours (``ArenaConfig.evader`` names) to collect against, one block of ``episodes`` per
+    behaviour in one table, each block on its own episode seeds; empty: the arena's own evader"""
     batch_episodes: PositiveInt = 8
     """episodes flown at once by one batched ``run_episodes`` call"""
     torch_threads: PositiveInt = 1
@@ -55,10 +58,21 @@ class CollectConfig:
         names = [parse_tier(t)[0] for t in self.tiers]
         if len(set(names)) != len(names):
             raise ValueError(f"tiers: each tier at most once, got {list(self.tiers)!r}")
+        if len(set(self.evaders)) != len(self.evaders):
+            raise ValueError(f"evaders: each behaviour at most once, got {list(self.evaders)!r}")
+        if self.evaders and self.mode != "game":
+            raise ValueError(f"evaders: only the game mode flies evader behaviours, got mode={self.mode!r}")
+        if self.evaders and self.evader is not None:
+            raise ValueError(
+                "evaders: give either evader (one policy spec) or evaders (behaviours), not both"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["tiers"] = list(self.tiers)
+        d["evaders"] = list(self.evaders)
+        if not self.evaders:  # a table without evader blocks records what it always did
+            del d["evaders"]
         return json.loads(json.dumps(d))
 
 

@@ -156,6 +156,25 @@ class Trajectories:
         is_eval = np.array([e in held for e in self.episode_ids])
         return np.flatnonzero(~is_eval), np.flatnonzero(is_eval)
 
+    def top_episodes(self, idx: np.ndarray, fraction: float) -> np.ndarray:
+        """The trajectories of ``idx`` whose episodes are the best ``fraction`` of the episodes of ``idx``.
+
+        An episode's score is the mean return of its trajectories in ``idx``; ties go to the lower episode id.
+        ``ceil(fraction * episodes)`` episodes are kept (at least one), each with all of its trajectories.
+        """
+        if not 0 < fraction <= 1:
+            raise ValueError(f"top_fraction: expected a fraction in (0, 1], got {fraction!r}")
+        idx = np.asarray(idx, dtype=np.int64)
+        if fraction == 1 or len(idx) == 0:
+            return idx
+        eps = self.episode_ids[idx]
+        episodes = np.unique(eps)
+        score = np.array([self.episode_returns[idx[eps == e]].mean() for e in episodes])
+        n_keep = max(1, int(np.ceil(fraction * len(episodes) - 1e-9)))
+        order = np.lexsort((episodes, -score))  # best score first, then the lower episode id
+        kept = set(episodes[order[:n_keep]].tolist())
+        return idx[np.array([e in kept for e in eps])]
+
 
 class WindowDataset(torch.utils.data.Dataset):
     """A ``torch`` dataset whose items are window indices (global last-step indices), for the ``Trainer``."""

@@ -48,6 +48,9 @@ class DTConfig:
     # --- data ---
     role: Literal["pursuer", "evader"] = "pursuer"
     """which rows of the table to train on"""
+    top_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
+    """fraction of the training episodes kept, best first by the mean return of their pursuers, in (0, 1];
+    1: all. With ``return_conditioned=False``, 0.1 is CORL's "10 % BC" (filtered behaviour cloning)"""
     eval_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.1
     """fraction of episodes held out for eval_loss (whole episodes), in (0, 1)"""
     eval_windows: PositiveInt = 1024

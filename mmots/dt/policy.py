@@ -31,7 +31,9 @@ from mmots.policy import ACT_DIM, OBS_DIM, Policy
 class DecisionTransformerPolicy(Policy):
     """MAIDT flown per slot; ``model`` is a ``DecisionTransformerModel`` saved by :func:`mmots.dt.train.train_dt`.
 
-    ``target_return`` (reward units) overrides the stored default target.
+    ``target_return`` (reward units) overrides the stored default target; ``target_scale`` multiplies the
+    target (the default or ``target_return``), which is how a target-return sweep is given to models whose
+    default targets differ (``mmots.eval.levers.target_return_sweep``).
     """
 
     name = "maidt"
@@ -44,6 +46,7 @@ class DecisionTransformerPolicy(Policy):
         model: DecisionTransformerModel,
         target_return: float | None = None,
         device: str | torch.device = "cpu",
+        target_scale: float = 1.0,
     ):
         meta = model_meta(model)
         if meta.return_conditioned != self.return_conditioned:
@@ -57,6 +60,10 @@ class DecisionTransformerPolicy(Policy):
             )
         if target_return is not None and not np.isfinite(target_return):
             raise ValueError(f"target_return: must be finite, got {target_return!r}")
+        if isinstance(target_scale, bool) or not (
+            isinstance(target_scale, (int, float)) and np.isfinite(target_scale) and target_scale > 0
+        ):
+            raise ValueError(f"target_scale: expected a finite number > 0, got {target_scale!r}")
         self.model = model.to(device).eval()  # type: ignore[arg-type]  # transformers' @wraps(Module.to) hides self
         self.device = torch.device(device)
         self.meta = meta
@@ -65,15 +72,22 @@ class DecisionTransformerPolicy(Policy):
         self.state_mean = np.asarray(meta.state_mean, dtype=np.float32)
         self.state_std = np.asarray(meta.state_std, dtype=np.float32)
         self.return_scale = float(meta.return_scale)
-        self.target_return = float(meta.target_return if target_return is None else target_return)
+        base = float(meta.target_return if target_return is None else target_return)
+        self.target_return = base * float(target_scale)
         self._n = -1
 
     @classmethod
     def from_pretrained(
-        cls, path: str | Path, target_return: float | None = None, device: str | torch.device = "cpu"
+        cls,
+        path: str | Path,
+        target_return: float | None = None,
+        device: str | torch.device = "cpu",
+        target_scale: float = 1.0,
     ) -> DecisionTransformerPolicy:
         """Load a saved model directory (``save_pretrained`` output; nothing else is needed)."""
-        return cls(load_model(path, device), target_return=target_return, device=device)
+        return cls(
+            load_model(path, device), target_return=target_return, device=device, target_scale=target_scale
+        )
 
     @classmethod
     def from_spec(cls, path: str, **kwargs: Any) -> Policy:

@@ -239,6 +239,9 @@ def prepare(source: TableSource, config: DTConfig):
     )
     collator = WindowCollator(traj, config.context_length, config.max_ep_len, config.return_conditioned)
     train_idx, eval_idx = traj.split_by_episode(config.eval_fraction, config.seed)
+    # filtered training (CORL's "x % BC"): the held-out episodes stay as they are, so eval_loss still scores
+    # the model on every kind of episode
+    train_idx = traj.top_episodes(train_idx, config.top_fraction)
     train_ends = traj.window_ends(train_idx)
     eval_pool = traj.window_ends(eval_idx)
     if len(eval_pool) > config.eval_windows:

@@ -36,6 +36,11 @@ PAPER_TABLE2: dict[tuple[float, int], tuple[float, float]] = {
 _CELL_FIELDS = [f.name for f in dataclasses.fields(CellMetrics)]
 
 
+#: the MAIDT columns, the first present set against the paper: the default (one model per team size), then
+#: the paper-literal reading (one model trained on stage 1's 2-vs-2 data)
+MAIDT_POLICIES = ("dt-team", "dt")
+
+
 def policy_label(policy: str) -> str:
     """Display name of a policy key: its :data:`mmots.registry.PIPELINE_POLICIES` label (``"dt"`` -> ``"MAIDT"``);
     other keys are shown as they are."""
@@ -81,7 +86,8 @@ def table2_markdown(
     policies = policy_order(p for per in summary.values() for p in per)
     head = ["evader", "start", "capture distance (m)", "pursuers", "paper MMOTS"]
     head += [policy_label(p) for p in policies]
-    if "dt" in policies:
+    main = next((p for p in MAIDT_POLICIES if p in policies), None)  # the MAIDT set against the paper
+    if main:
         head.append("MAIDT − paper (pts)")
     lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     seeds = 0
@@ -90,8 +96,8 @@ def table2_markdown(
         paper = PAPER_TABLE2.get((cd, n))
         cells = [evader, start, f"{cd:g}", str(n), f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "—"]
         cells += [_cell_text(per.get(p)) for p in policies]
-        if "dt" in policies:
-            dt = per.get("dt")
+        if main:
+            dt = per.get(main)
             cells.append(f"{100 * dt.success_mean - paper[0]:+.1f}" if dt and paper else "—")
         lines.append("| " + " | ".join(cells) + " |")
         for s in per.values():
@@ -103,7 +109,8 @@ def table2_markdown(
         f"Ours: mean ± std of the success rate over {seeds} pipeline seed(s) "
         "[Wilson 95 % interval of the pooled episodes]; episodes per cell and seed: "
         f"{counts}. Every policy is flown on the same seeded episodes. "
-        "Paper: MMOTS (MAIDT), mean ± std as printed in its Table 2.",
+        "Paper: MMOTS (MAIDT), mean ± std as printed in its Table 2."
+        + (f" MAIDT − paper: the {policy_label(main)} column's mean minus the paper's." if main else ""),
         "",
     ]
     return "\n".join(lines)

@@ -53,8 +53,42 @@ from mmots.marl.config import TrainSACConfig
 from mmots.pipeline.stages import StageFn, StageRun, load_stage, run_stage
 from mmots.registry import EVADER_BEHAVIOURS, PIPELINE_POLICIES, PIPELINE_STAGES
 
-#: the policies of the paper's Table 2 (the default of :attr:`Profile.policies`)
-POLICIES = ("dt", "bc", "sac", "scripted")
+#: the policies of Table 2 in the paper-literal reading (MAIDT and BC on stage 1's 2-vs-2 training data)
+PAPER_LITERAL_POLICIES = ("dt", "bc", "sac", "scripted")
+#: the policies of Table 2 by default: MAIDT and BC with one model per team size (:class:`TeamData`) beside
+#: the paper-literal MAIDT (its own column), the experts and the scripted baseline
+POLICIES = ("dt-team", "bc-team", "dt", "sac", "scripted")
+
+
+@config
+class TeamData:
+    """The stage-2 data of each team size (the ``team_data`` stage; issue 10's first lever).
+
+    The paper's Fig. 5 caption ("the MAIDT model when the target distance is 8 m and the number of PUAVs is
+    4") reads as a model per team size. For every team size ``n`` of the grid, π* (stage 1's best policies)
+    flies ``episodes`` games of ``n`` pursuers against one evader of each behaviour in ``evaders``, at
+    ``capture_distance_m``, from the profile's start states (Fig. 6 with its jitter), with collection seeds
+    (``mmots.data.collect.collection_seed``: a stream disjoint from the protocol's, asserted in
+    ``tests/test_team_data.py``). ``team_dt`` / ``team_bc`` train one model per table and ``team:DIR`` flies
+    each cell with the model of its team size. Chosen by row "team data" of ``results/stage2_levers/``
+    (MAIDT +15 to +33 points with 2 and 4 pursuers over the paper-literal reading, 3 seeds).
+    """
+
+    episodes: PositiveInt = 100
+    """games per team size and evader behaviour (row "team data": 100; "300 episodes" is a lever row)"""
+    capture_distance_m: PositiveFloat = 8.0
+    """capture distance of the collected games (m; the Fig. 5 caption's 8 m)"""
+    evaders: Annotated[tuple[str, ...], Lax] = ("avoid",)
+    """evader behaviours of the games, one block of ``episodes`` each (``("avoid", "flee")``: a lever row)"""
+
+    def _check(self) -> None:
+        if not self.evaders or len(set(self.evaders)) != len(self.evaders):
+            raise ValueError(f"evaders: expected distinct evader behaviours, got {self.evaders!r}")
+        for evader in self.evaders:
+            if evader not in EVADER_BEHAVIOURS:
+                raise ValueError(
+                    f"evaders: unknown behaviour {evader!r}; known: {', '.join(EVADER_BEHAVIOURS.names())}"
+                )
 
 
 @config
@@ -86,6 +120,13 @@ class Profile:
     """stage 2, MAIDT; its seed is the pipeline's"""
     bc: Annotated[DTConfig, from_mapping(DTConfig)] = field(default_factory=DTConfig)
     """the behaviour-cloning baseline (a ``DTConfig``; ``return_conditioned`` is forced off)"""
+    team_data: Annotated[TeamData, from_mapping(TeamData)] = field(default_factory=TeamData)
+    """the per-team-size tables of the ``dt-team``/``bc-team``/``bc10-team`` policies (``team_data`` stage)"""
+    bc10: Annotated[DTConfig, from_mapping(DTConfig)] = field(
+        default_factory=lambda: DTConfig(top_fraction=0.1)
+    )
+    """filtered behaviour cloning (CORL's "10 % BC", the ``bc10-team`` policy): BC on the best
+    ``top_fraction`` of each team table's training episodes"""
     capture_distances_m: Annotated[tuple[PositiveFloat, ...], Lax] = (6.0, 7.0, 8.0)
     """capture distances of the grid (m)"""
     n_pursuers: Annotated[tuple[PositiveInt, ...], Lax] = (2, 3, 4)
@@ -100,7 +141,7 @@ class Profile:
     """step limit of an evaluation episode"""
     extra_evaders: Annotated[tuple[str, ...], Lax] = ("flee", "static")
     """evader behaviours evaluated as extra rows, besides the default ``avoid``"""
-    extra_policies: Annotated[tuple[str, ...], Lax] = ("dt", "scripted")
+    extra_policies: Annotated[tuple[str, ...], Lax] = ("dt-team", "bc-team", "dt", "sac", "scripted")
     """the policies evaluated against the extra evaders"""
     extra_episodes: PositiveInt = 100
     """evaluation episodes per cell and seed of the extra rows"""
@@ -130,6 +171,17 @@ class Profile:
         defaults (``{"max_steps": 500}``; ``{}`` for a preset that changes nothing)."""
         return overrides(getattr(self, stage))
 
+    def team_options(self) -> dict[str, Any]:
+        """The ``team_data`` stage's options: what it collects for every team size of the grid."""
+        return {
+            **dataclasses.asdict(self.team_data),
+            "evaders": list(self.team_data.evaders),
+            "n_pursuers": list(self.n_pursuers),
+            "start": self.start,
+            "start_jitter_m": self.start_jitter_m,
+            "max_steps": self.eval_max_steps,
+        }
+
     def protocol(self, seed: int, evader: str = "avoid") -> Protocol:
         """The evaluation protocol of pipeline seed ``seed``."""
         return Protocol(
@@ -151,7 +203,8 @@ class Profile:
     def to_dict(self) -> dict[str, Any]:
         """The profile as ``run.json`` records it: every stage config as its :meth:`options`."""
         d = dataclasses.asdict(self)
-        d.update({stage: self.options(stage) for stage in ("sac", "data", "dt", "bc")})
+        d.update({stage: self.options(stage) for stage in ("sac", "data", "dt", "bc", "bc10")})
+        d["team_data"] = self.team_options()
         return d
 
 
@@ -210,6 +263,8 @@ PROFILES: Mapping[str, Profile] = _Presets(
             bc=_TINY_DT,
             episodes=2,
             eval_max_steps=100,
+            team_data=TeamData(episodes=2),
+            bc10=_TINY_DT.replace(top_fraction=0.5),
             extra_evaders=("flee",),
             extra_policies=("scripted",),
             extra_episodes=2,
@@ -225,6 +280,7 @@ PROFILES: Mapping[str, Profile] = _Presets(
             data=CollectConfig(episodes=20),
             dt=DTConfig(max_steps=500),
             bc=DTConfig(max_steps=500),
+            team_data=TeamData(episodes=20),
             episodes=20,
             eval_max_steps=600,
             extra_evaders=("flee",),
@@ -235,6 +291,15 @@ PROFILES: Mapping[str, Profile] = _Presets(
         # results/models/sac-experts-seed0/config.json, stage 2 the paper's 5000 iterations; collection and the
         # SAC hyper-parameters are those packages' defaults.
         "full": lambda: Profile(name="full", sac=TrainSACConfig(timesteps=100_000)),
+        # The reading of the paper the pipeline used before issue 10, kept runnable: MAIDT and BC trained on
+        # stage 1's 2-vs-2 training-mode data, one model for every team size. Its stage configurations are
+        # those of the committed full run of that time (same cache keys; tests/test_configs.py).
+        "paper-literal": lambda: Profile(
+            name="paper-literal",
+            sac=TrainSACConfig(timesteps=100_000),
+            policies=PAPER_LITERAL_POLICIES,
+            extra_policies=("dt", "scripted"),
+        ),
     }
 )
 
@@ -318,6 +383,69 @@ def stage_dt(config: Mapping[str, Any], work: Path) -> Path:
 def stage_bc(config: Mapping[str, Any], work: Path) -> Path:
     """The behaviour-cloning baseline on the same dataset; returns the model directory ``bc:DIR`` loads."""
     return _train_stage2(config, work, bc=True)
+
+
+def stage_team_data(config: Mapping[str, Any], work: Path) -> Path:
+    """Collect one table per team size (:class:`TeamData`): π* of ``sac`` flies the games of ``n`` pursuers
+    into ``work/n<N>/``; returns ``work``."""
+    from mmots.data.collect import CollectConfig, collect_to_disk
+    from mmots.data.io import is_dataset_dir
+    from mmots.dt.team import team_member_dir
+
+    opts = dict(config["options"])
+    evaders = list(opts["evaders"])
+    shared = {k: v for k, v in dict(config["arena"]).items() if k != "max_steps"}
+    for n in opts["n_pursuers"]:
+        arena = {
+            **shared,
+            "n_pursuers": int(n),
+            "n_evaders": 1,
+            "capture_distance": float(opts["capture_distance_m"]),
+            "evader": evaders[0],
+            "start": opts["start"],
+            "start_jitter": float(opts["start_jitter_m"]),
+            "max_steps": int(opts["max_steps"]),
+        }
+        cfg = CollectConfig(
+            policies=str(_input(config, "sac")),
+            episodes=int(opts["episodes"]),
+            mode="game",
+            seed=int(config["seed"]),
+            arena=arena,
+            evaders=tuple(evaders) if len(evaders) > 1 else (),
+        )
+        out = team_member_dir(work, n)
+        if not is_dataset_dir(out):  # saved atomically: a manifest means a complete table
+            collect_to_disk(cfg, out, overwrite=True, progress=bool(config.get("progress", False)))
+    return work
+
+
+def _train_team(config: Mapping[str, Any], work: Path, bc: bool) -> Path:
+    from mmots.dt.config import DTConfig
+    from mmots.dt.team import team_member_dir, train_team
+    from mmots.dt.train import train_bc, train_dt
+
+    fields = {**config["options"], "seed": int(config["seed"])}
+    tables = _input(config, "team_data")
+    sizes = sorted(int(p.name[1:]) for p in tables.iterdir() if p.is_dir() and p.name[1:].isdigit())
+    return train_team(
+        {n: team_member_dir(tables, n) for n in sizes},
+        work / "team",
+        train_bc if bc else train_dt,
+        DTConfig(**fields),
+        policy="bc" if bc else "dt",
+        progress=bool(config.get("progress", False)),
+    )
+
+
+def stage_team_dt(config: Mapping[str, Any], work: Path) -> Path:
+    """MAIDT per team size on the ``team_data`` tables; returns the team directory ``team:DIR`` flies."""
+    return _train_team(config, work, bc=False)
+
+
+def stage_team_bc(config: Mapping[str, Any], work: Path) -> Path:
+    """BC per team size on the ``team_data`` tables (``bc`` options; ``bc10`` options: 10 % BC)."""
+    return _train_team(config, work, bc=True)
 
 
 def policy_spec(policy: str, inputs: Mapping[str, str]) -> str:
@@ -491,6 +619,7 @@ def reproduce(
     stages: Mapping[str, StageFn] | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = print,
+    cache_dir: str | Path | None = None,
 ) -> ReproduceResult:
     """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
 
@@ -499,7 +628,9 @@ def reproduce(
     ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
     ``bc``, ``eval``, or any registered stage), e.g. in tests (with ``workers=1``: a replacement need not be
     picklable). ``out_dir`` is checked first (:func:`mmots._fs.claim_output_dir`): it must be missing,
-    empty, or an earlier ``reproduce`` output (which is resumed).
+    empty, or an earlier ``reproduce`` output (which is resumed). ``cache_dir`` (default ``OUT/stages``)
+    holds the stage cache: runs of several profiles that share a ``cache_dir`` compute each common stage
+    once (``benchmarks/stage2_levers.py``); two runs must not compute the same stage at the same time.
     """
     prof = get_profile(profile) if isinstance(profile, str) else profile
     evaluated = list(dict.fromkeys((*prof.policies, *(prof.extra_policies if prof.extra_evaders else ()))))
@@ -511,7 +642,7 @@ def reproduce(
     # run of this command is resumed (its stage cache), never deleted
     claim_output_dir(out, REPRODUCE_KIND, REPRODUCE_OWNED, resume=True, legacy=_legacy_reproduce_dir)
     set_torch_threads(prof.torch_threads)
-    root = out / "stages"
+    root = Path(cache_dir) if cache_dir is not None else out / "stages"
     t_start = time.perf_counter()
     runs: list[StageRun] = []
     extras = {"progress": progress}
@@ -600,8 +731,18 @@ def write_report(
     csvs = [p for r in sac_runs if (p := episodes_csv(r.artefact)) is not None]
     if csvs:
         files["fig4"] = figures.fig4_sac_returns(csvs, out / "fig4_sac_returns.png")
+    # Fig. 5 is the paper's "MAIDT model when the target distance is 8 m and the number of PUAVs is 4": the
+    # largest team's model of the default MAIDT when there is one, else the paper-literal MAIDT
+    team_runs = [r for r in runs if r.name == "team_dt"]
     dt_runs = [r for r in runs if r.name == "dt"]
-    history = training_history(dt_runs[0].artefact) if dt_runs else []
+    history: list[dict[str, Any]] = []
+    if team_runs:
+        from mmots.dt.team import read_team, team_member_dir
+
+        largest = max(read_team(team_runs[0].artefact)["team_sizes"])
+        history = training_history(team_member_dir(team_runs[0].artefact, largest))
+    elif dt_runs:
+        history = training_history(dt_runs[0].artefact)
     if history:
         files["fig5"] = figures.fig5_dt_loss(history, out / "fig5_dt_loss.png")
     # Figs. 6 and 7 show MAIDT (the paper's subject) on the paper's example cell, else the first policy.

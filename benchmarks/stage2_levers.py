@@ -1,0 +1,228 @@
+"""The stage-2 levers of issue 10, each a configuration switch of the pipeline, run through ``reproduce``.
+
+Every lever is a change to the full profile (:data:`LEVERS`); ``run`` reproduces it for the given pipeline
+seeds into ``OUT/<lever>/`` with one stage cache shared by all levers (``--cache``; pass the full run's
+``stages/`` to reuse its stage 1, tables and models), so a lever computes only what it changes. Each lever
+flies only its own policy, on the Table 2 episodes of each seed (protocol seed = pipeline seed, 100 episodes
+per cell, ``avoid``; the ``flee`` rows where the lever is about the fleeing evader). ``sweep`` flies the
+target-return sweep (:func:`mmots.eval.levers.target_return_sweep`) of a lever's models on the selection
+seed 100, which no Table 2 episode uses. ``table`` gathers every finished lever into
+``results/stage2_levers/levers.csv`` (one row per lever, seed and cell: success, teammate collisions, time to
+capture) and ``levers.md`` (means over the seeds that finished, with the seeds named).
+
+    python benchmarks/stage2_levers.py run --lever flee-data --seeds 0 --cache runs/full/stages --out runs/levers
+    python benchmarks/stage2_levers.py sweep --lever team-data --seeds 0 1 2 --cache runs/full/stages --out runs/levers
+    python benchmarks/stage2_levers.py table --out runs/levers --results results/stage2_levers
+
+Two runs that share a cache must not compute the same stage at the same time (no locks yet: issue 14).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmots.dt.config import DTConfig
+from mmots.pipeline.run import Profile, TeamData, get_profile
+
+#: the selection seed of the target-return sweep (never a protocol seed of Table 2)
+SELECTION_SEED = 100
+SCALES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+
+
+@dataclass(frozen=True)
+class Lever:
+    title: str
+    policy: str  #: the pipeline policy whose cells are the lever's row
+    change: Callable[[Profile], Profile]
+    flee: bool = False  #: also fly the flee rows
+
+
+def _only(policy: str, flee: bool = False) -> Callable[[Profile], Profile]:
+    def change(p: Profile) -> Profile:
+        return p.replace(
+            policies=(policy,),
+            extra_evaders=("flee",) if flee else (),
+            extra_policies=(policy,) if flee else (),
+        )
+
+    return change
+
+
+LEVERS: dict[str, Lever] = {
+    "paper-literal": Lever(
+        "paper-literal: one MAIDT on stage 1's 2-vs-2 data", "dt", lambda p: _only("dt", True)(p)
+    ),
+    "team-data": Lever(
+        "team data: one MAIDT per team size (avoid games, 100 per size)",
+        "dt-team",
+        lambda p: _only("dt-team", True)(p),
+        flee=True,
+    ),
+    "bc-team": Lever("BC on the team data", "bc-team", lambda p: _only("bc-team", True)(p), flee=True),
+    "bc10-team": Lever(
+        "10 % BC on the team data (top 10 % of episodes by return)", "bc10-team", _only("bc10-team")
+    ),
+    "flee-data": Lever(
+        "team data + flee games (100 avoid + 100 flee per size)",
+        "dt-team",
+        lambda p: _only("dt-team", True)(p.replace(team_data=TeamData(evaders=("avoid", "flee")))),
+        flee=True,
+    ),
+    "episodes-300": Lever(
+        "team data, 300 games per size",
+        "dt-team",
+        lambda p: _only("dt-team")(p.replace(team_data=TeamData(episodes=300))),
+    ),
+    "paper-dt-size": Lever(
+        "team data, the paper's DT size (K 20, hidden 128)",
+        "dt-team",
+        lambda p: _only("dt-team")(p.replace(dt=DTConfig.paper())),
+    ),
+}
+
+
+def lever_profile(name: str, seeds: list[int]) -> Profile:
+    lever = LEVERS[name]
+    return lever.change(get_profile("full")).replace(name=f"lever-{name}", seeds=tuple(seeds))
+
+
+def cmd_run(args: argparse.Namespace) -> None:
+    from mmots.pipeline.run import reproduce
+
+    prof = lever_profile(args.lever, args.seeds)
+    out = Path(args.out) / args.lever
+    reproduce(prof, out, cache_dir=args.cache, progress=False)
+    (out / "lever.json").write_text(
+        json.dumps({"lever": args.lever, "seeds": args.seeds, "command": " ".join(sys.argv)}, indent=1) + "\n"
+    )
+
+
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from mmots.eval.levers import target_return_sweep
+    from mmots.pipeline.run import _job, stage_config
+    from mmots.pipeline.stages import load_stage
+
+    prof = lever_profile(args.lever, args.seeds)
+    lever = LEVERS[args.lever]
+    from mmots.registry import PIPELINE_POLICIES, PIPELINE_STAGES
+
+    entry = PIPELINE_POLICIES.get(lever.policy)
+    rows: list[dict[str, Any]] = []
+    for s in args.seeds:
+        runs: dict[str, Any] = {}
+
+        def resolve(stage: str, s: int = s, runs: dict[str, Any] = runs) -> Any:
+            if stage not in runs:
+                inputs = {i: resolve(i) for i in PIPELINE_STAGES.get(stage).inputs}
+                job = _job(stage, stage_config(prof, stage, s), inputs)
+                run = load_stage(args.cache, stage, job.config)
+                if run is None:
+                    raise SystemExit(
+                        f"sweep: stage {stage} of seed {s} is not in {args.cache}; run the lever first"
+                    )
+                runs[stage] = run
+            return runs[stage]
+
+        assert entry.stage is not None
+        spec = entry.spec.format(artefact=resolve(entry.stage).artefact)
+        grid = prof.grid(SELECTION_SEED)
+        for row in target_return_sweep(spec, grid, SCALES, name=lever.policy, pipeline_seed=s):
+            rows.append({"lever": args.lever, **row})
+        print(f"sweep: seed {s} done", flush=True)
+    out = Path(args.out) / f"{args.lever}-target-sweep.csv"
+    _write_csv(out, rows)
+    print(f"sweep: wrote {out}")
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+
+
+FIELDS = ("success_rate", "uav_collision_rate", "mean_time_to_capture_s")
+
+
+def cmd_table(args: argparse.Namespace) -> None:
+    rows: list[dict[str, Any]] = []
+    for name, lever in LEVERS.items():
+        cells = Path(args.out) / name / "cells.csv"
+        if not cells.is_file():
+            continue
+        meta = json.loads((Path(args.out) / name / "lever.json").read_text())
+        for r in csv.DictReader(cells.open()):
+            if r["policy"] != lever.policy:
+                continue
+            rows.append(
+                {
+                    "lever": name,
+                    "title": lever.title,
+                    "policy": lever.policy,
+                    "evader": r["evader"],
+                    "pipeline_seed": int(r["pipeline_seed"]),
+                    "capture_distance_m": float(r["capture_distance_m"]),
+                    "n_pursuers": int(r["n_pursuers"]),
+                    "episodes": int(r["episodes"]),
+                    **{k: float(r[k]) for k in FIELDS},
+                    "command": meta["command"],
+                }
+            )
+    res = Path(args.results)
+    _write_csv(res / "levers.csv", rows)
+    lines = [
+        "| lever | evader | seeds | "
+        + " | ".join(f"{d:g} m / {n}" for n in (2, 3, 4) for d in (6, 7, 8))
+        + " |",
+        "|---|---|---|" + "---|" * 9,
+    ]
+    for name in LEVERS:
+        for evader in ("avoid", "flee"):
+            mine = [r for r in rows if r["lever"] == name and r["evader"] == evader]
+            if not mine:
+                continue
+            seeds = sorted({r["pipeline_seed"] for r in mine})
+            cells = []
+            for n in (2, 3, 4):
+                for d in (6.0, 7.0, 8.0):
+                    c = [r for r in mine if r["n_pursuers"] == n and r["capture_distance_m"] == d]
+                    if not c:
+                        cells.append("—")
+                        continue
+                    succ = 100 * np.mean([r["success_rate"] for r in c])
+                    coll = 100 * np.mean([r["uav_collision_rate"] for r in c])
+                    tcap = np.nanmean([r["mean_time_to_capture_s"] for r in c])
+                    cells.append(f"{succ:.1f} ({coll:.0f} %, {tcap:.0f} s)")
+            lines.append(f"| {name} | {evader} | {','.join(map(str, seeds))} | " + " | ".join(cells) + " |")
+    (res / "levers.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for name in ("run", "sweep"):
+        p = sub.add_parser(name)
+        p.add_argument("--lever", choices=list(LEVERS), required=True)
+        p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+        p.add_argument("--cache", required=True, help="the shared stage cache (e.g. a full run's stages/)")
+        p.add_argument("--out", required=True)
+    p = sub.add_parser("table")
+    p.add_argument("--out", required=True)
+    p.add_argument("--results", default="results/stage2_levers")
+    args = ap.parse_args()
+    {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table}[args.cmd](args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,186 @@
+"""Specifications of issue 10's stage-2 levers: team data, one model per team size, filtered BC, the
+target-return sweep, and the paper-literal profile kept beside the new default."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mmots.data.collect import CollectConfig, collect, collection_seed
+from mmots.dt.collator import Trajectories
+from mmots.dt.config import DTConfig
+from mmots.dt.synthetic import synthetic_table
+from mmots.dt.team import TeamPolicy, read_team, train_team
+from mmots.dt.train import prepare, resolve_dataset, train_dt
+from mmots.eval.grid import Grid, evaluate_grid
+from mmots.eval.levers import target_return_sweep
+from mmots.eval.protocol import Protocol
+from mmots.pipeline.run import PAPER_LITERAL_POLICIES, POLICIES, TeamData, get_profile, stage_config
+from mmots.registry import load_policy
+
+TINY = DTConfig(
+    context_length=4,
+    hidden_size=16,
+    n_layer=1,
+    n_head=1,
+    max_ep_len=64,
+    max_steps=4,
+    batch_size=8,
+    eval_steps=4,
+    logging_steps=2,
+    warmup_steps=1,
+    eval_windows=16,
+)
+
+
+# ----------------------------------------------------------------------------------------- seeds
+def test_team_data_seeds_never_overlap_the_protocols_episodes():
+    """Collection seeds (every pipeline seed, up to 300 games per block and 2 evader blocks) share no episode
+    with any protocol seed a Table 2 or a selection run uses (0-2 and the selection seed 100)."""
+    collected = {collection_seed(s, k) for s in range(3) for k in range(600)}
+    protocol = set()
+    for seed in (0, 1, 2, 100):
+        protocol |= set(Protocol(episodes=300, seed=seed).episode_seeds())
+    assert len(collected) == 1800 and len(protocol) == 1200
+    assert not collected & protocol
+
+
+def test_team_data_collection_is_seeded_and_its_evader_blocks_are_disjoint():
+    arena = {"n_pursuers": 3, "n_evaders": 1, "evader": "avoid", "max_steps": 15, "start": "fig6"}
+    base = dict(tiers=("expert=scripted",), episodes=2, mode="game", seed=4, arena=arena)
+    one = collect(CollectConfig(**base), progress=False)
+    again = collect(CollectConfig(**base), progress=False)
+    both = collect(CollectConfig(**base, evaders=("avoid", "flee")), progress=False)
+    assert one.dataset["observations"] == again.dataset["observations"]
+    # the avoid block of the two-behaviour table is exactly the table collected against avoid alone
+    first = both.dataset.filter(lambda r: r["episode_id"] < 2)
+    assert first["observations"] == one.dataset["observations"]
+    assert sorted(set(both.dataset["episode_id"])) == [0, 1, 2, 3]
+    seeds = both.config["episode_seeds"]
+    assert len(set(seeds)) == 4 and seeds[:2] == one.config["episode_seeds"]
+    assert set(both.dataset["seed"]) == set(seeds)
+
+
+def test_evader_blocks_are_validated_at_the_config():
+    with pytest.raises(ValueError, match="evaders"):
+        CollectConfig(mode="train", evaders=("flee",))
+    with pytest.raises(ValueError, match="evaders"):
+        CollectConfig(mode="game", evaders=("flee", "flee"))
+    with pytest.raises(ValueError, match="evaders"):
+        TeamData(evaders=("sprint",))
+
+
+# ----------------------------------------------------------------------------------------- filtered BC
+def test_filtered_training_keeps_exactly_the_top_fraction_of_episodes():
+    table, stats = synthetic_table(n_episodes=20, n_pursuers=2, length=(12, 20), seed=1)
+    source = resolve_dataset(table, **stats)
+    full = prepare(source, TINY)
+    top = prepare(source, TINY.replace(top_fraction=0.1, return_conditioned=False))
+    traj: Trajectories = full[0]
+    train_all = np.unique(traj.episode_ids[traj.traj_of_step[full[2]]])
+    train_top = np.unique(traj.episode_ids[traj.traj_of_step[top[2]]])
+    assert len(train_all) == 18  # 2 of 20 episodes held out
+    assert len(train_top) == 2  # ceil(0.1 x 18)
+    score = {e: traj.episode_returns[traj.episode_ids == e].mean() for e in train_all}
+    best = sorted(train_all, key=lambda e: (-score[e], e))[:2]
+    assert sorted(train_top) == sorted(best)
+    # every trajectory of a kept episode is kept, and the held-out windows do not change
+    kept = traj.top_episodes(np.flatnonzero(np.isin(traj.episode_ids, train_all)), 0.1)
+    assert set(traj.episode_ids[kept]) == set(best) and len(kept) == 2 * 2
+    np.testing.assert_array_equal(full[3], top[3])
+
+
+def test_top_fraction_is_validated():
+    with pytest.raises(ValueError, match="top_fraction"):
+        DTConfig(top_fraction=0)
+    with pytest.raises(ValueError, match="top_fraction"):
+        DTConfig(top_fraction=1.5)
+
+
+# ----------------------------------------------------------------------------------------- team models
+@pytest.fixture(scope="module")
+def team_dir(tmp_path_factory):
+    """A team directory whose 2- and 3-pursuer models are told apart by their target return."""
+    root = tmp_path_factory.mktemp("team")
+    tables = {}
+    for n, seed in ((2, 1), (3, 2)):
+        table, stats = synthetic_table(n_episodes=4, n_pursuers=n, length=(12, 20), seed=seed)
+        d = root / f"table{n}"
+        tables[n] = (table, stats, d)
+
+    def train(table_key, out, config, progress=False):
+        table, stats, _ = tables[int(table_key)]
+        return train_dt(
+            table, out, config.replace(target_return=100.0 * int(table_key)), progress=progress, **stats
+        )
+
+    out = train_team({n: str(n) for n in tables}, root / "team", train, TINY, policy="dt")
+    return out
+
+
+def test_team_directory_lists_its_models(team_dir):
+    meta = read_team(team_dir)
+    assert meta["team_sizes"] == [2, 3] and meta["policy"] == "dt"
+    assert (team_dir / "n2" / "manifest.json").is_file()
+
+
+def test_each_team_size_is_flown_by_its_own_model(team_dir):
+    policy = load_policy(f"team:{team_dir}")
+    assert isinstance(policy, TeamPolicy)
+    for n in (2, 3):
+        ids = [f"pursuer_{i}" for _ in range(5) for i in range(n)]  # 5 episodes of n pursuers
+        policy.reset(ids)
+        assert policy.n_pursuers == n and policy.active.target_return == 100.0 * n
+        act = policy.act(np.zeros((len(ids), 28), dtype=np.float32))
+        assert act.shape == (len(ids), 2) and np.all(np.abs(act) <= 1)
+    with pytest.raises(ValueError, match="no model for 4 pursuers; it has 2, 3"):
+        policy.reset([f"pursuer_{i}" for i in range(4)])
+
+
+def test_the_evaluation_flies_each_cell_with_the_model_of_its_team_size(team_dir):
+    grid = Grid((8.0,), (2, 3), Protocol(episodes=2, seed=7, max_steps=5))
+    team = evaluate_grid(f"team:{team_dir}", grid, name="team", progress=False)
+    for n in (2, 3):
+        alone = evaluate_grid(
+            f"dt:{team_dir / f'n{n}'}", Grid((8.0,), (n,), grid.protocol), name="team", progress=False
+        )
+        a, b = team.cell(8.0, n), alone.cell(8.0, n)
+        assert [o.returns for o in a.outcomes] == [o.returns for o in b.outcomes]
+
+
+def test_a_broken_team_directory_is_refused_in_one_line(tmp_path):
+    with pytest.raises(ValueError, match="not a team directory"):
+        load_policy(f"team:{tmp_path}")
+    (tmp_path / "team.json").write_text(
+        json.dumps({"kind": "mmots.team", "policy": "dt", "models": {"2": "../x"}})
+    )
+    with pytest.raises(ValueError, match="bad entry"):
+        read_team(tmp_path)
+
+
+# ----------------------------------------------------------------------------------------- sweep
+def test_target_return_sweep_gives_one_row_per_target_and_cell(team_dir):
+    grid = Grid((8.0,), (2,), Protocol(episodes=2, seed=100, max_steps=5))
+    rows = target_return_sweep(f"team:{team_dir}", grid, [0.5, 1.0, 2.0])
+    assert [r["target_scale"] for r in rows] == [0.5, 1.0, 2.0]
+    assert [r["target_return"] for r in rows] == [100.0, 200.0, 400.0]
+    assert all(r["n_pursuers"] == 2 and r["episodes"] == 2 for r in rows)
+    with pytest.raises(ValueError, match="scales"):
+        target_return_sweep(f"team:{team_dir}", grid, [0.0])
+
+
+# ----------------------------------------------------------------------------------------- profiles
+def test_default_profile_flies_the_team_models_beside_the_paper_literal_maidt():
+    full, literal = get_profile("full"), get_profile("paper-literal")
+    assert full.policies == POLICIES and {"dt-team", "dt"} <= set(full.policies)
+    assert literal.policies == PAPER_LITERAL_POLICIES and "dt-team" not in literal.extra_policies
+    # the two profiles share stage 1, its dataset and the paper-literal MAIDT (one cache, one training)
+    for stage in ("sac", "data", "dt"):
+        assert stage_config(full, stage, 0) == stage_config(literal, stage, 0)
+    team = stage_config(full, "team_data", 0)["options"]
+    assert (
+        team["n_pursuers"] == [2, 3, 4] and team["capture_distance_m"] == 8.0 and team["evaders"] == ["avoid"]
+    )
+    assert stage_config(full, "team_bc10", 0)["options"] == {"top_fraction": 0.1}
