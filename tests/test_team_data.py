@@ -49,17 +49,18 @@ def test_team_data_seeds_never_overlap_the_protocols_episodes():
 
 def test_team_data_collection_is_seeded_and_its_evader_blocks_are_disjoint():
     arena = {"n_pursuers": 3, "n_evaders": 1, "evader": "avoid", "max_steps": 15, "start": "fig6"}
-    base = dict(tiers=("expert=scripted",), episodes=2, mode="game", seed=4, arena=arena)
+    # 3 episodes in batches of 2: a block's last batch must not take the next block's episodes
+    base = dict(tiers=("expert=scripted",), episodes=3, batch_episodes=2, mode="game", seed=4, arena=arena)
     one = collect(CollectConfig(**base), progress=False)
     again = collect(CollectConfig(**base), progress=False)
     both = collect(CollectConfig(**base, evaders=("avoid", "flee")), progress=False)
     assert one.dataset["observations"] == again.dataset["observations"]
     # the avoid block of the two-behaviour table is exactly the table collected against avoid alone
-    first = both.dataset.filter(lambda r: r["episode_id"] < 2)
+    first = both.dataset.filter(lambda r: r["episode_id"] < 3)
     assert first["observations"] == one.dataset["observations"]
-    assert sorted(set(both.dataset["episode_id"])) == [0, 1, 2, 3]
+    assert sorted(set(both.dataset["episode_id"])) == [0, 1, 2, 3, 4, 5]
     seeds = both.config["episode_seeds"]
-    assert len(set(seeds)) == 4 and seeds[:2] == one.config["episode_seeds"]
+    assert len(set(seeds)) == 6 and seeds[:3] == one.config["episode_seeds"]
     assert set(both.dataset["seed"]) == set(seeds)
 
 

@@ -247,7 +247,7 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
         for j, ev, block_arena in blocks:
             first = j * config.episodes
             for b, start in enumerate(range(0, config.episodes, config.batch_episodes)):
-                batch = seeds[first + start : first + start + config.batch_episodes]
+                batch = seeds[first + start : first + min(start + config.batch_episodes, config.episodes)]
                 key = [config.seed, ti, b, _DATA_STREAM] if j == 0 else [config.seed, ti, b, j, _DATA_STREAM]
                 rng = np.random.default_rng(key)
                 records = run_episodes(
