@@ -9,12 +9,15 @@ What it writes (``<s>`` is the pipeline seed, read from each stage's ``stage.jso
   observation normalization, its manifest), ``episodes.csv`` (Fig. 4), ``config.json``, ``manifest.json``;
 - ``OUT/datasets/seed<s>/``: the offline dataset's ``manifest.json`` (recipe, file and content SHA-256: the Arrow
   table is regenerated bit-identically from it), its card ``README.md`` and ``dataset_info.json``;
-- ``OUT/models/maidt-seed<s>/`` and ``OUT/models/bc-seed<s>/``: the stage-2 models (weights, ``config.json``,
-  ``train_config.json``, ``log_history.json`` (Fig. 5), loss curve, manifest).
+- ``OUT/models/maidt-seed<s>/`` and ``OUT/models/bc-seed<s>/``: the paper-literal stage-2 models (weights,
+  ``config.json``, ``train_config.json``, ``log_history.json`` (Fig. 5), loss curve, manifest);
+- ``OUT/datasets/team-seed<s>/n<N>/``, ``OUT/models/maidt-team-seed<s>/`` and ``OUT/models/bc-team-seed<s>/``:
+  the default profile's tables and models of each team size ``N`` (``team:OUT/models/maidt-team-seed0``
+  flies every cell with the model of its team size).
 
 Every folder also gets its stage's ``stage.json`` (configuration, inputs' keys, seconds); its ``key`` is the
 ``<kind>-<key>`` directory that ``run.json`` lists. ``sac:OUT/models/sac-experts-seed0``,
-``dt:OUT/models/maidt-seed0`` and ``bc:OUT/models/bc-seed0`` load directly. Only the stages ``run.json`` lists
+``dt:OUT/models/maidt-seed0``, ``bc:OUT/models/bc-seed0`` and ``team:OUT/models/maidt-team-seed0`` load directly. Only the stages ``run.json`` lists
 are published (a reused output directory may cache stages of other profiles).
 
 Left out: the evaluation grids (``outcomes.jsonl``, ``cells.json``: ``mmots evaluate`` flies the published
@@ -55,6 +58,17 @@ LAYOUT: dict[str, tuple[str, tuple[str, ...]]] = {
     ),
 }
 LAYOUT["bc"] = ("models/bc-seed{seed}", LAYOUT["dt"][1])
+#: the default profile's per-team-size stages (``team:DIR`` flies a team folder; ``n<N>/`` are dt:/bc: models)
+TEAM_SIZES = (2, 3, 4)
+LAYOUT["team_data"] = (
+    "datasets/team-seed{seed}",
+    tuple(f"n{n}/{f}" for n in TEAM_SIZES for f in LAYOUT["data"][1]),
+)
+LAYOUT["team_dt"] = (
+    "models/maidt-team-seed{seed}",
+    ("team.json", *(f"n{n}/{f}" for n in TEAM_SIZES for f in LAYOUT["dt"][1])),
+)
+LAYOUT["team_bc"] = ("models/bc-team-seed{seed}", LAYOUT["team_dt"][1])
 WEIGHTS = (".zip", ".safetensors")
 
 

@@ -140,7 +140,42 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         print(f"sweep: seed {s} done", flush=True)
     out = Path(args.out) / f"{args.lever}-target-sweep.csv"
     _write_csv(out, rows)
-    print(f"sweep: wrote {out}")
+    png = plot_sweep(rows, out.with_suffix(".png"), LEVERS[args.lever].title)
+    print(f"sweep: wrote {out} and {png}")
+
+
+def plot_sweep(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
+    """Success and teammate-collision rate against the target-return factor, one line per team size
+    (mean over seeds and capture distances)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for n in sorted({int(r["n_pursuers"]) for r in rows}):
+        scales = sorted({float(r["target_scale"]) for r in rows})
+        for ax, key in zip(axes, ("success_rate", "uav_collision_rate")):
+            y = [
+                100
+                * np.mean([float(r[key]) for r in rows if r["n_pursuers"] == n and r["target_scale"] == sc])
+                for sc in scales
+            ]
+            ax.plot(scales, y, marker="o", label=f"{n} pursuers")
+    seeds = sorted({int(r["pipeline_seed"]) for r in rows})
+    for ax, label in zip(axes, ("success rate (%)", "episodes with a teammate collision (%)")):
+        ax.set_xlabel("target return / highest return of the model's table")
+        ax.set_ylabel(label)
+        ax.axvline(1.0, color="grey", lw=0.8, ls="--")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.suptitle(
+        f"Target-return sweep — {title}; selection seed {SELECTION_SEED}, models of seeds {seeds}, "
+        "mean over 6/7/8 m"
+    )
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
