@@ -77,6 +77,40 @@ def one_thread_per_worker() -> None:
         os.environ[var] = "1"
 
 
+# ------------------------------------------------------------------------------------------------ devices
+#: the torch devices a stage can be asked for: ``auto`` is CUDA when ``torch.cuda.is_available()``, else CPU
+DEVICES = ("cpu", "cuda", "auto")
+#: the environment variable holding the device of every stage a command runs (``mmots ... --device`` sets
+#: it, so that the worker processes it spawns inherit it); a stage given no device reads it, else uses its
+#: own default. It is never part of a cache key: on CPU a run gives the same bytes with it or without it.
+DEVICE_ENV = "MMOTS_DEVICE"
+
+
+def resolve_device(device: str | None, default: str = "cpu") -> str:
+    """The torch device a stage runs on, ``"cpu"`` or ``"cuda"``.
+
+    ``device`` is one of :data:`DEVICES`; ``None`` reads ``$MMOTS_DEVICE`` (:data:`DEVICE_ENV`), and when that
+    is unset too, ``default`` (stage 1 and flight: ``cpu``; stage-2 training: ``auto``). ``cuda`` without a
+    usable GPU is refused with a ``ValueError``; ``cpu`` never imports torch.
+    """
+    name = device if device is not None else os.environ.get(DEVICE_ENV) or default
+    if name not in DEVICES:
+        where = "device" if device is not None else f"${DEVICE_ENV}"
+        raise ValueError(f"{where}: expected one of {', '.join(DEVICES)}, got {name!r}")
+    if name == "cpu":
+        return "cpu"
+    import torch
+
+    if torch.cuda.is_available():
+        return "cuda"
+    if name == "cuda":
+        raise ValueError(
+            f"device: 'cuda' asked for, but torch {torch.__version__} sees no CUDA GPU "
+            "(torch.cuda.is_available() is False); use --device cpu or auto"
+        )
+    return "cpu"
+
+
 # ------------------------------------------------------------------------------------------------ progress
 class LineProgress:
     """Progress for a stream that is not a terminal (a log file, a pipe, CI): plain lines, a bounded number.

@@ -28,7 +28,7 @@ import importlib
 import json
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 T = TypeVar("T")
 
@@ -121,6 +121,39 @@ def parse(
         registry=_registry(),
         **kwargs,
     )
+
+
+#: the ``--device`` choices of the commands that run torch (``mmots._util.DEVICES``; listed here so that
+#: building a parser imports nothing)
+Device = Literal["cpu", "cuda", "auto"]
+
+
+def use_device(command: str, device: str | None, *, default: str = "cpu", announce: bool = True) -> str:
+    """Resolve ``--device`` (``None``: ``$MMOTS_DEVICE``, else ``default``) and, with ``announce``, print
+    which was picked and why (one line on stdout: stderr is kept for the one-line errors).
+
+    The resolved ``cpu``/``cuda`` is put into ``$MMOTS_DEVICE``, so that the stages and the worker
+    processes of the command use it without its entering any cache key; ``cuda`` without a GPU raises the
+    one-line ``ValueError`` of :func:`mmots._util.resolve_device`.
+    """
+    import os
+
+    from mmots._util import DEVICE_ENV, resolve_device
+
+    env = os.environ.get(DEVICE_ENV)
+    if device is not None:
+        asked, source = device, "--device"
+    elif env:
+        asked, source = env, f"${DEVICE_ENV}"
+    else:
+        asked, source = default, "default"
+    picked = resolve_device(asked)
+    os.environ[DEVICE_ENV] = picked
+    if asked == "auto":
+        source += ", auto: " + ("a CUDA GPU is present" if picked == "cuda" else "no CUDA GPU")
+    if announce:
+        print(f"mmots {command}: device {picked} ({source})", flush=True)
+    return picked
 
 
 def pre_parse(argv: Sequence[str], *options: str) -> argparse.Namespace:

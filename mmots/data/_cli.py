@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import tyro
 
-from mmots.cli import parse
+from mmots.cli import Device, parse, use_device
 from mmots.data.config import CollectConfig
 
 
@@ -28,6 +28,8 @@ class CollectArgs:
     """replace an existing dataset at --out"""
     no_progress: bool = False
     """no progress bar"""
+    device: Device = "cpu"
+    """torch device of the flown policies (dt:, bc:, sac:): cpu, cuda, or auto (cuda when torch sees a GPU)"""
     collection: Annotated[CollectConfig, tyro.conf.OmitArgPrefixes] = CollectConfig()
     """what to collect: tiers are expert (POLICIES/best), medium (an earlier snapshot), random, or
     TIER=POLICY_SPEC (e.g. expert=scripted); several give one mixed table"""
@@ -70,6 +72,7 @@ def command_line(args: CollectArgs) -> str:
 def run_collect(args: CollectArgs) -> int:
     from mmots.data.collect import collect_to_disk
 
+    use_device("collect", args.device)  # the policies are loaded from $MMOTS_DEVICE
     m = collect_to_disk(
         args.collection,
         args.out,

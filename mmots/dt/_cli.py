@@ -15,7 +15,7 @@ from typing import Annotated
 
 import tyro
 
-from mmots.cli import parse, pre_parse
+from mmots.cli import Device, parse, pre_parse, use_device
 from mmots.dt.config import DTConfig
 
 
@@ -33,6 +33,9 @@ class TrainDTArgs:
     """torch intra-op threads (1 measured fastest on the 2-core machine)"""
     quiet: bool = False
     """no progress bar"""
+    device: Device = "auto"
+    """torch device of the training: cpu, cuda, or auto (cuda when torch sees a GPU; a GPU run is not
+    bit-identical to a CPU one)"""
     dt: Annotated[DTConfig, tyro.conf.OmitArgPrefixes] = DTConfig()
     """the training run"""
 
@@ -51,12 +54,13 @@ def main(command: str, argv: list[str]) -> int:
     args = config_from_args(command, argv)
     if args.threads < 1:
         raise ValueError(f"--threads: expected an integer >= 1, got {args.threads}")
+    device = use_device(command, args.device)
     from mmots._util import torch_threads
     from mmots.dt.train import train_dt
 
     # one thread: much faster than torch's default on a 2-core machine (results/sizing.md)
     with torch_threads(args.threads):
-        result = train_dt(args.dataset, args.out, args.dt, progress=not args.quiet)
+        result = train_dt(args.dataset, args.out, args.dt, progress=not args.quiet, device=device)
     kind = "MAIDT" if args.dt.return_conditioned else "BC"
     print(
         f"{kind}: {result.steps} steps in {result.wall_s:.1f} s ({result.steps_per_s:.2f} steps/s); "

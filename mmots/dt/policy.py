@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from transformers import DecisionTransformerModel
 
+from mmots._util import resolve_device
 from mmots.dt.model import load_model, model_meta
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
@@ -70,9 +71,14 @@ class DecisionTransformerPolicy(Policy):
 
     @classmethod
     def from_pretrained(
-        cls, path: str | Path, target_return: float | None = None, device: str | torch.device = "cpu"
+        cls, path: str | Path, target_return: float | None = None, device: str | torch.device | None = None
     ) -> DecisionTransformerPolicy:
-        """Load a saved model directory (``save_pretrained`` output; nothing else is needed)."""
+        """Load a saved model directory (``save_pretrained`` output; nothing else is needed).
+
+        ``device``: ``cpu``, ``cuda``, ``auto`` or a ``torch.device``; default ``$MMOTS_DEVICE``, else ``cpu``.
+        """
+        if not isinstance(device, torch.device):
+            device = resolve_device(device, default="cpu")
         return cls(load_model(path, device), target_return=target_return, device=device)
 
     @classmethod

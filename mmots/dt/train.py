@@ -42,7 +42,7 @@ from transformers.integrations import TensorBoardCallback
 from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR
 
 from mmots._fs import atomic_dir, atomic_write_json, atomic_write_text, json_default
-from mmots._util import progress_bar
+from mmots._util import progress_bar, resolve_device
 from mmots.data import load_dataset, read_manifest
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
 from mmots.dt.config import DTConfig
@@ -194,8 +194,9 @@ def plot_loss_curve(log_history: Sequence[Mapping[str, Any]], path: str | Path, 
     plt.close(fig)
 
 
-def training_arguments(config: DTConfig, output_dir: str | Path) -> TrainingArguments:
-    """The ``TrainingArguments`` of a run (CPU, checkpoints every ``save_steps``, our own TensorBoard callback)."""
+def training_arguments(config: DTConfig, output_dir: str | Path, device: str = "cpu") -> TrainingArguments:
+    """The ``TrainingArguments`` of a run on ``device`` (``cpu`` or ``cuda``; checkpoints every ``save_steps``,
+    our own TensorBoard callback)."""
     return TrainingArguments(
         output_dir=str(output_dir),
         max_steps=config.max_steps,
@@ -218,7 +219,7 @@ def training_arguments(config: DTConfig, output_dir: str | Path) -> TrainingArgu
         report_to="none",
         seed=config.seed,
         data_seed=config.seed,
-        use_cpu=not torch.cuda.is_available(),
+        use_cpu=device == "cpu",
         dataloader_num_workers=0,
         dataloader_drop_last=False,
         remove_unused_columns=False,
@@ -352,6 +353,7 @@ def train_dt(
     arena: dict[str, Any] | None = None,
     progress: bool = True,
     callbacks: Sequence[TrainerCallback] = (),
+    device: str | None = None,
 ) -> TrainResult:
     """Train a model on ``dataset`` (a dataset directory, or a ``datasets.Dataset`` plus its statistics).
 
@@ -359,8 +361,11 @@ def train_dt(
     (see the module docstring) and returns a :class:`TrainResult`. Bit-identical for a seed on one machine.
     Every ``config.save_steps`` a Trainer checkpoint goes to the work directory ``.OUT.work`` beside ``out``;
     a run that was killed resumes from its last complete checkpoint, with the same final weights as a run
-    that was never interrupted. ``callbacks`` are extra ``TrainerCallback`` objects.
+    that was never interrupted. ``callbacks`` are extra ``TrainerCallback`` objects. ``device`` (``cpu``,
+    ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``auto``: CUDA when present) is recorded in the manifest;
+    it is not part of the configuration (a CUDA run is not bit-identical to a CPU one).
     """
+    dev = resolve_device(device, default="auto")
     config = config or DTConfig()
     out = Path(out)
     _check_replaceable(out)
@@ -383,7 +388,7 @@ def train_dt(
     writer = SummaryWriter(log_dir=str(work / "tensorboard"))
     trainer = DTTrainer(
         model=model,
-        args=training_arguments(config, work / "trainer"),
+        args=training_arguments(config, work / "trainer", dev),
         train_dataset=WindowDataset(train_ends),
         eval_dataset=WindowDataset(eval_ends),
         data_collator=collator,
@@ -435,6 +440,7 @@ def train_dt(
             "return_scale": meta.return_scale,
             "parameters": int(sum(p.numel() for p in trained.parameters())),
             "torch": torch.__version__,
+            "device": dev,
         }
         staged.manifest = manifest  # written last: its presence marks a complete model
     shutil.rmtree(work, ignore_errors=True)  # the model is committed; its checkpoints are no longer needed

@@ -20,7 +20,8 @@ from typing import Annotated
 
 import tyro
 
-from mmots.cli import parse, pre_parse
+from mmots._util import DEVICE_ENV, resolve_device
+from mmots.cli import Device, parse, pre_parse, use_device
 from mmots.eval.protocol import Protocol
 from mmots.pipeline import Profile
 
@@ -63,6 +64,9 @@ class EvaluateArgs:
     """no progress bars"""
     shield: bool = False
     """fly the policy behind the decentralised collision shield (mmots.safety; as --policy shielded:SPEC)"""
+    device: Device = "cpu"
+    """torch device of the flown policy (dt:, bc:, sac:): cpu, cuda, or auto (cuda when torch sees a GPU).
+    cpu by default: one batched forward pass per step of small models"""
     protocol: Annotated[Protocol, tyro.conf.arg(name="")] = Protocol()
     """the seeded episodes of every cell"""
 
@@ -79,6 +83,9 @@ class ReproduceArgs:
     """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h): the defaults of the options below"""
     quiet: bool = False
     """no progress bars or stage log"""
+    device: Device | None = None
+    """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
+    (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
     run: Annotated[Profile, tyro.conf.arg(name="")] = None  # type: ignore[assignment]  # set by main
     """the profile"""
 
@@ -121,6 +128,7 @@ def _evaluate(args: EvaluateArgs) -> int:
             legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
+    use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
         _quiet_libraries()
     from mmots.eval.grid import Grid, evaluate_grid
@@ -158,6 +166,14 @@ def _reproduce(argv: list[str]) -> int:
     base = get_profile(pre_parse(argv, "--profile").profile or "quick")
     default = ReproduceArgs(out=tyro.MISSING, profile=base.name, run=base)  # type: ignore[arg-type]
     args = parse(ReproduceArgs, "reproduce", argv, default=default)
+    if args.device is not None or os.environ.get(DEVICE_ENV):
+        use_device("reproduce", args.device)  # every stage (and worker process) reads $MMOTS_DEVICE
+    else:
+        training = resolve_device("auto")
+        print(
+            f"mmots reproduce: device cpu for stage 1 and the flights, {training} for DT/BC training (default)",
+            flush=True,
+        )
     if args.quiet:
         _quiet_libraries()
     profile = args.run

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from mmots.cli import parse, pre_parse
+from mmots.cli import Device, parse, pre_parse, use_device
 from mmots.marl.config import TrainSACConfig
 
 
@@ -33,6 +33,9 @@ class TrainSACArgs:
     sharing: Literal["independent", "shared"] = "independent"
     """independent: one SAC per pursuer (MAISAC, the paper's); shared: one SAC for every pursuer through
     SuperSuit (mmots.marl.shared)"""
+    device: Device = "cpu"
+    """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default: these
+    small networks learn one transition at a time, which a GPU does not speed up (--sharing shared: cpu only)"""
     run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
     """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 
@@ -54,11 +57,23 @@ def main(command: str, argv: list[str]) -> int:
     args = parse(TrainSACArgs, command, argv, default=default, aliases={"--no-progress": "--no-progress-bar"})
     from mmots.marl.train import train_sac
 
+    if args.sharing == "shared" and args.device != "cpu":
+        raise ValueError(f"--device: --sharing shared trains on cpu only, got --device {args.device}")
+    device = use_device(command, args.device, announce=False)  # the printed manifest says it
     if args.sharing == "shared":  # one SAC for all pursuers (mmots.marl.shared)
         from mmots.marl.shared import train_shared_sac
 
         manifest = train_shared_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
     else:
-        manifest = train_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
-    print(json.dumps({k: manifest[k] for k in ("episodes", "num_timesteps", "best", "wall_s")}, indent=1))
+        manifest = train_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite, device=device)
+    print(
+        json.dumps(
+            {
+                k: manifest[k]
+                for k in ("episodes", "num_timesteps", "best", "wall_s", "device")
+                if k in manifest
+            },
+            indent=1,
+        )
+    )
     return 0

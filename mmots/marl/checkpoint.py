@@ -189,7 +189,11 @@ def latest_checkpoint(root: str | os.PathLike) -> Path:
 
 
 def load_checkpoint(
-    path: str | os.PathLike, env: Any, tensorboard_log: str | None = None, **manager_kwargs: Any
+    path: str | os.PathLike,
+    env: Any,
+    tensorboard_log: str | None = None,
+    device: str = "cpu",
+    **manager_kwargs: Any,
 ) -> tuple[MultiAgentSAC, dict[str, Any]]:
     """Rebuild the manager saved in checkpoint ``path`` on ``env``; returns ``(manager, extra)``.
 
@@ -202,7 +206,7 @@ def load_checkpoint(
     state = saved["manager"]
     models: dict[str, SAC] = {}
     for a in state["learners"]:
-        m = SAC.load(path / f"{a}.zip", env=placeholder_env(env, a), device="cpu")
+        m = SAC.load(path / f"{a}.zip", env=placeholder_env(env, a), device=device)
         assert m.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
         load_replay_buffer(m.replay_buffer, path / f"{a}.replay.npz")
         models[a] = m
@@ -212,6 +216,7 @@ def load_checkpoint(
         seed=int(state["seed"]),
         models=models,
         tensorboard_log=tensorboard_log,
+        device=device,
         **manager_kwargs,
     )
     manager.load_state(state)

@@ -292,6 +292,7 @@ class MultiAgentSAC(RunClock):
         tensorboard_log: directory for per-agent TensorBoard logs (``<dir>/<agent_id>/``), or None.
         arena: the ``ArenaConfig`` (only used for physical bounds where the observation space is unbounded).
         models: already built/loaded ``{agent_id: SAC}`` (used by :meth:`load`); skips construction.
+        device: the torch device of the learners built here (``cpu``, ``cuda``; ``mmots._util.resolve_device``).
     """
 
     def __init__(
@@ -306,11 +307,13 @@ class MultiAgentSAC(RunClock):
         verbose: int = 0,
         arena: Any | None = None,
         models: Mapping[str, SAC] | None = None,
+        device: str = "cpu",
     ):
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
         self.env = env
         self.seed = seed
+        self.device = device
         self.verbose = verbose
         self.tensorboard_log = tensorboard_log
         possible = list(env.possible_agents)
@@ -393,15 +396,15 @@ class MultiAgentSAC(RunClock):
         )
 
     @classmethod
-    def load(cls, directory: str | Any, env: Any, **kwargs: Any) -> MultiAgentSAC:
+    def load(cls, directory: str | Any, env: Any, device: str = "cpu", **kwargs: Any) -> MultiAgentSAC:
         """Rebuild a manager on ``env`` from a folder written by :meth:`save` (models only: empty replay
         buffers and fresh counters; use :func:`mmots.marl.load_checkpoint` to continue a run exactly)."""
         from pathlib import Path
 
         d = Path(directory)
         learners = json.loads((d / "manifest.json").read_text())["learners"]
-        models = {a: SAC.load(d / f"{a}.zip", env=placeholder_env(env, a), device="cpu") for a in learners}
-        return cls(env, learners=learners, models=models, **kwargs)
+        models = {a: SAC.load(d / f"{a}.zip", env=placeholder_env(env, a), device=device) for a in learners}
+        return cls(env, learners=learners, models=models, device=device, **kwargs)
 
     # -- construction ---------------------------------------------------------------------------------
     def _build(self, agent: str, index: int) -> SAC:
@@ -413,7 +416,7 @@ class MultiAgentSAC(RunClock):
             offset, scale = scaling_from_space(penv.observation_space, self.arena)
             pk.update(normalizer_policy_kwargs(offset, scale))
         kw.setdefault("seed", learner_seed(self.seed, index))
-        return SAC(policy, penv, policy_kwargs=pk, device="cpu", verbose=self.verbose, **kw)
+        return SAC(policy, penv, policy_kwargs=pk, device=self.device, verbose=self.verbose, **kw)
 
     def _make_logger(self, agent: str) -> Logger:
         fmts = ["tensorboard"] + (["stdout"] if self.verbose else [])

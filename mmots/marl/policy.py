@@ -83,9 +83,15 @@ class SACExpertPolicy(Policy):
 
     @classmethod
     def load(
-        cls, path: str | os.PathLike, deterministic: bool = True, device: str = "cpu"
+        cls, path: str | os.PathLike, deterministic: bool = True, device: str | None = None
     ) -> SACExpertPolicy:
-        """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``."""
+        """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``.
+
+        ``device``: ``cpu``, ``cuda`` or ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``.
+        """
+        from mmots._util import resolve_device
+
+        device = resolve_device(device, default="cpu")
         d = resolve_policy_dir(path)
         models = {z.stem: SAC.load(z, device=device) for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem)}
         policy = cls(models, deterministic=deterministic)

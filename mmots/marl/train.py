@@ -26,7 +26,7 @@ from typing import Any
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mmots._fs import atomic_write_json, claim_output_dir
-from mmots._util import set_torch_threads
+from mmots._util import resolve_device, set_torch_threads
 from mmots.marl.callbacks import (
     BestPolicyCallback,
     EpisodeCSVLogger,
@@ -134,14 +134,19 @@ def train_sac(
     extra_callbacks: Sequence[TeamCallback] = (),
     env: Any | None = None,
     overwrite: bool = False,
+    device: str | None = None,
 ) -> dict[str, Any]:
     """Run (or, with ``resume``, continue) stage 1 into ``out_dir``; returns the final manifest.
 
     ``resume`` continues from the newest complete checkpoint under ``out_dir/checkpoints`` to the
     same total budget; with no checkpoint at all it starts fresh. ``out_dir`` is checked first
     (:func:`prepare_out_dir`): a fresh run refuses a directory that holds a run (``overwrite`` replaces it)
-    or anything else. ``env`` overrides the environment built from ``config.arena``.
+    or anything else. ``env`` overrides the environment built from ``config.arena``. ``device`` (``cpu``,
+    ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``: these small networks train no faster on a GPU
+    one transition at a time) is recorded in the manifest and is no part of the configuration, so a run
+    resumes on another device.
     """
+    dev = resolve_device(device, default="cpu")
     out = Path(out_dir)
     ckroot = out / "checkpoints"
     prepare_out_dir(config, out, resume, overwrite)
@@ -170,7 +175,7 @@ def train_sac(
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
-        manager, extra = load_checkpoint(path, env, tensorboard_log=tb, **manager_kwargs)
+        manager, extra = load_checkpoint(path, env, tensorboard_log=tb, device=dev, **manager_kwargs)
         states = extra.get("callbacks", {})
         for i, cb in enumerate(team):
             cb.load_state_dict(states.get(callback_key(cb, i), {}))
@@ -180,7 +185,7 @@ def train_sac(
         )
     else:
         manager = MultiAgentSAC(
-            env, learners=config.learners, seed=config.seed, tensorboard_log=tb, **manager_kwargs
+            env, learners=config.learners, seed=config.seed, tensorboard_log=tb, device=dev, **manager_kwargs
         )
     atomic_write_json(out / "config.json", config.to_dict())
     manager.learn(
@@ -190,7 +195,7 @@ def train_sac(
         agent_callbacks=agent_callbacks,
         log_interval=config.log_interval,
     )
-    return finish_run(out, manager, best_cb, stop_cb, resumed_from, t0)
+    return finish_run(out, manager, best_cb, stop_cb, resumed_from, t0, extra={"device": dev})
 
 
 def finish_run(
