@@ -5,15 +5,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import tyro
 
 from mmots.cli import parse
 from mmots.envs.config import ArenaConfig
-
-if TYPE_CHECKING:  # pragma: no cover
-    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -25,7 +22,7 @@ class DemoArgs:
     seed: int = 0
     """episode seed"""
     gif: bool = False
-    """also write an animated GIF (needs imageio: pip install mmots[gif])"""
+    """also write an animated GIF (episode.gif: the tracks growing, with axes and a clock; loops)"""
     arena: Annotated[ArenaConfig, tyro.conf.OmitArgPrefixes] = ArenaConfig(
         n_pursuers=3, mode="game", evader="avoid", start="fig6", start_jitter=5.0
     )
@@ -39,6 +36,7 @@ def main(command: str, argv: list[str]) -> int:
 
 def run_demo(args: DemoArgs) -> int:
     from mmots.envs import plot_trajectories
+    from mmots.eval.figures import TRACK_MARGIN_M
     from mmots.registry import load_policy
     from mmots.rollout import run_episodes
 
@@ -56,6 +54,7 @@ def run_demo(args: DemoArgs) -> int:
         out / "trajectory.png",
         title=f"scripted pursuers vs '{cfg.evader_behaviour}' evader: {rec.outcome} after {rec.length} steps",
         captured_at=rec.time_to_capture,
+        zoom_margin_m=TRACK_MARGIN_M,
     )
     summary = {
         "outcome": rec.outcome,
@@ -71,31 +70,8 @@ def run_demo(args: DemoArgs) -> int:
     return 0
 
 
-def write_gif(cfg, rec, path: Path, every: int = 2) -> Path:
-    """Render the recorded positions of ``rec`` frame by frame into an animated GIF."""
-    try:
-        import imageio.v2 as imageio
-    except ImportError as exc:  # optional extra
-        raise ValueError("--gif needs imageio: pip install 'mmots[gif]'") from exc
-    import numpy as np
+def write_gif(cfg, rec, path: Path) -> Path:
+    """The episode ``rec`` animated (:func:`mmots.eval.figures.trajectory_gif`: axes, clock, looping)."""
+    from mmots.eval.figures import trajectory_gif
 
-    from mmots.envs.render import render_frame
-
-    names = rec.agent_ids
-    n_p = len(rec.pursuers)
-    T = max(len(rec.positions[a]) for a in names)
-    pos = np.stack(
-        [
-            np.concatenate([rec.positions[a], np.repeat(rec.positions[a][-1:], T - len(rec.positions[a]), 0)])
-            for a in names
-        ],
-        axis=1,
-    )  # [T, M, 2]
-    frames: list[ArrayLike] = []
-    for t in range(0, T, every):
-        d = pos[min(t + 1, T - 1)] - pos[t]
-        heading = np.arctan2(d[:, 1], d[:, 0])
-        alive = np.array([t < len(rec.positions[a]) for a in names])
-        frames.append(render_frame(cfg, rec.obstacles, pos[t], heading, alive, n_p, pos[: t + 1]))
-    imageio.mimsave(path, frames, duration=0.05)
-    return path
+    return trajectory_gif(rec, cfg, path, title=f"scripted pursuers vs '{cfg.evader_behaviour}' evader")

@@ -5,8 +5,9 @@
 - Fig. 6 :func:`fig6_trajectory`: the trajectories of one evaluation episode (``mmots.envs.plot_trajectories``).
 - Fig. 7 :func:`fig7_per_uav_returns`: each UAV's return over the evaluation episodes of one cell.
 - Fig. 8 :func:`fig8_success_bars`: success rate per capture distance and team size, paper beside ours.
+- :func:`trajectory_gif`: one episode animated (axes, title with the clock, a real frame duration, looping).
 
-Every function writes its PNG atomically and returns the path.
+Every function writes its file atomically and returns the path.
 """
 
 from __future__ import annotations
@@ -108,16 +109,140 @@ def fig5_dt_loss(
     return _write_with(lambda tmp: plot_loss_curve(list(log_history), tmp, title), path)
 
 
-def fig6_trajectory(record: Any, config: Any, path: str | Path, *, title: str | None = None) -> Path:
-    """Fig. 6: the trajectories of one ``mmots.rollout.EpisodeRecord`` (``mmots.envs.plot_trajectories``)."""
+def outcome_text(record: Any, dt_s: float = 0.5) -> str:
+    """How an ``mmots.rollout.EpisodeRecord`` ended, in words: ``captured after 42 s (84 steps)``, ...
+
+    ``dt_s`` is the environment step (s, ``ArenaConfig.dt``).
+    """
+    if record.success and record.time_to_capture is not None:
+        t = record.time_to_capture
+        return f"captured after {t * dt_s:.0f} s ({t} steps)"
+    crashed = [a for a in record.pursuers if record.collided.get(a)]
+    if record.outcome == "pursuers_crashed":
+        return f"every pursuer crashed ({', '.join(crashed)}), after {record.length * dt_s:.0f} s"
+    if record.outcome == "evader_crashed":
+        return f"the evader crashed after {record.length * dt_s:.0f} s"
+    if record.outcome == "timeout":
+        lost = f"; {', '.join(crashed)} crashed" if crashed else ""
+        return f"not caught: time ran out after {record.length * dt_s:.0f} s ({record.length} steps){lost}"
+    return f"{record.outcome} after {record.length} steps"
+
+
+#: the margin (m) around the tracks of the zoomed trajectory figures
+TRACK_MARGIN_M = 25.0
+
+
+def fig6_trajectory(
+    record: Any, config: Any, path: str | Path, *, title: str | None = None, zoom: bool = True
+) -> Path:
+    """Fig. 6: the trajectories of one ``mmots.rollout.EpisodeRecord`` (``mmots.envs.plot_trajectories``).
+
+    The axes are zoomed to the tracks (``zoom``; :data:`TRACK_MARGIN_M` around them), the legend names each
+    UAV and the start/end markers, and the title's second line says how the episode ended
+    (:func:`outcome_text`).
+    """
     from mmots.envs import plot_trajectories
 
+    head = title or "Fig. 6 — one evaluation episode"
+    full = f"{head}\n{outcome_text(record, float(config.dt))}"
     return _write_with(
         lambda tmp: plot_trajectories(
-            config, record.obstacles, record.positions, tmp, title=title, captured_at=record.time_to_capture
+            config,
+            record.obstacles,
+            record.positions,
+            tmp,
+            title=full,
+            captured_at=record.time_to_capture,
+            zoom_margin_m=TRACK_MARGIN_M if zoom else None,
         ),
         path,
     )
+
+
+def _padded_positions(record: Any) -> tuple[list[str], np.ndarray]:
+    """``(agent_ids, float [T, M, 2])``: every agent's positions, the last one repeated after it stopped."""
+    names = list(record.positions)
+    T = max(len(record.positions[a]) for a in names)
+    pos = np.stack(
+        [
+            np.concatenate(
+                [record.positions[a], np.repeat(record.positions[a][-1:], T - len(record.positions[a]), 0)]
+            )
+            for a in names
+        ],
+        axis=1,
+    )
+    return names, pos
+
+
+def trajectory_gif(
+    record: Any,
+    config: Any,
+    path: str | Path,
+    *,
+    title: str = "",
+    max_frames: int = 120,
+    frame_ms: int = 100,
+    zoom: bool = True,
+) -> Path:
+    """Animate one ``mmots.rollout.EpisodeRecord`` into a looping GIF (Pillow, which matplotlib needs anyway).
+
+    Each frame is a matplotlib plot of the tracks so far (axes in m, the legend, ``title`` and the clock with
+    the playback speed-up); frames are ``ceil(T / max_frames)`` environment steps apart and shown for
+    ``frame_ms`` milliseconds each (GIF timing is in 10 ms units), the last one for a second; ``loop=0``
+    repeats forever. ``zoom`` keeps the axes to the whole episode's tracks, as in :func:`fig6_trajectory`.
+    """
+    from PIL import Image
+
+    if max_frames < 2 or frame_ms < 10:
+        raise ValueError(
+            f"trajectory_gif: expected max_frames >= 2 and frame_ms >= 10, got {max_frames}, {frame_ms}"
+        )
+    from mmots.envs.render import EVADER_COLOUR, PURSUER_COLOURS, draw_trajectories, track_extent
+
+    names, pos = _padded_positions(record)
+    pursuers = [a for a in names if not a.startswith("evader")]
+    colours = [
+        EVADER_COLOUR if a.startswith("evader") else PURSUER_COLOURS[pursuers.index(a) % len(PURSUER_COLOURS)]
+        for a in names
+    ]
+    T = len(pos)
+    every = max(1, math.ceil(T / max_frames))
+    steps = [*range(0, T - 1, every), T - 1]
+    dt_s = float(config.dt)
+    speed = every * dt_s * 1000.0 / frame_ms
+    if zoom:
+        (x0, x1), (y0, y1) = track_extent(config, record.positions, TRACK_MARGIN_M)
+        aspect = min(max((y1 - y0) / (x1 - x0), 0.35), 1.6)
+    else:
+        aspect = config.site_height / config.site_width
+    frames = []
+    for t in steps:
+        fig, ax = plt.subplots(figsize=(6.4, 4.6 * aspect + 1.0), dpi=80)
+        fig.subplots_adjust(left=0.1, right=0.76, bottom=0.1, top=0.86)  # room for the legend and title
+        so_far = {a: pos[: t + 1, i] for i, a in enumerate(names)}
+        draw_trajectories(ax, config, record.obstacles, so_far, ends=False)
+        for i, colour in enumerate(colours):  # where each UAV is now
+            ax.plot(*pos[t, i], "o", ms=5, color=colour, mec="black", mew=0.6)
+        if zoom:
+            ax.set_xlim(x0, x1)
+            ax.set_ylim(y0, y1)
+        clock = f"t = {t * dt_s:.0f} s (step {t}/{T - 1}, {speed:g}x speed)"
+        end = f" — {outcome_text(record, dt_s)}" if t == T - 1 else ""
+        ax.set_title(f"{title}\n{clock}{end}" if title else f"{clock}{end}", fontsize=9)
+        fig.canvas.draw()  # a fixed canvas size (no tight bbox), so that every frame has the same size
+        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()))
+        plt.close(fig)
+    buf = io.BytesIO()
+    frames[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=[frame_ms] * (len(frames) - 1) + [1000],  # ms per frame, as Pillow and imageio take it
+        loop=0,
+    )
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 def fig7_per_uav_returns(
@@ -125,7 +250,7 @@ def fig7_per_uav_returns(
 ) -> Path:
     """Fig. 7: each UAV's episode return over the evaluation episodes of one cell (one line per UAV)."""
     agents = sorted({a for r in returns for a in r}, key=lambda a: (not a.startswith("pursuer"), a))
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, ax = plt.subplots(figsize=(7.2, 4.0))
     x = np.arange(1, len(returns) + 1)
     for agent in agents:
         y = np.array([r.get(agent, math.nan) for r in returns], dtype=np.float64)
@@ -139,18 +264,19 @@ def fig7_per_uav_returns(
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("evaluation episode")
     ax.set_ylabel("episode return")
-    ax.set_title(title or "Fig. 7 — return of each UAV over the evaluation episodes")
+    ax.set_title(title or "Fig. 7 — return of each UAV over the evaluation episodes", fontsize=10)
     ax.grid(alpha=0.3)
-    if agents:
-        ax.legend(fontsize=8)
+    if agents:  # outside the axes, right of them: it never covers a point
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     return _save(fig, path)
 
 
 def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, evader: str = "avoid") -> Path:
     """Fig. 8: success rate (%) per capture distance, one bar per team size, one panel per policy.
 
-    Bars are our mean over pipeline seeds with the standard deviation as error bars; the paper's Table 2
-    values are drawn as black diamonds with their ± as error bars.
+    A bar is our mean over pipeline seeds; its error bar is the Wilson 95 % interval of the pooled episodes
+    (the interval Table 2 prints in brackets). The paper's Table 2 values are black diamonds with their ±.
+    The legend lists the team sizes in order, then the paper.
     """
     summary = {k: v for k, v in summarize_rows(rows).items() if k[0] == evader}
     policies = policy_order(p for per in summary.values() for p in per)
@@ -160,38 +286,55 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
     fig, axes = plt.subplots(
         1, max(len(policies), 1), figsize=(3.6 * max(len(policies), 1), 3.8), sharey=True, squeeze=False
     )
+    handles: dict[str, Any] = {}
     for ax, policy in zip(axes[0], policies):
         for j, n in enumerate(teams):
-            xs, ys, es, px, py, pe = [], [], [], [], [], []
+            xs, ys, lo, hi, px, py, pe = [], [], [], [], [], [], []
             for i, cd in enumerate(distances):
                 x = i + (j - (len(teams) - 1) / 2) * width
                 per = [v for k, v in summary.items() if k[2] == cd and k[3] == n and policy in v]
                 if per:
                     s = per[0][policy]
+                    mean = 100 * s.success_mean
                     xs.append(x)
-                    ys.append(100 * s.success_mean)
-                    es.append(100 * s.success_std)
+                    ys.append(mean)
+                    lo.append(max(mean - 100 * s.pooled_wilson_low, 0.0))
+                    hi.append(max(100 * s.pooled_wilson_high - mean, 0.0))
                 if (cd, n) in PAPER_TABLE2:
                     px.append(x)
                     py.append(PAPER_TABLE2[(cd, n)][0])
                     pe.append(PAPER_TABLE2[(cd, n)][1])
-            ax.bar(xs, ys, width * 0.95, yerr=es if any(es) else None, capsize=2, label=f"{n} pursuers")
-            ax.errorbar(
-                px,
-                py,
-                yerr=pe,
-                fmt="D",
-                color="black",
-                markersize=3,
-                elinewidth=0.8,
-                label="paper" if j == 0 else None,
+            bars = ax.bar(
+                xs,
+                ys,
+                width * 0.95,
+                yerr=[lo, hi],
+                capsize=2,
+                error_kw={"elinewidth": 0.8, "ecolor": "0.25"},
+                color=f"C{j}",
+                label=f"{n} pursuers",
             )
+            handles.setdefault(f"{n} pursuers", bars)
+            paper = ax.errorbar(px, py, yerr=pe, fmt="D", color="black", markersize=3, elinewidth=0.8)
+            handles.setdefault("paper MMOTS (± as printed)", paper)
         ax.set_xticks(range(len(distances)), [f"{d:g} m" for d in distances])
+        ax.set_xlabel("capture distance")
         ax.set_title(policy_label(policy))
         ax.set_ylim(0, 105)
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel("success rate (%)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, bbox_to_anchor=(0.5, -0.06))
-    fig.suptitle(f"Fig. 8 — pursuit success rate (evader: {evader})")
+    labels = [f"{n} pursuers" for n in teams if f"{n} pursuers" in handles]
+    labels += [k for k in handles if k.startswith("paper")]
+    fig.legend(
+        [handles[k] for k in labels],
+        labels,
+        loc="lower center",
+        ncol=len(labels),
+        fontsize=8,
+        bbox_to_anchor=(0.5, -0.08),
+    )
+    fig.suptitle(
+        f"Fig. 8 — pursuit success rate (evader: {evader}); ours: mean over seeds, Wilson 95 % interval",
+        fontsize=10,
+    )
     return _save(fig, path)
