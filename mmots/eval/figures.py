@@ -24,6 +24,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: figures are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mmots._fs import atomic_file, atomic_write_bytes  # noqa: E402
@@ -230,8 +231,9 @@ def trajectory_gif(
         clock = f"t = {t * dt_s:.0f} s (step {t}/{T - 1}, {speed:g}x speed)"
         end = f" — {outcome_text(record, dt_s)}" if t == T - 1 else ""
         ax.set_title(f"{title}\n{clock}{end}" if title else f"{clock}{end}", fontsize=9)
-        fig.canvas.draw()  # a fixed canvas size (no tight bbox), so that every frame has the same size
-        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()))
+        canvas = FigureCanvasAgg(fig)  # a fixed canvas size (no tight bbox): every frame has the same size
+        canvas.draw()
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
         plt.close(fig)
     buf = io.BytesIO()
     frames[0].save(
