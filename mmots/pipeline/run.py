@@ -389,6 +389,8 @@ REPRODUCE_OWNED = (
     "fig6_trajectory.png",
     "fig7_per_uav_returns.png",
     "fig8_success_rate.png",
+    "fig6_trajectory.gif",
+    "report.html",
 )
 
 
@@ -623,6 +625,9 @@ def write_report(
         )
     files["fig8"] = figures.fig8_success_bars(rows, out / "fig8_success_rate.png")
     files["run_json"] = atomic_write_json(out / "run.json", run_info(prof, runs, wall_s))
+    from mmots.eval.report import write_html_report
+
+    files["report"] = write_html_report(out, results, prof.policies)  # report.html + fig6_trajectory.gif
     return files
 
 

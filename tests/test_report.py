@@ -1,0 +1,129 @@
+"""``OUT/report.html``: Table 2, the figures and the run, through relative links that all resolve, no network.
+
+No Chromium or playwright is installed on the project's machines, so the page is checked with the standard
+library's HTML parser: every ``src``/``href`` is a relative path to a file in the run's folder.
+"""
+
+from __future__ import annotations
+
+import json
+from html.parser import HTMLParser
+from pathlib import Path
+from urllib.parse import urlparse
+
+import pytest
+from PIL import Image
+
+from mmots.eval.report import ANIMATION_NAME, REPORT_NAME, protocol_note, write_html_report
+from mmots.pipeline import Profile, get_profile, reproduce
+
+
+class _Links(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.links: list[tuple[str, str]] = []
+        self.tags: list[str] = []
+        self.text: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append(tag)
+        for name, value in attrs:
+            if name in ("src", "href") and value is not None:
+                self.links.append((tag, value))
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+def _parse(path: Path) -> _Links:
+    parser = _Links()
+    parser.feed(path.read_text(encoding="utf-8"))
+    parser.close()
+    return parser
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """A reproduce run of the scripted pursuer alone (no training), with the figure cell 8 m x 4 pursuers."""
+    out = tmp_path_factory.mktemp("run")
+    profile = Profile(
+        name="tiny",
+        seeds=(0,),
+        policies=("scripted",),
+        capture_distances_m=(8.0,),
+        n_pursuers=(2, 4),
+        episodes=2,
+        eval_max_steps=60,
+        extra_evaders=(),
+        extra_policies=(),
+        workers=1,
+    )
+    reproduce(profile, out, progress=False, log=None)
+    return out
+
+
+def test_reproduce_writes_the_report_and_its_animation(run_dir):
+    assert (run_dir / REPORT_NAME).is_file()
+    with Image.open(run_dir / ANIMATION_NAME) as gif:
+        assert gif.format == "GIF" and gif.n_frames > 1 and gif.info["loop"] == 0
+
+
+def test_every_link_of_the_report_is_relative_and_resolves(run_dir):
+    page = _parse(run_dir / REPORT_NAME)
+    assert page.links, "the page links nothing"
+    for tag, link in page.links:
+        parsed = urlparse(link)
+        assert not parsed.scheme and not parsed.netloc and not link.startswith("/"), (tag, link)
+        assert (run_dir / parsed.path).is_file(), (tag, link)
+    images = {link for tag, link in page.links if tag == "img"}
+    assert {
+        "fig6_trajectory.png",
+        "fig7_per_uav_returns.png",
+        "fig8_success_rate.png",
+        ANIMATION_NAME,
+    } <= images
+    assert not {"script", "link", "iframe"} & set(page.tags)  # nothing that could fetch from elsewhere
+
+
+def test_the_report_shows_table2_and_the_run(run_dir):
+    page = _parse(run_dir / REPORT_NAME)
+    text = " ".join(page.text)
+    assert page.tags.count("table") >= 2  # Table 2 and the run's facts
+    assert "Table 2 — pursuit success rate (%)" in text and "scripted" in text
+    run = json.loads((run_dir / "run.json").read_text())
+    assert run["git_commit"] in text and "plumbing check" in text  # 2 episodes of 60 steps: not the paper's
+
+
+def test_a_second_run_in_the_same_folder_replaces_the_report(run_dir):
+    before = (run_dir / REPORT_NAME).read_text()
+    reproduce(
+        Profile(
+            name="tiny",
+            seeds=(0,),
+            policies=("scripted",),
+            capture_distances_m=(8.0,),
+            n_pursuers=(2, 4),
+            episodes=2,
+            eval_max_steps=60,
+            extra_evaders=(),
+            extra_policies=(),
+            workers=1,
+        ),
+        run_dir,
+        progress=False,
+        log=None,
+    )
+    assert (run_dir / REPORT_NAME).read_text().split("<h2>The run")[0] == before.split("<h2>The run")[0]
+
+
+def test_the_report_of_a_folder_without_results_still_opens(tmp_path):
+    page = _parse(write_html_report(tmp_path))
+    assert page.links == [] and "h1" in page.tags
+
+
+def test_protocol_note_names_what_differs_from_the_paper():
+    quick = get_profile("quick").to_dict()
+    note = protocol_note(quick)
+    assert note is not None and note.startswith("The quick profile is a plumbing check")
+    assert "cut at 600 steps (300 s)" in note and "20 episodes per cell" in note and "1 pipeline seed" in note
+    assert protocol_note(get_profile("full").to_dict()) is None
