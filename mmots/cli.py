@@ -108,19 +108,74 @@ def parse(
     ``default`` gives the defaults (an instance, e.g. read from ``--config``); ``aliases`` maps an older
     option name to its generated one (``{"--tier": "--tiers"}``), so existing scripts keep working.
     """
+    import contextlib
+    import io
+    import os
+
     import tyro
 
     args = [aliases.get(a, a) if aliases else a for a in argv]
     kwargs: dict[str, Any] = {} if default is None else {"default": default}
-    return tyro.cli(  # type: ignore[no-any-return]
-        cls,
-        args=args,
-        prog=f"mmots {command}",
-        description=description,
-        config=(tyro.conf.FlagCreatePairsOff,),
-        registry=_registry(),
-        **kwargs,
-    )
+    # tyro draws its usage errors as a box (rich, on stderr): caught here and said in one line instead
+    captured = io.StringIO()
+    wide = {} if {"-h", "--help"} & set(args) else {"COLUMNS": "1000"}  # an error box wraps at its width
+    saved = {k: os.environ.get(k) for k in wide}
+    try:
+        os.environ.update(wide)
+        with contextlib.redirect_stderr(captured):
+            return tyro.cli(  # type: ignore[no-any-return]
+                cls,
+                args=args,
+                prog=f"mmots {command}",
+                description=description,
+                config=(tyro.conf.FlagCreatePairsOff,),
+                registry=_registry(),
+                **kwargs,
+            )
+    except SystemExit as exc:
+        if exc.code not in (0, None) and captured.getvalue().strip():
+            print(
+                f"mmots {command}: error: {usage_error_line(captured.getvalue(), command)}", file=sys.stderr
+            )
+            raise SystemExit(2) from None
+        sys.stderr.write(captured.getvalue())
+        raise
+    else:
+        sys.stderr.write(captured.getvalue())  # warnings of a parse that succeeded
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def usage_error_line(text: str, command: str = "COMMAND") -> str:
+    """tyro's boxed usage error (``╭─ Value error ─╮ │ Error parsing --max-steps: ... │ ... ╰─╯``) as one line:
+    the message of the box, without its frame and its pointers to ``--help``."""
+    import re
+
+    # rich draws the box in Unicode (``╭─ Title ─╮``, ``│ ... │``) or, on some plain streams, as a title line
+    # and ``---`` rules; either way: the title, the message, a rule, then pointers to --help
+    lines = [raw.strip().strip("╭╮╰╯│|+").strip() for raw in text.splitlines()]
+    lines = [line for line in lines if line]
+
+    def is_rule(line: str) -> bool:
+        return set(line) <= set("─- ")
+
+    boxed = len(lines) > 1 and (lines[0][0] in "─-" or is_rule(lines[1]))
+    message: list[str] = []
+    for line in lines[(2 if len(lines) > 1 and is_rule(lines[1]) else 1) if boxed else 0 :]:
+        if boxed and (is_rule(line) or line.startswith("For full helptext")):
+            break
+        message.append(line)
+    one = " ".join(" ".join(message).split()) or " ".join(text.split())
+    one = re.sub(r"^Missing from [^:]*: ", "missing required option ", one)
+    one = re.sub(r"^Error parsing (?:[\w.-]+: )?(?=[\w.-]+: )", "", one)  # "Error parsing dt: max_steps: ..."
+    one = re.sub(r"^Error parsing ", "", one)
+    one = re.sub(r"invalid literal for int\(\) with base 10: (.+)$", r"expected an integer, got \1", one)
+    one = re.sub(r"could not convert string to float: (.+)$", r"expected a number, got \1", one)
+    return f"{one} (mmots {command} --help lists the options)" if "Unrecognized" in one else one
 
 
 #: the ``--device`` choices of the commands that run torch (``mmots._util.DEVICES``; listed here so that

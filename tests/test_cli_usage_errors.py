@@ -1,0 +1,59 @@
+"""tyro's usage errors (a bad value, a missing or unknown option) are one line on stderr, exit code 2."""
+
+from __future__ import annotations
+
+import pytest
+
+from mmots.cli import main, usage_error_line
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (
+            ["train-dt", "--dataset", "DS", "--out", "M", "--max-steps", "-1"],
+            "max_steps: input should be greater than or equal to 1, got -1",
+        ),
+        (
+            ["train-dt", "--dataset", "DS", "--out", "M", "--max-steps", "abc"],
+            "--max-steps: expected an integer, got 'abc'",
+        ),
+        (["train-dt", "--out", "M"], "missing required option --dataset DS"),
+        (
+            ["evaluate", "--policy", "scripted", "--bogus"],
+            "Unrecognized options: --bogus (mmots evaluate --help",
+        ),
+        (
+            ["evaluate", "--policy", "scripted", "--start-jitter-m", "x"],
+            "--start-jitter-m: expected a number, got 'x'",
+        ),
+    ],
+)
+def test_a_usage_error_is_one_line_naming_the_option(capsys, argv, expected):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and not {"╭", "│", "╰", "|", "+-"} & set(err.split()), err
+    assert err.startswith(f"mmots {argv[0]}: error: ") and expected in err, err
+
+
+def test_help_is_still_the_full_screen(capsys):
+    assert main(["train-dt", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "--max-steps" in out and out.count("\n") > 20
+
+
+def test_the_box_is_read_up_to_its_rule():
+    box = (
+        "╭─ Value error ──────────╮\n"
+        "│ Error parsing --seed:  │\n"
+        "│ invalid literal for int() with base 10: 'x' │\n"
+        "│ ─────────────────────── │\n"
+        "│ For full helptext, see mmots demo --help │\n"
+        "╰────────────────────────╯\n"
+    )
+    assert usage_error_line(box, "demo") == "--seed: expected an integer, got 'x'"
+    plain = (  # what rich writes on some plain streams: a title, rules, no frame
+        " Required options   \n ------------------ \n  Missing from mmots train-dt:  \n      --dataset DS \n"
+        "  ------------------\n  For full helptext, run:  \n      mmots train-dt --help  \n"
+    )
+    assert usage_error_line(plain, "train-dt") == "missing required option --dataset DS"
