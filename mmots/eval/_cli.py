@@ -56,8 +56,9 @@ class EvaluateArgs:
     name: str | None = None
     """column name in the table (default: the policy kind)"""
     out: str | None = None
-    """directory for cells.csv, outcomes.jsonl, table2.md/.csv (checked before the episodes run: a file or a
-    non-empty directory that is not an evaluate output is refused)"""
+    """directory for cells.csv, outcomes.jsonl, table2.md/.csv and the figures of the paper's example cell
+    (fig6_trajectory.png/.gif, fig7_per_uav_returns.png) and of the grid (fig8_success_rate.png); checked
+    before the episodes run: a file or a non-empty directory that is not an evaluate output is refused"""
     overwrite: bool = False
     """replace the evaluate output in --out (deletes only what evaluate wrote; refused if it holds other files)"""
     quiet: bool = False
@@ -106,6 +107,9 @@ EVALUATE_OWNED = (
     "table2.md",
     "table2.csv",
     "fig8_success_rate.png",
+    "fig6_trajectory.png",
+    "fig6_trajectory.gif",
+    "fig7_per_uav_returns.png",
     "cells",  # the per-cell checkpoints docs/CONTRACTS.md promises
 )
 
@@ -131,10 +135,13 @@ def _evaluate(args: EvaluateArgs) -> int:
     use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
         _quiet_libraries()
-    from mmots.eval.grid import Grid, evaluate_grid
+    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid
     from mmots.eval.tables import table2_markdown, write_table2
 
     grid = Grid(args.capture_distance, args.pursuers, args.protocol)
+    # the cell of Figs. 6 and 7: the paper's example (8 m, 4 pursuers) when the grid has it, else its last
+    cells = [(float(cd), int(n)) for cd in args.capture_distance for n in args.pursuers]
+    figure_cell = FIGURE_CELL if FIGURE_CELL in cells else cells[-1]
     name = args.name or args.policy.split(":", 1)[0]
     spec = args.policy
     if args.shield:  # the collision shield of mmots.safety around the policy (a spec: workers load it)
@@ -146,6 +153,7 @@ def _evaluate(args: EvaluateArgs) -> int:
         pipeline_seed=args.protocol.seed if args.pipeline_seed is None else args.pipeline_seed,
         workers=args.workers,
         progress=not args.quiet,
+        sample_cells=(figure_cell,),
     )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {spec}"))
@@ -153,10 +161,31 @@ def _evaluate(args: EvaluateArgs) -> int:
         out = Path(args.out)
         result.save(out)
         write_table2(rows, out)
-        from mmots.eval.figures import fig8_success_bars
+        from mmots.eval import figures
 
-        fig8_success_bars(rows, out / "fig8_success_rate.png", evader=args.protocol.evader)
-        print(f"wrote cells.csv, outcomes.jsonl, table2.md, table2.csv, fig8_success_rate.png to {out}")
+        written = ["cells.csv", "outcomes.jsonl", "table2.md", "table2.csv"]
+        written.append(
+            figures.fig8_success_bars(rows, out / "fig8_success_rate.png", evader=args.protocol.evader).name
+        )
+        cell = result.cell(*figure_cell)
+        label = f"{name}, {cell.capture_distance_m:g} m, {cell.n_pursuers} pursuers, evader {args.protocol.evader}"
+        if cell.sample is not None:
+            arena = args.protocol.arena_config(cell.capture_distance_m, cell.n_pursuers)
+            title = f"Fig. 6 — one evaluation episode ({label})"
+            written.append(
+                figures.fig6_trajectory(cell.sample, arena, out / "fig6_trajectory.png", title=title).name
+            )
+            written.append(
+                figures.trajectory_gif(cell.sample, arena, out / "fig6_trajectory.gif", title=label).name
+            )
+        written.append(
+            figures.fig7_per_uav_returns(
+                [o.returns for o in cell.outcomes],
+                out / "fig7_per_uav_returns.png",
+                title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})",
+            ).name
+        )
+        print(f"wrote {', '.join(written)} to {out}")
     return 0
 
 
