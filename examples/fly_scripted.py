@@ -1,6 +1,6 @@
 """Fly the scripted pursuers against each evader behaviour and save a Fig. 6-style trajectory plot.
 
-    python examples/fly_scripted.py [--out demo]
+    python examples/fly_scripted.py [--out runs/example_scripted]
 
 Uses mmots as a library: an ArenaConfig, the shared batched episode loop and a scripted policy.
 """
@@ -15,7 +15,7 @@ from mmots.rollout import run_episodes
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="demo", help="output folder for the PNG files")
+    parser.add_argument("--out", default="runs/example_scripted", help="output folder for the PNG files")
     parser.add_argument("--episodes", type=int, default=20, help="seeded episodes per evader behaviour")
     args = parser.parse_args()
     out = Path(args.out)
@@ -27,13 +27,15 @@ def main() -> None:
         mean = sum(steps) / len(steps) if steps else float("nan")
         print(f"{evader:6s}: captured {wins}/{len(records)}, mean time to capture {mean:.0f} steps")
         first = records[0]
-        plot_trajectories(
+        png = plot_trajectories(
             cfg,
             first.obstacles,
             first.positions,
             out / f"scripted_vs_{evader}.png",
             title=f"scripted pursuers vs '{evader}' evader: {first.outcome}",
+            zoom_margin_m=25.0,
         )
+        print(f"        wrote {png.resolve()}")
 
 
 if __name__ == "__main__":
