@@ -1,33 +1,45 @@
-"""Train MAIDT on an offline dataset and fly a team of four pursuers with it.
+"""Train MAIDT on an offline dataset and fly teams of two, three and four pursuers with it.
 
     python examples/train_dt.py --dataset runs/data --out runs/maidt [--steps 500]
-    python examples/train_dt.py --demo --out /tmp/maidt      # no dataset: collect a small scripted one first
+    python examples/train_dt.py --demo [--out runs/example_maidt]   # no dataset: a small scripted one first
 
 With ``--demo`` the two-pursuer dataset comes from the scripted pursuer (pursuit with lidar avoidance)
-flying a few short game-mode episodes, so the whole example runs in about a minute on the 2-core CPU.
-The model is then flown by 2, 3 and 4 pursuers (decentralised: one context per pursuer, one batched
-forward pass per step) and the success rate of each team is printed.
+flying 16 game-mode episodes from the paper's jittered Fig. 6 starts; MAIDT learns 500 gradient steps on
+it and then flies 2, 3 and 4 pursuers (decentralised: one context per pursuer, one batched forward pass
+per step) from the same kind of starts on other seeds, beside the scripted teacher on the same episodes.
+
+What to expect: it prints the dataset, the training progress (loss, steps/s, ETA), where it wrote the
+model, and the success rates. Measured on the shared 2-core CPU under a load of ~13 (16 Dec 2026,
+``python examples/train_dt.py --demo --out runs/demo_dt2``): 335 s wall, 244 s of it training 500 steps
+at 2.0 steps/s; MAIDT caught the evader in 20 / 40 / 40 % of the episodes with 2 / 3 / 4 pursuers, the
+scripted teacher in 100 %. The training runs at ~17 steps/s on an idle machine (the README's speed table),
+so expect about a minute there. It shows the machinery and that the model learned to pursue from a small
+dataset, below its teacher; it is not the paper's experiment (``mmots reproduce --profile full``).
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
 
+from mmots._util import torch_threads
 from mmots.dt import DecisionTransformerPolicy, DTConfig, train_dt
+from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
+#: the demo's game: the paper's Fig. 6 starts, jittered by up to 5 m per coordinate
+DEMO_ARENA = {"n_pursuers": 2, "mode": "game", "start": "fig6", "start_jitter": 5.0, "max_steps": 200}
 
-def demo_dataset(episodes: int = 8, max_steps: int = 200):
+
+def demo_dataset(episodes: int = 16):
     """A small two-pursuer dataset flown by the scripted pursuer; returns ``(table, stats, arena)``."""
     from mmots.data import rows_to_dataset
     from mmots.data.collect import episode_rows
-    from mmots.registry import load_policy
 
-    arena = {"n_pursuers": 2, "mode": "game", "max_steps": max_steps}
-    records = run_episodes(arena, load_policy("scripted"), seeds=list(range(episodes)))
+    records = run_episodes(DEMO_ARENA, load_policy("scripted"), seeds=list(range(episodes)))
     rows = [
         row for e, r in enumerate(records) for row in episode_rows(r, e, "expert") if row["role"] == "pursuer"
     ]
@@ -37,39 +49,52 @@ def demo_dataset(episodes: int = 8, max_steps: int = 200):
         "obs_std": obs.std(0),
         "max_return": max(row["episode_return"] for row in rows),
     }
-    return rows_to_dataset(rows), stats, arena
+    caught = sum(r.success for r in records)
+    print(f"dataset: {episodes} scripted episodes ({caught} captures), {len(rows)} pursuer rows")
+    return rows_to_dataset(rows), stats, dict(DEMO_ARENA)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", help="dataset directory (mmots collection output)")
     parser.add_argument("--demo", action="store_true", help="collect a small scripted dataset instead")
-    parser.add_argument("--out", required=True, help="model directory to write")
+    parser.add_argument("--out", default="runs/example_maidt", help="model directory to write")
     parser.add_argument("--steps", type=int, default=500, help="gradient steps (the paper: 5000)")
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes per team size")
     parser.add_argument("--max-steps", type=int, default=300, help="evaluation episode length limit")
     args = parser.parse_args()
     if not args.dataset and not args.demo:
         parser.error("give --dataset DIR or --demo")
+    if args.steps < 1 or args.episodes < 1 or args.max_steps < 1:
+        parser.error("--steps, --episodes and --max-steps must be >= 1")
 
+    t0 = time.perf_counter()
     config = DTConfig(max_steps=args.steps, eval_steps=max(1, args.steps // 5))
-    if args.demo:
-        table, stats, arena = demo_dataset()
-        result = train_dt(table, args.out, config, arena=arena, **stats)
-    else:
-        result = train_dt(args.dataset, args.out, config)
-    print(f"trained {result.steps} steps in {result.wall_s:.0f} s: eval_loss {result.eval_loss:.4f}")
-    print(
-        f"loss curve: {Path(result.path) / 'loss_curve.png'}; TensorBoard: {Path(result.path) / 'tensorboard'}"
-    )
+    with torch_threads(1):  # one thread: several times faster than torch's default on a 2-core machine
+        if args.demo:
+            table, stats, arena = demo_dataset()
+            result = train_dt(table, args.out, config, arena=arena, **stats)
+        else:
+            result = train_dt(args.dataset, args.out, config)
+        print(
+            f"trained {result.steps} steps in {result.wall_s:.0f} s ({result.steps_per_s:.1f} steps/s); "
+            f"held-out loss {result.eval_loss:.4f}"
+        )
+        print(f"wrote the model to {result.path} (loss curve: {Path(result.path) / 'loss_curve.png'})")
 
-    policy = DecisionTransformerPolicy.from_pretrained(result.path)
-    arena = dict(policy.meta.arena) or {"mode": "game"}
-    for n in (2, 3, 4):
-        cfg = {**arena, "mode": "game", "n_pursuers": n, "n_evaders": 1, "max_steps": args.max_steps}
-        records = run_episodes(cfg, policy, seeds=list(range(1000, 1000 + args.episodes)))
-        rate = np.mean([r.success for r in records])
-        print(f"{n} pursuers: success {rate:.0%} over {len(records)} episodes")
+        policy = DecisionTransformerPolicy.from_pretrained(result.path)
+        arena = dict(policy.meta.arena) or {"mode": "game"}
+        seeds = list(range(1000, 1000 + args.episodes))  # never the training episodes' seeds
+        print(f"success over {args.episodes} episodes of at most {args.max_steps} steps per team size:")
+        print("  pursuers   MAIDT   scripted (same episodes)")
+        for n in (2, 3, 4):
+            cfg = {**arena, "mode": "game", "n_pursuers": n, "n_evaders": 1, "max_steps": args.max_steps}
+            ours = np.mean([r.success for r in run_episodes(cfg, policy, seeds=seeds, record=False)])
+            teacher = np.mean(
+                [r.success for r in run_episodes(cfg, load_policy("scripted"), seeds=seeds, record=False)]
+            )
+            print(f"  {n:8d}   {ours:5.0%}   {teacher:8.0%}")
+    print(f"done in {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":
