@@ -10,8 +10,8 @@ per step) from the same kind of starts on other seeds, beside the scripted teach
 
 What to expect: it prints the dataset, the training progress (loss, steps/s, ETA), where it wrote the
 model, and the success rates. Measured on the shared 2-core CPU under a load of ~13 (16 Dec 2026,
-``python examples/train_dt.py --demo --out runs/demo_dt2``): 335 s wall, 244 s of it training 500 steps
-at 2.0 steps/s; MAIDT caught the evader in 20 / 40 / 40 % of the episodes with 2 / 3 / 4 pursuers, the
+``python examples/train_dt.py --demo --out runs/demo_dt2``): 370 s wall (335 s after the imports),
+244 s of it training 500 steps at 2.0 steps/s; MAIDT caught the evader in 20 / 40 / 40 % of the episodes with 2 / 3 / 4 pursuers, the
 scripted teacher in 100 %. The training runs at ~17 steps/s on an idle machine (the README's speed table),
 so expect about a minute there. It shows the machinery and that the model learned to pursue from a small
 dataset, below its teacher; it is not the paper's experiment (``mmots reproduce --profile full``).
