@@ -127,3 +127,14 @@ def test_protocol_note_names_what_differs_from_the_paper():
     assert note is not None and note.startswith("The quick profile is a plumbing check")
     assert "cut at 600 steps (300 s)" in note and "20 episodes per cell" in note and "1 pipeline seed" in note
     assert protocol_note(get_profile("full").to_dict()) is None
+
+
+def test_the_stage_table_shows_the_device_a_stage_recorded(tmp_path):
+    from mmots.eval.report import _stage_device
+
+    stage = tmp_path / "stages" / "dt-0123"
+    (stage / "model").mkdir(parents=True)
+    (stage / "stage.json").write_text(json.dumps({"artefact": "model"}))
+    assert _stage_device(stage) == ""  # no manifest yet
+    (stage / "model" / "manifest.json").write_text(json.dumps({"device": "cpu"}))
+    assert _stage_device(stage) == "cpu"

@@ -141,7 +141,18 @@ def _featured_sample(results: Sequence[Any], policies: Sequence[str]) -> tuple[A
     return None
 
 
-def _run_summary(run: Mapping[str, Any]) -> str:
+def _stage_device(stage_dir: Path) -> str:
+    """The device a cached stage ran on, as its artefact's ``manifest.json`` records it (``""``: not recorded,
+    e.g. a grid: flights run on ``--device``, else the CPU)."""
+    try:
+        artefact = json.loads((stage_dir / "stage.json").read_text())["artefact"]
+        manifest = json.loads((stage_dir / str(artefact) / "manifest.json").read_text())
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    return str(manifest.get("device", "")) if isinstance(manifest, dict) else ""
+
+
+def _run_summary(run: Mapping[str, Any], out: Path) -> str:
     profile = run.get("profile", {})
     facts = [
         ("profile", profile.get("name", "?")),
@@ -162,13 +173,15 @@ def _run_summary(run: Mapping[str, Any]) -> str:
     stages = run.get("stages", [])
     stage_rows = "".join(
         f"<tr><td>{html.escape(str(s.get('stage')))}</td><td><code>stages/{html.escape(str(s.get('dir')))}</code>"
-        f"</td><td>{'cached' if s.get('cached') else 'run'}</td><td>{float(s.get('seconds', 0)):.1f}</td></tr>"
+        f"</td><td>{'cached' if s.get('cached') else 'run'}</td><td>{float(s.get('seconds', 0)):.1f}</td>"
+        f"<td>{html.escape(_stage_device(out / 'stages' / str(s.get('dir'))))}</td></tr>"
         for s in stages
     )
     return (
         f'<table class="facts">{rows}</table>\n'
-        f"<details><summary>{len(stages)} stages (cache directory, seconds)</summary>"
-        f"<table><tr><th>stage</th><th>directory</th><th>this run</th><th>seconds</th></tr>{stage_rows}</table>"
+        f"<details open><summary>{len(stages)} stages (cache directory, seconds, device)</summary>"
+        f"<table><tr><th>stage</th><th>directory</th><th>this run</th><th>seconds</th><th>device</th></tr>"
+        f"{stage_rows}</table>"
         "</details>\n"
         '<p>The whole record: <a href="run.json">run.json</a>; every cell and seed: '
         '<a href="cells.csv">cells.csv</a>; the table as CSV: <a href="table2.csv">table2.csv</a>.</p>'
@@ -211,6 +224,6 @@ def write_html_report(out_dir: str | Path, results: Sequence[Any] = (), policies
             )
     if run:
         parts.append("<h2>The run</h2>")
-        parts.append(_run_summary(run))
+        parts.append(_run_summary(run, out))
     parts.append("</body></html>\n")
     return atomic_write_text(out / REPORT_NAME, "\n".join(parts))
