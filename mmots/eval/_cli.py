@@ -1,9 +1,10 @@
 """``mmots evaluate`` and ``mmots reproduce``: the Table 2 grid and the whole pipeline from the command line.
 
 mmots evaluate --policy KIND:PATH [--capture-distance 6 7 8] [--pursuers 2 3 4] [--episodes 100]
-               [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR] ...
+               [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR]
+               [--device cpu|cuda|auto] ...
 mmots reproduce --profile smoke|quick|full --out DIR [--policies dt bc sac scripted] [--seeds 0 1 2]
-                [--dt.max-steps 500 ...]
+                [--device cpu|cuda|auto] [--dt.max-steps 500 ...]
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is
 accepted for ``--start-jitter-m``); ``reproduce``'s options are the fields of the chosen
