@@ -34,8 +34,9 @@ class TrainSACArgs:
     """independent: one SAC per pursuer (MAISAC, the paper's); shared: one SAC for every pursuer through
     SuperSuit (mmots.marl.shared)"""
     device: Device = "cpu"
-    """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default: these
-    small networks learn one transition at a time, which a GPU does not speed up (--sharing shared: cpu only)"""
+    """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default, where
+    stage 1 has always run (small networks, one transition per step; not measured on a GPU here). --sharing
+    shared: cpu only"""
     run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
     """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 

@@ -142,9 +142,8 @@ def train_sac(
     same total budget; with no checkpoint at all it starts fresh. ``out_dir`` is checked first
     (:func:`prepare_out_dir`): a fresh run refuses a directory that holds a run (``overwrite`` replaces it)
     or anything else. ``env`` overrides the environment built from ``config.arena``. ``device`` (``cpu``,
-    ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``: these small networks train no faster on a GPU
-    one transition at a time) is recorded in the manifest and is no part of the configuration, so a run
-    resumes on another device.
+    ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``, where stage 1 has always run) is recorded in
+    the manifest and is no part of the configuration, so a run resumes on another device.
     """
     dev = resolve_device(device, default="cpu")
     out = Path(out_dir)
