@@ -517,6 +517,8 @@ REPRODUCE_OWNED = (
     "fig6_trajectory.png",
     "fig7_per_uav_returns.png",
     "fig8_success_rate.png",
+    "fig6_trajectory.gif",
+    "report.html",
 )
 
 
@@ -764,6 +766,9 @@ def write_report(
         )
     files["fig8"] = figures.fig8_success_bars(rows, out / "fig8_success_rate.png")
     files["run_json"] = atomic_write_json(out / "run.json", run_info(prof, runs, wall_s))
+    from mmots.eval.report import write_html_report
+
+    files["report"] = write_html_report(out, results, prof.policies)  # report.html + fig6_trajectory.gif
     return files
 
 
@@ -808,6 +813,8 @@ def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str
             "hostname": platform.node(),
         },
         "wall_s": wall_s,
+        "device": os.environ.get("MMOTS_DEVICE")
+        or "stage defaults (stage 1 and flight: cpu; DT/BC training: auto)",
         "stages": [
             {"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds} for r in runs
         ],
