@@ -131,7 +131,9 @@ def test_checkpoint_holds_replay_buffers_counters_and_rng_and_restores_them(tmp_
         "pursuer_0.replay.npz",
         "pursuer_1.zip",
         "pursuer_1.replay.npz",
-        "rng.pkl",
+        "pursuer_0.sb3.json",
+        "pursuer_1.sb3.json",
+        "rng.json",
         "manager.json",
     }
     torch_state, np_state = torch.get_rng_state(), np.random.get_state()
@@ -202,7 +204,7 @@ def test_resume_falls_back_past_a_corrupt_newest_checkpoint(tmp_path):
     out = tmp_path / "run"
     train_sac(tiny_config(episodes=2), out)
     newest = out / "checkpoints" / "ep000002"
-    (newest / "rng.pkl").write_bytes(b"garbage")
+    (newest / "rng.json").write_bytes(b"garbage")
     with pytest.warns(UserWarning, match="falling back"):
         manifest = train_sac(tiny_config(episodes=3), out, resume=True)
     assert manifest["resumed_from"] == "ep000001"

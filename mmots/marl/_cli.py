@@ -28,6 +28,9 @@ class TrainSACArgs:
     resume: bool = False
     """continue the run in DIR from its newest complete checkpoint (the configuration must be the saved
     config.json's but for the budget)"""
+    trust_pickle: bool = False
+    """with --resume: accept a checkpoint written by an older mmots (pickled rng.pkl and SB3 zips); unpickling
+    runs whatever code a tampered file holds, so give it only for files you trust"""
     overwrite: bool = False
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     sharing: Literal["independent", "shared"] = "independent"
@@ -57,8 +60,12 @@ def main(command: str, argv: list[str]) -> int:
     if args.sharing == "shared":  # one SAC for all pursuers (mmots.marl.shared)
         from mmots.marl.shared import train_shared_sac
 
-        manifest = train_shared_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
+        manifest = train_shared_sac(
+            args.run, args.out, resume=args.resume, overwrite=args.overwrite, trust_pickle=args.trust_pickle
+        )
     else:
-        manifest = train_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
+        manifest = train_sac(
+            args.run, args.out, resume=args.resume, overwrite=args.overwrite, trust_pickle=args.trust_pickle
+        )
     print(json.dumps({k: manifest[k] for k in ("episodes", "num_timesteps", "best", "wall_s")}, indent=1))
     return 0

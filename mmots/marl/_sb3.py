@@ -45,19 +45,40 @@ environment never resets itself, so ``new_obs`` at the end of an episode is the 
 episode (SB3 reads it from ``info["terminal_observation"]``) and the next episode starts with
 :func:`begin_episode`; and the caller decides when to stop (``learn`` checks its budget only between
 ``train_freq`` chunks, the manager after every joint step).
+
+Reading a saved SAC without unpickling (:func:`read_zip`, :func:`load_actor`, :func:`restore_sac`):
+``SAC.load`` runs ``cloudpickle.loads`` on half the entries of the zip's ``data`` JSON (spaces, schedules,
+``policy_kwargs``, the episode-info deque), so a planted entry runs code. mmots never calls it on a file
+it did not get an explicit ``trust_pickle`` for. It reads the zip's ``*.pth`` files with SB3's own
+``load_from_zip_file(load_data=False)`` (``torch.load(weights_only=True)``), the ``data`` JSON keeping
+only its plain JSON entries (a pickled entry is kept as its base64 text and never decoded), and builds
+the networks from mmots's own known architecture: to fly, SB3's ``Actor`` with an
+:class:`~mmots.marl.normalize.ObsNormalizer` and ReLU layers sized from the weights; to resume, a fresh
+``SAC`` built from the run's configuration, whose state dicts, entropy coefficient and counters are then
+put back (what ``SAC.load`` does after unpickling). A zip this cannot model (another features extractor,
+gSDE, extra ``policy_kwargs``) is refused with a ``ValueError`` that names the file.
 """
 
 from __future__ import annotations
 
 import inspect
+import json
+import os
+import zipfile
 from collections.abc import Mapping
 from typing import Any, cast
 
 import numpy as np
+import torch
+from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import MaybeCallback, TrainFreq
 from stable_baselines3.common.utils import should_collect_more_steps
+from stable_baselines3.sac.policies import Actor
+
+from mmots.marl.normalize import ObsNormalizer
+from mmots.policy import ACT_DIM, OBS_DIM
 
 #: the stable-baselines3 versions this module is written against (the pin in ``setup.cfg``)
 SB3_VERSIONS = ">=2.9,<2.10"
@@ -194,3 +215,162 @@ def episode_count(model: SAC) -> int:
 def update_count(model: SAC) -> int:
     """Gradient steps the learner has taken over its life (SB3's ``train/n_updates``)."""
     return int(model._n_updates)
+
+
+# ------------------------------------------------------------------------------------------------ safe reading
+#: the ``policy_kwargs`` keys of a zip mmots wrote (``data["policy_kwargs"]``'s plain repr); anything else
+#: is a configuration the safe loaders do not model
+_POLICY_KWARGS = frozenset({"net_arch", "features_extractor_class", "features_extractor_kwargs", "use_sde"})
+_NORMALIZER = f"<class '{ObsNormalizer.__module__}.{ObsNormalizer.__qualname__}'>"
+#: the SB3 counters :func:`restore_sac` puts back from the plain ``data`` JSON
+_COUNTERS = (
+    "num_timesteps",
+    "_total_timesteps",
+    "_num_timesteps_at_start",
+    "_episode_num",
+    "_n_updates",
+    "_current_progress_remaining",
+)
+#: plain ``data`` entries that come from the configuration: a fresh model must agree with the zip on them
+_CONFIG_ENTRIES = (
+    "buffer_size",
+    "batch_size",
+    "learning_starts",
+    "tau",
+    "gamma",
+    "gradient_steps",
+    "target_entropy",
+    "ent_coef",
+    "target_update_interval",
+    "learning_rate",
+    "use_sde",
+)
+
+
+def _pickled(value: Any) -> bool:
+    return isinstance(value, dict) and ":serialized:" in value
+
+
+def read_zip(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """``(data, params, variables)`` of an SB3 zip, nothing unpickled.
+
+    ``data``: the plain JSON entries of its ``data`` file (a pickled entry, a dict with ``:serialized:``,
+    keeps only its plain keys, e.g. ``policy_kwargs``' repr'd items); ``params``: ``{"policy": state_dict,
+    "actor.optimizer": ..., ...}`` and ``variables`` (``log_ent_coef``), read with
+    ``torch.load(weights_only=True)``. A file that is not such a zip is a ``ValueError`` naming it.
+    """
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    where = f"model {os.fspath(path)!r}"
+    try:
+        with zipfile.ZipFile(path) as z:
+            raw = json.loads(z.read("data"))
+        _, params, variables = load_from_zip_file(path, load_data=False, device="cpu")
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError) as e:
+        raise ValueError(f"{where}: not a readable stable-baselines3 zip ({type(e).__name__}: {e})") from e
+    except Exception as e:  # torch.load(weights_only=True) refusing a pickled object: UnpicklingError
+        raise ValueError(f"{where}: refused, it holds more than tensors ({type(e).__name__}: {e})") from e
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where}: its data entry is not a JSON object")
+    data = {
+        k: ({kk: vv for kk, vv in v.items() if not kk.startswith(":")} if _pickled(v) else v)
+        for k, v in raw.items()
+    }
+    return data, dict(params), dict(variables or {})
+
+
+def _check_mmots_zip(path: str | os.PathLike, data: Mapping[str, Any]) -> None:
+    """``ValueError`` unless the zip's settings are the ones mmots's SAC learners are built with."""
+    where = f"model {os.fspath(path)!r}"
+    pk = data.get("policy_kwargs")
+    if not isinstance(pk, dict) or pk.get("features_extractor_class") != _NORMALIZER:
+        raise ValueError(
+            f"{where}: not an mmots SAC (its features extractor is not ObsNormalizer); loading a foreign "
+            "SB3 zip runs its pickled code: pass trust_pickle=True (--trust-pickle) only for a file you trust"
+        )
+    extra = sorted(set(pk) - _POLICY_KWARGS - {":type:"})
+    if extra or pk.get("use_sde") or data.get("use_sde"):
+        raise ValueError(
+            f"{where}: built with settings the safe loader does not model "
+            f"(policy_kwargs {extra or 'use_sde'}); pass trust_pickle=True (--trust-pickle) for a trusted file"
+        )
+
+
+def _actor_state(path: str | os.PathLike, policy: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    state = {k[len("actor.") :]: v for k, v in policy.items() if k.startswith("actor.")}
+    if not state:
+        raise ValueError(f"model {os.fspath(path)!r}: its policy has no actor weights")
+    return state
+
+
+def load_actor(path: str | os.PathLike) -> Actor:
+    """The actor of an mmots SAC zip as SB3's ``Actor`` (eval mode), from its weights and JSON only.
+
+    The architecture is mmots's: ``ObsNormalizer`` (its ``offset``/``scale`` from the weights), ReLU
+    layers of the widths the weights have, a ``mu`` and a ``log_std`` head of :data:`ACT_DIM`; the
+    weights must fit it exactly (``ValueError`` naming the file otherwise). Actions equal ``SAC.load``'s.
+    """
+    data, params, _ = read_zip(path)
+    _check_mmots_zip(path, data)
+    where = f"model {os.fspath(path)!r}"
+    state = _actor_state(path, params.get("policy", {}))
+    try:
+        widths = []
+        i = 0
+        while f"latent_pi.{i}.weight" in state:
+            widths.append(int(state[f"latent_pi.{i}.weight"].shape[0]))
+            i += 2  # Linear, ReLU, Linear, ReLU, ...
+        box = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+        fe = ObsNormalizer(
+            box, state["features_extractor.offset"].tolist(), state["features_extractor.scale"].tolist()
+        )
+        actor = Actor(
+            box,
+            spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32),
+            net_arch=widths,
+            features_extractor=fe,
+            features_dim=OBS_DIM,
+        )
+        actor.load_state_dict(state, strict=True)
+    except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
+        raise ValueError(f"{where}: its actor weights do not fit mmots's SAC actor ({e})") from e
+    return actor.eval()
+
+
+def sb3_episode_state(model: SAC) -> dict[str, Any]:
+    """The pickled-in-the-zip state of ``model`` a resume needs, as JSON: the episode-info buffers."""
+    return {
+        "ep_info_buffer": [dict(e) for e in (model.ep_info_buffer or [])],
+        "ep_success_buffer": list(model.ep_success_buffer or []),
+    }
+
+
+def restore_sac(model: SAC, path: str | os.PathLike, episode_state: Mapping[str, Any]) -> SAC:
+    """Put the saved SAC ``path`` back into ``model``, a fresh ``SAC`` built from the same configuration.
+
+    What ``SAC.load`` does after unpickling: every state dict (policy, optimisers), ``log_ent_coef``,
+    the counters (:data:`_COUNTERS`), and ``episode_state`` (:func:`sb3_episode_state`'s JSON). The zip's
+    plain configuration entries must equal ``model``'s (``ValueError`` naming the entry).
+    """
+    from collections import deque
+
+    data, params, variables = read_zip(path)
+    _check_mmots_zip(path, data)
+    where = f"model {os.fspath(path)!r}"
+    for key in _CONFIG_ENTRIES:
+        if key in data and not _pickled(data[key]) and data[key] != getattr(model, key, data[key]):
+            raise ValueError(
+                f"{where}: {key}={data[key]!r} but the configuration builds {getattr(model, key)!r}"
+            )
+    try:
+        model.set_parameters(params, exact_match=True, device="cpu")
+        for name, value in variables.items():
+            getattr(model, name).data = value.data
+        for key in _COUNTERS:
+            setattr(model, key, type(getattr(model, key))(data[key]))
+    except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
+        raise ValueError(f"{where}: does not fit the configured SAC ({type(e).__name__}: {e})") from e
+    window = int(data.get("_stats_window_size", 100))
+    model.ep_info_buffer = deque(episode_state.get("ep_info_buffer", []), maxlen=window)
+    model.ep_success_buffer = deque(episode_state.get("ep_success_buffer", []), maxlen=window)
+    return model

@@ -2,15 +2,23 @@
 
 A checkpoint ``<root>/ep<NNNNNN>/`` (``NNNNNN`` = finished episodes) holds, for every learner, its SB3
 zip (``<agent_id>.zip``: networks, optimisers, entropy coefficient, counters) and its replay buffer
-(``<agent_id>.replay.npz``, only the filled part), plus ``rng.pkl`` (python ``random``, numpy's global
-generator, torch's CPU generator, each learner's action-space generator and action noise, the env's
-``np_random``), ``manager.json`` (the manager's counters and the team callbacks' state) and, written
+(``<agent_id>.replay.npz``, only the filled part) and the episode-info buffers SB3 would pickle
+(``<agent_id>.sb3.json``), plus ``rng.json`` (python ``random``, numpy's global generator, torch's CPU
+generator, each learner's action-space generator and action noise, the env's ``np_random``), ``manager.json`` (the manager's counters and the team callbacks' state) and, written
 last, ``manifest.json`` with the SHA-256 of every file. Everything goes into a temporary sibling
 directory first, which is renamed into place only when complete, so a run killed at any moment leaves
 either the old set of checkpoints or the new one.
 
 SB3's own ``save``/``save_replay_buffer`` write in place and keep no RNG state; this
-module wraps them into one unit. :func:`latest_checkpoint` returns the newest checkpoint that verifies,
+module wraps them into one unit.
+
+Nothing is unpickled on resume (format 2): every learner is built afresh from the run's configuration and
+its zip's weights, optimisers and counters are put back by :func:`mmots.marl._sb3.restore_sac` (``*.pth``
+read with ``torch.load(weights_only=True)``, the plain JSON of ``data``); RNG states are JSON, replay
+buffers ``np.load(allow_pickle=False)``. A format-1 checkpoint (older mmots: ``rng.pkl`` and ``SAC.load``)
+loads only with ``trust_pickle=True`` (``train-sac --resume --trust-pickle``), since a replaced ``rng.pkl``
+or zip entry would run code (the manifest's SHA-256 is recomputable, not a signature).
+:func:`latest_checkpoint` returns the newest checkpoint that verifies,
 warning about (and skipping) incomplete or corrupt newer ones; :func:`verify_checkpoint` raises
 :class:`CheckpointError` naming what is wrong.
 """
@@ -19,10 +27,10 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
 import random
 import re
 import shutil
+import sys
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -34,9 +42,13 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 
 from mmots._fs import MANIFEST, atomic_dir, atomic_write_json, file_sha256
+from mmots.marl._sb3 import restore_sac, sb3_episode_state
 from mmots.marl.manager import MultiAgentSAC, placeholder_env
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: checkpoint formats :func:`verify_checkpoint` accepts; 1 (``rng.pkl``) loads only with ``trust_pickle``
+READABLE_FORMATS = (1, 2)
+RNG_FILE = "rng.json"
 _NAME = re.compile(r"^ep(\d{6,})$")
 _BUFFER_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
@@ -55,7 +67,7 @@ def save_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
 
 def load_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
     """Fill an SB3 ``ReplayBuffer`` of the same size and spaces from :func:`save_replay_buffer`'s file."""
-    with np.load(path) as z:
+    with np.load(path, allow_pickle=False) as z:
         pos, full = int(z["pos"]), bool(z["full"])
         for k in _BUFFER_FIELDS:
             if k in z.files:
@@ -82,8 +94,67 @@ def rng_state(manager: MultiAgentSAC) -> dict[str, Any]:
     }
 
 
+def _noise_json(noise: Any) -> Any:
+    if noise is None:
+        return None
+    fields = {}
+    for k, v in vars(noise).items():
+        arr = np.asarray(v)
+        if arr.dtype.kind not in "biuf":
+            raise ValueError(f"action_noise: cannot checkpoint {type(noise).__name__}.{k} = {v!r}")
+        fields[k] = {"dtype": arr.dtype.str, "shape": list(arr.shape), "values": arr.ravel().tolist()}
+    return {"class": type(noise).__name__, "fields": fields}
+
+
+def rng_state_json(manager: MultiAgentSAC) -> dict[str, Any]:
+    """:func:`rng_state` as plain JSON (lists, ints, hex), what ``rng.json`` holds."""
+    st = rng_state(manager)
+    version, internal, gauss = st["python"]
+    name, keys, pos, has_gauss, cached = st["numpy"]
+    return {
+        "python": [version, list(internal), gauss],
+        "numpy": [name, [int(k) for k in keys], int(pos), int(has_gauss), float(cached)],
+        "torch": bytes(st["torch"].numpy().tobytes()).hex(),
+        "action_space": st["action_space"],
+        "action_noise": {a: _noise_json(n) for a, n in st["action_noise"].items()},
+        "env": st["env"],
+    }
+
+
+def _set_noise(model: SAC, saved: Any, where: str) -> None:
+    if saved is None:
+        model.action_noise = None
+        return
+    noise = model.action_noise
+    if noise is None or type(noise).__name__ != saved.get("class"):
+        raise CheckpointError(f"{where}: action noise {saved.get('class')!r} is not the configured {noise!r}")
+    for k, f in saved["fields"].items():
+        arr = np.asarray(f["values"], dtype=np.dtype(f["dtype"])).reshape(f["shape"])
+        setattr(noise, k, arr if arr.ndim else arr.dtype.type(arr))
+
+
+def set_rng_state_json(manager: MultiAgentSAC, state: Mapping[str, Any], where: str = RNG_FILE) -> None:
+    """Restore what :func:`rng_state_json` wrote (after the models are built, which reseeds the globals)."""
+    try:
+        version, internal, gauss = state["python"]
+        random.setstate((int(version), tuple(int(v) for v in internal), gauss))
+        name, keys, pos, has_gauss, cached = state["numpy"]
+        np.random.set_state(
+            (str(name), np.asarray(keys, dtype=np.uint32), int(pos), int(has_gauss), float(cached))
+        )
+        torch.set_rng_state(torch.frombuffer(bytearray(bytes.fromhex(state["torch"])), dtype=torch.uint8))
+        for a, m in manager.models.items():
+            m.action_space.np_random.bit_generator.state = state["action_space"][a]
+            _set_noise(m, state["action_noise"][a], where)
+        env_rng = getattr(manager.env, "np_random", None)
+        if state.get("env") is not None and isinstance(env_rng, np.random.Generator):
+            env_rng.bit_generator.state = state["env"]
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{where}: not a valid RNG state ({type(e).__name__}: {e})") from e
+
+
 def set_rng_state(manager: MultiAgentSAC, state: Mapping[str, Any]) -> None:
-    """Restore what :func:`rng_state` captured (after every ``SAC.load``, which reseeds the globals)."""
+    """Restore what :func:`rng_state` captured (a format-1 ``rng.pkl``, loaded only on ``trust_pickle``)."""
     random.setstate(state["python"])
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
@@ -93,6 +164,47 @@ def set_rng_state(manager: MultiAgentSAC, state: Mapping[str, Any]) -> None:
     env_rng = getattr(manager.env, "np_random", None)
     if state.get("env") is not None and isinstance(env_rng, np.random.Generator):
         env_rng.bit_generator.state = state["env"]
+
+
+def load_rng_file(manager: MultiAgentSAC, path: Path, trust_pickle: bool = False) -> None:
+    """Restore the RNG states of checkpoint ``path``: ``rng.json``, or an old ``rng.pkl`` on ``trust_pickle``."""
+    js = path / RNG_FILE
+    if js.is_file():
+        try:
+            state = json.loads(js.read_text())
+        except (OSError, ValueError) as e:
+            raise CheckpointError(f"{js}: unreadable ({e})") from e
+        set_rng_state_json(manager, state, str(js))
+        return
+    pkl = path / "rng.pkl"
+    if not trust_pickle:
+        raise CheckpointError(f"{pkl}: {_PICKLE_REFUSAL}")
+    import pickle
+
+    print(f"mmots: warning: unpickling {pkl} (--trust-pickle; it may run code)", file=sys.stderr)
+    with open(pkl, "rb") as f:
+        set_rng_state(manager, pickle.load(f))
+
+
+_PICKLE_REFUSAL = (
+    "a checkpoint of an older mmots (format 1, pickled RNG state and SB3 zips); loading it unpickles, "
+    "which runs any code planted in it: refused unless you trust the files (train-sac --resume --trust-pickle)"
+)
+
+
+def restore_learner(model: SAC, path: Path, agent: str) -> None:
+    """Put learner ``agent`` of checkpoint ``path`` back into the freshly built ``model`` (no pickle)."""
+    state_file = path / f"{agent}.sb3.json"
+    try:
+        episode_state = json.loads(state_file.read_text())
+    except (OSError, ValueError) as e:
+        raise CheckpointError(f"{state_file}: unreadable ({e})") from e
+    try:
+        restore_sac(model, path / f"{agent}.zip", episode_state)
+    except ValueError as e:
+        raise CheckpointError(str(e)) from e
+    assert model.replay_buffer is not None  # SAC builds its buffer in _setup_model
+    load_replay_buffer(model.replay_buffer, path / f"{agent}.replay.npz")
 
 
 def save_checkpoint(
@@ -117,8 +229,8 @@ def save_checkpoint(
             m.save(tmp / f"{a}.zip")
             assert m.replay_buffer is not None  # SAC builds its buffer in _setup_model
             save_replay_buffer(m.replay_buffer, tmp / f"{a}.replay.npz")
-        with open(tmp / "rng.pkl", "wb") as f:
-            pickle.dump(rng_state(manager), f)
+            atomic_write_json(tmp / f"{a}.sb3.json", sb3_episode_state(m))
+        atomic_write_json(tmp / RNG_FILE, rng_state_json(manager))
         atomic_write_json(tmp / "manager.json", {"manager": manager.state(), "extra": dict(extra or {})})
         files = sorted(p.name for p in tmp.iterdir() if not p.name.startswith("."))
         staged.manifest = {
@@ -157,10 +269,12 @@ def verify_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         files = manifest["files"]
     except (ValueError, KeyError, TypeError) as e:
         raise CheckpointError(f"checkpoint {path}: unreadable {MANIFEST} ({e})") from e
-    if manifest.get("format") != FORMAT_VERSION:
+    if manifest.get("format") not in READABLE_FORMATS:
         raise CheckpointError(
-            f"checkpoint {path}: format {manifest.get('format')!r}, expected {FORMAT_VERSION}"
+            f"checkpoint {path}: format {manifest.get('format')!r}, expected one of {READABLE_FORMATS}"
         )
+    if not isinstance(files, dict):
+        raise CheckpointError(f"checkpoint {path}: unreadable {MANIFEST} (files is not an object)")
     for fn, digest in files.items():
         fp = path / fn
         if not fp.is_file():
@@ -188,33 +302,62 @@ def latest_checkpoint(root: str | os.PathLike) -> Path:
     )
 
 
+def read_manager_json(path: Path) -> dict[str, Any]:
+    """The ``manager.json`` of checkpoint ``path`` (``CheckpointError`` when unreadable)."""
+    try:
+        saved = json.loads((path / "manager.json").read_text())
+        saved["manager"]["learners"], saved["manager"]["seed"]  # noqa: B018 - the keys a loader needs
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise CheckpointError(f"{path / 'manager.json'}: unreadable ({type(e).__name__}: {e})") from e
+    return dict(saved)
+
+
 def load_checkpoint(
-    path: str | os.PathLike, env: Any, tensorboard_log: str | None = None, **manager_kwargs: Any
+    path: str | os.PathLike,
+    env: Any,
+    tensorboard_log: str | None = None,
+    trust_pickle: bool = False,
+    **manager_kwargs: Any,
 ) -> tuple[MultiAgentSAC, dict[str, Any]]:
     """Rebuild the manager saved in checkpoint ``path`` on ``env``; returns ``(manager, extra)``.
 
     ``manager_kwargs`` are the :class:`MultiAgentSAC` arguments of the original run (``sac_kwargs``,
-    ``fixed_policies``, ...); learners, seed and counters come from the checkpoint.
+    ``fixed_policies``, ...): the learners are built from them and the checkpoint's state is put back
+    (nothing unpickled); learners, seed and counters come from the checkpoint. A format-1 checkpoint
+    needs ``trust_pickle`` (see the module docstring).
     """
     path = Path(path)
-    verify_checkpoint(path)
-    saved = json.loads((path / "manager.json").read_text())
+    manifest = verify_checkpoint(path)
+    saved = read_manager_json(path)
     state = saved["manager"]
-    models: dict[str, SAC] = {}
-    for a in state["learners"]:
-        m = SAC.load(path / f"{a}.zip", env=placeholder_env(env, a), device="cpu")
-        assert m.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
-        load_replay_buffer(m.replay_buffer, path / f"{a}.replay.npz")
-        models[a] = m
-    manager = MultiAgentSAC(
-        env,
-        learners=state["learners"],
-        seed=int(state["seed"]),
-        models=models,
-        tensorboard_log=tensorboard_log,
-        **manager_kwargs,
-    )
+    if manifest.get("format") == 1:
+        if not trust_pickle:
+            raise CheckpointError(f"checkpoint {path}: {_PICKLE_REFUSAL}")
+        print(f"mmots: warning: unpickling the SB3 zips of {path} (--trust-pickle)", file=sys.stderr)
+        models: dict[str, SAC] = {}
+        for a in state["learners"]:
+            m = SAC.load(path / f"{a}.zip", env=placeholder_env(env, a), device="cpu")
+            assert m.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
+            load_replay_buffer(m.replay_buffer, path / f"{a}.replay.npz")
+            models[a] = m
+        manager = MultiAgentSAC(
+            env,
+            learners=state["learners"],
+            seed=int(state["seed"]),
+            models=models,
+            tensorboard_log=tensorboard_log,
+            **manager_kwargs,
+        )
+    else:
+        manager = MultiAgentSAC(
+            env,
+            learners=state["learners"],
+            seed=int(state["seed"]),
+            tensorboard_log=tensorboard_log,
+            **manager_kwargs,
+        )
+        for a in state["learners"]:
+            restore_learner(manager.models[a], path, a)
     manager.load_state(state)
-    with open(path / "rng.pkl", "rb") as f:
-        set_rng_state(manager, pickle.load(f))
+    load_rng_file(manager, path, trust_pickle)
     return manager, dict(saved.get("extra", {}))

@@ -9,7 +9,10 @@ one, ``pursuer_i`` uses the model of trained pursuer ``i mod n_trained`` (pursue
 likewise for evaders; so a two-pursuer expert flies teams of 3 and 4 with models 0, 1, 0, 1.
 
 The observation normalisation is inside each model (its features extractor), so ``act`` takes physical
-observations. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
+observations. Loading unpickles nothing: each zip's actor is rebuilt from its weights and JSON
+(:func:`mmots.marl._sb3.load_actor`, actions equal to ``SAC.load``'s); a zip mmots did not write (another
+architecture) is refused unless ``trust_pickle=True``, which runs ``SAC.load`` (cloudpickle: the file's
+code runs) and says so on stderr. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
 Gaussian noise is drawn from the generator given to :meth:`reset` and from nothing else.
 """
 
@@ -18,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.sac.policies import Actor
 
 from mmots._fs import describe_dir
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
@@ -65,13 +70,17 @@ class SACExpertPolicy(Policy):
         """The ``sac:DIR`` policy kind: :meth:`load` ``DIR``."""
         return cls.load(path, **kwargs)
 
-    def __init__(self, models: Mapping[str, SAC], deterministic: bool = True):
+    def __init__(self, models: Mapping[str, SAC | Actor], deterministic: bool = True):
         if not models:
             raise ValueError("models: at least one trained model is needed")
         for a in models:
             if not _AGENT.match(a):
                 raise ValueError(f"models: agent id {a!r} is not of the form pursuer_<i> / evader_<i>")
         self.models = dict(models)
+        #: the actor network flown for each trained agent id
+        self.actors: dict[str, Actor] = {
+            a: (m.actor if isinstance(m, SAC) else m) for a, m in self.models.items()
+        }
         self.deterministic = bool(deterministic)
         by_role: dict[str, list[str]] = {}
         for a in sorted(self.models, key=lambda s: (s.split("_")[0], int(s.split("_")[1]))):
@@ -83,11 +92,34 @@ class SACExpertPolicy(Policy):
 
     @classmethod
     def load(
-        cls, path: str | os.PathLike, deterministic: bool = True, device: str = "cpu"
+        cls,
+        path: str | os.PathLike,
+        deterministic: bool = True,
+        device: str = "cpu",
+        trust_pickle: bool = False,
     ) -> SACExpertPolicy:
-        """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``."""
+        """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``.
+
+        Only weights and JSON are read (see the module docstring); ``trust_pickle`` falls back to
+        ``SAC.load`` for a zip the safe reader refuses (running the pickled code in it).
+        """
+        from mmots.marl._sb3 import load_actor
+
         d = resolve_policy_dir(path)
-        models = {z.stem: SAC.load(z, device=device) for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem)}
+        models: dict[str, SAC | Actor] = {}
+        for z in sorted(d.glob("*.zip")):
+            if not _AGENT.match(z.stem):
+                continue
+            try:
+                models[z.stem] = load_actor(z).to(device)
+            except ValueError as e:
+                if not trust_pickle:
+                    raise
+                print(
+                    f"mmots: warning: {e}; --trust-pickle given, so unpickling {z} (it may run code)",
+                    file=sys.stderr,
+                )
+                models[z.stem] = SAC.load(z, device=device)
         policy = cls(models, deterministic=deterministic)
         man = d / "manifest.json"
         policy.manifest = json.loads(man.read_text()) if man.is_file() else {}
@@ -125,12 +157,12 @@ class SACExpertPolicy(Policy):
         slots = np.asarray(self._slot_model)
         for key in dict.fromkeys(self._slot_model):
             rows = np.flatnonzero(slots == key)
-            out[rows] = self._act_model(self.models[key], obs[rows])
+            out[rows] = self._act_model(self.actors[key], obs[rows])
         return out
 
-    def _act_model(self, model: SAC, obs: np.ndarray) -> np.ndarray:
+    def _act_model(self, actor: Actor, obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(obs)
-        mean, log_std, _ = model.actor.get_action_dist_params(x)
+        mean, log_std, _ = actor.get_action_dist_params(x)
         if self.deterministic:
             a = torch.tanh(mean)
         else:

@@ -62,7 +62,7 @@ from __future__ import annotations
 import json
 import logging
 import os
-import pickle
+import sys
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -89,10 +89,14 @@ from mmots.marl.callbacks import (
     callback_key,
 )
 from mmots.marl.checkpoint import (
+    _PICKLE_REFUSAL,
+    CheckpointError,
     latest_checkpoint,
     list_checkpoints,
     load_replay_buffer,
-    set_rng_state,
+    load_rng_file,
+    read_manager_json,
+    restore_learner,
     verify_checkpoint,
 )
 from mmots.marl.config import TrainSACConfig
@@ -446,29 +450,41 @@ def load_shared_checkpoint(
     env: Any,
     tensorboard_log: str | None = None,
     arena: Any | None = None,
+    sac_kwargs: Mapping[str, Any] | None = None,
+    trust_pickle: bool = False,
 ) -> tuple[SharedSAC, dict[str, Any]]:
-    """Rebuild the :class:`SharedSAC` saved in checkpoint ``path`` on ``env``; returns ``(run, extra)``."""
+    """Rebuild the :class:`SharedSAC` saved in checkpoint ``path`` on ``env``; returns ``(run, extra)``.
+
+    The network is built from ``sac_kwargs`` (the run's) and the checkpoint's state put back, nothing
+    unpickled (:func:`mmots.marl.checkpoint.restore_learner`); a format-1 checkpoint needs ``trust_pickle``.
+    """
     path = Path(path)
-    verify_checkpoint(path)
-    saved = json.loads((path / "manager.json").read_text())
+    manifest = verify_checkpoint(path)
+    saved = read_manager_json(path)
     state = saved["manager"]
     if state.get("sharing") != SharedSAC.sharing:
         raise ValueError(
             f"sharing: checkpoint {path} is not a shared-SAC run (sharing={state.get('sharing')!r})"
         )
     first = int(state["num_episodes"])
-    vec = make_shared_vec_env(env, int(state["seed"]), first)
-    model = SAC.load(path / f"{SHARED_ID}.zip", env=vec, device="cpu")  # force_reset: learn resets vec
-    assert model.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
-    load_replay_buffer(model.replay_buffer, path / f"{SHARED_ID}.replay.npz")
-    run = SharedSAC(env, seed=int(state["seed"]), model=model, first_episode=first, arena=arena)
-    run.vec_env = vec
+    if manifest.get("format") == 1:
+        if not trust_pickle:
+            raise CheckpointError(f"checkpoint {path}: {_PICKLE_REFUSAL}")
+        print(f"mmots: warning: unpickling the SB3 zip of {path} (--trust-pickle)", file=sys.stderr)
+        vec = make_shared_vec_env(env, int(state["seed"]), first)
+        model = SAC.load(path / f"{SHARED_ID}.zip", env=vec, device="cpu")  # force_reset: learn resets vec
+        assert model.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
+        load_replay_buffer(model.replay_buffer, path / f"{SHARED_ID}.replay.npz")
+        run = SharedSAC(env, seed=int(state["seed"]), model=model, first_episode=first, arena=arena)
+        run.vec_env = vec
+    else:
+        run = SharedSAC(env, sac_kwargs=sac_kwargs, seed=int(state["seed"]), first_episode=first, arena=arena)
+        restore_learner(run.model, path, SHARED_ID)
     if tensorboard_log is not None:
         run.tensorboard_log = tensorboard_log
-        model.set_logger(configure(f"{tensorboard_log}/shared", ["tensorboard"]))
+        run.model.set_logger(configure(f"{tensorboard_log}/shared", ["tensorboard"]))
     run.load_state(state)
-    with open(path / "rng.pkl", "rb") as f:
-        set_rng_state(cast(MultiAgentSAC, run), pickle.load(f))
+    load_rng_file(cast(MultiAgentSAC, run), path, trust_pickle)
     return run, dict(saved.get("extra", {}))
 
 
@@ -479,6 +495,7 @@ def train_shared_sac(
     extra_callbacks: Sequence[TeamCallback] = (),
     env: Any | None = None,
     overwrite: bool = False,
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
     """:func:`mmots.marl.train_sac` with one shared SAC: the same ``out_dir`` layout and manifest.
 
@@ -522,7 +539,9 @@ def train_shared_sac(
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
-        run, extra = load_shared_checkpoint(path, env, tensorboard_log=tb, arena=arena)
+        run, extra = load_shared_checkpoint(
+            path, env, tensorboard_log=tb, arena=arena, sac_kwargs=config.sac, trust_pickle=trust_pickle
+        )
         states = extra.get("callbacks", {})
         for i, cb in enumerate(team):
             cb.load_state_dict(states.get(callback_key(cb, i), {}))

@@ -134,13 +134,15 @@ def train_sac(
     extra_callbacks: Sequence[TeamCallback] = (),
     env: Any | None = None,
     overwrite: bool = False,
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
     """Run (or, with ``resume``, continue) stage 1 into ``out_dir``; returns the final manifest.
 
-    ``resume`` continues from the newest complete checkpoint under ``out_dir/checkpoints`` to the
-    same total budget; with no checkpoint at all it starts fresh. ``out_dir`` is checked first
-    (:func:`prepare_out_dir`): a fresh run refuses a directory that holds a run (``overwrite`` replaces it)
-    or anything else. ``env`` overrides the environment built from ``config.arena``.
+        ``resume`` continues from the newest complete checkpoint under ``out_dir/checkpoints`` to the
+        same total budget; with no checkpoint at all it starts fresh. ``out_dir`` is checked first
+        (:func:`prepare_out_dir`): a fresh run refuses a directory that holds a run (``overwrite`` replaces it)
+        or anything else. ``env`` overrides the environment built from ``config.arena``. ``trust_pickle`` lets
+    ``resume`` load a checkpoint of an older mmots, which unpickles (see :mod:`mmots.marl.checkpoint`).
     """
     out = Path(out_dir)
     ckroot = out / "checkpoints"
@@ -170,7 +172,9 @@ def train_sac(
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
-        manager, extra = load_checkpoint(path, env, tensorboard_log=tb, **manager_kwargs)
+        manager, extra = load_checkpoint(
+            path, env, tensorboard_log=tb, trust_pickle=trust_pickle, **manager_kwargs
+        )
         states = extra.get("callbacks", {})
         for i, cb in enumerate(team):
             cb.load_state_dict(states.get(callback_key(cb, i), {}))
