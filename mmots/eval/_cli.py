@@ -95,7 +95,8 @@ EVALUATE_OWNED = (
     "cells.json",
     "cells.csv",
     "outcomes.jsonl",
-    "sample_episodes.pkl",
+    "sample_episodes.json",
+    "sample_episodes.pkl",  # written by an older mmots
     "table2.md",
     "table2.csv",
     "fig8_success_rate.png",

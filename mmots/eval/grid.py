@@ -6,6 +6,11 @@
 (:meth:`GridResult.rows`, one row per cell), the per-episode outcomes, and one recorded episode for the
 trajectory figure. The episodes of a cell run batched in one call; cells run in worker processes when
 ``workers > 1`` and the policy is given as a ``KIND:PATH`` string (a worker builds its own copy).
+
+Everything it writes is JSON and nothing it reads is unpickled: the recorded episodes go to
+``sample_episodes.json`` and the per-cell checkpoints to ``cell_<cd>m_<n>p.json`` (arrays as
+``{"__ndarray__": dtype, "shape", "data"}``, floats written with ``repr`` so they round-trip exactly). A
+``sample_episodes.pkl`` or ``cell_*.pkl`` of an older mmots is ignored (with a warning), never loaded.
 """
 
 from __future__ import annotations
@@ -16,8 +21,8 @@ import functools
 import io
 import json
 import math
-import pickle
 import time
+import warnings
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -25,7 +30,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, TextIO, cast
 
-from mmots._fs import atomic_write_bytes, atomic_write_json, atomic_write_text
+import numpy as np
+
+from mmots._fs import atomic_write_json, atomic_write_text
 from mmots._util import one_thread_per_worker, progress_bar
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
@@ -36,6 +43,70 @@ from mmots.rollout import EpisodeRecord, run_episodes
 
 #: the cell whose episodes feed Figs. 6 and 7 (the paper's example: 8 m, four pursuers)
 FIGURE_CELL = (8.0, 4)
+#: the recorded episodes of a saved grid (JSON; an older mmots wrote a pickle, which is never read)
+SAMPLES_FILE = "sample_episodes.json"
+
+
+def _to_json(value: Any) -> Any:
+    """JSON of episode data: arrays tagged with dtype and shape, tuples as lists, numpy scalars as Python."""
+    if isinstance(value, np.ndarray):
+        return {"__ndarray__": value.dtype.str, "shape": list(value.shape), "data": value.ravel().tolist()}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): _to_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_json(v) for v in value]
+    return value
+
+
+def _from_json(value: Any) -> Any:
+    if isinstance(value, dict):
+        if "__ndarray__" in value:
+            dtype = np.dtype(value["__ndarray__"])
+            if dtype.kind not in "biuf":
+                raise ValueError(f"array: dtype {dtype} is not numeric")
+            return np.asarray(value["data"], dtype=dtype).reshape(value["shape"])
+        return {k: _from_json(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_from_json(v) for v in value]
+    return value
+
+
+def record_to_json(record: EpisodeRecord) -> dict[str, Any]:
+    """An :class:`~mmots.rollout.EpisodeRecord` as JSON (see the module docstring)."""
+    return {f.name: _to_json(getattr(record, f.name)) for f in dataclasses.fields(record)}
+
+
+def record_from_json(data: dict[str, Any]) -> EpisodeRecord:
+    """The :class:`~mmots.rollout.EpisodeRecord` that :func:`record_to_json` wrote."""
+    kw = {f.name: _from_json(data[f.name]) for f in dataclasses.fields(EpisodeRecord) if f.name in data}
+    kw["obstacles"] = tuple(kw.get("obstacles", ()))
+    return EpisodeRecord(**kw)
+
+
+def cell_to_json(cell: CellResult) -> dict[str, Any]:
+    """A :class:`CellResult` as JSON: metrics, outcomes, the recorded episode (or ``None``), seconds."""
+    return {
+        "capture_distance_m": cell.capture_distance_m,
+        "n_pursuers": cell.n_pursuers,
+        "metrics": dataclasses.asdict(cell.metrics),
+        "outcomes": [dataclasses.asdict(o) for o in cell.outcomes],
+        "sample": None if cell.sample is None else record_to_json(cell.sample),
+        "seconds": cell.seconds,
+    }
+
+
+def cell_from_json(data: dict[str, Any]) -> CellResult:
+    """The :class:`CellResult` that :func:`cell_to_json` wrote."""
+    return CellResult(
+        float(data["capture_distance_m"]),
+        int(data["n_pursuers"]),
+        CellMetrics(**data["metrics"]),
+        [EpisodeOutcome(**o) for o in data["outcomes"]],
+        None if data.get("sample") is None else record_from_json(data["sample"]),
+        float(data["seconds"]),
+    )
 
 
 @dataclass(frozen=True)
@@ -123,7 +194,7 @@ class GridResult:
         ]
 
     def save(self, out_dir: str | Path) -> Path:
-        """Write ``cells.json``, ``cells.csv``, ``outcomes.jsonl`` and ``sample_episodes.pkl`` into ``out_dir``."""
+        """Write ``cells.json``, ``cells.csv``, ``outcomes.jsonl`` and ``sample_episodes.json`` into ``out_dir``."""
         out = Path(out_dir)
         rows = self.rows()
         atomic_write_json(
@@ -146,8 +217,12 @@ class GridResult:
             for o in c.outcomes
         ]
         atomic_write_text(out / "outcomes.jsonl", "\n".join(lines) + "\n")
-        samples = {(c.capture_distance_m, c.n_pursuers): c.sample for c in self.cells if c.sample is not None}
-        atomic_write_bytes(out / "sample_episodes.pkl", pickle.dumps(samples))
+        samples = [
+            {"cell": [c.capture_distance_m, c.n_pursuers], "episode": record_to_json(c.sample)}
+            for c in self.cells
+            if c.sample is not None
+        ]
+        atomic_write_json(out / SAMPLES_FILE, {"samples": samples})
         return out
 
     @classmethod
@@ -162,8 +237,20 @@ class GridResult:
                 d = json.loads(line)
                 key = (float(d["cell"][0]), int(d["cell"][1]))
                 outcomes.setdefault(key, []).append(EpisodeOutcome(**d["outcome"]))
-        samples_path = out / "sample_episodes.pkl"
-        samples = pickle.loads(samples_path.read_bytes()) if samples_path.is_file() else {}
+        samples: dict[tuple[float, int], EpisodeRecord] = {}
+        samples_path = out / SAMPLES_FILE
+        if samples_path.is_file():
+            try:
+                for s in json.loads(samples_path.read_text())["samples"]:
+                    samples[(float(s["cell"][0]), int(s["cell"][1]))] = record_from_json(s["episode"])
+            except (ValueError, KeyError, TypeError) as e:
+                raise ValueError(f"{samples_path}: not a valid samples file ({type(e).__name__}: {e})") from e
+        elif (out / "sample_episodes.pkl").is_file():
+            warnings.warn(
+                f"{out / 'sample_episodes.pkl'}: a pickle of an older mmots, not loaded (loading runs code); "
+                "the grid is read without its recorded episodes",
+                stacklevel=2,
+            )
         names = {f.name for f in dataclasses.fields(CellMetrics)}
         cells = []
         for r in meta["rows"]:
@@ -293,8 +380,8 @@ def evaluate_grid(
     def finish(res: CellResult) -> None:
         done[(res.capture_distance_m, res.n_pursuers)] = res
         if ckpt is not None:
-            name = f"cell_{res.capture_distance_m:g}m_{res.n_pursuers}p.pkl"
-            atomic_write_bytes(ckpt / name, pickle.dumps({"ident": ident, "cell": res}))
+            name = f"cell_{res.capture_distance_m:g}m_{res.n_pursuers}p.json"
+            atomic_write_json(ckpt / name, {"ident": ident, "cell": cell_to_json(res)})
         m = res.metrics
         bar.set_postfix_str(
             f"last {res.capture_distance_m:g} m x {res.n_pursuers} pursuers: {m.success_rate:.0%} success"
@@ -324,11 +411,21 @@ def evaluate_grid(
 def _load_cells(ckpt: Path, ident: dict[str, Any]) -> dict[tuple[float, int], CellResult]:
     """The finished cells saved in ``ckpt`` by a run with the same policy and grid (others are ignored)."""
     out: dict[tuple[float, int], CellResult] = {}
+    ident = json.loads(json.dumps(ident))  # as it reads back (tuples become lists)
     for path in sorted(ckpt.glob("cell_*.pkl")):
-        saved = pickle.loads(path.read_bytes())
-        if saved["ident"] == ident:
-            res = saved["cell"]
-            out[(res.capture_distance_m, res.n_pursuers)] = res
+        warnings.warn(
+            f"{path}: a pickled cell of an older mmots, not loaded (the cell runs again)", stacklevel=3
+        )
+    for path in sorted(ckpt.glob("cell_*.json")):
+        try:
+            saved = json.loads(path.read_text())
+            if saved["ident"] != ident:
+                continue
+            res = cell_from_json(saved["cell"])
+        except (ValueError, KeyError, TypeError) as e:
+            warnings.warn(f"{path}: unreadable cell checkpoint, the cell runs again ({e})", stacklevel=3)
+            continue
+        out[(res.capture_distance_m, res.n_pursuers)] = res
     return out
 
 

@@ -337,6 +337,18 @@ def load_actor(path: str | os.PathLike) -> Actor:
     return actor.eval()
 
 
+def saved_sac_kwargs(path: str | os.PathLike) -> dict[str, Any]:
+    """The ``SAC`` keyword arguments an mmots zip was built with, from its plain JSON (no unpickling):
+    ``policy_kwargs.net_arch`` and the :data:`_CONFIG_ENTRIES` but ``use_sde``/``target_entropy``."""
+    data, _, _ = read_zip(path)
+    _check_mmots_zip(path, data)
+    kw = {k: data[k] for k in _CONFIG_ENTRIES if k in data and k not in ("use_sde", "target_entropy")}
+    kw = {k: v for k, v in kw.items() if not _pickled(v)}
+    if "net_arch" in data["policy_kwargs"]:
+        kw["policy_kwargs"] = {"net_arch": data["policy_kwargs"]["net_arch"]}
+    return kw
+
+
 def sb3_episode_state(model: SAC) -> dict[str, Any]:
     """The pickled-in-the-zip state of ``model`` a resume needs, as JSON: the episode-info buffers."""
     return {

@@ -398,10 +398,16 @@ class MultiAgentSAC(RunClock):
         buffers and fresh counters; use :func:`mmots.marl.load_checkpoint` to continue a run exactly)."""
         from pathlib import Path
 
+        from mmots.marl._sb3 import restore_sac, saved_sac_kwargs
+
         d = Path(directory)
         learners = json.loads((d / "manifest.json").read_text())["learners"]
-        models = {a: SAC.load(d / f"{a}.zip", env=placeholder_env(env, a), device="cpu") for a in learners}
-        return cls(env, learners=learners, models=models, **kwargs)
+        # built from each zip's plain JSON settings and weights: nothing is unpickled (mmots.marl._sb3)
+        agent_kw = {a: saved_sac_kwargs(d / f"{a}.zip") for a in learners}
+        team = cls(env, learners=learners, agent_sac_kwargs=agent_kw, **kwargs)
+        for a in learners:
+            restore_sac(team.models[a], d / f"{a}.zip", {})
+        return team
 
     # -- construction ---------------------------------------------------------------------------------
     def _build(self, agent: str, index: int) -> SAC:
