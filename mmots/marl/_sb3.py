@@ -66,6 +66,7 @@ import json
 import os
 import zipfile
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -265,7 +266,7 @@ def read_zip(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], d
     try:
         with zipfile.ZipFile(path) as z:
             raw = json.loads(z.read("data"))
-        _, params, variables = load_from_zip_file(path, load_data=False, device="cpu")
+        _, params, variables = load_from_zip_file(Path(path), load_data=False, device="cpu")
     except (OSError, zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError) as e:
         raise ValueError(f"{where}: not a readable stable-baselines3 zip ({type(e).__name__}: {e})") from e
     except Exception as e:  # torch.load(weights_only=True) refusing a pickled object: UnpicklingError

@@ -67,17 +67,22 @@ def save_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
 
 def load_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
     """Fill an SB3 ``ReplayBuffer`` of the same size and spaces from :func:`save_replay_buffer`'s file."""
-    with np.load(path, allow_pickle=False) as z:
-        pos, full = int(z["pos"]), bool(z["full"])
-        for k in _BUFFER_FIELDS:
-            if k in z.files:
-                arr = z[k]
-                target = getattr(buffer, k)
-                if arr.shape[1:] != target.shape[1:] or len(arr) > len(target):
-                    raise CheckpointError(
-                        f"{path}: replay field {k} has shape {arr.shape}, buffer {target.shape}"
-                    )
-                target[: len(arr)] = arr
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            pos, full = int(z["pos"]), bool(z["full"])
+            for k in _BUFFER_FIELDS:
+                if k in z.files:
+                    arr = z[k]
+                    target = getattr(buffer, k)
+                    if arr.shape[1:] != target.shape[1:] or len(arr) > len(target):
+                        raise CheckpointError(
+                            f"{path}: replay field {k} has shape {arr.shape}, buffer {target.shape}"
+                        )
+                    target[: len(arr)] = arr
+    except CheckpointError:
+        raise
+    except (OSError, ValueError, KeyError, EOFError) as e:  # allow_pickle=False refuses object arrays
+        raise CheckpointError(f"{path}: not a valid replay buffer ({type(e).__name__}: {e})") from e
     buffer.pos, buffer.full = pos, full
 
 
