@@ -9,18 +9,27 @@ Checked, row by row and across rows:
 - ``timesteps == 0 .. T-1``, only the last step may be terminal, a row is not both terminal and truncated;
 - ``returns_to_go`` equals the exact suffix sums of ``rewards`` and ``episode_return == returns_to_go[0]``;
 - episode ids are ``0 .. E-1``, contiguous and in order, each agent once per episode, one seed per episode;
-- against the manifest: the row, episode and step counts (the sum of the lengths) agree.
+- against the manifest: the row, episode and step counts (the sum of the lengths) agree, and
+  (:func:`check_statistics`) the numbers stage 2 reads from it, ``obs_mean``/``obs_std``/``max_return``/
+  ``pursuer_steps`` and ``statistics``, equal those recomputed from the table: the manifest hashes every
+  file but itself, so an edited number would otherwise be trained on.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from typing import Any
 
 import datasets
 import numpy as np
 
+from mmots._fs import dumps_json
 from mmots.data.schema import ACT_DIM, FEATURES, OBS_DIM, ROLES, TIERS, returns_to_go
+from mmots.data.stats import dataset_statistics
+
+#: the manifest entries :func:`check_statistics` recomputes (``statistics`` holds them all and more)
+STATISTICS_FIELDS = ("obs_mean", "obs_std", "max_return", "pursuer_steps", "statistics")
 
 
 class IntegrityError(ValueError):
@@ -139,3 +148,25 @@ def check_dataset(ds: datasets.Dataset, manifest: Mapping[str, Any] | None = Non
             if key in manifest and int(manifest[key]) != value:
                 raise IntegrityError(f"{key}: the table has {value}, the manifest says {manifest[key]}")
     return counts
+
+
+def _canonical(value: Any) -> str:
+    return json.dumps(json.loads(dumps_json(value)), sort_keys=True)  # NaN reads back as NaN, equal as text
+
+
+def check_statistics(ds: datasets.Dataset, manifest: Mapping[str, Any], where: str = "manifest.json") -> None:
+    """:class:`IntegrityError` unless the manifest's :data:`STATISTICS_FIELDS` equal the table's own.
+
+    The statistics are recomputed with :func:`mmots.data.stats.dataset_statistics` (what the writer stored)
+    and compared as JSON text, so the stored floats must match to the last digit; ``where`` names the file.
+    """
+    stats = dataset_statistics(ds)
+    for key in STATISTICS_FIELDS:
+        got = stats if key == "statistics" else stats[key]
+        if key not in manifest:
+            raise IntegrityError(f"{where}: {key} is missing")
+        if _canonical(manifest[key]) != _canonical(got):
+            raise IntegrityError(
+                f"{where}: {key} differs from the statistics of the table (recomputed); "
+                "the manifest was edited or belongs to another table"
+            )

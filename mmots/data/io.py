@@ -27,7 +27,7 @@ from mmots._fs import MANIFEST, atomic_dir, file_sha256
 from mmots._util import library_versions
 from mmots.data.card import render_card
 from mmots.data.hashing import content_sha256
-from mmots.data.integrity import IntegrityError, check_dataset
+from mmots.data.integrity import IntegrityError, check_dataset, check_statistics
 from mmots.data.schema import ACT_DIM, OBS_DIM, SCHEMA_VERSION
 from mmots.data.stats import dataset_statistics
 
@@ -212,6 +212,7 @@ def load_dataset(path: str | Path, *, verify: bool = True) -> datasets.Dataset:
         raise IntegrityError(f"dataset: {str(path)!r} holds a {type(ds).__name__}, expected a single Dataset")
     if verify:
         check_dataset(ds, manifest)
+        check_statistics(ds, manifest, str(path / "manifest.json"))
         digest = content_sha256(ds)
         if digest != manifest.get("content_sha256"):
             raise IntegrityError(

@@ -10,6 +10,13 @@ Upstream traps handled here: the width is set through ``hidden_size`` (not ``n_e
 keeps predicted actions in ``[-1, 1]``; ``max_ep_len`` (timestep embedding size) exceeds the 3000-step episode
 limit; ``bos/eos_token_id`` are cleared because the default 50256 lies outside the size-1 vocabulary and
 makes transformers warn on every load.
+
+Verified when read (:func:`load_model`): a model directory's ``manifest.json`` lists the SHA-256 of
+``config.json`` (the metadata above, the architecture) and ``model.safetensors`` under ``files``, so a
+flipped byte or an edited number is a one-line ``ValueError`` naming the file; a truncated file, weights
+that do not fit the configured architecture (a wrong layer count) or a ``context_length`` the position
+table cannot hold are one-line ``ValueError`` s too, never a traceback or a silently re-initialised layer.
+A manifest without ``files`` (older mmots) is read without the hash check.
 """
 
 from __future__ import annotations
@@ -25,12 +32,14 @@ import numpy as np
 import torch
 from transformers import DecisionTransformerConfig, DecisionTransformerModel
 
-from mmots._fs import describe_dir
+from mmots._fs import MANIFEST, describe_dir, file_sha256
 from mmots.dt.config import DTConfig
 from mmots.policy import ACT_DIM, OBS_DIM
 
 #: version of the ``mmots`` metadata block stored in the model config
 META_VERSION = 1
+#: the files of a model directory that :func:`load_model` reads, hashed in its manifest
+MODEL_FILES = ("config.json", "model.safetensors")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,22 +165,80 @@ def _model_type(path: Path) -> str | None:
     return config.get("model_type") if isinstance(config, dict) else None
 
 
+def model_file_hashes(path: str | Path) -> dict[str, str]:
+    """``{name: sha256}`` of the :data:`MODEL_FILES` in ``path``: the ``files`` of a model manifest."""
+    path = Path(path)
+    return {name: file_sha256(path / name) for name in MODEL_FILES if (path / name).is_file()}
+
+
+def verify_model_dir(path: str | Path) -> dict[str, Any]:
+    """Check a model directory against its manifest's ``files`` hashes; return the manifest (``{}`` if none).
+
+    ``ValueError`` (one line, naming the file) when the manifest is unreadable or a listed file is missing
+    or differs from its SHA-256.
+    """
+    path = Path(path)
+    mpath = path / MANIFEST
+    if not mpath.is_file():
+        return {}
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"model: {str(mpath)!r} is unreadable ({type(e).__name__}: {e})") from e
+    if not isinstance(manifest, dict):
+        raise ValueError(f"model: {str(mpath)!r} is not a JSON object")
+    files = manifest.get("files", {})
+    if not isinstance(files, dict):
+        raise ValueError(f"model: {str(mpath)!r}: files is not an object")
+    for name, digest in files.items():
+        fp = path / name
+        if not fp.is_file():
+            raise ValueError(f"model: {str(fp)!r} is missing (listed in {MANIFEST})")
+        if file_sha256(fp) != digest:
+            raise ValueError(
+                f"model: {str(fp)!r} is corrupt or was edited (its SHA-256 differs from {MANIFEST})"
+            )
+    return manifest
+
+
 def load_model(path: str | Path, device: str | torch.device = "cpu") -> DecisionTransformerModel:
-    """Load a saved model directory in eval mode, checking that it carries our metadata and sizes."""
+    """Load a saved model directory in eval mode, checking its hashes, metadata and sizes (module docstring)."""
     path = Path(path)
     if _model_type(path) != "decision_transformer":
         raise ValueError(
             f"model: {str(path)!r} is {describe_dir(path)}; expected a DT/BC model directory written by "
             "train-dt/train-bc (a config.json with model_type 'decision_transformer')"
         )
+    verify_model_dir(path)
     # A tiny local model: transformers' per-load "Loading weights" bar would only clutter every worker's output.
-    with hf_progress_bars_off():
-        model = DecisionTransformerModel.from_pretrained(str(path))
-    model_meta(model)
+    try:
+        with hf_progress_bars_off():
+            loaded = DecisionTransformerModel.from_pretrained(str(path), output_loading_info=True)
+        model: DecisionTransformerModel = loaded[0]  # type: ignore[index]  # (model, info) with loading info
+        info: dict[str, Any] = loaded[1]  # type: ignore[index]
+    except Exception as e:  # transformers/safetensors raise many types for a truncated or garbled file
+        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        raise ValueError(f"model: {str(path)!r} cannot be loaded ({type(e).__name__}: {first})") from e
+    bad = {k: list(v) for k, v in info.items() if k != "error_msgs" and v}
+    if bad or info.get("error_msgs"):
+        kind, keys = next(iter(bad.items())) if bad else ("error_msgs", info["error_msgs"])
+        raise ValueError(
+            f"model: the weights in {str(path)!r} do not fit its config.json ({kind}: {len(keys)}, e.g. "
+            f"{str(keys[0])[:120]})"
+        )
+    try:
+        meta = model_meta(model)
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"model: {str(path / 'config.json')!r}: invalid mmots metadata ({e})") from e
     if model.config.state_dim != OBS_DIM or model.config.act_dim != ACT_DIM:
         raise ValueError(
             f"model: state_dim/act_dim {model.config.state_dim}/{model.config.act_dim} do not match the "
             f"arena's {OBS_DIM}/{ACT_DIM}"
+        )
+    if 3 * meta.context_length > int(model.config.n_positions):
+        raise ValueError(
+            f"model: {str(path / 'config.json')!r}: context_length {meta.context_length} needs "
+            f"{3 * meta.context_length} positions, the model has n_positions={model.config.n_positions}"
         )
     return model.to(device).eval()  # type: ignore[arg-type]  # transformers' @wraps(Module.to) hides self
 

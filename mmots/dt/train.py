@@ -46,7 +46,7 @@ from mmots._util import progress_bar
 from mmots.data import load_dataset, read_manifest
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
 from mmots.dt.config import DTConfig
-from mmots.dt.model import ModelMeta, build_model, hf_progress_bars_off
+from mmots.dt.model import ModelMeta, build_model, hf_progress_bars_off, model_file_hashes
 
 if TYPE_CHECKING:  # pragma: no cover
     from transformers import PreTrainedModel
@@ -435,6 +435,7 @@ def train_dt(
             "return_scale": meta.return_scale,
             "parameters": int(sum(p.numel() for p in trained.parameters())),
             "torch": torch.__version__,
+            "files": model_file_hashes(tmp),  # checked by load_model
         }
         staged.manifest = manifest  # written last: its presence marks a complete model
     shutil.rmtree(work, ignore_errors=True)  # the model is committed; its checkpoints are no longer needed
