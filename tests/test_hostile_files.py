@@ -1,0 +1,122 @@
+"""Every number a loader uses is covered by a manifest; a flipped byte, an edited number or a truncated file
+is a one-line ValueError naming the file, never a traceback or a silently different model."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from mmots.data import IntegrityError, load_dataset, rows_to_dataset, save_dataset
+from mmots.data.testing import synthetic_rows
+from mmots.dt.config import DTConfig
+from mmots.dt.model import ModelMeta, build_model, load_model, model_file_hashes
+
+K = 6
+
+
+def tiny_model(n_layer: int = 2):
+    torch.manual_seed(0)
+    meta = ModelMeta(
+        state_mean=tuple([1.0] * 28),
+        state_std=tuple([2.0] * 28),
+        return_scale=100.0,
+        target_return=1234.0,
+        context_length=K,
+    )
+    cfg = DTConfig(context_length=K, hidden_size=32, n_layer=n_layer, n_head=2, max_ep_len=64, dropout=0.0)
+    return build_model(cfg, meta).eval()
+
+
+def save_with_manifest(model, path: Path) -> Path:
+    model.save_pretrained(path)
+    (path / "manifest.json").write_text(json.dumps({"kind": "mmots-maidt", "files": model_file_hashes(path)}))
+    return path
+
+
+def one_line_error(fn, match: str) -> str:
+    with pytest.raises(ValueError, match=match) as e:
+        fn()
+    assert "\n" not in str(e.value)
+    return str(e.value)
+
+
+@pytest.fixture()
+def model_dir(tmp_path) -> Path:
+    return save_with_manifest(tiny_model(), tmp_path / "model")
+
+
+def test_an_intact_model_loads(model_dir):
+    assert load_model(model_dir).config.n_layer == 2
+
+
+def test_a_flipped_byte_in_the_weights_is_refused_naming_the_file(model_dir):
+    w = model_dir / "model.safetensors"
+    b = bytearray(w.read_bytes())
+    b[-10] ^= 0x01
+    w.write_bytes(bytes(b))
+    one_line_error(lambda: load_model(model_dir), r"model\.safetensors.*SHA-256")
+
+
+def test_an_edited_number_in_the_config_is_refused_naming_the_file(model_dir):
+    c = model_dir / "config.json"
+    cfg = json.loads(c.read_text())
+    cfg["mmots"]["context_length"] = 500
+    c.write_text(json.dumps(cfg))
+    one_line_error(lambda: load_model(model_dir), r"config\.json.*SHA-256")
+
+
+def test_without_hashes_a_context_the_positions_cannot_hold_is_refused(tmp_path):
+    d = tmp_path / "m"
+    tiny_model().save_pretrained(d)
+    c = d / "config.json"
+    cfg = json.loads(c.read_text())
+    cfg["mmots"]["context_length"] = 500
+    c.write_text(json.dumps(cfg))
+    one_line_error(lambda: load_model(d), "context_length 500")
+
+
+def test_without_hashes_weights_of_another_architecture_are_refused(tmp_path):
+    d = tmp_path / "m"
+    tiny_model(n_layer=2).save_pretrained(d)
+    c = d / "config.json"
+    cfg = json.loads(c.read_text())
+    cfg["n_layer"] = 3  # a wrong layer count: transformers would initialise the third layer at random
+    c.write_text(json.dumps(cfg))
+    one_line_error(lambda: load_model(d), "do not fit its config.json")
+
+
+@pytest.mark.parametrize("name", ["config.json", "model.safetensors"])
+def test_a_truncated_file_is_a_one_line_error(tmp_path, name):
+    d = tmp_path / "m"
+    tiny_model().save_pretrained(d)
+    f = d / name
+    f.write_bytes(f.read_bytes()[: len(f.read_bytes()) // 2])
+    one_line_error(lambda: load_model(d), "model")
+
+
+def _dataset(tmp_path: Path) -> Path:
+    ds = rows_to_dataset(synthetic_rows(3, seed=0))
+    save_dataset(ds, tmp_path / "ds", config={"mode": "train", "tiers": ["expert"], "seed": 0})
+    return tmp_path / "ds"
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda m: m["obs_std"].__setitem__(5, 0.0),
+        lambda m: m["obs_mean"].__setitem__(0, m["obs_mean"][0] + 1e-9),
+        lambda m: m.__setitem__("max_return", 1e9),
+    ],
+)
+def test_an_edited_statistic_in_a_dataset_manifest_is_refused(tmp_path, edit):
+    path = _dataset(tmp_path)
+    load_dataset(path)
+    mpath = path / "manifest.json"
+    manifest = json.loads(mpath.read_text())
+    edit(manifest)
+    mpath.write_text(json.dumps(manifest))
+    with pytest.raises(IntegrityError, match=r"manifest\.json: (obs_std|obs_mean|max_return) differs"):
+        load_dataset(path)
