@@ -7,7 +7,8 @@ import pytest
 
 from mmots.envs import pursuit_evasion_v0
 
-EMPTY = dict(obstacles="empty", evader="static", capture_distance=0.01)
+# capture_distance just above 2 * uav_radius (the smallest ArenaConfig accepts): the pursuer never captures
+EMPTY = dict(obstacles="empty", evader="static", capture_distance=1.01)
 
 
 def _one(heading=0.0, x=0.0, y=0.0, **kw):
@@ -89,7 +90,7 @@ def test_full_speed_into_a_wall_never_leaves_the_site(heading):
 
 def test_bang_bang_into_every_obstacle_never_passes_through():
     env = pursuit_evasion_v0.parallel_env(
-        n_pursuers=4, mode="game", safe_distance=0.0, capture_distance=0.01, evader="static", max_steps=3000
+        n_pursuers=4, mode="game", safe_distance=0.0, capture_distance=1.01, evader="static", max_steps=3000
     )
     env.reset(seed=2)
     rng = np.random.default_rng(2)
@@ -107,7 +108,7 @@ def test_bang_bang_into_every_obstacle_never_passes_through():
 
 def test_no_nan_leaves_the_environment_under_extreme_but_valid_use():
     env = pursuit_evasion_v0.parallel_env(
-        n_pursuers=4, mode="game", safe_distance=0.0, max_steps=300, capture_distance=0.01, evader="flee"
+        n_pursuers=4, mode="game", safe_distance=0.0, max_steps=300, capture_distance=1.01, evader="flee"
     )
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)

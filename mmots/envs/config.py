@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import field
 from types import MappingProxyType
@@ -44,6 +45,24 @@ FIG6_EVADER = (235.0, 160.0)
 STAGE1_ARENA: Mapping[str, Any] = MappingProxyType(
     {"mode": "train", "n_pursuers": 2, "n_evaders": 2, "evader": "static"}
 )
+
+
+#: the most physics substeps per environment step (``substeps`` beyond it would only cost time)
+MAX_SUBSTEPS = 1000
+
+
+def max_random_obstacles(cfg: Any) -> int:
+    """An upper bound on how many obstacles the ``"random"`` layout can place in ``cfg``'s site.
+
+    mmots.envs.layouts.random_layout keeps ``gap = 2 * safe_distance + 10`` m between bounding circles
+    of radius >= 6 m whose centres stay ``20 + radius`` m from the walls, so the discs of radius
+    ``radius + gap / 2`` are disjoint and lie in the site shrunk by ``20 - gap / 2`` m per side: at most
+    that area over the smallest disc's. More cannot be placed whatever the seed (fewer usually are).
+    """
+    half_gap = cfg.safe_distance + 5.0
+    r = 6.0 + half_gap
+    area = max(cfg.site_width - 40.0 + 2 * half_gap, 0.0) * max(cfg.site_height - 40.0 + 2 * half_gap, 0.0)
+    return int(area / (math.pi * r * r))
 
 
 @config
@@ -123,6 +142,28 @@ class ArenaConfig:
             raise ValueError(
                 f"substeps: {self.substeps} lets a UAV move {fastest * self.dt / self.substeps:.3g} m per substep, "
                 f"more than its radius {self.uav_radius:.3g} m; use more substeps"
+            )
+        if self.substeps > MAX_SUBSTEPS:
+            raise ValueError(
+                f"substeps: at most {MAX_SUBSTEPS} physics substeps per step, got {self.substeps} "
+                f"({self.substeps * self.max_steps:.3g} substeps per episode would not finish in reasonable time)"
+            )
+        if self.capture_distance <= 2 * self.uav_radius:
+            raise ValueError(
+                f"capture_distance: {self.capture_distance:g} m is not above 2 * uav_radius = "
+                f"{2 * self.uav_radius:g} m, the closest two UAV bodies get; no capture could ever happen"
+            )
+        room = min(self.site_width, self.site_height) / 2.0
+        if self.safe_distance >= room:
+            raise ValueError(
+                f"safe_distance: {self.safe_distance:g} m leaves no point of the {self.site_width:g} x "
+                f"{self.site_height:g} m site clear of the walls (must be below {room:g} m)"
+            )
+        most = max_random_obstacles(self)
+        if self.n_random_obstacles > most:
+            raise ValueError(
+                f"n_random_obstacles: {self.n_random_obstacles} cannot fit the site: with safe_distance "
+                f"{self.safe_distance:g} m at most about {most} obstacles of the random layout do"
             )
         if self.respawn_distance[0] > self.respawn_distance[1]:
             raise ValueError(
