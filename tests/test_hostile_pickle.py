@@ -91,6 +91,13 @@ def rehash(ck: Path, **manifest_changes) -> None:
     (ck / "manifest.json").write_text(json.dumps(man))
 
 
+def rehash_policies(d: Path) -> None:
+    """Recompute a policy set's ``sha256`` entries, as an attacker who replaced a file can."""
+    man = json.loads((d / "manifest.json").read_text())
+    man["sha256"] = {fn: file_sha256(d / fn) for fn in man["sha256"]}
+    (d / "manifest.json").write_text(json.dumps(man))
+
+
 @pytest.fixture(scope="module")
 def team_dir(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("team")
@@ -119,6 +126,9 @@ def test_a_payload_in_a_policy_zips_data_never_runs_when_flown(team_dir, tmp_pat
     want = before.act(obs_batch(2))
     plant_in_data(team_dir / "pursuer_0.zip", marker)
     plant_in_data(team_dir / "pursuer_1.zip", marker, key="observation_space")
+    with pytest.raises(ValueError, match=r"pursuer_0\.zip.*SHA-256"):
+        SACExpertPolicy.load(team_dir)  # the manifest's hashes catch the change ...
+    rehash_policies(team_dir)  # ... and when they are recomputed, nothing runs all the same
     pol = SACExpertPolicy.load(team_dir)
     pol.reset(["pursuer_0", "pursuer_1"])
     np.testing.assert_array_equal(pol.act(obs_batch(2)), want)
@@ -137,6 +147,7 @@ def test_a_pickled_object_in_the_weights_is_refused_without_running(team_dir, tm
     for f in team_dir.iterdir():
         (bad / f.name).write_bytes(f.read_bytes())
     rewrite_zip(bad / "pursuer_0.zip", {"policy.pth": buf.getvalue()})
+    rehash_policies(bad)
     with pytest.raises(ValueError, match=r"pursuer_0\.zip"):
         SACExpertPolicy.load(bad)
     assert not marker.exists()

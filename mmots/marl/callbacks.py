@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mmots._fs import atomic_dir, atomic_write_text
+from mmots._fs import atomic_dir, atomic_write_text, tree_sha256
 from mmots._util import progress_bar
 from mmots.marl.checkpoint import save_checkpoint
 from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
@@ -112,6 +112,7 @@ def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapp
             "files": {a: f"{a}.zip" for a in manager.models},
             "normalization": "normalization.json",
             "same_normalization": all(n == first for n in norms.values()),
+            "sha256": tree_sha256(staged.path),  # checked by SACExpertPolicy.load
             **dict(info),
         }
         if list(manager.learner_ids) != list(manager.models):  # one shared network (mmots.marl.shared)

@@ -31,7 +31,7 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.sac.policies import Actor
 
-from mmots._fs import describe_dir
+from mmots._fs import describe_dir, file_sha256
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
@@ -50,6 +50,32 @@ def resolve_policy_dir(path: str | os.PathLike) -> Path:
         f"path: {str(p)!r} is {describe_dir(p)} with no <agent_id>.zip policies (nor a best/ folder); "
         "expected a stage-1 SAC run written by train-sac"
     )
+
+
+def _verified_manifest(d: Path) -> dict[str, Any]:
+    """The policy set's ``manifest.json`` (``{}`` when it has none), its ``sha256`` entries checked.
+
+    ``ValueError`` naming the file when the manifest is unreadable or a hashed file is missing or differs
+    (a manifest of an older mmots has no ``sha256`` and is read as it is).
+    """
+    man = d / "manifest.json"
+    if not man.is_file():
+        return {}
+    try:
+        manifest = json.loads(man.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"policies: {str(man)!r} is unreadable ({type(e).__name__}: {e})") from e
+    if not isinstance(manifest, dict):
+        raise ValueError(f"policies: {str(man)!r} is not a JSON object")
+    for name, digest in dict(manifest.get("sha256") or {}).items():
+        fp = d / name
+        if not fp.is_file():
+            raise ValueError(f"policies: {str(fp)!r} is missing (listed in manifest.json)")
+        if file_sha256(fp) != digest:
+            raise ValueError(
+                f"policies: {str(fp)!r} is corrupt or was edited (SHA-256 differs from manifest.json)"
+            )
+    return manifest
 
 
 class SACExpertPolicy(Policy):
@@ -106,6 +132,7 @@ class SACExpertPolicy(Policy):
         from mmots.marl._sb3 import load_actor
 
         d = resolve_policy_dir(path)
+        manifest = _verified_manifest(d)
         models: dict[str, SAC | Actor] = {}
         for z in sorted(d.glob("*.zip")):
             if not _AGENT.match(z.stem):
@@ -121,8 +148,7 @@ class SACExpertPolicy(Policy):
                 )
                 models[z.stem] = SAC.load(z, device=device)
         policy = cls(models, deterministic=deterministic)
-        man = d / "manifest.json"
-        policy.manifest = json.loads(man.read_text()) if man.is_file() else {}
+        policy.manifest = manifest
         policy.path = d
         return policy
 
