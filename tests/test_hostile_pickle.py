@@ -169,7 +169,7 @@ def test_a_truncated_or_garbled_zip_is_a_one_line_value_error(team_dir, tmp_path
     assert "\n" not in str(e.value)
 
 
-def test_a_foreign_sb3_zip_needs_trust_pickle_and_says_so_on_stderr(tmp_path, capsys):
+def test_a_foreign_sb3_zip_needs_trust_pickle_and_says_so_on_stderr(tmp_path, capsys, monkeypatch):
     env = pursuit_evasion_v0.parallel_env(**ARENA)
     from mmots.marl.manager import placeholder_env
 
@@ -181,9 +181,12 @@ def test_a_foreign_sb3_zip_needs_trust_pickle_and_says_so_on_stderr(tmp_path, ca
     with pytest.raises(ValueError, match="trust_pickle"):
         SACExpertPolicy.load(d)
     pol = SACExpertPolicy.load(d, trust_pickle=True)
-    assert "trust-pickle" in capsys.readouterr().err
+    assert "unpickled" in capsys.readouterr().err
     pol.reset(["pursuer_0"])
     assert pol.act(obs_batch(1)).shape == (1, 2)
+    monkeypatch.setenv("MMOTS_TRUST_PICKLE", "1")  # what reaches evaluate/collect and their workers
+    SACExpertPolicy.load(d)
+    assert "unpickled" in capsys.readouterr().err
 
 
 def _checkpoint(tmp_path: Path) -> Path:

@@ -11,8 +11,9 @@ likewise for evaders; so a two-pursuer expert flies teams of 3 and 4 with models
 The observation normalisation is inside each model (its features extractor), so ``act`` takes physical
 observations. Loading unpickles nothing: each zip's actor is rebuilt from its weights and JSON
 (:func:`mmots.marl._sb3.load_actor`, actions equal to ``SAC.load``'s); a zip mmots did not write (another
-architecture) is refused unless ``trust_pickle=True``, which runs ``SAC.load`` (cloudpickle: the file's
-code runs) and says so on stderr. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
+architecture) is refused unless ``trust_pickle=True`` (or the environment sets ``MMOTS_TRUST_PICKLE=1``,
+which reaches ``mmots evaluate``/``collect`` and their worker processes), which runs ``SAC.load``
+(cloudpickle: the file's code runs) and says so on stderr. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
 Gaussian noise is drawn from the generator given to :meth:`reset` and from nothing else.
 """
 
@@ -35,6 +36,8 @@ from mmots._fs import describe_dir, file_sha256
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
+#: ``MMOTS_TRUST_PICKLE=1`` in the environment: :meth:`SACExpertPolicy.load` may unpickle foreign SB3 zips
+TRUST_PICKLE_ENV = "MMOTS_TRUST_PICKLE"
 
 
 def resolve_policy_dir(path: str | os.PathLike) -> Path:
@@ -127,7 +130,8 @@ class SACExpertPolicy(Policy):
         """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``.
 
         Only weights and JSON are read (see the module docstring); ``trust_pickle`` falls back to
-        ``SAC.load`` for a zip the safe reader refuses (running the pickled code in it).
+        ``SAC.load`` for a zip the safe reader refuses (running the pickled code in it); so does
+        ``MMOTS_TRUST_PICKLE=1`` in the environment.
         """
         from mmots.marl._sb3 import load_actor
 
@@ -140,10 +144,11 @@ class SACExpertPolicy(Policy):
             try:
                 models[z.stem] = load_actor(z).to(device)
             except ValueError as e:
-                if not trust_pickle:
+                if not (trust_pickle or os.environ.get(TRUST_PICKLE_ENV) == "1"):
                     raise
                 print(
-                    f"mmots: warning: {e}; --trust-pickle given, so unpickling {z} (it may run code)",
+                    f"mmots: warning: {e}; trusted (trust_pickle or MMOTS_TRUST_PICKLE=1), so it is "
+                    "unpickled, which runs any code it holds",
                     file=sys.stderr,
                 )
                 models[z.stem] = SAC.load(z, device=device)
