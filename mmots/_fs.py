@@ -185,6 +185,28 @@ def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
     return removed
 
 
+def remove_dead_temporaries(directory: str | os.PathLike[str]) -> list[Path]:
+    """:func:`remove_stale_temporaries` for every name in ``directory``: its :func:`temp_sibling` entries
+    (``.NAME.tmp-PID-XXXXXXXX<suffix of NAME>``) whose writer has died, e.g. the checkpoint directories of
+    a killed run, which a new writer of another name would never clean. Returns what was deleted."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    kinds = "|".join(_TEMP_KINDS)
+    pattern = re.compile(rf"^\.(.+)\.(?:{kinds})-(\d+)-[0-9a-f]{{8}}(\.[^.]*)?$")
+    removed = []
+    for p in sorted(directory.iterdir()):
+        m = pattern.match(p.name)
+        if m is None or (m.group(3) or "") != Path(m.group(1)).suffix:
+            continue
+        pid = int(m.group(2))
+        if pid == os.getpid() or pid_alive(pid):
+            continue
+        _remove(p)
+        removed.append(p)
+    return removed
+
+
 # ------------------------------------------------------------------------------------------------ files
 def _fsync_dir(path: Path) -> None:
     try:
@@ -427,6 +449,7 @@ def claim_output_dir(
                 f"{where} is not empty and is {what}; refusing to write into it (choose another {option})"
             )
         if resume:
+            remove_dead_temporaries(path)  # what killed writers of this run left behind
             state = "resume"
         elif overwrite:
             temps = [_temp_pattern(path / name) for name in owned]

@@ -41,7 +41,7 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 
-from mmots._fs import MANIFEST, atomic_dir, atomic_write_json, file_sha256
+from mmots._fs import MANIFEST, atomic_dir, atomic_write_json, file_sha256, remove_dead_temporaries
 from mmots.marl._sb3 import restore_sac, sb3_episode_state
 from mmots.marl.manager import MultiAgentSAC, placeholder_env
 
@@ -226,6 +226,7 @@ def save_checkpoint(
         raise ValueError(f"keep: expected an integer >= 1, got {keep!r}")
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
+    remove_dead_temporaries(root)  # checkpoints a killed writer left half-written, under any name
     name = f"ep{manager.num_episodes:06d}"
     # a checkpoint of the same episode (e.g. taken again after a resume) is swapped out whole
     with atomic_dir(root / name) as staged:
@@ -335,6 +336,11 @@ def load_checkpoint(
     manifest = verify_checkpoint(path)
     saved = read_manager_json(path)
     state = saved["manager"]
+    if state.get("sharing", "independent") != "independent":
+        raise ValueError(
+            f"sharing: checkpoint {path} is of a {state['sharing']!r} run; resume it with "
+            f"--sharing {state['sharing']} (mmots.marl.shared.train_shared_sac)"
+        )
     if manifest.get("format") == 1:
         if not trust_pickle:
             raise CheckpointError(f"checkpoint {path}: {_PICKLE_REFUSAL}")

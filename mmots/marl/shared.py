@@ -464,7 +464,8 @@ def load_shared_checkpoint(
     state = saved["manager"]
     if state.get("sharing") != SharedSAC.sharing:
         raise ValueError(
-            f"sharing: checkpoint {path} is not a shared-SAC run (sharing={state.get('sharing')!r})"
+            f"sharing: checkpoint {path} is not a shared-SAC run (sharing={state.get('sharing')!r}); "
+            "resume it with --sharing independent"
         )
     first = int(state["num_episodes"])
     if manifest.get("format") == 1:
