@@ -30,3 +30,14 @@ def test_the_bounds_admit_the_settings_in_use():
     ArenaConfig(obstacles="random", n_random_obstacles=max_random_obstacles(ArenaConfig()))
     for cd in (6.0, 7.0, 8.0):
         ArenaConfig(capture_distance=cd)
+
+
+def test_two_uavs_may_not_start_at_one_point():
+    from mmots.envs import pursuit_evasion_v0
+
+    env = pursuit_evasion_v0.parallel_env(n_pursuers=2, obstacles="empty")
+    start = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [0.5, 0.0, 0.0], "evader_0": [100.0, 0.0, 0.0]}
+    with pytest.raises(ValueError, match=r"^start: pursuer_0 and pursuer_1 start 0\.5 m apart"):
+        env.reset(seed=0, options={"start": start})
+    start["pursuer_1"] = [1.5, 0.0, 0.0]  # bodies 0.5 m apart
+    env.reset(seed=0, options={"start": start})

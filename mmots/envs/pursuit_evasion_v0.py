@@ -268,6 +268,16 @@ class PursuitEvasionEnv(ParallelEnv):
                 raise ValueError(
                     f"start: {a} at {p.tolist()} is {where} (safe_distance is {cfg.safe_distance} m)"
                 )
+        # two bodies cannot share a place: pymunk would push them apart with an arbitrary impulse
+        gaps = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+        i, j = np.triu_indices(len(xy), 1)
+        close = np.flatnonzero(gaps[i, j] < 2 * cfg.uav_radius)
+        if close.size:
+            a, b = self.possible_agents[i[close[0]]], self.possible_agents[j[close[0]]]
+            raise ValueError(
+                f"start: {a} and {b} start {gaps[i[close[0]], j[close[0]]]:.3g} m apart, closer than two "
+                f"UAV bodies can be (2 * uav_radius = {2 * cfg.uav_radius:g} m)"
+            )
 
     def _random_point(
         self, near: np.ndarray | None, lo: float, hi: float, avoid: list[np.ndarray], sep: float
