@@ -1,13 +1,14 @@
 """Whole-team checkpoints at episode boundaries, written atomically, and resuming from them.
 
 A checkpoint ``<root>/ep<NNNNNN>/`` (``NNNNNN`` = finished episodes) holds, for every learner, its SB3
-zip (``<agent_id>.zip``: networks, optimisers, entropy coefficient, counters) and its replay buffer
+zip (``<agent_id>.zip``: networks, optimisers, entropy coefficient, counters), its replay buffer
 (``<agent_id>.replay.npz``, only the filled part) and the episode-info buffers SB3 would pickle
 (``<agent_id>.sb3.json``), plus ``rng.json`` (python ``random``, numpy's global generator, torch's CPU
-generator, each learner's action-space generator and action noise, the env's ``np_random``), ``manager.json`` (the manager's counters and the team callbacks' state) and, written
-last, ``manifest.json`` with the SHA-256 of every file. Everything goes into a temporary sibling
-directory first, which is renamed into place only when complete, so a run killed at any moment leaves
-either the old set of checkpoints or the new one.
+generator, each learner's action-space generator and action noise, the env's ``np_random``),
+``manager.json`` (the manager's counters and the team callbacks' state) and, written last,
+``manifest.json`` with the SHA-256 of every file. Everything goes into a temporary sibling directory
+first, which is renamed into place only when complete, so a run killed at any moment leaves either the
+old set of checkpoints or the new one.
 
 SB3's own ``save``/``save_replay_buffer`` write in place and keep no RNG state; this
 module wraps them into one unit.
@@ -102,8 +103,14 @@ def rng_state(manager: MultiAgentSAC) -> dict[str, Any]:
 def _noise_json(noise: Any) -> Any:
     if noise is None:
         return None
-    fields = {}
+    fields: dict[str, Any] = {}
     for k, v in vars(noise).items():
+        if v is None:
+            fields[k] = None
+            continue
+        if isinstance(v, type) and issubclass(v, np.generic):  # e.g. OrnsteinUhlenbeckActionNoise._dtype
+            fields[k] = {"numpy_type": np.dtype(v).str}
+            continue
         arr = np.asarray(v)
         if arr.dtype.kind not in "biuf":
             raise ValueError(f"action_noise: cannot checkpoint {type(noise).__name__}.{k} = {v!r}")
@@ -134,6 +141,12 @@ def _set_noise(model: SAC, saved: Any, where: str) -> None:
     if noise is None or type(noise).__name__ != saved.get("class"):
         raise CheckpointError(f"{where}: action noise {saved.get('class')!r} is not the configured {noise!r}")
     for k, f in saved["fields"].items():
+        if f is None:
+            setattr(noise, k, None)
+            continue
+        if "numpy_type" in f:
+            setattr(noise, k, np.dtype(f["numpy_type"]).type)
+            continue
         arr = np.asarray(f["values"], dtype=np.dtype(f["dtype"])).reshape(f["shape"])
         setattr(noise, k, arr if arr.ndim else arr.dtype.type(arr))
 

@@ -395,7 +395,11 @@ class MultiAgentSAC(RunClock):
     @classmethod
     def load(cls, directory: str | Any, env: Any, **kwargs: Any) -> MultiAgentSAC:
         """Rebuild a manager on ``env`` from a folder written by :meth:`save` (models only: empty replay
-        buffers and fresh counters; use :func:`mmots.marl.load_checkpoint` to continue a run exactly)."""
+        buffers and fresh counters; use :func:`mmots.marl.load_checkpoint` to continue a run exactly).
+
+        Nothing is unpickled: each learner is built with the settings its zip records as plain JSON
+        (``net_arch``, learning rate, buffer and batch sizes, ...; SB3 pickles ``train_freq``, so it is the
+        default or ``kwargs``' ``sac_kwargs``) and its weights are put back (:mod:`mmots.marl._sb3`)."""
         from pathlib import Path
 
         from mmots.marl._sb3 import restore_sac, saved_sac_kwargs
