@@ -63,3 +63,27 @@ def test_a_shared_run_is_not_resumed_as_an_independent_one(tmp_path):
     train_shared_sac(cfg, tmp_path / "run")
     with pytest.raises(ValueError, match="sharing: .*--sharing shared"):
         train_sac(cfg.replace(episodes=3), tmp_path / "run", resume=True)
+
+
+def test_a_resumed_run_shows_each_tensorboard_step_once(tmp_path):
+    import shutil
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out = tmp_path / "run"
+    cfg = TrainSACConfig(
+        arena=ARENA, sac=TINY, seed=1, episodes=3, checkpoint_every=1, progress_bar=False, log_interval=1
+    )
+    train_sac(cfg, out)
+    shutil.rmtree(
+        out / "checkpoints" / "ep000003"
+    )  # killed after episode 3 was logged, before its checkpoint
+    (out / "manifest.json").unlink()
+    train_sac(cfg, out, resume=True)
+    for name in ("team", "pursuer_0"):
+        acc = EventAccumulator(str(out / "tensorboard" / name))
+        acc.Reload()
+        for tag in acc.Tags()["scalars"]:
+            steps = [e.step for e in acc.Scalars(tag)]
+            assert steps == sorted(set(steps)), (name, tag, steps)  # without the purge: [30, 60, 65, 65]
+        assert len(acc.Scalars("team/total_reward" if name == "team" else "rollout/ep_len_mean")) == 3

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from mmots._fs import atomic_dir, atomic_write_text, tree_sha256
 from mmots._util import progress_bar
-from mmots.marl.checkpoint import save_checkpoint
+from mmots.marl.checkpoint import purge_tensorboard_from, save_checkpoint
 from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
 from mmots.marl.normalize import normalization_of, write_normalization
 
@@ -216,6 +216,8 @@ class TeamTensorBoard(TeamCallback):
         from stable_baselines3.common.logger import configure
 
         self.logger = configure(self.log_dir, ["tensorboard"])
+        if self.manager.num_timesteps > 0:  # resumed: drop what a killed process logged after the checkpoint
+            purge_tensorboard_from(self.logger, self.manager.num_timesteps + 1)
 
     def on_episode_end(self, record: EpisodeRecord) -> bool:
         lg = self.logger

@@ -321,6 +321,23 @@ def latest_checkpoint(root: str | os.PathLike) -> Path:
     )
 
 
+def purge_tensorboard_from(logger: Any, step: int) -> None:
+    """Restart the TensorBoard writers of an SB3 ``logger`` with ``purge_step=step``.
+
+    A resumed run logs again the steps between its checkpoint and the moment the earlier process died;
+    the writer's first event then tells TensorBoard to drop what earlier event files hold at ``step`` or
+    later (``torch.utils.tensorboard.SummaryWriter(purge_step=...)``), so no step is shown twice.
+    """
+    from stable_baselines3.common.logger import TensorBoardOutputFormat
+    from torch.utils.tensorboard import SummaryWriter
+
+    for fmt in getattr(logger, "output_formats", []):
+        if isinstance(fmt, TensorBoardOutputFormat):
+            log_dir = fmt.writer.get_logdir()
+            fmt.writer.close()
+            fmt.writer = SummaryWriter(log_dir=log_dir, purge_step=int(step))
+
+
 def read_manager_json(path: Path) -> dict[str, Any]:
     """The ``manager.json`` of checkpoint ``path`` (``CheckpointError`` when unreadable)."""
     try:
@@ -382,6 +399,9 @@ def load_checkpoint(
         )
         for a in state["learners"]:
             restore_learner(manager.models[a], path, a)
+    if tensorboard_log is not None:
+        for m in manager.models.values():
+            purge_tensorboard_from(m.logger, m.num_timesteps + 1)  # what a killed process logged after it
     manager.load_state(state)
     load_rng_file(manager, path, trust_pickle)
     return manager, dict(saved.get("extra", {}))

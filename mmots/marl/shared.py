@@ -95,6 +95,7 @@ from mmots.marl.checkpoint import (
     list_checkpoints,
     load_replay_buffer,
     load_rng_file,
+    purge_tensorboard_from,
     read_manager_json,
     restore_learner,
     verify_checkpoint,
@@ -484,6 +485,7 @@ def load_shared_checkpoint(
     if tensorboard_log is not None:
         run.tensorboard_log = tensorboard_log
         run.model.set_logger(configure(f"{tensorboard_log}/shared", ["tensorboard"]))
+        purge_tensorboard_from(run.model.logger, run.model.num_timesteps + 1)
     run.load_state(state)
     load_rng_file(cast(MultiAgentSAC, run), path, trust_pickle)
     return run, dict(saved.get("extra", {}))
