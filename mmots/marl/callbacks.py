@@ -16,9 +16,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mmots._fs import atomic_dir, atomic_write_text
+from mmots._fs import atomic_dir, atomic_write_text, tree_sha256
 from mmots._util import progress_bar
-from mmots.marl.checkpoint import save_checkpoint
+from mmots.marl.checkpoint import purge_tensorboard_from, save_checkpoint
 from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
 from mmots.marl.normalize import normalization_of, write_normalization
 
@@ -112,6 +112,7 @@ def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapp
             "files": {a: f"{a}.zip" for a in manager.models},
             "normalization": "normalization.json",
             "same_normalization": all(n == first for n in norms.values()),
+            "sha256": tree_sha256(staged.path),  # checked by SACExpertPolicy.load
             **dict(info),
         }
         if list(manager.learner_ids) != list(manager.models):  # one shared network (mmots.marl.shared)
@@ -215,6 +216,8 @@ class TeamTensorBoard(TeamCallback):
         from stable_baselines3.common.logger import configure
 
         self.logger = configure(self.log_dir, ["tensorboard"])
+        if self.manager.num_timesteps > 0:  # resumed: drop what a killed process logged after the checkpoint
+            purge_tensorboard_from(self.logger, self.manager.num_timesteps + 1)
 
     def on_episode_end(self, record: EpisodeRecord) -> bool:
         lg = self.logger

@@ -398,13 +398,23 @@ class MultiAgentSAC(RunClock):
     @classmethod
     def load(cls, directory: str | Any, env: Any, device: str = "cpu", **kwargs: Any) -> MultiAgentSAC:
         """Rebuild a manager on ``env`` from a folder written by :meth:`save` (models only: empty replay
-        buffers and fresh counters; use :func:`mmots.marl.load_checkpoint` to continue a run exactly)."""
+        buffers and fresh counters; use :func:`mmots.marl.load_checkpoint` to continue a run exactly).
+
+        Nothing is unpickled: each learner is built with the settings its zip records as plain JSON
+        (``net_arch``, learning rate, buffer and batch sizes, ...; SB3 pickles ``train_freq``, so it is the
+        default or ``kwargs``' ``sac_kwargs``) and its weights are put back (:mod:`mmots.marl._sb3`)."""
         from pathlib import Path
+
+        from mmots.marl._sb3 import restore_sac, saved_sac_kwargs
 
         d = Path(directory)
         learners = json.loads((d / "manifest.json").read_text())["learners"]
-        models = {a: SAC.load(d / f"{a}.zip", env=placeholder_env(env, a), device=device) for a in learners}
-        return cls(env, learners=learners, models=models, device=device, **kwargs)
+        # built from each zip's plain JSON settings and weights: nothing is unpickled (mmots.marl._sb3)
+        agent_kw = {a: saved_sac_kwargs(d / f"{a}.zip") for a in learners}
+        team = cls(env, learners=learners, agent_sac_kwargs=agent_kw, device=device, **kwargs)
+        for a in learners:
+            restore_sac(team.models[a], d / f"{a}.zip", {})
+        return team
 
     # -- construction ---------------------------------------------------------------------------------
     def _build(self, agent: str, index: int) -> SAC:

@@ -135,6 +135,7 @@ def train_sac(
     env: Any | None = None,
     overwrite: bool = False,
     device: str | None = None,
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
     """Run (or, with ``resume``, continue) stage 1 into ``out_dir``; returns the final manifest.
 
@@ -143,7 +144,8 @@ def train_sac(
     (:func:`prepare_out_dir`): a fresh run refuses a directory that holds a run (``overwrite`` replaces it)
     or anything else. ``env`` overrides the environment built from ``config.arena``. ``device`` (``cpu``,
     ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``, where stage 1 has always run) is recorded in
-    the manifest and is no part of the configuration, so a run resumes on another device.
+    the manifest and is no part of the configuration, so a run resumes on another device. ``trust_pickle``
+    lets ``resume`` load a checkpoint of an older mmots, which unpickles (see :mod:`mmots.marl.checkpoint`).
     """
     dev = resolve_device(device, default="cpu")
     out = Path(out_dir)
@@ -174,7 +176,9 @@ def train_sac(
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
-        manager, extra = load_checkpoint(path, env, tensorboard_log=tb, device=dev, **manager_kwargs)
+        manager, extra = load_checkpoint(
+            path, env, tensorboard_log=tb, device=dev, trust_pickle=trust_pickle, **manager_kwargs
+        )
         states = extra.get("callbacks", {})
         for i, cb in enumerate(team):
             cb.load_state_dict(states.get(callback_key(cb, i), {}))
