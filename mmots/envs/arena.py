@@ -12,6 +12,11 @@ angular acceleration ``s * varsigma_max``. On every physics substep of length ``
 
 pymunk has no continuous collision detection, so the configuration bounds the distance a body may move in one
 substep (``v_max * h <= radius``), and walls are thick boxes outside the site.
+
+A :class:`World` is one episode (one pymunk space); :func:`step_worlds` advances many at once: the
+kinematics of every body of every world in one numba call, then each world's pymunk substeps.
+``World.step`` is the one-world case of it. A world's state arrays may be views into a batch's arrays
+(``mmots.envs.batched``), which then reads every episode's state without copying.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ except ImportError:  # pragma: no cover - other pymunk builds: the public proper
     _cp = None
 
 from mmots.envs.config import ArenaConfig
-from mmots.envs.lidar import StaticScene, kinematics, lidar, static_clearance, uav_clearance
+from mmots.envs.lidar import SceneStack, StaticScene, clearance_rows, kinematics, lidar_rows, static_clearance
 
 _WALL_THICKNESS = 20.0
 
@@ -37,10 +42,19 @@ _WALL_THICKNESS = 20.0
 class World:
     """pymunk bodies plus numpy state for ``len(max_speeds)`` UAVs (see the module docstring)."""
 
-    def __init__(self, cfg: ArenaConfig, obstacles: Sequence[Mapping[str, Any]], max_speeds: Sequence[float]):
+    def __init__(
+        self,
+        cfg: ArenaConfig,
+        obstacles: Sequence[Mapping[str, Any]],
+        max_speeds: Sequence[float],
+        state: Mapping[str, np.ndarray] | None = None,
+    ):
+        """``state``: optional arrays to hold the UAV state in place (``pos [M, 2]``, ``heading``, ``speed``,
+        ``yaw_rate`` ``[M]`` float64, ``alive [M]`` bool), e.g. views of a batch's arrays; they are zeroed."""
         self.cfg = cfg
         self.obstacles = tuple(obstacles)
         self.scene = StaticScene.build(self.obstacles, cfg.half_width, cfg.half_height)
+        self._stack: SceneStack | None = None
         self.space = space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         # resolve overlaps within a substep or two (the default bias is tuned for 60 Hz steps)
@@ -76,12 +90,18 @@ class World:
             self.bodies.append(body)
             self.shapes.append(shape)
         self.max_speed = np.asarray(max_speeds, dtype=np.float64)
-        self.pos = np.zeros((m, 2))
-        self.heading = np.zeros(m)
-        self.speed = np.zeros(m)
-        self.yaw_rate = np.zeros(m)
-        self.alive = np.zeros(m, dtype=bool)
-        self._no_pairs = np.zeros((m, m), dtype=bool)
+        if state is None:
+            state = {
+                "pos": np.zeros((m, 2)),
+                "heading": np.zeros(m),
+                "speed": np.zeros(m),
+                "yaw_rate": np.zeros(m),
+                "alive": np.zeros(m, dtype=bool),
+            }
+        self.pos, self.heading, self.speed = state["pos"], state["heading"], state["speed"]
+        self.yaw_rate, self.alive = state["yaw_rate"], state["alive"]
+        for arr in (self.pos, self.heading, self.speed, self.yaw_rate, self.alive):
+            arr[...] = 0
 
     # -- bodies -------------------------------------------------------------------------------------
     def place(self, i: int, x: float, y: float, heading: float) -> None:
@@ -109,27 +129,42 @@ class World:
             self.yaw_rate[i] = 0.0
 
     # -- dynamics -----------------------------------------------------------------------------------
+    @property
+    def stack(self) -> SceneStack:
+        """This world's scene as a one-episode :class:`SceneStack` (for the batched kernels)."""
+        if self._stack is None:
+            self._stack = SceneStack.of([self.scene])
+        return self._stack
+
     def step(self, actions: np.ndarray) -> None:
         """Advance ``dt`` with ``actions [M, 2]`` already clipped to ``[-1, 1]`` (rows of dead UAVs ignored)."""
+        rows = np.nonzero(self.alive)[0]
+        near = np.zeros((1, len(self.alive)), dtype=bool)
+        zeros = np.zeros(len(rows), dtype=np.int64)
+        fastest = float(self.max_speed.max())
+        near[0, rows] = may_touch(
+            self.stack, self.pos[None], self.alive[None], zeros, rows, self.cfg, fastest
+        )
+        step_worlds([self], np.asarray(actions)[None], near)
+
+    def _substeps(
+        self,
+        idx: np.ndarray,
+        kin: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        acc: np.ndarray,
+        yacc: np.ndarray,
+        vmax: np.ndarray,
+        watch: list[int],
+    ) -> None:
+        """The pymunk substeps of one step for the living bodies ``idx``, from their integrated kinematics
+        ``kin = (vx, vy, v, w, psi) [n_sub, len(idx)]`` (updated in place when a contact slows a body)."""
         cfg = self.cfg
         n_sub = cfg.substeps
         h = cfg.dt / n_sub
         k = cfg.drag_coefficient
-        da = cfg.max_accel * h
-        dw = cfg.max_yaw_accel * h
         wmax = cfg.max_yaw_rate
-        idx = np.nonzero(self.alive)[0]
-        if not len(idx):
-            return
         bodies = [self.bodies[i] for i in idx]
-        v = self.speed[idx].copy()
-        w = self.yaw_rate[idx].copy()
-        psi = self.heading[idx].copy()
-        acc = actions[idx, 0].astype(np.float64) * da
-        yacc = actions[idx, 1].astype(np.float64) * dw
-        vmax = self.max_speed[idx]
-        kin = (acc, yacc, vmax, wmax, k * h, h, n_sub)
-        vx, vy, vs, ws, ps = kinematics(v, w, psi, *kin, 0)
+        vx, vy, vs, ws, ps = kin
         if _cp is not None:
             handles = [b._body for b in bodies]
             set_vel, get_vel = _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity
@@ -145,7 +180,6 @@ class World:
         else:  # pragma: no cover
             step = self.space.step
         m = len(idx)
-        watch = self._may_touch(idx)  # bodies that could meet something during this step
         for t in range(n_sub):
             vxt, vyt = vx[t].tolist(), vy[t].tolist()
             for j in range(m):
@@ -180,28 +214,19 @@ class World:
             self.pos[i, 0], self.pos[i, 1] = p.x, p.y
         self.speed[idx], self.yaw_rate[idx], self.heading[idx] = vs[-1], ws[-1], ps[-1]
 
-    def _may_touch(self, idx: np.ndarray) -> list[int]:
-        """Positions in ``idx`` of bodies close enough to an obstacle, a wall or a UAV to touch it this step."""
-        reach = float(self.max_speed.max()) * self.cfg.dt + 2.0 * self.cfg.uav_radius
-        static, others = uav_clearance(
-            self.scene, self.pos, self.alive, idx, self._no_pairs, self.cfg.uav_radius
-        )
-        return np.nonzero((static < reach) | (others < 2.0 * reach))[0].tolist()
-
     # -- sensing ------------------------------------------------------------------------------------
     def lidar(self, rows: np.ndarray) -> np.ndarray:
         """Lidar ``[len(rows), 24]`` (m) of the UAVs ``rows``; beams see obstacles, walls and living UAVs."""
-        alive = np.nonzero(self.alive)[0]
-        lookup = np.full(len(self.alive), -1, dtype=np.intp)
-        lookup[alive] = np.arange(len(alive))
-        return lidar(
-            self.scene,
-            self.pos[rows],
-            self.heading[rows],
+        rows = np.asarray(rows, dtype=np.int64)
+        return lidar_rows(
+            self.stack,
+            self.pos[None],
+            self.heading[None],
+            self.alive[None],
+            np.zeros(len(rows), dtype=np.int64),
+            rows,
             self.cfg.lidar_range,
-            uav_positions=self.pos[alive],
-            uav_radius=self.cfg.uav_radius,
-            self_index=lookup[rows],
+            self.cfg.uav_radius,
         )
 
     def clearance(self, rows: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -209,11 +234,64 @@ class World:
 
         ``counts [M, M]`` says which UAV pairs count (pursuer-evader pairs do not: closing in is a capture).
         """
-        return uav_clearance(self.scene, self.pos, self.alive, rows, counts, self.cfg.uav_radius)[0]
+        rows = np.asarray(rows, dtype=np.int64)
+        zeros = np.zeros(len(rows), dtype=np.int64)
+        return clearance_rows(
+            self.stack, self.pos[None], self.alive[None], zeros, rows, counts, self.cfg.uav_radius
+        )[0]
 
     def point_clearance(self, xy: np.ndarray) -> np.ndarray:
         """Clearance ``[N]`` (m) of points ``[N, 2]`` to obstacles and walls (for placing starts)."""
         return static_clearance(self.scene, np.atleast_2d(np.asarray(xy, dtype=np.float64)))
+
+
+def may_touch(
+    stack: SceneStack,
+    pos: np.ndarray,
+    alive: np.ndarray,
+    rows_e: np.ndarray,
+    rows_i: np.ndarray,
+    cfg: ArenaConfig,
+    fastest: float,
+) -> np.ndarray:
+    """``bool [R]``: whether living body ``rows_i[r]`` of episode ``rows_e[r]`` is close enough to an obstacle,
+    a wall or a UAV to touch one during the next step (only those are watched for contacts in the substeps)."""
+    reach = fastest * cfg.dt + 2.0 * cfg.uav_radius
+    m = alive.shape[1]
+    static, others = clearance_rows(
+        stack, pos, alive, rows_e, rows_i, np.zeros((m, m), dtype=bool), cfg.uav_radius
+    )
+    return (static < reach) | (others < 2.0 * reach)
+
+
+def step_worlds(worlds: Sequence[World], actions: np.ndarray, near: np.ndarray) -> None:
+    """Advance ``dt`` in every world with ``actions [K, M, 2]`` (clipped; dead rows ignored): the unicycle
+    kinematics of every body of every world in one call, then each world's pymunk substeps, watching for
+    contacts only the bodies flagged in ``near [K, M]`` (:func:`may_touch`)."""
+    if not len(worlds):
+        return
+    cfg = worlds[0].cfg
+    n_sub = cfg.substeps
+    h = cfg.dt / n_sub
+    m = len(worlds[0].alive)
+    v = np.concatenate([w.speed for w in worlds])
+    w_ = np.concatenate([w.yaw_rate for w in worlds])
+    psi = np.concatenate([w.heading for w in worlds])
+    vmax = np.concatenate([w.max_speed for w in worlds])
+    act = np.asarray(actions).reshape(-1, 2)
+    acc = act[:, 0].astype(np.float64) * (cfg.max_accel * h)
+    yacc = act[:, 1].astype(np.float64) * (cfg.max_yaw_accel * h)
+    vx, vy, vs, ws, ps = kinematics(
+        v, w_, psi, acc, yacc, vmax, cfg.max_yaw_rate, cfg.drag_coefficient * h, h, n_sub, 0
+    )
+    for k, world in enumerate(worlds):
+        idx = np.nonzero(world.alive)[0]
+        if not len(idx):
+            continue
+        cols = k * m + idx
+        kin = (vx[:, cols], vy[:, cols], vs[:, cols], ws[:, cols], ps[:, cols])
+        watch = np.nonzero(near[k, idx])[0].tolist()
+        world._substeps(idx, kin, acc[cols], yacc[cols], vmax[cols], watch)
 
 
 def _set_velocity(body: pymunk.Body, vel: tuple[float, float]) -> None:  # pragma: no cover

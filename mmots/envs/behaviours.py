@@ -7,7 +7,10 @@ The evader behaviours are registered by name in :data:`mmots.registry.EVADER_BEH
 All of them steer the same way: a desired direction in the body frame is turned into a yaw-rate set point,
 and a proportional controller on the yaw rate gives the angular-acceleration action. They read the
 28-value observation (lidar in ``obs[:24]``, target distance ``obs[24]``, heading ``obs[26]``, bearing
-to target ``obs[27]``), and the evaders also the ``info`` dicts the environment gives them.
+to target ``obs[27]``), and the evaders also the ``info`` dicts the environment gives them. ``static`` and
+``avoid`` also have ``act_many(policies, obs [K, n, 28], speed, yaw_rate)``: the same computation for the
+evaders of ``K`` episodes (one instance each) in one call, which the batched arena uses without building
+info dicts.
 
 ``static``
     brakes and stays (the stage-1 evaders).
@@ -87,10 +90,16 @@ class _Steering(Policy):
         target = _clip(self.heading_gain * turn, -self.max_yaw_rate, self.max_yaw_rate)
         return _clip((target - omega) / (self.max_yaw_accel * self.dt), -1.0, 1.0)
 
-    def _throttle(self, speed_target: np.ndarray, infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray:
+    @staticmethod
+    def _speeds(infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray | None:
+        """The speeds (m/s) the environment reported, or ``None`` without them."""
         if infos is None or not all("speed" in i for i in infos):
+            return None
+        return np.array([i["speed"] for i in infos])
+
+    def _throttle(self, speed_target: np.ndarray, speed: np.ndarray | None) -> np.ndarray:
+        if speed is None:
             return np.where(speed_target > 0.0, 1.0, -1.0)
-        speed = np.array([i["speed"] for i in infos])
         return _clip((speed_target - speed) / (self.max_accel * self.dt), -1.0, 1.0)
 
     @staticmethod
@@ -114,6 +123,11 @@ class StaticBehaviour(Policy):
         out[:, 0] = -1.0
         return out
 
+    @classmethod
+    def act_many(cls, policies, obs, speed, yaw_rate):
+        """``act`` for the evader slots ``obs [K, n, 28]`` of ``K`` episodes, one instance each: ``[K, n, 2]``."""
+        return policies[0].act(obs.reshape(-1, obs.shape[-1])).reshape(obs.shape[0], obs.shape[1], 2)
+
 
 class AvoidBehaviour(_Steering):
     """Smooth seeded wandering at ``cruise_fraction * v_max`` that steers away from all lidar returns."""
@@ -134,20 +148,37 @@ class AvoidBehaviour(_Steering):
         self._wander = None
 
     def act(self, obs, infos=None):
-        n = len(obs)
+        wander = self._advance(len(obs))
+        return self._command(obs, wander, self._yaw_rates(obs, infos), self._speeds(infos))
+
+    @classmethod
+    def act_many(cls, policies, obs, speed, yaw_rate):
+        """``act`` for the evader slots ``obs [K, n, 28]`` of ``K`` episodes, one instance (and random walk)
+        each, from their speeds and yaw rates ``[K, n]``: ``[K, n, 2]``; the instances share their settings."""
+        k, n = obs.shape[0], obs.shape[1]
+        wander = np.concatenate([p._advance(n) for p in policies])
+        out = policies[0]._command(obs.reshape(k * n, -1), wander, yaw_rate.reshape(-1), speed.reshape(-1))
+        return out.reshape(k, n, 2)
+
+    def _advance(self, n: int) -> np.ndarray:
+        """One step of the mean-reverting random walk of the desired heading offsets (rad) of ``n`` slots."""
         if getattr(self, "rng", None) is None:  # used outside an environment: a fixed, documented stream
             self.rng = np.random.default_rng(0)
         rng = self.rng
         if self._wander is None or len(self._wander) != n:
             self._wander = np.zeros(n)
-        # a mean-reverting random walk of the desired heading offset (rad)
         self._wander = 0.9 * self._wander + self.wander_rate * rng.standard_normal(n)
+        return self._wander
+
+    def _command(
+        self, obs: np.ndarray, wander: np.ndarray, omega: np.ndarray, speed: np.ndarray | None
+    ) -> np.ndarray:
         rx, ry = self._repulsion(obs[:, :24].astype(np.float64), self.avoid_radius)
-        gx = np.cos(self._wander) + 3.0 * rx
-        gy = np.sin(self._wander) + 3.0 * ry
+        gx = np.cos(wander) + 3.0 * rx
+        gy = np.sin(wander) + 3.0 * ry
         turn = np.arctan2(gy, gx)
-        speed = np.full(n, self.cruise_fraction * self.max_speed)
-        out = np.stack([self._throttle(speed, infos), self._steer(turn, self._yaw_rates(obs, infos))], axis=1)
+        target = np.full(len(obs), self.cruise_fraction * self.max_speed)
+        out = np.stack([self._throttle(target, speed), self._steer(turn, omega)], axis=1)
         return out.astype(np.float32)
 
 
@@ -183,7 +214,10 @@ class FleeBehaviour(_Steering):
         rx, ry = self._repulsion(obs[:, :24].astype(np.float64), self.avoid_radius)
         turn = np.arctan2(gy + 3.0 * ry, gx + 3.0 * rx)
         speed = np.full(n, self.max_speed)
-        out = np.stack([self._throttle(speed, infos), self._steer(turn, self._yaw_rates(obs, infos))], axis=1)
+        out = np.stack(
+            [self._throttle(speed, self._speeds(infos)), self._steer(turn, self._yaw_rates(obs, infos))],
+            axis=1,
+        )
         return out.astype(np.float32)
 
 

@@ -1,6 +1,8 @@
 """Geometry of the arena: the 24-beam lidar, exact clearances and the UAV kinematics, compiled with numba.
 
-One implementation, used by the environment for every UAV at once. Beams are rays from a UAV's centroid;
+One implementation, used by the batched arena for every UAV of every episode at once (``lidar_rows``,
+``clearance_rows`` over a :class:`SceneStack`; ``lidar`` and ``static_clearance`` are the same ray and point
+routines on one scene). Beams are rays from a UAV's centroid;
 the reading is the distance to the first hit on a static circle, a polygon edge, a wall or another UAV's
 body circle, capped at the range. ``tests/test_lidar.py`` checks it against pymunk's ``segment_query_first``
 on the same scenes and against hand-computed distances; ``benchmarks/perf.py`` measures it against a loop
@@ -72,6 +74,106 @@ class StaticScene:
         )
 
 
+@dataclass(frozen=True)
+class SceneStack:
+    """The static scenes of ``K`` episodes (one site size) concatenated for the batched kernels.
+
+    Episode ``e`` owns ``circles[c_off[e]:c_off[e + 1]]``, ``segments[s_off[e]:s_off[e + 1]]`` and the
+    polygons ``p_off[e] .. p_off[e + 1] - 2`` of ``poly_starts`` (global segment rows; each episode's list
+    ends with its ``n_poly_edges`` row, so polygon ``p`` has the edges ``poly_starts[p]:poly_starts[p + 1]``).
+    """
+
+    circles: np.ndarray
+    c_off: np.ndarray
+    segments: np.ndarray
+    s_off: np.ndarray
+    poly_starts: np.ndarray
+    p_off: np.ndarray
+    half_width: float
+    half_height: float
+
+    @classmethod
+    def of(cls, scenes: Sequence[StaticScene]) -> SceneStack:
+        def offsets(sizes: list[int]) -> np.ndarray:
+            return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+        c_off = offsets([len(s.circles) for s in scenes])
+        s_off = offsets([len(s.segments) for s in scenes])
+        p_off = offsets([len(s.poly_starts) for s in scenes])
+        return cls(
+            circles=np.ascontiguousarray(np.concatenate([s.circles for s in scenes]).reshape(-1, 3)),
+            c_off=c_off,
+            segments=np.ascontiguousarray(np.concatenate([s.segments for s in scenes]).reshape(-1, 4)),
+            s_off=s_off,
+            poly_starts=np.concatenate([s.poly_starts + o for s, o in zip(scenes, s_off[:-1])]).astype(
+                np.int64
+            ),
+            p_off=p_off,
+            half_width=scenes[0].half_width,
+            half_height=scenes[0].half_height,
+        )
+
+
+def lidar_rows(
+    stack: SceneStack,
+    pos: np.ndarray,
+    heading: np.ndarray,
+    alive: np.ndarray,
+    rows_e: np.ndarray,
+    rows_i: np.ndarray,
+    max_range: float,
+    radius: float,
+) -> np.ndarray:
+    """Lidar ``float64 [R, 24]`` (m) of UAV ``rows_i[r]`` in episode ``rows_e[r]`` of ``pos [K, M, 2]``,
+    ``heading [K, M]`` (rad); beams see the episode's obstacles, walls and its other living UAVs
+    (``alive [K, M]``)."""
+    return _lidar_rows(
+        stack.circles,
+        stack.c_off,
+        stack.segments,
+        stack.s_off,
+        pos,
+        heading,
+        alive,
+        np.asarray(rows_e, dtype=np.int64),
+        np.asarray(rows_i, dtype=np.int64),
+        float(max_range),
+        float(radius),
+        _COS_B,
+        _SIN_B,
+    )
+
+
+def clearance_rows(
+    stack: SceneStack,
+    pos: np.ndarray,
+    alive: np.ndarray,
+    rows_e: np.ndarray,
+    rows_i: np.ndarray,
+    counts: np.ndarray,
+    radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Clearance ``[R]`` (m) of UAV ``rows_i[r]`` in episode ``rows_e[r]`` to its episode's obstacles,
+    walls and the bodies of counted living UAVs (``counts [M, M]`` bool), and each one's distance ``[R]``
+    to the nearest other living body of any kind."""
+    return _clearance_rows(
+        stack.circles,
+        stack.c_off,
+        stack.segments,
+        stack.s_off,
+        stack.poly_starts,
+        stack.p_off,
+        stack.half_width,
+        stack.half_height,
+        pos,
+        alive,
+        np.asarray(rows_e, dtype=np.int64),
+        np.asarray(rows_i, dtype=np.int64),
+        counts,
+        float(radius),
+    )
+
+
 @njit(cache=True, inline="always")
 def _hit_circle(ox, oy, dx, dy, cx, cy, r, best):  # pragma: no cover
     """Distance along the unit ray to a circle's surface if it is nearer than ``best``, else ``best``."""
@@ -88,37 +190,96 @@ def _hit_circle(ox, oy, dx, dy, cx, cy, r, best):  # pragma: no cover
     return best
 
 
+@njit(cache=True, inline="always")
+def _cast(
+    ox, oy, dx, dy, best, circles, c0, c1, segments, s0, s1, upos, ualive, skip, radius
+):  # pragma: no cover
+    """First hit along the unit ray from ``(ox, oy)``: static circles ``c0:c1``, living UAV bodies other
+    than ``skip``, segments ``s0:s1``; ``best`` (the range) when nothing is nearer. The one ray routine."""
+    for c in range(c0, c1):
+        best = _hit_circle(ox, oy, dx, dy, circles[c, 0], circles[c, 1], circles[c, 2], best)
+    for u in range(upos.shape[0]):
+        if u != skip and ualive[u]:  # a UAV's own body, the removed ones
+            best = _hit_circle(ox, oy, dx, dy, upos[u, 0], upos[u, 1], radius, best)
+    for s in range(s0, s1):
+        ex, ey = segments[s, 2], segments[s, 3]
+        denom = dx * ey - dy * ex
+        if denom == 0.0:
+            continue
+        qx, qy = segments[s, 0] - ox, segments[s, 1] - oy
+        t = (qx * ey - qy * ex) / denom
+        if t < 0.0 or t >= best:
+            continue
+        u_ = (qx * dy - qy * dx) / denom
+        if 0.0 <= u_ <= 1.0:
+            best = t
+    return best
+
+
 @njit(cache=True, fastmath=False)
 def _lidar(
     circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b
 ):  # pragma: no cover
     n, nb = px.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
+    ualive = np.ones(upos.shape[0], dtype=np.bool_)
     for i in range(n):
         ch, sh = math.cos(heading[i]), math.sin(heading[i])
         ox, oy = px[i], py[i]
         for k in range(nb):
             dx = ch * cos_b[k] - sh * sin_b[k]
             dy = sh * cos_b[k] + ch * sin_b[k]
-            best = max_range
-            for c in range(circles.shape[0]):
-                best = _hit_circle(ox, oy, dx, dy, circles[c, 0], circles[c, 1], circles[c, 2], best)
-            for u in range(upos.shape[0]):
-                if u != self_index[i]:  # a UAV's own body
-                    best = _hit_circle(ox, oy, dx, dy, upos[u, 0], upos[u, 1], radius, best)
-            for s in range(segments.shape[0]):
-                ex, ey = segments[s, 2], segments[s, 3]
-                denom = dx * ey - dy * ex
-                if denom == 0.0:
-                    continue
-                qx, qy = segments[s, 0] - ox, segments[s, 1] - oy
-                t = (qx * ey - qy * ex) / denom
-                if t < 0.0 or t >= best:
-                    continue
-                u_ = (qx * dy - qy * dx) / denom
-                if 0.0 <= u_ <= 1.0:
-                    best = t
-            out[i, k] = best
+            out[i, k] = _cast(
+                ox,
+                oy,
+                dx,
+                dy,
+                max_range,
+                circles,
+                0,
+                circles.shape[0],
+                segments,
+                0,
+                segments.shape[0],
+                upos,
+                ualive,
+                self_index[i],
+                radius,
+            )
+    return out
+
+
+@njit(cache=True, fastmath=False)
+def _lidar_rows(
+    circles, c_off, segments, s_off, pos, heading, alive, rows_e, rows_i, max_range, radius, cos_b, sin_b
+):  # pragma: no cover
+    """Lidar of UAV ``rows_i[r]`` of episode ``rows_e[r]`` for every row: ``[R, n_beams]``."""
+    n, nb = rows_e.shape[0], cos_b.shape[0]
+    out = np.empty((n, nb))
+    for r in range(n):
+        e, i = rows_e[r], rows_i[r]
+        ch, sh = math.cos(heading[e, i]), math.sin(heading[e, i])
+        ox, oy = pos[e, i, 0], pos[e, i, 1]
+        for k in range(nb):
+            dx = ch * cos_b[k] - sh * sin_b[k]
+            dy = sh * cos_b[k] + ch * sin_b[k]
+            out[r, k] = _cast(
+                ox,
+                oy,
+                dx,
+                dy,
+                max_range,
+                circles,
+                c_off[e],
+                c_off[e + 1],
+                segments,
+                s_off[e],
+                s_off[e + 1],
+                pos[e],
+                alive[e],
+                i,
+                radius,
+            )
     return out
 
 
@@ -155,68 +316,80 @@ def lidar(
     )
 
 
+@njit(cache=True, inline="always")
+def _clear_point(x, y, circles, c0, c1, segments, poly_starts, p0, p1, hw, hh):  # pragma: no cover
+    """Signed distance from ``(x, y)`` to the walls, circles ``c0:c1`` and polygons ``p0:p1`` (the one
+    point-clearance routine): negative inside an obstacle or outside the site."""
+    best = min(min(x + hw, hw - x), min(y + hh, hh - y))
+    for c in range(c0, c1):
+        d = math.hypot(x - circles[c, 0], y - circles[c, 1]) - circles[c, 2]
+        if d < best:
+            best = d
+    for p in range(p0, p1):
+        inside = True
+        dmin = np.inf
+        for s in range(poly_starts[p], poly_starts[p + 1]):
+            sx, sy, ex, ey = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
+            rx, ry = x - sx, y - sy
+            u = (rx * ex + ry * ey) / (ex * ex + ey * ey)
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            d = math.hypot(rx - u * ex, ry - u * ey)
+            if d < dmin:
+                dmin = d
+            if ex * ry - ey * rx <= 0.0:  # not on the inner side of a counter-clockwise edge
+                inside = False
+        d = -dmin if inside else dmin
+        if d < best:
+            best = d
+    return best
+
+
 @njit(cache=True)
 def _static_clearance(circles, segments, poly_starts, n_poly, hw, hh, px, py):  # pragma: no cover
     n = px.shape[0]
     out = np.empty(n)
     for i in range(n):
-        x, y = px[i], py[i]
-        best = min(min(x + hw, hw - x), min(y + hh, hh - y))
-        for c in range(circles.shape[0]):
-            d = math.hypot(x - circles[c, 0], y - circles[c, 1]) - circles[c, 2]
-            if d < best:
-                best = d
-        for p in range(poly_starts.shape[0] - 1):
-            inside = True
-            dmin = np.inf
-            for s in range(poly_starts[p], poly_starts[p + 1]):
-                sx, sy, ex, ey = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
-                rx, ry = x - sx, y - sy
-                u = (rx * ex + ry * ey) / (ex * ex + ey * ey)
-                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
-                d = math.hypot(rx - u * ex, ry - u * ey)
-                if d < dmin:
-                    dmin = d
-                if ex * ry - ey * rx <= 0.0:  # not on the inner side of a counter-clockwise edge
-                    inside = False
-            d = -dmin if inside else dmin
-            if d < best:
-                best = d
-        out[i] = best
+        out[i] = _clear_point(
+            px[i],
+            py[i],
+            circles,
+            0,
+            circles.shape[0],
+            segments,
+            poly_starts,
+            0,
+            poly_starts.shape[0] - 1,
+            hw,
+            hh,
+        )
     return out
 
 
 @njit(cache=True)
-def _uav_clearance(pos, alive, rows, counts, radius, static):  # pragma: no cover
-    """``static [len(rows)]`` lowered by the counted living UAV bodies; also the distance to any body."""
-    n = rows.shape[0]
-    out = static.copy()
+def _clearance_rows(
+    circles, c_off, segments, s_off, poly_starts, p_off, hw, hh, pos, alive, rows_e, rows_i, counts, radius
+):  # pragma: no cover
+    """Per row ``(rows_e[r], rows_i[r])``: the clearance to obstacles, walls and counted living UAV bodies
+    (``counts [M, M]``), and the distance to the nearest other living body of any kind."""
+    n = rows_e.shape[0]
+    out = np.empty(n)
     nearest_any = np.full(n, np.inf)
-    for k in range(n):
-        i = rows[k]
-        for j in range(pos.shape[0]):
-            if j == i or not alive[j]:
+    for r in range(n):
+        e, i = rows_e[r], rows_i[r]
+        x, y = pos[e, i, 0], pos[e, i, 1]
+        best = _clear_point(
+            x, y, circles, c_off[e], c_off[e + 1], segments, poly_starts, p_off[e], p_off[e + 1] - 1, hw, hh
+        )
+        for j in range(pos.shape[1]):
+            if j == i or not alive[e, j]:
                 continue
-            d = math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]) - radius
-            if d < nearest_any[k]:
-                nearest_any[k] = d
-            if counts[i, j] and d < out[k]:
-                out[k] = d
+            d = math.hypot(x - pos[e, j, 0], y - pos[e, j, 1]) - radius
+            if d < nearest_any[r]:
+                nearest_any[r] = d
+            if counts[i, j] and d < best:
+                best = d
+        out[r] = best
     return out, nearest_any
-
-
-def uav_clearance(
-    scene: StaticScene,
-    pos: np.ndarray,
-    alive: np.ndarray,
-    rows: np.ndarray,
-    counts: np.ndarray,
-    radius: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Clearance ``[len(rows)]`` (m) of UAVs ``rows`` to obstacles, walls and the bodies of counted UAVs
-    (``counts [M, M]`` bool), and each one's distance ``[len(rows)]`` to the nearest other body of any kind."""
-    static = static_clearance(scene, pos[rows])
-    return _uav_clearance(pos, alive, np.asarray(rows, dtype=np.int64), counts, float(radius), static)
 
 
 def static_clearance(scene: StaticScene, positions: np.ndarray) -> np.ndarray:
