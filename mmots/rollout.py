@@ -1,7 +1,8 @@
 """The one batched episode loop of mmots, used by data collection and evaluation alike.
 
 :func:`run_episodes` flies one :class:`~mmots.policy.Policy` for every pursuer of ``len(seeds)``
-environments at once, in lock-step: on every step the observations of all pursuer slots (episode-major:
+episodes at once, in lock-step, on one :class:`~mmots.envs.batched.BatchedArena` (the code the PettingZoo
+env is the one-episode view of): on every step the observations of all pursuer slots (episode-major:
 slot ``e * n_pursuers + i`` is ``pursuer_i`` of episode ``e``) go through **one** ``act`` call, so a
 batched policy (the Decision Transformer) makes one forward pass per step for all of them. Evaders are
 flown by the arena's ``evader`` behaviour unless ``evader_policy`` is given.
@@ -16,12 +17,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
+from mmots.envs.batched import OBS_DIM, BatchedArena
 from mmots.envs.config import ArenaConfig, make_config
-from mmots.envs.pursuit_evasion_v0 import PursuitEvasionEnv
 from mmots.policy import Policy, as_policy
 
 
@@ -95,7 +96,8 @@ def run_episodes(
     ``options`` is passed to ``reset`` (one dict for all episodes, or one per seed). ``policy_rng`` is
     given to the policies' ``reset`` (default: a generator seeded with ``seeds``), so a stochastic policy
     is reproducible for the same batch of seeds. ``record=False`` keeps only outcomes, returns and
-    positions (less memory for large evaluations).
+    positions (less memory for large evaluations). The ``infos`` a policy gets are built when it reads
+    them (a sequence valid until the next step).
     """
     cfg = make_config(config)
     seeds = [int(s) for s in seeds]
@@ -104,150 +106,190 @@ def run_episodes(
     policy = as_policy(policy)
     ev_policy = as_policy(evader_policy) if evader_policy is not None else None
     opts = _per_episode(options, len(seeds))
-    envs = [PursuitEvasionEnv(cfg) for _ in seeds]
-    E, n_p, n_e = len(envs), cfg.n_pursuers, cfg.n_evaders
+    E, n_p, n_e = len(seeds), cfg.n_pursuers, cfg.n_evaders
+    arena = BatchedArena(cfg, E)
+    M = arena.m
+    for e, (s, o) in enumerate(zip(seeds, opts)):
+        arena.reset(e, seed=s, options=o)
     names = cfg.agents
-    p_names, e_names = names[:n_p], names[n_p:]
-    obs: list[dict[str, np.ndarray]] = []
-    infos: list[dict[str, dict[str, Any]]] = []
-    for env, s, o in zip(envs, seeds, opts):
-        ob, inf = env.reset(seed=s, options=o)
-        obs.append(ob)
-        infos.append(inf)
     rng = policy_rng if policy_rng is not None else np.random.default_rng(seeds)
-    policy.reset([a for _ in range(E) for a in p_names], rng)
+    policy.reset([a for _ in range(E) for a in names[:n_p]], rng)
     if ev_policy is not None:
-        ev_policy.reset([a for _ in range(E) for a in e_names], rng)
+        ev_policy.reset([a for _ in range(E) for a in names[n_p:]], rng)
+    p_slots = [(e, i) for e in range(E) for i in range(n_p)]
+    e_slots = [(e, i) for e in range(E) for i in range(n_p, M)]
 
-    last_obs = {(e, a): obs[e][a] for e in range(E) for a in names}
-    last_info = {(e, a): infos[e][a] for e in range(E) for a in names}
-    traj: list[dict[str, dict[str, list[Any]]]] = [
-        {a: {"obs": [], "act": [], "rew": [], "pos": [infos[e][a]["position"]]} for a in names}
-        for e in range(E)
-    ]
-    returns = [dict.fromkeys(names, 0.0) for _ in range(E)]
-    collided = [dict.fromkeys(names, False) for _ in range(E)]
-    collided_with = [dict.fromkeys(names, "") for _ in range(E)]
-    terminated = [dict.fromkeys(names, False) for _ in range(E)]
-    truncated = [dict.fromkeys(names, False) for _ in range(E)]
+    start_pos = arena.pos.copy()
+    chunks: dict[str, list[np.ndarray]] = {"ep": [], "acting": [], "pos": [], "obs": [], "act": [], "rew": []}
+    returns = np.zeros((E, M))
+    collided = np.zeros((E, M), dtype=bool)
+    collided_with = np.full((E, M), "", dtype=object)
+    terminated = np.zeros((E, M), dtype=bool)
+    truncated = np.zeros((E, M), dtype=bool)
     first_capture: list[int | None] = [None] * E
-    min_sep = [np.inf] * E
-    length = [0] * E
-    for e in range(E):
-        min_sep[e] = _separation(infos[e], p_names, e_names)
-    live = [True] * E
+    length = np.zeros(E, dtype=np.int64)
+    every = np.ones((E, M), dtype=bool)
+    min_sep = [_separation(start_pos[e], every[e], n_p) for e in range(E)]
 
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.max_steps, desc=f"{policy.name} x {E} episodes", unit="step", leave=False)
-    while any(live):
-        p_obs = np.stack([last_obs[(e, a)] for e in range(E) for a in p_names])
-        p_inf = [last_info[(e, a)] for e in range(E) for a in p_names]
-        p_act = np.asarray(policy.act(p_obs, p_inf), dtype=np.float32).reshape(E * n_p, 2)
-        e_act = None
+    actions = np.zeros((E, M, 2), dtype=np.float32)
+    given = np.zeros((E, M), dtype=bool)
+    given[:, :n_p] = True
+    if ev_policy is not None:
+        given[:, n_p:] = True
+    while arena.live.any():
+        p_obs = arena.last_obs[:, :n_p].reshape(E * n_p, OBS_DIM)
+        p_act = np.asarray(policy.act(p_obs, _Infos(arena, p_slots)), dtype=np.float32).reshape(E * n_p, 2)
+        actions[:, :n_p] = p_act.reshape(E, n_p, 2)
         if ev_policy is not None:
-            e_obs = np.stack([last_obs[(e, a)] for e in range(E) for a in e_names])
-            e_inf = [last_info[(e, a)] for e in range(E) for a in e_names]
-            e_act = np.asarray(ev_policy.act(e_obs, e_inf), dtype=np.float32).reshape(E * n_e, 2)
-        p_rew = np.zeros(E * n_p, dtype=np.float32)
-        p_done = np.ones(E * n_p, dtype=bool)
-        e_rew = np.zeros(E * n_e, dtype=np.float32)
-        e_done = np.ones(E * n_e, dtype=bool)
-        for e, env in enumerate(envs):
-            if not live[e]:
-                continue
-            acting = list(env.agents)
-            actions = {a: p_act[e * n_p + i] for i, a in enumerate(p_names) if a in acting}
-            if e_act is not None:
-                actions.update({a: e_act[e * n_e + j] for j, a in enumerate(e_names) if a in acting})
-            ob, rw, te, tr, inf = env.step(actions)
-            length[e] += 1
-            for a in acting:
-                t = traj[e][a]
-                if record:
-                    t["obs"].append(last_obs[(e, a)])
-                    t["act"].append(inf[a]["action"])
-                    t["rew"].append(rw[a])
-                t["pos"].append(inf[a]["position"])
-                returns[e][a] += rw[a]
-                if inf[a]["collided"] and not collided[e][a]:
-                    collided[e][a] = True
-                    collided_with[e][a] = inf[a].get("collided_with", "")
-                terminated[e][a] = te[a]
-                truncated[e][a] = tr[a]
-                last_obs[(e, a)] = ob[a]
-                last_info[(e, a)] = inf[a]
-                if a in p_names:
-                    k = e * n_p + p_names.index(a)
-                    p_rew[k], p_done[k] = rw[a], te[a] or tr[a]
-                    if inf[a]["captured"] and first_capture[e] is None:
-                        first_capture[e] = length[e]
-                else:
-                    k = e * n_e + e_names.index(a)
-                    e_rew[k], e_done[k] = rw[a], te[a] or tr[a]
-            min_sep[e] = min(min_sep[e], _separation(inf, p_names, e_names))
-            live[e] = bool(env.agents)
-        policy.observe(p_rew, p_done)
+            e_obs = arena.last_obs[:, n_p:].reshape(E * n_e, OBS_DIM)
+            e_act = np.asarray(ev_policy.act(e_obs, _Infos(arena, e_slots)), dtype=np.float32)
+            actions[:, n_p:] = e_act.reshape(E, n_e, 2)
+        use = arena.live & given
+        if not np.isfinite(actions[use]).all():
+            bad_e, bad_i = (int(v[0]) for v in np.nonzero(use & ~np.isfinite(actions).all(axis=2)))
+            raise ValueError(
+                f"actions[{names[bad_i]!r}] of the episode of seed {seeds[bad_e]}: not finite: "
+                f"{actions[bad_e, bad_i].tolist()}"
+            )
+        clipped = np.minimum(np.maximum(actions.astype(np.float64), -1.0), 1.0).astype(np.float32)
+        obs_before = arena.last_obs.copy() if record else None
+        res = arena.step(clipped, given)
+        es, acting = res.episodes, res.acting
+        length[es] += 1
+        chunks["ep"].append(es)
+        chunks["acting"].append(acting)
+        chunks["pos"].append(arena.pos[es])
+        if record:
+            assert obs_before is not None
+            chunks["obs"].append(obs_before[es])
+            chunks["act"].append(arena.last_action[es])
+            chunks["rew"].append(res.rewards.astype(np.float32))
+        returns[es] += np.where(acting, res.rewards, 0.0)
+        new = res.collided & acting & ~collided[es]
+        if new.any():
+            nk, ni = np.nonzero(new)
+            collided[es[nk], ni] = True
+            collided_with[es[nk], ni] = arena._i_cause[es[nk], ni]
+        terminated[es] = np.where(acting, res.terminated, terminated[es])
+        truncated[es] = np.where(acting, res.truncated, truncated[es])
+        done = res.terminated | res.truncated
+        p_rew = np.zeros((E, n_p), dtype=np.float32)
+        p_done = np.ones((E, n_p), dtype=bool)
+        p_rew[es] = np.where(acting[:, :n_p], res.rewards[:, :n_p], 0.0)
+        p_done[es] = np.where(acting[:, :n_p], done[:, :n_p], True)
+        for k in np.nonzero((res.captured[:, :n_p] & acting[:, :n_p]).any(axis=1))[0].tolist():
+            if first_capture[es[k]] is None:
+                first_capture[es[k]] = int(length[es[k]])
+        _update_separation(min_sep, es, arena.pos[es], acting, n_p)
+        policy.observe(p_rew.reshape(-1), p_done.reshape(-1))
         if ev_policy is not None:
-            ev_policy.observe(e_rew, e_done)
+            e_rew = np.zeros((E, n_e), dtype=np.float32)
+            e_done = np.ones((E, n_e), dtype=bool)
+            e_rew[es] = np.where(acting[:, n_p:], res.rewards[:, n_p:], 0.0)
+            e_done[es] = np.where(acting[:, n_p:], done[:, n_p:], True)
+            ev_policy.observe(e_rew.reshape(-1), e_done.reshape(-1))
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
 
+    ep = np.concatenate(chunks["ep"]) if chunks["ep"] else np.zeros(0, dtype=np.int64)
+    order = np.argsort(ep, kind="stable")  # each episode's steps, in time order
+    bounds = np.searchsorted(ep[order], np.arange(E + 1))
+    stacked = {k: np.concatenate(v)[order] for k, v in chunks.items() if v}
     out = []
-    for e, env in enumerate(envs):
-        caps = {a: int(last_info[(e, a)]["captures"]) for a in names}
+    for e in range(E):
+        sl = slice(bounds[e], bounds[e + 1])
+        acted = stacked["acting"][sl] if "acting" in stacked else np.zeros((0, M), dtype=bool)
+        caps = {a: int(arena._i_captures[e, i]) for i, a in enumerate(names)}
+        col = dict(zip(names, collided[e].tolist()))
         success = cfg.mode == "game" and first_capture[e] is not None
         if cfg.mode == "game":
             if success:
                 outcome = "captured"
-            elif any(collided[e][a] for a in e_names):
+            elif any(col[a] for a in names[n_p:]):
                 outcome = "evader_crashed"
-            elif all(collided[e][a] for a in p_names):
+            elif all(col[a] for a in names[:n_p]):
                 outcome = "pursuers_crashed"
             else:
                 outcome = "timeout"
         else:
-            outcome = "collision" if any(collided[e].values()) else "timeout"
+            outcome = "collision" if any(col.values()) else "timeout"
+        positions = {}
+        for i, a in enumerate(names):
+            steps = stacked["pos"][sl][acted[:, i], i] if "pos" in stacked else np.zeros((0, 2))
+            positions[a] = np.concatenate([start_pos[e, i][None], steps]).astype(np.float64)
         rec = EpisodeRecord(
             seed=seeds[e],
             agent_ids=list(names),
-            length=length[e],
-            returns=returns[e],
+            length=int(length[e]),
+            returns={a: float(r) for a, r in zip(names, returns[e].tolist())},
             captures=caps,
-            collided=collided[e],
-            terminated=terminated[e],
-            truncated=truncated[e],
+            collided=col,
+            terminated=dict(zip(names, terminated[e].tolist())),
+            truncated=dict(zip(names, truncated[e].tolist())),
             outcome=outcome,
             success=success,
             time_to_capture=first_capture[e],
             min_separation=float(min_sep[e]),
-            obstacles=env.obstacles,
-            positions={a: np.asarray(traj[e][a]["pos"], dtype=np.float64) for a in names},
-            collided_with=collided_with[e],
+            obstacles=arena.obstacles[e],
+            positions=positions,
+            collided_with=dict(zip(names, collided_with[e].tolist())),
         )
         if record:
-            for a in names:
-                t = traj[e][a]
-                rec.observations[a] = np.asarray(t["obs"], dtype=np.float32).reshape(-1, 28)
-                rec.actions[a] = np.asarray(t["act"], dtype=np.float32).reshape(-1, 2)
-                rec.rewards[a] = np.asarray(t["rew"], dtype=np.float32)
+            for i, a in enumerate(names):
+                mask = acted[:, i]
+                rec.observations[a] = stacked["obs"][sl][mask, i].reshape(-1, OBS_DIM)
+                rec.actions[a] = stacked["act"][sl][mask, i].reshape(-1, 2)
+                rec.rewards[a] = stacked["rew"][sl][mask, i]
         out.append(rec)
-        env.close()
     return out
 
 
-def _separation(
-    infos: Mapping[str, Mapping[str, Any]], p_names: Sequence[str], e_names: Sequence[str]
-) -> float:
+class _Infos(Sequence[Mapping[str, Any]]):
+    """The info dicts of some ``(episode, uav)`` slots of an arena, each built when it is read."""
+
+    def __init__(self, arena: BatchedArena, slots: list[tuple[int, int]]):
+        self._arena, self._slots = arena, slots
+
+    def __len__(self) -> int:
+        return len(self._slots)
+
+    @overload
+    def __getitem__(self, k: int) -> Mapping[str, Any]: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> Sequence[Mapping[str, Any]]: ...
+
+    def __getitem__(self, k: int | slice) -> Mapping[str, Any] | Sequence[Mapping[str, Any]]:
+        if isinstance(k, slice):
+            return [self[j] for j in range(len(self))[k]]
+        e, i = self._slots[k]
+        return self._arena.info(e, i)
+
+
+def _separation(pos: np.ndarray, acting: np.ndarray, n_p: int) -> float:
+    """Smallest pursuer-evader centroid distance (m) among the ``acting [M]`` UAVs at ``pos [M, 2]``."""
     best = np.inf
-    for p in p_names:
-        if p not in infos:
-            continue
-        for ev in e_names:
-            if ev in infos:
-                best = min(best, float(np.linalg.norm(infos[p]["position"] - infos[ev]["position"])))
+    for p in np.nonzero(acting[:n_p])[0].tolist():
+        for ev in (np.nonzero(acting[n_p:])[0] + n_p).tolist():
+            best = min(best, float(np.linalg.norm(pos[p] - pos[ev])))
     return best
+
+
+def _update_separation(
+    min_sep: list[float], es: np.ndarray, pos: np.ndarray, acting: np.ndarray, n_p: int
+) -> None:
+    """Lower ``min_sep[es[k]]`` by this step's separations (``pos [K, M, 2]``): exact norms (as
+    :func:`_separation` computes them) only for the episodes whose quick distance may be a new minimum."""
+    d = pos[:, :n_p, None, :] - pos[:, None, n_p:, :]
+    quick = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
+    quick = np.where(acting[:, :n_p, None] & acting[:, None, n_p:], quick, np.inf).min(axis=(1, 2))
+    for k in np.nonzero(quick <= np.asarray([min_sep[e] for e in es.tolist()]) * (1.0 + 1e-9))[0].tolist():
+        e = int(es[k])
+        min_sep[e] = min(min_sep[e], _separation(pos[k], acting[k], n_p))

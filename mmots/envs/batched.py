@@ -378,7 +378,7 @@ class BatchedArena:
         self._observe(es, live, captured, collided, clearance, tgt, causes)
         self._prev_pos[es] = self.pos[es]
         if cfg.mode == "game":
-            crashed = live & term & self.is_pursuer & ~term.all(axis=1)[:, None]
+            crashed = live & term & self.is_pursuer & ~np.asarray(term.all(axis=1))[:, None]
             for k, i in zip(*np.nonzero(crashed)):
                 world = self.worlds[es[k]]
                 assert world is not None

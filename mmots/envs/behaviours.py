@@ -162,9 +162,9 @@ class AvoidBehaviour(_Steering):
 
     def _advance(self, n: int) -> np.ndarray:
         """One step of the mean-reverting random walk of the desired heading offsets (rad) of ``n`` slots."""
-        if getattr(self, "rng", None) is None:  # used outside an environment: a fixed, documented stream
-            self.rng = np.random.default_rng(0)
-        rng = self.rng
+        rng = getattr(self, "rng", None)
+        if rng is None:  # used outside an environment: a fixed, documented stream
+            rng = self.rng = np.random.default_rng(0)
         if self._wander is None or len(self._wander) != n:
             self._wander = np.zeros(n)
         self._wander = 0.9 * self._wander + self.wander_rate * rng.standard_normal(n)
