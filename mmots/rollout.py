@@ -21,7 +21,7 @@ from typing import Any, overload
 
 import numpy as np
 
-from mmots.envs.batched import OBS_DIM, BatchedArena
+from mmots.envs.batched import CAUSES, OBS_DIM, BatchedArena
 from mmots.envs.config import ArenaConfig, make_config
 from mmots.policy import Policy, as_policy
 
@@ -174,7 +174,7 @@ def run_episodes(
         if new.any():
             nk, ni = np.nonzero(new)
             collided[es[nk], ni] = True
-            collided_with[es[nk], ni] = arena._i_cause[es[nk], ni]
+            collided_with[es[nk], ni] = [CAUSES[c] for c in arena._i_cause[es[nk], ni].tolist()]
         terminated[es] = np.where(acting, res.terminated, terminated[es])
         truncated[es] = np.where(acting, res.truncated, truncated[es])
         done = res.terminated | res.truncated

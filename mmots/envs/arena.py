@@ -253,13 +253,14 @@ def may_touch(
     rows_i: np.ndarray,
     cfg: ArenaConfig,
     fastest: float,
+    rows_s: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``bool [R]``: whether living body ``rows_i[r]`` of episode ``rows_e[r]`` is close enough to an obstacle,
+    """``bool [R]``: whether living body ``rows_i[r]`` of episode ``rows_e[r]`` (scene ``rows_s[r]``) is close enough to an obstacle,
     a wall or a UAV to touch one during the next step (only those are watched for contacts in the substeps)."""
     reach = fastest * cfg.dt + 2.0 * cfg.uav_radius
     m = alive.shape[1]
     static, others = clearance_rows(
-        stack, pos, alive, rows_e, rows_i, np.zeros((m, m), dtype=bool), cfg.uav_radius
+        stack, pos, alive, rows_e, rows_i, np.zeros((m, m), dtype=bool), cfg.uav_radius, rows_s
     )
     return (static < reach) | (others < 2.0 * reach)
 

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium.utils import seeding
+from numba import njit
 
 from mmots.envs.arena import World, may_touch, step_worlds
 from mmots.envs.behaviours import make_behaviour
@@ -39,25 +40,273 @@ COLLISION_REWARD = -500.0
 CAPTURE_REWARD = 80.0
 APPROACH_REWARD = 2.0
 OBS_DIM = 28
+#: what a collision was with (the ``collided_with`` info), ``""`` for none
+CAUSES = ("", "uav", "wall", "obstacle")
+
+
+@njit(cache=True)
+def _pursuer_reward(collided, captured, d_before, d_after):  # pragma: no cover
+    """Eq. (22) for one pursuer, with the precedence collision > capture > approach (the one reward rule)."""
+    if collided:
+        return COLLISION_REWARD
+    if captured:
+        return CAPTURE_REWARD
+    if d_after < d_before:
+        return APPROACH_REWARD
+    if d_after > d_before:
+        return -APPROACH_REWARD
+    return 0.0
+
+
+@njit(cache=True)
+def _evader_reward(collided, captured):  # pragma: no cover
+    """Eq. (23) for one evader: -500 when it collides or is captured, else 0."""
+    return COLLISION_REWARD if collided or captured else 0.0
+
+
+@njit(cache=True)
+def _pursuer_rewards(collided, captured, d_before, d_after):  # pragma: no cover
+    out = np.empty(collided.shape[0])
+    for i in range(out.shape[0]):
+        out[i] = _pursuer_reward(collided[i], captured[i], d_before[i], d_after[i])
+    return out
+
+
+@njit(cache=True)
+def _evader_rewards(collided, captured):  # pragma: no cover
+    out = np.empty(collided.shape[0])
+    for i in range(out.shape[0]):
+        out[i] = _evader_reward(collided[i], captured[i])
+    return out
 
 
 def pursuer_rewards(
     collided: np.ndarray, captured: np.ndarray, d_before: np.ndarray, d_after: np.ndarray
 ) -> np.ndarray:
     """Eq. (22) with the precedence collision > capture > approach: ``float64`` rewards, elementwise."""
-    shaping = np.where(
-        d_after < d_before, APPROACH_REWARD, np.where(d_after > d_before, -APPROACH_REWARD, 0.0)
+    c = np.asarray(collided, dtype=bool)
+    args = np.broadcast_arrays(
+        c, np.asarray(captured, dtype=bool), np.asarray(d_before, float), np.asarray(d_after, float)
     )
-    return np.where(collided, COLLISION_REWARD, np.where(captured, CAPTURE_REWARD, shaping))
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in args]
+    return _pursuer_rewards(*flat).reshape(args[0].shape)
 
 
 def evader_rewards(collided: np.ndarray, captured: np.ndarray) -> np.ndarray:
     """Eq. (23): -500 when the evader collides or is captured, else 0."""
-    return np.where(collided | captured, COLLISION_REWARD, 0.0)
+    args = np.broadcast_arrays(np.asarray(collided, dtype=bool), np.asarray(captured, dtype=bool))
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in args]
+    return _evader_rewards(*flat).reshape(args[0].shape)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True, inline="always")
+def _target_row(pos_e, alive_e, n_p, fixed, paired, out):  # pragma: no cover
+    """Target row of every UAV of one episode into ``out [M]`` (its own row when it has none): a pursuer's
+    fixed target (``fixed [M]``, empty if none) while every evader lives, else its own evader (paired) or
+    the nearest living one; an evader's is the nearest living pursuer (first of equals)."""
+    m = pos_e.shape[0]
+    ev_all = True
+    n_ev = 0
+    last_ev = -1
+    for i in range(m):
+        out[i] = i
+        if i >= n_p:
+            if alive_e[i]:
+                n_ev += 1
+                last_ev = i
+            else:
+                ev_all = False
+    if fixed.shape[0] > 0 and ev_all:
+        for i in range(n_p):
+            out[i] = fixed[i]
+    elif paired:
+        for i in range(n_p):
+            out[i] = i + n_p
+    elif n_ev == 1:
+        for i in range(n_p):
+            out[i] = last_ev
+    elif n_ev > 1:
+        for i in range(n_p):
+            best, arg = np.inf, -1
+            for j in range(n_p, m):
+                if alive_e[j]:
+                    dx, dy = pos_e[i, 0] - pos_e[j, 0], pos_e[i, 1] - pos_e[j, 1]
+                    d = math.sqrt(dx * dx + dy * dy)
+                    if arg < 0 or d < best:
+                        best, arg = d, j
+            out[i] = arg
+    for i in range(n_p, m):
+        best, arg = np.inf, -1
+        for j in range(n_p):
+            if alive_e[j]:
+                dx, dy = pos_e[i, 0] - pos_e[j, 0], pos_e[i, 1] - pos_e[j, 1]
+                d = dx * dx + dy * dy
+                if arg < 0 or d < best:
+                    best, arg = d, j
+        if arg >= 0:
+            out[i] = arg
+
+
+@njit(cache=True)
+def _targets_k(pos, alive, es, n_p, fixed, paired):  # pragma: no cover
+    out = np.empty((es.shape[0], pos.shape[1]), dtype=np.int64)
+    for k in range(es.shape[0]):
+        _target_row(pos[es[k]], alive[es[k]], n_p, fixed, paired, out[k])
+    return out
+
+
+@njit(cache=True)
+def _judge(
+    clear, es, pos, prev, alive, n_p, safe, capture, fixed, paired, train, steps, max_steps
+):  # pragma: no cover
+    """Everything a step decides after the physics for the episodes ``es``, from the clearances
+    ``clear [K, M]`` (inf for UAVs not in play): collisions, targets, captures, rewards (eqs. 22-23 with
+    their precedence), terminations and truncations."""
+    k_n, m = es.shape[0], pos.shape[1]
+    collided = np.zeros((k_n, m), dtype=np.bool_)
+    tgt = np.empty((k_n, m), dtype=np.int64)
+    captured_by = np.zeros((k_n, m), dtype=np.bool_)
+    ev_captured = np.zeros((k_n, m), dtype=np.bool_)
+    rewards = np.zeros((k_n, m))
+    term = np.zeros((k_n, m), dtype=np.bool_)
+    trunc = np.zeros((k_n, m), dtype=np.bool_)
+    for k in range(k_n):
+        e = es[k]
+        pe, al = pos[e], alive[e]
+        for i in range(m):
+            collided[k, i] = clear[k, i] < safe
+        _target_row(pe, al, n_p, fixed, paired, tgt[k])
+        for i in range(m):
+            t = tgt[k, i]
+            d_now = math.hypot(pe[t, 0] - pe[i, 0], pe[t, 1] - pe[i, 1])
+            d_before = math.hypot(prev[e, t, 0] - prev[e, i, 0], prev[e, t, 1] - prev[e, i, 1])
+            if i < n_p:
+                if al[i] and not collided[k, i] and d_now <= capture and al[t]:
+                    captured_by[k, i] = True
+                    ev_captured[k, t] = True
+                rewards[k, i] = _pursuer_reward(collided[k, i], captured_by[k, i], d_before, d_now)
+        any_crash, any_capture, ev_crash = False, False, False
+        for i in range(m):
+            if collided[k, i] and al[i]:
+                any_crash = True
+                if i >= n_p:
+                    ev_crash = True
+            if i >= n_p:
+                if ev_captured[k, i]:
+                    any_capture = True
+                rewards[k, i] = _evader_reward(collided[k, i], ev_captured[k, i])
+        end = False
+        if train:
+            end = any_crash
+        elif any_capture or ev_crash:
+            end = True
+        else:
+            gone = True
+            for i in range(n_p):
+                term[k, i] = collided[k, i]
+                if not (term[k, i] or not al[i]):
+                    gone = False
+            end = gone
+        if end:
+            for i in range(m):
+                term[k, i] = True
+        if steps[e] >= max_steps:
+            for i in range(m):
+                trunc[k, i] = not term[k, i]
+    return collided, tgt, captured_by, ev_captured, rewards, term, trunc
+
+
+@njit(cache=True)
+def _observe_k(lidar, es, rows, pos, heading, alive, tgt, last_obs):  # pragma: no cover
+    """Observation columns 0..26 (unclipped, float64) of the UAVs ``rows [K, M]`` of episodes ``es`` in
+    episode-major order, from the lidar ``[R, 24]`` of those in the world (rows of the others are not
+    read: they keep their last reading), with the target offsets ``dx, dy`` (column 27 is numpy's
+    ``arctan2`` of them: its rounding is not libm's)."""
+    n, nb = lidar.shape[0], lidar.shape[1]
+    mat = np.empty((n, 28))
+    dx = np.empty(n)
+    dy = np.empty(n)
+    r = 0
+    for k in range(es.shape[0]):
+        e = es[k]
+        for i in range(pos.shape[1]):
+            if not rows[k, i]:
+                continue
+            for b in range(nb):
+                mat[r, b] = lidar[r, b] if alive[e, i] else last_obs[e, i, b]
+            t = tgt[k, i]
+            dx[r], dy[r] = pos[e, t, 0] - pos[e, i, 0], pos[e, t, 1] - pos[e, i, 1]
+            mat[r, 24] = math.hypot(dx[r], dy[r])
+            low = mat[r, 0]
+            for b in range(1, nb):
+                if mat[r, b] < low:
+                    low = mat[r, b]
+            mat[r, 25] = low
+            mat[r, 26] = heading[e, i]
+            r += 1
+    return mat, dx, dy
+
+
+@njit(cache=True)
+def _snapshot(
+    es,
+    rows,
+    mat32,
+    pos,
+    heading,
+    speed,
+    yaw_rate,
+    alive,
+    clear,
+    tgt,
+    captured,
+    collided,
+    captures,
+    action,
+    n_p,
+    last_obs,
+    i_pos,
+    i_heading,
+    i_speed,
+    i_yaw,
+    i_clear,
+    i_tgt,
+    i_tdist,
+    i_captured,
+    i_collided,
+    i_captures,
+    i_cause,
+    i_action,
+    i_ppos,
+    i_palive,
+):  # pragma: no cover
+    """Store the observations ``mat32`` of ``rows [K, M]`` and what their info dicts will say."""
+    r = 0
+    for k in range(es.shape[0]):
+        e = es[k]
+        radar = False
+        for i in range(rows.shape[1]):
+            if not rows[k, i]:
+                continue
+            last_obs[e, i] = mat32[r]
+            i_pos[e, i, 0], i_pos[e, i, 1] = pos[e, i, 0], pos[e, i, 1]
+            i_heading[e, i], i_speed[e, i], i_yaw[e, i] = heading[e, i], speed[e, i], yaw_rate[e, i]
+            i_clear[e, i], i_tgt[e, i], i_tdist[e, i] = clear[k, i], tgt[k, i], mat32[r, 24]
+            i_captured[e, i], i_collided[e, i] = captured[k, i], collided[k, i]
+            i_captures[e, i] = captures[e, i]
+            i_cause[e, i] = 0
+            i_action[e, i, 0], i_action[e, i, 1] = action[e, i, 0], action[e, i, 1]
+            if i >= n_p:
+                radar = True
+            r += 1
+        if radar:
+            for j in range(n_p):
+                i_ppos[e, j, 0], i_ppos[e, j, 1] = pos[e, j, 0], pos[e, j, 1]
+                i_palive[e, j] = alive[e, j]
 
 
 @dataclass
@@ -109,14 +358,14 @@ class BatchedArena:
         self.evaders: list[Policy] = [
             make_behaviour(beh) if isinstance(beh, str) else as_policy(beh) for _ in range(n)
         ]
-        # paired targets never change: pursuer i -> evader i (rows after the pursuers)
-        self._fixed_targets: np.ndarray | None = None
+        # paired targets never change: pursuer i -> evader i (rows after the pursuers); empty: none fixed
+        self._fixed = np.zeros(0, dtype=np.int64)
         if cfg.paired:
-            self._fixed_targets = np.arange(m)
-            self._fixed_targets[:n_p] = np.arange(n_p) + n_p
+            self._fixed = np.arange(m)
+            self._fixed[:n_p] = np.arange(n_p) + n_p
         elif n_e == 1:
-            self._fixed_targets = np.arange(m)
-            self._fixed_targets[:n_p] = n_p
+            self._fixed = np.arange(m)
+            self._fixed[:n_p] = n_p
 
         self.rngs: list[np.random.Generator] = []
         self.rng_seeds: list[int | None] = []
@@ -149,7 +398,7 @@ class BatchedArena:
         self._i_tdist = np.zeros((n, m), dtype=np.float32)
         self._i_captured = np.zeros((n, m), dtype=bool)
         self._i_collided = np.zeros((n, m), dtype=bool)
-        self._i_cause = np.full((n, m), "", dtype=object)
+        self._i_cause = np.zeros((n, m), dtype=np.int8)  # an index into CAUSES
         self._i_captures = np.zeros((n, m), dtype=np.int64)
         self._i_action = np.zeros((n, m, 2), dtype=np.float32)
         self._i_ppos = np.zeros((n, n_p, 2))
@@ -321,56 +570,42 @@ class BatchedArena:
             act[flown, n_p:] = np.where(fly[flown, n_p:, None], ev, sub)
         self.last_action[es] = act
         worlds = [self.worlds[e] for e in es]
-        stack, pos, _, alive, ids = self._geom(es)
+        stack, sids = self._geom(es)
         kk, ii = np.nonzero(self.alive[es])
         near = np.zeros((len(es), m), dtype=bool)
-        near[kk, ii] = may_touch(stack, pos, alive, ids[kk], ii, cfg, self._fastest)
+        near[kk, ii] = may_touch(stack, self.pos, self.alive, es[kk], ii, cfg, self._fastest, sids[kk])
         step_worlds(worlds, act, near)  # type: ignore[arg-type]
         self.num_steps[es] += 1
 
         kk, ii = np.nonzero(live)
         clearance = np.full((len(es), m), np.inf)
-        clearance[kk, ii] = clearance_rows(stack, pos, alive, ids[kk], ii, self.counts, cfg.uav_radius)[0]
-        collided = clearance < cfg.safe_distance
-        tgt = self._targets(es)
-        pos_k, prev, alive_k = self.pos[es], self._prev_pos[es], self.alive[es]
-        at = np.take_along_axis(pos_k, tgt[..., None], axis=1)
-        delta = at - pos_k
-        d_now = np.hypot(delta[..., 0], delta[..., 1])
-        pt = np.take_along_axis(prev, tgt[..., None], axis=1)
-        d_before = np.hypot(pt[..., 0] - prev[..., 0], pt[..., 1] - prev[..., 1])
-        alive_t = np.take_along_axis(alive_k, tgt, axis=1)
-        captured_by = self.is_pursuer & alive_k & ~collided & (d_now <= cfg.capture_distance) & alive_t
-        evader_captured = np.zeros_like(captured_by)
-        ck, ci = np.nonzero(captured_by)
-        evader_captured[ck, tgt[ck, ci]] = True
-
-        rewards = np.empty((len(es), m))
-        rewards[:, :n_p] = pursuer_rewards(
-            collided[:, :n_p], captured_by[:, :n_p], d_before[:, :n_p], d_now[:, :n_p]
+        clearance[kk, ii] = clearance_rows(
+            stack, self.pos, self.alive, es[kk], ii, self.counts, cfg.uav_radius, sids[kk]
+        )[0]
+        collided, tgt, captured_by, evader_captured, rewards, term, trunc = _judge(
+            clearance,
+            es,
+            self.pos,
+            self._prev_pos,
+            self.alive,
+            n_p,
+            cfg.safe_distance,
+            cfg.capture_distance,
+            self._fixed,
+            cfg.paired,
+            cfg.mode == "train",
+            self.num_steps,
+            cfg.max_steps,
         )
-        rewards[:, n_p:] = evader_rewards(collided[:, n_p:], evader_captured[:, n_p:])
         captured = captured_by | evader_captured
         self.captures[es] += captured  # made by pursuers, suffered by evaders
-
-        term = np.zeros((len(es), m), dtype=bool)
-        live_collided = collided & alive_k
         if cfg.mode == "train":
-            crash = live_collided.any(axis=1)
-            term[crash] = True
-            respawn = np.nonzero(~crash & evader_captured.any(axis=1))[0]
+            respawn = np.nonzero(~term.any(axis=1) & evader_captured.any(axis=1))[0]
             for k in respawn.tolist():
                 for ev in np.nonzero(evader_captured[k])[0].tolist():
                     self._respawn(int(es[k]), ev, captured_by[k])
             if len(respawn):
                 tgt[respawn] = self._targets(es[respawn])
-        else:
-            end = evader_captured.any(axis=1) | live_collided[:, n_p:].any(axis=1)
-            term[end] = True
-            rest = ~end
-            term[rest, :n_p] = collided[rest, :n_p]
-            term[rest & (term[:, :n_p] | ~alive_k[:, :n_p]).all(axis=1)] = True
-        trunc = ~term & (self.num_steps[es] >= cfg.max_steps)[:, None]
 
         causes: dict[int, list[str]] = {}
         for k in np.nonzero(collided.any(axis=1))[0].tolist():
@@ -414,47 +649,24 @@ class BatchedArena:
             raise ValueError(f"evader: the behaviour {pols[0].name!r} returned non-finite actions")
         return np.minimum(np.maximum(out, -1.0), 1.0)
 
-    def _geom(self, es: np.ndarray) -> tuple[SceneStack, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The kernels' inputs for episodes ``es``: ``(stack, pos, heading, alive, ids)``, ``ids[k]`` being
-        ``es[k]``'s row in them (one episode: its own scene and views, no batch stack to build)."""
+    def _geom(self, es: np.ndarray) -> tuple[SceneStack, np.ndarray]:
+        """The scenes of episodes ``es`` for the kernels: ``(stack, sids)``, episode ``es[k]`` being scene
+        ``sids[k]`` of the stack (one episode: its own scene, no batch stack to build)."""
         if len(es) == 1:
-            e = int(es[0])
-            world = self.worlds[e]
+            world = self.worlds[int(es[0])]
             assert world is not None
-            sl = slice(e, e + 1)
-            return world.stack, self.pos[sl], self.heading[sl], self.alive[sl], np.zeros(1, dtype=np.int64)
+            return world.stack, np.zeros(1, dtype=np.int64)
         if self._stack is None:
             self._stack = SceneStack.of(
                 [w.scene if w is not None else self._empty_scene for w in self.worlds]
             )
-        return self._stack, self.pos, self.heading, self.alive, np.asarray(es, dtype=np.int64)
+        return self._stack, np.asarray(es, dtype=np.int64)
 
     def _targets(self, es: np.ndarray) -> np.ndarray:
         """Target row ``[K, M]`` of every UAV of episodes ``es`` (its own row when it has none)."""
-        m, n_p = self.m, self.n_p
-        alive, pos = self.alive[es], self.pos[es]
-        tgt = np.tile(np.arange(m), (len(es), 1))
-        ev_all = alive[:, n_p:].all(axis=1)
-        if self._fixed_targets is not None:
-            tgt[ev_all] = self._fixed_targets
-            rest = np.nonzero(~ev_all)[0]
-        else:
-            rest = np.arange(len(es))
-        for k in rest.tolist():
-            ev_alive = np.nonzero(alive[k, n_p:])[0] + n_p
-            if self.config.paired:
-                tgt[k, :n_p] = np.arange(n_p) + n_p
-            elif len(ev_alive) == 1:
-                tgt[k, :n_p] = ev_alive[0]
-            elif len(ev_alive):
-                d = np.linalg.norm(pos[k, :n_p, None] - pos[k, None, ev_alive], axis=2)
-                tgt[k, :n_p] = ev_alive[d.argmin(axis=1)]
-        dx = pos[:, n_p:, None, 0] - pos[:, None, :n_p, 0]
-        dy = pos[:, n_p:, None, 1] - pos[:, None, :n_p, 1]
-        d2 = np.where(alive[:, None, :n_p], dx * dx + dy * dy, np.inf)
-        some = alive[:, :n_p].any(axis=1)
-        tgt[some, n_p:] = d2[some].argmin(axis=2)
-        return tgt
+        return _targets_k(
+            self.pos, self.alive, np.asarray(es, dtype=np.int64), self.n_p, self._fixed, self.config.paired
+        )
 
     def _collision_causes(self, e: int, collided: np.ndarray, clearance: np.ndarray) -> list[str]:
         """What each colliding UAV came too close to: ``"uav"``, ``"wall"`` or ``"obstacle"`` (``""`` if none).
@@ -490,53 +702,60 @@ class BatchedArena:
     ) -> None:
         """Observe the UAVs ``rows [K, M]`` of episodes ``es``: ``last_obs`` and the info snapshots."""
         cfg = self.config
-        stack, pos, heading, alive, ids = self._geom(es)
+        es = np.asarray(es, dtype=np.int64)
+        stack, sids = self._geom(es)
         kk, ii = np.nonzero(rows)
+        ee = es[kk]
         if clearance is None:
             clearance = np.full(rows.shape, np.inf)
-            clearance[kk, ii] = clearance_rows(stack, pos, alive, ids[kk], ii, self.counts, cfg.uav_radius)[0]
+            clearance[kk, ii] = clearance_rows(
+                stack, self.pos, self.alive, ee, ii, self.counts, cfg.uav_radius, sids[kk]
+            )[0]
         if tgt is None:
             tgt = self._targets(es)
-        ee = es[kk]
-        ti = tgt[kk, ii]
-        here = self.pos[ee, ii]
-        delta = self.pos[ee, ti] - here
-        hd = self.heading[ee, ii]
-        mat = np.empty((len(kk), OBS_DIM))
-        seen = self.alive[ee, ii]
-        if seen.all():
-            mat[:, :24] = lidar_rows(stack, pos, heading, alive, ids[kk], ii, cfg.lidar_range, cfg.uav_radius)
-        else:  # a UAV already out of the world keeps its last reading
-            if seen.any():
-                mat[seen, :24] = lidar_rows(
-                    stack, pos, heading, alive, ids[kk[seen]], ii[seen], cfg.lidar_range, cfg.uav_radius
-                )
-            mat[~seen, :24] = self.last_obs[ee[~seen], ii[~seen], :24]
-        mat[:, 24] = np.hypot(delta[:, 0], delta[:, 1])
-        mat[:, 25] = mat[:, :24].min(axis=1)
-        mat[:, 26] = hd
-        mat[:, 27] = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - hd)
+        # every UAV observed is in the world except a pursuer removed on this very step (its lidar is kept)
+        lidar = lidar_rows(
+            stack, self.pos, self.heading, self.alive, ee, ii, cfg.lidar_range, cfg.uav_radius, sids[kk]
+        )
+        mat, dx, dy = _observe_k(lidar, es, rows, self.pos, self.heading, self.alive, tgt, self.last_obs)
+        mat[:, 27] = _wrap(np.arctan2(dy, dx) - mat[:, 26])
         mat32 = np.minimum(np.maximum(mat, self._obs_low), self._obs_high).astype(np.float32)
-        self.last_obs[ee, ii] = mat32
-        self._i_pos[ee, ii] = here
-        self._i_heading[ee, ii] = hd
-        self._i_speed[ee, ii] = self.speed[ee, ii]
-        self._i_yaw[ee, ii] = self.yaw_rate[ee, ii]
-        self._i_clear[ee, ii] = clearance[kk, ii]
-        self._i_tgt[ee, ii] = ti
-        self._i_tdist[ee, ii] = mat32[:, 24]
-        self._i_captured[ee, ii] = captured[kk, ii]
-        self._i_collided[ee, ii] = collided[kk, ii]
-        self._i_cause[ee, ii] = ""
+        _snapshot(
+            es,
+            rows,
+            mat32,
+            self.pos,
+            self.heading,
+            self.speed,
+            self.yaw_rate,
+            self.alive,
+            clearance,
+            tgt,
+            captured,
+            collided,
+            self.captures,
+            self.last_action,
+            self.n_p,
+            self.last_obs,
+            self._i_pos,
+            self._i_heading,
+            self._i_speed,
+            self._i_yaw,
+            self._i_clear,
+            self._i_tgt,
+            self._i_tdist,
+            self._i_captured,
+            self._i_collided,
+            self._i_captures,
+            self._i_cause,
+            self._i_action,
+            self._i_ppos,
+            self._i_palive,
+        )
         for k, c in (causes or {}).items():
             e = es[k]
             for i in np.nonzero(rows[k])[0].tolist():
-                self._i_cause[e, i] = c[i]
-        self._i_captures[ee, ii] = self.captures[ee, ii]
-        self._i_action[ee, ii] = self.last_action[ee, ii]
-        radar = es[rows[:, self.n_p :].any(axis=1)]
-        self._i_ppos[radar] = self.pos[radar, : self.n_p]
-        self._i_palive[radar] = self.alive[radar, : self.n_p]
+                self._i_cause[e, i] = CAUSES.index(c[i])
 
     def infos(self, e: int, rows: Sequence[int] | range) -> dict[str, dict[str, Any]]:
         """The info dicts of UAVs ``rows`` of episode ``e`` at their last observation (the env's ``infos``)."""
@@ -565,7 +784,7 @@ class BatchedArena:
                 "target_distance": dist_l[k],
                 "captured": cap_l[k],
                 "collided": col_l[k],
-                "collided_with": self._i_cause[e, i],
+                "collided_with": CAUSES[self._i_cause[e, i]],
                 "captures": n_cap[k],
                 "action": acts[k],
                 "role": "pursuer" if i < n_p else "evader",

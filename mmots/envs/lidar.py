@@ -123,10 +123,12 @@ def lidar_rows(
     rows_i: np.ndarray,
     max_range: float,
     radius: float,
+    rows_s: np.ndarray | None = None,
 ) -> np.ndarray:
     """Lidar ``float64 [R, 24]`` (m) of UAV ``rows_i[r]`` in episode ``rows_e[r]`` of ``pos [K, M, 2]``,
     ``heading [K, M]`` (rad); beams see the episode's obstacles, walls and its other living UAVs
-    (``alive [K, M]``)."""
+    (``alive [K, M]``). The episode's scene is ``rows_s[r]`` of the stack (default: ``rows_e[r]``)."""
+    rows_e = np.asarray(rows_e, dtype=np.int64)
     return _lidar_rows(
         stack.circles,
         stack.c_off,
@@ -135,8 +137,9 @@ def lidar_rows(
         pos,
         heading,
         alive,
-        np.asarray(rows_e, dtype=np.int64),
+        rows_e,
         np.asarray(rows_i, dtype=np.int64),
+        rows_e if rows_s is None else np.asarray(rows_s, dtype=np.int64),
         float(max_range),
         float(radius),
         _COS_B,
@@ -152,10 +155,13 @@ def clearance_rows(
     rows_i: np.ndarray,
     counts: np.ndarray,
     radius: float,
+    rows_s: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Clearance ``[R]`` (m) of UAV ``rows_i[r]`` in episode ``rows_e[r]`` to its episode's obstacles,
     walls and the bodies of counted living UAVs (``counts [M, M]`` bool), and each one's distance ``[R]``
-    to the nearest other living body of any kind."""
+    to the nearest other living body of any kind. The episode's scene is ``rows_s[r]`` of the stack
+    (default: ``rows_e[r]``)."""
+    rows_e = np.asarray(rows_e, dtype=np.int64)
     return _clearance_rows(
         stack.circles,
         stack.c_off,
@@ -167,8 +173,9 @@ def clearance_rows(
         stack.half_height,
         pos,
         alive,
-        np.asarray(rows_e, dtype=np.int64),
+        rows_e,
         np.asarray(rows_i, dtype=np.int64),
+        rows_e if rows_s is None else np.asarray(rows_s, dtype=np.int64),
         counts,
         float(radius),
     )
@@ -251,13 +258,26 @@ def _lidar(
 
 @njit(cache=True, fastmath=False)
 def _lidar_rows(
-    circles, c_off, segments, s_off, pos, heading, alive, rows_e, rows_i, max_range, radius, cos_b, sin_b
+    circles,
+    c_off,
+    segments,
+    s_off,
+    pos,
+    heading,
+    alive,
+    rows_e,
+    rows_i,
+    rows_s,
+    max_range,
+    radius,
+    cos_b,
+    sin_b,
 ):  # pragma: no cover
-    """Lidar of UAV ``rows_i[r]`` of episode ``rows_e[r]`` for every row: ``[R, n_beams]``."""
+    """Lidar of UAV ``rows_i[r]`` of episode ``rows_e[r]`` (scene ``rows_s[r]``) for every row: ``[R, n_beams]``."""
     n, nb = rows_e.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
     for r in range(n):
-        e, i = rows_e[r], rows_i[r]
+        e, i, sc = rows_e[r], rows_i[r], rows_s[r]
         ch, sh = math.cos(heading[e, i]), math.sin(heading[e, i])
         ox, oy = pos[e, i, 0], pos[e, i, 1]
         for k in range(nb):
@@ -270,11 +290,11 @@ def _lidar_rows(
                 dy,
                 max_range,
                 circles,
-                c_off[e],
-                c_off[e + 1],
+                c_off[sc],
+                c_off[sc + 1],
                 segments,
-                s_off[e],
-                s_off[e + 1],
+                s_off[sc],
+                s_off[sc + 1],
                 pos[e],
                 alive[e],
                 i,
@@ -365,30 +385,67 @@ def _static_clearance(circles, segments, poly_starts, n_poly, hw, hh, px, py):  
     return out
 
 
+@njit(cache=True, inline="always")
+def _clear_uav(
+    circles, c0, c1, segments, poly_starts, p0, p1, hw, hh, pos_e, alive_e, i, counts, radius
+):  # pragma: no cover
+    """UAV ``i`` of one episode (``pos_e [M, 2]``, ``alive_e [M]``): its clearance to the obstacles, walls
+    and counted living UAV bodies (``counts [M, M]``), and its distance to the nearest other living body."""
+    x, y = pos_e[i, 0], pos_e[i, 1]
+    best = _clear_point(x, y, circles, c0, c1, segments, poly_starts, p0, p1, hw, hh)
+    nearest = np.inf
+    for j in range(pos_e.shape[0]):
+        if j == i or not alive_e[j]:
+            continue
+        d = math.hypot(x - pos_e[j, 0], y - pos_e[j, 1]) - radius
+        if d < nearest:
+            nearest = d
+        if counts[i, j] and d < best:
+            best = d
+    return best, nearest
+
+
 @njit(cache=True)
 def _clearance_rows(
-    circles, c_off, segments, s_off, poly_starts, p_off, hw, hh, pos, alive, rows_e, rows_i, counts, radius
+    circles,
+    c_off,
+    segments,
+    s_off,
+    poly_starts,
+    p_off,
+    hw,
+    hh,
+    pos,
+    alive,
+    rows_e,
+    rows_i,
+    rows_s,
+    counts,
+    radius,
 ):  # pragma: no cover
-    """Per row ``(rows_e[r], rows_i[r])``: the clearance to obstacles, walls and counted living UAV bodies
+    """Per row ``(rows_e[r], rows_i[r])`` (scene ``rows_s[r]``): the clearance to obstacles, walls and counted living UAV bodies
     (``counts [M, M]``), and the distance to the nearest other living body of any kind."""
     n = rows_e.shape[0]
     out = np.empty(n)
-    nearest_any = np.full(n, np.inf)
+    nearest_any = np.empty(n)
     for r in range(n):
-        e, i = rows_e[r], rows_i[r]
-        x, y = pos[e, i, 0], pos[e, i, 1]
-        best = _clear_point(
-            x, y, circles, c_off[e], c_off[e + 1], segments, poly_starts, p_off[e], p_off[e + 1] - 1, hw, hh
+        e, sc = rows_e[r], rows_s[r]
+        out[r], nearest_any[r] = _clear_uav(
+            circles,
+            c_off[sc],
+            c_off[sc + 1],
+            segments,
+            poly_starts,
+            p_off[sc],
+            p_off[sc + 1] - 1,
+            hw,
+            hh,
+            pos[e],
+            alive[e],
+            rows_i[r],
+            counts,
+            radius,
         )
-        for j in range(pos.shape[1]):
-            if j == i or not alive[e, j]:
-                continue
-            d = math.hypot(x - pos[e, j, 0], y - pos[e, j, 1]) - radius
-            if d < nearest_any[r]:
-                nearest_any[r] = d
-            if counts[i, j] and d < best:
-                best = d
-        out[r] = best
     return out, nearest_any
 
 
