@@ -89,6 +89,7 @@ class World:
             shape.filter = pymunk.ShapeFilter(group=i + 1)  # a UAV's own beams never hit itself
             self.bodies.append(body)
             self.shapes.append(shape)
+        self._handles = [b._body for b in self.bodies] if _cp is not None else []
         self.max_speed = np.asarray(max_speeds, dtype=np.float64)
         if state is None:
             state = {
@@ -163,29 +164,28 @@ class World:
         h = cfg.dt / n_sub
         k = cfg.drag_coefficient
         wmax = cfg.max_yaw_rate
-        bodies = [self.bodies[i] for i in idx]
+        il = idx.tolist()
         vx, vy, vs, ws, ps = kin
-        if _cp is not None:
-            handles = [b._body for b in bodies]
-            set_vel, get_vel = _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity
-        else:  # pragma: no cover
-            handles = bodies
-            set_vel = _set_velocity
-            get_vel = _get_velocity
         if _cp is not None:  # no callbacks or deferred adds/removals here: chipmunk's step is all we need
+            handles = [self._handles[i] for i in il]
+            set_vel, get_vel, get_pos = _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity, _cp.cpBodyGetPosition
             space_ptr, cp_step = self.space._space, _cp.cpSpaceStep
 
             def step(dt: float) -> None:
                 cp_step(space_ptr, dt)
         else:  # pragma: no cover
+            handles = [self.bodies[i] for i in il]
+            set_vel, get_vel, get_pos = _set_velocity, _get_velocity, _get_position
             step = self.space.step
-        m = len(idx)
+        m = len(il)
+        vxl, vyl, vsl = vx.tolist(), vy.tolist(), vs.tolist()
         for t in range(n_sub):
-            vxt, vyt = vx[t].tolist(), vy[t].tolist()
+            vxt, vyt = vxl[t], vyl[t]
             for j in range(m):
                 set_vel(handles[j], (vxt[j], vyt[j]))
             step(h)
-            vst = vs[t].tolist()
+            vst = vsl[t]
+            slowed = False
             for j in watch:
                 vel = get_vel(handles[j])
                 # a contact that slowed the body down stops it pushing on (no side-slip: only the
@@ -209,8 +209,11 @@ class World:
                     vs[t, j] = v1[0]
                     for arr, new in zip((vx, vy, vs, ws, ps), sub):
                         arr[t + 1 :, j] = new[t + 1 :, 0]
-        for j, i in enumerate(idx.tolist()):
-            p = bodies[j].position
+                    slowed = True
+            if slowed:  # the later substeps of the slowed bodies were integrated afresh
+                vxl, vyl, vsl = vx.tolist(), vy.tolist(), vs.tolist()
+        for j, i in enumerate(il):
+            p = get_pos(handles[j])
             self.pos[i, 0], self.pos[i, 1] = p.x, p.y
         self.speed[idx], self.yaw_rate[idx], self.heading[idx] = vs[-1], ws[-1], ps[-1]
 
@@ -301,6 +304,10 @@ def _set_velocity(body: pymunk.Body, vel: tuple[float, float]) -> None:  # pragm
 
 def _get_velocity(body: pymunk.Body) -> pymunk.Vec2d:  # pragma: no cover
     return body.velocity
+
+
+def _get_position(body: pymunk.Body) -> pymunk.Vec2d:  # pragma: no cover
+    return body.position
 
 
 def _wrap(a: float) -> float:
