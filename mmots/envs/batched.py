@@ -344,6 +344,7 @@ class BatchedArena:
         self.is_pursuer = np.arange(m) < n_p
         role = self.is_pursuer
         self.counts = role[:, None] == role[None, :]  # pairs whose closeness is a collision
+        self._pursuer_rows = np.broadcast_to(role, (n, m))
         diag = math.hypot(cfg.site_width, cfg.site_height)
         low = np.zeros(OBS_DIM, dtype=np.float32)
         high = np.full(OBS_DIM, cfg.lidar_range, dtype=np.float32)
@@ -559,7 +560,7 @@ class BatchedArena:
         cfg, n_p, m = self.config, self.n_p, self.m
         live = self.live[es]
         if given is None:
-            given = np.broadcast_to(self.is_pursuer, (self.n, m))
+            given = self._pursuer_rows
         use = live & given[es]
         act = np.where(use[..., None], actions[es], np.float32(0.0)).astype(np.float32)
         fly = live & ~given[es] & ~self.is_pursuer
