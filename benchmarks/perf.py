@@ -26,6 +26,14 @@ TARGETS = {  # the performance budgets of the project (README speed table), as (
     "lidar_speedup": 3.0,
     "manager_overhead_ratio": 0.95,
     "dt_train_speed_ratio": 1.0,
+    # issue 17: the batched arena (5 UAVs, 24 beams); at least VMAS's rate at every N <= 256
+    "batched_steps_per_s_5uav_n1": 7500.0,
+    "batched_steps_per_s_5uav_n64": 15000.0,
+    "batched_steps_per_s_5uav_n256": 15000.0,
+    "batched_vs_vmas_n1": 1.0,
+    "batched_vs_vmas_n16": 1.0,
+    "batched_vs_vmas_n64": 1.0,
+    "batched_vs_vmas_n256": 1.0,
 }
 
 
