@@ -29,3 +29,20 @@ def load_benchmark():
         return module
 
     return load
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """One local Ray instance for the whole session (2 CPUs, no dashboard), shut down at the end; skips the
+    test when the ``ray`` extra is not installed. Functions of the test modules are sent by value (the Ray
+    workers cannot import ``tests/``)."""
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+    import sys
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    here = Path(__file__).parent
+    for module in list(sys.modules.values()):
+        if Path(getattr(module, "__file__", None) or "/").parent == here:
+            ray.cloudpickle.register_pickle_by_value(module)
+    yield ray
+    ray.shutdown()

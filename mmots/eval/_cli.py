@@ -3,7 +3,7 @@
 mmots evaluate --policy KIND:PATH [--capture-distance 6 7 8] [--pursuers 2 3 4] [--episodes 100]
                [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR] ...
 mmots reproduce --profile smoke|quick|full --out DIR [--policies dt bc sac scripted] [--seeds 0 1 2]
-                [--dt.max-steps 500 ...]
+                [--dt.max-steps 500 ...] [--backend local|ray] [--address auto|ray://HOST:10001]
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is
 accepted for ``--start-jitter-m``); ``reproduce``'s options are the fields of the chosen
@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -79,6 +79,10 @@ class ReproduceArgs:
     """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h): the defaults of the options below"""
     quiet: bool = False
     """no progress bars or stage log"""
+    backend: Literal["local", "ray"] = "local"
+    """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
+    address: str | None = None
+    """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
     run: Annotated[Profile, tyro.conf.arg(name="")] = None  # type: ignore[assignment]  # set by main
     """the profile"""
 
@@ -158,6 +162,9 @@ def _reproduce(argv: list[str]) -> int:
     base = get_profile(pre_parse(argv, "--profile").profile or "quick")
     default = ReproduceArgs(out=tyro.MISSING, profile=base.name, run=base)  # type: ignore[arg-type]
     args = parse(ReproduceArgs, "reproduce", argv, default=default)
+    from mmots.pipeline.backends import check_backend
+
+    check_backend(args.backend, args.address)  # before any work: Ray missing is one line, not a traceback
     if args.quiet:
         _quiet_libraries()
     profile = args.run
@@ -166,6 +173,13 @@ def _reproduce(argv: list[str]) -> int:
         profile = profile.replace(
             extra_policies=tuple(p for p in base.extra_policies if p in profile.policies)
         )
-    result = reproduce(profile, args.out, progress=not args.quiet, log=None if args.quiet else print)
+    result = reproduce(
+        profile,
+        args.out,
+        progress=not args.quiet,
+        log=None if args.quiet else print,
+        backend=args.backend,
+        address=args.address,
+    )
     print((result.out_dir / "table2.md").read_text())
     return 0

@@ -34,15 +34,13 @@ import platform
 import subprocess
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from mmots._config import Lax, NonNegativeInt, PositiveFloat, PositiveInt, config, from_mapping, overrides
 from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir
-from mmots._util import library_versions, one_thread_per_worker, set_torch_threads
+from mmots._util import library_versions, set_torch_threads
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
 from mmots.envs.config import ArenaOverrides
@@ -50,6 +48,7 @@ from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid, grid_l
 from mmots.eval.protocol import Protocol
 from mmots.eval.tables import policy_label, write_table2
 from mmots.marl.config import TrainSACConfig
+from mmots.pipeline.backends import Backend, get_backend, task_for
 from mmots.pipeline.stages import StageFn, StageRun, load_stage, run_stage
 from mmots.registry import EVADER_BEHAVIOURS, PIPELINE_POLICIES, PIPELINE_STAGES
 
@@ -452,8 +451,12 @@ def _run_phase(
     workers: int,
     log: Any,
     on_done: Callable[[_Job, StageRun], None] | None = None,
+    *,
+    backend: str | Backend = "local",
+    address: str | None = None,
 ) -> list[StageRun]:
-    """Run independent jobs (e.g. stage 1 of every seed), in ``workers`` processes when more than one is due.
+    """Run independent jobs (e.g. stage 1 of every seed) on ``backend`` (:mod:`mmots.pipeline.backends`):
+    ``local`` runs them in ``workers`` processes when more than one is due, ``ray`` as Ray tasks.
 
     ``on_done(job, run)`` is called in this process as each job finishes (cached ones first).
     """
@@ -464,23 +467,22 @@ def _run_phase(
             log(f"{jobs[i].label or r.name}: cached ({r.root.name})")
         if on_done:
             on_done(jobs[i], r)
-    if workers > 1 and len(pending) > 1:
-        # Independent seeds train in parallel processes: one torch thread each beats two threads in one.
-        ctx = get_context("spawn")
-        with ProcessPoolExecutor(
-            min(workers, len(pending)), mp_context=ctx, initializer=one_thread_per_worker
-        ) as ex:
-            quiet = {**extras, "progress": False}  # bars of parallel workers would interleave
-            futures = {ex.submit(_run_job, root, jobs[i], fns[jobs[i].name], quiet, log): i for i in pending}
-            for fut in as_completed(futures):
-                done[futures[fut]] = fut.result()
-                if on_done:
-                    on_done(jobs[futures[fut]], done[futures[fut]])
-    else:
-        for i in pending:
-            done[i] = _run_job(root, jobs[i], fns[jobs[i].name], extras, log)
-            if on_done:
-                on_done(jobs[i], done[i])
+    if not pending:
+        return [done[i] for i in range(len(jobs))]
+    runner = get_backend(backend, address)
+    if runner.name != "local":
+        root = Path(root).resolve()  # a remote worker does not share this process's working directory
+    more = runner.prepare(extras, workers, len(pending))
+    tasks = [
+        task_for(
+            i, jobs[i].label, _run_job, (root, jobs[i], fns[jobs[i].name], more, log), jobs[i].config, more
+        )
+        for i in pending
+    ]
+    for i, run in runner.run(tasks, workers):
+        done[i] = run
+        if on_done:
+            on_done(jobs[i], run)
     return [done[i] for i in range(len(jobs))]
 
 
@@ -491,6 +493,8 @@ def reproduce(
     stages: Mapping[str, StageFn] | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = print,
+    backend: str | Backend = "local",
+    address: str | None = None,
 ) -> ReproduceResult:
     """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
 
@@ -499,7 +503,9 @@ def reproduce(
     ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
     ``bc``, ``eval``, or any registered stage), e.g. in tests (with ``workers=1``: a replacement need not be
     picklable). ``out_dir`` is checked first (:func:`mmots._fs.claim_output_dir`): it must be missing,
-    empty, or an earlier ``reproduce`` output (which is resumed).
+    empty, or an earlier ``reproduce`` output (which is resumed). ``backend`` runs the jobs of each phase
+    (:mod:`mmots.pipeline.backends`: ``local`` processes, or ``ray`` tasks on the cluster at ``address``,
+    a local one when ``None``); every backend writes the same bytes.
     """
     prof = get_profile(profile) if isinstance(profile, str) else profile
     evaluated = list(dict.fromkeys((*prof.policies, *(prof.extra_policies if prof.extra_evaders else ()))))
@@ -533,7 +539,9 @@ def reproduce(
             log(f"reproduce: {finished}/{total} stages done ({job.label}: {how})")
 
     def phase(jobs: Sequence[_Job], workers: int = prof.workers, **more: Any) -> list[StageRun]:
-        done = _run_phase(root, jobs, fns, {**extras, **more}, workers, log, on_done=count)
+        done = _run_phase(
+            root, jobs, fns, {**extras, **more}, workers, log, on_done=count, backend=backend, address=address
+        )
         runs.extend(done)
         return done
 
@@ -668,7 +676,8 @@ def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str
         },
         "wall_s": wall_s,
         "stages": [
-            {"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds} for r in runs
+            {"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds, "node": r.node}
+            for r in runs
         ],
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }

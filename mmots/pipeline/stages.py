@@ -11,22 +11,41 @@ named after a hash of ``(stage name, config)`` and runs it at most once:
 
 A downstream stage puts the hash of its inputs into its own ``config`` (see :meth:`StageRun.key`), so
 changing stage 1 reruns everything after it and nothing before it.
+
+Two processes may run the same stage at once (two runs into one output directory, the variants of a sweep,
+a Ray task retried while its first attempt still runs): a file lock per stage, ``ROOT/<name>-<hash>.lock``
+(the ``filelock`` library, an OS lock that dies with its process), lets one of them compute it while the
+other waits and then reuses it. The lock is an ``fcntl`` lock: on a cluster, ``ROOT`` must be on a file
+system whose locks every node sees (a local disk, or NFS with locking).
 """
 
 from __future__ import annotations
 
 import json
+import os
+import platform
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from filelock import FileLock, Timeout
+
 from mmots._fs import atomic_write_json, config_hash, replace_dir
 
 StageFn = Callable[[Mapping[str, Any], Path], "Path | str | None"]
 
 _MARKER = "stage.json"
+
+#: the environment variable naming the machine a stage runs on (``stage.json``'s ``node``; the Ray backend
+#: sets it in its workers to the Ray node id); unset, the host name
+NODE_ENV = "MMOTS_STAGE_NODE"
+
+
+def current_node() -> str:
+    """Where a stage computed now runs: ``$MMOTS_STAGE_NODE`` or the host name."""
+    return os.environ.get(NODE_ENV) or platform.node()
 
 
 @dataclass(frozen=True)
@@ -39,6 +58,7 @@ class StageRun:
     artefact: Path  #: the directory the stage function returned (``root`` or inside it)
     cached: bool  #: True when it was reused from an earlier run
     seconds: float  #: wall-clock of the run that computed it (s)
+    node: str = ""  #: where it was computed (:func:`current_node`; empty for stages older than the field)
 
 
 def stage_dir(root: str | Path, name: str, config: Mapping[str, Any]) -> tuple[str, Path]:
@@ -54,7 +74,9 @@ def load_stage(root: str | Path, name: str, config: Mapping[str, Any]) -> StageR
     if not marker.is_file():
         return None
     meta = json.loads(marker.read_text())
-    return StageRun(name, key, final, final / meta["artefact"], True, float(meta["seconds"]))
+    return StageRun(
+        name, key, final, final / meta["artefact"], True, float(meta["seconds"]), str(meta.get("node", ""))
+    )
 
 
 def run_stage(
@@ -78,6 +100,35 @@ def run_stage(
             log(f"{label}: cached ({done.root.name})")
         return done
     key, final = stage_dir(root, name, config)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(final.with_name(final.name + ".lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        if log:
+            log(f"{label}: waiting for another process running it ({final.name})")
+        lock.acquire()
+    try:
+        done = load_stage(root, name, config)  # the other process may have finished it meanwhile
+        if done is not None:
+            if log:
+                log(f"{label}: cached ({done.root.name})")
+            return done
+        return _compute(name, key, final, config, fn, log, label)
+    finally:
+        lock.release()
+
+
+def _compute(
+    name: str,
+    key: str,
+    final: Path,
+    config: Mapping[str, Any],
+    fn: StageFn,
+    log: Callable[[str], None] | None,
+    label: str,
+) -> StageRun:
+    """Run ``fn`` in ``<final>.partial`` and commit it as ``final`` (the caller holds the stage's lock)."""
     work = final.with_name(final.name + ".partial")
     work.mkdir(parents=True, exist_ok=True)
     if log:
@@ -92,9 +143,17 @@ def run_stage(
         raise ValueError(
             f"{name}: the stage returned {artefact}, which is not inside its directory {work}"
         ) from e
+    node = current_node()
     atomic_write_json(
         work / _MARKER,
-        {"stage": name, "key": key, "config": config, "artefact": str(rel), "seconds": seconds},
+        {
+            "stage": name,
+            "key": key,
+            "config": config,
+            "artefact": str(rel),
+            "seconds": seconds,
+            "node": node,
+        },
     )
     replace_dir(work, final)  # replaces a directory left without a marker by an older, broken run
-    return StageRun(name, key, final, final / rel, False, seconds)
+    return StageRun(name, key, final, final / rel, False, seconds, node)

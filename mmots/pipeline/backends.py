@@ -1,0 +1,228 @@
+"""Where the jobs of a pipeline phase run: the local process pool (the default) or a Ray cluster.
+
+A backend is the small piece that maps the pending stage jobs of one phase (stage 1 of every seed, the
+evaluation grids, ...) to their results; the stages, their cache (:mod:`mmots.pipeline.stages`) and the phase
+order stay the pipeline's. Each job travels as a :class:`StageTask`: a call of a module-level function on its
+stage's cache key configuration and its inputs' artefact *paths* (strings), never as loaded models or tables,
+so a remote worker reads and writes the same ``OUT/stages`` directories as the local pool. Results are
+content-addressed, so every backend writes the same bytes (the test: ``table2.csv`` of the smoke profile).
+
+- ``local`` (:class:`LocalBackend`): the jobs run in this process, or in ``workers`` spawned processes with
+  one torch thread each when more than one is due (today's ``ProcessPoolExecutor``).
+- ``ray`` (:class:`RayBackend`, the ``ray`` extra: ``pip install -e '.[ray]'``): every job is a Ray task that
+  declares its resources (:func:`stage_resources`: one CPU per stage process, one per evaluation worker of a
+  grid, a GPU when the stage asks for one and the cluster has one) and is retried when its worker dies
+  (:data:`RAY_MAX_RETRIES`, Ray's ``max_retries``: a ``kill -9`` of the worker, a lost node); the retry
+  resumes from the stage's ``.partial`` directory. All the jobs of a phase are submitted at once: the
+  cluster's free CPUs, not ``workers``, bound how many run together. With no address, a Ray instance is
+  started on this machine; ``address="auto"`` joins the cluster this machine belongs to (``ray start``), and
+  ``"ray://HOST:10001"`` a remote one through Ray Client. ``OUT`` must be on storage every node sees.
+
+The Ray connection is made once per process and kept (Ray shuts it down when the process exits); a later
+``reproduce`` in the same process reuses it, whatever its ``address``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from typing import Any, Literal, Protocol
+
+from mmots._util import one_thread_per_worker, set_torch_threads
+from mmots.pipeline.stages import NODE_ENV, StageRun
+
+#: the backend names of ``reproduce(backend=...)`` and ``--backend``
+BACKENDS = ("local", "ray")
+BackendName = Literal["local", "ray"]
+
+#: how often Ray reruns a stage task whose worker process died (``max_retries``); a stage that raises is not
+#: retried: its error is the run's
+RAY_MAX_RETRIES = 3
+
+#: the message when ``--backend ray`` is asked for without the extra
+RAY_MISSING = (
+    "backend: 'ray' needs Ray, which is not installed; pip install -e '.[ray]' (ray[default]>=2.40,<3)"
+)
+
+
+@dataclass(frozen=True)
+class StageTask:
+    """One pending job of a phase, ready to run anywhere: ``call()`` runs it through the stage cache."""
+
+    index: int
+    """its position in the phase (results are returned by it)"""
+    label: str
+    """what logs and Ray's task list call it (``sac seed 0``)"""
+    call: Callable[[], StageRun]
+    """a picklable call (a ``functools.partial`` of a module-level function on keys and paths)"""
+    num_cpus: int = 1
+    """CPUs the job keeps busy (its processes: 1, or the evaluation workers of a grid)"""
+    num_gpus: int = 0
+    """GPUs it asks for (1 when its stage's config sets a CUDA ``device``)"""
+
+
+def stage_resources(config: Mapping[str, Any], extras: Mapping[str, Any]) -> tuple[int, int]:
+    """``(num_cpus, num_gpus)`` of a job: one CPU per process it runs (a grid's ``workers_per_grid``), and a
+    GPU when its stage options (or the run's extras) set ``device`` to ``cuda...``."""
+    cpus = max(1, int(extras.get("workers_per_grid", 1)))
+    device = str(dict(config.get("options", {})).get("device", extras.get("device", "")) or "")
+    return cpus, int(device.startswith("cuda"))
+
+
+class Backend(Protocol):
+    """Runs the pending jobs of one phase; yields ``(index, run)`` as each finishes."""
+
+    name: str
+
+    def prepare(self, extras: Mapping[str, Any], workers: int, pending: int) -> dict[str, Any]:
+        """The extras the jobs get (no progress bars when they run side by side)."""
+        ...
+
+    def run(self, tasks: Sequence[StageTask], workers: int) -> Iterator[tuple[int, StageRun]]: ...
+
+
+class LocalBackend:
+    """This process, or a pool of ``workers`` spawned processes (one torch thread each) when more than one
+    job is due: independent seeds train side by side, and one torch thread each beats two threads in one."""
+
+    name = "local"
+
+    def prepare(self, extras: Mapping[str, Any], workers: int, pending: int) -> dict[str, Any]:
+        parallel = workers > 1 and pending > 1
+        return {**extras, "progress": False} if parallel else dict(extras)  # parallel bars would interleave
+
+    def run(self, tasks: Sequence[StageTask], workers: int) -> Iterator[tuple[int, StageRun]]:
+        if workers > 1 and len(tasks) > 1:
+            ctx = get_context("spawn")
+            with ProcessPoolExecutor(
+                min(workers, len(tasks)), mp_context=ctx, initializer=one_thread_per_worker
+            ) as ex:
+                futures = {ex.submit(t.call): t.index for t in tasks}
+                for fut in as_completed(futures):
+                    yield futures[fut], fut.result()
+        else:
+            for t in tasks:
+                yield t.index, t.call()
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ValueError(RAY_MISSING) from exc
+    return ray
+
+
+def _ray_task(call: Callable[[], StageRun], threads: int) -> StageRun:
+    """The body of every Ray task: one torch thread per CPU it asked for, its node recorded, then the job."""
+    import ray
+
+    one_thread_per_worker()
+    set_torch_threads(threads)
+    os.environ[NODE_ENV] = f"ray:{ray.get_runtime_context().get_node_id()}"
+    return call()
+
+
+class RayBackend:
+    """Every job a Ray task with declared resources, retried when its worker dies (see the module docstring)."""
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None) -> None:
+        ray = _import_ray()
+        if not ray.is_initialized():
+            # no address: a local instance (as many CPUs as this machine has, no dashboard: few processes)
+            kwargs: dict[str, Any] = {"address": address} if address else {"include_dashboard": False}
+            ray.init(**kwargs, log_to_driver=True)
+        self._ray = ray
+        self._remote = ray.remote(max_retries=RAY_MAX_RETRIES)(_ray_task)
+
+    def _largest(self, resource: str) -> int:
+        """The most of ``resource`` (``CPU``, ``GPU``) that one alive node of the cluster has."""
+        nodes = [n for n in self._ray.nodes() if n.get("Alive")]
+        return int(max((n.get("Resources", {}).get(resource, 0) for n in nodes), default=0))
+
+    def prepare(self, extras: Mapping[str, Any], workers: int, pending: int) -> dict[str, Any]:
+        out = {**extras, "progress": False}  # tasks run side by side; their bars would interleave
+        if "workers_per_grid" in out:
+            # a grid's cell workers are not hashed (they do not change results): no more than a node holds,
+            # so that its task can be scheduled at all
+            out["workers_per_grid"] = max(1, min(int(out["workers_per_grid"]), self._largest("CPU")))
+        return out
+
+    def run(self, tasks: Sequence[StageTask], workers: int) -> Iterator[tuple[int, StageRun]]:
+        ray = self._ray
+        has_gpu = self._largest("GPU") > 0
+        refs = {
+            self._remote.options(
+                num_cpus=t.num_cpus, num_gpus=t.num_gpus if has_gpu else 0, name=f"mmots {t.label}"
+            ).remote(t.call, t.num_cpus): t.index
+            for t in tasks
+        }
+        try:
+            while refs:
+                ready, _ = ray.wait(list(refs), num_returns=1)
+                for ref in ready:
+                    index = refs.pop(ref)
+                    try:
+                        run = ray.get(ref)
+                    except ray.exceptions.RayTaskError as exc:  # the stage's own error, as itself
+                        raise exc.as_instanceof_cause() from None
+                    yield index, run
+        finally:
+            for ref in refs:  # interrupted or failed: stop the others (each resumes from its .partial)
+                ray.cancel(ref, force=True)
+
+
+@functools.cache
+def _ray_backend(address: str | None) -> RayBackend:
+    return RayBackend(address)
+
+
+def get_backend(name: str | Backend, address: str | None = None) -> Backend:
+    """The backend called ``name`` (``local`` or ``ray``; a :class:`Backend` is returned as it is).
+
+    ``address`` is Ray's (``None``: start one here; ``auto``; ``ray://HOST:PORT``); the local backend takes none.
+    Raises ``ValueError`` for an unknown name, an address without Ray, or Ray not installed.
+    """
+    if not isinstance(name, str):
+        return name
+    if name == "local":
+        if address:
+            raise ValueError(
+                f"address: only the ray backend joins a cluster, got {address!r} with backend 'local'"
+            )
+        return LocalBackend()
+    if name == "ray":
+        return _ray_backend(address or None)
+    raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {name!r}")
+
+
+def check_backend(name: str, address: str | None = None) -> None:
+    """Fail before any work when ``name``/``address`` cannot run (an unknown name, Ray missing)."""
+    if name not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {name!r}")
+    if name == "local" and address:
+        raise ValueError(
+            f"address: only the ray backend joins a cluster, got {address!r} with backend 'local'"
+        )
+    if name == "ray":
+        _import_ray()
+
+
+def task_for(
+    index: int,
+    label: str,
+    fn: Callable[..., StageRun],
+    args: Sequence[Any],
+    config: Mapping[str, Any],
+    extras: Mapping[str, Any],
+) -> StageTask:
+    """The :class:`StageTask` of ``fn(*args)`` with the resources of its stage ``config`` (see
+    :func:`stage_resources`)."""
+    cpus, gpus = stage_resources(config, extras)
+    return StageTask(index, label, functools.partial(fn, *args), cpus, gpus)
