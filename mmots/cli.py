@@ -51,6 +51,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "mmots.eval._cli",
         "the whole pipeline (stage 1, dataset, stage 2, grid) -> Table 2 and figures",
     ),
+    "sweep": (
+        "mmots.pipeline._cli",
+        "the pipeline over a cross product of profile settings -> one comparison table",
+    ),
 }
 
 

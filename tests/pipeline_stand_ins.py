@@ -51,7 +51,9 @@ def train(name, config, work, *, kill=False, fail=False):
     if name == "sac":
         (work / "episodes.csv").write_text("episode,return_pursuer_0,return_pursuer_1\n0,1,2\n1,3,4\n")
     if name == "dt":
-        (work / "log_history.json").write_text(json.dumps([{"step": 1, "loss": 1.0}, {"step": 2, "loss": 0.5}]))
+        (work / "log_history.json").write_text(
+            json.dumps([{"step": 1, "loss": 1.0}, {"step": 2, "loss": 0.5}])
+        )
     return work
 
 

@@ -33,7 +33,9 @@ def test_ray_backend_writes_the_same_table_as_the_local_pool_and_records_its_nod
     assert nodes == {f"ray:{ray_local.get_runtime_context().get_node_id()}"}
 
 
-def test_a_ray_worker_killed_mid_stage_is_retried_and_the_table_is_unchanged(tmp_path, ray_local, local_table):
+def test_a_ray_worker_killed_mid_stage_is_retried_and_the_table_is_unchanged(
+    tmp_path, ray_local, local_table
+):
     reproduce(tiny(), tmp_path, stages=stages(dt={"kill": True}), progress=False, log=None, backend="ray")
     assert calls(tmp_path, "dt") == 2  # the killed attempt, then the retry that resumed in its .partial
     assert calls(tmp_path, "sac") == calls(tmp_path, "bc") == 1

@@ -1,0 +1,74 @@
+"""``mmots sweep``: the reproduce pipeline over a cross product of profile settings (:mod:`mmots.pipeline.sweep`).
+
+mmots sweep --profile smoke|quick|full --set FIELD=V1,V2 [--set FIELD=V1,V2 ...] [--seeds 0,1,2] --out DIR
+            [--backend local|ray] [--address auto|ray://HOST:10001] [--quiet]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+import tyro
+
+from mmots.cli import parse
+
+
+@dataclass(frozen=True)
+class SweepArgs:
+    """Run the pipeline of a profile for every combination of the --set values (stages the variants share
+    run once, through OUT/stages) and write OUT/sweep.md and OUT/sweep.csv: a row per variant, the success
+    rate of each policy over the grid, mean ± std over the seeds. Field names are checked before any stage."""
+
+    out: str
+    """output directory (rerun with the same one to resume)"""
+    set: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
+    """FIELD=V1,V2,...: a Profile field (episodes) or a stage config's (dt.hidden_size, data.episodes,
+    sac.timesteps); values are JSON or words, lists in brackets ([2],[2,4]); repeat --set for a cross product"""
+    profile: str = "quick"
+    """the profile every variant starts from (smoke, quick, full)"""
+    seeds: str | None = None
+    """pipeline seeds of every variant, comma-separated (0,1,2); default: the profile's"""
+    backend: Literal["local", "ray"] = "local"
+    """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
+    address: str | None = None
+    """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
+    quiet: bool = False
+    """no progress bars or stage log"""
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(s) for s in text.replace(" ", ",").split(",") if s)
+    except ValueError:
+        raise ValueError(f"seeds: expected comma-separated integers (0,1,2), got {text!r}") from None
+
+
+def main(command: str, argv: list[str]) -> int:
+    args = parse(SweepArgs, command, argv)
+    from mmots.pipeline.sweep import check_field, parse_settings
+
+    settings = parse_settings(args.set)
+    if not settings:
+        raise ValueError("set: give at least one --set FIELD=V1,V2 (e.g. --set dt.hidden_size=64,128)")
+    for field in settings:  # a typo fails here, before the profile (and stable-baselines3) is loaded
+        check_field(field)
+    seeds = _seeds(args.seeds) if args.seeds is not None else None
+    if args.quiet:
+        from mmots.eval._cli import _quiet_libraries
+
+        _quiet_libraries()
+    from mmots.pipeline.sweep import sweep
+
+    result = sweep(
+        args.profile,
+        settings,
+        args.out,
+        seeds=seeds,
+        backend=args.backend,
+        address=args.address,
+        progress=not args.quiet,
+        log=None if args.quiet else print,
+    )
+    print((result.out_dir / "sweep.md").read_text())
+    return 0
