@@ -39,7 +39,7 @@ def ray_local():
     ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
     import sys
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     here = Path(__file__).parent
     for module in list(sys.modules.values()):
         if Path(getattr(module, "__file__", None) or "/").parent == here:

@@ -135,8 +135,11 @@ class RayBackend:
     def __init__(self, address: str | None = None) -> None:
         ray = _import_ray()
         if not ray.is_initialized():
-            # no address: a local instance (as many CPUs as this machine has, no dashboard: few processes)
-            kwargs: dict[str, Any] = {"address": address} if address else {"include_dashboard": False}
+            # no address: a new local instance ("local": not the cluster a `ray start` left on this machine,
+            # which Ray would otherwise join), as many CPUs as the machine has, no dashboard (few processes)
+            kwargs: dict[str, Any] = (
+                {"address": address} if address else {"address": "local", "include_dashboard": False}
+            )
             ray.init(**kwargs, log_to_driver=True)
         self._ray = ray
         self._remote = ray.remote(max_retries=RAY_MAX_RETRIES)(_ray_task)
@@ -178,11 +181,6 @@ class RayBackend:
                 ray.cancel(ref, force=True)
 
 
-@functools.cache
-def _ray_backend(address: str | None) -> RayBackend:
-    return RayBackend(address)
-
-
 def get_backend(name: str | Backend, address: str | None = None) -> Backend:
     """The backend called ``name`` (``local`` or ``ray``; a :class:`Backend` is returned as it is).
 
@@ -198,7 +196,7 @@ def get_backend(name: str | Backend, address: str | None = None) -> Backend:
             )
         return LocalBackend()
     if name == "ray":
-        return _ray_backend(address or None)
+        return RayBackend(address or None)
     raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {name!r}")
 
 
