@@ -2,14 +2,15 @@
 processes, a profile submitted to that cluster, the stages seen on both nodes, and (``--kill``) the Ray worker
 running stage 1 killed with SIGKILL mid-stage, then retried.
 
-    python benchmarks/ray_cluster.py --out runs/ray_cluster [--profile smoke] [--kill] [--expect-sha 7c56f1f6]
+    python benchmarks/ray_cluster.py --out runs/ray_cluster [--profile smoke] [--kill] [--client]
+                                     [--expect-sha 7c56f1f6]
 
 1. ``ray start --head --block --num-cpus 1 --node-name head`` and ``ray start --address HEAD --block
    --num-cpus 1 --node-name second`` (each its own process tree, in a private ``--temp-dir``; ``--block``
    ties each node's processes to the ``ray start`` process, so stopping that process by its id stops exactly
    that node: nothing here runs ``ray stop``, which would stop every Ray process on the machine);
 2. ``python -m mmots reproduce --profile P --out OUT/run --backend ray --address HEAD`` (the wall time
-   measured around it);
+   measured around it; with ``--client`` the address is ``ray://127.0.0.1:10001``, through Ray Client);
 3. with ``--kill``: as soon as stage 1's task runs, its worker process (``ray.util.state.list_tasks``: the
    task ``mmots sac seed 0``) gets SIGKILL; Ray retries the task (``max_retries``), which resumes in the
    stage's ``.partial`` directory;
@@ -34,6 +35,7 @@ import time
 from pathlib import Path
 
 PORT = 6391
+CLIENT_PORT = 10011
 DASHBOARD_PORT = 8271
 
 
@@ -96,13 +98,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="a new directory for the run, the node logs and the report")
     ap.add_argument("--profile", default="smoke")
     ap.add_argument("--kill", action="store_true", help="SIGKILL the Ray worker running stage 1 once")
+    ap.add_argument("--client", action="store_true", help="submit through Ray Client (ray://) instead")
     ap.add_argument("--expect-sha", default=None, help="the start of table2.csv's expected SHA-256")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=False)
     temp_dir = f"/tmp/ray_mmots_{os.getpid()}"  # short: Ray's socket paths must fit in 107 bytes
     address = f"127.0.0.1:{PORT}"
-    report: dict = {"profile": args.profile, "address": address}
+    submit = f"ray://127.0.0.1:{CLIENT_PORT}" if args.client else address
+    report: dict = {"profile": args.profile, "address": address, "submitted_to": submit}
     nodes: list[subprocess.Popen[bytes]] = []
     try:
         t0 = time.perf_counter()
@@ -116,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"--temp-dir={temp_dir}",
                     "--include-dashboard=true",
                     f"--dashboard-port={DASHBOARD_PORT}",
+                    f"--ray-client-server-port={CLIENT_PORT}",
                 ],
                 out / "head.log",
             )
@@ -150,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             "--backend",
             "ray",
             "--address",
-            address,
+            submit,
             "--quiet",
         ]
         t0 = time.perf_counter()

@@ -25,7 +25,7 @@ from mmots.eval.protocol import Protocol
 from mmots.pipeline import Profile
 
 
-def _quiet_libraries() -> None:
+def quiet_libraries() -> None:
     # --quiet also silences the progress bars of datasets and transformers (set in the environment, so that
     # the spawned worker processes inherit it; read when those libraries are first imported).
     os.environ["HF_DATASETS_DISABLE_PROGRESS_BARS"] = "1"
@@ -126,7 +126,7 @@ def _evaluate(args: EvaluateArgs) -> int:
             flags=("--overwrite",),
         )
     if args.quiet:
-        _quiet_libraries()
+        quiet_libraries()
     from mmots.eval.grid import Grid, evaluate_grid
     from mmots.eval.tables import table2_markdown, write_table2
 
@@ -166,7 +166,7 @@ def _reproduce(argv: list[str]) -> int:
 
     check_backend(args.backend, args.address)  # before any work: Ray missing is one line, not a traceback
     if args.quiet:
-        _quiet_libraries()
+        quiet_libraries()
     profile = args.run
     if profile.policies != base.policies and profile.extra_policies == base.extra_policies:
         # --policies alone: the extra evader rows fly only the chosen policies

@@ -55,9 +55,9 @@ def main(command: str, argv: list[str]) -> int:
         check_field(field)
     seeds = _seeds(args.seeds) if args.seeds is not None else None
     if args.quiet:
-        from mmots.eval._cli import _quiet_libraries
+        from mmots.eval._cli import quiet_libraries
 
-        _quiet_libraries()
+        quiet_libraries()
     from mmots.pipeline.sweep import sweep
 
     result = sweep(

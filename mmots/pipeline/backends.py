@@ -117,12 +117,13 @@ def _import_ray() -> Any:
     return ray
 
 
-def _ray_task(call: Callable[[], StageRun], threads: int) -> StageRun:
-    """The body of every Ray task: one torch thread per CPU it asked for, its node recorded, then the job."""
+def _ray_task(call: Callable[[], StageRun]) -> StageRun:
+    """The body of every Ray task: one torch thread (as in the local pool's workers; a grid's own cell workers
+    are processes), its node recorded, then the job."""
     import ray
 
     one_thread_per_worker()
-    set_torch_threads(threads)
+    set_torch_threads(1)
     os.environ[NODE_ENV] = f"ray:{ray.get_runtime_context().get_node_id()}"
     return call()
 
@@ -163,7 +164,7 @@ class RayBackend:
         refs = {
             self._remote.options(
                 num_cpus=t.num_cpus, num_gpus=t.num_gpus if has_gpu else 0, name=f"mmots {t.label}"
-            ).remote(t.call, t.num_cpus): t.index
+            ).remote(t.call): t.index
             for t in tasks
         }
         try:
