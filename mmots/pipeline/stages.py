@@ -12,11 +12,11 @@ named after a hash of ``(stage name, config)`` and runs it at most once:
 A downstream stage puts the hash of its inputs into its own ``config`` (see :meth:`StageRun.key`), so
 changing stage 1 reruns everything after it and nothing before it.
 
-Two processes may run the same stage at once (two runs into one output directory, the variants of a sweep,
-a Ray task retried while its first attempt still runs): a file lock per stage, ``ROOT/<name>-<hash>.lock``
-(the ``filelock`` library, an OS lock that dies with its process), lets one of them compute it while the
-other waits and then reuses it. The lock is an ``fcntl`` lock: on a cluster, ``ROOT`` must be on a file
-system whose locks every node sees (a local disk, or NFS with locking).
+Two processes may run the same stage at once (two runs into one output directory, two sweeps sharing
+stages): a file lock per stage, ``ROOT/<name>-<hash>.lock`` (the ``filelock`` library), lets one of them
+compute it while the other waits and then reuses it. It is an OS lock (``flock``) that dies with its process,
+so a killed run (or a Ray worker killed mid-stage and retried) leaves nothing to clean up. On a cluster,
+``ROOT`` must be on a file system whose locks every node sees (a local disk, or NFS with locking).
 """
 
 from __future__ import annotations
