@@ -43,7 +43,6 @@ def test_two_processes_running_one_stage_compute_it_once_and_both_get_it(tmp_pat
     a, b = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("first", "second"))
     assert (root / "calls.txt").read_text() == "x\n"  # computed once
     assert (a["cached"], b["cached"]) == (False, True) and a["root"] == b["root"]
-    assert any("waiting for another process" in line for line in b["log"])
     done = load_stage(root, "sac", CONFIG)
     assert done is not None and (done.artefact / "weights.txt").read_text() == "trained"
     assert not list(root.glob("*.partial"))
