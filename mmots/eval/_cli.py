@@ -4,7 +4,7 @@ mmots evaluate --policy KIND:PATH [--capture-distance 6 7 8] [--pursuers 2 3 4] 
                [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR]
                [--device cpu|cuda|auto] ...
 mmots reproduce --profile smoke|quick|full --out DIR [--policies dt bc sac scripted] [--seeds 0 1 2]
-                [--device cpu|cuda|auto] [--dt.max-steps 500 ...]
+                [--device cpu|cuda|auto] [--dt.max-steps 500 ...] [--backend local|ray] [--address auto|ray://HOST:10001]
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is
 accepted for ``--start-jitter-m``); ``reproduce``'s options are the fields of the chosen
@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -27,7 +27,7 @@ from mmots.eval.protocol import Protocol
 from mmots.pipeline import Profile
 
 
-def _quiet_libraries() -> None:
+def quiet_libraries() -> None:
     # --quiet also silences the progress bars of datasets and transformers (set in the environment, so that
     # the spawned worker processes inherit it; read when those libraries are first imported).
     os.environ["HF_DATASETS_DISABLE_PROGRESS_BARS"] = "1"
@@ -88,6 +88,10 @@ class ReproduceArgs:
     device: Device | None = None
     """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
     (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
+    backend: Literal["local", "ray"] = "local"
+    """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
+    address: str | None = None
+    """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
     run: Annotated[Profile, tyro.conf.arg(name="")] = None  # type: ignore[assignment]  # set by main
     """the profile"""
 
@@ -136,7 +140,7 @@ def _evaluate(args: EvaluateArgs) -> int:
         )
     use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
-        _quiet_libraries()
+        quiet_libraries()
     from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid
     from mmots.eval.tables import table2_markdown, write_table2
 
@@ -197,6 +201,9 @@ def _reproduce(argv: list[str]) -> int:
     base = get_profile(pre_parse(argv, "--profile").profile or "quick")
     default = ReproduceArgs(out=tyro.MISSING, profile=base.name, run=base)  # type: ignore[arg-type]
     args = parse(ReproduceArgs, "reproduce", argv, default=default)
+    from mmots.pipeline.backends import check_backend
+
+    check_backend(args.backend, args.address)  # before any work: Ray missing is one line, not a traceback
     if args.device is not None or os.environ.get(DEVICE_ENV):
         use_device("reproduce", args.device)  # every stage (and worker process) reads $MMOTS_DEVICE
     else:
@@ -206,13 +213,20 @@ def _reproduce(argv: list[str]) -> int:
             flush=True,
         )
     if args.quiet:
-        _quiet_libraries()
+        quiet_libraries()
     profile = args.run
     if profile.policies != base.policies and profile.extra_policies == base.extra_policies:
         # --policies alone: the extra evader rows fly only the chosen policies
         profile = profile.replace(
             extra_policies=tuple(p for p in base.extra_policies if p in profile.policies)
         )
-    result = reproduce(profile, args.out, progress=not args.quiet, log=None if args.quiet else print)
+    result = reproduce(
+        profile,
+        args.out,
+        progress=not args.quiet,
+        log=None if args.quiet else print,
+        backend=args.backend,
+        address=args.address,
+    )
     print((result.out_dir / "table2.md").read_text())
     return 0
