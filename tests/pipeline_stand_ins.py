@@ -16,6 +16,7 @@ def tiny(**changes):
     base = Profile(
         name="test",
         seeds=(0,),
+        policies=("dt", "bc", "sac", "scripted"),  # the paper-literal columns: their stand-ins are below
         capture_distances_m=(6.0, 8.0),
         n_pursuers=(2, 4),
         episodes=2,

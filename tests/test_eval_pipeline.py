@@ -14,6 +14,7 @@ def _tiny(**changes):
     base = Profile(
         name="test",
         seeds=(0,),
+        policies=("dt", "bc", "sac", "scripted"),  # the paper-literal columns: their stand-ins are below
         capture_distances_m=(6.0, 8.0),
         n_pursuers=(2, 4),
         episodes=2,
@@ -130,7 +131,7 @@ def test_profiles_follow_the_protocol_sizes():
         100,
         9,
     )
-    assert set(PROFILES) == {"smoke", "quick", "full"}
+    assert set(PROFILES) == {"smoke", "quick", "full", "paper-literal"}
     with pytest.raises(ValueError, match="profile"):
         get_profile("huge")
 

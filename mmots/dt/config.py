@@ -13,6 +13,11 @@ and halve the context (K = 10) and the width (hidden 64), because flight, not tr
 cannot afford: the evaluation grid flies every pursuer of 100 parallel episodes for up to 3000 steps, and the
 cost of one action grows with K x hidden^2 (plus K^2 x hidden for attention). ``DTConfig.paper()`` gives the
 paper's settings for a run that can afford them.
+
+Issue 10's levers table (``results/stage2_levers/README.md``) did not change these: its "paper's DT size" row
+was not measured (budget), and its target-return sweep found the default target (``target_return=None``: the
+highest return of the training table) best or within a point of the best of x 0.25 ... 1.5 on the selection
+seed. ``top_fraction`` (1: every episode) is the switch of its "10 % BC" row (``bc10-team``).
 """
 
 from __future__ import annotations
