@@ -28,7 +28,15 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
             im.verify()
             assert im.format == "PNG", name
     run = json.loads((tmp_path / "run.json").read_text())
-    assert {s["stage"] for s in run["stages"]} == {"sac", "data", "dt", "bc", "eval"}
+    assert {s["stage"] for s in run["stages"]} == {
+        "sac",
+        "data",
+        "dt",
+        "team_data",
+        "team_dt",
+        "team_bc",
+        "eval",
+    }
     assert not any(s.cached for s in first.stages)
 
     again = reproduce(profile, tmp_path, progress=False, log=None)
@@ -49,7 +57,7 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     (seed,) = profile.seeds
     assert json.loads((out / f"datasets/seed{seed}/manifest.json").read_text())["content_sha256"]
     arena = profile.grid(seed).protocol.arena_config(profile.capture_distances_m[0], profile.n_pursuers[0])
-    for kind, folder in (("dt", "maidt"), ("bc", "bc"), ("sac", "sac-experts")):
+    for kind, folder in (("dt", "maidt"), ("team", "maidt-team"), ("team", "bc-team"), ("sac", "sac-experts")):
         model = out / "models" / f"{folder}-seed{seed}"
         assert json.loads((model / "stage.json").read_text())["config"]["seed"] == seed
         (record,) = run_episodes(arena.replace(max_steps=5), load_policy(f"{kind}:{model}"), seeds=[0])
@@ -74,9 +82,9 @@ def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_
     assert prof.dt == base.dt and prof.data == base.data
 
     assert mod.main(["--base", "smoke", "--seeds", "0", "--out", str(tmp_path), "--quiet"]) == 0
-    (sac,) = (tmp_path / "stages").glob("sac-*")
+    (sac,) = (p for p in (tmp_path / "stages").glob("sac-*") if p.is_dir())  # not the stage's .lock
     assert json.loads((sac / "run" / "config.json").read_text())["arena"]["n_evaders"] == 1
-    (data,) = (tmp_path / "stages").glob("data-*")
+    (data,) = (p for p in (tmp_path / "stages").glob("data-*") if p.is_dir())
     assert json.loads((data / "dataset" / "manifest.json").read_text())["config"]["env"]["n_evaders"] == 1
     with open(tmp_path / "table2.csv", newline="") as f:
         head = next(csv.reader(f))

@@ -77,7 +77,10 @@ def test_a_sweep_shares_the_stages_its_variants_have_in_common_and_writes_a_row_
         rows[0]
     )
     md = (tmp_path / "sweep.md").read_text()
-    assert "| variant | dt.hidden_size | MAIDT vs avoid |" in md and md.count("| dt.hidden_size=") == 2
+    assert (
+        "| variant | dt.hidden_size | MAIDT, paper-literal vs avoid |" in md
+        and md.count("| dt.hidden_size=") == 2
+    )
     for v in result.variants:
         assert (tmp_path / "variants" / v.label / "table2.csv").is_file()
     again = _sweep_two_dt_sizes(tmp_path)  # resumed: everything cached

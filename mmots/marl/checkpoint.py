@@ -196,7 +196,7 @@ def load_rng_file(manager: MultiAgentSAC, path: Path, trust_pickle: bool = False
         return
     pkl = path / "rng.pkl"
     if not trust_pickle:
-        raise CheckpointError(f"{pkl}: {_PICKLE_REFUSAL}")
+        raise CheckpointError(f"{pkl}: {PICKLE_REFUSAL}")
     import pickle
 
     print(f"mmots: warning: unpickling {pkl} (--trust-pickle; it may run code)", file=sys.stderr)
@@ -204,7 +204,7 @@ def load_rng_file(manager: MultiAgentSAC, path: Path, trust_pickle: bool = False
         set_rng_state(manager, pickle.load(f))
 
 
-_PICKLE_REFUSAL = (
+PICKLE_REFUSAL = (
     "a checkpoint of an older mmots (format 1, pickled RNG state and SB3 zips); loading it unpickles, "
     "which runs any code planted in it: refused unless you trust the files (train-sac --resume --trust-pickle)"
 )
@@ -374,7 +374,7 @@ def load_checkpoint(
         )
     if manifest.get("format") == 1:
         if not trust_pickle:
-            raise CheckpointError(f"checkpoint {path}: {_PICKLE_REFUSAL}")
+            raise CheckpointError(f"checkpoint {path}: {PICKLE_REFUSAL}")
         print(f"mmots: warning: unpickling the SB3 zips of {path} (--trust-pickle)", file=sys.stderr)
         models: dict[str, SAC] = {}
         for a in state["learners"]:

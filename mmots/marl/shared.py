@@ -89,7 +89,7 @@ from mmots.marl.callbacks import (
     callback_key,
 )
 from mmots.marl.checkpoint import (
-    _PICKLE_REFUSAL,
+    PICKLE_REFUSAL,
     CheckpointError,
     latest_checkpoint,
     list_checkpoints,
@@ -471,7 +471,7 @@ def load_shared_checkpoint(
     first = int(state["num_episodes"])
     if manifest.get("format") == 1:
         if not trust_pickle:
-            raise CheckpointError(f"checkpoint {path}: {_PICKLE_REFUSAL}")
+            raise CheckpointError(f"checkpoint {path}: {PICKLE_REFUSAL}")
         print(f"mmots: warning: unpickling the SB3 zip of {path} (--trust-pickle)", file=sys.stderr)
         vec = make_shared_vec_env(env, int(state["seed"]), first)
         model = SAC.load(path / f"{SHARED_ID}.zip", env=vec, device="cpu")  # force_reset: learn resets vec
