@@ -57,7 +57,12 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     (seed,) = profile.seeds
     assert json.loads((out / f"datasets/seed{seed}/manifest.json").read_text())["content_sha256"]
     arena = profile.grid(seed).protocol.arena_config(profile.capture_distances_m[0], profile.n_pursuers[0])
-    for kind, folder in (("dt", "maidt"), ("team", "maidt-team"), ("team", "bc-team"), ("sac", "sac-experts")):
+    for kind, folder in (
+        ("dt", "maidt"),
+        ("team", "maidt-team"),
+        ("team", "bc-team"),
+        ("sac", "sac-experts"),
+    ):
         model = out / "models" / f"{folder}-seed{seed}"
         assert json.loads((model / "stage.json").read_text())["config"]["seed"] == seed
         (record,) = run_episodes(arena.replace(max_steps=5), load_policy(f"{kind}:{model}"), seeds=[0])
