@@ -5,26 +5,12 @@ import json
 
 import pytest
 from PIL import Image
+from pipeline_stand_ins import tiny
 
 from mmots.eval.grid import Grid, evaluate_grid
-from mmots.pipeline import PROFILES, Profile, get_profile, reproduce
+from mmots.pipeline import PROFILES, get_profile, reproduce
 
-
-def _tiny(**changes):
-    base = Profile(
-        name="test",
-        seeds=(0,),
-        policies=("dt", "bc", "sac", "scripted"),  # the paper-literal columns: their stand-ins are below
-        capture_distances_m=(6.0, 8.0),
-        n_pursuers=(2, 4),
-        episodes=2,
-        eval_max_steps=30,
-        extra_evaders=("flee",),
-        extra_policies=("dt",),
-        extra_episodes=2,
-        workers=1,
-    )
-    return base.replace(**changes)
+_tiny = tiny  # the stand-in tests' tiny profile (tests/pipeline_stand_ins.py)
 
 
 class Stages:
