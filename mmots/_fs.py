@@ -93,6 +93,18 @@ def file_sha256(path: str | os.PathLike[str], chunk_bytes: int = 1 << 20) -> str
     return h.hexdigest()
 
 
+def bad_listed_file(root: str | os.PathLike[str], files: dict[str, str]) -> tuple[str, str] | None:
+    """The first ``(name, "missing" | "corrupt")`` of the files a manifest lists as ``{name: sha256}`` under
+    ``root``, or ``None`` when every one is there with its hash (each loader words its own error)."""
+    for name, digest in files.items():
+        fp = Path(root) / name
+        if not fp.is_file():
+            return name, "missing"
+        if file_sha256(fp) != digest:
+            return name, "corrupt"
+    return None
+
+
 def tree_sha256(root: str | os.PathLike[str], exclude: Iterable[str] = ()) -> dict[str, str]:
     """``{relative posix path: sha256}`` of every regular file under ``root`` (sorted; ``exclude`` by name).
 

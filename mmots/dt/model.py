@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from transformers import DecisionTransformerConfig, DecisionTransformerModel
 
-from mmots._fs import MANIFEST, describe_dir, file_sha256
+from mmots._fs import MANIFEST, bad_listed_file, describe_dir, file_sha256
 from mmots.dt.config import DTConfig
 from mmots.policy import ACT_DIM, OBS_DIM
 
@@ -190,14 +190,12 @@ def verify_model_dir(path: str | Path) -> dict[str, Any]:
     files = manifest.get("files", {})
     if not isinstance(files, dict):
         raise ValueError(f"model: {str(mpath)!r}: files is not an object")
-    for name, digest in files.items():
-        fp = path / name
-        if not fp.is_file():
+    bad = bad_listed_file(path, files)
+    if bad is not None:
+        fp = path / bad[0]
+        if bad[1] == "missing":
             raise ValueError(f"model: {str(fp)!r} is missing (listed in {MANIFEST})")
-        if file_sha256(fp) != digest:
-            raise ValueError(
-                f"model: {str(fp)!r} is corrupt or was edited (its SHA-256 differs from {MANIFEST})"
-            )
+        raise ValueError(f"model: {str(fp)!r} is corrupt or was edited (its SHA-256 differs from {MANIFEST})")
     return manifest
 
 

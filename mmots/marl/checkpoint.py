@@ -42,7 +42,14 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 
-from mmots._fs import MANIFEST, atomic_dir, atomic_write_json, file_sha256, remove_dead_temporaries
+from mmots._fs import (
+    MANIFEST,
+    atomic_dir,
+    atomic_write_json,
+    bad_listed_file,
+    file_sha256,
+    remove_dead_temporaries,
+)
 from mmots.marl._sb3 import restore_sac, sb3_episode_state
 from mmots.marl.manager import MultiAgentSAC, placeholder_env
 
@@ -294,12 +301,11 @@ def verify_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         )
     if not isinstance(files, dict):
         raise CheckpointError(f"checkpoint {path}: unreadable {MANIFEST} (files is not an object)")
-    for fn, digest in files.items():
-        fp = path / fn
-        if not fp.is_file():
-            raise CheckpointError(f"checkpoint {path}: file {fn} is missing")
-        if file_sha256(fp) != digest:
-            raise CheckpointError(f"checkpoint {path}: file {fn} is corrupt (SHA-256 mismatch)")
+    bad = bad_listed_file(path, files)
+    if bad is not None:
+        fn, why = bad
+        detail = " (SHA-256 mismatch)" if why == "corrupt" else ""
+        raise CheckpointError(f"checkpoint {path}: file {fn} is {why}{detail}")
     return manifest
 
 
@@ -372,34 +378,26 @@ def load_checkpoint(
             f"sharing: checkpoint {path} is of a {state['sharing']!r} run; resume it with "
             f"--sharing {state['sharing']} (mmots.marl.shared.train_shared_sac)"
         )
+    models: dict[str, SAC] = {}
     if manifest.get("format") == 1:
         if not trust_pickle:
             raise CheckpointError(f"checkpoint {path}: {PICKLE_REFUSAL}")
         print(f"mmots: warning: unpickling the SB3 zips of {path} (--trust-pickle)", file=sys.stderr)
-        models: dict[str, SAC] = {}
         for a in state["learners"]:
             m = SAC.load(path / f"{a}.zip", env=placeholder_env(env, a), device=device)
             assert m.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
             load_replay_buffer(m.replay_buffer, path / f"{a}.replay.npz")
             models[a] = m
-        manager = MultiAgentSAC(
-            env,
-            learners=state["learners"],
-            seed=int(state["seed"]),
-            models=models,
-            tensorboard_log=tensorboard_log,
-            device=device,
-            **manager_kwargs,
-        )
-    else:
-        manager = MultiAgentSAC(
-            env,
-            learners=state["learners"],
-            seed=int(state["seed"]),
-            tensorboard_log=tensorboard_log,
-            device=device,
-            **manager_kwargs,
-        )
+    manager = MultiAgentSAC(
+        env,
+        learners=state["learners"],
+        seed=int(state["seed"]),
+        models=models if manifest.get("format") == 1 else None,
+        tensorboard_log=tensorboard_log,
+        device=device,
+        **manager_kwargs,
+    )
+    if manifest.get("format") != 1:
         for a in state["learners"]:
             restore_learner(manager.models[a], path, a)
     if tensorboard_log is not None:

@@ -32,7 +32,7 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.sac.policies import Actor
 
-from mmots._fs import describe_dir, file_sha256
+from mmots._fs import bad_listed_file, describe_dir
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
@@ -70,14 +70,14 @@ def _verified_manifest(d: Path) -> dict[str, Any]:
         raise ValueError(f"policies: {str(man)!r} is unreadable ({type(e).__name__}: {e})") from e
     if not isinstance(manifest, dict):
         raise ValueError(f"policies: {str(man)!r} is not a JSON object")
-    for name, digest in dict(manifest.get("sha256") or {}).items():
-        fp = d / name
-        if not fp.is_file():
+    bad = bad_listed_file(d, dict(manifest.get("sha256") or {}))
+    if bad is not None:
+        fp = d / bad[0]
+        if bad[1] == "missing":
             raise ValueError(f"policies: {str(fp)!r} is missing (listed in manifest.json)")
-        if file_sha256(fp) != digest:
-            raise ValueError(
-                f"policies: {str(fp)!r} is corrupt or was edited (SHA-256 differs from manifest.json)"
-            )
+        raise ValueError(
+            f"policies: {str(fp)!r} is corrupt or was edited (SHA-256 differs from manifest.json)"
+        )
     return manifest
 
 
