@@ -82,6 +82,23 @@ LEVERS: dict[str, Lever] = {
         "dt-team",
         lambda p: _only("dt-team")(p.replace(team_data=TeamData(episodes=300))),
     ),
+    "expert-eval": Lever(
+        "team data flown by π* chosen by evaluation (best/ or final/, 20 selection games per size)",
+        "dt-team",
+        lambda p: _only("dt-team")(p.replace(team_data=TeamData(expert="evaluated"))),
+    ),
+    "expert-top5": Lever(
+        "π* chosen by evaluation among stage 1's 5 best-return snapshots, best/ and final/",
+        "dt-team",
+        lambda p: _only("dt-team")(
+            p.replace(sac=p.sac.replace(keep_top=5), team_data=TeamData(expert="evaluated"))
+        ),
+    ),
+    "sac-150-episodes": Lever(
+        "stage 1 at the paper's 150 episodes (instead of 100k joint steps, ~56 episodes)",
+        "dt-team",
+        lambda p: _only("dt-team")(p.replace(sac=p.sac.replace(timesteps=None, episodes=150))),
+    ),
     "paper-dt-size": Lever(
         "team data, the paper's DT size (K 20, hidden 128)",
         "dt-team",

@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import os
+import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -120,6 +121,20 @@ def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapp
     return directory
 
 
+def episode_info(record: EpisodeRecord, seed: int | None) -> dict[str, Any]:
+    """What a saved policy set's manifest records about the training episode it was saved after."""
+    return {
+        "episode": record.episode,
+        "total_reward": record.total_reward,
+        "returns": record.returns,
+        "captures": record.captures,
+        "collisions": record.collisions,
+        "length": record.length,
+        "num_timesteps": record.num_timesteps,
+        "seed": seed,
+    }
+
+
 class BestPolicyCallback(TeamCallback):
     """Save the learners after the episode with the highest total reward so far as ``directory``
     (the paper's optimal policy pi*): the weights as they are at the end of that episode."""
@@ -134,20 +149,7 @@ class BestPolicyCallback(TeamCallback):
         if record.total_reward > self.best_total_reward:
             self.best_total_reward = record.total_reward
             self.best_episode = record.episode
-            save_models(
-                self.manager,
-                self.directory,
-                {
-                    "episode": record.episode,
-                    "total_reward": record.total_reward,
-                    "returns": record.returns,
-                    "captures": record.captures,
-                    "collisions": record.collisions,
-                    "length": record.length,
-                    "num_timesteps": record.num_timesteps,
-                    "seed": self.manager.seed,
-                },
-            )
+            save_models(self.manager, self.directory, episode_info(record, self.manager.seed))
             self.saves += 1
         return True
 
@@ -162,6 +164,53 @@ class BestPolicyCallback(TeamCallback):
         v = state.get("best_total_reward")
         self.best_total_reward = float("-inf") if v is None else float(v)
         self.best_episode = int(state.get("best_episode", -1))
+
+
+class TopPoliciesCallback(TeamCallback):
+    """Keep the policy sets after the ``k`` highest-return training episodes as ``directory/epNNNNNN/``
+    (``NNNNNN``: the 0-based episode), models only, so that π* can be chosen by evaluation rather than by
+    training return alone (:func:`mmots.data.expert.select_expert`; ``TrainSACConfig.keep_top``).
+
+    A set is saved when its episode enters the top ``k`` (ties keep the earlier episode) and deleted when
+    it drops out. The list is in the checkpoints' callback state; a resumed run replays the episodes after
+    its checkpoint identically, so it saves and deletes the same sets again. At the end of training any
+    ``epNNNNNN`` policy set in ``directory`` that is not in the list (left by a killed run) is removed.
+    """
+
+    def __init__(self, directory: str | os.PathLike, k: int):
+        if not isinstance(k, int) or isinstance(k, bool) or k < 1:
+            raise ValueError(f"keep_top: expected an integer >= 1, got {k!r}")
+        self.directory = Path(directory)
+        self.k = k
+        self.kept: list[tuple[float, int]] = []  # (total reward, episode)
+
+    def path(self, episode: int) -> Path:
+        return self.directory / f"ep{episode:06d}"
+
+    def on_episode_end(self, record: EpisodeRecord) -> bool:
+        reward, ep = float(record.total_reward), int(record.episode)
+        if len(self.kept) < self.k or reward > min(r for r, _ in self.kept):
+            save_models(self.manager, self.path(ep), episode_info(record, self.manager.seed))
+            self.kept.append((reward, ep))
+            if len(self.kept) > self.k:
+                worst = min(self.kept, key=lambda t: (t[0], -t[1]))  # lowest return, then the latest
+                self.kept.remove(worst)
+                shutil.rmtree(self.path(worst[1]), ignore_errors=True)
+        return True
+
+    def on_training_end(self) -> None:
+        keep = {self.path(ep).name for _, ep in self.kept}
+        if self.directory.is_dir():
+            for p in self.directory.iterdir():
+                if p.is_dir() and p.name not in keep and p.name.startswith("ep") and p.name[2:].isdigit():
+                    if (p / BEST_MANIFEST).is_file() or not any(p.iterdir()):
+                        shutil.rmtree(p)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"kept": [[r, ep] for r, ep in self.kept]}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.kept = [(float(r), int(ep)) for r, ep in state.get("kept", [])]
 
 
 class TeamCheckpointCallback(TeamCallback):

@@ -37,6 +37,10 @@ class TrainSACConfig:
     """write a whole-team checkpoint every this many episodes (and at the end)"""
     keep_checkpoints: PositiveInt = 2
     """how many complete checkpoints to keep"""
+    keep_top: NonNegativeInt = 0
+    """also keep the policy sets after the ``keep_top`` highest-return training episodes as
+    ``top/epNNNNNN/`` (models only; the candidates when π* is chosen by evaluation, ``TeamData.expert``);
+    0: only ``best/`` and ``final/``"""
     log_interval: PositiveInt = 1
     """SB3 ``dump_logs`` every this many episodes of a learner"""
     torch_threads: PositiveInt = 1

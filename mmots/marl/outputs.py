@@ -6,6 +6,7 @@
     RUN/episodes.csv            one row per training episode (``episode``, ``total_reward``, per-agent returns)
     RUN/best/                   the policy set of the highest total episode reward (the paper's pi*)
     RUN/final/                  the policy set at the end of the run
+    RUN/top/epNNNNNN/           with ``keep_top``: the policy sets of the best training episodes (0-based)
     RUN/checkpoints/epNNNNNN/   whole-team checkpoints (``NNNNNN`` = finished episodes), manifest last
     RUN/manifest.json           the run's manifest (written last)
 
@@ -67,6 +68,33 @@ def policy_snapshots(run: str | os.PathLike) -> list[tuple[int, Path]]:
     if final and "episode" in final:
         out.append((int(final["episode"]), run / "final"))
     return sorted(out, key=lambda x: (x[0], x[1].name))
+
+
+def policy_candidates(run: str | os.PathLike) -> list[tuple[str, Path]]:
+    """The saved policy sets π* may be chosen from, ``(name, dir)``: ``best``, then ``top/epNNNNNN`` by
+    episode (without the one that is ``best/``'s episode: the same weights), then ``final`` (the end of the
+    run; left out when it is ``best/``'s episode too). Raises ``ValueError`` when the run has no ``best/``."""
+    run = Path(run)
+    best = run / "best"
+    if not (best / "manifest.json").is_file():
+        raise ValueError(f"policies: {str(run)!r} has no best/ policy set (expected a train-sac output)")
+    best_ep = policy_manifest(best).get("episode")
+    out: list[tuple[str, Path]] = [("best", best)]
+    top = run / "top"
+    if top.is_dir():
+        for p in sorted(top.iterdir()):
+            if (
+                p.is_dir()
+                and p.name.startswith("ep")
+                and p.name[2:].isdigit()
+                and (p / "manifest.json").is_file()
+            ):
+                if int(p.name[2:]) != best_ep:
+                    out.append((f"top/{p.name}", p))
+    final = run / "final"
+    if (final / "manifest.json").is_file() and policy_manifest(final).get("episode") != best_ep:
+        out.append(("final", final))
+    return out
 
 
 def episode_totals(run: str | os.PathLike) -> dict[int, float]:

@@ -80,12 +80,6 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from mmots._fs import atomic_write_json
 from mmots._util import set_torch_threads
 from mmots.marl.callbacks import (
-    BestPolicyCallback,
-    EpisodeCSVLogger,
-    StopFileCallback,
-    TeamCheckpointCallback,
-    TeamProgressBar,
-    TeamTensorBoard,
     callback_key,
 )
 from mmots.marl.checkpoint import (
@@ -505,7 +499,7 @@ def train_shared_sac(
     ``learners``, ``fixed_policies`` and ``agent_sac`` must be unset (every pursuer learns, with one
     network); ``resume`` continues from the newest complete checkpoint to the same total budget.
     """
-    from mmots.marl.train import STOP_FILE, finish_run, make_env, prepare_out_dir
+    from mmots.marl.train import STOP_FILE, finish_run, make_env, prepare_out_dir, team_callbacks
 
     if config.learners is not None:
         raise ValueError(f"learners: a shared run trains every pursuer, got {config.learners!r}")
@@ -524,21 +518,8 @@ def train_shared_sac(
     env = make_env(config) if env is None else env
     arena = config.arena_config()
     tb = str(out / "tensorboard")
-    total = config.episodes if config.episodes is not None else config.timesteps
-    assert total is not None
-    stop_cb = StopFileCallback(out / STOP_FILE)
-    best_cb = BestPolicyCallback(out / "best")
-    team: list[TeamCallback] = [
-        EpisodeCSVLogger(out / "episodes.csv"),
-        best_cb,
-        TeamTensorBoard(out / "tensorboard" / "team"),
-        TeamProgressBar(
-            total, "episode" if config.episodes is not None else "step", disable=not config.progress_bar
-        ),
-        *extra_callbacks,
-        stop_cb,
-        TeamCheckpointCallback(ckroot, config.checkpoint_every, config.keep_checkpoints),
-    ]
+    team = team_callbacks(config, out, extra_callbacks)
+    best_cb, stop_cb = team[1], team[-2]
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)

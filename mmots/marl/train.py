@@ -34,6 +34,7 @@ from mmots.marl.callbacks import (
     TeamCheckpointCallback,
     TeamProgressBar,
     TeamTensorBoard,
+    TopPoliciesCallback,
     callback_key,
     save_models,
 )
@@ -55,6 +56,7 @@ OWNED = (
     "episodes.csv",
     "best",
     "final",
+    "top",
     "checkpoints",
     "tensorboard",
     STOP_FILE,
@@ -105,6 +107,9 @@ def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: 
             raise ValueError(f"resume: {str(saved_path)!r} is not valid JSON ({e})") from e
         new = config.to_dict()
         if isinstance(saved, dict):
+            # a field added since the run was saved reads as its default (the run trained without it)
+            defaults = TrainSACConfig().to_dict()
+            saved = {**{k: defaults[k] for k in new if k not in saved and k in defaults}, **saved}
             for k in RESUMABLE_CHANGES:
                 saved.pop(k, None)
                 new.pop(k, None)
@@ -162,17 +167,8 @@ def train_sac(
         fixed_policies=dict(config.fixed_policies),
         arena=config.arena_config(),
     )
-    csv_cb = EpisodeCSVLogger(out / "episodes.csv")
-    best_cb = BestPolicyCallback(out / "best")
-    tb_cb = TeamTensorBoard(out / "tensorboard" / "team")
-    total = config.episodes if config.episodes is not None else config.timesteps
-    assert total is not None  # TrainSACConfig sets episodes when neither is given
-    bar_cb = TeamProgressBar(
-        total, "episode" if config.episodes is not None else "step", disable=not config.progress_bar
-    )
-    ck_cb = TeamCheckpointCallback(ckroot, config.checkpoint_every, config.keep_checkpoints)
-    stop_cb = StopFileCallback(out / STOP_FILE)
-    team: list[TeamCallback] = [csv_cb, best_cb, tb_cb, bar_cb, *extra_callbacks, stop_cb, ck_cb]
+    team = team_callbacks(config, out, extra_callbacks)
+    best_cb, stop_cb = team[1], team[-2]
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
@@ -199,6 +195,30 @@ def train_sac(
         log_interval=config.log_interval,
     )
     return finish_run(out, manager, best_cb, stop_cb, resumed_from, t0, extra={"device": dev})
+
+
+def team_callbacks(
+    config: TrainSACConfig, out: Path, extra_callbacks: Sequence[TeamCallback] = ()
+) -> list[TeamCallback]:
+    """The team callbacks of a stage-1 run in ``out``, in the order every trainer uses (their positions key
+    their state in checkpoints): episodes.csv, best/, [top/ with ``keep_top``], TensorBoard, progress,
+    ``extra_callbacks``, the stop file, checkpoints. ``[1]`` is the best-policy and ``[-2]`` the stop-file
+    callback."""
+    total = config.episodes if config.episodes is not None else config.timesteps
+    assert total is not None  # TrainSACConfig sets episodes when neither is given
+    top: list[TeamCallback] = [TopPoliciesCallback(out / "top", config.keep_top)] if config.keep_top else []
+    return [
+        EpisodeCSVLogger(out / "episodes.csv"),
+        BestPolicyCallback(out / "best"),
+        *top,
+        TeamTensorBoard(out / "tensorboard" / "team"),
+        TeamProgressBar(
+            total, "episode" if config.episodes is not None else "step", disable=not config.progress_bar
+        ),
+        *extra_callbacks,
+        StopFileCallback(out / STOP_FILE),
+        TeamCheckpointCallback(out / "checkpoints", config.checkpoint_every, config.keep_checkpoints),
+    ]
 
 
 def finish_run(

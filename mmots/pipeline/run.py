@@ -80,6 +80,13 @@ class TeamData:
     evaders: Annotated[tuple[str, ...], Lax] = ("avoid",)
     """evader behaviours of the games, one block of ``episodes`` each (``("avoid", "flee")``: a lever row)"""
 
+    expert: Literal["best", "evaluated"] = "best"
+    """the π* that flies the games: ``best`` (stage 1's best training episode, the paper's) or
+    ``evaluated`` (the candidate policy set with the highest success in ``expert_episodes`` selection games
+    per team size, :func:`mmots.data.expert.select_expert`; a lever row)"""
+    expert_episodes: PositiveInt = 20
+    """selection games per team size and candidate when ``expert="evaluated"``"""
+
     def _check(self) -> None:
         if not self.evaders or len(set(self.evaders)) != len(self.evaders):
             raise ValueError(f"evaders: expected distinct evader behaviours, got {self.evaders!r}")
@@ -172,8 +179,11 @@ class Profile:
 
     def team_options(self) -> dict[str, Any]:
         """The ``team_data`` stage's options: what it collects for every team size of the grid."""
+        chosen = dataclasses.asdict(self.team_data)
+        if self.team_data.expert == "best":  # the stage's key from before π* could be chosen by evaluation
+            del chosen["expert"], chosen["expert_episodes"]
         return {
-            **dataclasses.asdict(self.team_data),
+            **chosen,
             "evaders": list(self.team_data.evaders),
             "n_pursuers": list(self.n_pursuers),
             "start": self.start,
@@ -394,6 +404,9 @@ def stage_team_data(config: Mapping[str, Any], work: Path) -> Path:
     opts = dict(config["options"])
     evaders = list(opts["evaders"])
     shared = {k: v for k, v in dict(config["arena"]).items() if k != "max_steps"}
+    tiers: tuple[str, ...] = ("expert",)  # stage 1's best/
+    if opts.get("expert", "best") == "evaluated":
+        tiers = (f"expert=sac:{_choose_expert(config, opts, shared, work)}",)
     for n in opts["n_pursuers"]:
         arena = {
             **shared,
@@ -412,11 +425,50 @@ def stage_team_data(config: Mapping[str, Any], work: Path) -> Path:
             seed=int(config["seed"]),
             arena=arena,
             evaders=tuple(evaders) if len(evaders) > 1 else (),
+            tiers=tiers,
         )
         out = team_member_dir(work, n)
         if not is_dataset_dir(out):  # saved atomically: a manifest means a complete table
             collect_to_disk(cfg, out, overwrite=True, progress=bool(config.get("progress", False)))
     return work
+
+
+def _choose_expert(
+    config: Mapping[str, Any], opts: Mapping[str, Any], arena: Mapping[str, Any], work: Path
+) -> Path:
+    """π* by evaluation (``TeamData.expert="evaluated"``): the chosen policy set of the ``sac`` run, with
+    every candidate's selection games in ``work/expert.csv`` (kept, so a resumed stage does not fly them again)."""
+    import csv
+
+    from mmots.data.expert import select_expert
+    from mmots.marl.outputs import policy_candidates
+
+    table = work / "expert.csv"
+    if table.is_file():  # by candidate name: the stage cache may have moved since
+        with table.open(newline="") as f:
+            chosen = [r["candidate"] for r in csv.DictReader(f) if r["chosen"] == "True"]
+        found = dict(policy_candidates(_input(config, "sac")))
+        if chosen and chosen[0] in found:
+            return found[chosen[0]]
+    path, rows = select_expert(
+        _input(config, "sac"),
+        [int(n) for n in opts["n_pursuers"]],
+        episodes=int(opts["expert_episodes"]),
+        capture_distance_m=float(opts["capture_distance_m"]),
+        evader=str(opts["evaders"][0]),
+        start=opts["start"],
+        start_jitter_m=float(opts["start_jitter_m"]),
+        max_steps=int(opts["max_steps"]),
+        arena=arena,
+    )
+    work.mkdir(parents=True, exist_ok=True)
+    tmp = table.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(table)
+    return path
 
 
 def _train_team(config: Mapping[str, Any], work: Path, bc: bool) -> Path:
