@@ -12,7 +12,7 @@ capture) and ``levers.md`` (means over the seeds that finished, with the seeds n
 
     python benchmarks/stage2_levers.py run --lever flee-data --seeds 0 --cache runs/full/stages --out runs/levers
     python benchmarks/stage2_levers.py sweep --lever team-data --seeds 0 1 2 --cache runs/full/stages --out runs/levers
-    python benchmarks/stage2_levers.py table --out runs/levers --results results/stage2_levers
+    python benchmarks/stage2_levers.py table --out runs/levers --results results/stage2_levers --full-cells results/cells.csv
 
 Two runs that share a cache must not compute the same stage at the same time (no locks yet: issue 14).
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -59,7 +60,7 @@ def _only(policy: str, flee: bool = False) -> Callable[[Profile], Profile]:
 
 LEVERS: dict[str, Lever] = {
     "paper-literal": Lever(
-        "paper-literal: one MAIDT on stage 1's 2-vs-2 data", "dt", lambda p: _only("dt", True)(p)
+        "one MAIDT on stage 1's 2-vs-2 data (the paper read literally)", "dt", lambda p: _only("dt", True)(p)
     ),
     "team-data": Lever(
         "team data: one MAIDT per team size (avoid games, 100 per size)",
@@ -204,41 +205,78 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 FIELDS = ("success_rate", "uav_collision_rate", "mean_time_to_capture_s")
+COLUMNS = (
+    "lever",
+    "policy",
+    "evader",
+    "pipeline_seed",
+    "capture_distance_m",
+    "n_pursuers",
+    "episodes",
+    *FIELDS,
+)
+#: rows taken from the full run's ``cells.csv`` (its policies are levers too): lever -> (policy, command)
+FULL_RUN_ROWS = {
+    "paper-literal": ("dt", "mmots reproduce --profile full (cached from --profile paper-literal)"),
+    "team-data": ("dt-team", "mmots reproduce --profile full --out runs/full"),
+    "bc-team": ("bc-team", "mmots reproduce --profile full --out runs/full"),
+    "sac-experts": ("sac", "mmots reproduce --profile full --out runs/full"),
+}
+TITLES = {
+    **{k: v.title for k, v in LEVERS.items()},
+    "sac-experts": "the SAC experts (π*) the models learned from",
+}
 
 
-def cmd_table(args: argparse.Namespace) -> None:
-    rows: list[dict[str, Any]] = []
-    for name, lever in LEVERS.items():
-        cells = Path(args.out) / name / "cells.csv"
-        if not cells.is_file():
-            continue
-        meta = json.loads((Path(args.out) / name / "lever.json").read_text())
-        for r in csv.DictReader(cells.open()):
-            if r["policy"] != lever.policy:
+def _cell_rows(path: Path, lever: str, policy: str, command: str) -> list[dict[str, Any]]:
+    out = []
+    with path.open(newline="") as f:
+        for r in csv.DictReader(f):
+            if r["policy"] != policy or r["evader"] not in ("avoid", "flee"):
                 continue
-            rows.append(
+            out.append(
                 {
-                    "lever": name,
-                    "title": lever.title,
-                    "policy": lever.policy,
+                    "lever": lever,
+                    "policy": policy,
                     "evader": r["evader"],
                     "pipeline_seed": int(r["pipeline_seed"]),
                     "capture_distance_m": float(r["capture_distance_m"]),
                     "n_pursuers": int(r["n_pursuers"]),
                     "episodes": int(r["episodes"]),
                     **{k: float(r[k]) for k in FIELDS},
-                    "command": meta["command"],
+                    "command": command,
                 }
             )
+    return out
+
+
+def cmd_table(args: argparse.Namespace) -> None:
+    """``levers.csv`` (every row per seed and cell, with its command) and ``levers.md`` (means over seeds):
+    the full run's policies from ``--full-cells``, then every lever run found under ``--out``."""
+    rows: list[dict[str, Any]] = []
+    for name, (policy, command) in FULL_RUN_ROWS.items():
+        rows += _cell_rows(Path(args.full_cells), name, policy, command)
+    for name, lever in LEVERS.items():
+        cells = Path(args.out) / name / "cells.csv"
+        if name in FULL_RUN_ROWS or not cells.is_file():
+            continue
+        meta = json.loads((Path(args.out) / name / "lever.json").read_text())
+        # the command as a reader runs it: the script from the repo, the run folders under runs/
+        command = re.sub(r"\S*benchmarks/stage2_levers\.py", "benchmarks/stage2_levers.py", meta["command"])
+        command = command.replace(str(Path(args.out).resolve().parent) + "/", "runs/")
+        command = command if command.startswith("python ") else f"python {command}"
+        rows += _cell_rows(cells, name, lever.policy, command)
     res = Path(args.results)
     _write_csv(res / "levers.csv", rows)
     lines = [
-        "| lever | evader | seeds | "
+        "Success % (teammate collisions: % of episodes; time to capture: s), mean over the seeds named.",
+        "",
+        "| lever | policy | evader | seeds | "
         + " | ".join(f"{d:g} m / {n}" for n in (2, 3, 4) for d in (6, 7, 8))
         + " |",
-        "|---|---|---|" + "---|" * 9,
+        "|---|---|---|---|" + "---|" * 9,
     ]
-    for name in LEVERS:
+    for name in dict.fromkeys([r["lever"] for r in rows]):
         for evader in ("avoid", "flee"):
             mine = [r for r in rows if r["lever"] == name and r["evader"] == evader]
             if not mine:
@@ -254,8 +292,13 @@ def cmd_table(args: argparse.Namespace) -> None:
                     succ = 100 * np.mean([r["success_rate"] for r in c])
                     coll = 100 * np.mean([r["uav_collision_rate"] for r in c])
                     tcap = np.nanmean([r["mean_time_to_capture_s"] for r in c])
-                    cells.append(f"{succ:.1f} ({coll:.0f} %, {tcap:.0f} s)")
-            lines.append(f"| {name} | {evader} | {','.join(map(str, seeds))} | " + " | ".join(cells) + " |")
+                    cause = "—" if np.isnan(coll) else f"{coll:.0f} %"  # causes not recorded by that run
+                    cells.append(f"{succ:.1f} ({cause}, {tcap:.0f} s)")
+            lines.append(
+                f"| {name}: {TITLES[name]} | `{mine[0]['policy']}` | {evader} | {','.join(map(str, seeds))} | "
+                + " | ".join(cells)
+                + " |"
+            )
     (res / "levers.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -272,6 +315,7 @@ def main() -> None:
     p = sub.add_parser("table")
     p.add_argument("--out", required=True)
     p.add_argument("--results", default="results/stage2_levers")
+    p.add_argument("--full-cells", default="results/cells.csv", help="the full run's cells.csv")
     args = ap.parse_args()
     {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table}[args.cmd](args)
 

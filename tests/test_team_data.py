@@ -3,7 +3,9 @@ target-return sweep, and the paper-literal profile kept beside the new default."
 
 from __future__ import annotations
 
+import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -185,3 +187,48 @@ def test_default_profile_flies_the_team_models_beside_the_paper_literal_maidt():
         team["n_pursuers"] == [2, 3, 4] and team["capture_distance_m"] == 8.0 and team["evaders"] == ["avoid"]
     )
     assert stage_config(full, "team_bc10", 0)["options"] == {"top_fraction": 0.1}
+
+
+# ----------------------------------------------------------------------------------------- the levers table
+def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_benchmark):
+    levers = load_benchmark("stage2_levers")
+    head = "policy,evader,pipeline_seed,capture_distance_m,n_pursuers,episodes," + ",".join(levers.FIELDS)
+
+    def cells(path: Path, policy: str, seeds: list[int]) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rows = [head] + [
+            f"{p},{e},{s},{d},{n},100,0.5,0.25,20.0"
+            for p in (policy, "scripted")
+            for e in ("avoid", "flee", "static")
+            for s in seeds
+            for d in (6.0, 7.0, 8.0)
+            for n in (2, 3, 4)
+        ]
+        path.write_text("\n".join(rows) + "\n")
+
+    full = tmp_path / "full_cells.csv"
+    rows = [head]
+    for p in ("dt", "dt-team", "bc-team", "sac", "scripted"):
+        for s in (0, 1, 2):
+            for d in (6.0, 7.0, 8.0):
+                for n in (2, 3, 4):
+                    rows.append(f"{p},avoid,{s},{d},{n},100,0.5,0.25,20.0")
+    full.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "runs" / "levers"
+    cells(out / "flee-data" / "cells.csv", "dt-team", [0, 1])
+    cmd = "/somewhere/benchmarks/stage2_levers.py run --lever flee-data --seeds 0 1"
+    (out / "flee-data" / "lever.json").write_text(json.dumps({"lever": "flee-data", "command": cmd}))
+    res = tmp_path / "results"
+    ns = type("A", (), {"out": str(out), "results": str(res), "full_cells": str(full)})()
+    levers.cmd_table(ns)
+    with (res / "levers.csv").open() as f:
+        got = list(csv.DictReader(f))
+    assert (
+        len(got) == 4 * 27 + 2 * 2 * 9
+    )  # four full-run levers x 3 seeds x 9 cells; flee-data: 2 evaders x 2 seeds
+    flee = [r for r in got if r["lever"] == "flee-data"]
+    assert {r["evader"] for r in flee} == {"avoid", "flee"}  # the static rows are not levers
+    assert flee[0]["command"] == "python benchmarks/stage2_levers.py run --lever flee-data --seeds 0 1"
+    md = (res / "levers.md").read_text()
+    assert md.count("| flee-data:") == 2 and md.count("| sac-experts:") == 1
+    assert "50.0 (25 %, 20 s)" in md
