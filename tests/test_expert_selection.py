@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from mmots.data import expert as expert_mod
 from mmots.data.collect import collection_seed
+from mmots.eval import expert as expert_mod
 from mmots.eval.protocol import Protocol
 from mmots.marl import TrainSACConfig, train_sac
 from mmots.marl.callbacks import TopPoliciesCallback

@@ -169,7 +169,7 @@ class BestPolicyCallback(TeamCallback):
 class TopPoliciesCallback(TeamCallback):
     """Keep the policy sets after the ``k`` highest-return training episodes as ``directory/epNNNNNN/``
     (``NNNNNN``: the 0-based episode), models only, so that π* can be chosen by evaluation rather than by
-    training return alone (:func:`mmots.data.expert.select_expert`; ``TrainSACConfig.keep_top``).
+    training return alone (:func:`mmots.eval.expert.select_expert`; ``TrainSACConfig.keep_top``).
 
     A set is saved when its episode enters the top ``k`` (ties keep the earlier episode) and deleted when
     it drops out. The list is in the checkpoints' callback state; a resumed run replays the episodes after

@@ -83,7 +83,7 @@ class TeamData:
     expert: Literal["best", "evaluated"] = "best"
     """the π* that flies the games: ``best`` (stage 1's best training episode, the paper's) or
     ``evaluated`` (the candidate policy set with the highest success in ``expert_episodes`` selection games
-    per team size, :func:`mmots.data.expert.select_expert`; a lever row)"""
+    per team size, :func:`mmots.eval.expert.select_expert`; a lever row)"""
     expert_episodes: PositiveInt = 20
     """selection games per team size and candidate when ``expert="evaluated"``"""
 
@@ -440,7 +440,7 @@ def _choose_expert(
     every candidate's selection games in ``work/expert.csv`` (kept, so a resumed stage does not fly them again)."""
     import csv
 
-    from mmots.data.expert import select_expert
+    from mmots.eval.expert import select_expert
     from mmots.marl.outputs import policy_candidates
 
     table = work / "expert.csv"
