@@ -254,6 +254,8 @@ EVADER_BEHAVIOURS.register("static", "mmots.envs.behaviours:StaticBehaviour")
 OBSTACLE_LAYOUTS.register("default", "mmots.envs.layouts:default_layout")
 OBSTACLE_LAYOUTS.register("random", "mmots.envs.layouts:random_layout")
 OBSTACLE_LAYOUTS.register("empty", "mmots.envs.layouts:empty_layout")
+OBSTACLE_LAYOUTS.register("cluttered", "mmots.envs.layouts_clutter:cluttered_layout")
+OBSTACLE_LAYOUTS.register("cluttered_random", "mmots.envs.layouts_clutter:cluttered_random_layout")
 
 PIPELINE_STAGES.register(
     "sac", PipelineStage("mmots.pipeline.run:stage_sac", options=methodcaller("options", "sac"), arena=True)

@@ -159,18 +159,24 @@ def random_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str,
             continue
         if any(math.hypot(x - px, y - py) < size + pr + gap for px, py, pr in placed):
             continue
-        if rng.uniform() < 0.5:
-            out.append({"type": "circle", "center": [x, y], "radius": size})
-        else:
-            a = float(rng.uniform(0, math.pi))
-            half_w, half_h = size * 0.7071, size * float(rng.uniform(0.35, 0.7071))
-            c, s = math.cos(a), math.sin(a)
-            corners = [(-half_w, -half_h), (half_w, -half_h), (half_w, half_h), (-half_w, half_h)]
-            out.append(
-                {"type": "polygon", "vertices": [[x + c * u - s * v, y + s * u + c * v] for u, v in corners]}
-            )
+        out.append(random_shape(rng, x, y, size))
         placed.append((x, y, size))
     return tuple(_normalise(o, i) for i, o in enumerate(out))
+
+
+def random_shape(rng: np.random.Generator, x: float, y: float, size: float) -> dict[str, Any]:
+    """A circle of radius ``size`` or a rectangle inside that circle, rotated at random, centred on ``(x, y)``.
+
+    Half and half (one draw from ``rng``); a rectangle draws its angle and its aspect next. ``size`` (m) is
+    the radius of the obstacle's bounding circle, which the random layouts keep apart.
+    """
+    if rng.uniform() < 0.5:
+        return {"type": "circle", "center": [x, y], "radius": size}
+    a = float(rng.uniform(0, math.pi))
+    half_w, half_h = size * 0.7071, size * float(rng.uniform(0.35, 0.7071))
+    c, s = math.cos(a), math.sin(a)
+    corners = [(-half_w, -half_h), (half_w, -half_h), (half_w, half_h), (-half_w, half_h)]
+    return {"type": "polygon", "vertices": [[x + c * u - s * v, y + s * u + c * v] for u, v in corners]}
 
 
 def default_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
