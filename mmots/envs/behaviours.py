@@ -21,8 +21,13 @@ to target ``obs[27]``), and the evaders also the ``info`` dicts the environment 
 ``scripted``
     the scripted pursuer (a Table 2 baseline): turns toward the bearing of its target and away from lidar
     returns within 25 m (ignoring the returns of the target itself), full throttle when the way ahead is
-    clear, braking when an obstacle is close ahead. It uses the observation only; its yaw rate is estimated
-    from the change of heading between calls (one stateful estimate per slot).
+    clear, braking when an obstacle is close ahead. When the way to the target is blocked (a beam next to
+    its bearing sees something short of the target within ``look_ahead`` = 40 m) it aims instead at the
+    open gap nearest the bearing (three neighbouring beams that see nothing that close: at 25 m, more
+    than 13 m wide), keeping to the side it chose (left or right of the obstacle) until the way is clear
+    again, so that a wall across the way is flown around rather than pushed against (repulsion alone
+    stops in front of it). Where the way is clear it flies exactly as before. It uses the observation only;
+    its yaw rate is estimated from the change of heading between calls (one stateful estimate per slot).
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ from mmots.registry import EVADER_BEHAVIOURS
 
 _COS, _SIN = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
 _FRONT = np.cos(BEAM_ANGLES) > np.cos(np.deg2rad(50.0))  # beams within +-45 deg of straight ahead
+_STEP = 2.0 * np.pi / len(BEAM_ANGLES)  # angle between neighbouring beams (rad)
 
 
 def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -188,13 +194,55 @@ class FleeBehaviour(_Steering):
 
 
 class ScriptedPursuer(_Steering):
-    """Pursuit of the observed bearing with lidar avoidance; observation only (see the module docstring)."""
+    """Pursuit of the observed bearing with lidar avoidance and detours; observation only (module docstring)."""
 
     name = "scripted"
 
-    def __init__(self, avoid_radius: float = 25.0, brake_distance: float = 14.0, **kw: Any):
+    def __init__(
+        self,
+        avoid_radius: float = 25.0,
+        brake_distance: float = 14.0,
+        look_ahead: float = 40.0,
+        side_penalty: float = 0.6,
+        **kw: Any,
+    ):
         super().__init__(**kw)
         self.avoid_radius, self.brake_distance = avoid_radius, brake_distance
+        self.look_ahead, self.side_penalty = look_ahead, side_penalty
+        self._side: np.ndarray | None = None
+
+    def reset(self, agent_ids, rng=None):
+        super().reset(agent_ids, rng)
+        self._side = None
+
+    def _detour(self, seen: np.ndarray, dist: np.ndarray, bearing: np.ndarray) -> np.ndarray:
+        """Body-frame direction (rad) to fly: the bearing, or the nearest open gap when the way is blocked.
+
+        ``seen [n, 24]``: lidar with the target's own returns removed; ``dist``, ``bearing`` ``[n]``.
+        """
+        n = len(seen)
+        if self._side is None or len(self._side) != n:
+            self._side = np.zeros(n)
+        reach = np.minimum(dist - 2.0, self.look_ahead)[:, None]
+        k0 = np.floor((bearing % (2.0 * np.pi)) / _STEP).astype(np.intp) % len(BEAM_ANGLES)
+        k1 = (k0 + 1) % len(BEAM_ANGLES)
+        rows = np.arange(n)
+        blocked = np.minimum(seen[rows, k0], seen[rows, k1]) < reach[:, 0]
+        out = bearing.copy()
+        if not blocked.any():
+            self._side[:] = 0.0
+            return out
+        free = seen >= reach
+        wide = free & np.roll(free, 1, axis=1) & np.roll(free, -1, axis=1)
+        rel = _wrap(BEAM_ANGLES[None, :] - bearing[:, None])  # beam angle from the bearing (rad)
+        side = np.sign(rel)
+        cost = np.abs(rel) + self.side_penalty * ((self._side[:, None] != 0) & (side != self._side[:, None]))
+        cost = np.where(wide, cost, np.inf)
+        best = cost.argmin(axis=1)
+        some = blocked & np.isfinite(cost[rows, best])
+        out[some] = bearing[some] + rel[rows, best][some]
+        self._side = np.where(some, side[rows, best], np.where(blocked, self._side, 0.0))
+        return out
 
     def act(self, obs, infos=None):
         obs64 = obs.astype(np.float64)
@@ -205,9 +253,10 @@ class ScriptedPursuer(_Steering):
             np.abs(lidar - dist) < 2.0
         )
         rx, ry = self._repulsion(lidar, self.avoid_radius, ignore=own)
+        heading = self._detour(np.where(own, np.inf, lidar), dist[:, 0], bearing[:, 0])
         gain = 2.5
-        gx = np.cos(bearing[:, 0]) + gain * rx
-        gy = np.sin(bearing[:, 0]) + gain * ry
+        gx = np.cos(heading) + gain * rx
+        gy = np.sin(heading) + gain * ry
         turn = np.arctan2(gy, gx)
         front = np.where(own | ~_FRONT[None, :], np.inf, lidar).min(axis=1)
         throttle = np.where((front < self.brake_distance) | (np.abs(turn) > 1.2), -0.6, 1.0)
