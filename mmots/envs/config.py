@@ -73,10 +73,12 @@ class ArenaConfig:
     site_height: PositiveFloat = 430.0
     """site extent along y (m); y in [-site_height/2, site_height/2]"""
     obstacles: Any = "default"
-    """a layout name (``"default"``, ``"random"``, ``"empty"``) or a list of obstacle dicts
+    """a layout name (``"default"``, ``"random"``, ``"empty"``, ``"cluttered"``, ``"cluttered_random"``) or a
+    list of obstacle dicts
     ``{"type": "circle", "center": [x, y], "radius": r}`` / ``{"type": "polygon", "vertices": [[x, y], ...]}``"""
     n_random_obstacles: NonNegativeInt = 14
-    """number of obstacles in a ``"random"`` layout (drawn from the reset seed)"""
+    """number of obstacles in a ``"random"`` layout (drawn from the reset seed), and of the obstacles a
+    ``"cluttered_random"`` layout adds to its corridor blockers"""
     evader: str | Callable[..., Any] | None = None
     """evader behaviour: ``"static"``, ``"avoid"``, ``"flee"``, a Policy or a callable; ``None`` means
     ``"static"`` in train mode and ``"avoid"`` in game mode"""
@@ -88,6 +90,10 @@ class ArenaConfig:
     """uniform jitter (m) added to each ``"fig6"`` start coordinate, drawn from the reset seed"""
     respawn_distance: Annotated[tuple[PositiveFloat, PositiveFloat], Lax] = (20.0, 60.0)
     """train mode: a captured evader respawns this far (m) from its pursuer, (min, max)"""
+    hidden_target_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    """train mode, paired targets: the probability that an evader's random start or respawn point is drawn
+    behind an obstacle as its pursuer sees it (the straight line between them crosses an obstacle; where
+    no such point is found within ``respawn_distance``, any clear point); 0 draws nothing extra"""
     paired_targets: bool | None = None
     """pursuer i chases evader i (``None``: in train mode when there are as many evaders as pursuers)"""
     uav_radius: PositiveFloat = 0.5

@@ -46,7 +46,8 @@ to centroid. A pursuer that collides on the same step cannot capture.
 
 **Modes.**
 ``"train"`` (stage 1, the paper's 2 v 2): evaders are ``static`` by default; on capture the evader respawns at a
-random clear point 20-60 m from its pursuer and the episode goes on; any collision ends the episode for every
+random clear point 20-60 m from its pursuer (with ``hidden_target_fraction``, that often a point behind an
+obstacle as the pursuer sees it) and the episode goes on; any collision ends the episode for every
 agent (all ``terminations`` True).
 ``"game"`` (stage 2 and evaluation): n pursuers against one evader (``avoid`` by default); the first capture
 terminates every agent (success); a crashed pursuer is terminated and leaves the game while the others go on;
@@ -78,7 +79,9 @@ exactly instead of from the 15-degree beams; pursuer-evader proximity is a captu
 
 **Version history.** v0: first release; the ``collided_with`` info key was added later without changing the
 dynamics, rewards or observations; the ``start="fig6"`` jitter was later drawn as the evaluation protocol draws
-it (a seeded ``fig6`` reset now starts elsewhere than before; explicit starts and ``start="random"`` unchanged).
+it (a seeded ``fig6`` reset now starts elsewhere than before; explicit starts and ``start="random"`` unchanged);
+the ``cluttered`` and ``cluttered_random`` layouts and ``hidden_target_fraction`` (default 0: nothing changes)
+were added later.
 """
 
 from __future__ import annotations
@@ -99,6 +102,7 @@ from mmots.envs.arena import World
 from mmots.envs.behaviours import make_behaviour
 from mmots.envs.config import ArenaConfig, make_config
 from mmots.envs.layouts import resolve_obstacles, validate_obstacles
+from mmots.envs.layouts_clutter import line_of_sight_blocked
 from mmots.envs.starts import fig6_starts
 from mmots.policy import Policy, as_policy
 
@@ -270,11 +274,20 @@ class PursuitEvasionEnv(ParallelEnv):
                 )
 
     def _random_point(
-        self, near: np.ndarray | None, lo: float, hi: float, avoid: list[np.ndarray], sep: float
+        self,
+        near: np.ndarray | None,
+        lo: float,
+        hi: float,
+        avoid: list[np.ndarray],
+        sep: float,
+        hidden: bool = False,
     ) -> np.ndarray:
+        """A clear point (``near is None``: anywhere; else ``lo..hi`` m from ``near``, and with ``hidden``
+        behind an obstacle as seen from ``near`` when one of the first 2000 draws is: else any clear one)."""
         cfg, world, rng = self.config, self.world, self.np_random
         assert world is not None
         margin = cfg.safe_distance + 4.0
+        fallback = None
         for _ in range(2000):
             if near is None:
                 p = np.array(
@@ -290,8 +303,18 @@ class PursuitEvasionEnv(ParallelEnv):
                 continue
             if any(np.linalg.norm(p - q) < sep for q in avoid):
                 continue
+            if hidden and near is not None and not line_of_sight_blocked(world.scene, near, p)[0]:
+                fallback = p if fallback is None else fallback
+                continue
             return p
+        if fallback is not None:
+            return fallback
         raise ValueError("start: could not find a clear start point; the layout is too crowded for the site")
+
+    def _hide_target(self) -> bool:
+        """Whether this (re)spawn hides the evader behind an obstacle (``hidden_target_fraction``)."""
+        frac = self.config.hidden_target_fraction
+        return frac > 0.0 and bool(self.np_random.uniform() < frac)  # no draw at 0: streams unchanged
 
     def _random_starts(self) -> list[tuple[float, float, float]]:
         cfg, rng = self.config, self.np_random
@@ -302,7 +325,9 @@ class PursuitEvasionEnv(ParallelEnv):
         for j in range(self.n_e):
             if cfg.mode == "train" and cfg.paired:
                 lo, hi = cfg.respawn_distance
-                p = self._random_point(pts[j], lo, hi, pts, max(sep, cfg.capture_distance + 2.0))
+                p = self._random_point(
+                    pts[j], lo, hi, pts, max(sep, cfg.capture_distance + 2.0), self._hide_target()
+                )
             else:
                 p = self._random_point(None, 0, 0, pts, max(sep, 40.0))
             pts.append(p)
@@ -468,7 +493,7 @@ class PursuitEvasionEnv(ParallelEnv):
         others = [world.pos[i] for i in np.nonzero(world.alive)[0] if i != e]
         lo, hi = cfg.respawn_distance
         sep = max(2.0 * cfg.safe_distance + 2.0 * cfg.uav_radius, cfg.capture_distance + 2.0)
-        p = self._random_point(world.pos[pursuer].copy(), lo, hi, others, sep)
+        p = self._random_point(world.pos[pursuer].copy(), lo, hi, others, sep, self._hide_target())
         world.place(e, p[0], p[1], float(self.np_random.uniform(-np.pi, np.pi)))
         self._prev_pos[e] = world.pos[e]  # no shaping across a respawn: the distance is measured afresh
 
