@@ -1,0 +1,224 @@
+"""Pursuit through clutter (issue 18): the cluttered layouts, hidden targets, the scripted pursuer's detours,
+randomised-layout training, and the seeds of the cluttered evaluation."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from mmots.envs import ArenaConfig, pursuit_evasion_v0
+from mmots.envs.behaviours import ScriptedPursuer
+from mmots.envs.layouts import load_layout
+from mmots.envs.layouts_clutter import (
+    CLUTTER_STAGE1_ARENA,
+    check_layout,
+    cluttered_random_layout,
+    fig6_points,
+    line_of_sight_blocked,
+    narrowest_gap_m,
+)
+from mmots.eval.protocol import Protocol
+from mmots.registry import OBSTACLE_LAYOUTS
+from mmots.rollout import run_episodes
+
+
+def test_cluttered_layout_validates_and_blocks_every_fig6_line():
+    obs = check_layout(load_layout("cluttered"), ArenaConfig(), blocked=True)
+    assert OBSTACLE_LAYOUTS.get("cluttered")(ArenaConfig(), np.random.default_rng(0)) == obs
+    assert narrowest_gap_m(obs) >= 2 * ArenaConfig().safe_distance + 10.0
+    pts = fig6_points()
+    assert line_of_sight_blocked(obs, pts[:-1], pts[-1]).all()
+
+
+def test_default_layout_leaves_the_fig6_lines_open():
+    # what the cluttered rows add: the Table 2 layout hides nothing between the starts and the evader
+    with pytest.raises(ValueError, match="crosses no obstacle"):
+        check_layout(load_layout("default"), ArenaConfig(), blocked=True)
+
+
+def test_check_layout_refuses_an_obstacle_at_a_start():
+    pillar = {"type": "circle", "center": [250.0, 95.0], "radius": 5.0}
+    with pytest.raises(ValueError, match=r"Fig. 6 start \[250.0, 80.0\]"):
+        check_layout([*load_layout("cluttered"), pillar], ArenaConfig())
+
+
+def test_line_of_sight_blocked_by_a_pillar_only():
+    pillar = [{"type": "circle", "center": [0.0, 0.0], "radius": 5.0}]
+    a = np.array([[-20.0, 0.0], [-20.0, 10.0]])
+    b = np.array([[20.0, 0.0], [20.0, 10.0]])
+    assert line_of_sight_blocked(pillar, a, b).tolist() == [True, False]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_cluttered_layouts_keep_every_fig6_start_clear(seed):
+    cfg = ArenaConfig()
+    obs = check_layout(cluttered_random_layout(cfg, np.random.default_rng(seed)), cfg)
+    assert len(obs) == 2 + cfg.n_random_obstacles
+    # the Fig. 6 protocol's episodes start there: reset validates every start's clearance
+    p = Protocol(episodes=3, seed=seed, arena={"obstacles": "cluttered_random"})
+    env = pursuit_evasion_v0.parallel_env(p.arena_config(8.0, 4))
+    for spec in p.episode_specs(4):
+        env.reset(seed=spec.seed, options=spec.options)
+
+
+def test_random_cluttered_layouts_do_not_keep_the_corridor_clear():
+    pts = fig6_points()
+    hidden = [
+        line_of_sight_blocked(
+            cluttered_random_layout(ArenaConfig(), np.random.default_rng(s)), pts[:-1], pts[-1]
+        )
+        for s in range(20)
+    ]
+    assert all(h.any() for h in hidden)  # two obstacles on the straight lines, every time
+
+
+def test_random_cluttered_layout_is_seeded_and_new_every_episode():
+    env = pursuit_evasion_v0.parallel_env(obstacles="cluttered_random")
+    env.reset(seed=3)
+    first = env.obstacles
+    env.reset(seed=4)
+    assert env.obstacles != first
+    env.reset(seed=3)
+    assert env.obstacles == first
+
+
+def test_random_cluttered_layout_says_when_it_cannot_be_placed():
+    with pytest.raises(ValueError, match="n_random_obstacles: cluttered_random could place only"):
+        cluttered_random_layout(ArenaConfig(n_random_obstacles=200), np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_starts_and_respawns_are_never_blocked(seed):
+    # train mode in the stage-1 clutter arena: every start and respawn point is clear of every surface
+    cfg = ArenaConfig(**{**CLUTTER_STAGE1_ARENA, "mode": "train", "n_pursuers": 2, "n_evaders": 2})
+    env = pursuit_evasion_v0.parallel_env(cfg.replace(evader="static", max_steps=400))
+    obs, infos = env.reset(seed=seed)
+    assert min(i["clearance"] for i in infos.values()) >= cfg.safe_distance + 4.0 - 1e-9
+    pilot = ScriptedPursuer()
+    pilot.reset(["pursuer_0", "pursuer_1"], env.np_random)
+    respawned = 0
+    while env.agents:
+        acts = pilot.act(np.stack([obs["pursuer_0"], obs["pursuer_1"]]))
+        obs, _, _, _, infos = env.step({"pursuer_0": acts[0], "pursuer_1": acts[1]})
+        for e in ("evader_0", "evader_1"):
+            if infos.get(e, {}).get("captured"):
+                respawned += 1
+                assert infos[e]["clearance"] >= cfg.safe_distance + 4.0 - 1e-9
+    assert respawned > 0
+
+
+def test_hidden_target_fraction_puts_targets_behind_obstacles():
+    def hidden_share(frac: float) -> float:
+        env = pursuit_evasion_v0.parallel_env(
+            **{**CLUTTER_STAGE1_ARENA, "hidden_target_fraction": frac},
+            mode="train",
+            n_pursuers=2,
+            n_evaders=2,
+            evader="static",
+        )
+        hits = []
+        for s in range(40):
+            env.reset(seed=s)
+            pos = env.world.pos
+            hits += line_of_sight_blocked(env.world.scene, pos[:2], pos[2:4]).tolist()
+        return float(np.mean(hits))
+
+    assert hidden_share(1.0) > 0.3 > 0.1 > hidden_share(0.0)
+
+
+def test_hidden_target_fraction_zero_leaves_the_episode_streams_unchanged():
+    a = pursuit_evasion_v0.parallel_env(mode="train", n_pursuers=2, n_evaders=2, obstacles="random")
+    b = pursuit_evasion_v0.parallel_env(
+        mode="train", n_pursuers=2, n_evaders=2, obstacles="random", hidden_target_fraction=0.0
+    )
+    a.reset(seed=11)
+    b.reset(seed=11)
+    assert np.array_equal(a.world.pos, b.world.pos) and a.np_random.uniform() == b.np_random.uniform()
+
+
+def test_hidden_target_fraction_is_validated():
+    with pytest.raises(ValueError, match="hidden_target_fraction"):
+        ArenaConfig(hidden_target_fraction=1.5)
+
+
+# ------------------------------------------------------------------------------------------ scripted pursuer
+def _fly_scripted(obstacles, evader_xy, max_steps=400):
+    cfg = dict(
+        mode="game", n_pursuers=1, n_evaders=1, evader="static", obstacles=obstacles, max_steps=max_steps
+    )
+    start = {"pursuer_0": (0.0, -60.0, math.pi / 2), "evader_0": (*evader_xy, 0.0)}
+    return run_episodes(cfg, ScriptedPursuer(), [0], options={"start": start}, record=False)[0]
+
+
+@pytest.mark.parametrize(
+    "obstacle",
+    [
+        {"type": "circle", "center": [0.0, 0.0], "radius": 15.0},
+        {"type": "circle", "center": [0.0, 0.0], "radius": 25.0},
+        {"type": "polygon", "vertices": [[-40.0, -4.0], [40.0, -4.0], [40.0, 4.0], [-40.0, 4.0]]},
+    ],
+    ids=["pillar", "wide-pillar", "wall"],
+)
+def test_scripted_pursuer_flies_around_an_obstacle_between_it_and_its_target(obstacle):
+    rec = _fly_scripted([obstacle], (0.0, 60.0))
+    assert rec.outcome == "captured" and not rec.collided["pursuer_0"]
+    # it went around: its path left the straight line by more than the obstacle's half width
+    assert np.abs(rec.positions["pursuer_0"][:, 0]).max() > 15.0
+
+
+def test_scripted_pursuer_flies_straight_where_the_way_is_clear():
+    rec = _fly_scripted([], (0.0, 60.0))
+    assert rec.outcome == "captured"
+    assert np.abs(rec.positions["pursuer_0"][:, 0]).max() < 1e-6
+
+
+# ------------------------------------------------------------------------------------------ training
+def test_randomised_layout_training_is_seeded_and_reproducible(tmp_path):
+    from mmots.marl import TrainSACConfig
+    from mmots.marl.train import train_sac
+
+    tiny = {
+        "learning_starts": 20,
+        "batch_size": 16,
+        "buffer_size": 2000,
+        "policy_kwargs": {"net_arch": [16, 16]},
+    }
+    cfg = TrainSACConfig(
+        arena={**CLUTTER_STAGE1_ARENA, "max_steps": 30},
+        sac=tiny,
+        timesteps=90,
+        checkpoint_every=100,
+        progress_bar=False,
+    )
+
+    def episodes(out):
+        train_sac(cfg, out)
+        with (out / "episodes.csv").open(newline="") as f:
+            return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
+
+    a, b = episodes(tmp_path / "a"), episodes(tmp_path / "b")
+    assert a == b and len(a) >= 3
+    env = pursuit_evasion_v0.parallel_env(cfg.arena_config())
+    layouts = []
+    for row in a:  # the seed in episodes.csv replays the episode's own layout
+        env.reset(seed=int(row["seed"]))
+        layouts.append(env.obstacles)
+        env.reset(seed=int(row["seed"]))
+        assert env.obstacles == layouts[-1]
+    assert len({str(x) for x in layouts}) == len(layouts)  # a new layout every episode
+
+
+# ------------------------------------------------------------------------------------------ seeds
+def test_cluttered_evaluation_seeds_are_disjoint_from_everything_else(load_benchmark):
+    bench = load_benchmark("clutter_table")
+    from pathlib import Path
+
+    used = bench.used_episode_seeds(Path(__file__).parents[1] / "results")
+    assert len(used) > 300  # the committed training, collection and protocol episodes were read
+    protocols = [bench.clutter_protocol(lay, s) for lay in bench.LAYOUTS for s in (0, 1, 2)]
+    bench.check_disjoint(protocols, used)
+    with pytest.raises(AssertionError, match="used by another table"):
+        bench.check_disjoint([Protocol(seed=1)], used)
