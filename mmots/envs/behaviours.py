@@ -22,7 +22,8 @@ to target ``obs[27]``), and the evaders also the ``info`` dicts the environment 
     the scripted pursuer (a Table 2 baseline): turns toward the bearing of its target and away from lidar
     returns within 25 m (ignoring the returns of the target itself), full throttle when the way ahead is
     clear, braking when an obstacle is close ahead. When the way to the target is blocked (a beam next to
-    its bearing sees something short of the target within ``look_ahead`` = 40 m) it aims instead at the
+    its bearing sees something short of the target within ``look_ahead`` = 40 m, and so does a neighbour of
+    that beam: a lone return, such as a teammate's body, is left to the repulsion) it aims instead at the
     open gap nearest the bearing (three neighbouring beams that see nothing that close: at 25 m, more
     than 13 m wide), keeping to the side it chose (left or right of the obstacle) until the way is clear
     again, so that a wall across the way is flown around rather than pushed against (repulsion alone
@@ -227,12 +228,14 @@ class ScriptedPursuer(_Steering):
         k0 = np.floor((bearing % (2.0 * np.pi)) / _STEP).astype(np.intp) % len(BEAM_ANGLES)
         k1 = (k0 + 1) % len(BEAM_ANGLES)
         rows = np.arange(n)
-        blocked = np.minimum(seen[rows, k0], seen[rows, k1]) < reach[:, 0]
+        free = seen >= reach
+        # something at least two beams wide: a lone short beam (a UAV body, a thin post) is left to repulsion
+        wall = ~free & (~np.roll(free, 1, axis=1) | ~np.roll(free, -1, axis=1))
+        blocked = wall[rows, k0] | wall[rows, k1]
         out = bearing.copy()
         if not blocked.any():
             self._side[:] = 0.0
             return out
-        free = seen >= reach
         wide = free & np.roll(free, 1, axis=1) & np.roll(free, -1, axis=1)
         rel = _wrap(BEAM_ANGLES[None, :] - bearing[:, None])  # beam angle from the bearing (rad)
         side = np.sign(rel)
