@@ -29,12 +29,13 @@ from pathlib import Path
 from typing import Any
 
 from mmots._fs import atomic_write_text
+from mmots.envs.layouts_clutter import CLUTTER_PROTOCOL_SEED
 from mmots.eval.grid import Grid, GridResult, evaluate_grid
 from mmots.eval.metrics import cell_metrics, mean_std
 from mmots.eval.protocol import Protocol
 
-#: protocol seed of pipeline seed s on the cluttered rows: CLUTTER_SEED + s
-CLUTTER_SEED = 1800
+#: protocol seed of pipeline seed s on the cluttered rows: CLUTTER_SEED + s (as ``reproduce``'s extra_layouts)
+CLUTTER_SEED = CLUTTER_PROTOCOL_SEED
 #: the rows: layout names of mmots.registry.OBSTACLE_LAYOUTS
 LAYOUTS = ("cluttered", "cluttered_random")
 #: protocol seeds other tables and model selection use (Table 2 and its extra rows: the pipeline seeds 0-2;

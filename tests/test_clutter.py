@@ -222,3 +222,58 @@ def test_cluttered_evaluation_seeds_are_disjoint_from_everything_else(load_bench
     bench.check_disjoint(protocols, used)
     with pytest.raises(AssertionError, match="used by another table"):
         bench.check_disjoint([Protocol(seed=1)], used)
+
+
+# ------------------------------------------------------------------------------------------ pipeline rows
+def test_reproduce_flies_the_extra_layouts_as_their_own_rows(tmp_path):
+    import json
+
+    from mmots.pipeline.run import Profile, reproduce
+
+    prof = Profile(
+        name="test",
+        seeds=(0,),
+        policies=("scripted",),
+        capture_distances_m=(8.0,),
+        n_pursuers=(2,),
+        episodes=2,
+        eval_max_steps=30,
+        extra_evaders=(),
+        extra_policies=("scripted",),
+        extra_layouts=("cluttered",),
+        extra_episodes=2,
+        workers=1,
+    )
+    res = reproduce(prof, tmp_path / "out", progress=False, log=None)
+    with (tmp_path / "out" / "layouts.csv").open(newline="") as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["layout"] == "cluttered" and row["policy"] == "scripted" and row["episodes"] == "2"
+    assert all("layout" not in r for r in res.rows)  # Table 2 keeps only the default layout's rows
+    grids = [
+        json.loads((p / "cells.json").read_text())["grid"]["protocol"]
+        for p in (tmp_path / "out" / "stages").glob("eval-*")
+    ]
+    assert sorted((g["seed"], g["arena"].get("obstacles")) for g in grids) == [(0, None), (1800, "cluttered")]
+
+
+def test_profile_refuses_an_unknown_extra_layout():
+    from mmots.pipeline.run import Profile
+
+    with pytest.raises(ValueError, match="extra_layouts: unknown layout 'clutered'"):
+        Profile(name="x", extra_layouts=("clutered",))
+
+
+def test_dataset_records_each_episodes_layout(tmp_path):
+    import json
+
+    from mmots.data.collect import CollectConfig, collect_to_disk
+
+    arena = {**CLUTTER_STAGE1_ARENA, "max_steps": 20}
+    cfg = CollectConfig(tiers=("expert=scripted",), episodes=3, arena=arena, batch_episodes=3)
+    collect_to_disk(cfg, tmp_path / "ds", progress=False)
+    recipe = json.loads((tmp_path / "ds" / "manifest.json").read_text())["config"]
+    env = pursuit_evasion_v0.parallel_env(**{**CLUTTER_STAGE1_ARENA, "mode": "train", "n_evaders": 2})
+    for k, seed in enumerate(recipe["episode_seeds"]):
+        env.reset(seed=seed)
+        assert recipe["layouts"][recipe["episode_layouts"][k]] == [dict(o) for o in env.obstacles]
+    assert len(recipe["layouts"]) == 3  # a new layout every episode

@@ -52,6 +52,9 @@ OBSTACLE_SIZE_M = (6.0, 20.0)
 #: obstacles keep this far (m) from the site's walls
 WALL_MARGIN_M = 20.0
 _TRIES_PER_OBSTACLE = 200
+#: protocol seed of the cluttered evaluation rows of pipeline seed s: ``CLUTTER_PROTOCOL_SEED + s`` (no other
+#: table, model selection or development run uses 1800..1899; ``benchmarks/clutter_table.py`` asserts it)
+CLUTTER_PROTOCOL_SEED = 1800
 
 #: the stage-1 switch for training on randomised layouts (``ArenaConfig`` fields over ``STAGE1_ARENA``):
 #: a new ``cluttered_random`` layout of 2 + 30 obstacles every episode, and half of the evaders' starts and
@@ -243,6 +246,7 @@ def check_layout(
 
 
 __all__ = [
+    "CLUTTER_PROTOCOL_SEED",
     "CLUTTER_STAGE1_ARENA",
     "CORRIDOR_BLOCKERS",
     "FIG6_CLEARANCE_M",

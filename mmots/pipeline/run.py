@@ -46,12 +46,13 @@ from mmots._util import library_versions, one_thread_per_worker, set_torch_threa
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
 from mmots.envs.config import ArenaOverrides
+from mmots.envs.layouts_clutter import CLUTTER_PROTOCOL_SEED
 from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid, grid_label
 from mmots.eval.protocol import Protocol
 from mmots.eval.tables import policy_label, write_table2
 from mmots.marl.config import TrainSACConfig
 from mmots.pipeline.stages import StageFn, StageRun, load_stage, run_stage
-from mmots.registry import EVADER_BEHAVIOURS, PIPELINE_POLICIES, PIPELINE_STAGES
+from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS, PIPELINE_POLICIES, PIPELINE_STAGES
 
 #: the policies of the paper's Table 2 (the default of :attr:`Profile.policies`)
 POLICIES = ("dt", "bc", "sac", "scripted")
@@ -104,6 +105,9 @@ class Profile:
     """the policies evaluated against the extra evaders"""
     extra_episodes: PositiveInt = 100
     """evaluation episodes per cell and seed of the extra rows"""
+    extra_layouts: Annotated[tuple[str, ...], Lax] = ()
+    """obstacle layouts (e.g. ``cluttered``, ``cluttered_random``) flown by ``extra_policies`` against the ``avoid``
+    evader on protocol seed ``CLUTTER_PROTOCOL_SEED + seed``; their rows go to ``layouts.csv``, not Table 2"""
     workers: PositiveInt = 2
     """worker processes: the seeds of a training phase, the cells of an evaluation grid"""
     torch_threads: PositiveInt = 1
@@ -123,6 +127,11 @@ class Profile:
             if evader not in EVADER_BEHAVIOURS or evader == "avoid":
                 others = [e for e in EVADER_BEHAVIOURS.names() if e != "avoid"]
                 raise ValueError(f"extra_evaders: expected some of {', '.join(others)}, got {evader!r}")
+        for layout in self.extra_layouts:
+            if layout not in OBSTACLE_LAYOUTS:
+                raise ValueError(
+                    f"extra_layouts: unknown layout {layout!r}; known: {OBSTACLE_LAYOUTS.names()}"
+                )
         self.protocol(0)  # validates the evaluation fields
 
     def options(self, stage: str) -> dict[str, Any]:
@@ -130,20 +139,23 @@ class Profile:
         defaults (``{"max_steps": 500}``; ``{}`` for a preset that changes nothing)."""
         return overrides(getattr(self, stage))
 
-    def protocol(self, seed: int, evader: str = "avoid") -> Protocol:
-        """The evaluation protocol of pipeline seed ``seed``."""
+    def protocol(self, seed: int, evader: str = "avoid", layout: str | None = None) -> Protocol:
+        """The evaluation protocol of pipeline seed ``seed`` (on an extra ``layout``: its own seeds)."""
+        arena = {k: v for k, v in self.arena.items() if k not in ("max_steps",)}
+        if layout is not None:
+            arena, seed = {**arena, "obstacles": layout}, CLUTTER_PROTOCOL_SEED + seed
         return Protocol(
-            episodes=self.episodes if evader == "avoid" else self.extra_episodes,
+            episodes=self.episodes if evader == "avoid" and layout is None else self.extra_episodes,
             seed=seed,
             start=self.start,
             start_jitter_m=self.start_jitter_m,
             evader=evader,
             max_steps=self.eval_max_steps,
-            arena={k: v for k, v in self.arena.items() if k not in ("max_steps",)},
+            arena=arena,
         )
 
-    def grid(self, seed: int, evader: str = "avoid") -> Grid:
-        return Grid(self.capture_distances_m, self.n_pursuers, self.protocol(seed, evader))
+    def grid(self, seed: int, evader: str = "avoid", layout: str | None = None) -> Grid:
+        return Grid(self.capture_distances_m, self.n_pursuers, self.protocol(seed, evader, layout))
 
     def replace(self, **changes: Any) -> Profile:
         return dataclasses.replace(self, **changes)
@@ -383,6 +395,7 @@ REPRODUCE_OWNED = (
     "table2.md",
     "table2.csv",
     "cells.csv",
+    "layouts.csv",
     "run.json",
     "fig4_sac_returns.png",
     "fig5_dt_loss.png",
@@ -517,11 +530,11 @@ def reproduce(
     extras = {"progress": progress}
     levels = stage_levels(needed)
     evals = [
-        (s, evader, policy)
+        (s, evader, policy, None)
         for s in prof.seeds
         for evader in ("avoid", *prof.extra_evaders)
         for policy in (prof.policies if evader == "avoid" else prof.extra_policies)
-    ]
+    ] + [(s, "avoid", p, lay) for s in prof.seeds for lay in prof.extra_layouts for p in prof.extra_policies]
     total = len(prof.seeds) * sum(len(level) for level in levels) + len(evals)
     finished = 0
 
@@ -556,17 +569,20 @@ def reproduce(
     jobs = [
         _job(
             EVAL_STAGE,
-            {"seed": s, "policy": policy, "grid": prof.grid(s, evader).to_dict()},
+            {"seed": s, "policy": policy, "grid": prof.grid(s, evader, layout).to_dict()},
             {stage: trained[s][stage]} if (stage := PIPELINE_POLICIES.get(policy).stage) else {},
-            label=grid_label(policy, prof.grid(s, evader), s),
+            label=grid_label(policy, prof.grid(s, evader), s) + (f" on {layout}" if layout else ""),
         )
-        for s, evader, policy in evals
+        for s, evader, policy, layout in evals
     ]
     # One grid at a time, its cells in parallel (grid workers are not hashed: they do not change results).
     eval_runs = phase(jobs, workers=1, workers_per_grid=prof.workers)
 
-    results = [GridResult.load(run.artefact) for run in eval_runs]
+    loaded = [(GridResult.load(run.artefact), e[3]) for run, e in zip(eval_runs, evals)]
+    results = [g for g, layout in loaded if layout is None]
     rows = [r for g in results for r in g.rows()]
+    if prof.extra_layouts:  # the cluttered rows: their own table, beside Table 2
+        _write_rows(out / "layouts.csv", [{"layout": lay, **r} for g, lay in loaded if lay for r in g.rows()])
     files = write_report(out, prof, rows, results, runs, time.perf_counter() - t_start)
     if log:
         log(f"reproduce: wrote {', '.join(sorted(p.name for p in files.values()))} to {out}")
@@ -624,6 +640,15 @@ def write_report(
     files["fig8"] = figures.fig8_success_bars(rows, out / "fig8_success_rate.png")
     files["run_json"] = atomic_write_json(out / "run.json", run_info(prof, runs, wall_s))
     return files
+
+
+def _write_rows(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path:
+    """The tidy per-seed cell rows as a CSV file."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return atomic_write_text(path, buf.getvalue())
 
 
 def _cells(result: GridResult) -> set[tuple[float, int]]:
