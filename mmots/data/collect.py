@@ -23,7 +23,9 @@ A tier can name its policy explicitly as ``TIER=SPEC`` (any :func:`mmots.registr
 evaders, respawn on capture, a collision resets, 3000 steps); ``mode="game"`` is the evaluation game
 (one evader, flown by its behaviour, the first capture ends the episode). The arena is the stage-1 run's
 own (``POLICIES/config.json``) with ``arena`` overrides on top. Episode ``k`` resets with seed
-:func:`collection_seed` ``(seed, k)``, a stream disjoint from stage 1's training seeds.
+:func:`collection_seed` ``(seed, k)``, a stream disjoint from stage 1's training seeds. The manifest's
+recipe records each episode's obstacle layout (``layouts``: every distinct one; ``episode_layouts[k]``: the
+index of episode ``k``'s), which a random layout (``cluttered_random``) draws anew from every seed.
 
 Reproducibility: the same :class:`CollectConfig` and policy files give a bit-identical table (same content
 SHA-256). Stochastic policies draw from a generator seeded by ``(seed, tier, batch)``, so ``batch_episodes``
@@ -32,6 +34,7 @@ is part of the recipe.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -223,6 +226,7 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
         bar = progress_bar(config.episodes * len(tiers), "collect", unit="episode", leave=True)
     rows: list[dict[str, Any]] = []
     policies: dict[str, Any] = {}
+    layouts: dict[int, list[dict[str, Any]]] = {}  # episode k -> its obstacles (the seed draws them at reset)
     joint_steps = 0
     t0 = time.perf_counter()
     for ti, t in enumerate(tiers):
@@ -240,6 +244,7 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
             records = run_episodes(arena, policy, batch, evader_policy=evader, record=True, policy_rng=rng)
             for k, rec in enumerate(records):
                 rows.extend(episode_rows(rec, ti * config.episodes + start + k, t["tier"]))
+                layouts.setdefault(start + k, [dict(o) for o in rec.obstacles])
                 joint_steps += rec.length
             if bar is not None:
                 bar.update(len(batch))
@@ -256,7 +261,14 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
         "joint_steps_per_s": round(joint_steps / max(rollout_s, 1e-9), 1),
         "note": "rollout_s: episodes only; wall_s adds building the table (timings vary, the content does not)",
     }
-    cfg = {**config.to_dict(), "env": arena.to_dict(), "episode_seeds": seeds}
+    distinct = list({json.dumps(v, sort_keys=True): v for v in layouts.values()}.values())
+    cfg = {
+        **config.to_dict(),
+        "env": arena.to_dict(),
+        "episode_seeds": seeds,
+        "layouts": distinct,  # every obstacle layout flown, once each; "episode_layouts": episode k's index
+        "episode_layouts": [distinct.index(layouts[k]) for k in range(config.episodes)],
+    }
     return Collected(ds, cfg, policies, obs_space, collection)
 
 
