@@ -130,6 +130,7 @@ def write_table(rows: Sequence[dict[str, Any]], out: Path, title: str, caption: 
         "policy",
         "capture distance (m)",
         "pursuers",
+        "seeds",
         "success %",
         "into obstacle %",
         "into teammate %",
@@ -145,6 +146,7 @@ def write_table(rows: Sequence[dict[str, Any]], out: Path, title: str, caption: 
             r["policy"],
             f"{r['capture_distance_m']:g}",
             str(r["n_pursuers"]),
+            str(r["seeds"]),
             f"{r['success_mean_pct']:.1f}{spread}",
             f"{r['obstacle_collision_pct']:.1f}",
             f"{r['teammate_collision_pct']:.1f}",
@@ -223,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
     if args.table and results:
         rows = summary_rows(results)
-        title = f"Pursuit through clutter ({len(seeds)} pipeline seed(s), {args.episodes} episodes per cell and seed)"
+        title = f"Pursuit through clutter ({args.episodes} episodes per cell and pipeline seed)"
         write_table(rows, Path(args.table), title, args.caption)
     return 0
 
