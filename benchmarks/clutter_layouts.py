@@ -33,9 +33,8 @@ def main(argv: list[str] | None = None) -> int:
         spec = p.episode_specs(args.pursuers)[args.episode]
         (rec,) = run_episodes(cfg, load_policy(args.policy), [spec.seed], options=spec.options, record=False)
         crashed = [f"{a} ({rec.collided_with[a]})" for a in rec.pursuers if rec.collided[a]]
-        title = (
-            f"{args.name} on {layout}: {rec.outcome} after {rec.length} steps"
-            + (f"; crashed: {', '.join(crashed)}" if crashed else "")
+        title = f"{args.name} on {layout}: {rec.outcome} after {rec.length} steps" + (
+            f"; crashed: {', '.join(crashed)}" if crashed else ""
         )
         out = plot_trajectories(
             cfg, rec.obstacles, rec.positions, Path(args.out) / f"{layout}_{args.name}.png", title=title
