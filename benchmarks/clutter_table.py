@@ -14,7 +14,8 @@ into an obstacle, a teammate, the wall, the timeouts and the mean time to captur
 
     python benchmarks/clutter_table.py --out runs/clutter --table results/clutter/clutter_table \\
         --seeds 0,1,2 --episodes 50 --capture-distance 8 --max-steps 600 \\
-        --policy MAIDT=dt:results/models/maidt-seed{s} --policy scripted=scripted
+        --policy MAIDT=dt:results/models/maidt-seed{s} --policy scripted=scripted \\
+        --policy "scripted, detours=scripted-detour"
 """
 
 from __future__ import annotations

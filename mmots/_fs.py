@@ -93,6 +93,18 @@ def file_sha256(path: str | os.PathLike[str], chunk_bytes: int = 1 << 20) -> str
     return h.hexdigest()
 
 
+def bad_listed_file(root: str | os.PathLike[str], files: dict[str, str]) -> tuple[str, str] | None:
+    """The first ``(name, "missing" | "corrupt")`` of the files a manifest lists as ``{name: sha256}`` under
+    ``root``, or ``None`` when every one is there with its hash (each loader words its own error)."""
+    for name, digest in files.items():
+        fp = Path(root) / name
+        if not fp.is_file():
+            return name, "missing"
+        if file_sha256(fp) != digest:
+            return name, "corrupt"
+    return None
+
+
 def tree_sha256(root: str | os.PathLike[str], exclude: Iterable[str] = ()) -> dict[str, str]:
     """``{relative posix path: sha256}`` of every regular file under ``root`` (sorted; ``exclude`` by name).
 
@@ -181,6 +193,28 @@ def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
             shutil.rmtree(p, ignore_errors=True)
         else:
             p.unlink(missing_ok=True)
+        removed.append(p)
+    return removed
+
+
+def remove_dead_temporaries(directory: str | os.PathLike[str]) -> list[Path]:
+    """:func:`remove_stale_temporaries` for every name in ``directory``: its :func:`temp_sibling` entries
+    (``.NAME.tmp-PID-XXXXXXXX<suffix of NAME>``) whose writer has died, e.g. the checkpoint directories of
+    a killed run, which a new writer of another name would never clean. Returns what was deleted."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    kinds = "|".join(_TEMP_KINDS)
+    pattern = re.compile(rf"^\.(.+)\.(?:{kinds})-(\d+)-[0-9a-f]{{8}}(\.[^.]*)?$")
+    removed = []
+    for p in sorted(directory.iterdir()):
+        m = pattern.match(p.name)
+        if m is None or (m.group(3) or "") != Path(m.group(1)).suffix:
+            continue
+        pid = int(m.group(2))
+        if pid == os.getpid() or pid_alive(pid):
+            continue
+        _remove(p)
         removed.append(p)
     return removed
 
@@ -427,6 +461,7 @@ def claim_output_dir(
                 f"{where} is not empty and is {what}; refusing to write into it (choose another {option})"
             )
         if resume:
+            remove_dead_temporaries(path)  # what killed writers of this run left behind
             state = "resume"
         elif overwrite:
             temps = [_temp_pattern(path / name) for name in owned]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mmots.envs import ArenaConfig, pursuit_evasion_v0
-from mmots.envs.behaviours import ScriptedPursuer
+from mmots.envs.behaviours import DetourPursuer, ScriptedPursuer
 from mmots.envs.layouts import load_layout
 from mmots.envs.layouts_clutter import (
     CLUTTER_STAGE1_ARENA,
@@ -21,7 +21,7 @@ from mmots.envs.layouts_clutter import (
     narrowest_gap_m,
 )
 from mmots.eval.protocol import Protocol
-from mmots.registry import OBSTACLE_LAYOUTS
+from mmots.registry import OBSTACLE_LAYOUTS, load_policy
 from mmots.rollout import run_episodes
 
 
@@ -145,12 +145,13 @@ def test_hidden_target_fraction_is_validated():
 
 
 # ------------------------------------------------------------------------------------------ scripted pursuer
-def _fly_scripted(obstacles, evader_xy, max_steps=400):
+def _fly_scripted(obstacles, evader_xy, max_steps=400, pilot=None):
     cfg = dict(
         mode="game", n_pursuers=1, n_evaders=1, evader="static", obstacles=obstacles, max_steps=max_steps
     )
     start = {"pursuer_0": (0.0, -60.0, math.pi / 2), "evader_0": (*evader_xy, 0.0)}
-    return run_episodes(cfg, ScriptedPursuer(), [0], options={"start": start}, record=False)[0]
+    pilot = DetourPursuer() if pilot is None else pilot
+    return run_episodes(cfg, pilot, [0], options={"start": start}, record=False)[0]
 
 
 @pytest.mark.parametrize(
@@ -173,6 +174,18 @@ def test_scripted_pursuer_flies_straight_where_the_way_is_clear():
     rec = _fly_scripted([], (0.0, 60.0))
     assert rec.outcome == "captured"
     assert np.abs(rec.positions["pursuer_0"][:, 0]).max() < 1e-6
+    plain = _fly_scripted([], (0.0, 60.0), pilot=ScriptedPursuer())
+    assert np.array_equal(plain.positions["pursuer_0"], rec.positions["pursuer_0"])
+
+
+_WALL = {"type": "polygon", "vertices": [[-40.0, -4.0], [40.0, -4.0], [40.0, 4.0], [-40.0, 4.0]]}
+
+
+def test_the_plain_scripted_pursuer_is_the_baseline_as_it_was_and_stops_at_a_wall():
+    # detours are the scripted-detour kind; scripted (Table 2's baseline, golden hashes) has none
+    assert not ScriptedPursuer().detour and load_policy("scripted-detour").detour
+    rec = _fly_scripted([_WALL], (0.0, 60.0), pilot=load_policy("scripted"))
+    assert rec.outcome == "timeout" and not rec.collided["pursuer_0"]
 
 
 # ------------------------------------------------------------------------------------------ training
@@ -252,6 +265,7 @@ def test_reproduce_flies_the_extra_layouts_as_their_own_rows(tmp_path):
     grids = [
         json.loads((p / "cells.json").read_text())["grid"]["protocol"]
         for p in (tmp_path / "out" / "stages").glob("eval-*")
+        if p.is_dir()  # not a stage's .lock
     ]
     assert sorted((g["seed"], g["arena"].get("obstacles")) for g in grids) == [(0, None), (1800, "cluttered")]
 

@@ -2,12 +2,15 @@
 
 The evader behaviours are registered by name in :data:`mmots.registry.EVADER_BEHAVIOURS` (a new one is a
 ``Policy`` subclass plus one ``EVADER_BEHAVIOURS.register(name, cls)``); the scripted pursuer is the
-``scripted`` kind of :data:`mmots.registry.POLICY_KINDS`.
+``scripted`` kind of :data:`mmots.registry.POLICY_KINDS`, and with its detours the ``scripted-detour`` kind.
 
 All of them steer the same way: a desired direction in the body frame is turned into a yaw-rate set point,
 and a proportional controller on the yaw rate gives the angular-acceleration action. They read the
 28-value observation (lidar in ``obs[:24]``, target distance ``obs[24]``, heading ``obs[26]``, bearing
-to target ``obs[27]``), and the evaders also the ``info`` dicts the environment gives them.
+to target ``obs[27]``), and the evaders also the ``info`` dicts the environment gives them. ``static`` and
+``avoid`` also have ``act_many(policies, obs [K, n, 28], speed, yaw_rate)``: the same computation for the
+evaders of ``K`` episodes (one instance each) in one call, which the batched arena uses without building
+info dicts.
 
 ``static``
     brakes and stays (the stage-1 evaders).
@@ -21,14 +24,19 @@ to target ``obs[27]``), and the evaders also the ``info`` dicts the environment 
 ``scripted``
     the scripted pursuer (a Table 2 baseline): turns toward the bearing of its target and away from lidar
     returns within 25 m (ignoring the returns of the target itself), full throttle when the way ahead is
-    clear, braking when an obstacle is close ahead. When the way to the target is blocked (a beam next to
-    its bearing sees something short of the target within ``look_ahead`` = 40 m, and so does a neighbour of
-    that beam: a lone return, such as a teammate's body, is left to the repulsion) it aims instead at the
-    open gap nearest the bearing (three neighbouring beams that see nothing that close: at 25 m, more
-    than 13 m wide), keeping to the side it chose (left or right of the obstacle) until the way is clear
-    again, so that a wall across the way is flown around rather than pushed against (repulsion alone
-    stops in front of it). Where the way is clear it flies exactly as before. It uses the observation only;
-    its yaw rate is estimated from the change of heading between calls (one stateful estimate per slot).
+    clear, braking when an obstacle is close ahead. It uses the observation only; its yaw rate is estimated
+    from the change of heading between calls (one stateful estimate per slot). In front of a wall across
+    the way the two pulls cancel and it stops there.
+``scripted-detour``
+    the same with ``detour=True`` (issue 18, for the cluttered rows): when the way to the target is blocked
+    (a beam next to its bearing sees something short of the target within ``look_ahead`` = 40 m, and so
+    does a neighbour of that beam: a lone return, such as a teammate's body, is left to the repulsion) it
+    aims instead at the open gap nearest the bearing (three neighbouring beams that see nothing that close:
+    at 25 m, more than 13 m wide), keeping to the side it chose (left or right of the obstacle) until the
+    way is clear again, so that a wall across the way is flown around. Where the way is clear it flies as
+    ``scripted`` does. A kind of its own rather than a change of ``scripted``, so that Table 2's baseline
+    and the trajectories pinned in ``tests/test_batched_arena.py`` stay as they were (on the default layout
+    the detour does engage, e.g. against the ``flee`` evader).
 """
 
 from __future__ import annotations
@@ -94,10 +102,16 @@ class _Steering(Policy):
         target = _clip(self.heading_gain * turn, -self.max_yaw_rate, self.max_yaw_rate)
         return _clip((target - omega) / (self.max_yaw_accel * self.dt), -1.0, 1.0)
 
-    def _throttle(self, speed_target: np.ndarray, infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray:
+    @staticmethod
+    def _speeds(infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray | None:
+        """The speeds (m/s) the environment reported, or ``None`` without them."""
         if infos is None or not all("speed" in i for i in infos):
+            return None
+        return np.array([i["speed"] for i in infos])
+
+    def _throttle(self, speed_target: np.ndarray, speed: np.ndarray | None) -> np.ndarray:
+        if speed is None:
             return np.where(speed_target > 0.0, 1.0, -1.0)
-        speed = np.array([i["speed"] for i in infos])
         return _clip((speed_target - speed) / (self.max_accel * self.dt), -1.0, 1.0)
 
     @staticmethod
@@ -121,6 +135,11 @@ class StaticBehaviour(Policy):
         out[:, 0] = -1.0
         return out
 
+    @classmethod
+    def act_many(cls, policies, obs, speed, yaw_rate):
+        """``act`` for the evader slots ``obs [K, n, 28]`` of ``K`` episodes, one instance each: ``[K, n, 2]``."""
+        return policies[0].act(obs.reshape(-1, obs.shape[-1])).reshape(obs.shape[0], obs.shape[1], 2)
+
 
 class AvoidBehaviour(_Steering):
     """Smooth seeded wandering at ``cruise_fraction * v_max`` that steers away from all lidar returns."""
@@ -141,20 +160,37 @@ class AvoidBehaviour(_Steering):
         self._wander = None
 
     def act(self, obs, infos=None):
-        n = len(obs)
-        if getattr(self, "rng", None) is None:  # used outside an environment: a fixed, documented stream
-            self.rng = np.random.default_rng(0)
-        rng = self.rng
+        wander = self._advance(len(obs))
+        return self._command(obs, wander, self._yaw_rates(obs, infos), self._speeds(infos))
+
+    @classmethod
+    def act_many(cls, policies, obs, speed, yaw_rate):
+        """``act`` for the evader slots ``obs [K, n, 28]`` of ``K`` episodes, one instance (and random walk)
+        each, from their speeds and yaw rates ``[K, n]``: ``[K, n, 2]``; the instances share their settings."""
+        k, n = obs.shape[0], obs.shape[1]
+        wander = np.concatenate([p._advance(n) for p in policies])
+        out = policies[0]._command(obs.reshape(k * n, -1), wander, yaw_rate.reshape(-1), speed.reshape(-1))
+        return out.reshape(k, n, 2)
+
+    def _advance(self, n: int) -> np.ndarray:
+        """One step of the mean-reverting random walk of the desired heading offsets (rad) of ``n`` slots."""
+        rng = getattr(self, "rng", None)
+        if rng is None:  # used outside an environment: a fixed, documented stream
+            rng = self.rng = np.random.default_rng(0)
         if self._wander is None or len(self._wander) != n:
             self._wander = np.zeros(n)
-        # a mean-reverting random walk of the desired heading offset (rad)
         self._wander = 0.9 * self._wander + self.wander_rate * rng.standard_normal(n)
+        return self._wander
+
+    def _command(
+        self, obs: np.ndarray, wander: np.ndarray, omega: np.ndarray, speed: np.ndarray | None
+    ) -> np.ndarray:
         rx, ry = self._repulsion(obs[:, :24].astype(np.float64), self.avoid_radius)
-        gx = np.cos(self._wander) + 3.0 * rx
-        gy = np.sin(self._wander) + 3.0 * ry
+        gx = np.cos(wander) + 3.0 * rx
+        gy = np.sin(wander) + 3.0 * ry
         turn = np.arctan2(gy, gx)
-        speed = np.full(n, self.cruise_fraction * self.max_speed)
-        out = np.stack([self._throttle(speed, infos), self._steer(turn, self._yaw_rates(obs, infos))], axis=1)
+        target = np.full(len(obs), self.cruise_fraction * self.max_speed)
+        out = np.stack([self._throttle(target, speed), self._steer(turn, omega)], axis=1)
         return out.astype(np.float32)
 
 
@@ -190,12 +226,16 @@ class FleeBehaviour(_Steering):
         rx, ry = self._repulsion(obs[:, :24].astype(np.float64), self.avoid_radius)
         turn = np.arctan2(gy + 3.0 * ry, gx + 3.0 * rx)
         speed = np.full(n, self.max_speed)
-        out = np.stack([self._throttle(speed, infos), self._steer(turn, self._yaw_rates(obs, infos))], axis=1)
+        out = np.stack(
+            [self._throttle(speed, self._speeds(infos)), self._steer(turn, self._yaw_rates(obs, infos))],
+            axis=1,
+        )
         return out.astype(np.float32)
 
 
 class ScriptedPursuer(_Steering):
-    """Pursuit of the observed bearing with lidar avoidance and detours; observation only (module docstring)."""
+    """Pursuit of the observed bearing with lidar avoidance (and with ``detour``, detours around what blocks
+    the way); observation only (module docstring)."""
 
     name = "scripted"
 
@@ -203,13 +243,14 @@ class ScriptedPursuer(_Steering):
         self,
         avoid_radius: float = 25.0,
         brake_distance: float = 14.0,
+        detour: bool = False,
         look_ahead: float = 40.0,
         side_penalty: float = 0.6,
         **kw: Any,
     ):
         super().__init__(**kw)
         self.avoid_radius, self.brake_distance = avoid_radius, brake_distance
-        self.look_ahead, self.side_penalty = look_ahead, side_penalty
+        self.detour, self.look_ahead, self.side_penalty = bool(detour), look_ahead, side_penalty
         self._side: np.ndarray | None = None
 
     def reset(self, agent_ids, rng=None):
@@ -256,7 +297,11 @@ class ScriptedPursuer(_Steering):
             np.abs(lidar - dist) < 2.0
         )
         rx, ry = self._repulsion(lidar, self.avoid_radius, ignore=own)
-        heading = self._detour(np.where(own, np.inf, lidar), dist[:, 0], bearing[:, 0])
+        heading = (
+            self._detour(np.where(own, np.inf, lidar), dist[:, 0], bearing[:, 0])
+            if self.detour
+            else bearing[:, 0]
+        )
         gain = 2.5
         gx = np.cos(heading) + gain * rx
         gy = np.sin(heading) + gain * ry
@@ -272,3 +317,12 @@ def make_behaviour(name: str, **kwargs: Any) -> Policy:
     if not isinstance(name, str) or name not in EVADER_BEHAVIOURS:
         raise ValueError(f"behaviour: unknown name {name!r}; known: {', '.join(EVADER_BEHAVIOURS.names())}")
     return EVADER_BEHAVIOURS.get(name)(**kwargs)
+
+
+class DetourPursuer(ScriptedPursuer):
+    """The scripted pursuer with its detours on (``scripted-detour``; issue 18's fix for clutter)."""
+
+    name = "scripted-detour"
+
+    def __init__(self, **kw: Any):
+        super().__init__(**{"detour": True, **kw})

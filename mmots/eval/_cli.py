@@ -1,9 +1,10 @@
 """``mmots evaluate`` and ``mmots reproduce``: the Table 2 grid and the whole pipeline from the command line.
 
 mmots evaluate --policy KIND:PATH [--capture-distance 6 7 8] [--pursuers 2 3 4] [--episodes 100]
-               [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR] ...
+               [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR]
+               [--device cpu|cuda|auto] ...
 mmots reproduce --profile smoke|quick|full --out DIR [--policies dt bc sac scripted] [--seeds 0 1 2]
-                [--dt.max-steps 500 ...]
+                [--device cpu|cuda|auto] [--dt.max-steps 500 ...] [--backend local|ray] [--address auto|ray://HOST:10001]
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is
 accepted for ``--start-jitter-m``); ``reproduce``'s options are the fields of the chosen
@@ -16,16 +17,17 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
-from mmots.cli import parse, pre_parse
+from mmots._util import DEVICE_ENV, resolve_device
+from mmots.cli import Device, parse, pre_parse, use_device
 from mmots.eval.protocol import Protocol
 from mmots.pipeline import Profile
 
 
-def _quiet_libraries() -> None:
+def quiet_libraries() -> None:
     # --quiet also silences the progress bars of datasets and transformers (set in the environment, so that
     # the spawned worker processes inherit it; read when those libraries are first imported).
     os.environ["HF_DATASETS_DISABLE_PROGRESS_BARS"] = "1"
@@ -55,14 +57,18 @@ class EvaluateArgs:
     name: str | None = None
     """column name in the table (default: the policy kind)"""
     out: str | None = None
-    """directory for cells.csv, outcomes.jsonl, table2.md/.csv (checked before the episodes run: a file or a
-    non-empty directory that is not an evaluate output is refused)"""
+    """directory for cells.csv, outcomes.jsonl, table2.md/.csv and the figures of the paper's example cell
+    (fig6_trajectory.png/.gif, fig7_per_uav_returns.png) and of the grid (fig8_success_rate.png); checked
+    before the episodes run: a file or a non-empty directory that is not an evaluate output is refused"""
     overwrite: bool = False
     """replace the evaluate output in --out (deletes only what evaluate wrote; refused if it holds other files)"""
     quiet: bool = False
     """no progress bars"""
     shield: bool = False
     """fly the policy behind the decentralised collision shield (mmots.safety; as --policy shielded:SPEC)"""
+    device: Device = "cpu"
+    """torch device of the flown policy (dt:, bc:, sac:): cpu, cuda, or auto (cuda when torch sees a GPU).
+    cpu by default: one batched forward pass per step of small models"""
     protocol: Annotated[Protocol, tyro.conf.arg(name="")] = Protocol()
     """the seeded episodes of every cell"""
 
@@ -79,6 +85,13 @@ class ReproduceArgs:
     """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h): the defaults of the options below"""
     quiet: bool = False
     """no progress bars or stage log"""
+    device: Device | None = None
+    """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
+    (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
+    backend: Literal["local", "ray"] = "local"
+    """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
+    address: str | None = None
+    """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
     run: Annotated[Profile, tyro.conf.arg(name="")] = None  # type: ignore[assignment]  # set by main
     """the profile"""
 
@@ -95,10 +108,14 @@ EVALUATE_OWNED = (
     "cells.json",
     "cells.csv",
     "outcomes.jsonl",
-    "sample_episodes.pkl",
+    "sample_episodes.json",
+    "sample_episodes.pkl",  # written by an older mmots
     "table2.md",
     "table2.csv",
     "fig8_success_rate.png",
+    "fig6_trajectory.png",
+    "fig6_trajectory.gif",
+    "fig7_per_uav_returns.png",
     "cells",  # the per-cell checkpoints docs/CONTRACTS.md promises
 )
 
@@ -121,12 +138,16 @@ def _evaluate(args: EvaluateArgs) -> int:
             legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
+    use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
-        _quiet_libraries()
-    from mmots.eval.grid import Grid, evaluate_grid
+        quiet_libraries()
+    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid
     from mmots.eval.tables import table2_markdown, write_table2
 
     grid = Grid(args.capture_distance, args.pursuers, args.protocol)
+    # the cell of Figs. 6 and 7: the paper's example (8 m, 4 pursuers) when the grid has it, else its last
+    cells = [(float(cd), int(n)) for cd in args.capture_distance for n in args.pursuers]
+    figure_cell = FIGURE_CELL if FIGURE_CELL in cells else cells[-1]
     name = args.name or args.policy.split(":", 1)[0]
     spec = args.policy
     if args.shield:  # the collision shield of mmots.safety around the policy (a spec: workers load it)
@@ -138,6 +159,7 @@ def _evaluate(args: EvaluateArgs) -> int:
         pipeline_seed=args.protocol.seed if args.pipeline_seed is None else args.pipeline_seed,
         workers=args.workers,
         progress=not args.quiet,
+        sample_cells=(figure_cell,),
     )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {spec}"))
@@ -145,10 +167,31 @@ def _evaluate(args: EvaluateArgs) -> int:
         out = Path(args.out)
         result.save(out)
         write_table2(rows, out)
-        from mmots.eval.figures import fig8_success_bars
+        from mmots.eval import figures
 
-        fig8_success_bars(rows, out / "fig8_success_rate.png", evader=args.protocol.evader)
-        print(f"wrote cells.csv, outcomes.jsonl, table2.md, table2.csv, fig8_success_rate.png to {out}")
+        written = ["cells.csv", "outcomes.jsonl", "table2.md", "table2.csv"]
+        written.append(
+            figures.fig8_success_bars(rows, out / "fig8_success_rate.png", evader=args.protocol.evader).name
+        )
+        cell = result.cell(*figure_cell)
+        label = f"{name}, {cell.capture_distance_m:g} m, {cell.n_pursuers} pursuers, evader {args.protocol.evader}"
+        if cell.sample is not None:
+            arena = args.protocol.arena_config(cell.capture_distance_m, cell.n_pursuers)
+            title = f"Fig. 6 — one evaluation episode ({label})"
+            written.append(
+                figures.fig6_trajectory(cell.sample, arena, out / "fig6_trajectory.png", title=title).name
+            )
+            written.append(
+                figures.trajectory_gif(cell.sample, arena, out / "fig6_trajectory.gif", title=label).name
+            )
+        written.append(
+            figures.fig7_per_uav_returns(
+                [o.returns for o in cell.outcomes],
+                out / "fig7_per_uav_returns.png",
+                title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})",
+            ).name
+        )
+        print(f"wrote {', '.join(written)} to {out}")
     return 0
 
 
@@ -158,14 +201,32 @@ def _reproduce(argv: list[str]) -> int:
     base = get_profile(pre_parse(argv, "--profile").profile or "quick")
     default = ReproduceArgs(out=tyro.MISSING, profile=base.name, run=base)  # type: ignore[arg-type]
     args = parse(ReproduceArgs, "reproduce", argv, default=default)
+    from mmots.pipeline.backends import check_backend
+
+    check_backend(args.backend, args.address)  # before any work: Ray missing is one line, not a traceback
+    if args.device is not None or os.environ.get(DEVICE_ENV):
+        use_device("reproduce", args.device)  # every stage (and worker process) reads $MMOTS_DEVICE
+    else:
+        training = resolve_device("auto")
+        print(
+            f"mmots reproduce: device cpu for stage 1 and the flights, {training} for DT/BC training (default)",
+            flush=True,
+        )
     if args.quiet:
-        _quiet_libraries()
+        quiet_libraries()
     profile = args.run
     if profile.policies != base.policies and profile.extra_policies == base.extra_policies:
         # --policies alone: the extra evader rows fly only the chosen policies
         profile = profile.replace(
             extra_policies=tuple(p for p in base.extra_policies if p in profile.policies)
         )
-    result = reproduce(profile, args.out, progress=not args.quiet, log=None if args.quiet else print)
+    result = reproduce(
+        profile,
+        args.out,
+        progress=not args.quiet,
+        log=None if args.quiet else print,
+        backend=args.backend,
+        address=args.address,
+    )
     print((result.out_dir / "table2.md").read_text())
     return 0

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from mmots.cli import parse, pre_parse
+from mmots.cli import Device, parse, pre_parse, use_device
 from mmots.marl.config import TrainSACConfig
 
 
@@ -28,11 +28,18 @@ class TrainSACArgs:
     resume: bool = False
     """continue the run in DIR from its newest complete checkpoint (the configuration must be the saved
     config.json's but for the budget)"""
+    trust_pickle: bool = False
+    """with --resume: accept a checkpoint written by an older mmots (pickled rng.pkl and SB3 zips); unpickling
+    runs whatever code a tampered file holds, so give it only for files you trust"""
     overwrite: bool = False
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     sharing: Literal["independent", "shared"] = "independent"
     """independent: one SAC per pursuer (MAISAC, the paper's); shared: one SAC for every pursuer through
     SuperSuit (mmots.marl.shared)"""
+    device: Device = "cpu"
+    """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default, where
+    stage 1 has always run (small networks, one transition per step; not measured on a GPU here). --sharing
+    shared: cpu only"""
     run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
     """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 
@@ -54,11 +61,32 @@ def main(command: str, argv: list[str]) -> int:
     args = parse(TrainSACArgs, command, argv, default=default, aliases={"--no-progress": "--no-progress-bar"})
     from mmots.marl.train import train_sac
 
+    if args.sharing == "shared" and args.device != "cpu":
+        raise ValueError(f"--device: --sharing shared trains on cpu only, got --device {args.device}")
+    device = use_device(command, args.device, announce=False)  # the printed manifest says it
     if args.sharing == "shared":  # one SAC for all pursuers (mmots.marl.shared)
         from mmots.marl.shared import train_shared_sac
 
-        manifest = train_shared_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
+        manifest = train_shared_sac(
+            args.run, args.out, resume=args.resume, overwrite=args.overwrite, trust_pickle=args.trust_pickle
+        )
     else:
-        manifest = train_sac(args.run, args.out, resume=args.resume, overwrite=args.overwrite)
-    print(json.dumps({k: manifest[k] for k in ("episodes", "num_timesteps", "best", "wall_s")}, indent=1))
+        manifest = train_sac(
+            args.run,
+            args.out,
+            resume=args.resume,
+            overwrite=args.overwrite,
+            device=device,
+            trust_pickle=args.trust_pickle,
+        )
+    print(
+        json.dumps(
+            {
+                k: manifest[k]
+                for k in ("episodes", "num_timesteps", "best", "wall_s", "device")
+                if k in manifest
+            },
+            indent=1,
+        )
+    )
     return 0

@@ -9,7 +9,11 @@ one, ``pursuer_i`` uses the model of trained pursuer ``i mod n_trained`` (pursue
 likewise for evaders; so a two-pursuer expert flies teams of 3 and 4 with models 0, 1, 0, 1.
 
 The observation normalisation is inside each model (its features extractor), so ``act`` takes physical
-observations. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
+observations. Loading unpickles nothing: each zip's actor is rebuilt from its weights and JSON
+(:func:`mmots.marl._sb3.load_actor`, actions equal to ``SAC.load``'s); a zip mmots did not write (another
+architecture) is refused unless ``trust_pickle=True`` (or the environment sets ``MMOTS_TRUST_PICKLE=1``,
+which reaches ``mmots evaluate``/``collect`` and their worker processes), which runs ``SAC.load``
+(cloudpickle: the file's code runs) and says so on stderr. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
 Gaussian noise is drawn from the generator given to :meth:`reset` and from nothing else.
 """
 
@@ -18,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,11 +30,14 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.sac.policies import Actor
 
-from mmots._fs import describe_dir
+from mmots._fs import bad_listed_file, describe_dir
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
+#: ``MMOTS_TRUST_PICKLE=1`` in the environment: :meth:`SACExpertPolicy.load` may unpickle foreign SB3 zips
+TRUST_PICKLE_ENV = "MMOTS_TRUST_PICKLE"
 
 
 def resolve_policy_dir(path: str | os.PathLike) -> Path:
@@ -45,6 +53,32 @@ def resolve_policy_dir(path: str | os.PathLike) -> Path:
         f"path: {str(p)!r} is {describe_dir(p)} with no <agent_id>.zip policies (nor a best/ folder); "
         "expected a stage-1 SAC run written by train-sac"
     )
+
+
+def _verified_manifest(d: Path) -> dict[str, Any]:
+    """The policy set's ``manifest.json`` (``{}`` when it has none), its ``sha256`` entries checked.
+
+    ``ValueError`` naming the file when the manifest is unreadable or a hashed file is missing or differs
+    (a manifest of an older mmots has no ``sha256`` and is read as it is).
+    """
+    man = d / "manifest.json"
+    if not man.is_file():
+        return {}
+    try:
+        manifest = json.loads(man.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"policies: {str(man)!r} is unreadable ({type(e).__name__}: {e})") from e
+    if not isinstance(manifest, dict):
+        raise ValueError(f"policies: {str(man)!r} is not a JSON object")
+    bad = bad_listed_file(d, dict(manifest.get("sha256") or {}))
+    if bad is not None:
+        fp = d / bad[0]
+        if bad[1] == "missing":
+            raise ValueError(f"policies: {str(fp)!r} is missing (listed in manifest.json)")
+        raise ValueError(
+            f"policies: {str(fp)!r} is corrupt or was edited (SHA-256 differs from manifest.json)"
+        )
+    return manifest
 
 
 class SACExpertPolicy(Policy):
@@ -65,13 +99,17 @@ class SACExpertPolicy(Policy):
         """The ``sac:DIR`` policy kind: :meth:`load` ``DIR``."""
         return cls.load(path, **kwargs)
 
-    def __init__(self, models: Mapping[str, SAC], deterministic: bool = True):
+    def __init__(self, models: Mapping[str, SAC | Actor], deterministic: bool = True):
         if not models:
             raise ValueError("models: at least one trained model is needed")
         for a in models:
             if not _AGENT.match(a):
                 raise ValueError(f"models: agent id {a!r} is not of the form pursuer_<i> / evader_<i>")
         self.models = dict(models)
+        #: the actor network flown for each trained agent id
+        self.actors: dict[str, Actor] = {
+            a: (m.actor if isinstance(m, SAC) else m) for a, m in self.models.items()
+        }
         self.deterministic = bool(deterministic)
         by_role: dict[str, list[str]] = {}
         for a in sorted(self.models, key=lambda s: (s.split("_")[0], int(s.split("_")[1]))):
@@ -83,14 +121,41 @@ class SACExpertPolicy(Policy):
 
     @classmethod
     def load(
-        cls, path: str | os.PathLike, deterministic: bool = True, device: str = "cpu"
+        cls,
+        path: str | os.PathLike,
+        deterministic: bool = True,
+        device: str | None = None,
+        trust_pickle: bool = False,
     ) -> SACExpertPolicy:
-        """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``."""
+        """Load every ``<agent_id>.zip`` of a ``best/``/``final/`` folder or of ``<train-sac dir>/best``.
+
+        ``device``: ``cpu``, ``cuda`` or ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``. Only weights and
+        JSON are read (see the module docstring); ``trust_pickle`` falls back to ``SAC.load`` for a zip the
+        safe reader refuses (running the pickled code in it); so does ``MMOTS_TRUST_PICKLE=1``.
+        """
+        from mmots._util import resolve_device
+        from mmots.marl._sb3 import load_actor
+
+        device = resolve_device(device, default="cpu")
         d = resolve_policy_dir(path)
-        models = {z.stem: SAC.load(z, device=device) for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem)}
+        manifest = _verified_manifest(d)
+        models: dict[str, SAC | Actor] = {}
+        for z in sorted(d.glob("*.zip")):
+            if not _AGENT.match(z.stem):
+                continue
+            try:
+                models[z.stem] = load_actor(z).to(device)
+            except ValueError as e:
+                if not (trust_pickle or os.environ.get(TRUST_PICKLE_ENV) == "1"):
+                    raise
+                print(
+                    f"mmots: warning: {e}; trusted (trust_pickle or MMOTS_TRUST_PICKLE=1), so it is "
+                    "unpickled, which runs any code it holds",
+                    file=sys.stderr,
+                )
+                models[z.stem] = SAC.load(z, device=device)
         policy = cls(models, deterministic=deterministic)
-        man = d / "manifest.json"
-        policy.manifest = json.loads(man.read_text()) if man.is_file() else {}
+        policy.manifest = manifest
         policy.path = d
         return policy
 
@@ -125,12 +190,12 @@ class SACExpertPolicy(Policy):
         slots = np.asarray(self._slot_model)
         for key in dict.fromkeys(self._slot_model):
             rows = np.flatnonzero(slots == key)
-            out[rows] = self._act_model(self.models[key], obs[rows])
+            out[rows] = self._act_model(self.actors[key], obs[rows])
         return out
 
-    def _act_model(self, model: SAC, obs: np.ndarray) -> np.ndarray:
+    def _act_model(self, actor: Actor, obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(obs)
-        mean, log_std, _ = model.actor.get_action_dist_params(x)
+        mean, log_std, _ = actor.get_action_dist_params(x)
         if self.deterministic:
             a = torch.tanh(mean)
         else:
