@@ -291,3 +291,27 @@ def test_dataset_records_each_episodes_layout(tmp_path):
         env.reset(seed=seed)
         assert recipe["layouts"][recipe["episode_layouts"][k]] == [dict(o) for o in env.obstacles]
     assert len(recipe["layouts"]) == 3  # a new layout every episode
+
+
+def test_dataset_records_the_layout_of_every_evader_blocks_episode(tmp_path):
+    import json
+
+    from mmots.data.collect import CollectConfig, arena_for, collect_to_disk
+
+    cfg = CollectConfig(
+        tiers=("expert=scripted",),
+        mode="game",
+        evaders=("avoid", "flee"),
+        episodes=2,
+        arena={"obstacles": "cluttered_random", "max_steps": 5},
+        batch_episodes=2,
+    )
+    collect_to_disk(cfg, tmp_path / "ds", progress=False)
+    recipe = json.loads((tmp_path / "ds" / "manifest.json").read_text())["config"]
+    seeds = recipe["episode_seeds"]
+    assert len(seeds) == len(recipe["episode_layouts"]) == 4  # two blocks of two episodes
+    for k, seed in enumerate(seeds):  # block k // 2 flies evaders[k // 2]
+        env = pursuit_evasion_v0.parallel_env(arena_for(cfg, evader=cfg.evaders[k // 2]))
+        env.reset(seed=seed)
+        assert recipe["layouts"][recipe["episode_layouts"][k]] == [dict(o) for o in env.obstacles]
+    assert len(recipe["layouts"]) == 4
