@@ -139,6 +139,20 @@ def test_hidden_target_fraction_zero_leaves_the_episode_streams_unchanged():
     assert np.array_equal(a.world.pos, b.world.pos) and a.np_random.uniform() == b.np_random.uniform()
 
 
+def test_a_batch_draws_each_episodes_hidden_respawns_as_it_draws_them_alone():
+    # the draws live in BatchedArena's reset/respawn, from each episode's own np_random
+    cfg = {**CLUTTER_STAGE1_ARENA, "hidden_target_fraction": 1.0, "mode": "train", "max_steps": 40}
+    cfg.update(n_pursuers=2, n_evaders=2, evader="static")
+    seeds = [5, 6]
+    batch = run_episodes(cfg, load_policy("scripted-detour"), seeds)
+    alone = [run_episodes(cfg, load_policy("scripted-detour"), [s])[0] for s in seeds]
+    assert sum(int(sum(r.captures.values())) for r in batch) > 0  # some evader respawned
+    for a, b in zip(batch, alone):
+        assert a.obstacles == b.obstacles
+        for agent in a.agent_ids:
+            np.testing.assert_array_equal(a.positions[agent], b.positions[agent])
+
+
 def test_hidden_target_fraction_is_validated():
     with pytest.raises(ValueError, match="hidden_target_fraction"):
         ArenaConfig(hidden_target_fraction=1.5)

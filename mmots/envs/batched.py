@@ -516,13 +516,13 @@ class BatchedArena:
         sep: float,
         hidden: bool = False,
     ) -> np.ndarray:
-        """A clear point of episode ``e`` (``near is None``: anywhere; else ``lo..hi`` m from ``near``, and with
-        ``hidden`` behind an obstacle as seen from ``near`` when one of the first 2000 draws is: else the first
-        clear one)."""
+        """A clear point of episode ``e`` (``near is None``: anywhere; else ``lo..hi`` m from ``near``; with
+        ``hidden``, :meth:`_hidden_point`)."""
         cfg, world, rng = self.config, self.worlds[e], self.rngs[e]
         assert world is not None
         margin = cfg.safe_distance + 4.0
-        fallback = None
+        if hidden and near is not None:
+            return self._hidden_point(e, near, lo, hi, avoid, sep, margin)
         for _ in range(2000):
             if near is None:
                 p = np.array(
@@ -538,10 +538,39 @@ class BatchedArena:
                 continue
             if any(np.linalg.norm(p - q) < sep for q in avoid):
                 continue
-            if hidden and near is not None and not line_of_sight_blocked(world.scene, near, p)[0]:
-                fallback = p if fallback is None else fallback
-                continue
             return p
+        raise ValueError("start: could not find a clear start point; the layout is too crowded for the site")
+
+    def _hidden_point(
+        self,
+        e: int,
+        near: np.ndarray,
+        lo: float,
+        hi: float,
+        avoid: list[np.ndarray],
+        sep: float,
+        margin: float,
+    ) -> np.ndarray:
+        """A clear point ``lo..hi`` m from ``near`` behind an obstacle as seen from ``near``: the first of up to
+        2000 draws that is (else the first clear one). The draws come in blocks of 100, each block checked in
+        one call (a respawn with no hidden point in reach tries all 2000: one at a time that was ~0.6 s)."""
+        world, rng = self.worlds[e], self.rngs[e]
+        assert world is not None
+        others = np.asarray(avoid, dtype=np.float64).reshape(-1, 2)
+        fallback = None
+        for _ in range(20):
+            r, a = rng.uniform(lo, hi, 100), rng.uniform(-np.pi, np.pi, 100)
+            p = near + r[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+            ok = world.point_clearance(p) >= margin
+            if len(others):
+                ok &= (np.linalg.norm(p[:, None, :] - others[None, :, :], axis=2) >= sep).all(axis=1)
+            clear = np.flatnonzero(ok)
+            if not clear.size:
+                continue
+            fallback = p[clear[0]] if fallback is None else fallback
+            behind = line_of_sight_blocked(world.scene, near, p[clear])
+            if behind.any():
+                return p[clear[int(behind.argmax())]]
         if fallback is not None:
             return fallback
         raise ValueError("start: could not find a clear start point; the layout is too crowded for the site")

@@ -165,10 +165,15 @@ def line_of_sight_blocked(
     inner = StaticScene(
         scene.circles, scene.segments, scene.poly_starts, scene.n_poly_edges, np.inf, np.inf
     )  # no walls: only obstacles block
+    # every segment's samples in one clearance call (a hidden respawn checks a hundred candidates at once)
+    samples = []
     for i in range(len(pa)):
         n = max(2, int(math.ceil(float(np.linalg.norm(pb[i] - pa[i])) / step_m)) + 1)
         t = np.linspace(0.0, 1.0, n)[:, None]
-        out[i] = bool(np.any(static_clearance(inner, pa[i] + t * (pb[i] - pa[i])) < 0.0))
+        samples.append(pa[i] + t * (pb[i] - pa[i]))
+    starts = np.cumsum([0] + [len(x) for x in samples[:-1]])
+    inside = static_clearance(inner, np.concatenate(samples)) < 0.0
+    out[:] = np.logical_or.reduceat(inside, starts)
     return out
 
 
