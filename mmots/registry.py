@@ -246,6 +246,7 @@ POLICY_KINDS.register("dt", "mmots.dt.policy:DecisionTransformerPolicy")
 POLICY_KINDS.register("bc", "mmots.dt.policy:BCPolicy")
 POLICY_KINDS.register("team", "mmots.dt.team:TeamPolicy")  # team:DIR, one dt/bc model per team size
 POLICY_KINDS.register("shielded", "mmots.safety:Shielded")  # shielded:SPEC, the collision shield around SPEC
+POLICY_KINDS.register("scripted-detour", "mmots.envs.behaviours:DetourPursuer")  # issue 18: around clutter
 
 # Registration order is the row order of the tables (the default protocol's ``avoid`` first).
 EVADER_BEHAVIOURS.register("avoid", "mmots.envs.behaviours:AvoidBehaviour")
@@ -255,6 +256,8 @@ EVADER_BEHAVIOURS.register("static", "mmots.envs.behaviours:StaticBehaviour")
 OBSTACLE_LAYOUTS.register("default", "mmots.envs.layouts:default_layout")
 OBSTACLE_LAYOUTS.register("random", "mmots.envs.layouts:random_layout")
 OBSTACLE_LAYOUTS.register("empty", "mmots.envs.layouts:empty_layout")
+OBSTACLE_LAYOUTS.register("cluttered", "mmots.envs.layouts_clutter:cluttered_layout")
+OBSTACLE_LAYOUTS.register("cluttered_random", "mmots.envs.layouts_clutter:cluttered_random_layout")
 
 PIPELINE_STAGES.register(
     "sac", PipelineStage("mmots.pipeline.run:stage_sac", options=methodcaller("options", "sac"), arena=True)
@@ -300,3 +303,4 @@ PIPELINE_POLICIES.register("dt", PipelinePolicy("MAIDT, paper-literal", "dt:{art
 PIPELINE_POLICIES.register("bc", PipelinePolicy("BC, paper-literal", "bc:{artefact}", "bc"))
 PIPELINE_POLICIES.register("sac", PipelinePolicy("SAC experts", "sac:{artefact}", "sac"))
 PIPELINE_POLICIES.register("scripted", PipelinePolicy("scripted", "scripted"))
+PIPELINE_POLICIES.register("scripted-detour", PipelinePolicy("scripted, detours", "scripted-detour"))

@@ -32,6 +32,7 @@ from mmots.envs.arena import World, may_touch, step_worlds
 from mmots.envs.behaviours import make_behaviour
 from mmots.envs.config import ArenaConfig, make_config
 from mmots.envs.layouts import resolve_obstacles, validate_obstacles
+from mmots.envs.layouts_clutter import line_of_sight_blocked
 from mmots.envs.lidar import SceneStack, StaticScene, clearance_rows, lidar_rows
 from mmots.envs.starts import fig6_starts
 from mmots.policy import Policy, as_policy
@@ -506,11 +507,22 @@ class BatchedArena:
             )
 
     def _random_point(
-        self, e: int, near: np.ndarray | None, lo: float, hi: float, avoid: list[np.ndarray], sep: float
+        self,
+        e: int,
+        near: np.ndarray | None,
+        lo: float,
+        hi: float,
+        avoid: list[np.ndarray],
+        sep: float,
+        hidden: bool = False,
     ) -> np.ndarray:
+        """A clear point of episode ``e`` (``near is None``: anywhere; else ``lo..hi`` m from ``near``; with
+        ``hidden``, :meth:`_hidden_point`)."""
         cfg, world, rng = self.config, self.worlds[e], self.rngs[e]
         assert world is not None
         margin = cfg.safe_distance + 4.0
+        if hidden and near is not None:
+            return self._hidden_point(e, near, lo, hi, avoid, sep, margin)
         for _ in range(2000):
             if near is None:
                 p = np.array(
@@ -529,6 +541,45 @@ class BatchedArena:
             return p
         raise ValueError("start: could not find a clear start point; the layout is too crowded for the site")
 
+    def _hidden_point(
+        self,
+        e: int,
+        near: np.ndarray,
+        lo: float,
+        hi: float,
+        avoid: list[np.ndarray],
+        sep: float,
+        margin: float,
+    ) -> np.ndarray:
+        """A clear point ``lo..hi`` m from ``near`` behind an obstacle as seen from ``near``: the first of up to
+        2000 draws that is (else the first clear one). The draws come in blocks of 100, each block checked in
+        one call (a respawn with no hidden point in reach tries all 2000: one at a time that was ~0.6 s)."""
+        world, rng = self.worlds[e], self.rngs[e]
+        assert world is not None
+        others = np.asarray(avoid, dtype=np.float64).reshape(-1, 2)
+        fallback = None
+        for _ in range(20):
+            r, a = rng.uniform(lo, hi, 100), rng.uniform(-np.pi, np.pi, 100)
+            p = near + r[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+            ok = world.point_clearance(p) >= margin
+            if len(others):
+                ok &= (np.linalg.norm(p[:, None, :] - others[None, :, :], axis=2) >= sep).all(axis=1)
+            clear = np.flatnonzero(ok)
+            if not clear.size:
+                continue
+            fallback = p[clear[0]] if fallback is None else fallback
+            behind = line_of_sight_blocked(world.scene, near, p[clear])
+            if behind.any():
+                return p[clear[int(behind.argmax())]]
+        if fallback is not None:
+            return fallback
+        raise ValueError("start: could not find a clear start point; the layout is too crowded for the site")
+
+    def _hide_target(self, e: int) -> bool:
+        """Whether this (re)spawn of episode ``e`` hides the evader behind an obstacle (``hidden_target_fraction``)."""
+        frac = self.config.hidden_target_fraction
+        return frac > 0.0 and bool(self.rngs[e].uniform() < frac)  # no draw at 0: streams unchanged
+
     def _random_starts(self, e: int) -> list[tuple[float, float, float]]:
         cfg, rng = self.config, self.rngs[e]
         sep = 2.0 * cfg.safe_distance + 2.0 * cfg.uav_radius
@@ -538,14 +589,17 @@ class BatchedArena:
         for j in range(self.n_e):
             if cfg.mode == "train" and cfg.paired:
                 lo, hi = cfg.respawn_distance
-                p = self._random_point(e, pts[j], lo, hi, pts, max(sep, cfg.capture_distance + 2.0))
+                p = self._random_point(
+                    e, pts[j], lo, hi, pts, max(sep, cfg.capture_distance + 2.0), self._hide_target(e)
+                )
             else:
                 p = self._random_point(e, None, 0, 0, pts, max(sep, 40.0))
             pts.append(p)
         return [(float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi))) for p in pts]
 
     def _respawn(self, e: int, ev: int, captured_by: np.ndarray) -> None:
-        """Train mode: put evader ``ev`` of episode ``e`` back at a clear point 20-60 m from its pursuer."""
+        """Train mode: put evader ``ev`` of episode ``e`` back at a clear point 20-60 m from its pursuer (with
+        ``hidden_target_fraction``, that often behind an obstacle as the pursuer sees it)."""
         world = self.worlds[e]
         assert world is not None
         cfg = self.config
@@ -553,7 +607,7 @@ class BatchedArena:
         others = [world.pos[i] for i in np.nonzero(world.alive)[0] if i != ev]
         lo, hi = cfg.respawn_distance
         sep = max(2.0 * cfg.safe_distance + 2.0 * cfg.uav_radius, cfg.capture_distance + 2.0)
-        p = self._random_point(e, world.pos[pursuer].copy(), lo, hi, others, sep)
+        p = self._random_point(e, world.pos[pursuer].copy(), lo, hi, others, sep, self._hide_target(e))
         world.place(ev, p[0], p[1], float(self.rngs[e].uniform(-np.pi, np.pi)))
 
     # -- step ----------------------------------------------------------------------------------------

@@ -46,7 +46,8 @@ to centroid. A pursuer that collides on the same step cannot capture.
 
 **Modes.**
 ``"train"`` (stage 1, the paper's 2 v 2): evaders are ``static`` by default; on capture the evader respawns at a
-random clear point 20-60 m from its pursuer and the episode goes on; any collision ends the episode for every
+random clear point 20-60 m from its pursuer (with ``hidden_target_fraction``, that often a point behind an
+obstacle as the pursuer sees it) and the episode goes on; any collision ends the episode for every
 agent (all ``terminations`` True).
 ``"game"`` (stage 2 and evaluation): n pursuers against one evader (``avoid`` by default); the first capture
 terminates every agent (success); a crashed pursuer is terminated and leaves the game while the others go on;
@@ -82,7 +83,9 @@ into arrays and back and validates actions.
 
 **Version history.** v0: first release; the ``collided_with`` info key was added later without changing the
 dynamics, rewards or observations; the ``start="fig6"`` jitter was later drawn as the evaluation protocol draws
-it (a seeded ``fig6`` reset now starts elsewhere than before; explicit starts and ``start="random"`` unchanged).
+it (a seeded ``fig6`` reset now starts elsewhere than before; explicit starts and ``start="random"`` unchanged);
+the ``cluttered`` and ``cluttered_random`` layouts and ``hidden_target_fraction`` (default 0: nothing changes)
+were added later.
 """
 
 from __future__ import annotations
