@@ -11,8 +11,8 @@ What it writes (``<s>`` is the pipeline seed, read from each stage's ``stage.jso
   table is regenerated bit-identically from it), its card ``README.md`` and ``dataset_info.json``;
 - ``OUT/models/maidt-seed<s>/`` and ``OUT/models/bc-seed<s>/``: the paper-literal stage-2 models (weights,
   ``config.json``, ``train_config.json``, ``log_history.json`` (Fig. 5), loss curve, manifest);
-- ``OUT/datasets/team-seed<s>/n<N>/``, ``OUT/models/maidt-team-seed<s>/`` and ``OUT/models/bc-team-seed<s>/``:
-  the default profile's tables and models of each team size ``N`` (``team:OUT/models/maidt-team-seed0``
+- ``OUT/datasets/team-seed<s>/n<N>/``, ``OUT/models/maidt-team-seed<s>/``, ``OUT/models/bc-team-seed<s>/`` and
+  ``OUT/models/bc10-team-seed<s>/`` (10 % BC): the default profile's tables and models of each team size ``N`` (``team:OUT/models/maidt-team-seed0``
   flies every cell with the model of its team size).
 
 Every folder also gets its stage's ``stage.json`` (configuration, inputs' keys, seconds); its ``key`` is the
@@ -69,6 +69,7 @@ LAYOUT["team_dt"] = (
     ("team.json", *(f"n{n}/{f}" for n in TEAM_SIZES for f in LAYOUT["dt"][1])),
 )
 LAYOUT["team_bc"] = ("models/bc-team-seed{seed}", LAYOUT["team_dt"][1])
+LAYOUT["team_bc10"] = ("models/bc10-team-seed{seed}", LAYOUT["team_dt"][1])
 WEIGHTS = (".zip", ".safetensors")
 
 

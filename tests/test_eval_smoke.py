@@ -35,6 +35,7 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
         "team_data",
         "team_dt",
         "team_bc",
+        "team_bc10",
         "eval",
     }
     assert not any(s.cached for s in first.stages)
@@ -61,6 +62,7 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
         ("dt", "maidt"),
         ("team", "maidt-team"),
         ("team", "bc-team"),
+        ("team", "bc10-team"),
         ("sac", "sac-experts"),
     ):
         model = out / "models" / f"{folder}-seed{seed}"

@@ -55,9 +55,10 @@ from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS, PIPELINE_POLICIE
 
 #: the policies of Table 2 in the paper-literal reading (MAIDT and BC on stage 1's 2-vs-2 training data)
 PAPER_LITERAL_POLICIES = ("dt", "bc", "sac", "scripted")
-#: the policies of Table 2 by default: MAIDT and BC with one model per team size (:class:`TeamData`) beside
-#: the paper-literal MAIDT (its own column), the experts and the scripted baseline
-POLICIES = ("dt-team", "bc-team", "dt", "sac", "scripted")
+#: the policies of Table 2 by default: MAIDT, BC and 10 % BC (CORL's filtered BC: MAIDT must beat it to claim
+#: that return conditioning helps) with one model per team size (:class:`TeamData`) beside the paper-literal
+#: MAIDT (its own column), the experts and the scripted baseline
+POLICIES = ("dt-team", "bc-team", "bc10-team", "dt", "sac", "scripted")
 
 
 @config
