@@ -80,12 +80,15 @@ class TeamData:
     capture_distance_m: PositiveFloat = 8.0
     """capture distance of the collected games (m; the Fig. 5 caption's 8 m)"""
     evaders: Annotated[tuple[str, ...], Lax] = ("avoid",)
-    """evader behaviours of the games, one block of ``episodes`` each (``("avoid", "flee")``: a lever row)"""
+    """evader behaviours of the games, one block of ``episodes`` each. ``("avoid",)`` was chosen over
+    ``("avoid", "flee")`` by rows "team data" and "flee-data" of ``results/stage2_levers/`` (3 seeds: flee games
+    help the 3-pursuer flee cells but cost 3.5–6.6 points in the 2-pursuer cells of the paper's protocol)"""
 
     expert: Literal["best", "evaluated"] = "best"
     """the π* that flies the games: ``best`` (stage 1's best training episode, the paper's) or
     ``evaluated`` (the candidate policy set with the highest success in ``expert_episodes`` selection games
-    per team size, :func:`mmots.eval.expert.select_expert`; a lever row)"""
+    per team size, :func:`mmots.eval.expert.select_expert`). ``best`` stays the default: row "expert-eval" of
+    ``results/stage2_levers/`` chose ``best/`` on all 3 seeds"""
     expert_episodes: PositiveInt = 20
     """selection games per team size and candidate when ``expert="evaluated"``"""
 
