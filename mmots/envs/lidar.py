@@ -197,23 +197,53 @@ def _hit_circle(ox, oy, dx, dy, cx, cy, r, best):  # pragma: no cover
     return best
 
 
+#: slack (m) on the reach test of :func:`_gather`: far above the rounding of a ray's hit distance (~1e-13 m)
+_REACH_SLACK_M = 1.0
+
+
 @njit(cache=True, inline="always")
-def _cast(
-    ox, oy, dx, dy, best, circles, c0, c1, segments, s0, s1, upos, ualive, skip, radius
+def _gather(
+    ox, oy, reach, circles, c0, c1, segments, s0, s1, upos, ualive, skip, radius, cc, ss
 ):  # pragma: no cover
-    """First hit along the unit ray from ``(ox, oy)``: static circles ``c0:c1``, living UAV bodies other
-    than ``skip``, segments ``s0:s1``; ``best`` (the range) when nothing is nearer. The one ray routine."""
+    """What a ray of length ``reach`` from ``(ox, oy)`` can hit at all: the static circles ``c0:c1`` and the
+    living UAV bodies other than ``skip`` into ``cc [:, 3]`` rows ``(x, y, r)``, the segments ``s0:s1``
+    into ``ss [:, 4]``; returns their counts. Anything whose bounding circle lies beyond the reach (with
+    :data:`_REACH_SLACK_M` to spare) has no hit nearer than the range, so leaving it out changes no reading:
+    a reading is the least hit distance, whatever the order the candidates are tried in."""
+    reach = reach + _REACH_SLACK_M
+    nc = 0
     for c in range(c0, c1):
-        best = _hit_circle(ox, oy, dx, dy, circles[c, 0], circles[c, 1], circles[c, 2], best)
+        if math.hypot(circles[c, 0] - ox, circles[c, 1] - oy) - circles[c, 2] < reach:
+            cc[nc, 0], cc[nc, 1], cc[nc, 2] = circles[c, 0], circles[c, 1], circles[c, 2]
+            nc += 1
     for u in range(upos.shape[0]):
         if u != skip and ualive[u]:  # a UAV's own body, the removed ones
-            best = _hit_circle(ox, oy, dx, dy, upos[u, 0], upos[u, 1], radius, best)
+            if math.hypot(upos[u, 0] - ox, upos[u, 1] - oy) - radius < reach:
+                cc[nc, 0], cc[nc, 1], cc[nc, 2] = upos[u, 0], upos[u, 1], radius
+                nc += 1
+    ns = 0
     for s in range(s0, s1):
         ex, ey = segments[s, 2], segments[s, 3]
+        mx, my = segments[s, 0] + 0.5 * ex, segments[s, 1] + 0.5 * ey
+        if math.hypot(mx - ox, my - oy) - 0.5 * math.hypot(ex, ey) < reach:
+            for q in range(4):
+                ss[ns, q] = segments[s, q]
+            ns += 1
+    return nc, ns
+
+
+@njit(cache=True, inline="always")
+def _cast(ox, oy, dx, dy, best, cc, nc, ss, ns):  # pragma: no cover
+    """First hit along the unit ray from ``(ox, oy)`` on the circles ``cc[:nc]`` and segments ``ss[:ns]``
+    (:func:`_gather`); ``best`` (the range) when nothing is nearer. The one ray routine."""
+    for c in range(nc):
+        best = _hit_circle(ox, oy, dx, dy, cc[c, 0], cc[c, 1], cc[c, 2], best)
+    for s in range(ns):
+        ex, ey = ss[s, 2], ss[s, 3]
         denom = dx * ey - dy * ex
         if denom == 0.0:
             continue
-        qx, qy = segments[s, 0] - ox, segments[s, 1] - oy
+        qx, qy = ss[s, 0] - ox, ss[s, 1] - oy
         t = (qx * ey - qy * ex) / denom
         if t < 0.0 or t >= best:
             continue
@@ -223,6 +253,16 @@ def _cast(
     return best
 
 
+@njit(cache=True, inline="always")
+def _beams(ox, oy, heading, max_range, cc, nc, ss, ns, cos_b, sin_b, out):  # pragma: no cover
+    """Every beam of one UAV at ``(ox, oy)`` with ``heading`` into ``out [n_beams]``."""
+    ch, sh = math.cos(heading), math.sin(heading)
+    for k in range(cos_b.shape[0]):
+        dx = ch * cos_b[k] - sh * sin_b[k]
+        dy = sh * cos_b[k] + ch * sin_b[k]
+        out[k] = _cast(ox, oy, dx, dy, max_range, cc, nc, ss, ns)
+
+
 @njit(cache=True, fastmath=False)
 def _lidar(
     circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b
@@ -230,29 +270,27 @@ def _lidar(
     n, nb = px.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
     ualive = np.ones(upos.shape[0], dtype=np.bool_)
+    cc = np.empty((circles.shape[0] + upos.shape[0], 3))
+    ss = np.empty((segments.shape[0], 4))
     for i in range(n):
-        ch, sh = math.cos(heading[i]), math.sin(heading[i])
-        ox, oy = px[i], py[i]
-        for k in range(nb):
-            dx = ch * cos_b[k] - sh * sin_b[k]
-            dy = sh * cos_b[k] + ch * sin_b[k]
-            out[i, k] = _cast(
-                ox,
-                oy,
-                dx,
-                dy,
-                max_range,
-                circles,
-                0,
-                circles.shape[0],
-                segments,
-                0,
-                segments.shape[0],
-                upos,
-                ualive,
-                self_index[i],
-                radius,
-            )
+        nc, ns = _gather(
+            px[i],
+            py[i],
+            max_range,
+            circles,
+            0,
+            circles.shape[0],
+            segments,
+            0,
+            segments.shape[0],
+            upos,
+            ualive,
+            self_index[i],
+            radius,
+            cc,
+            ss,
+        )
+        _beams(px[i], py[i], heading[i], max_range, cc, nc, ss, ns, cos_b, sin_b, out[i])
     return out
 
 
@@ -276,30 +314,34 @@ def _lidar_rows(
     """Lidar of UAV ``rows_i[r]`` of episode ``rows_e[r]`` (scene ``rows_s[r]``) for every row: ``[R, n_beams]``."""
     n, nb = rows_e.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
+    most_c, most_s = 0, 0
+    for r in range(n):
+        sc = rows_s[r]
+        most_c = max(most_c, c_off[sc + 1] - c_off[sc])
+        most_s = max(most_s, s_off[sc + 1] - s_off[sc])
+    cc = np.empty((most_c + pos.shape[1], 3))
+    ss = np.empty((most_s, 4))
     for r in range(n):
         e, i, sc = rows_e[r], rows_i[r], rows_s[r]
-        ch, sh = math.cos(heading[e, i]), math.sin(heading[e, i])
         ox, oy = pos[e, i, 0], pos[e, i, 1]
-        for k in range(nb):
-            dx = ch * cos_b[k] - sh * sin_b[k]
-            dy = sh * cos_b[k] + ch * sin_b[k]
-            out[r, k] = _cast(
-                ox,
-                oy,
-                dx,
-                dy,
-                max_range,
-                circles,
-                c_off[sc],
-                c_off[sc + 1],
-                segments,
-                s_off[sc],
-                s_off[sc + 1],
-                pos[e],
-                alive[e],
-                i,
-                radius,
-            )
+        nc, ns = _gather(
+            ox,
+            oy,
+            max_range,
+            circles,
+            c_off[sc],
+            c_off[sc + 1],
+            segments,
+            s_off[sc],
+            s_off[sc + 1],
+            pos[e],
+            alive[e],
+            i,
+            radius,
+            cc,
+            ss,
+        )
+        _beams(ox, oy, heading[e, i], max_range, cc, nc, ss, ns, cos_b, sin_b, out[r])
     return out
 
 
