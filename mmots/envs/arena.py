@@ -89,7 +89,8 @@ class World:
             shape.filter = pymunk.ShapeFilter(group=i + 1)  # a UAV's own beams never hit itself
             self.bodies.append(body)
             self.shapes.append(shape)
-        self._handles = [b._body for b in self.bodies] if _cp is not None else []
+        self._handles = [b._body for b in self.bodies] if _cp is not None else list(self.bodies)
+        self._active: list[int] = []  # the rows of the bodies in the space, ascending
         self.max_speed = np.asarray(max_speeds, dtype=np.float64)
         if state is None:
             state = {
@@ -111,6 +112,7 @@ class World:
         if not self.alive[i]:
             self.space.add(body, self.shapes[i])
             self.alive[i] = True
+            self._active = np.flatnonzero(self.alive).tolist()
         body.position = (float(x), float(y))
         body.velocity = (0.0, 0.0)
         body.angular_velocity = 0.0
@@ -126,6 +128,7 @@ class World:
         if self.alive[i]:
             self.space.remove(self.bodies[i], self.shapes[i])
             self.alive[i] = False
+            self._active = np.flatnonzero(self.alive).tolist()
             self.speed[i] = 0.0
             self.yaw_rate[i] = 0.0
 
@@ -146,39 +149,55 @@ class World:
         near[0, rows] = may_touch(
             self.stack, self.pos[None], self.alive[None], zeros, rows, self.cfg, fastest
         )
-        step_worlds([self], np.asarray(actions)[None], near)
+        state = (self.pos[None], self.heading[None], self.speed[None], self.yaw_rate[None], self.alive[None])
+        step_worlds([self], np.asarray(actions)[None], near, state, np.zeros(1, dtype=np.int64))
+
+    def _api(self) -> tuple[Any, Any, Any]:
+        """``(set_velocity(handle, (vx, vy)), get_velocity(handle), step(dt))`` on this world's bodies."""
+        if _cp is not None:  # no callbacks or deferred adds/removals here: chipmunk's step is all we need
+            space_ptr, cp_step = self.space._space, _cp.cpSpaceStep
+
+            def step(dt: float) -> None:
+                cp_step(space_ptr, dt)
+
+            return _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity, step
+        return _set_velocity, _get_velocity, self.space.step  # pragma: no cover
+
+    def _free_substeps(self, vel: list[list[list[float]]], col0: int) -> None:
+        """The pymunk substeps of one step when no body can touch anything: body ``i`` flies
+        ``vel[t][col0 + i]`` on substep ``t`` (no contact can slow it, so nothing is read back)."""
+        set_vel, _, step = self._api()
+        h = self.cfg.dt / self.cfg.substeps
+        bodies = [(self._handles[i], col0 + i) for i in self._active]
+        if not bodies:  # an empty world is not stepped
+            return
+        for vt in vel:
+            for handle, c in bodies:
+                set_vel(handle, vt[c])
+            step(h)
 
     def _substeps(
         self,
-        idx: np.ndarray,
+        cols: np.ndarray,
         kin: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
         acc: np.ndarray,
         yacc: np.ndarray,
         vmax: np.ndarray,
         watch: list[int],
     ) -> None:
-        """The pymunk substeps of one step for the living bodies ``idx``, from their integrated kinematics
-        ``kin = (vx, vy, v, w, psi) [n_sub, len(idx)]`` (updated in place when a contact slows a body)."""
+        """The pymunk substeps of one step for the living bodies, which are the columns ``cols`` of their
+        integrated kinematics ``kin = (vx, vy, v, w, psi) [n_sub, C]`` (updated in place when a contact slows
+        a body); ``watch`` are the bodies (positions in ``cols``) that may touch something."""
         cfg = self.cfg
         n_sub = cfg.substeps
         h = cfg.dt / n_sub
         k = cfg.drag_coefficient
         wmax = cfg.max_yaw_rate
-        il = idx.tolist()
         vx, vy, vs, ws, ps = kin
-        if _cp is not None:  # no callbacks or deferred adds/removals here: chipmunk's step is all we need
-            handles = [self._handles[i] for i in il]
-            set_vel, get_vel, get_pos = _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity, _cp.cpBodyGetPosition
-            space_ptr, cp_step = self.space._space, _cp.cpSpaceStep
-
-            def step(dt: float) -> None:
-                cp_step(space_ptr, dt)
-        else:  # pragma: no cover
-            handles = [self.bodies[i] for i in il]
-            set_vel, get_vel, get_pos = _set_velocity, _get_velocity, _get_position
-            step = self.space.step
-        m = len(il)
-        vxl, vyl, vsl = vx.tolist(), vy.tolist(), vs.tolist()
+        set_vel, get_vel, step = self._api()
+        handles = [self._handles[i] for i in self._active]
+        m = len(handles)
+        vxl, vyl, vsl = vx[:, cols].tolist(), vy[:, cols].tolist(), vs[:, cols].tolist()
         for t in range(n_sub):
             vxt, vyt = vxl[t], vyl[t]
             for j in range(m):
@@ -192,30 +211,27 @@ class World:
                 # forward component survives), so bodies never creep into walls or obstacles
                 fwd = (vel.x * vxt[j] + vel.y * vyt[j]) / vst[j] if vst[j] > 0.0 else 0.0
                 if fwd < vst[j] - 1e-9:
+                    c = cols[j]
                     v1 = np.array([max(fwd, 0.0)])
                     sub = kinematics(
                         v1,
-                        ws[t, j : j + 1].copy(),
-                        ps[t, j : j + 1].copy(),
-                        acc[j : j + 1],
-                        yacc[j : j + 1],
-                        vmax[j : j + 1],
+                        ws[t, c : c + 1].copy(),
+                        ps[t, c : c + 1].copy(),
+                        acc[c : c + 1],
+                        yacc[c : c + 1],
+                        vmax[c : c + 1],
                         wmax,
                         k * h,
                         h,
                         n_sub,
                         t + 1,
                     )
-                    vs[t, j] = v1[0]
+                    vs[t, c] = v1[0]
                     for arr, new in zip((vx, vy, vs, ws, ps), sub):
-                        arr[t + 1 :, j] = new[t + 1 :, 0]
+                        arr[t + 1 :, c] = new[t + 1 :, 0]
                     slowed = True
             if slowed:  # the later substeps of the slowed bodies were integrated afresh
-                vxl, vyl, vsl = vx.tolist(), vy.tolist(), vs.tolist()
-        for j, i in enumerate(il):
-            p = get_pos(handles[j])
-            self.pos[i, 0], self.pos[i, 1] = p.x, p.y
-        self.speed[idx], self.yaw_rate[idx], self.heading[idx] = vs[-1], ws[-1], ps[-1]
+                vxl, vyl, vsl = vx[:, cols].tolist(), vy[:, cols].tolist(), vs[:, cols].tolist()
 
     # -- sensing ------------------------------------------------------------------------------------
     def lidar(self, rows: np.ndarray) -> np.ndarray:
@@ -268,34 +284,65 @@ def may_touch(
     return (static < reach) | (others < 2.0 * reach)
 
 
-def step_worlds(worlds: Sequence[World], actions: np.ndarray, near: np.ndarray) -> None:
-    """Advance ``dt`` in every world with ``actions [K, M, 2]`` (clipped; dead rows ignored): the unicycle
-    kinematics of every body of every world in one call, then each world's pymunk substeps, watching for
-    contacts only the bodies flagged in ``near [K, M]`` (:func:`may_touch`)."""
+def step_worlds(
+    worlds: Sequence[World],
+    actions: np.ndarray,
+    near: np.ndarray,
+    state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    es: np.ndarray,
+) -> None:
+    """Advance ``dt`` in every world (one config) with ``actions [K, M, 2]`` (clipped; dead rows ignored):
+    the unicycle kinematics of every body of every world in one call, then each world's pymunk substeps,
+    watching for contacts only the bodies flagged in ``near [K, M]`` (:func:`may_touch`).
+
+    ``state = (pos [B, M, 2], heading, speed, yaw_rate, alive [B, M])`` are the arrays the worlds' state
+    lives in (``worlds[k]`` is row ``es[k]``); the new positions and velocities are written there."""
     if not len(worlds):
         return
+    pos, heading, speed, yaw_rate, alive = state
     cfg = worlds[0].cfg
     n_sub = cfg.substeps
     h = cfg.dt / n_sub
-    m = len(worlds[0].alive)
-    v = np.concatenate([w.speed for w in worlds])
-    w_ = np.concatenate([w.yaw_rate for w in worlds])
-    psi = np.concatenate([w.heading for w in worlds])
-    vmax = np.concatenate([w.max_speed for w in worlds])
+    m = alive.shape[1]
+    vmax = np.tile(worlds[0].max_speed, len(worlds))
     act = np.asarray(actions).reshape(-1, 2)
     acc = act[:, 0].astype(np.float64) * (cfg.max_accel * h)
     yacc = act[:, 1].astype(np.float64) * (cfg.max_yaw_accel * h)
-    vx, vy, vs, ws, ps = kinematics(
-        v, w_, psi, acc, yacc, vmax, cfg.max_yaw_rate, cfg.drag_coefficient * h, h, n_sub, 0
+    kin = kinematics(
+        speed[es].reshape(-1),
+        yaw_rate[es].reshape(-1),
+        heading[es].reshape(-1),
+        acc,
+        yacc,
+        vmax,
+        cfg.max_yaw_rate,
+        cfg.drag_coefficient * h,
+        h,
+        n_sub,
+        0,
     )
+    vx, vy, vs, ws, ps = kin
+    vel = np.stack((vx, vy), axis=2).tolist()  # [n_sub][K * M][2], what the bodies fly when nothing is near
+    watched = np.flatnonzero(near.any(axis=1)).tolist()
+    for k in watched:
+        world = worlds[k]
+        cols = k * m + np.asarray(world._active, dtype=np.int64)
+        world._substeps(cols, kin, acc, yacc, vmax, np.flatnonzero(near[k, world._active]).tolist())
+    get_pos = _cp.cpBodyGetPosition if _cp is not None else _get_position
+    xy: list[tuple[float, float]] = []
+    is_watched = set(watched)
     for k, world in enumerate(worlds):
-        idx = np.nonzero(world.alive)[0]
-        if not len(idx):
-            continue
-        cols = k * m + idx
-        kin = (vx[:, cols], vy[:, cols], vs[:, cols], ws[:, cols], ps[:, cols])
-        watch = np.nonzero(near[k, idx])[0].tolist()
-        world._substeps(idx, kin, acc[cols], yacc[cols], vmax[cols], watch)
+        if k not in is_watched:
+            world._free_substeps(vel, k * m)
+        for i in world._active:
+            p = get_pos(world._handles[i])
+            xy.append((p.x, p.y))
+    kk, ii = np.nonzero(alive[es])
+    if not len(kk):
+        return
+    ee, cc = es[kk], kk * m + ii
+    pos[ee, ii] = xy
+    speed[ee, ii], yaw_rate[ee, ii], heading[ee, ii] = vs[-1, cc], ws[-1, cc], ps[-1, cc]
 
 
 def _set_velocity(body: pymunk.Body, vel: tuple[float, float]) -> None:  # pragma: no cover

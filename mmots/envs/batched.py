@@ -585,7 +585,8 @@ class BatchedArena:
         kk, ii = np.nonzero(self.alive[es])
         near = np.zeros((len(es), m), dtype=bool)
         near[kk, ii] = may_touch(stack, self.pos, self.alive, es[kk], ii, cfg, self._fastest, sids[kk])
-        step_worlds(worlds, act, near)  # type: ignore[arg-type]
+        state = (self.pos, self.heading, self.speed, self.yaw_rate, self.alive)
+        step_worlds(worlds, act, near, state, es)  # type: ignore[arg-type]
         self.num_steps[es] += 1
 
         kk, ii = np.nonzero(live)
