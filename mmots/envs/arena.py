@@ -163,17 +163,17 @@ class World:
             return _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity, step
         return _set_velocity, _get_velocity, self.space.step  # pragma: no cover
 
-    def _free_substeps(self, vel: list[list[list[float]]], col0: int) -> None:
+    def _free_substeps(self, vx: list[list[float]], vy: list[list[float]], col0: int) -> None:
         """The pymunk substeps of one step when no body can touch anything: body ``i`` flies
-        ``vel[t][col0 + i]`` on substep ``t`` (no contact can slow it, so nothing is read back)."""
+        ``(vx[t][col0 + i], vy[t][col0 + i])`` on substep ``t`` (no contact can slow it: nothing is read back)."""
+        if not self._active:  # an empty world is not stepped
+            return
         set_vel, _, step = self._api()
         h = self.cfg.dt / self.cfg.substeps
-        bodies = [(self._handles[i], col0 + i) for i in self._active]
-        if not bodies:  # an empty world is not stepped
-            return
-        for vt in vel:
-            for handle, c in bodies:
-                set_vel(handle, vt[c])
+        handles, active = self._handles, self._active
+        for vxt, vyt in zip(vx, vy):
+            for i in active:
+                set_vel(handles[i], (vxt[col0 + i], vyt[col0 + i]))
             step(h)
 
     def _substeps(
@@ -322,26 +322,27 @@ def step_worlds(
         0,
     )
     vx, vy, vs, ws, ps = kin
-    vel = np.stack((vx, vy), axis=2).tolist()  # [n_sub][K * M][2], what the bodies fly when nothing is near
+    # flat lists (not a list per body: containers that live through the loop wake the garbage collector)
+    vxl, vyl = vx.tolist(), vy.tolist()
     watched = np.flatnonzero(near.any(axis=1)).tolist()
     for k in watched:
         world = worlds[k]
         cols = k * m + np.asarray(world._active, dtype=np.int64)
         world._substeps(cols, kin, acc, yacc, vmax, np.flatnonzero(near[k, world._active]).tolist())
     get_pos = _cp.cpBodyGetPosition if _cp is not None else _get_position
-    xy: list[tuple[float, float]] = []
+    xy: list[float] = []
     is_watched = set(watched)
     for k, world in enumerate(worlds):
         if k not in is_watched:
-            world._free_substeps(vel, k * m)
+            world._free_substeps(vxl, vyl, k * m)
         for i in world._active:
             p = get_pos(world._handles[i])
-            xy.append((p.x, p.y))
+            xy += (p.x, p.y)
     kk, ii = np.nonzero(alive[es])
     if not len(kk):
         return
     ee, cc = es[kk], kk * m + ii
-    pos[ee, ii] = xy
+    pos[ee, ii] = np.array(xy).reshape(-1, 2)
     speed[ee, ii], yaw_rate[ee, ii], heading[ee, ii] = vs[-1, cc], ws[-1, cc], ps[-1, cc]
 
 
