@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import pymunk
+from numba import njit
 
 try:  # pymunk's property wrappers cost ~2 us a call; the substep loop calls chipmunk directly
     from pymunk._chipmunk_cffi import lib as _cp
@@ -34,7 +35,15 @@ except ImportError:  # pragma: no cover - other pymunk builds: the public proper
     _cp = None
 
 from mmots.envs.config import ArenaConfig
-from mmots.envs.lidar import SceneStack, StaticScene, clearance_rows, kinematics, lidar_rows, static_clearance
+from mmots.envs.lidar import (
+    SceneStack,
+    StaticScene,
+    clearance_grid,
+    clearance_rows,
+    kinematics,
+    lidar_rows,
+    static_clearance,
+)
 
 _WALL_THICKNESS = 20.0
 
@@ -142,15 +151,11 @@ class World:
 
     def step(self, actions: np.ndarray) -> None:
         """Advance ``dt`` with ``actions [M, 2]`` already clipped to ``[-1, 1]`` (rows of dead UAVs ignored)."""
-        rows = np.nonzero(self.alive)[0]
-        near = np.zeros((1, len(self.alive)), dtype=bool)
-        zeros = np.zeros(len(rows), dtype=np.int64)
+        zero = np.zeros(1, dtype=np.int64)
         fastest = float(self.max_speed.max())
-        near[0, rows] = may_touch(
-            self.stack, self.pos[None], self.alive[None], zeros, rows, self.cfg, fastest
-        )
+        near = may_touch(self.stack, self.pos[None], self.alive[None], zero, zero, self.cfg, fastest)
         state = (self.pos[None], self.heading[None], self.speed[None], self.yaw_rate[None], self.alive[None])
-        step_worlds([self], np.asarray(actions)[None], near, state, np.zeros(1, dtype=np.int64))
+        step_worlds([self], np.asarray(actions)[None], near, state, zero)
 
     def _api(self) -> tuple[Any, Any, Any]:
         """``(set_velocity(handle, (vx, vy)), get_velocity(handle), step(dt))`` on this world's bodies."""
@@ -268,18 +273,18 @@ def may_touch(
     stack: SceneStack,
     pos: np.ndarray,
     alive: np.ndarray,
-    rows_e: np.ndarray,
-    rows_i: np.ndarray,
+    es: np.ndarray,
+    sids: np.ndarray,
     cfg: ArenaConfig,
     fastest: float,
-    rows_s: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``bool [R]``: whether living body ``rows_i[r]`` of episode ``rows_e[r]`` (scene ``rows_s[r]``) is close enough to an obstacle,
-    a wall or a UAV to touch one during the next step (only those are watched for contacts in the substeps)."""
+    """``bool [K, M]``: whether living body ``i`` of episode ``es[k]`` (scene ``sids[k]`` of the stack) is
+    close enough to an obstacle, a wall or a UAV to touch one during the next step (only those are watched
+    for contacts in the substeps)."""
     reach = fastest * cfg.dt + 2.0 * cfg.uav_radius
     m = alive.shape[1]
-    static, others = clearance_rows(
-        stack, pos, alive, rows_e, rows_i, np.zeros((m, m), dtype=bool), cfg.uav_radius, rows_s
+    static, others = clearance_grid(
+        stack, pos, alive, es, sids, alive[es], np.zeros((m, m), dtype=bool), cfg.uav_radius
     )
     return (static < reach) | (others < 2.0 * reach)
 
@@ -304,7 +309,7 @@ def step_worlds(
     n_sub = cfg.substeps
     h = cfg.dt / n_sub
     m = alive.shape[1]
-    vmax = np.tile(worlds[0].max_speed, len(worlds))
+    vmax = np.concatenate([worlds[0].max_speed] * len(worlds))  # one config: the same limits
     act = np.asarray(actions).reshape(-1, 2)
     acc = act[:, 0].astype(np.float64) * (cfg.max_accel * h)
     yacc = act[:, 1].astype(np.float64) * (cfg.max_yaw_accel * h)
@@ -338,12 +343,23 @@ def step_worlds(
         for i in world._active:
             p = get_pos(world._handles[i])
             xy += (p.x, p.y)
-    kk, ii = np.nonzero(alive[es])
-    if not len(kk):
-        return
-    ee, cc = es[kk], kk * m + ii
-    pos[ee, ii] = np.array(xy).reshape(-1, 2)
-    speed[ee, ii], yaw_rate[ee, ii], heading[ee, ii] = vs[-1, cc], ws[-1, cc], ps[-1, cc]
+    _store(np.array(xy), vs[-1], ws[-1], ps[-1], es, *state)
+
+
+@njit(cache=True)
+def _store(xy, v, w, psi, es, pos, heading, speed, yaw_rate, alive):  # pragma: no cover
+    """Write the end-of-step positions ``xy [2 R]`` (the living bodies, episode-major) and velocities
+    ``[K * M]`` into the state rows ``es``."""
+    m = alive.shape[1]
+    r = 0
+    for k in range(es.shape[0]):
+        e = es[k]
+        for i in range(m):
+            if alive[e, i]:
+                pos[e, i, 0], pos[e, i, 1] = xy[2 * r], xy[2 * r + 1]
+                c = k * m + i
+                speed[e, i], yaw_rate[e, i], heading[e, i] = v[c], w[c], psi[c]
+                r += 1
 
 
 def _set_velocity(body: pymunk.Body, vel: tuple[float, float]) -> None:  # pragma: no cover

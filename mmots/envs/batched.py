@@ -32,7 +32,15 @@ from mmots.envs.arena import World, may_touch, step_worlds
 from mmots.envs.behaviours import make_behaviour
 from mmots.envs.config import ArenaConfig, make_config
 from mmots.envs.layouts import resolve_obstacles, validate_obstacles
-from mmots.envs.lidar import SceneStack, StaticScene, clearance_rows, lidar_rows
+from mmots.envs.lidar import (
+    BEAM_COS,
+    BEAM_SIN,
+    SceneStack,
+    StaticScene,
+    clearance_grid,
+    ray_buffers,
+    uav_lidar,
+)
 from mmots.envs.starts import fig6_starts
 from mmots.policy import Policy, as_policy
 
@@ -40,6 +48,7 @@ COLLISION_REWARD = -500.0
 CAPTURE_REWARD = 80.0
 APPROACH_REWARD = 2.0
 OBS_DIM = 28
+_SCENE_0 = np.zeros(1, dtype=np.int64)  # a lone episode's scene row in its world's stack
 #: what a collision was with (the ``collided_with`` info), ``""`` for none
 CAUSES = ("", "uav", "wall", "obstacle")
 
@@ -160,12 +169,64 @@ def _targets_k(pos, alive, es, n_p, fixed, paired):  # pragma: no cover
 
 
 @njit(cache=True)
+def _actions_k(actions, es, live, given, n_p):  # pragma: no cover
+    """The actions ``float32 [K, M, 2]`` of the live UAVs of episodes ``es`` whose rows were ``given``
+    (others zero), which live evaders the arena flies (``fly [K, M]``), and the ``k`` with one (``flown``)."""
+    k_n, m = es.shape[0], live.shape[1]
+    act = np.zeros((k_n, m, 2), dtype=np.float32)
+    fly = np.zeros((k_n, m), dtype=np.bool_)
+    flown = np.empty(k_n, dtype=np.int64)
+    n_flown = 0
+    for k in range(k_n):
+        e = es[k]
+        any_fly = False
+        for i in range(m):
+            if not live[k, i]:
+                continue
+            if given[e, i]:
+                act[k, i, 0], act[k, i, 1] = np.float32(actions[e, i, 0]), np.float32(actions[e, i, 1])
+            elif i >= n_p:
+                fly[k, i] = any_fly = True
+        if any_fly:
+            flown[n_flown] = k
+            n_flown += 1
+    return act, fly, flown[:n_flown]
+
+
+@njit(cache=True)
+def _put_evaders(act, fly, flown, ev, n_p):  # pragma: no cover
+    """Write the evader actions ``ev [F, n_e, 2]`` of episodes ``flown [F]`` into ``act`` where ``fly``."""
+    for f in range(flown.shape[0]):
+        k = flown[f]
+        for j in range(ev.shape[1]):
+            if fly[k, n_p + j]:
+                act[k, n_p + j, 0], act[k, n_p + j, 1] = np.float32(ev[f, j, 0]), np.float32(ev[f, j, 1])
+
+
+@njit(cache=True)
 def _judge(
-    clear, es, pos, prev, alive, n_p, safe, capture, fixed, paired, train, steps, max_steps
+    clear,
+    es,
+    live,
+    pos,
+    prev,
+    alive,
+    n_p,
+    safe,
+    capture,
+    fixed,
+    paired,
+    train,
+    steps,
+    max_steps,
+    captures,
+    live_out,
 ):  # pragma: no cover
-    """Everything a step decides after the physics for the episodes ``es``, from the clearances
-    ``clear [K, M]`` (inf for UAVs not in play): collisions, targets, captures, rewards (eqs. 22-23 with
-    their precedence), terminations and truncations."""
+    """Everything a step decides after the physics for the episodes ``es`` whose agents ``live [K, M]``
+    began it, from the clearances ``clear [K, M]`` (inf for UAVs not in play): collisions, targets,
+    captures, rewards (eqs. 22-23 with their precedence), terminations and truncations. Counts the step
+    in ``steps [N]``, the captures in ``captures [N, M]``, writes which agents go on into ``live_out
+    [N, M]``, and says which pursuers leave the game (``leave``: game mode, crashed while others fly on)."""
     k_n, m = es.shape[0], pos.shape[1]
     collided = np.zeros((k_n, m), dtype=np.bool_)
     tgt = np.empty((k_n, m), dtype=np.int64)
@@ -174,8 +235,11 @@ def _judge(
     rewards = np.zeros((k_n, m))
     term = np.zeros((k_n, m), dtype=np.bool_)
     trunc = np.zeros((k_n, m), dtype=np.bool_)
+    leave = np.zeros((k_n, m), dtype=np.bool_)
+    n_leave = 0
     for k in range(k_n):
         e = es[k]
+        steps[e] += 1
         pe, al = pos[e], alive[e]
         for i in range(m):
             collided[k, i] = clear[k, i] < safe
@@ -217,27 +281,60 @@ def _judge(
         if steps[e] >= max_steps:
             for i in range(m):
                 trunc[k, i] = not term[k, i]
-    return collided, tgt, captured_by, ev_captured, rewards, term, trunc
+        for i in range(m):
+            captures[e, i] += captured_by[k, i] or ev_captured[k, i]  # made by pursuers, suffered by evaders
+            live_out[e, i] = live[k, i] and not (term[k, i] or trunc[k, i])
+            if not train and not end and i < n_p and live[k, i] and term[k, i]:
+                leave[k, i] = True  # a crashed pursuer leaves the game
+                n_leave += 1
+    return collided, tgt, captured_by, ev_captured, rewards, term, trunc, leave, n_leave
 
 
 @njit(cache=True)
-def _observe_k(lidar, es, rows, pos, heading, alive, tgt, last_obs):  # pragma: no cover
-    """Observation columns 0..26 (unclipped, float64) of the UAVs ``rows [K, M]`` of episodes ``es`` in
-    episode-major order, from the lidar ``[R, 24]`` of those in the world (rows of the others are not
-    read: they keep their last reading), with the target offsets ``dx, dy`` (column 27 is numpy's
-    ``arctan2`` of them: its rounding is not libm's)."""
-    n, nb = lidar.shape[0], lidar.shape[1]
+def _observe_k(
+    circles, c_off, segments, s_off, es, sids, rows, pos, heading, alive, tgt, last_obs, max_range, radius
+):  # pragma: no cover
+    """Observation columns 0..26 (unclipped, float64) of the UAVs ``rows [K, M]`` of episodes ``es`` (scenes
+    ``sids`` of a stack's arrays) in episode-major order: the lidar of those in the world (rows of the
+    others keep their last reading), the target offsets ``dx, dy`` (column 27 is numpy's ``arctan2`` of
+    them: its rounding is not libm's)."""
+    nb = BEAM_COS.shape[0]
+    n = 0
+    for k in range(es.shape[0]):
+        for i in range(pos.shape[1]):
+            n += rows[k, i]
     mat = np.empty((n, 28))
     dx = np.empty(n)
     dy = np.empty(n)
+    cc, ss = ray_buffers(c_off, s_off, sids, pos.shape[1])
     r = 0
     for k in range(es.shape[0]):
         e = es[k]
         for i in range(pos.shape[1]):
             if not rows[k, i]:
                 continue
-            for b in range(nb):
-                mat[r, b] = lidar[r, b] if alive[e, i] else last_obs[e, i, b]
+            if alive[e, i]:
+                uav_lidar(
+                    circles,
+                    c_off,
+                    segments,
+                    s_off,
+                    pos[e],
+                    heading[e],
+                    alive[e],
+                    i,
+                    sids[k],
+                    max_range,
+                    radius,
+                    BEAM_COS,
+                    BEAM_SIN,
+                    cc,
+                    ss,
+                    mat[r, :nb],
+                )
+            else:
+                for b in range(nb):
+                    mat[r, b] = last_obs[e, i, b]
             t = tgt[k, i]
             dx[r], dy[r] = pos[e, t, 0] - pos[e, i, 0], pos[e, t, 1] - pos[e, i, 1]
             mat[r, 24] = math.hypot(dx[r], dy[r])
@@ -255,7 +352,9 @@ def _observe_k(lidar, es, rows, pos, heading, alive, tgt, last_obs):  # pragma: 
 def _snapshot(
     es,
     rows,
-    mat32,
+    mat,
+    obs_low,
+    obs_high,
     pos,
     heading,
     speed,
@@ -284,7 +383,8 @@ def _snapshot(
     i_ppos,
     i_palive,
 ):  # pragma: no cover
-    """Store the observations ``mat32`` of ``rows [K, M]`` and what their info dicts will say."""
+    """Store the observations ``mat [R, 28]`` of ``rows [K, M]``, clipped to ``[obs_low, obs_high]`` and
+    made float32, and what their info dicts will say."""
     r = 0
     for k in range(es.shape[0]):
         e = es[k]
@@ -292,10 +392,16 @@ def _snapshot(
         for i in range(rows.shape[1]):
             if not rows[k, i]:
                 continue
-            last_obs[e, i] = mat32[r]
+            for c in range(mat.shape[1]):
+                v = mat[r, c]  # np.minimum(np.maximum(v, low), high) to the bit (NaN and -0.0 kept)
+                if v < obs_low[c]:
+                    v = obs_low[c]
+                if v > obs_high[c]:
+                    v = obs_high[c]
+                last_obs[e, i, c] = np.float32(v)
             i_pos[e, i, 0], i_pos[e, i, 1] = pos[e, i, 0], pos[e, i, 1]
             i_heading[e, i], i_speed[e, i], i_yaw[e, i] = heading[e, i], speed[e, i], yaw_rate[e, i]
-            i_clear[e, i], i_tgt[e, i], i_tdist[e, i] = clear[k, i], tgt[k, i], mat32[r, 24]
+            i_clear[e, i], i_tgt[e, i], i_tdist[e, i] = clear[k, i], tgt[k, i], last_obs[e, i, 24]
             i_captured[e, i], i_collided[e, i] = captured[k, i], collided[k, i]
             i_captures[e, i] = captures[e, i]
             i_cause[e, i] = 0
@@ -441,7 +547,7 @@ class BatchedArena:
         self._prev_pos[e] = self.pos[e]
         self.evaders[e].reset(self.names[self.n_p :], self.rngs[e])
         zeros = np.zeros((1, self.m), dtype=bool)
-        self._observe(np.array([e]), self.live[e : e + 1].copy(), zeros, zeros)
+        self._observe(np.array([e], dtype=np.int64), self.live[e : e + 1].copy(), zeros, zeros)
 
     def _starts(self, e: int, start: Any, seed: int | None) -> list[tuple[float, float, float]]:
         cfg = self.config
@@ -564,39 +670,28 @@ class BatchedArena:
         of finished agents are ignored. ``given [N, M]`` says which rows were given (default: every
         pursuer row); a live evader whose row was not given is flown by the arena's ``evader`` behaviour.
         """
-        es = np.nonzero(self.live.any(axis=1))[0]
+        es = np.flatnonzero(self.live.any(axis=1))
         if not len(es):
             raise RuntimeError("step: every episode has ended; reset one first")
-        cfg, n_p, m = self.config, self.n_p, self.m
+        cfg, n_p = self.config, self.n_p
         live = self.live[es]
-        if given is None:
-            given = self._pursuer_rows
-        use = live & given[es]
-        act = np.where(use[..., None], actions[es], np.float32(0.0)).astype(np.float32)
-        fly = live & ~given[es] & ~self.is_pursuer
-        flown = np.nonzero(fly.any(axis=1))[0]
+        act, fly, flown = _actions_k(actions, es, live, self._pursuer_rows if given is None else given, n_p)
         if len(flown):
-            ev = self._evader_actions(es[flown])
-            sub = act[flown, n_p:]
-            act[flown, n_p:] = np.where(fly[flown, n_p:, None], ev, sub)
+            _put_evaders(act, fly, flown, self._evader_actions(es[flown]), n_p)
         self.last_action[es] = act
         worlds = [self.worlds[e] for e in es]
         stack, sids = self._geom(es)
-        kk, ii = np.nonzero(self.alive[es])
-        near = np.zeros((len(es), m), dtype=bool)
-        near[kk, ii] = may_touch(stack, self.pos, self.alive, es[kk], ii, cfg, self._fastest, sids[kk])
+        near = may_touch(stack, self.pos, self.alive, es, sids, cfg, self._fastest)
         state = (self.pos, self.heading, self.speed, self.yaw_rate, self.alive)
         step_worlds(worlds, act, near, state, es)  # type: ignore[arg-type]
-        self.num_steps[es] += 1
 
-        kk, ii = np.nonzero(live)
-        clearance = np.full((len(es), m), np.inf)
-        clearance[kk, ii] = clearance_rows(
-            stack, self.pos, self.alive, es[kk], ii, self.counts, cfg.uav_radius, sids[kk]
-        )[0]
-        collided, tgt, captured_by, evader_captured, rewards, term, trunc = _judge(
+        clearance = clearance_grid(stack, self.pos, self.alive, es, sids, live, self.counts, cfg.uav_radius)[
+            0
+        ]
+        collided, tgt, captured_by, evader_captured, rewards, term, trunc, leave, n_leave = _judge(
             clearance,
             es,
+            live,
             self.pos,
             self._prev_pos,
             self.alive,
@@ -608,29 +703,29 @@ class BatchedArena:
             cfg.mode == "train",
             self.num_steps,
             cfg.max_steps,
+            self.captures,
+            self.live,
         )
         captured = captured_by | evader_captured
-        self.captures[es] += captured  # made by pursuers, suffered by evaders
-        if cfg.mode == "train":
-            respawn = np.nonzero(~term.any(axis=1) & evader_captured.any(axis=1))[0]
+        if cfg.mode == "train" and evader_captured.any():
+            respawn = np.flatnonzero(~term.any(axis=1) & evader_captured.any(axis=1))
             for k in respawn.tolist():
-                for ev in np.nonzero(evader_captured[k])[0].tolist():
+                for ev in np.flatnonzero(evader_captured[k]).tolist():
                     self._respawn(int(es[k]), ev, captured_by[k])
             if len(respawn):
                 tgt[respawn] = self._targets(es[respawn])
 
         causes: dict[int, list[str]] = {}
-        for k in np.nonzero(collided.any(axis=1))[0].tolist():
-            causes[k] = self._collision_causes(int(es[k]), collided[k], clearance[k])
+        if collided.any():
+            for k in np.flatnonzero(collided.any(axis=1)).tolist():
+                causes[k] = self._collision_causes(int(es[k]), collided[k], clearance[k])
         self._observe(es, live, captured, collided, clearance, tgt, causes)
         self._prev_pos[es] = self.pos[es]
-        if cfg.mode == "game":
-            crashed = live & term & self.is_pursuer & ~np.asarray(term.all(axis=1))[:, None]
-            for k, i in zip(*np.nonzero(crashed)):
+        if n_leave:
+            for k, i in zip(*np.nonzero(leave)):
                 world = self.worlds[es[k]]
                 assert world is not None
-                world.remove(int(i))  # a crashed pursuer leaves the game
-        self.live[es] = live & ~(term | trunc)
+                world.remove(int(i))
         return StepResult(es, live, rewards, term, trunc, captured, collided)
 
     def _evader_actions(self, eps: np.ndarray) -> np.ndarray:
@@ -667,7 +762,7 @@ class BatchedArena:
         if len(es) == 1:
             world = self.worlds[int(es[0])]
             assert world is not None
-            return world.stack, np.zeros(1, dtype=np.int64)
+            return world.stack, _SCENE_0
         if self._stack is None:
             self._stack = SceneStack.of(
                 [w.scene if w is not None else self._empty_scene for w in self.worlds]
@@ -714,28 +809,37 @@ class BatchedArena:
     ) -> None:
         """Observe the UAVs ``rows [K, M]`` of episodes ``es``: ``last_obs`` and the info snapshots."""
         cfg = self.config
-        es = np.asarray(es, dtype=np.int64)
         stack, sids = self._geom(es)
-        kk, ii = np.nonzero(rows)
-        ee = es[kk]
         if clearance is None:
-            clearance = np.full(rows.shape, np.inf)
-            clearance[kk, ii] = clearance_rows(
-                stack, self.pos, self.alive, ee, ii, self.counts, cfg.uav_radius, sids[kk]
+            clearance = clearance_grid(
+                stack, self.pos, self.alive, es, sids, rows, self.counts, cfg.uav_radius
             )[0]
         if tgt is None:
             tgt = self._targets(es)
         # every UAV observed is in the world except a pursuer removed on this very step (its lidar is kept)
-        lidar = lidar_rows(
-            stack, self.pos, self.heading, self.alive, ee, ii, cfg.lidar_range, cfg.uav_radius, sids[kk]
+        mat, dx, dy = _observe_k(
+            stack.circles,
+            stack.c_off,
+            stack.segments,
+            stack.s_off,
+            es,
+            sids,
+            rows,
+            self.pos,
+            self.heading,
+            self.alive,
+            tgt,
+            self.last_obs,
+            cfg.lidar_range,
+            cfg.uav_radius,
         )
-        mat, dx, dy = _observe_k(lidar, es, rows, self.pos, self.heading, self.alive, tgt, self.last_obs)
         mat[:, 27] = _wrap(np.arctan2(dy, dx) - mat[:, 26])
-        mat32 = np.minimum(np.maximum(mat, self._obs_low), self._obs_high).astype(np.float32)
         _snapshot(
             es,
             rows,
-            mat32,
+            mat,
+            self._obs_low,
+            self._obs_high,
             self.pos,
             self.heading,
             self.speed,

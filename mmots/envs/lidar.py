@@ -23,7 +23,8 @@ from numba import njit
 N_BEAMS = 24
 #: beam k points at heading + k * 15 degrees (counter-clockwise, k = 0 straight ahead)
 BEAM_ANGLES = np.arange(N_BEAMS) * (2.0 * np.pi / N_BEAMS)
-_COS_B, _SIN_B = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
+#: the beam directions in the body frame (cos, sin), for the kernels
+BEAM_COS, BEAM_SIN = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
 _NO_UAVS = np.zeros((0, 2))
 
 
@@ -142,8 +143,8 @@ def lidar_rows(
         rows_e if rows_s is None else np.asarray(rows_s, dtype=np.int64),
         float(max_range),
         float(radius),
-        _COS_B,
-        _SIN_B,
+        BEAM_COS,
+        BEAM_SIN,
     )
 
 
@@ -294,6 +295,58 @@ def _lidar(
     return out
 
 
+@njit(cache=True)
+def ray_buffers(c_off, s_off, sids, m):  # pragma: no cover
+    """Scratch ``(cc, ss)`` for :func:`uav_lidar` over the scenes ``sids`` of a stack, with ``m`` UAVs."""
+    most_c, most_s = 0, 0
+    for sc in sids:
+        most_c = max(most_c, c_off[sc + 1] - c_off[sc])
+        most_s = max(most_s, s_off[sc + 1] - s_off[sc])
+    return np.empty((most_c + m, 3)), np.empty((most_s, 4))
+
+
+@njit(cache=True, inline="always")
+def uav_lidar(
+    circles,
+    c_off,
+    segments,
+    s_off,
+    pos_e,
+    heading_e,
+    alive_e,
+    i,
+    sc,
+    max_range,
+    radius,
+    cos_b,
+    sin_b,
+    cc,
+    ss,
+    out,
+):  # pragma: no cover
+    """Lidar of UAV ``i`` of one episode (``pos_e [M, 2]``, ``heading_e``, ``alive_e [M]``, scene ``sc`` of
+    a stack) into ``out [n_beams]``, with the scratch of :func:`ray_buffers`; for the batched kernels."""
+    ox, oy = pos_e[i, 0], pos_e[i, 1]
+    nc, ns = _gather(
+        ox,
+        oy,
+        max_range,
+        circles,
+        c_off[sc],
+        c_off[sc + 1],
+        segments,
+        s_off[sc],
+        s_off[sc + 1],
+        pos_e,
+        alive_e,
+        i,
+        radius,
+        cc,
+        ss,
+    )
+    _beams(ox, oy, heading_e[i], max_range, cc, nc, ss, ns, cos_b, sin_b, out)
+
+
 @njit(cache=True, fastmath=False)
 def _lidar_rows(
     circles,
@@ -314,34 +367,27 @@ def _lidar_rows(
     """Lidar of UAV ``rows_i[r]`` of episode ``rows_e[r]`` (scene ``rows_s[r]``) for every row: ``[R, n_beams]``."""
     n, nb = rows_e.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
-    most_c, most_s = 0, 0
+    cc, ss = ray_buffers(c_off, s_off, rows_s, pos.shape[1])
     for r in range(n):
-        sc = rows_s[r]
-        most_c = max(most_c, c_off[sc + 1] - c_off[sc])
-        most_s = max(most_s, s_off[sc + 1] - s_off[sc])
-    cc = np.empty((most_c + pos.shape[1], 3))
-    ss = np.empty((most_s, 4))
-    for r in range(n):
-        e, i, sc = rows_e[r], rows_i[r], rows_s[r]
-        ox, oy = pos[e, i, 0], pos[e, i, 1]
-        nc, ns = _gather(
-            ox,
-            oy,
-            max_range,
+        e = rows_e[r]
+        uav_lidar(
             circles,
-            c_off[sc],
-            c_off[sc + 1],
+            c_off,
             segments,
-            s_off[sc],
-            s_off[sc + 1],
+            s_off,
             pos[e],
+            heading[e],
             alive[e],
-            i,
+            rows_i[r],
+            rows_s[r],
+            max_range,
             radius,
+            cos_b,
+            sin_b,
             cc,
             ss,
+            out[r],
         )
-        _beams(ox, oy, heading[e, i], max_range, cc, nc, ss, ns, cos_b, sin_b, out[r])
     return out
 
 
@@ -373,8 +419,8 @@ def lidar(
         upos,
         float(uav_radius),
         sidx,
-        _COS_B,
-        _SIN_B,
+        BEAM_COS,
+        BEAM_SIN,
     )
 
 
@@ -489,6 +535,69 @@ def _clearance_rows(
             radius,
         )
     return out, nearest_any
+
+
+@njit(cache=True)
+def _clearance_grid(
+    circles, c_off, segments, s_off, poly_starts, p_off, hw, hh, pos, alive, es, sids, rows, counts, radius
+):  # pragma: no cover
+    """:func:`_clearance_rows` on the grid ``rows [K, M]`` of episodes ``es`` (scenes ``sids``); inf elsewhere."""
+    k_n, m = es.shape[0], pos.shape[1]
+    out = np.full((k_n, m), np.inf)
+    nearest_any = np.full((k_n, m), np.inf)
+    for k in range(k_n):
+        e, sc = es[k], sids[k]
+        for i in range(m):
+            if rows[k, i]:
+                out[k, i], nearest_any[k, i] = _clear_uav(
+                    circles,
+                    c_off[sc],
+                    c_off[sc + 1],
+                    segments,
+                    poly_starts,
+                    p_off[sc],
+                    p_off[sc + 1] - 1,
+                    hw,
+                    hh,
+                    pos[e],
+                    alive[e],
+                    i,
+                    counts,
+                    radius,
+                )
+    return out, nearest_any
+
+
+def clearance_grid(
+    stack: SceneStack,
+    pos: np.ndarray,
+    alive: np.ndarray,
+    es: np.ndarray,
+    sids: np.ndarray,
+    rows: np.ndarray,
+    counts: np.ndarray,
+    radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clearance_rows` for the UAVs ``rows [K, M]`` (bool) of episodes ``es [K]`` (int64; episode
+    ``es[k]`` is scene ``sids[k]`` of the stack): clearances and nearest-body distances ``[K, M]`` (m), inf
+    where ``rows`` is false."""
+    return _clearance_grid(
+        stack.circles,
+        stack.c_off,
+        stack.segments,
+        stack.s_off,
+        stack.poly_starts,
+        stack.p_off,
+        stack.half_width,
+        stack.half_height,
+        pos,
+        alive,
+        es,
+        sids,
+        rows,
+        counts,
+        float(radius),
+    )
 
 
 def static_clearance(scene: StaticScene, positions: np.ndarray) -> np.ndarray:
