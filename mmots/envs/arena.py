@@ -282,10 +282,24 @@ def may_touch(
     close enough to an obstacle, a wall or a UAV to touch one during the next step (only those are watched
     for contacts in the substeps)."""
     reach = fastest * cfg.dt + 2.0 * cfg.uav_radius
-    m = alive.shape[1]
     static, others = clearance_grid(
-        stack, pos, alive, es, sids, alive[es], np.zeros((m, m), dtype=bool), cfg.uav_radius
+        stack, pos, alive, es, sids, alive[es], _no_pairs(alive.shape[1]), cfg.uav_radius
     )
+    return _near_k(static, others, reach)
+
+
+def _no_pairs(m: int) -> np.ndarray:
+    """``counts [M, M]`` with no pair counted (the distance to any body is what :func:`may_touch` needs)."""
+    if m not in _NO_PAIRS:
+        _NO_PAIRS[m] = np.zeros((m, m), dtype=bool)
+    return _NO_PAIRS[m]
+
+
+_NO_PAIRS: dict[int, np.ndarray] = {}
+
+
+@njit(cache=True)
+def _near_k(static, others, reach):  # pragma: no cover
     return (static < reach) | (others < 2.0 * reach)
 
 
@@ -309,27 +323,24 @@ def step_worlds(
     n_sub = cfg.substeps
     h = cfg.dt / n_sub
     m = alive.shape[1]
-    vmax = np.concatenate([worlds[0].max_speed] * len(worlds))  # one config: the same limits
-    act = np.asarray(actions).reshape(-1, 2)
-    acc = act[:, 0].astype(np.float64) * (cfg.max_accel * h)
-    yacc = act[:, 1].astype(np.float64) * (cfg.max_yaw_accel * h)
-    kin = kinematics(
-        speed[es].reshape(-1),
-        yaw_rate[es].reshape(-1),
-        heading[es].reshape(-1),
-        acc,
-        yacc,
-        vmax,
+    kin, acc, yacc, vmax = _integrate(
+        np.asarray(actions),
+        es,
+        speed,
+        yaw_rate,
+        heading,
+        worlds[0].max_speed,  # one config: the same limits in every world
+        cfg.max_accel * h,
+        cfg.max_yaw_accel * h,
         cfg.max_yaw_rate,
         cfg.drag_coefficient * h,
         h,
         n_sub,
-        0,
     )
     vx, vy, vs, ws, ps = kin
     # flat lists (not a list per body: containers that live through the loop wake the garbage collector)
     vxl, vyl = vx.tolist(), vy.tolist()
-    watched = np.flatnonzero(near.any(axis=1)).tolist()
+    watched = np.flatnonzero(near.any(axis=1)).tolist() if near.any() else []
     for k in watched:
         world = worlds[k]
         cols = k * m + np.asarray(world._active, dtype=np.int64)
@@ -344,6 +355,25 @@ def step_worlds(
             p = get_pos(world._handles[i])
             xy += (p.x, p.y)
     _store(np.array(xy), vs[-1], ws[-1], ps[-1], es, *state)
+
+
+@njit(cache=True)
+def _integrate(
+    actions, es, speed, yaw_rate, heading, max_speed, a_h, y_h, wmax, drag_h, h, n_sub
+):  # pragma: no cover
+    """:func:`kinematics` of every body of the worlds ``es`` from their state rows and ``actions [K, M, 2]``:
+    ``((vx, vy, v, w, psi) [n_sub, K * M], acc, yacc, vmax [K * M])`` (the increments per substep)."""
+    k_n, m = es.shape[0], speed.shape[1]
+    v, w, psi = np.empty(k_n * m), np.empty(k_n * m), np.empty(k_n * m)
+    acc, yacc, vmax = np.empty(k_n * m), np.empty(k_n * m), np.empty(k_n * m)
+    for k in range(k_n):
+        e = es[k]
+        for i in range(m):
+            c = k * m + i
+            v[c], w[c], psi[c] = speed[e, i], yaw_rate[e, i], heading[e, i]
+            acc[c], yacc[c] = np.float64(actions[k, i, 0]) * a_h, np.float64(actions[k, i, 1]) * y_h
+            vmax[c] = max_speed[i]
+    return kinematics(v, w, psi, acc, yacc, vmax, wmax, drag_h, h, n_sub, 0), acc, yacc, vmax
 
 
 @njit(cache=True)
