@@ -38,6 +38,7 @@ from mmots.envs.lidar import (
     SceneStack,
     StaticScene,
     clearance_grid,
+    np_clip,
     ray_buffers,
     uav_lidar,
 )
@@ -195,12 +196,19 @@ def _actions_k(actions, es, live, given, n_p):  # pragma: no cover
 
 @njit(cache=True)
 def _put_evaders(act, fly, flown, ev, n_p):  # pragma: no cover
-    """Write the evader actions ``ev [F, n_e, 2]`` of episodes ``flown [F]`` into ``act`` where ``fly``."""
+    """Write the evader actions ``ev [F, n_e, 2]`` of episodes ``flown [F]``, clipped to ``[-1, 1]``, into
+    ``act`` where ``fly``; ``False`` (nothing written) if any of them is not finite."""
+    for f in range(flown.shape[0]):
+        for j in range(ev.shape[1]):
+            if not (np.isfinite(ev[f, j, 0]) and np.isfinite(ev[f, j, 1])):
+                return False
     for f in range(flown.shape[0]):
         k = flown[f]
         for j in range(ev.shape[1]):
             if fly[k, n_p + j]:
-                act[k, n_p + j, 0], act[k, n_p + j, 1] = np.float32(ev[f, j, 0]), np.float32(ev[f, j, 1])
+                for c in range(2):
+                    act[k, n_p + j, c] = np.float32(np_clip(np.float64(ev[f, j, c]), -1.0, 1.0))
+    return True
 
 
 @njit(cache=True)
@@ -393,12 +401,7 @@ def _snapshot(
             if not rows[k, i]:
                 continue
             for c in range(mat.shape[1]):
-                v = mat[r, c]  # np.minimum(np.maximum(v, low), high) to the bit (NaN and -0.0 kept)
-                if v < obs_low[c]:
-                    v = obs_low[c]
-                if v > obs_high[c]:
-                    v = obs_high[c]
-                last_obs[e, i, c] = np.float32(v)
+                last_obs[e, i, c] = np.float32(np_clip(mat[r, c], obs_low[c], obs_high[c]))
             i_pos[e, i, 0], i_pos[e, i, 1] = pos[e, i, 0], pos[e, i, 1]
             i_heading[e, i], i_speed[e, i], i_yaw[e, i] = heading[e, i], speed[e, i], yaw_rate[e, i]
             i_clear[e, i], i_tgt[e, i], i_tdist[e, i] = clear[k, i], tgt[k, i], last_obs[e, i, 24]
@@ -676,8 +679,9 @@ class BatchedArena:
         cfg, n_p = self.config, self.n_p
         live = self.live[es]
         act, fly, flown = _actions_k(actions, es, live, self._pursuer_rows if given is None else given, n_p)
-        if len(flown):
-            _put_evaders(act, fly, flown, self._evader_actions(es[flown]), n_p)
+        if len(flown) and not _put_evaders(act, fly, flown, self._evader_actions(es[flown]), n_p):
+            name = self.evaders[int(es[flown[0]])].name
+            raise ValueError(f"evader: the behaviour {name!r} returned non-finite actions")
         self.last_action[es] = act
         worlds = [self.worlds[e] for e in es]
         stack, sids = self._geom(es)
@@ -729,7 +733,8 @@ class BatchedArena:
         return StepResult(es, live, rewards, term, trunc, captured, collided)
 
     def _evader_actions(self, eps: np.ndarray) -> np.ndarray:
-        """Actions ``float64 [K, n_e, 2]`` (clipped) of the evader behaviours of episodes ``eps``.
+        """Actions ``[K, n_e, 2]`` (as the behaviours return them: not clipped, not checked) of the evader
+        behaviours of episodes ``eps``.
 
         Each behaviour sees every evader slot of its episode on every call (the Policy contract), in a fixed
         order; the named ``static`` and ``avoid`` behaviours fly all the episodes in one ``act_many`` call.
@@ -739,9 +744,7 @@ class BatchedArena:
         pols = [self.evaders[e] for e in eps]
         many = getattr(type(pols[0]), "act_many", None) if self._named_evader else None
         if many is not None:
-            out = np.asarray(
-                many(pols, obs, self._i_speed[eps, n_p:], self._i_yaw[eps, n_p:]), dtype=np.float64
-            )
+            out = np.asarray(many(pols, obs, self._i_speed[eps, n_p:], self._i_yaw[eps, n_p:]))
         else:
             out = np.stack(
                 [
@@ -751,10 +754,7 @@ class BatchedArena:
                     for k, (p, e) in enumerate(zip(pols, eps.tolist()))
                 ]
             )
-        out = out.reshape(len(eps), n_e, 2)
-        if not np.isfinite(out).all():
-            raise ValueError(f"evader: the behaviour {pols[0].name!r} returned non-finite actions")
-        return np.minimum(np.maximum(out, -1.0), 1.0)
+        return out.reshape(len(eps), n_e, 2)
 
     def _geom(self, es: np.ndarray) -> tuple[SceneStack, np.ndarray]:
         """The scenes of episodes ``es`` for the kernels: ``(stack, sids)``, episode ``es[k]`` being scene

@@ -34,8 +34,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-from mmots.envs.lidar import BEAM_ANGLES
+from mmots.envs.lidar import BEAM_ANGLES, np_clip, np_sum
 from mmots.policy import Policy
 from mmots.registry import EVADER_BEHAVIOURS
 
@@ -50,6 +51,34 @@ def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def _repulsion_k(lidar, radius, ignore):  # pragma: no cover
+    """:meth:`_Steering._repulsion` compiled (the same floats: a few numpy calls on a handful of rows cost
+    more than the arithmetic); ``ignore`` is ``[0, 0]`` for none."""
+    k_n, nb = lidar.shape
+    rx, ry = np.empty(k_n), np.empty(k_n)
+    wc, ws = np.empty(nb), np.empty(nb)
+    for k in range(k_n):
+        for b in range(nb):
+            x = np_clip((radius - lidar[k, b]) / radius, 0.0, 1.0)
+            w = 0.0 if ignore.shape[0] and ignore[k, b] else x * x
+            wc[b], ws[b] = w * _COS[b], w * _SIN[b]
+        rx[k], ry[k] = -np_sum(wc), -np_sum(ws)
+    return rx, ry
+
+
+@njit(cache=True)
+def _clip_ratio(a, b, scale):  # pragma: no cover
+    """``_clip((a - b) / scale, -1, 1)`` of float64 arrays, compiled (the same floats)."""
+    out = np.empty(a.shape[0])
+    for k in range(a.shape[0]):
+        out[k] = np_clip((a[k] - b[k]) / scale, -1.0, 1.0)
+    return out
+
+
+_NO_IGNORE = np.zeros((0, 0), dtype=bool)
 
 
 class _Steering(Policy):
@@ -88,7 +117,7 @@ class _Steering(Policy):
     def _steer(self, turn: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """Angular-acceleration fraction that drives the yaw rate toward ``gain * turn``."""
         target = _clip(self.heading_gain * turn, -self.max_yaw_rate, self.max_yaw_rate)
-        return _clip((target - omega) / (self.max_yaw_accel * self.dt), -1.0, 1.0)
+        return _clip_ratio(target, omega, self.max_yaw_accel * self.dt)
 
     @staticmethod
     def _speeds(infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray | None:
@@ -100,17 +129,14 @@ class _Steering(Policy):
     def _throttle(self, speed_target: np.ndarray, speed: np.ndarray | None) -> np.ndarray:
         if speed is None:
             return np.where(speed_target > 0.0, 1.0, -1.0)
-        return _clip((speed_target - speed) / (self.max_accel * self.dt), -1.0, 1.0)
+        return _clip_ratio(speed_target, speed, self.max_accel * self.dt)
 
     @staticmethod
     def _repulsion(
         lidar: np.ndarray, radius: float, ignore: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame push ``(x, y)`` away from returns closer than ``radius`` (stronger when closer)."""
-        w = _clip((radius - lidar) / radius, 0.0, 1.0) ** 2
-        if ignore is not None:
-            w = np.where(ignore, 0.0, w)
-        return -(w * _COS).sum(axis=1), -(w * _SIN).sum(axis=1)
+        return _repulsion_k(lidar, float(radius), _NO_IGNORE if ignore is None else ignore)
 
 
 class StaticBehaviour(Policy):

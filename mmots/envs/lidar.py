@@ -183,6 +183,36 @@ def clearance_rows(
 
 
 @njit(cache=True, inline="always")
+def np_clip(v, lo, hi):  # pragma: no cover
+    """``np.minimum(np.maximum(v, lo), hi)`` of one float to the bit, for kernels that replace numpy code:
+    NaN kept, and of equal values (such as -0.0 and 0.0) the bound, as numpy's ``maximum``/``minimum``
+    return their second operand then."""
+    if v <= lo:
+        v = lo
+    if v >= hi:
+        v = hi
+    return v
+
+
+@njit(cache=True, inline="always")
+def np_sum(a):  # pragma: no cover
+    """``a.sum()`` of a float64 row of 8 to 128 values (the beams) to the bit: numpy's pairwise summation,
+    which for that length is eight running sums added as a tree, then the leftover values in turn."""
+    n = a.shape[0]
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    i = 8
+    while i < n - n % 8:
+        r0, r1, r2, r3 = r0 + a[i], r1 + a[i + 1], r2 + a[i + 2], r3 + a[i + 3]
+        r4, r5, r6, r7 = r4 + a[i + 4], r5 + a[i + 5], r6 + a[i + 6], r7 + a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@njit(cache=True, inline="always")
 def _hit_circle(ox, oy, dx, dy, cx, cy, r, best):  # pragma: no cover
     """Distance along the unit ray to a circle's surface if it is nearer than ``best``, else ``best``."""
     fx, fy = ox - cx, oy - cy
