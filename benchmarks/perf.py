@@ -1,12 +1,13 @@
 """Speed of mmots against its peers, section by section; prints a table and writes JSON.
 
-    python benchmarks/perf.py [--quick] [--sections env,marl,dt,cli,shared] [--out results/perf.json]
+    python benchmarks/perf.py [--quick] [--sections env,arena,marl,dt,cli,shared] [--out results/perf.json]
 
-Each section lives in its own module (``perf_env.py``, ``perf_marl.py``, ``perf_dt.py``, ``perf_cli.py``,
-``perf_shared.py``) with a
-``run(quick) -> dict`` function, and compares against a peer measured in the same process (pymunk segment
-queries, a lone SB3 SAC, a plain DecisionTransformerModel loop). Timings are medians over repeats; the
-machine is shared, so compare the ratios, not the absolute numbers, across runs.
+Each section lives in its own module (``perf_env.py``, ``perf_arena.py``, ``perf_marl.py``, ``perf_dt.py``,
+``perf_cli.py``, ``perf_shared.py``) with a ``run(quick) -> dict`` function, and compares against a peer
+measured in the same run (pymunk segment queries, VMAS, the commit before the batched arena, a lone SB3 SAC,
+a plain DecisionTransformerModel loop). Timings are medians over repeats; the machine is shared, so compare
+the ratios, not the absolute numbers, across runs. The JSON holds the results, the targets, and the facts
+of the run: the command, the commit, the machine, the library versions and the load before and after.
 """
 
 from __future__ import annotations
@@ -16,11 +17,12 @@ import importlib
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
 
-SECTIONS = ("env", "marl", "dt", "cli", "shared")
+SECTIONS = ("env", "arena", "marl", "dt", "cli", "shared")
 TARGETS = {  # the performance budgets of the project (README speed table), as (key, minimum)
     "env_steps_per_s_5uav_game": 5000.0,
     "lidar_speedup": 3.0,
@@ -34,6 +36,9 @@ TARGETS = {  # the performance budgets of the project (README speed table), as (
     "batched_vs_vmas_n16": 1.0,
     "batched_vs_vmas_n64": 1.0,
     "batched_vs_vmas_n256": 1.0,
+    # issue 17: the evaluation grid at least twice as fast as before the batched arena
+    "grid_scripted_speedup_cpu": 2.0,
+    "grid_dt_speedup_cpu": 2.0,
 }
 
 
@@ -45,10 +50,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from mmots._fs import atomic_write_text
-    from mmots._util import set_torch_threads
+    from mmots._util import library_versions, set_torch_threads
 
     set_torch_threads(1)
-    results: dict[str, float] = {}
+    load_before = os.getloadavg()
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    results: dict[str, float | str] = {}
     timing: dict[str, float] = {}
     for name in args.sections.split(","):
         name = name.strip()
@@ -60,24 +67,67 @@ def main(argv: list[str] | None = None) -> int:
         timing[name] = time.perf_counter() - t0
     print(f"{'metric':45s} {'value':>14s}  target")
     for k, v in results.items():
+        if isinstance(v, str):
+            print(f"{k:45s} {v}")
+            continue
         target = TARGETS.get(k)
         mark = "" if target is None else (f">= {target:g} " + ("ok" if v >= target else "SHORT"))
         print(f"{k:45s} {v:14.4g}  {mark}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {
+        "command": " ".join(["python", "benchmarks/perf.py", *sys.argv[1:]]),
+        "commit": _commit(),
+        "started_utc": started,
         "machine": platform.platform(),
-        "processor": platform.processor(),
+        "processor": _cpu_model(),
         "cpus": os.cpu_count(),
-        "python": platform.python_version(),
+        "libraries": {**library_versions(), "vmas": _version("vmas")},
         "quick": args.quick,
         "section_seconds": timing,
-        "load_average": os.getloadavg(),
+        "load_average_before": load_before,
+        "load_average_after": os.getloadavg(),
+        "clock": "rates: medians of process CPU time over repeats; grid: one run per tree, wall and CPU",
     }
     # insertion order kept (the sections in the order they ran), so not _fs.dumps_json's sorted keys
     atomic_write_text(out, json.dumps({"results": results, "targets": TARGETS, "meta": meta}, indent=2))
     print(f"wrote {out}")
     return 0
+
+
+def _commit() -> str:
+    """``git describe``-style: the commit, ``-dirty`` when tracked files differ from it."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        sha = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "diff", "--quiet", "HEAD"], check=False).returncode
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return sha + ("-dirty" if dirty else "")
+
+
+def _version(name: str) -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
 
 
 if __name__ == "__main__":

@@ -1,16 +1,10 @@
-"""Speed of the arena: joint steps/s with 2 and 5 UAVs, the lidar against a loop of pymunk queries, and the
-batched arena at N = 1, 16, 64, 256 episodes against VMAS at the same N.
+"""Speed of the arena: joint steps/s of the PettingZoo env with 2, 4 and 5 UAVs, and the lidar against a loop
+of pymunk queries (the batched arena against VMAS is ``perf_arena.py``).
 
 Run alone (``python benchmarks/perf_env.py``) or through ``benchmarks/perf.py``. Numbers are medians over
 repeats of this process's CPU time (``time.process_time``): on a shared machine wall time mostly measures the
 neighbours, CPU time measures one core's worth of work. The lidar comparison runs both implementations on the
 same scenes in the same process.
-
-The batched section steps ``BatchedArena`` (5 UAVs: 4 pursuers with random actions and the ``avoid`` evader,
-game mode, default layout, 24 beams), resetting finished episodes with fresh seeds so the batch stays full; a
-joint step is one episode advancing one step. VMAS (an optional bench extra: ``pip install vmas``; CPU, one
-torch thread) runs its ``navigation`` scenario with 5 agents and 24 lidar rays at the same N; without
-``vmas`` those keys are left out.
 """
 
 from __future__ import annotations
@@ -23,10 +17,7 @@ import numpy as np
 import pymunk
 
 from mmots.envs import pursuit_evasion_v0
-from mmots.envs.batched import BatchedArena
 from mmots.envs.lidar import BEAM_ANGLES
-
-BATCH_SIZES = (1, 16, 64, 256)
 
 
 def joint_steps_per_second(n_pursuers: int, n_evaders: int, mode: str, steps: int, repeats: int) -> float:
@@ -103,67 +94,6 @@ def lidar_comparison(n_scenes: int = 200, repeats: int = 5) -> dict[str, float]:
     }
 
 
-def batched_steps_per_second(n: int, steps: int, repeats: int) -> float:
-    """Median joint steps/s of ``BatchedArena`` with ``n`` episodes of 5 UAVs (see the module docstring)."""
-    arena = BatchedArena(dict(n_pursuers=4, mode="game"), n)
-    for e in range(n):
-        arena.reset(e, seed=e)
-    rng = np.random.default_rng(0)
-    acts = rng.uniform(-1, 1, (steps, n, arena.m, 2)).astype(np.float32)
-    seed = n
-    rates = []
-    for r in range(repeats + 1):
-        done = 0
-        t0 = time.process_time()
-        for k in range(steps):
-            done += len(arena.step(acts[k]).episodes)
-            for e in np.nonzero(~arena.live.any(axis=1))[0].tolist():
-                arena.reset(e, seed=seed)
-                seed += 1
-        if r:  # the first repeat warms up
-            rates.append(done / (time.process_time() - t0))
-    return statistics.median(rates)
-
-
-def vmas_steps_per_second(n: int, steps: int, repeats: int) -> float | None:
-    """Median joint steps/s of VMAS ``navigation`` (5 agents, 24 lidar rays, CPU) with ``n`` environments;
-    ``None`` when ``vmas`` is not installed."""
-    try:
-        import torch
-        import vmas
-    except ImportError:
-        return None
-    env = vmas.make_env(
-        "navigation", num_envs=n, device="cpu", continuous_actions=True, seed=0, n_agents=5, n_lidar_rays=24
-    )
-    env.reset()
-    gen = torch.Generator().manual_seed(0)
-    acts = [[torch.rand(n, 2, generator=gen) * 2 - 1 for _ in env.agents] for _ in range(steps)]
-    rates = []
-    for r in range(repeats + 1):
-        t0 = time.process_time()
-        for k in range(steps):
-            env.step(acts[k])
-        if r:
-            rates.append(n * steps / (time.process_time() - t0))
-    return statistics.median(rates)
-
-
-def batched_section(quick: bool = False) -> dict[str, float]:
-    """Joint steps/s of the batched arena and of VMAS at every N of :data:`BATCH_SIZES`, and their ratio."""
-    out: dict[str, float] = {}
-    repeats = 2 if quick else 3
-    for n in BATCH_SIZES:
-        steps = max(20, (1500 if quick else 6000) // n)
-        ours = batched_steps_per_second(n, steps, repeats)
-        out[f"batched_steps_per_s_5uav_n{n}"] = ours
-        peer = vmas_steps_per_second(n, steps, repeats)
-        if peer is not None:
-            out[f"vmas_steps_per_s_5agent_24ray_n{n}"] = peer
-            out[f"batched_vs_vmas_n{n}"] = ours / peer
-    return out
-
-
 def run(quick: bool = False) -> dict[str, float]:
     steps, repeats = (500, 3) if quick else (3000, 5)
     out = {
@@ -172,7 +102,6 @@ def run(quick: bool = False) -> dict[str, float]:
         "env_steps_per_s_5uav_game": joint_steps_per_second(4, 1, "game", steps, repeats),
     }
     out.update(lidar_comparison(50 if quick else 200, repeats))
-    out.update(batched_section(quick))
     return out
 
 
