@@ -5,7 +5,7 @@ import pytest
 from numba import njit
 
 from mmots.envs.batched import BatchedArena
-from mmots.envs.behaviours import _COS, _SIN, _clip_ratio, _Steering
+from mmots.envs.behaviours import _COS, _SIN, _clip_ratio, _steer_k, _Steering
 from mmots.envs.lidar import np_clip, np_sum
 from mmots.policy import Policy
 
@@ -66,6 +66,24 @@ def test_repulsion_and_steering_are_the_numpy_formulas_to_the_bit():
     a, b = _edge_values(rng, 1000), _edge_values(rng, 1000)[::-1].copy()
     ref = np.minimum(np.maximum((a - b) / 1.5, -1.0), 1.0)
     np.testing.assert_array_equal(_bits(_clip_ratio(a, b, 1.5)), _bits(ref))
+    target = np.minimum(np.maximum(1.0 * a, -1.5), 1.5)
+    ref = np.minimum(np.maximum((target - b) / 1.5, -1.0), 1.0)
+    np.testing.assert_array_equal(_bits(_steer_k(a, b, 1.0, 1.5, 1.5)), _bits(ref))
+
+
+@njit(cache=False)
+def _wrap_all(a):
+    out = np.empty_like(a)
+    for k in range(a.shape[0]):
+        out[k] = (a[k] + np.pi) % (2.0 * np.pi) - np.pi
+    return out
+
+
+def test_the_compiled_angle_wrap_is_numpys():
+    rng = np.random.default_rng(2)
+    a = np.concatenate([rng.uniform(-7.0, 7.0, 20000), -np.pi + rng.uniform(-1e-12, 1e-12, 200)])
+    a[:6] = [np.pi, -np.pi, 0.0, -0.0, 3 * np.pi, np.nextafter(-np.pi, 0.0)]
+    np.testing.assert_array_equal(_bits(_wrap_all(a)), _bits((a + np.pi) % (2.0 * np.pi) - np.pi))
 
 
 class _NaNEvader(Policy):

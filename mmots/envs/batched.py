@@ -109,10 +109,6 @@ def evader_rewards(collided: np.ndarray, captured: np.ndarray) -> np.ndarray:
     return _evader_rewards(*flat).reshape(args[0].shape)
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 @njit(cache=True, inline="always")
 def _target_row(pos_e, alive_e, n_p, fixed, paired, out):  # pragma: no cover
     """Target row of every UAV of one episode into ``out [M]`` (its own row when it has none): a pursuer's
@@ -361,6 +357,7 @@ def _snapshot(
     es,
     rows,
     mat,
+    bearing,
     obs_low,
     obs_high,
     pos,
@@ -391,8 +388,9 @@ def _snapshot(
     i_ppos,
     i_palive,
 ):  # pragma: no cover
-    """Store the observations ``mat [R, 28]`` of ``rows [K, M]``, clipped to ``[obs_low, obs_high]`` and
-    made float32, and what their info dicts will say."""
+    """Store the observations ``mat [R, 28]`` of ``rows [K, M]``, column 27 the ``bearing [R]`` (world
+    frame) less the heading wrapped to ``[-pi, pi)`` (numba's float ``%`` is numpy's), clipped to
+    ``[obs_low, obs_high]`` and made float32, and what their info dicts will say."""
     r = 0
     for k in range(es.shape[0]):
         e = es[k]
@@ -400,6 +398,7 @@ def _snapshot(
         for i in range(rows.shape[1]):
             if not rows[k, i]:
                 continue
+            mat[r, 27] = (bearing[r] - mat[r, 26] + np.pi) % (2.0 * np.pi) - np.pi
             for c in range(mat.shape[1]):
                 last_obs[e, i, c] = np.float32(np_clip(mat[r, c], obs_low[c], obs_high[c]))
             i_pos[e, i, 0], i_pos[e, i, 1] = pos[e, i, 0], pos[e, i, 1]
@@ -833,11 +832,11 @@ class BatchedArena:
             cfg.lidar_range,
             cfg.uav_radius,
         )
-        mat[:, 27] = _wrap(np.arctan2(dy, dx) - mat[:, 26])
         _snapshot(
             es,
             rows,
             mat,
+            np.arctan2(dy, dx),  # numpy's: its rounding is not libm's
             self._obs_low,
             self._obs_high,
             self.pos,

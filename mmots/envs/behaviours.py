@@ -78,6 +78,15 @@ def _clip_ratio(a, b, scale):  # pragma: no cover
     return out
 
 
+@njit(cache=True)
+def _steer_k(turn, omega, gain, wmax, scale):  # pragma: no cover
+    """:meth:`_Steering._steer` compiled (the same floats)."""
+    out = np.empty(turn.shape[0])
+    for k in range(turn.shape[0]):
+        out[k] = np_clip((np_clip(gain * turn[k], -wmax, wmax) - omega[k]) / scale, -1.0, 1.0)
+    return out
+
+
 _NO_IGNORE = np.zeros((0, 0), dtype=bool)
 
 
@@ -116,8 +125,7 @@ class _Steering(Policy):
 
     def _steer(self, turn: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """Angular-acceleration fraction that drives the yaw rate toward ``gain * turn``."""
-        target = _clip(self.heading_gain * turn, -self.max_yaw_rate, self.max_yaw_rate)
-        return _clip_ratio(target, omega, self.max_yaw_accel * self.dt)
+        return _steer_k(turn, omega, self.heading_gain, self.max_yaw_rate, self.max_yaw_accel * self.dt)
 
     @staticmethod
     def _speeds(infos: Sequence[Mapping[str, Any]] | None) -> np.ndarray | None:
@@ -204,8 +212,9 @@ class AvoidBehaviour(_Steering):
         gy = np.sin(wander) + 3.0 * ry
         turn = np.arctan2(gy, gx)
         target = np.full(len(obs), self.cruise_fraction * self.max_speed)
-        out = np.stack([self._throttle(target, speed), self._steer(turn, omega)], axis=1)
-        return out.astype(np.float32)
+        out = np.empty((len(obs), 2), dtype=np.float32)  # cast on assignment: np.stack(...).astype's floats
+        out[:, 0], out[:, 1] = self._throttle(target, speed), self._steer(turn, omega)
+        return out
 
 
 class FleeBehaviour(_Steering):
