@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 SECTIONS = ("env", "arena", "marl", "dt", "cli", "shared")
 TARGETS = {  # the performance budgets of the project (README speed table), as (key, minimum)
@@ -55,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     set_torch_threads(1)
     load_before = os.getloadavg()
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    results: dict[str, float | str] = {}
+    results: dict[str, Any] = {}  # numbers, and a few notes and nested tables (the dt section's)
     timing: dict[str, float] = {}
     for name in args.sections.split(","):
         name = name.strip()
@@ -65,14 +66,6 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         results.update(mod.run(quick=args.quick))
         timing[name] = time.perf_counter() - t0
-    print(f"{'metric':45s} {'value':>14s}  target")
-    for k, v in results.items():
-        if isinstance(v, str):
-            print(f"{k:45s} {v}")
-            continue
-        target = TARGETS.get(k)
-        mark = "" if target is None else (f">= {target:g} " + ("ok" if v >= target else "SHORT"))
-        print(f"{k:45s} {v:14.4g}  {mark}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {
@@ -91,6 +84,15 @@ def main(argv: list[str] | None = None) -> int:
     }
     # insertion order kept (the sections in the order they ran), so not _fs.dumps_json's sorted keys
     atomic_write_text(out, json.dumps({"results": results, "targets": TARGETS, "meta": meta}, indent=2))
+    # the table after the file: a section that returns something unexpected must not lose the run
+    print(f"{'metric':45s} {'value':>14s}  target")
+    for k, v in results.items():
+        if not isinstance(v, (int, float)):
+            print(f"{k:45s} {json.dumps(v)[:60]}")
+            continue
+        target = TARGETS.get(k)
+        mark = "" if target is None else (f">= {target:g} " + ("ok" if v >= target else "SHORT"))
+        print(f"{k:45s} {v:14.4g}  {mark}")
     print(f"wrote {out}")
     return 0
 
