@@ -7,6 +7,12 @@ UAVs x beams (one numba call each, over a :class:`~mmots.envs.lidar.SceneStack`)
 terminations and the scripted evaders (``act_many``). Info dicts are built only when asked for
 (:meth:`BatchedArena.infos`, :meth:`BatchedArena.info`), from snapshots taken when the agent was observed.
 
+A step is a handful of kernels (actions, may-touch, kinematics, clearances, judging, lidar and observation,
+snapshot) around the pymunk substeps: at N = 1 each numpy call costs about as much as the arithmetic it
+does. numpy stays where its floats are not libm's (``arctan2``, ``cos``/``sin`` of the evaders); the kernels
+that replaced numpy arithmetic reproduce numpy's floats to the bit (``np_clip``, ``np_sum`` in
+:mod:`mmots.envs.lidar`; ``tests/test_kernels_bitwise.py``), so trajectories are those of before.
+
 Episodes are independent: episode ``e`` draws from its own ``np_random`` (``rngs[e]``) and its own evader
 instance, so its trajectory depends only on its seed, options and actions, never on the batch around it.
 An episode that ends is masked (not stepped) until it is reset with :meth:`BatchedArena.reset`.
