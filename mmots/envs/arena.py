@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import pymunk
+from numba import njit
 
 try:  # pymunk's property wrappers cost ~2 us a call; the substep loop calls chipmunk directly
     from pymunk._chipmunk_cffi import lib as _cp
@@ -34,7 +35,15 @@ except ImportError:  # pragma: no cover - other pymunk builds: the public proper
     _cp = None
 
 from mmots.envs.config import ArenaConfig
-from mmots.envs.lidar import SceneStack, StaticScene, clearance_rows, kinematics, lidar_rows, static_clearance
+from mmots.envs.lidar import (
+    SceneStack,
+    StaticScene,
+    clearance_grid,
+    clearance_rows,
+    kinematics,
+    lidar_rows,
+    static_clearance,
+)
 
 _WALL_THICKNESS = 20.0
 
@@ -89,7 +98,8 @@ class World:
             shape.filter = pymunk.ShapeFilter(group=i + 1)  # a UAV's own beams never hit itself
             self.bodies.append(body)
             self.shapes.append(shape)
-        self._handles = [b._body for b in self.bodies] if _cp is not None else []
+        self._handles = [b._body for b in self.bodies] if _cp is not None else list(self.bodies)
+        self._active: list[int] = []  # the rows of the bodies in the space, ascending
         self.max_speed = np.asarray(max_speeds, dtype=np.float64)
         if state is None:
             state = {
@@ -111,6 +121,7 @@ class World:
         if not self.alive[i]:
             self.space.add(body, self.shapes[i])
             self.alive[i] = True
+            self._active = np.flatnonzero(self.alive).tolist()
         body.position = (float(x), float(y))
         body.velocity = (0.0, 0.0)
         body.angular_velocity = 0.0
@@ -126,6 +137,7 @@ class World:
         if self.alive[i]:
             self.space.remove(self.bodies[i], self.shapes[i])
             self.alive[i] = False
+            self._active = np.flatnonzero(self.alive).tolist()
             self.speed[i] = 0.0
             self.yaw_rate[i] = 0.0
 
@@ -139,46 +151,58 @@ class World:
 
     def step(self, actions: np.ndarray) -> None:
         """Advance ``dt`` with ``actions [M, 2]`` already clipped to ``[-1, 1]`` (rows of dead UAVs ignored)."""
-        rows = np.nonzero(self.alive)[0]
-        near = np.zeros((1, len(self.alive)), dtype=bool)
-        zeros = np.zeros(len(rows), dtype=np.int64)
+        zero = np.zeros(1, dtype=np.int64)
         fastest = float(self.max_speed.max())
-        near[0, rows] = may_touch(
-            self.stack, self.pos[None], self.alive[None], zeros, rows, self.cfg, fastest
-        )
-        step_worlds([self], np.asarray(actions)[None], near)
+        near = may_touch(self.stack, self.pos[None], self.alive[None], zero, zero, self.cfg, fastest)
+        state = (self.pos[None], self.heading[None], self.speed[None], self.yaw_rate[None], self.alive[None])
+        step_worlds([self], np.asarray(actions)[None], near, state, zero)
+
+    def _api(self) -> tuple[Any, Any, Any]:
+        """``(set_velocity(handle, (vx, vy)), get_velocity(handle), step(dt))`` on this world's bodies."""
+        if _cp is not None:  # no callbacks or deferred adds/removals here: chipmunk's step is all we need
+            space_ptr, cp_step = self.space._space, _cp.cpSpaceStep
+
+            def step(dt: float) -> None:
+                cp_step(space_ptr, dt)
+
+            return _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity, step
+        return _set_velocity, _get_velocity, self.space.step  # pragma: no cover
+
+    def _free_substeps(self, vx: list[list[float]], vy: list[list[float]], col0: int) -> None:
+        """The pymunk substeps of one step when no body can touch anything: body ``i`` flies
+        ``(vx[t][col0 + i], vy[t][col0 + i])`` on substep ``t`` (no contact can slow it: nothing is read back)."""
+        if not self._active:  # an empty world is not stepped
+            return
+        set_vel, _, step = self._api()
+        h = self.cfg.dt / self.cfg.substeps
+        handles, active = self._handles, self._active
+        for vxt, vyt in zip(vx, vy):
+            for i in active:
+                set_vel(handles[i], (vxt[col0 + i], vyt[col0 + i]))
+            step(h)
 
     def _substeps(
         self,
-        idx: np.ndarray,
+        cols: np.ndarray,
         kin: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
         acc: np.ndarray,
         yacc: np.ndarray,
         vmax: np.ndarray,
         watch: list[int],
     ) -> None:
-        """The pymunk substeps of one step for the living bodies ``idx``, from their integrated kinematics
-        ``kin = (vx, vy, v, w, psi) [n_sub, len(idx)]`` (updated in place when a contact slows a body)."""
+        """The pymunk substeps of one step for the living bodies, which are the columns ``cols`` of their
+        integrated kinematics ``kin = (vx, vy, v, w, psi) [n_sub, C]`` (updated in place when a contact slows
+        a body); ``watch`` are the bodies (positions in ``cols``) that may touch something."""
         cfg = self.cfg
         n_sub = cfg.substeps
         h = cfg.dt / n_sub
         k = cfg.drag_coefficient
         wmax = cfg.max_yaw_rate
-        il = idx.tolist()
         vx, vy, vs, ws, ps = kin
-        if _cp is not None:  # no callbacks or deferred adds/removals here: chipmunk's step is all we need
-            handles = [self._handles[i] for i in il]
-            set_vel, get_vel, get_pos = _cp.cpBodySetVelocity, _cp.cpBodyGetVelocity, _cp.cpBodyGetPosition
-            space_ptr, cp_step = self.space._space, _cp.cpSpaceStep
-
-            def step(dt: float) -> None:
-                cp_step(space_ptr, dt)
-        else:  # pragma: no cover
-            handles = [self.bodies[i] for i in il]
-            set_vel, get_vel, get_pos = _set_velocity, _get_velocity, _get_position
-            step = self.space.step
-        m = len(il)
-        vxl, vyl, vsl = vx.tolist(), vy.tolist(), vs.tolist()
+        set_vel, get_vel, step = self._api()
+        handles = [self._handles[i] for i in self._active]
+        m = len(handles)
+        vxl, vyl, vsl = vx[:, cols].tolist(), vy[:, cols].tolist(), vs[:, cols].tolist()
         for t in range(n_sub):
             vxt, vyt = vxl[t], vyl[t]
             for j in range(m):
@@ -192,30 +216,27 @@ class World:
                 # forward component survives), so bodies never creep into walls or obstacles
                 fwd = (vel.x * vxt[j] + vel.y * vyt[j]) / vst[j] if vst[j] > 0.0 else 0.0
                 if fwd < vst[j] - 1e-9:
+                    c = cols[j]
                     v1 = np.array([max(fwd, 0.0)])
                     sub = kinematics(
                         v1,
-                        ws[t, j : j + 1].copy(),
-                        ps[t, j : j + 1].copy(),
-                        acc[j : j + 1],
-                        yacc[j : j + 1],
-                        vmax[j : j + 1],
+                        ws[t, c : c + 1].copy(),
+                        ps[t, c : c + 1].copy(),
+                        acc[c : c + 1],
+                        yacc[c : c + 1],
+                        vmax[c : c + 1],
                         wmax,
                         k * h,
                         h,
                         n_sub,
                         t + 1,
                     )
-                    vs[t, j] = v1[0]
+                    vs[t, c] = v1[0]
                     for arr, new in zip((vx, vy, vs, ws, ps), sub):
-                        arr[t + 1 :, j] = new[t + 1 :, 0]
+                        arr[t + 1 :, c] = new[t + 1 :, 0]
                     slowed = True
             if slowed:  # the later substeps of the slowed bodies were integrated afresh
-                vxl, vyl, vsl = vx.tolist(), vy.tolist(), vs.tolist()
-        for j, i in enumerate(il):
-            p = get_pos(handles[j])
-            self.pos[i, 0], self.pos[i, 1] = p.x, p.y
-        self.speed[idx], self.yaw_rate[idx], self.heading[idx] = vs[-1], ws[-1], ps[-1]
+                vxl, vyl, vsl = vx[:, cols].tolist(), vy[:, cols].tolist(), vs[:, cols].tolist()
 
     # -- sensing ------------------------------------------------------------------------------------
     def lidar(self, rows: np.ndarray) -> np.ndarray:
@@ -252,50 +273,123 @@ def may_touch(
     stack: SceneStack,
     pos: np.ndarray,
     alive: np.ndarray,
-    rows_e: np.ndarray,
-    rows_i: np.ndarray,
+    es: np.ndarray,
+    sids: np.ndarray,
     cfg: ArenaConfig,
     fastest: float,
-    rows_s: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``bool [R]``: whether living body ``rows_i[r]`` of episode ``rows_e[r]`` (scene ``rows_s[r]``) is close enough to an obstacle,
-    a wall or a UAV to touch one during the next step (only those are watched for contacts in the substeps)."""
+    """``bool [K, M]``: whether living body ``i`` of episode ``es[k]`` (scene ``sids[k]`` of the stack) is
+    close enough to an obstacle, a wall or a UAV to touch one during the next step (only those are watched
+    for contacts in the substeps)."""
     reach = fastest * cfg.dt + 2.0 * cfg.uav_radius
-    m = alive.shape[1]
-    static, others = clearance_rows(
-        stack, pos, alive, rows_e, rows_i, np.zeros((m, m), dtype=bool), cfg.uav_radius, rows_s
+    static, others = clearance_grid(
+        stack, pos, alive, es, sids, alive[es], _no_pairs(alive.shape[1]), cfg.uav_radius
     )
+    return _near_k(static, others, reach)
+
+
+def _no_pairs(m: int) -> np.ndarray:
+    """``counts [M, M]`` with no pair counted (the distance to any body is what :func:`may_touch` needs)."""
+    if m not in _NO_PAIRS:
+        _NO_PAIRS[m] = np.zeros((m, m), dtype=bool)
+    return _NO_PAIRS[m]
+
+
+_NO_PAIRS: dict[int, np.ndarray] = {}
+
+
+@njit(cache=True)
+def _near_k(static, others, reach):  # pragma: no cover
     return (static < reach) | (others < 2.0 * reach)
 
 
-def step_worlds(worlds: Sequence[World], actions: np.ndarray, near: np.ndarray) -> None:
-    """Advance ``dt`` in every world with ``actions [K, M, 2]`` (clipped; dead rows ignored): the unicycle
-    kinematics of every body of every world in one call, then each world's pymunk substeps, watching for
-    contacts only the bodies flagged in ``near [K, M]`` (:func:`may_touch`)."""
+def step_worlds(
+    worlds: Sequence[World],
+    actions: np.ndarray,
+    near: np.ndarray,
+    state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    es: np.ndarray,
+) -> None:
+    """Advance ``dt`` in every world (one config) with ``actions [K, M, 2]`` (clipped; dead rows ignored):
+    the unicycle kinematics of every body of every world in one call, then each world's pymunk substeps,
+    watching for contacts only the bodies flagged in ``near [K, M]`` (:func:`may_touch`).
+
+    ``state = (pos [B, M, 2], heading, speed, yaw_rate, alive [B, M])`` are the arrays the worlds' state
+    lives in (``worlds[k]`` is row ``es[k]``); the new positions and velocities are written there."""
     if not len(worlds):
         return
+    pos, heading, speed, yaw_rate, alive = state
     cfg = worlds[0].cfg
     n_sub = cfg.substeps
     h = cfg.dt / n_sub
-    m = len(worlds[0].alive)
-    v = np.concatenate([w.speed for w in worlds])
-    w_ = np.concatenate([w.yaw_rate for w in worlds])
-    psi = np.concatenate([w.heading for w in worlds])
-    vmax = np.concatenate([w.max_speed for w in worlds])
-    act = np.asarray(actions).reshape(-1, 2)
-    acc = act[:, 0].astype(np.float64) * (cfg.max_accel * h)
-    yacc = act[:, 1].astype(np.float64) * (cfg.max_yaw_accel * h)
-    vx, vy, vs, ws, ps = kinematics(
-        v, w_, psi, acc, yacc, vmax, cfg.max_yaw_rate, cfg.drag_coefficient * h, h, n_sub, 0
+    m = alive.shape[1]
+    kin, acc, yacc, vmax = _integrate(
+        np.asarray(actions),
+        es,
+        speed,
+        yaw_rate,
+        heading,
+        worlds[0].max_speed,  # one config: the same limits in every world
+        cfg.max_accel * h,
+        cfg.max_yaw_accel * h,
+        cfg.max_yaw_rate,
+        cfg.drag_coefficient * h,
+        h,
+        n_sub,
     )
+    vx, vy, vs, ws, ps = kin
+    # flat lists (not a list per body: containers that live through the loop wake the garbage collector)
+    vxl, vyl = vx.tolist(), vy.tolist()
+    watched = np.flatnonzero(near.any(axis=1)).tolist() if near.any() else []
+    for k in watched:
+        world = worlds[k]
+        cols = k * m + np.asarray(world._active, dtype=np.int64)
+        world._substeps(cols, kin, acc, yacc, vmax, np.flatnonzero(near[k, world._active]).tolist())
+    get_pos = _cp.cpBodyGetPosition if _cp is not None else _get_position
+    xy: list[float] = []
+    is_watched = set(watched)
     for k, world in enumerate(worlds):
-        idx = np.nonzero(world.alive)[0]
-        if not len(idx):
-            continue
-        cols = k * m + idx
-        kin = (vx[:, cols], vy[:, cols], vs[:, cols], ws[:, cols], ps[:, cols])
-        watch = np.nonzero(near[k, idx])[0].tolist()
-        world._substeps(idx, kin, acc[cols], yacc[cols], vmax[cols], watch)
+        if k not in is_watched:
+            world._free_substeps(vxl, vyl, k * m)
+        for i in world._active:
+            p = get_pos(world._handles[i])
+            xy += (p.x, p.y)
+    _store(np.array(xy), vs[-1], ws[-1], ps[-1], es, *state)
+
+
+@njit(cache=True)
+def _integrate(
+    actions, es, speed, yaw_rate, heading, max_speed, a_h, y_h, wmax, drag_h, h, n_sub
+):  # pragma: no cover
+    """:func:`kinematics` of every body of the worlds ``es`` from their state rows and ``actions [K, M, 2]``:
+    ``((vx, vy, v, w, psi) [n_sub, K * M], acc, yacc, vmax [K * M])`` (the increments per substep)."""
+    k_n, m = es.shape[0], speed.shape[1]
+    v, w, psi = np.empty(k_n * m), np.empty(k_n * m), np.empty(k_n * m)
+    acc, yacc, vmax = np.empty(k_n * m), np.empty(k_n * m), np.empty(k_n * m)
+    for k in range(k_n):
+        e = es[k]
+        for i in range(m):
+            c = k * m + i
+            v[c], w[c], psi[c] = speed[e, i], yaw_rate[e, i], heading[e, i]
+            acc[c], yacc[c] = np.float64(actions[k, i, 0]) * a_h, np.float64(actions[k, i, 1]) * y_h
+            vmax[c] = max_speed[i]
+    return kinematics(v, w, psi, acc, yacc, vmax, wmax, drag_h, h, n_sub, 0), acc, yacc, vmax
+
+
+@njit(cache=True)
+def _store(xy, v, w, psi, es, pos, heading, speed, yaw_rate, alive):  # pragma: no cover
+    """Write the end-of-step positions ``xy [2 R]`` (the living bodies, episode-major) and velocities
+    ``[K * M]`` into the state rows ``es``."""
+    m = alive.shape[1]
+    r = 0
+    for k in range(es.shape[0]):
+        e = es[k]
+        for i in range(m):
+            if alive[e, i]:
+                pos[e, i, 0], pos[e, i, 1] = xy[2 * r], xy[2 * r + 1]
+                c = k * m + i
+                speed[e, i], yaw_rate[e, i], heading[e, i] = v[c], w[c], psi[c]
+                r += 1
 
 
 def _set_velocity(body: pymunk.Body, vel: tuple[float, float]) -> None:  # pragma: no cover

@@ -23,7 +23,8 @@ from numba import njit
 N_BEAMS = 24
 #: beam k points at heading + k * 15 degrees (counter-clockwise, k = 0 straight ahead)
 BEAM_ANGLES = np.arange(N_BEAMS) * (2.0 * np.pi / N_BEAMS)
-_COS_B, _SIN_B = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
+#: the beam directions in the body frame (cos, sin), for the kernels
+BEAM_COS, BEAM_SIN = np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES)
 _NO_UAVS = np.zeros((0, 2))
 
 
@@ -142,8 +143,8 @@ def lidar_rows(
         rows_e if rows_s is None else np.asarray(rows_s, dtype=np.int64),
         float(max_range),
         float(radius),
-        _COS_B,
-        _SIN_B,
+        BEAM_COS,
+        BEAM_SIN,
     )
 
 
@@ -182,6 +183,36 @@ def clearance_rows(
 
 
 @njit(cache=True, inline="always")
+def np_clip(v, lo, hi):  # pragma: no cover
+    """``np.minimum(np.maximum(v, lo), hi)`` of one float to the bit, for kernels that replace numpy code:
+    NaN kept, and of equal values (such as -0.0 and 0.0) the bound, as numpy's ``maximum``/``minimum``
+    return their second operand then."""
+    if v <= lo:
+        v = lo
+    if v >= hi:
+        v = hi
+    return v
+
+
+@njit(cache=True, inline="always")
+def np_sum(a):  # pragma: no cover
+    """``a.sum()`` of a float64 row of 8 to 128 values (the beams) to the bit: numpy's pairwise summation,
+    which for that length is eight running sums added as a tree, then the leftover values in turn."""
+    n = a.shape[0]
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    i = 8
+    while i < n - n % 8:
+        r0, r1, r2, r3 = r0 + a[i], r1 + a[i + 1], r2 + a[i + 2], r3 + a[i + 3]
+        r4, r5, r6, r7 = r4 + a[i + 4], r5 + a[i + 5], r6 + a[i + 6], r7 + a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@njit(cache=True, inline="always")
 def _hit_circle(ox, oy, dx, dy, cx, cy, r, best):  # pragma: no cover
     """Distance along the unit ray to a circle's surface if it is nearer than ``best``, else ``best``."""
     fx, fy = ox - cx, oy - cy
@@ -197,23 +228,53 @@ def _hit_circle(ox, oy, dx, dy, cx, cy, r, best):  # pragma: no cover
     return best
 
 
+#: slack (m) on the reach test of :func:`_gather`: far above the rounding of a ray's hit distance (~1e-13 m)
+_REACH_SLACK_M = 1.0
+
+
 @njit(cache=True, inline="always")
-def _cast(
-    ox, oy, dx, dy, best, circles, c0, c1, segments, s0, s1, upos, ualive, skip, radius
+def _gather(
+    ox, oy, reach, circles, c0, c1, segments, s0, s1, upos, ualive, skip, radius, cc, ss
 ):  # pragma: no cover
-    """First hit along the unit ray from ``(ox, oy)``: static circles ``c0:c1``, living UAV bodies other
-    than ``skip``, segments ``s0:s1``; ``best`` (the range) when nothing is nearer. The one ray routine."""
+    """What a ray of length ``reach`` from ``(ox, oy)`` can hit at all: the static circles ``c0:c1`` and the
+    living UAV bodies other than ``skip`` into ``cc [:, 3]`` rows ``(x, y, r)``, the segments ``s0:s1``
+    into ``ss [:, 4]``; returns their counts. Anything whose bounding circle lies beyond the reach (with
+    :data:`_REACH_SLACK_M` to spare) has no hit nearer than the range, so leaving it out changes no reading:
+    a reading is the least hit distance, whatever the order the candidates are tried in."""
+    reach = reach + _REACH_SLACK_M
+    nc = 0
     for c in range(c0, c1):
-        best = _hit_circle(ox, oy, dx, dy, circles[c, 0], circles[c, 1], circles[c, 2], best)
+        if math.hypot(circles[c, 0] - ox, circles[c, 1] - oy) - circles[c, 2] < reach:
+            cc[nc, 0], cc[nc, 1], cc[nc, 2] = circles[c, 0], circles[c, 1], circles[c, 2]
+            nc += 1
     for u in range(upos.shape[0]):
         if u != skip and ualive[u]:  # a UAV's own body, the removed ones
-            best = _hit_circle(ox, oy, dx, dy, upos[u, 0], upos[u, 1], radius, best)
+            if math.hypot(upos[u, 0] - ox, upos[u, 1] - oy) - radius < reach:
+                cc[nc, 0], cc[nc, 1], cc[nc, 2] = upos[u, 0], upos[u, 1], radius
+                nc += 1
+    ns = 0
     for s in range(s0, s1):
         ex, ey = segments[s, 2], segments[s, 3]
+        mx, my = segments[s, 0] + 0.5 * ex, segments[s, 1] + 0.5 * ey
+        if math.hypot(mx - ox, my - oy) - 0.5 * math.hypot(ex, ey) < reach:
+            for q in range(4):
+                ss[ns, q] = segments[s, q]
+            ns += 1
+    return nc, ns
+
+
+@njit(cache=True, inline="always")
+def _cast(ox, oy, dx, dy, best, cc, nc, ss, ns):  # pragma: no cover
+    """First hit along the unit ray from ``(ox, oy)`` on the circles ``cc[:nc]`` and segments ``ss[:ns]``
+    (:func:`_gather`); ``best`` (the range) when nothing is nearer. The one ray routine."""
+    for c in range(nc):
+        best = _hit_circle(ox, oy, dx, dy, cc[c, 0], cc[c, 1], cc[c, 2], best)
+    for s in range(ns):
+        ex, ey = ss[s, 2], ss[s, 3]
         denom = dx * ey - dy * ex
         if denom == 0.0:
             continue
-        qx, qy = segments[s, 0] - ox, segments[s, 1] - oy
+        qx, qy = ss[s, 0] - ox, ss[s, 1] - oy
         t = (qx * ey - qy * ex) / denom
         if t < 0.0 or t >= best:
             continue
@@ -223,6 +284,16 @@ def _cast(
     return best
 
 
+@njit(cache=True, inline="always")
+def _beams(ox, oy, heading, max_range, cc, nc, ss, ns, cos_b, sin_b, out):  # pragma: no cover
+    """Every beam of one UAV at ``(ox, oy)`` with ``heading`` into ``out [n_beams]``."""
+    ch, sh = math.cos(heading), math.sin(heading)
+    for k in range(cos_b.shape[0]):
+        dx = ch * cos_b[k] - sh * sin_b[k]
+        dy = sh * cos_b[k] + ch * sin_b[k]
+        out[k] = _cast(ox, oy, dx, dy, max_range, cc, nc, ss, ns)
+
+
 @njit(cache=True, fastmath=False)
 def _lidar(
     circles, segments, px, py, heading, max_range, upos, radius, self_index, cos_b, sin_b
@@ -230,30 +301,80 @@ def _lidar(
     n, nb = px.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
     ualive = np.ones(upos.shape[0], dtype=np.bool_)
+    cc = np.empty((circles.shape[0] + upos.shape[0], 3))
+    ss = np.empty((segments.shape[0], 4))
     for i in range(n):
-        ch, sh = math.cos(heading[i]), math.sin(heading[i])
-        ox, oy = px[i], py[i]
-        for k in range(nb):
-            dx = ch * cos_b[k] - sh * sin_b[k]
-            dy = sh * cos_b[k] + ch * sin_b[k]
-            out[i, k] = _cast(
-                ox,
-                oy,
-                dx,
-                dy,
-                max_range,
-                circles,
-                0,
-                circles.shape[0],
-                segments,
-                0,
-                segments.shape[0],
-                upos,
-                ualive,
-                self_index[i],
-                radius,
-            )
+        nc, ns = _gather(
+            px[i],
+            py[i],
+            max_range,
+            circles,
+            0,
+            circles.shape[0],
+            segments,
+            0,
+            segments.shape[0],
+            upos,
+            ualive,
+            self_index[i],
+            radius,
+            cc,
+            ss,
+        )
+        _beams(px[i], py[i], heading[i], max_range, cc, nc, ss, ns, cos_b, sin_b, out[i])
     return out
+
+
+@njit(cache=True)
+def ray_buffers(c_off, s_off, sids, m):  # pragma: no cover
+    """Scratch ``(cc, ss)`` for :func:`uav_lidar` over the scenes ``sids`` of a stack, with ``m`` UAVs."""
+    most_c, most_s = 0, 0
+    for sc in sids:
+        most_c = max(most_c, c_off[sc + 1] - c_off[sc])
+        most_s = max(most_s, s_off[sc + 1] - s_off[sc])
+    return np.empty((most_c + m, 3)), np.empty((most_s, 4))
+
+
+@njit(cache=True, inline="always")
+def uav_lidar(
+    circles,
+    c_off,
+    segments,
+    s_off,
+    pos_e,
+    heading_e,
+    alive_e,
+    i,
+    sc,
+    max_range,
+    radius,
+    cos_b,
+    sin_b,
+    cc,
+    ss,
+    out,
+):  # pragma: no cover
+    """Lidar of UAV ``i`` of one episode (``pos_e [M, 2]``, ``heading_e``, ``alive_e [M]``, scene ``sc`` of
+    a stack) into ``out [n_beams]``, with the scratch of :func:`ray_buffers`; for the batched kernels."""
+    ox, oy = pos_e[i, 0], pos_e[i, 1]
+    nc, ns = _gather(
+        ox,
+        oy,
+        max_range,
+        circles,
+        c_off[sc],
+        c_off[sc + 1],
+        segments,
+        s_off[sc],
+        s_off[sc + 1],
+        pos_e,
+        alive_e,
+        i,
+        radius,
+        cc,
+        ss,
+    )
+    _beams(ox, oy, heading_e[i], max_range, cc, nc, ss, ns, cos_b, sin_b, out)
 
 
 @njit(cache=True, fastmath=False)
@@ -276,30 +397,27 @@ def _lidar_rows(
     """Lidar of UAV ``rows_i[r]`` of episode ``rows_e[r]`` (scene ``rows_s[r]``) for every row: ``[R, n_beams]``."""
     n, nb = rows_e.shape[0], cos_b.shape[0]
     out = np.empty((n, nb))
+    cc, ss = ray_buffers(c_off, s_off, rows_s, pos.shape[1])
     for r in range(n):
-        e, i, sc = rows_e[r], rows_i[r], rows_s[r]
-        ch, sh = math.cos(heading[e, i]), math.sin(heading[e, i])
-        ox, oy = pos[e, i, 0], pos[e, i, 1]
-        for k in range(nb):
-            dx = ch * cos_b[k] - sh * sin_b[k]
-            dy = sh * cos_b[k] + ch * sin_b[k]
-            out[r, k] = _cast(
-                ox,
-                oy,
-                dx,
-                dy,
-                max_range,
-                circles,
-                c_off[sc],
-                c_off[sc + 1],
-                segments,
-                s_off[sc],
-                s_off[sc + 1],
-                pos[e],
-                alive[e],
-                i,
-                radius,
-            )
+        e = rows_e[r]
+        uav_lidar(
+            circles,
+            c_off,
+            segments,
+            s_off,
+            pos[e],
+            heading[e],
+            alive[e],
+            rows_i[r],
+            rows_s[r],
+            max_range,
+            radius,
+            cos_b,
+            sin_b,
+            cc,
+            ss,
+            out[r],
+        )
     return out
 
 
@@ -331,8 +449,8 @@ def lidar(
         upos,
         float(uav_radius),
         sidx,
-        _COS_B,
-        _SIN_B,
+        BEAM_COS,
+        BEAM_SIN,
     )
 
 
@@ -447,6 +565,69 @@ def _clearance_rows(
             radius,
         )
     return out, nearest_any
+
+
+@njit(cache=True)
+def _clearance_grid(
+    circles, c_off, segments, s_off, poly_starts, p_off, hw, hh, pos, alive, es, sids, rows, counts, radius
+):  # pragma: no cover
+    """:func:`_clearance_rows` on the grid ``rows [K, M]`` of episodes ``es`` (scenes ``sids``); inf elsewhere."""
+    k_n, m = es.shape[0], pos.shape[1]
+    out = np.full((k_n, m), np.inf)
+    nearest_any = np.full((k_n, m), np.inf)
+    for k in range(k_n):
+        e, sc = es[k], sids[k]
+        for i in range(m):
+            if rows[k, i]:
+                out[k, i], nearest_any[k, i] = _clear_uav(
+                    circles,
+                    c_off[sc],
+                    c_off[sc + 1],
+                    segments,
+                    poly_starts,
+                    p_off[sc],
+                    p_off[sc + 1] - 1,
+                    hw,
+                    hh,
+                    pos[e],
+                    alive[e],
+                    i,
+                    counts,
+                    radius,
+                )
+    return out, nearest_any
+
+
+def clearance_grid(
+    stack: SceneStack,
+    pos: np.ndarray,
+    alive: np.ndarray,
+    es: np.ndarray,
+    sids: np.ndarray,
+    rows: np.ndarray,
+    counts: np.ndarray,
+    radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clearance_rows` for the UAVs ``rows [K, M]`` (bool) of episodes ``es [K]`` (int64; episode
+    ``es[k]`` is scene ``sids[k]`` of the stack): clearances and nearest-body distances ``[K, M]`` (m), inf
+    where ``rows`` is false."""
+    return _clearance_grid(
+        stack.circles,
+        stack.c_off,
+        stack.segments,
+        stack.s_off,
+        stack.poly_starts,
+        stack.p_off,
+        stack.half_width,
+        stack.half_height,
+        pos,
+        alive,
+        es,
+        sids,
+        rows,
+        counts,
+        float(radius),
+    )
 
 
 def static_clearance(scene: StaticScene, positions: np.ndarray) -> np.ndarray:
