@@ -76,7 +76,8 @@ class TeamData:
     """
 
     episodes: PositiveInt = 100
-    """games per team size and evader behaviour (row "team data": 100; "300 episodes" is a lever row)"""
+    """games per team size and evader behaviour: 100, chosen by rows "team data" and "episodes-300" of
+    ``results/stage2_levers/`` (300 games, same training steps: 0–3.7 points lower, 3 seeds)"""
     capture_distance_m: PositiveFloat = 8.0
     """capture distance of the collected games (m; the Fig. 5 caption's 8 m)"""
     evaders: Annotated[tuple[str, ...], Lax] = ("avoid",)
