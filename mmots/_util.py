@@ -77,6 +77,19 @@ def one_thread_per_worker() -> None:
         os.environ[var] = "1"
 
 
+# ------------------------------------------------------------------------------------------------ pickles
+#: ``MMOTS_TRUST_PICKLE=1`` in the environment: the loaders may unpickle the files of an older or foreign
+#: origin (a format-1 stage-1 checkpoint, an SB3 zip mmots did not write), which runs whatever code a tampered
+#: file holds. ``--trust-pickle`` on ``evaluate``, ``collect``, ``train-sac``, ``reproduce`` and ``sweep`` sets
+#: it, so that the worker processes a command spawns inherit the choice.
+TRUST_PICKLE_ENV = "MMOTS_TRUST_PICKLE"
+
+
+def pickle_trusted(trust_pickle: bool = False) -> bool:
+    """Whether a loader may unpickle: ``trust_pickle`` given, or ``$MMOTS_TRUST_PICKLE`` is ``1``."""
+    return bool(trust_pickle) or os.environ.get(TRUST_PICKLE_ENV) == "1"
+
+
 # ------------------------------------------------------------------------------------------------ devices
 #: the torch devices a stage can be asked for: ``auto`` is CUDA when ``torch.cuda.is_available()``, else CPU
 DEVICES = ("cpu", "cuda", "auto")

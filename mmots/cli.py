@@ -215,6 +215,18 @@ def use_device(command: str, device: str | None, *, default: str = "cpu", announ
     return picked
 
 
+def use_trust_pickle(trust_pickle: bool) -> None:
+    """``--trust-pickle``: put ``MMOTS_TRUST_PICKLE=1`` into the environment, so that this process and the
+    workers it spawns may unpickle what the safe loaders refuse (:func:`mmots._util.pickle_trusted`). Without
+    the flag the environment is left as it is (a ``MMOTS_TRUST_PICKLE=1`` set by the user still counts)."""
+    if trust_pickle:
+        import os
+
+        from mmots._util import TRUST_PICKLE_ENV
+
+        os.environ[TRUST_PICKLE_ENV] = "1"
+
+
 def pre_parse(argv: Sequence[str], *options: str) -> argparse.Namespace:
     """The values of a few ``options`` (``--config``) read before the rest, because they set the defaults."""
     pre = argparse.ArgumentParser(add_help=False)

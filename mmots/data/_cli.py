@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import tyro
 
-from mmots.cli import Device, parse, use_device
+from mmots.cli import Device, parse, use_device, use_trust_pickle
 from mmots.data.config import CollectConfig
 
 
@@ -28,6 +28,10 @@ class CollectArgs:
     """replace an existing dataset at --out"""
     no_progress: bool = False
     """no progress bar"""
+    trust_pickle: bool = False
+    """let a sac: policy load an SB3 zip mmots did not write (another architecture) with SAC.load, which
+    unpickles it and so runs whatever code a tampered file holds: only for files you trust (as
+    MMOTS_TRUST_PICKLE=1)"""
     device: Device = "cpu"
     """torch device of the flown policies (dt:, bc:, sac:): cpu, cuda, or auto (cuda when torch sees a GPU)"""
     collection: Annotated[CollectConfig, tyro.conf.OmitArgPrefixes] = CollectConfig()
@@ -72,6 +76,7 @@ def command_line(args: CollectArgs) -> str:
 def run_collect(args: CollectArgs) -> int:
     from mmots.data.collect import collect_to_disk
 
+    use_trust_pickle(args.trust_pickle)  # the policies are loaded reading $MMOTS_TRUST_PICKLE
     use_device("collect", args.device)  # the policies are loaded from $MMOTS_DEVICE
     m = collect_to_disk(
         args.collection,

@@ -22,7 +22,7 @@ from typing import Annotated, Literal
 import tyro
 
 from mmots._util import DEVICE_ENV, resolve_device
-from mmots.cli import Device, parse, pre_parse, use_device
+from mmots.cli import Device, parse, pre_parse, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
 from mmots.pipeline import Profile
 
@@ -66,6 +66,9 @@ class EvaluateArgs:
     """no progress bars"""
     shield: bool = False
     """fly the policy behind the decentralised collision shield (mmots.safety; as --policy shielded:SPEC)"""
+    trust_pickle: bool = False
+    """let sac:DIR load an SB3 zip mmots did not write (another architecture) with SAC.load, which unpickles it
+    and so runs whatever code a tampered file holds: only for files you trust (as MMOTS_TRUST_PICKLE=1)"""
     device: Device = "cpu"
     """torch device of the flown policy (dt:, bc:, sac:): cpu, cuda, or auto (cuda when torch sees a GPU).
     cpu by default: one batched forward pass per step of small models"""
@@ -88,6 +91,9 @@ class ReproduceArgs:
     device: Device | None = None
     """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
     (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
+    trust_pickle: bool = False
+    """let stage 1 resume from a checkpoint of an older mmots (format 1: pickled rng.pkl and SB3 zips) left in
+    OUT/stages by a killed run; unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
     backend: Literal["local", "ray"] = "local"
     """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
     address: str | None = None
@@ -138,6 +144,7 @@ def _evaluate(args: EvaluateArgs) -> int:
             legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
+    use_trust_pickle(args.trust_pickle)  # the workers read $MMOTS_TRUST_PICKLE
     use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
         quiet_libraries()
@@ -204,6 +211,7 @@ def _reproduce(argv: list[str]) -> int:
     from mmots.pipeline.backends import check_backend
 
     check_backend(args.backend, args.address)  # before any work: Ray missing is one line, not a traceback
+    use_trust_pickle(args.trust_pickle)  # every stage (and worker process) reads $MMOTS_TRUST_PICKLE
     if args.device is not None or os.environ.get(DEVICE_ENV):
         use_device("reproduce", args.device)  # every stage (and worker process) reads $MMOTS_DEVICE
     else:

@@ -287,13 +287,15 @@ def _check_mmots_zip(path: str | os.PathLike, data: Mapping[str, Any]) -> None:
     if not isinstance(pk, dict) or pk.get("features_extractor_class") != _NORMALIZER:
         raise ValueError(
             f"{where}: not an mmots SAC (its features extractor is not ObsNormalizer); loading a foreign "
-            "SB3 zip runs its pickled code: pass trust_pickle=True (MMOTS_TRUST_PICKLE=1) only for a file you trust"
+            "SB3 zip runs its pickled code: pass --trust-pickle (trust_pickle=True, MMOTS_TRUST_PICKLE=1) only for "
+            "a file you trust"
         )
     extra = sorted(set(pk) - _POLICY_KWARGS - {":type:"})
     if extra or pk.get("use_sde") or data.get("use_sde"):
         raise ValueError(
             f"{where}: built with settings the safe loader does not model "
-            f"(policy_kwargs {extra or 'use_sde'}); pass trust_pickle=True (MMOTS_TRUST_PICKLE=1) for a trusted file"
+            f"(policy_kwargs {extra or 'use_sde'}); pass --trust-pickle (trust_pickle=True, MMOTS_TRUST_PICKLE=1) "
+            "for a trusted file"
         )
 
 

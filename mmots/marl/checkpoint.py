@@ -17,7 +17,8 @@ Nothing is unpickled on resume (format 2): every learner is built afresh from th
 its zip's weights, optimisers and counters are put back by :func:`mmots.marl._sb3.restore_sac` (``*.pth``
 read with ``torch.load(weights_only=True)``, the plain JSON of ``data``); RNG states are JSON, replay
 buffers ``np.load(allow_pickle=False)``. A format-1 checkpoint (older mmots: ``rng.pkl`` and ``SAC.load``)
-loads only with ``trust_pickle=True`` (``train-sac --resume --trust-pickle``), since a replaced ``rng.pkl``
+loads only with ``trust_pickle=True`` or ``MMOTS_TRUST_PICKLE=1`` (``--trust-pickle`` on ``train-sac --resume``,
+``reproduce``, ``sweep``), since a replaced ``rng.pkl``
 or zip entry would run code (the manifest's SHA-256 is recomputable, not a signature).
 :func:`latest_checkpoint` returns the newest checkpoint that verifies,
 warning about (and skipping) incomplete or corrupt newer ones; :func:`verify_checkpoint` raises
@@ -50,6 +51,7 @@ from mmots._fs import (
     file_sha256,
     remove_dead_temporaries,
 )
+from mmots._util import pickle_trusted
 from mmots.marl._sb3 import restore_sac, sb3_episode_state
 from mmots.marl.manager import MultiAgentSAC, placeholder_env
 
@@ -202,7 +204,7 @@ def load_rng_file(manager: MultiAgentSAC, path: Path, trust_pickle: bool = False
         set_rng_state_json(manager, state, str(js))
         return
     pkl = path / "rng.pkl"
-    if not trust_pickle:
+    if not pickle_trusted(trust_pickle):
         raise CheckpointError(f"{pkl}: {PICKLE_REFUSAL}")
     import pickle
 
@@ -213,7 +215,8 @@ def load_rng_file(manager: MultiAgentSAC, path: Path, trust_pickle: bool = False
 
 PICKLE_REFUSAL = (
     "a checkpoint of an older mmots (format 1, pickled RNG state and SB3 zips); loading it unpickles, "
-    "which runs any code planted in it: refused unless you trust the files (train-sac --resume --trust-pickle)"
+    "which runs any code planted in it: refused unless you trust the files (--trust-pickle on train-sac "
+    "--resume, reproduce or sweep; MMOTS_TRUST_PICKLE=1)"
 )
 
 
@@ -380,7 +383,7 @@ def load_checkpoint(
         )
     models: dict[str, SAC] = {}
     if manifest.get("format") == 1:
-        if not trust_pickle:
+        if not pickle_trusted(trust_pickle):
             raise CheckpointError(f"checkpoint {path}: {PICKLE_REFUSAL}")
         print(f"mmots: warning: unpickling the SB3 zips of {path} (--trust-pickle)", file=sys.stderr)
         for a in state["learners"]:

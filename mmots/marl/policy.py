@@ -11,8 +11,8 @@ likewise for evaders; so a two-pursuer expert flies teams of 3 and 4 with models
 The observation normalisation is inside each model (its features extractor), so ``act`` takes physical
 observations. Loading unpickles nothing: each zip's actor is rebuilt from its weights and JSON
 (:func:`mmots.marl._sb3.load_actor`, actions equal to ``SAC.load``'s); a zip mmots did not write (another
-architecture) is refused unless ``trust_pickle=True`` (or the environment sets ``MMOTS_TRUST_PICKLE=1``,
-which reaches ``mmots evaluate``/``collect`` and their worker processes), which runs ``SAC.load``
+architecture) is refused unless ``trust_pickle=True`` (``--trust-pickle`` on ``mmots evaluate``/``collect``,
+or ``MMOTS_TRUST_PICKLE=1`` in the environment, which the flag sets for the worker processes), which runs ``SAC.load``
 (cloudpickle: the file's code runs) and says so on stderr. Deterministic by default (the tanh of the Gaussian mean); with ``deterministic=False`` the
 Gaussian noise is drawn from the generator given to :meth:`reset` and from nothing else.
 """
@@ -33,11 +33,10 @@ from stable_baselines3 import SAC
 from stable_baselines3.sac.policies import Actor
 
 from mmots._fs import bad_listed_file, describe_dir
+from mmots._util import TRUST_PICKLE_ENV, pickle_trusted
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
-#: ``MMOTS_TRUST_PICKLE=1`` in the environment: :meth:`SACExpertPolicy.load` may unpickle foreign SB3 zips
-TRUST_PICKLE_ENV = "MMOTS_TRUST_PICKLE"
 
 
 def resolve_policy_dir(path: str | os.PathLike) -> Path:
@@ -146,10 +145,10 @@ class SACExpertPolicy(Policy):
             try:
                 models[z.stem] = load_actor(z).to(device)
             except ValueError as e:
-                if not (trust_pickle or os.environ.get(TRUST_PICKLE_ENV) == "1"):
+                if not pickle_trusted(trust_pickle):
                     raise
                 print(
-                    f"mmots: warning: {e}; trusted (trust_pickle or MMOTS_TRUST_PICKLE=1), so it is "
+                    f"mmots: warning: {e}; trusted (--trust-pickle or ${TRUST_PICKLE_ENV}=1), so it is "
                     "unpickled, which runs any code it holds",
                     file=sys.stderr,
                 )

@@ -78,7 +78,7 @@ from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from mmots._fs import atomic_write_json
-from mmots._util import set_torch_threads
+from mmots._util import pickle_trusted, set_torch_threads
 from mmots.marl.callbacks import (
     BestPolicyCallback,
     EpisodeCSVLogger,
@@ -470,7 +470,7 @@ def load_shared_checkpoint(
         )
     first = int(state["num_episodes"])
     if manifest.get("format") == 1:
-        if not trust_pickle:
+        if not pickle_trusted(trust_pickle):
             raise CheckpointError(f"checkpoint {path}: {PICKLE_REFUSAL}")
         print(f"mmots: warning: unpickling the SB3 zip of {path} (--trust-pickle)", file=sys.stderr)
         vec = make_shared_vec_env(env, int(state["seed"]), first)

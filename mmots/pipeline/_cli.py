@@ -11,7 +11,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from mmots.cli import parse
+from mmots.cli import parse, use_trust_pickle
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,9 @@ class SweepArgs:
     """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
     quiet: bool = False
     """no progress bars or stage log"""
+    trust_pickle: bool = False
+    """let stage 1 resume from a checkpoint of an older mmots (format 1: pickled rng.pkl and SB3 zips) left in
+    OUT/stages by a killed run; unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -54,6 +57,7 @@ def main(command: str, argv: list[str]) -> int:
     for field in settings:  # a typo fails here, before the profile (and stable-baselines3) is loaded
         check_field(field)
     seeds = _seeds(args.seeds) if args.seeds is not None else None
+    use_trust_pickle(args.trust_pickle)  # every stage (and worker process) reads $MMOTS_TRUST_PICKLE
     if args.quiet:
         from mmots.eval._cli import quiet_libraries
 
