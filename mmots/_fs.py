@@ -106,18 +106,20 @@ def bad_listed_file(root: str | os.PathLike[str], files: dict[str, str]) -> tupl
 
 
 def tree_sha256(root: str | os.PathLike[str], exclude: Iterable[str] = ()) -> dict[str, str]:
-    """``{relative posix path: sha256}`` of every regular file under ``root`` (sorted; ``exclude`` by name).
+    """``{relative posix path: sha256}`` of every regular file under ``root`` (sorted; ``exclude``: names of
+    files or folders, at any depth, left out).
 
     A file ``root`` gives ``{its name: sha256}``; ``__pycache__`` folders are skipped.
     """
     root = Path(root)
-    skip = set(exclude)
+    skip = {*exclude, "__pycache__"}
     if root.is_file():
         return {root.name: file_sha256(root)}
     out: dict[str, str] = {}
     for p in sorted(root.rglob("*")):
-        if p.is_file() and p.name not in skip and "__pycache__" not in p.parts:
-            out[p.relative_to(root).as_posix()] = file_sha256(p)
+        rel = p.relative_to(root)
+        if p.is_file() and not skip.intersection(rel.parts):
+            out[rel.as_posix()] = file_sha256(p)
     return out
 
 

@@ -124,3 +124,93 @@ def test_the_checkpoint_refusal_names_the_flag_and_the_environment_trusts_too(tm
     with pytest.raises(Exception):  # noqa: B017 - the payload ran; restoring its return value then fails
         load_checkpoint(ck, make_env(), sac_kwargs=TINY)
     assert marker.exists()
+
+
+# ------------------------------------------------------------------------------------------------ evaluate --out
+GRID4 = ["--capture-distance", "6", "8", "--pursuers", "2", "3", "--episodes", "2", "--max-steps", "15"]
+
+
+def _cells_without_seconds(out: Path) -> list[dict[str, str]]:
+    import csv
+
+    with open(out / "cells.csv") as f:
+        return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
+
+
+def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_others(tmp_path, monkeypatch):
+    import mmots.eval.grid as grid_module
+
+    real = grid_module.evaluate_cell
+    calls: list[tuple[float, int]] = []
+
+    def dies_on_the_third_cell(policy, protocol, cd, n, **kwargs):
+        if len(calls) == 2:
+            raise KeyboardInterrupt("killed")  # what a kill mid-grid leaves: two cells saved, no cells.json
+        calls.append((cd, n))
+        return real(policy, protocol, cd, n, **kwargs)
+
+    out = tmp_path / "ev"
+    argv = ["evaluate", "--policy", "scripted", *GRID4, "--quiet", "--out", str(out)]
+    monkeypatch.setattr(grid_module, "evaluate_cell", dies_on_the_third_cell)
+    with pytest.raises(KeyboardInterrupt):
+        cli.main(argv)
+    assert sorted(p.name for p in (out / "cells").iterdir()) == ["cell_6m_2p.json", "cell_6m_3p.json"]
+    assert not (out / "cells.json").exists()
+
+    calls.clear()
+    monkeypatch.setattr(grid_module, "evaluate_cell", lambda *a, **k: calls.append(a[2:4]) or real(*a, **k))
+    assert cli.main(argv) == 0  # the interrupted output is resumed without --overwrite
+    assert calls == [(8.0, 2), (8.0, 3)]  # only the cells that had not finished
+    fresh = tmp_path / "fresh"
+    assert cli.main([*argv[:-1], str(fresh)]) == 0
+    assert _cells_without_seconds(out) == _cells_without_seconds(fresh)  # the same table as one whole run
+
+    def outcomes(d: Path) -> list[dict]:
+        return [json.loads(line) for line in (d / "outcomes.jsonl").read_text().splitlines()]
+
+    assert outcomes(out) == outcomes(fresh)  # (a resumed cell's dicts come back with their keys sorted)
+
+    calls.clear()  # finished: a rerun is refused (nothing is overwritten silently) ...
+    assert cli.main(argv) == 2 and calls == []
+    assert cli.main([*argv, "--overwrite"]) == 0 and len(calls) == 4  # ... --overwrite runs it all again
+
+
+def test_saved_cells_are_reused_only_for_the_same_arguments(tmp_path, monkeypatch):
+    import mmots.eval.grid as grid_module
+
+    out = tmp_path / "ev"
+    argv = ["evaluate", "--policy", "scripted", *GRID4, "--quiet", "--out", str(out)]
+    real = grid_module.evaluate_cell
+
+    def interrupted(policy, protocol, cd, n, **kwargs):
+        if cd == 8.0:
+            raise KeyboardInterrupt("killed")
+        return real(policy, protocol, cd, n, **kwargs)
+
+    monkeypatch.setattr(grid_module, "evaluate_cell", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        cli.main(argv)
+    calls: list[tuple[float, int]] = []
+    monkeypatch.setattr(grid_module, "evaluate_cell", lambda *a, **k: calls.append(a[2:4]) or real(*a, **k))
+    other = [a if a != "2" or i != argv.index("--episodes") + 1 else "3" for i, a in enumerate(argv)]
+    assert other != argv
+    assert cli.main(other) == 0  # another protocol (3 episodes): none of the saved cells is its own
+    assert len(calls) == 4
+    assert {r["episodes"] for r in _cells_without_seconds(out)} == {"3"}
+
+
+def test_the_content_key_follows_the_flown_files_not_the_logs(tmp_path):
+    from mmots.eval.grid import policy_files_key
+
+    d = tmp_path / "run"
+    (d / "best").mkdir(parents=True)
+    (d / "checkpoints").mkdir()
+    (d / "best" / "pursuer_0.zip").write_bytes(b"weights")
+    key = policy_files_key(f"sac:{d}")
+    assert list(key) == [str(d)]
+    assert policy_files_key(f"shielded:sac:{d}") == key
+    (d / "checkpoints" / "ep000001").write_bytes(b"a checkpoint")  # not flown: same key
+    assert policy_files_key(f"sac:{d}") == key
+    (d / "best" / "pursuer_0.zip").write_bytes(b"retrained")  # another model in the same place
+    assert policy_files_key(f"sac:{d}") != key
+    assert policy_files_key("scripted") == {}

@@ -59,9 +59,12 @@ class EvaluateArgs:
     out: str | None = None
     """directory for cells.csv, outcomes.jsonl, table2.md/.csv and the figures of the paper's example cell
     (fig6_trajectory.png/.gif, fig7_per_uav_returns.png) and of the grid (fig8_success_rate.png); checked
-    before the episodes run: a file or a non-empty directory that is not an evaluate output is refused"""
+    before the episodes run: a file or a non-empty directory that is not an evaluate output is refused. Each
+    finished cell is saved in DIR/cells/ as it finishes; an interrupted evaluate rerun with the same --out
+    and arguments runs only the cells it had not finished"""
     overwrite: bool = False
-    """replace the evaluate output in --out (deletes only what evaluate wrote; refused if it holds other files)"""
+    """replace the finished evaluate output in --out (deletes only what evaluate wrote; refused if it holds
+    other files)"""
     quiet: bool = False
     """no progress bars"""
     shield: bool = False
@@ -132,23 +135,33 @@ def _legacy_evaluate_dir(path: Path) -> bool:
     return "cells.json" in names and names <= set(EVALUATE_OWNED)
 
 
+def _interrupted_evaluate_dir(path: Path) -> bool:
+    """An evaluate output that never finished (killed before it wrote ``cells.json``): it is resumed."""
+    from mmots._fs import output_kind
+
+    return path.is_dir() and output_kind(path) == EVALUATE_KIND and not (path / "cells.json").exists()
+
+
 def _evaluate(args: EvaluateArgs) -> int:
     if args.out:  # before any episode runs
-        from mmots._fs import claim_output_dir
+        from mmots._fs import claim_output_dir, remove_dead_temporaries
 
+        out = Path(args.out)
         claim_output_dir(
-            args.out,
+            out,
             EVALUATE_KIND,
             EVALUATE_OWNED,
+            resume=not args.overwrite and _interrupted_evaluate_dir(out),
             overwrite=args.overwrite,
             legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
+        remove_dead_temporaries(out / "cells")  # cell files a killed run was writing
     use_trust_pickle(args.trust_pickle)  # the workers read $MMOTS_TRUST_PICKLE
     use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
         quiet_libraries()
-    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid
+    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
     from mmots.eval.tables import table2_markdown, write_table2
 
     grid = Grid(args.capture_distance, args.pursuers, args.protocol)
@@ -167,16 +180,18 @@ def _evaluate(args: EvaluateArgs) -> int:
         workers=args.workers,
         progress=not args.quiet,
         sample_cells=(figure_cell,),
+        # per-cell checkpoints (docs/CONTRACTS.md), keyed by the arguments and what the policy's files hold
+        checkpoint_dir=Path(args.out) / "cells" if args.out else None,
+        checkpoint_key={"policy_files": policy_files_key(spec)} if args.out else None,
     )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {spec}"))
     if args.out:
         out = Path(args.out)
-        result.save(out)
         write_table2(rows, out)
         from mmots.eval import figures
 
-        written = ["cells.csv", "outcomes.jsonl", "table2.md", "table2.csv"]
+        written = ["table2.md", "table2.csv"]
         written.append(
             figures.fig8_success_bars(rows, out / "fig8_success_rate.png", evader=args.protocol.evader).name
         )
@@ -198,6 +213,8 @@ def _evaluate(args: EvaluateArgs) -> int:
                 title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})",
             ).name
         )
+        result.save(out)  # cells.json last: its presence marks a finished output (else it is resumed)
+        written[2:2] = ["cells.csv", "outcomes.jsonl", "cells.json"]
         print(f"wrote {', '.join(written)} to {out}")
     return 0
 

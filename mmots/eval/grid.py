@@ -23,8 +23,8 @@ import json
 import math
 import time
 import warnings
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -32,7 +32,7 @@ from typing import Any, TextIO, cast
 
 import numpy as np
 
-from mmots._fs import atomic_write_json, atomic_write_text
+from mmots._fs import atomic_write_json, atomic_write_text, bytes_sha256, canonical_json, tree_sha256
 from mmots._util import one_thread_per_worker, progress_bar
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
@@ -194,18 +194,10 @@ class GridResult:
         ]
 
     def save(self, out_dir: str | Path) -> Path:
-        """Write ``cells.json``, ``cells.csv``, ``outcomes.jsonl`` and ``sample_episodes.json`` into ``out_dir``."""
+        """Write ``cells.csv``, ``outcomes.jsonl``, ``sample_episodes.json`` and, last (so that its presence says
+        the others are complete), ``cells.json`` into ``out_dir``."""
         out = Path(out_dir)
         rows = self.rows()
-        atomic_write_json(
-            out / "cells.json",
-            {
-                "policy": self.policy,
-                "pipeline_seed": self.pipeline_seed,
-                "grid": self.grid.to_dict(),
-                "rows": rows,
-            },
-        )
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
         w.writeheader()
@@ -223,6 +215,15 @@ class GridResult:
             if c.sample is not None
         ]
         atomic_write_json(out / SAMPLES_FILE, {"samples": samples})
+        atomic_write_json(
+            out / "cells.json",
+            {
+                "policy": self.policy,
+                "pipeline_seed": self.pipeline_seed,
+                "grid": self.grid.to_dict(),
+                "rows": rows,
+            },
+        )
         return out
 
     @classmethod
@@ -344,6 +345,7 @@ def evaluate_grid(
     sample_cells: Sequence[tuple[float, int]] = (FIGURE_CELL,),
     torch_threads: int | None = 1,
     checkpoint_dir: str | Path | None = None,
+    checkpoint_key: Mapping[str, Any] | None = None,
 ) -> GridResult:
     """Run ``policy`` over every cell of ``grid``.
 
@@ -352,8 +354,10 @@ def evaluate_grid(
     process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
     ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
     small model's per-step forward pass is much slower with 2 threads than with 1 on a 2-core machine
-    (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there
-    and an interrupted grid run again with the same arguments only runs the cells it had not finished.
+    (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there (atomically, as it
+    finishes) and an interrupted grid run again with the same arguments only runs the cells it had not
+    finished: a saved cell is reused only when the policy spec, the grid, ``sample_cells`` and
+    ``checkpoint_key`` (JSON, e.g. :func:`policy_files_key`: what the spec's files hold) are the same.
     ``progress`` shows cells done/total under :func:`grid_label` on ``progress_file`` (default stderr): a
     bar on a terminal, one line per cell elsewhere (:func:`mmots._util.progress_bar`).
     """
@@ -368,6 +372,8 @@ def evaluate_grid(
         "grid": grid.to_dict(),
         "keep": sorted(keep),
     }
+    if checkpoint_key is not None:
+        ident["key"] = dict(checkpoint_key)
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
     done = _load_cells(ckpt, ident) if ckpt is not None else {}
     todo = [c for c in grid.cells if c not in done]
@@ -397,7 +403,7 @@ def evaluate_grid(
                 ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
                 for cd, n in todo
             ]
-            for fut in futures:
+            for fut in as_completed(futures):  # saved as each finishes: a kill loses only running cells
                 finish(fut.result())
     elif todo:
         pol = load_policy(policy) if isinstance(policy, str) else policy
@@ -406,6 +412,25 @@ def evaluate_grid(
                 finish(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
     bar.close()
     return GridResult(key, grid, pipeline_seed, [done[c] for c in grid.cells])
+
+
+#: folders of a policy directory that no policy kind flies (stage-1 checkpoints, logs): not in its key
+NOT_FLOWN = ("checkpoints", "tensorboard")
+
+
+def policy_files_key(spec: str) -> dict[str, str]:
+    """``{path: sha256}`` for the first path named in ``spec`` (``sac:DIR``, ``dt:DIR``, ``shielded:sac:DIR``,
+    ...) that exists: the SHA-256 of its files' SHA-256 listing (:func:`mmots._fs.tree_sha256`, without
+    :data:`NOT_FLOWN` folders). ``{}`` for a kind without files (``scripted``). Used as the
+    ``checkpoint_key`` of ``evaluate --out``, so that a cell saved before the model was replaced is not reused.
+    """
+    rest = spec
+    while ":" in rest:
+        rest = rest.split(":", 1)[1]
+        path = Path(rest)
+        if rest and path.exists():
+            return {rest: bytes_sha256(canonical_json(tree_sha256(path, exclude=NOT_FLOWN)).encode())}
+    return {}
 
 
 def _load_cells(ckpt: Path, ident: dict[str, Any]) -> dict[tuple[float, int], CellResult]:
@@ -442,4 +467,5 @@ __all__ = [
     "evaluate_cell",
     "evaluate_grid",
     "outcome_from_record",
+    "policy_files_key",
 ]
