@@ -51,6 +51,20 @@ NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 #: ``Annotated[tuple[...], Lax]``: a tuple field that also accepts a list (JSON has no tuples)
 Lax = Field(strict=False)
 
+#: the most memory (bytes) a configuration may plan to hold at once: a larger plan (``--episodes 1e12``) is
+#: refused at construction, with its estimate, instead of running for days or dying in a MemoryError
+MAX_PLANNED_BYTES = 32 * 2**30
+
+
+def check_planned_bytes(field: str, value: Any, n_bytes: float, what: str) -> None:
+    """``ValueError`` naming ``field`` and ``value`` when ``n_bytes`` (the estimate of ``what`` a run holds in
+    memory at once) exceeds :data:`MAX_PLANNED_BYTES`."""
+    if n_bytes > MAX_PLANNED_BYTES:
+        raise ValueError(
+            f"{field}: {value!r} would hold about {n_bytes / 2**30:.3g} GiB in memory at once ({what}), more than "
+            f"the {MAX_PLANNED_BYTES / 2**30:g} GiB a run may plan for; use fewer episodes or a shorter max_steps"
+        )
+
 
 @dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field, Field))
 def config(cls: type[T]) -> type[T]:

@@ -120,3 +120,18 @@ def test_an_edited_statistic_in_a_dataset_manifest_is_refused(tmp_path, edit):
     mpath.write_text(json.dumps(manifest))
     with pytest.raises(IntegrityError, match=r"manifest\.json: (obs_std|obs_mean|max_return) differs"):
         load_dataset(path)
+
+
+def test_a_model_without_a_manifest_loads_with_a_warning_naming_the_file(tmp_path):
+    """save_pretrained alone writes no manifest (and from_pretrained documents that as enough): loaded, but
+    never silently; a train-dt/train-bc directory (manifest present) loads without the warning."""
+    import warnings
+
+    d = tmp_path / "m"
+    tiny_model().save_pretrained(d)
+    with pytest.warns(UserWarning, match=rf"{d / 'manifest.json'}.*missing.*unverified") as caught:
+        assert load_model(d).config.n_layer == 2
+    assert len(caught) == 1 and "\n" not in str(caught[0].message)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_model(save_with_manifest(tiny_model(), tmp_path / "with"))

@@ -11,11 +11,15 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator
 
-from mmots._config import Lax, NonNegativeInt, PositiveInt, config
-from mmots.envs.config import ArenaOverrides
+from mmots._config import Lax, NonNegativeInt, PositiveInt, check_planned_bytes, config
+from mmots.envs.config import ArenaConfig, ArenaOverrides
 
 #: the quality labels of a collection (D4RL/Minari style), the values of the table's ``tier`` column
 TIERS = ("expert", "medium", "random")
+#: memory a collected table holds per UAV and step: observations, actions, reward, return-to-go, timestep
+#: (33 values of 4 B) twice, as rows and as the Arrow table built from them
+ROW_BYTES_PER_UAV_STEP = 2 * 33 * 4
+_DEFAULT_MAX_STEPS = ArenaConfig().max_steps
 
 
 def _tier_tuple(value: Any) -> Any:
@@ -65,6 +69,22 @@ class CollectConfig:
         if self.evaders and self.evader is not None:
             raise ValueError(
                 "evaders: give either evader (one policy spec) or evaders (behaviours), not both"
+            )
+        self._check_memory()
+
+    def _check_memory(self) -> None:
+        """The table is built in memory: refuse one that would not fit, before any episode runs (an estimate:
+        the step limit and team are the ``arena`` overrides', else the defaults, 3000 steps and 2 pursuers
+        against 2 evaders in train mode, 1 in game mode)."""
+        steps = self.arena.get("max_steps", _DEFAULT_MAX_STEPS)
+        uavs = self.arena.get("n_pursuers", 2) + self.arena.get("n_evaders", 2 if self.mode == "train" else 1)
+        episodes = self.episodes * len(self.tiers) * max(1, len(self.evaders))
+        if isinstance(steps, int) and isinstance(uavs, int):  # (bad types are the arena's own error)
+            check_planned_bytes(
+                "episodes",
+                self.episodes,
+                episodes * steps * uavs * ROW_BYTES_PER_UAV_STEP,
+                f"{episodes} episodes of up to {steps} steps and {uavs} UAVs in one table",
             )
 
     def to_dict(self) -> dict[str, Any]:

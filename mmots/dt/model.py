@@ -16,7 +16,10 @@ Verified when read (:func:`load_model`): a model directory's ``manifest.json`` l
 flipped byte or an edited number is a one-line ``ValueError`` naming the file; a truncated file, weights
 that do not fit the configured architecture (a wrong layer count) or a ``context_length`` the position
 table cannot hold are one-line ``ValueError`` s too, never a traceback or a silently re-initialised layer.
-A manifest without ``files`` (older mmots) is read without the hash check.
+A manifest without ``files`` (older mmots) is read without the hash check. A directory with no
+``manifest.json`` at all is loaded with a warning naming the missing file, not refused: ``save_pretrained``
+alone writes such a directory and ``DecisionTransformerPolicy.from_pretrained`` documents it as enough (the
+tests and ``benchmarks/perf_dt.py`` fly them); ``train-dt``/``train-bc`` always write the manifest, last.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -175,11 +179,17 @@ def verify_model_dir(path: str | Path) -> dict[str, Any]:
     """Check a model directory against its manifest's ``files`` hashes; return the manifest (``{}`` if none).
 
     ``ValueError`` (one line, naming the file) when the manifest is unreadable or a listed file is missing
-    or differs from its SHA-256.
+    or differs from its SHA-256. No manifest: a ``UserWarning`` naming it (see the module docstring), ``{}``.
     """
     path = Path(path)
     mpath = path / MANIFEST
     if not mpath.is_file():
+        warnings.warn(
+            f"model: {str(mpath)!r} is missing, so {' and '.join(MODEL_FILES)} are loaded unverified "
+            "(a save_pretrained directory, not a train-dt/train-bc output)",
+            UserWarning,
+            stacklevel=3,
+        )
         return {}
     try:
         manifest = json.loads(mpath.read_text(encoding="utf-8"))

@@ -78,7 +78,11 @@ class ArenaConfig:
     capture_distance: PositiveFloat = 8.0
     """l_max: a pursuer within this centroid distance of its target captures it (m)"""
     safe_distance: NonNegativeFloat = 6.0
-    """l_min: clearance to an obstacle, wall or other UAV below this is a collision (m)"""
+    """l_min: clearance to an obstacle, wall or other UAV below this is a collision (m). Below
+    ``uav_radius`` (``0``: no collision rule) bodies touch and pymunk resolves the contact: a centre never
+    enters an obstacle or leaves the site and no step moves more than ``max_speed * dt``, but a body may
+    overlap a wall, obstacle or UAV by up to ``max_speed * dt / substeps`` (0.5 m by default) at the
+    substep of impact, as pymunk has no continuous collision detection; more ``substeps`` shrink it"""
     lidar_range: PositiveFloat = 50.0
     """maximum lidar distance (m); beams that hit nothing read this value"""
     max_steps: PositiveInt = 3000

@@ -143,6 +143,9 @@ def _interrupted_evaluate_dir(path: Path) -> bool:
 
 
 def _evaluate(args: EvaluateArgs) -> int:
+    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
+
+    grid = Grid(args.capture_distance, args.pursuers, args.protocol)  # its bounds, before --out is claimed
     if args.out:  # before any episode runs
         from mmots._fs import claim_output_dir, remove_dead_temporaries
 
@@ -161,10 +164,8 @@ def _evaluate(args: EvaluateArgs) -> int:
     use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
         quiet_libraries()
-    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
     from mmots.eval.tables import table2_markdown, write_table2
 
-    grid = Grid(args.capture_distance, args.pursuers, args.protocol)
     # the cell of Figs. 6 and 7: the paper's example (8 m, 4 pursuers) when the grid has it, else its last
     cells = [(float(cd), int(n)) for cd in args.capture_distance for n in args.pursuers]
     figure_cell = FIGURE_CELL if FIGURE_CELL in cells else cells[-1]

@@ -36,7 +36,7 @@ from mmots._fs import atomic_write_json, atomic_write_text, bytes_sha256, canoni
 from mmots._util import one_thread_per_worker, progress_bar
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
-from mmots.eval.protocol import Protocol
+from mmots.eval.protocol import Protocol, check_cell_memory
 from mmots.policy import Policy
 from mmots.registry import load_policy
 from mmots.rollout import EpisodeRecord, run_episodes
@@ -130,6 +130,7 @@ class Grid:
             raise ValueError(f"n_pursuers: expected at least one team size, got {self.n_pursuers!r}")
         for n in ns:
             self.protocol.check_team_size(n)  # the start layout limits the team (Fig. 6: four pursuers)
+        check_cell_memory(self.protocol, max(ns))  # before any episode runs
         object.__setattr__(self, "capture_distances_m", cds)
         object.__setattr__(self, "n_pursuers", ns)
 

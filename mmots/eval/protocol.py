@@ -25,12 +25,29 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field
 
-from mmots._config import NonNegativeInt, PositiveInt, config
+from mmots._config import NonNegativeInt, PositiveInt, check_planned_bytes, config
 from mmots.envs.config import FIG6_PURSUERS, ArenaConfig, ArenaOverrides
 from mmots.envs.starts import fig6_starts
 from mmots.registry import EVADER_BEHAVIOURS
 
 STARTS = ("fig6", "random")
+#: memory an evaluated episode holds per UAV and step while its cell flies (``record=False``: the float64
+#: position, 16 B, and the acting flag, 1 B, of every UAV, and the 8 B episode index of the step) and per step
+CELL_BYTES_PER_UAV_STEP, CELL_BYTES_PER_STEP = 17, 8
+
+
+def check_cell_memory(protocol: Protocol, n_pursuers: int) -> None:
+    """``ValueError`` naming ``episodes`` when one cell of ``n_pursuers`` (its episodes fly in one batch, with
+    one evader) would not fit in memory (:func:`mmots._config.check_planned_bytes`)."""
+    uavs = n_pursuers + 1
+    per_episode = protocol.max_steps * (CELL_BYTES_PER_UAV_STEP * uavs + CELL_BYTES_PER_STEP)
+    check_planned_bytes(
+        "episodes",
+        protocol.episodes,
+        protocol.episodes * per_episode,
+        f"a cell's {protocol.episodes} episodes of up to {protocol.max_steps} steps and {uavs} UAVs fly in "
+        "one batch",
+    )
 
 
 @dataclass(frozen=True)
@@ -66,6 +83,7 @@ class Protocol:
     """further ``ArenaConfig`` fields (e.g. ``{"obstacles": "empty"}``); the grid sets the rest"""
 
     def _check(self) -> None:
+        check_cell_memory(self, 1)  # the smallest team; a Grid checks its own team sizes
         if self.evader not in EVADER_BEHAVIOURS:
             raise ValueError(
                 f"evader: unknown behaviour {self.evader!r}; known: {', '.join(EVADER_BEHAVIOURS.names())}"
