@@ -1,4 +1,5 @@
-"""How fast the command line answers: ``mmots --help`` (budget: under 1 s) and each command's ``--help``.
+"""How fast the command line answers: ``mmots --help`` (budget: under 1 s), each command's ``--help``, and
+``mmots sweep`` refusing a misspelled ``--set`` field (budget: under 1 s; ``sweep_typo_s``).
 
     python benchmarks/perf_cli.py [--repeats 5] [--out results/perf_cli.json]
 
@@ -24,28 +25,37 @@ from pathlib import Path
 #: the help screens measured: the top level (the 1 s budget) and every command's
 HELPS = [[], *[[c] for c in ("demo", "train-sac", "collect", "train-dt", "evaluate", "reproduce")]]
 BUDGET_S = 1.0
+#: a sweep whose --set names no field: refused (exit 2) before any stage, tyro or heavy library is loaded
+TYPO = ["sweep", "--profile", "smoke", "--set", "dt.hiden_size=8,16", "--out", "perf-cli-typo-never-written"]
 
 
-def help_seconds(args: list[str], repeats: int) -> float:
-    """Median wall-clock (s) of ``python -m mmots ARGS --help`` in a fresh process."""
+def help_seconds(
+    args: list[str], repeats: int, *, suffix: tuple[str, ...] = ("--help",), rc: int = 0
+) -> float:
+    """Median wall-clock (s) of ``python -m mmots ARGS --help`` (``ARGS SUFFIX``) in a fresh process, which
+    must exit with ``rc``."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "mmots", *args, "--help"], check=True, capture_output=True)
+        done = subprocess.run([sys.executable, "-m", "mmots", *args, *suffix], capture_output=True)
         times.append(time.perf_counter() - t0)
+        if done.returncode != rc:
+            raise RuntimeError(f"mmots {' '.join([*args, *suffix])}: exit {done.returncode}, expected {rc}")
     return statistics.median(times)
 
 
 def run(quick: bool = False, repeats: int = 5) -> dict[str, float]:
     """``{help_s_<command>: seconds}`` (the section ``cli`` of ``benchmarks/perf.py``)."""
     n = 1 if quick else repeats
-    return {f"help_s_{'_'.join(a).replace('-', '_') or 'mmots'}": help_seconds(a, n) for a in HELPS}
+    out = {f"help_s_{'_'.join(a).replace('-', '_') or 'mmots'}": help_seconds(a, n) for a in HELPS}
+    out["sweep_typo_s"] = help_seconds(TYPO, n, suffix=(), rc=2)
+    return out
 
 
 def report(repeats: int) -> dict:
     return {
         "results": run(repeats=repeats),
-        "targets": {"help_s_mmots": BUDGET_S},
+        "targets": {"help_s_mmots": BUDGET_S, "sweep_typo_s": BUDGET_S},
         "meta": {
             "command": "python benchmarks/perf_cli.py --repeats " + str(repeats),
             "statistic": f"median wall-clock of {repeats} fresh processes (s)",

@@ -28,7 +28,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, TextIO, cast
+from typing import TYPE_CHECKING, Any, TextIO, cast
 
 import numpy as np
 
@@ -39,7 +39,11 @@ from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_m
 from mmots.eval.protocol import Protocol, check_cell_memory
 from mmots.policy import Policy
 from mmots.registry import load_policy
-from mmots.rollout import EpisodeRecord, run_episodes
+
+if TYPE_CHECKING:  # pragma: no cover
+    # imported where used: the arena (numba, pymunk) is not needed to read, key or validate a grid
+    # (``mmots sweep`` checks its settings through the profiles without it)
+    from mmots.rollout import EpisodeRecord
 
 #: the cell whose episodes feed Figs. 6 and 7 (the paper's example: 8 m, four pursuers)
 FIGURE_CELL = (8.0, 4)
@@ -80,6 +84,8 @@ def record_to_json(record: EpisodeRecord) -> dict[str, Any]:
 
 def record_from_json(data: dict[str, Any]) -> EpisodeRecord:
     """The :class:`~mmots.rollout.EpisodeRecord` that :func:`record_to_json` wrote."""
+    from mmots.rollout import EpisodeRecord
+
     kw = {f.name: _from_json(data[f.name]) for f in dataclasses.fields(EpisodeRecord) if f.name in data}
     kw["obstacles"] = tuple(kw.get("obstacles", ()))
     return EpisodeRecord(**kw)
@@ -305,6 +311,8 @@ def evaluate_cell(
     progress: bool = False,
 ) -> CellResult:
     """Fly ``policy`` on the protocol's episodes of one cell (all episodes batched in one call)."""
+    from mmots.rollout import run_episodes
+
     t0 = time.perf_counter()
     pol = _load_policy(policy) if isinstance(policy, str) else policy
     config = protocol.arena_config(capture_distance_m, n_pursuers)

@@ -47,15 +47,33 @@ def _seeds(text: str) -> tuple[int, ...]:
         raise ValueError(f"seeds: expected comma-separated integers (0,1,2), got {text!r}") from None
 
 
-def main(command: str, argv: list[str]) -> int:
-    args = parse(SweepArgs, command, argv)
+def _check_settings(items: list[str]) -> dict[str, list[object]]:
+    """The ``--set`` settings, their field names checked against the profile's dataclasses (a typo fails here)."""
     from mmots.pipeline.sweep import check_field, parse_settings
 
-    settings = parse_settings(args.set)
+    settings = parse_settings(items)
     if not settings:
         raise ValueError("set: give at least one --set FIELD=V1,V2 (e.g. --set dt.hidden_size=64,128)")
-    for field in settings:  # a typo fails here, before the profile (and stable-baselines3) is loaded
+    for field in settings:
         check_field(field)
+    return settings
+
+
+def main(command: str, argv: list[str]) -> int:
+    if not {"-h", "--help"} & set(argv):
+        # The --set names first, read by plain argparse: a typo fails before tyro (and typeguard, which it
+        # imports to check defaults) and before any stage's libraries are imported; mmots.pipeline.run keeps
+        # torch, transformers, datasets, stable-baselines3 and the arena's numba/pymunk out of its imports
+        # (tests/test_sweep_fast_fail.py checks sys.modules, benchmarks/perf_cli.py the time)
+        import argparse
+
+        pre = argparse.ArgumentParser(add_help=False)
+        pre.add_argument("--set", action="append", nargs="*", default=[])
+        sets = [item for group in pre.parse_known_args(argv)[0].set for item in group]
+        if sets:
+            _check_settings(sets)
+    args = parse(SweepArgs, command, argv)
+    settings = _check_settings(list(args.set))
     seeds = _seeds(args.seeds) if args.seeds is not None else None
     use_trust_pickle(args.trust_pickle)  # every stage (and worker process) reads $MMOTS_TRUST_PICKLE
     if args.quiet:
