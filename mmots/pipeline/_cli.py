@@ -61,13 +61,13 @@ def _check_settings(items: list[str]) -> dict[str, list[object]]:
 
 def main(command: str, argv: list[str]) -> int:
     if not {"-h", "--help"} & set(argv):
-        # The --set names first, read by plain argparse: a typo fails before tyro (and typeguard, which it
-        # imports to check defaults) and before any stage's libraries are imported; mmots.pipeline.run keeps
-        # torch, transformers, datasets, stable-baselines3 and the arena's numba/pymunk out of its imports
+        # The --set names first, read by plain argparse: a typo fails before tyro parses (importing typeguard
+        # to check defaults) and before any stage's libraries are imported; mmots.pipeline.run keeps torch,
+        # transformers, datasets, stable-baselines3 and the arena's numba/pymunk out of its imports
         # (tests/test_sweep_fast_fail.py checks sys.modules, benchmarks/perf_cli.py the time)
         import argparse
 
-        pre = argparse.ArgumentParser(add_help=False)
+        pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
         pre.add_argument("--set", action="append", nargs="*", default=[])
         sets = [item for group in pre.parse_known_args(argv)[0].set for item in group]
         if sets:
