@@ -18,8 +18,10 @@ TINY_GRID = ["--capture-distance", "8", "--pursuers", "2", "--episodes", "1", "-
 
 @pytest.fixture(autouse=True)
 def no_trust_in_the_environment(monkeypatch):
-    """Every test starts without ``MMOTS_TRUST_PICKLE`` and gets the environment back as it was."""
-    monkeypatch.delenv(TRUST_PICKLE_ENV, raising=False)
+    """Every test starts without ``MMOTS_TRUST_PICKLE`` and gets the environment back as it was, also when
+    ``--trust-pickle`` set it (``delenv`` of an absent name records nothing to undo: ``setenv`` first)."""
+    monkeypatch.setenv(TRUST_PICKLE_ENV, "0")
+    monkeypatch.delenv(TRUST_PICKLE_ENV)
 
 
 @pytest.fixture(scope="module")
