@@ -22,7 +22,7 @@ from typing import Annotated, Literal
 import tyro
 
 from mmots._util import DEVICE_ENV, resolve_device
-from mmots.cli import Device, parse, pre_parse, use_device
+from mmots.cli import Device, parse, pre_parse, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
 from mmots.pipeline import Profile
 
@@ -59,13 +59,19 @@ class EvaluateArgs:
     out: str | None = None
     """directory for cells.csv, outcomes.jsonl, table2.md/.csv and the figures of the paper's example cell
     (fig6_trajectory.png/.gif, fig7_per_uav_returns.png) and of the grid (fig8_success_rate.png); checked
-    before the episodes run: a file or a non-empty directory that is not an evaluate output is refused"""
+    before the episodes run: a file or a non-empty directory that is not an evaluate output is refused. Each
+    finished cell is saved in DIR/cells/ as it finishes; an interrupted evaluate rerun with the same --out
+    and arguments runs only the cells it had not finished"""
     overwrite: bool = False
-    """replace the evaluate output in --out (deletes only what evaluate wrote; refused if it holds other files)"""
+    """replace the finished evaluate output in --out (deletes only what evaluate wrote; refused if it holds
+    other files)"""
     quiet: bool = False
     """no progress bars"""
     shield: bool = False
     """fly the policy behind the decentralised collision shield (mmots.safety; as --policy shielded:SPEC)"""
+    trust_pickle: bool = False
+    """let sac:DIR load an SB3 zip mmots did not write (another architecture) with SAC.load, which unpickles it
+    and so runs whatever code a tampered file holds: only for files you trust (as MMOTS_TRUST_PICKLE=1)"""
     device: Device = "cpu"
     """torch device of the flown policy (dt:, bc:, sac:): cpu, cuda, or auto (cuda when torch sees a GPU).
     cpu by default: one batched forward pass per step of small models"""
@@ -88,6 +94,9 @@ class ReproduceArgs:
     device: Device | None = None
     """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
     (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
+    trust_pickle: bool = False
+    """let stage 1 resume from a checkpoint of an older mmots (format 1: pickled rng.pkl and SB3 zips) left in
+    OUT/stages by a killed run; unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
     backend: Literal["local", "ray"] = "local"
     """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
     address: str | None = None
@@ -126,25 +135,37 @@ def _legacy_evaluate_dir(path: Path) -> bool:
     return "cells.json" in names and names <= set(EVALUATE_OWNED)
 
 
-def _evaluate(args: EvaluateArgs) -> int:
-    if args.out:  # before any episode runs
-        from mmots._fs import claim_output_dir
+def _interrupted_evaluate_dir(path: Path) -> bool:
+    """An evaluate output that never finished (killed before it wrote ``cells.json``): it is resumed."""
+    from mmots._fs import output_kind
 
+    return path.is_dir() and output_kind(path) == EVALUATE_KIND and not (path / "cells.json").exists()
+
+
+def _evaluate(args: EvaluateArgs) -> int:
+    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
+
+    grid = Grid(args.capture_distance, args.pursuers, args.protocol)  # its bounds, before --out is claimed
+    if args.out:  # before any episode runs
+        from mmots._fs import claim_output_dir, remove_dead_temporaries
+
+        out = Path(args.out)
         claim_output_dir(
-            args.out,
+            out,
             EVALUATE_KIND,
             EVALUATE_OWNED,
+            resume=not args.overwrite and _interrupted_evaluate_dir(out),
             overwrite=args.overwrite,
             legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
+        remove_dead_temporaries(out / "cells")  # cell files a killed run was writing
+    use_trust_pickle(args.trust_pickle)  # the workers read $MMOTS_TRUST_PICKLE
     use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
         quiet_libraries()
-    from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid
     from mmots.eval.tables import table2_markdown, write_table2
 
-    grid = Grid(args.capture_distance, args.pursuers, args.protocol)
     # the cell of Figs. 6 and 7: the paper's example (8 m, 4 pursuers) when the grid has it, else its last
     cells = [(float(cd), int(n)) for cd in args.capture_distance for n in args.pursuers]
     figure_cell = FIGURE_CELL if FIGURE_CELL in cells else cells[-1]
@@ -160,16 +181,18 @@ def _evaluate(args: EvaluateArgs) -> int:
         workers=args.workers,
         progress=not args.quiet,
         sample_cells=(figure_cell,),
+        # per-cell checkpoints (docs/CONTRACTS.md), keyed by the arguments and what the policy's files hold
+        checkpoint_dir=Path(args.out) / "cells" if args.out else None,
+        checkpoint_key={"policy_files": policy_files_key(spec)} if args.out else None,
     )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {spec}"))
     if args.out:
         out = Path(args.out)
-        result.save(out)
         write_table2(rows, out)
         from mmots.eval import figures
 
-        written = ["cells.csv", "outcomes.jsonl", "table2.md", "table2.csv"]
+        written = ["table2.md", "table2.csv"]
         written.append(
             figures.fig8_success_bars(rows, out / "fig8_success_rate.png", evader=args.protocol.evader).name
         )
@@ -191,6 +214,8 @@ def _evaluate(args: EvaluateArgs) -> int:
                 title=f"Fig. 7 — return of each UAV over the evaluation episodes ({label})",
             ).name
         )
+        result.save(out)  # cells.json last: its presence marks a finished output (else it is resumed)
+        written[2:2] = ["cells.csv", "outcomes.jsonl", "cells.json"]
         print(f"wrote {', '.join(written)} to {out}")
     return 0
 
@@ -204,6 +229,7 @@ def _reproduce(argv: list[str]) -> int:
     from mmots.pipeline.backends import check_backend
 
     check_backend(args.backend, args.address)  # before any work: Ray missing is one line, not a traceback
+    use_trust_pickle(args.trust_pickle)  # every stage (and worker process) reads $MMOTS_TRUST_PICKLE
     if args.device is not None or os.environ.get(DEVICE_ENV):
         use_device("reproduce", args.device)  # every stage (and worker process) reads $MMOTS_DEVICE
     else:

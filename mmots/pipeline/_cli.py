@@ -11,7 +11,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from mmots.cli import parse
+from mmots.cli import parse, use_trust_pickle
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,9 @@ class SweepArgs:
     """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
     quiet: bool = False
     """no progress bars or stage log"""
+    trust_pickle: bool = False
+    """let stage 1 resume from a checkpoint of an older mmots (format 1: pickled rng.pkl and SB3 zips) left in
+    OUT/stages by a killed run; unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -44,16 +47,35 @@ def _seeds(text: str) -> tuple[int, ...]:
         raise ValueError(f"seeds: expected comma-separated integers (0,1,2), got {text!r}") from None
 
 
-def main(command: str, argv: list[str]) -> int:
-    args = parse(SweepArgs, command, argv)
+def _check_settings(items: list[str]) -> dict[str, list[object]]:
+    """The ``--set`` settings, their field names checked against the profile's dataclasses (a typo fails here)."""
     from mmots.pipeline.sweep import check_field, parse_settings
 
-    settings = parse_settings(args.set)
+    settings = parse_settings(items)
     if not settings:
         raise ValueError("set: give at least one --set FIELD=V1,V2 (e.g. --set dt.hidden_size=64,128)")
-    for field in settings:  # a typo fails here, before the profile (and stable-baselines3) is loaded
+    for field in settings:
         check_field(field)
+    return settings
+
+
+def main(command: str, argv: list[str]) -> int:
+    if not {"-h", "--help"} & set(argv):
+        # The --set names first, read by plain argparse: a typo fails before tyro parses (importing typeguard
+        # to check defaults) and before any stage's libraries are imported; mmots.pipeline.run keeps torch,
+        # transformers, datasets, stable-baselines3 and the arena's numba/pymunk out of its imports
+        # (tests/test_sweep_fast_fail.py checks sys.modules, benchmarks/perf_cli.py the time)
+        import argparse
+
+        pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+        pre.add_argument("--set", action="append", nargs="*", default=[])
+        sets = [item for group in pre.parse_known_args(argv)[0].set for item in group]
+        if sets:
+            _check_settings(sets)
+    args = parse(SweepArgs, command, argv)
+    settings = _check_settings(list(args.set))
     seeds = _seeds(args.seeds) if args.seeds is not None else None
+    use_trust_pickle(args.trust_pickle)  # every stage (and worker process) reads $MMOTS_TRUST_PICKLE
     if args.quiet:
         from mmots.eval._cli import quiet_libraries
 
