@@ -47,6 +47,17 @@ def policy_manifest(policy_dir: str | os.PathLike) -> dict[str, Any]:
     return _read_json(Path(policy_dir) / "manifest.json")
 
 
+def _episode_dirs(root: Path) -> list[tuple[int, Path]]:
+    """The complete ``root/epNNNNNN/`` folders (a ``manifest.json``: written last), as ``(NNNNNN, dir)``."""
+    if not root.is_dir():
+        return []
+    return [
+        (int(p.name[2:]), p)
+        for p in sorted(root.iterdir())
+        if p.is_dir() and p.name.startswith("ep") and p.name[2:].isdigit() and (p / "manifest.json").is_file()
+    ]
+
+
 def policy_snapshots(run: str | os.PathLike) -> list[tuple[int, Path]]:
     """Complete snapshots ``(last finished episode (0-based), dir)`` of a run, oldest first.
 
@@ -54,16 +65,8 @@ def policy_snapshots(run: str | os.PathLike) -> list[tuple[int, Path]]:
     """
     run = Path(run)
     out: list[tuple[int, Path]] = []
-    ck = run / "checkpoints"
-    if ck.is_dir():
-        for p in sorted(ck.iterdir()):
-            if (
-                p.is_dir()
-                and p.name.startswith("ep")
-                and p.name[2:].isdigit()
-                and (p / "manifest.json").is_file()
-            ):
-                out.append((int(p.name[2:]) - 1, p))  # epNNNNNN counts finished episodes
+    for n, p in _episode_dirs(run / "checkpoints"):
+        out.append((n - 1, p))  # a checkpoint's epNNNNNN counts finished episodes
     final = policy_manifest(run / "final")
     if final and "episode" in final:
         out.append((int(final["episode"]), run / "final"))
@@ -80,17 +83,9 @@ def policy_candidates(run: str | os.PathLike) -> list[tuple[str, Path]]:
         raise ValueError(f"policies: {str(run)!r} has no best/ policy set (expected a train-sac output)")
     best_ep = policy_manifest(best).get("episode")
     out: list[tuple[str, Path]] = [("best", best)]
-    top = run / "top"
-    if top.is_dir():
-        for p in sorted(top.iterdir()):
-            if (
-                p.is_dir()
-                and p.name.startswith("ep")
-                and p.name[2:].isdigit()
-                and (p / "manifest.json").is_file()
-            ):
-                if int(p.name[2:]) != best_ep:
-                    out.append((f"top/{p.name}", p))
+    for n, p in _episode_dirs(run / "top"):  # a top set's epNNNNNN is its (0-based) episode
+        if n != best_ep:
+            out.append((f"top/{p.name}", p))
     final = run / "final"
     if (final / "manifest.json").is_file() and policy_manifest(final).get("episode") != best_ep:
         out.append(("final", final))
