@@ -44,7 +44,6 @@ from mmots._util import library_versions, set_torch_threads
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
 from mmots.envs.config import ArenaOverrides
-from mmots.envs.layouts_clutter import CLUTTER_PROTOCOL_SEED
 from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid, grid_label
 from mmots.eval.protocol import Protocol
 from mmots.eval.tables import policy_label, write_table2
@@ -209,6 +208,8 @@ class Profile:
         """The evaluation protocol of pipeline seed ``seed`` (on an extra ``layout``: its own seeds)."""
         arena = {k: v for k, v in self.arena.items() if k not in ("max_steps",)}
         if layout is not None:
+            from mmots.envs.layouts_clutter import CLUTTER_PROTOCOL_SEED  # numba (lidar): only when used
+
             arena, seed = {**arena, "obstacles": layout}, CLUTTER_PROTOCOL_SEED + seed
         return Protocol(
             episodes=self.episodes if evader == "avoid" and layout is None else self.extra_episodes,
