@@ -47,8 +47,6 @@ def select_expert(
     from mmots.eval.protocol import Protocol
     from mmots.marl.outputs import policy_candidates, policy_manifest
 
-    if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
-        raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
     protocol = Protocol(
         episodes=episodes,
         seed=seed,

@@ -480,12 +480,7 @@ def _choose_expert(
         arena=arena,
     )
     work.mkdir(parents=True, exist_ok=True)
-    tmp = table.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(table)
+    _write_rows(table, rows)
     return path
 
 
@@ -804,11 +799,7 @@ def write_report(
 
     files: dict[str, Path] = {}
     files["table2_md"], files["table2_csv"] = write_table2(rows, out)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    files["cells_csv"] = atomic_write_text(out / "cells.csv", buf.getvalue())
+    files["cells_csv"] = _write_rows(out / "cells.csv", rows)
 
     sac_runs = [r for r in runs if r.name == "sac"]
     from mmots.dt.model import training_history
