@@ -100,6 +100,16 @@ LEVERS: dict[str, Lever] = {
         "dt-team",
         lambda p: _only("dt-team")(p.replace(sac=p.sac.replace(timesteps=None, episodes=150))),
     ),
+    "shared-sac-experts": Lever(
+        "stage 1 as ONE shared SAC for every pursuer (SuperSuit; `TrainSACConfig.sharing`): the learner itself",
+        "sac",
+        lambda p: _only("sac")(p.replace(sac=p.sac.replace(sharing="shared"))),
+    ),
+    "shared-sac-data": Lever(
+        "team data flown by the shared SAC learner's π* (the row above), one MAIDT per team size",
+        "dt-team",
+        lambda p: _only("dt-team")(p.replace(sac=p.sac.replace(sharing="shared"))),
+    ),
     "paper-dt-size": Lever(
         "team data, the paper's DT size (K 20, hidden 128)",
         "dt-team",

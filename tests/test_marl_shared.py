@@ -253,3 +253,56 @@ def test_the_cli_trains_a_shared_run(tmp_path):
     args = ["--sharing", "shared", "--config", str(cfg), "--episodes", "1", "--no-progress"]
     assert main("train-sac", [*args, "--out", str(out)]) == 0
     assert json.loads((out / "manifest.json").read_text())["sharing"] == "shared"
+
+
+def test_train_sac_with_sharing_shared_is_the_shared_trainer_and_records_it(tmp_path):
+    """``TrainSACConfig.sharing`` is the switch a pipeline stage (and ``--sharing``) sets: the same run."""
+    from mmots.marl.train import train_sac
+
+    a = train_shared_sac(tiny_config(episodes=2), tmp_path / "a")
+    b = train_sac(tiny_config(episodes=2, sharing="shared"), tmp_path / "b")
+    assert b["sharing"] == "shared" and b["num_timesteps"] == a["num_timesteps"]
+    for d in ("a", "b"):  # config.json says how the run trained, whichever entry point started it
+        assert json.loads((tmp_path / d / "config.json").read_text())["sharing"] == "shared"
+    wa = _weights(SAC.load(tmp_path / "a" / "final" / f"{SHARED_ID}.zip", device="cpu"))
+    wb = _weights(SAC.load(tmp_path / "b" / "final" / f"{SHARED_ID}.zip", device="cpu"))
+    assert _same(wa, wb)
+    with pytest.raises(ValueError, match="device: .*cpu only"):
+        train_sac(tiny_config(sharing="shared"), tmp_path / "c", device="cuda")
+
+
+def test_a_shared_run_saved_before_the_sharing_field_resumes_as_shared(tmp_path):
+    """Its config.json has no ``sharing``; its manifest says ``shared``, so the resume is not refused."""
+    from mmots.marl.train import train_sac
+
+    with pytest.raises(KeyboardInterrupt):
+        train_shared_sac(tiny_config(), tmp_path, extra_callbacks=[_Crash(2)])
+    saved = json.loads((tmp_path / "config.json").read_text())
+    del saved["sharing"]
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    (tmp_path / "manifest.json").write_text(json.dumps({"kind": "mmots.train-sac", "sharing": "shared"}))
+    man = train_sac(tiny_config(sharing="shared"), tmp_path, resume=True)
+    assert man["resumed_from"] == "ep000002" and man["episodes"] == 4
+    with pytest.raises(ValueError, match="sharing: .*--sharing shared"):
+        train_sac(tiny_config(episodes=5), tmp_path, resume=True)
+
+
+def test_sharing_is_left_out_of_stage_keys_when_independent():
+    from mmots._config import overrides
+
+    assert overrides(TrainSACConfig(timesteps=100_000)) == {"timesteps": 100_000}
+    shared = TrainSACConfig(timesteps=100_000, sharing="shared")
+    assert overrides(shared) == {"timesteps": 100_000, "sharing": "shared"}
+    with pytest.raises(ValueError, match="sharing"):
+        TrainSACConfig(sharing="both")
+
+
+def test_the_pipeline_stage_1_trains_a_shared_run_when_its_options_say_so(tmp_path):
+    """``Profile.sac.sharing = "shared"`` (the stage-2 levers' ``shared-sac-*`` rows) reaches stage 1."""
+    from mmots.pipeline.run import stage_sac
+
+    options = {"sac": TINY, "episodes": 1, "checkpoint_every": 1, "sharing": "shared"}
+    run = stage_sac({"options": options, "arena": ARENA, "seed": 3}, tmp_path)
+    assert json.loads((run / "manifest.json").read_text())["sharing"] == "shared"
+    assert json.loads((run / "best" / "manifest.json").read_text())["learners"] == [SHARED_ID]
+    assert stage_sac({"options": options, "arena": ARENA, "seed": 3}, tmp_path) == run  # complete: not rerun

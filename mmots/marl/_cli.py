@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated
 
 import tyro
 
@@ -33,9 +33,6 @@ class TrainSACArgs:
     runs whatever code a tampered file holds, so give it only for files you trust"""
     overwrite: bool = False
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
-    sharing: Literal["independent", "shared"] = "independent"
-    """independent: one SAC per pursuer (MAISAC, the paper's); shared: one SAC for every pursuer through
-    SuperSuit (mmots.marl.shared)"""
     device: Device = "cpu"
     """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default, where
     stage 1 has always run (small networks, one transition per step; not measured on a GPU here). --sharing
@@ -61,24 +58,17 @@ def main(command: str, argv: list[str]) -> int:
     args = parse(TrainSACArgs, command, argv, default=default, aliases={"--no-progress": "--no-progress-bar"})
     from mmots.marl.train import train_sac
 
-    if args.sharing == "shared" and args.device != "cpu":
+    if args.run.sharing == "shared" and args.device != "cpu":
         raise ValueError(f"--device: --sharing shared trains on cpu only, got --device {args.device}")
     device = use_device(command, args.device, announce=False)  # the printed manifest says it
-    if args.sharing == "shared":  # one SAC for all pursuers (mmots.marl.shared)
-        from mmots.marl.shared import train_shared_sac
-
-        manifest = train_shared_sac(
-            args.run, args.out, resume=args.resume, overwrite=args.overwrite, trust_pickle=args.trust_pickle
-        )
-    else:
-        manifest = train_sac(
-            args.run,
-            args.out,
-            resume=args.resume,
-            overwrite=args.overwrite,
-            device=device,
-            trust_pickle=args.trust_pickle,
-        )
+    manifest = train_sac(  # --sharing shared: one SAC for every pursuer (mmots.marl.shared)
+        args.run,
+        args.out,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        device=device,
+        trust_pickle=args.trust_pickle,
+    )
     print(
         json.dumps(
             {

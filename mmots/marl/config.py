@@ -7,7 +7,7 @@ import json
 from collections.abc import Mapping
 from dataclasses import field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from mmots._config import Lax, NonNegativeInt, PositiveInt, config, read_config_file
 from mmots.envs.config import STAGE1_ARENA, ArenaOverrides
@@ -41,6 +41,10 @@ class TrainSACConfig:
     """also keep the policy sets after the ``keep_top`` highest-return training episodes as
     ``top/epNNNNNN/`` (models only; the candidates when π* is chosen by evaluation, ``TeamData.expert``);
     0: only ``best/`` and ``final/``"""
+    sharing: Literal["independent", "shared"] = "independent"
+    """independent: one SAC per pursuer (MAISAC, the paper's); shared: ONE SAC for every pursuer through
+    SuperSuit (:func:`mmots.marl.shared.train_shared_sac`: the parameter-sharing baseline). Left
+    out of a pipeline stage's cache key when independent, so every earlier stage-1 key is unchanged"""
     log_interval: PositiveInt = 1
     """SB3 ``dump_logs`` every this many episodes of a learner"""
     torch_threads: PositiveInt = 1
@@ -66,6 +70,17 @@ class TrainSACConfig:
                     merge_sac_kwargs(kw)
                 except ValueError as e:
                     raise ValueError(f"agent_sac.{a}.{e}") from e
+        if self.sharing == "shared":  # one network for every pursuer: nothing per agent to set
+            if self.learners is not None:
+                raise ValueError(f"learners: a shared run trains every pursuer, got {self.learners!r}")
+            if self.fixed_policies:
+                raise ValueError(
+                    f"fixed_policies: not supported with sharing='shared', got {dict(self.fixed_policies)!r}"
+                )
+            if self.agent_sac:
+                raise ValueError(
+                    f"agent_sac: one shared network has no per-agent settings, got {dict(self.agent_sac)!r}"
+                )
         if self.episodes is not None and self.timesteps is not None:
             raise ValueError(
                 f"episodes: give episodes or timesteps, not both (episodes={self.episodes}, timesteps={self.timesteps})"

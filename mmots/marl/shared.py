@@ -501,14 +501,9 @@ def train_shared_sac(
     """
     from mmots.marl.train import STOP_FILE, finish_run, make_env, prepare_out_dir, team_callbacks
 
-    if config.learners is not None:
-        raise ValueError(f"learners: a shared run trains every pursuer, got {config.learners!r}")
-    if config.fixed_policies:
-        raise ValueError(
-            f"fixed_policies: not supported with sharing='shared', got {config.fixed_policies!r}"
-        )
-    if config.agent_sac:
-        raise ValueError(f"agent_sac: one shared network has no per-agent settings, got {config.agent_sac!r}")
+    # config.json says how the run trained, so that train_sac (and a pipeline stage) resumes it as shared;
+    # the checks of learners, fixed_policies and agent_sac are TrainSACConfig's own (sharing='shared')
+    config = config.replace(sharing="shared")
     out = Path(out_dir)
     ckroot = out / "checkpoints"
     prepare_out_dir(config, out, resume, overwrite)  # the rules of train_sac's out_dir

@@ -88,6 +88,16 @@ def _differences(saved: Any, new: Any, prefix: str = "") -> list[str]:
     return [] if saved == new else [prefix.rstrip(".")]
 
 
+def _saved_sharing(out: Path) -> str:
+    """``sharing`` of a run saved before ``TrainSACConfig.sharing`` existed (its ``manifest.json`` has it)."""
+    try:
+        manifest = json.loads((out / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return "independent"
+    sharing = manifest.get("sharing", "independent") if isinstance(manifest, dict) else "independent"
+    return sharing if sharing in ("independent", "shared") else "independent"
+
+
 def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: bool) -> str:
     """Claim ``out`` for a stage-1 run before any work (:func:`mmots._fs.claim_output_dir`).
 
@@ -109,11 +119,18 @@ def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: 
         if isinstance(saved, dict):
             # a field added since the run was saved reads as its default (the run trained without it)
             defaults = TrainSACConfig().to_dict()
+            if "sharing" not in saved:  # runs saved before the field: their manifest says how they trained
+                defaults["sharing"] = _saved_sharing(out)
             saved = {**{k: defaults[k] for k in new if k not in saved and k in defaults}, **saved}
             for k in RESUMABLE_CHANGES:
                 saved.pop(k, None)
                 new.pop(k, None)
         changed = _differences(saved, new)
+        if "sharing" in changed:
+            raise ValueError(
+                f"sharing: the run in {str(out)!r} was trained with sharing={saved['sharing']!r}; resume it "
+                f"with --sharing {saved['sharing']} (got {new['sharing']!r})"
+            )
         if changed:
             name = changed[0]
             raise ValueError(
@@ -152,6 +169,22 @@ def train_sac(
     the manifest and is no part of the configuration, so a run resumes on another device. ``trust_pickle``
     lets ``resume`` load a checkpoint of an older mmots, which unpickles (see :mod:`mmots.marl.checkpoint`).
     """
+    if config.sharing == "shared":  # the parameter-sharing baseline: one SAC, same layout and manifest
+        from mmots.marl.shared import train_shared_sac
+
+        if agent_callbacks:
+            raise ValueError("agent_callbacks: a shared run has one learner; use extra_callbacks")
+        if device == "cuda" or (device == "auto" and resolve_device(device, default="cpu") != "cpu"):
+            raise ValueError(f"device: sharing='shared' trains on cpu only, got {device!r}")
+        return train_shared_sac(
+            config,
+            out_dir,
+            resume=resume,
+            extra_callbacks=extra_callbacks,
+            env=env,
+            overwrite=overwrite,
+            trust_pickle=trust_pickle,
+        )
     dev = resolve_device(device, default="cpu")
     out = Path(out_dir)
     ckroot = out / "checkpoints"
