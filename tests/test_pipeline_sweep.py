@@ -87,6 +87,28 @@ def test_a_sweep_shares_the_stages_its_variants_have_in_common_and_writes_a_row_
     assert calls(tmp_path, "eval") == 7 and again.rows == result.rows
 
 
+def test_a_sweep_with_a_cache_reuses_the_stages_another_run_finished(tmp_path):
+    """``--cache runs/full/stages``: a variant equal to that run computes nothing (a levers row by sweep)."""
+    from mmots.pipeline.run import reproduce
+
+    run = tmp_path / "run"
+    reproduce(tiny(), run, stages=stages(), progress=False, log=None)
+    before = {s: calls(run, s) for s in ("sac", "data", "dt", "bc", "eval")}
+    assert before == {"sac": 1, "data": 1, "dt": 1, "bc": 1, "eval": 5}
+    out = tmp_path / "sweep"
+    kwargs = dict(stages=stages(), progress=False, log=None, cache_dir=run / "stages")
+    result = sweep(tiny(), ["episodes=2,3"], out, **kwargs)
+    # episodes=2 is the run itself (every grid cached); episodes=3 re-flies only the avoid grids
+    assert {s: calls(run, s) for s in before} == {**before, "eval": 5 + 4}
+    assert not (out / "stages").exists()
+    assert (out / "variants" / "episodes=2" / "stages").resolve() == (run / "stages").resolve()
+    assert [r["variant"] for r in result.rows] == ["episodes=2", "episodes=3"]
+    with pytest.raises(ValueError, match="cache: .*another stage cache"):
+        sweep(tiny(), ["episodes=2,3"], out, stages=stages(), progress=False, log=None)
+    with pytest.raises(ValueError, match="cache: .*not a directory"):
+        sweep(tiny(), ["episodes=2"], tmp_path / "other", **{**kwargs, "cache_dir": tmp_path / "nope"})
+
+
 def test_a_sweep_on_ray_gives_the_rows_of_the_local_one(tmp_path, ray_local):
     local = _sweep_two_dt_sizes(tmp_path / "local")
     on_ray = _sweep_two_dt_sizes(tmp_path / "ray", backend="ray")

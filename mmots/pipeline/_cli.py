@@ -33,6 +33,9 @@ class SweepArgs:
     """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
     address: str | None = None
     """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
+    cache: str | None = None
+    """the stage cache of every variant: another run's stages/ folder (e.g. a full run's OUT/stages) to reuse
+    the stages it finished; default: OUT/stages"""
     quiet: bool = False
     """no progress bars or stage log"""
     trust_pickle: bool = False
@@ -91,6 +94,7 @@ def main(command: str, argv: list[str]) -> int:
         address=args.address,
         progress=not args.quiet,
         log=None if args.quiet else print,
+        cache_dir=args.cache,
     )
     print((result.out_dir / "sweep.md").read_text())
     return 0

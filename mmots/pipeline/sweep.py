@@ -29,6 +29,7 @@ import dataclasses
 import io
 import itertools
 import json
+import os
 import re
 import statistics
 import typing
@@ -202,13 +203,15 @@ def sweep(
     stages: Mapping[str, StageFn] | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = print,
+    cache_dir: str | Path | None = None,
 ) -> SweepResult:
     """Run every variant of ``profile`` × ``settings`` into ``out_dir`` and write the comparison table.
 
     ``settings`` are ``FIELD=V1,V2`` strings (or a parsed mapping); ``seeds`` replaces the profile's pipeline
     seeds in every variant. Everything is validated, and ``out_dir`` claimed, before the first stage runs;
     an earlier sweep in ``out_dir`` is resumed (its finished stages are reused). ``stages`` replaces stage
-    functions, as in :func:`reproduce`.
+    functions, as in :func:`reproduce`. ``cache_dir`` (default ``OUT/stages``) is the stage cache every
+    variant links to: give another run's ``stages/`` (a full run's, a lever run's) to reuse what it finished.
     """
     parsed = parse_settings(settings) if not isinstance(settings, Mapping) else dict(settings)
     if isinstance(backend, str):
@@ -216,7 +219,13 @@ def sweep(
     todo = variants(profile, parsed, seeds)
     out = Path(out_dir)
     claim_output_dir(out, SWEEP_KIND, SWEEP_OWNED, resume=True)
-    (out / "stages").mkdir(exist_ok=True)
+    if cache_dir is None:
+        (out / "stages").mkdir(exist_ok=True)
+        target = Path("..", "..", "stages")
+    else:
+        target = Path(cache_dir).resolve()
+        if not target.is_dir():
+            raise ValueError(f"cache: {str(cache_dir)!r} is not a directory (a run's stages/ folder)")
     rows: list[dict[str, Any]] = []
     for n, variant in enumerate(todo, 1):
         vdir = out / "variants" / variant.label
@@ -227,7 +236,12 @@ def sweep(
                 raise ValueError(
                     f"out: {str(link)!r} is not the sweep's shared stage cache; refusing to use it"
                 )
-            link.symlink_to(Path("..", "..", "stages"), target_is_directory=True)
+            link.symlink_to(target, target_is_directory=True)
+        elif Path(os.readlink(link)) != target:
+            raise ValueError(
+                f"cache: {str(link)!r} links to {os.readlink(link)!r}, not {str(target)!r}: this sweep was "
+                "started with another stage cache; resume it with that one"
+            )
         if log:
             log(f"sweep: variant {n}/{len(todo)}: {variant.label}")
         result = reproduce(
