@@ -115,3 +115,14 @@ def test_paper_literal_profile_stage_keys_are_the_committed_run_directories(tmp_
         get_profile("paper-literal").replace(workers=1), tmp_path, stages=stages, progress=False, log=None
     )
     assert sorted(f"{run.name}-{run.key}" for run in result.stages) == FULL_RUN
+
+
+@pytest.mark.parametrize("name", ["smoke", "quick", "full", "paper-literal"])
+def test_every_stage_2_model_of_a_profile_trains_as_long_as_maidt(name):
+    """BC and 10 % BC are baselines of MAIDT: same step budget (the quick profile once trained 10 % BC
+    for the full 5000 steps, 10x its MAIDT)."""
+    from mmots.pipeline.run import get_profile
+
+    prof = get_profile(name)
+    assert prof.bc.max_steps == prof.bc10.max_steps == prof.dt.max_steps
+    assert 0 < prof.bc10.top_fraction < 1

@@ -307,6 +307,7 @@ PROFILES: Mapping[str, Profile] = _Presets(
             data=CollectConfig(episodes=20),
             dt=DTConfig(max_steps=500),
             bc=DTConfig(max_steps=500),
+            bc10=DTConfig(max_steps=500, top_fraction=0.1),
             team_data=TeamData(episodes=20),
             episodes=20,
             eval_max_steps=600,
