@@ -32,10 +32,12 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 PORT = 6391
-CLIENT_PORT = 10011
+#: Ray Client's port: outside the workers' default range (10002-19999), which Ray refuses to overlap
+CLIENT_PORT = 10001
 DASHBOARD_PORT = 8271
 
 
@@ -53,11 +55,16 @@ def start_node(args: list[str], log: Path) -> subprocess.Popen[bytes]:
     )
 
 
-def wait_for_nodes(address: str, n: int, timeout_s: float = 300) -> list[dict]:
+def wait_for_nodes(
+    address: str, n: int, timeout_s: float = 300, procs: Sequence[subprocess.Popen[bytes]] = ()
+) -> list[dict]:
     from ray.util.state import list_nodes
 
     deadline = time.monotonic() + timeout_s
     while True:
+        for p in procs:  # a node that failed to start (its log says why) is not waited for
+            if p.poll() is not None:
+                raise RuntimeError(f"a `ray start` exited with status {p.returncode}; see its log in OUT")
         try:
             nodes = [n_ for n_ in list_nodes(address=address) if n_.state == "ALIVE"]
             if len(nodes) >= n:
@@ -125,11 +132,11 @@ def main(argv: list[str] | None = None) -> int:
                 out / "head.log",
             )
         )
-        wait_for_nodes(address, 1)
+        wait_for_nodes(address, 1, procs=nodes)
         nodes.append(
             start_node([f"--address={address}", "--num-cpus=1", "--node-name=second"], out / "second.log")
         )
-        report["nodes"] = wait_for_nodes(address, 2)
+        report["nodes"] = wait_for_nodes(address, 2, procs=nodes)
         report["cluster_start_s"] = time.perf_counter() - t0
         names = {n["node_id"]: n["node_name"] for n in report["nodes"]}
         print(
