@@ -173,6 +173,21 @@ def usage_error_line(text: str, command: str = "COMMAND") -> str:
         if boxed and (is_rule(line) or line.startswith("For full helptext")):
             break
         message.append(line)
+    if message and message[0].startswith("Missing from"):
+        # "Missing from mmots X:", then per option its "--name METAVAR" line and its help lines
+        missing: list[list[str]] = []
+        for line in message[1:]:
+            if line.startswith("-"):
+                missing.append([line])
+            elif missing:
+                missing[-1].append(line)
+        if missing:
+            said = []
+            for option, *doc in missing:
+                help_text = re.sub(r"\s*\(required\)$", "", " ".join(" ".join(doc).split()))
+                said.append(f"{option} ({help_text})" if help_text else option)
+            plural = "s" if len(said) > 1 else ""
+            return f"missing required option{plural} " + ", ".join(said)
     one = " ".join(" ".join(message).split()) or " ".join(text.split())
     one = re.sub(r"^Missing from [^:]*: ", "missing required option ", one)
     one = re.sub(r"^Error parsing (?:[\w.-]+: )?(?=[\w.-]+: )", "", one)  # "Error parsing dt: max_steps: ..."
@@ -187,9 +202,19 @@ def usage_error_line(text: str, command: str = "COMMAND") -> str:
 Device = Literal["cpu", "cuda", "auto"]
 
 
-def use_device(command: str, device: str | None, *, default: str = "cpu", announce: bool = True) -> str:
+def use_device(
+    command: str,
+    device: str | None,
+    *,
+    default: str = "cpu",
+    announce: bool = True,
+    given: bool = True,
+) -> str:
     """Resolve ``--device`` (``None``: ``$MMOTS_DEVICE``, else ``default``) and, with ``announce``, print
     which was picked and why (one line on stdout: stderr is kept for the one-line errors).
+
+    ``given=False`` says that ``device`` is the option's default (or ``--config``'s), not typed on the command
+    line (:func:`option_given`): the line then says ``default`` rather than ``--device``.
 
     The resolved ``cpu``/``cuda`` is put into ``$MMOTS_DEVICE``, so that the stages and the worker
     processes of the command use it without its entering any cache key; ``cuda`` without a GPU raises the
@@ -201,7 +226,7 @@ def use_device(command: str, device: str | None, *, default: str = "cpu", announ
 
     env = os.environ.get(DEVICE_ENV)
     if device is not None:
-        asked, source = device, "--device"
+        asked, source = device, "--device" if given else "default"
     elif env:
         asked, source = env, f"${DEVICE_ENV}"
     else:
@@ -213,6 +238,11 @@ def use_device(command: str, device: str | None, *, default: str = "cpu", announ
     if announce:
         print(f"mmots {command}: device {picked} ({source})", flush=True)
     return picked
+
+
+def option_given(argv: Sequence[str], option: str) -> bool:
+    """Whether ``option`` (``--device``) is on the command line ``argv``, as ``--device X`` or ``--device=X``."""
+    return any(a == option or a.startswith(option + "=") for a in argv)
 
 
 def use_trust_pickle(trust_pickle: bool) -> None:

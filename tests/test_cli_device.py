@@ -114,3 +114,41 @@ def test_train_sac_records_and_prints_its_device(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["device"] == "cpu"
     assert json.loads((out / "manifest.json").read_text())["device"] == "cpu"
     assert "device" not in json.loads((out / "config.json").read_text())
+
+
+def test_auto_picks_cuda_when_torch_sees_a_gpu_and_says_so(monkeypatch, capsys):
+    import os
+
+    from mmots.cli import use_device
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert use_device("train-dt", "auto") == "cuda"
+    assert capsys.readouterr().out == "mmots train-dt: device cuda (--device, auto: a CUDA GPU is present)\n"
+    assert os.environ[DEVICE_ENV] == "cuda"  # what the stages and the worker processes read
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert use_device("train-dt", "auto") == "cpu"
+    assert capsys.readouterr().out == "mmots train-dt: device cpu (--device, auto: no CUDA GPU)\n"
+    assert os.environ[DEVICE_ENV] == "cpu"
+
+
+def test_a_device_not_typed_is_said_to_be_the_default(monkeypatch, capsys):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    argv = ["evaluate", "--policy", "scripted", "--capture-distance", "8", "--pursuers", "2"]
+    assert main([*argv, "--episodes", "1", "--max-steps", "20", "--quiet"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == "mmots evaluate: device cpu (default)"
+
+
+@pytest.mark.parametrize(("env", "cuda"), [("cpu", False), ("cuda", True), (None, True), (None, False)])
+def test_run_json_records_the_device_the_run_picked(monkeypatch, env, cuda):
+    from mmots.pipeline import get_profile
+    from mmots.pipeline.run import run_info
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: cuda)
+    if env is not None:
+        monkeypatch.setenv(DEVICE_ENV, env)  # what `reproduce --device X` leaves there for every stage
+    device = run_info(get_profile("smoke"), [], 1.0)["device"]
+    if env is not None:
+        assert device == env
+    else:  # no --device: each stage's default, and what auto chose for DT/BC training on this machine
+        assert device.startswith("stage defaults (stage 1 and flight: cpu; DT/BC training: auto")
+        assert device.endswith(f"here {'cuda' if cuda else 'cpu'})"), device

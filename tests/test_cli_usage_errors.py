@@ -57,3 +57,13 @@ def test_the_box_is_read_up_to_its_rule():
         "  ------------------\n  For full helptext, run:  \n      mmots train-dt --help  \n"
     )
     assert usage_error_line(plain, "train-dt") == "missing required option --dataset DS"
+
+
+def test_missing_required_options_are_named_with_what_they_expect(capsys):
+    assert main(["train-dt"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert err == (
+        "mmots train-dt: error: missing required options --dataset DS (dataset directory written by mmots "
+        "collection), --out M (model directory to write (replaced atomically))\n"
+    )

@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import tyro
 
-from mmots.cli import Device, parse, use_device, use_trust_pickle
+from mmots.cli import Device, option_given, parse, use_device, use_trust_pickle
 from mmots.data.config import CollectConfig
 
 
@@ -52,7 +52,8 @@ class DatasetInfoArgs:
 def main(command: str, argv: list[str]) -> int:
     if command == "dataset-info":
         return run_info(parse(DatasetInfoArgs, command, argv))
-    return run_collect(parse(CollectArgs, command, argv, aliases={"--tier": "--tiers"}))
+    args = parse(CollectArgs, command, argv, aliases={"--tier": "--tiers"})
+    return run_collect(args, device_given=option_given(argv, "--device"))
 
 
 def command_line(args: CollectArgs) -> str:
@@ -73,11 +74,11 @@ def command_line(args: CollectArgs) -> str:
     return shlex.join(parts)
 
 
-def run_collect(args: CollectArgs) -> int:
+def run_collect(args: CollectArgs, *, device_given: bool = True) -> int:
     from mmots.data.collect import collect_to_disk
 
     use_trust_pickle(args.trust_pickle)  # the policies are loaded reading $MMOTS_TRUST_PICKLE
-    use_device("collect", args.device)  # the policies are loaded from $MMOTS_DEVICE
+    use_device("collect", args.device, given=device_given)  # the policies are loaded from $MMOTS_DEVICE
     m = collect_to_disk(
         args.collection,
         args.out,

@@ -15,7 +15,7 @@ from typing import Annotated
 
 import tyro
 
-from mmots.cli import Device, parse, pre_parse, use_device
+from mmots.cli import Device, option_given, parse, pre_parse, use_device
 from mmots.dt.config import DTConfig
 
 
@@ -54,7 +54,7 @@ def main(command: str, argv: list[str]) -> int:
     args = config_from_args(command, argv)
     if args.threads < 1:
         raise ValueError(f"--threads: expected an integer >= 1, got {args.threads}")
-    device = use_device(command, args.device)
+    device = use_device(command, args.device, given=option_given(argv, "--device"))
     from mmots._util import torch_threads
     from mmots.dt.train import train_dt
 

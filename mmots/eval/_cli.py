@@ -22,7 +22,7 @@ from typing import Annotated, Literal
 import tyro
 
 from mmots._util import DEVICE_ENV, resolve_device
-from mmots.cli import Device, parse, pre_parse, use_device, use_trust_pickle
+from mmots.cli import Device, option_given, parse, pre_parse, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
 from mmots.pipeline import Profile
 
@@ -107,7 +107,8 @@ class ReproduceArgs:
 
 def main(command: str, argv: list[str]) -> int:
     if command == "evaluate":
-        return _evaluate(parse(EvaluateArgs, command, argv, aliases={"--jitter": "--start-jitter-m"}))
+        args = parse(EvaluateArgs, command, argv, aliases={"--jitter": "--start-jitter-m"})
+        return _evaluate(args, device_given=option_given(argv, "--device"))
     return _reproduce(argv)
 
 
@@ -142,7 +143,7 @@ def _interrupted_evaluate_dir(path: Path) -> bool:
     return path.is_dir() and output_kind(path) == EVALUATE_KIND and not (path / "cells.json").exists()
 
 
-def _evaluate(args: EvaluateArgs) -> int:
+def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
     from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
 
     grid = Grid(args.capture_distance, args.pursuers, args.protocol)  # its bounds, before --out is claimed
@@ -161,7 +162,7 @@ def _evaluate(args: EvaluateArgs) -> int:
         )
         remove_dead_temporaries(out / "cells")  # cell files a killed run was writing
     use_trust_pickle(args.trust_pickle)  # the workers read $MMOTS_TRUST_PICKLE
-    use_device("evaluate", args.device)  # the workers load the policy from $MMOTS_DEVICE
+    use_device("evaluate", args.device, given=device_given)  # the workers load the policy from $MMOTS_DEVICE
     if args.quiet:
         quiet_libraries()
     from mmots.eval.tables import table2_markdown, write_table2

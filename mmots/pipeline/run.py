@@ -884,6 +884,13 @@ def _git_commit() -> str:
         return "unknown"
 
 
+def _default_devices() -> str:
+    """run.json's ``device`` of a run given no ``--device``: each stage's default, and what ``auto`` picked."""
+    from mmots._util import resolve_device
+
+    return f"stage defaults (stage 1 and flight: cpu; DT/BC training: auto, here {resolve_device('auto')})"
+
+
 def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str, Any]:
     """The content of ``run.json``."""
     return {
@@ -897,8 +904,7 @@ def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str
             "hostname": platform.node(),
         },
         "wall_s": wall_s,
-        "device": os.environ.get("MMOTS_DEVICE")
-        or "stage defaults (stage 1 and flight: cpu; DT/BC training: auto)",
+        "device": os.environ.get("MMOTS_DEVICE") or _default_devices(),
         "stages": [
             {"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds, "node": r.node}
             for r in runs
