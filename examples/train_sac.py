@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from mmots._util import set_torch_threads
 from mmots.marl import SACExpertPolicy, TrainSACConfig, train_sac
@@ -31,6 +32,7 @@ def main() -> None:
     config = TrainSACConfig(seed=args.seed, timesteps=args.timesteps, sac={"learning_starts": 500})
     manifest = train_sac(config, args.out, resume=args.resume)
     print("trained:", json.dumps(manifest["best"]), f"in {manifest['wall_s']:.0f} s")
+    print(f"wrote {Path(args.out).resolve()} (best/, final/, checkpoints/, episodes.csv, manifest.json)")
 
     # the best policy set behind the shared Policy interface (also: load_policy("sac:DIR"))
     policy = SACExpertPolicy.load(args.out)

@@ -1,7 +1,8 @@
 """``OUT/report.html``: Table 2, the figures and the run, through relative links that all resolve, no network.
 
-No Chromium or playwright is installed on the project's machines, so the page is checked with the standard
-library's HTML parser: every ``src``/``href`` is a relative path to a file in the run's folder.
+The page is checked with the standard library's HTML parser (every ``src``/``href`` is a relative path to a
+file in the run's folder) and, in a ``slow`` test, rendered by headless Chromium
+(``benchmarks/report_screenshot.py``): the test skips where no Chromium is installed (CI has none).
 """
 
 from __future__ import annotations
@@ -138,3 +139,34 @@ def test_the_stage_table_shows_the_device_a_stage_recorded(tmp_path):
     assert _stage_device(stage) == ""  # no manifest yet
     (stage / "model" / "manifest.json").write_text(json.dumps({"device": "cpu"}))
     assert _stage_device(stage) == "cpu"
+
+
+def test_the_screenshot_check_tells_a_blank_page_from_a_drawn_one(tmp_path, load_benchmark):
+    import numpy as np
+
+    shot = load_benchmark("report_screenshot")
+    blank = tmp_path / "blank.png"
+    Image.new("RGB", (400, 300), "white").save(blank)
+    assert shot.check_png(blank)["ok"] is False
+    text_only = np.full((300, 400, 3), 255, np.uint8)
+    text_only[::6, ::2] = 30  # dark ink, no colour: the page drew, its figures did not
+    Image.fromarray(text_only).save(tmp_path / "text.png")
+    stats = shot.check_png(tmp_path / "text.png")
+    assert stats["checks"]["grey_std"] and not stats["checks"]["colour_fraction"] and not stats["ok"]
+    drawn = text_only.copy()
+    drawn[100:200, 100:300] = (31, 119, 180)  # a block of matplotlib's first colour: a figure
+    Image.fromarray(drawn).save(tmp_path / "drawn.png")
+    assert shot.check_png(tmp_path / "drawn.png")["ok"] is True
+
+
+@pytest.mark.slow
+def test_the_report_renders_in_headless_chromium(tmp_path, load_benchmark):
+    shot = load_benchmark("report_screenshot")
+    if shot.find_chromium() is None:
+        pytest.skip("no Chromium on this machine (CI has none): apt-get install chromium, or set $CHROMIUM")
+    assert shot.main(["--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "report_screenshot.json").read_text())
+    assert record["ok"], record
+    assert record["height"] > 1500  # the whole page: table, four figures, the animation, the run
+    with Image.open(tmp_path / "report_screenshot.png") as png:
+        assert png.size == (record["width"], record["height"])
