@@ -161,8 +161,10 @@ def usage_error_line(text: str, command: str = "COMMAND") -> str:
 
     # rich draws the box in Unicode (``╭─ Title ─╮``, ``│ ... │``) or, on some plain streams, as a title line
     # and ``---`` rules; either way: the title, the message, a rule, then pointers to --help
-    lines = [raw.strip().strip("╭╮╰╯│|+").strip() for raw in text.splitlines()]
-    lines = [line for line in lines if line]
+    framed = [  # each line without its frame, its indentation kept
+        re.sub(r"^\s*[╭╰│|+]", "", raw.rstrip()).rstrip("╭╮╰╯│|+").rstrip() for raw in text.splitlines()
+    ]
+    lines = [line.strip() for line in framed if line.strip()]
 
     def is_rule(line: str) -> bool:
         return set(line) <= set("─- ")
@@ -174,20 +176,25 @@ def usage_error_line(text: str, command: str = "COMMAND") -> str:
             break
         message.append(line)
     if message and message[0].startswith("Missing from"):
-        # "Missing from mmots X:", then per option its "--name METAVAR" line and its help lines
+        # "Missing from mmots X:", then per option its "--name METAVAR" (or positional "DS") line and, indented
+        # further, its help lines
+        start = next(i for i, line in enumerate(framed) if line.strip().startswith("Missing from"))
+        body = [line for line in framed[start + 1 :] if line.strip()]
+        body = body[: next((i for i, line in enumerate(body) if is_rule(line.strip())), len(body))]
+        indent = min((len(line) - len(line.lstrip()) for line in body), default=0)
         missing: list[list[str]] = []
-        for line in message[1:]:
-            if line.startswith("-"):
-                missing.append([line])
+        for line in body:
+            if len(line) - len(line.lstrip()) == indent:
+                missing.append([line.strip()])
             elif missing:
-                missing[-1].append(line)
+                missing[-1].append(line.strip())
         if missing:
             said = []
             for option, *doc in missing:
                 help_text = re.sub(r"\s*\(required\)$", "", " ".join(" ".join(doc).split()))
-                said.append(f"{option} ({help_text})" if help_text else option)
+                said.append(f"{option}: {help_text}" if help_text else option)
             plural = "s" if len(said) > 1 else ""
-            return f"missing required option{plural} " + ", ".join(said)
+            return f"missing required option{plural} " + "; ".join(said)
     one = " ".join(" ".join(message).split()) or " ".join(text.split())
     one = re.sub(r"^Missing from [^:]*: ", "missing required option ", one)
     one = re.sub(r"^Error parsing (?:[\w.-]+: )?(?=[\w.-]+: )", "", one)  # "Error parsing dt: max_steps: ..."

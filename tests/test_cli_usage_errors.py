@@ -64,6 +64,15 @@ def test_missing_required_options_are_named_with_what_they_expect(capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
     assert err == (
-        "mmots train-dt: error: missing required options --dataset DS (dataset directory written by mmots "
-        "collection), --out M (model directory to write (replaced atomically))\n"
+        "mmots train-dt: error: missing required options --dataset DS: dataset directory written by mmots "
+        "collection; --out M: model directory to write (replaced atomically)\n"
+    )
+
+
+def test_a_missing_positional_argument_is_named_too(capsys):
+    assert main(["dataset-info"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err
+        == "mmots dataset-info: error: missing required option DS: dataset directory (written by mmots collect)\n"
     )

@@ -43,8 +43,8 @@ class CollectArgs:
 class DatasetInfoArgs:
     """Verify a dataset directory and print its manifest summary."""
 
-    path: tyro.conf.Positional[str]
-    """dataset directory"""
+    path: Annotated[tyro.conf.Positional[str], tyro.conf.arg(metavar="DS")]
+    """dataset directory (written by mmots collect)"""
     fast: bool = False
     """skip the full checks (file sizes only)"""
 
