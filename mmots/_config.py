@@ -172,20 +172,27 @@ def read_config_file(path: str | Path, table: str | None = None) -> dict[str, An
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config: no such file {str(path)!r}")
-    text = path.read_text()
     suffix = path.suffix.lower()
-    if suffix == ".json":
-        data = json.loads(text)
-    elif suffix == ".toml":
-        import tomllib
-
-        data = tomllib.loads(text)
-    elif suffix in (".yaml", ".yml"):
-        import yaml
-
-        data = yaml.safe_load(text) or {}
-    else:
+    if suffix not in (".json", ".toml", ".yaml", ".yml"):
         raise ValueError(f"config: expected a .json, .toml, .yaml or .yml file, got {str(path)!r}")
+    kind = {".json": "JSON", ".toml": "TOML"}.get(suffix, "YAML")
+    try:
+        text = path.read_text(encoding="utf-8")
+        if suffix == ".json":
+            data = json.loads(text)
+        elif suffix == ".toml":
+            import tomllib
+
+            data = tomllib.loads(text)
+        else:
+            import yaml
+
+            try:
+                data = yaml.safe_load(text) or {}
+            except yaml.YAMLError as exc:  # not a ValueError
+                raise ValueError(" ".join(str(exc).split())) from exc
+    except ValueError as exc:  # the parsers' errors, and UnicodeDecodeError: one line naming the file
+        raise ValueError(f"config: {str(path)!r} is not valid {kind} ({exc})") from None
     if not isinstance(data, dict):
         raise ValueError(f"config: {str(path)!r} holds a {type(data).__name__}, expected a mapping of fields")
     if table is not None and isinstance(data.get(table), dict):

@@ -76,3 +76,16 @@ def test_a_missing_positional_argument_is_named_too(capsys):
         err
         == "mmots dataset-info: error: missing required option DS: dataset directory (written by mmots collect)\n"
     )
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "kind"),
+    [("bad.json", "{bad", "JSON"), ("bad.toml", "x = [", "TOML"), ("bad.yaml", "a: [1, 2", "YAML")],
+)
+def test_a_config_file_that_does_not_parse_is_named_in_one_line(tmp_path, capsys, name, text, kind):
+    path = tmp_path / name
+    path.write_text(text)
+    assert main(["train-dt", "--dataset", "DS", "--out", "M", "--config", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"mmots train-dt: error: config: {str(path)!r} is not valid {kind} ("), err
