@@ -18,10 +18,13 @@ first one was a capture).
 
 The page is rendered by ``chromium --headless --screenshot`` (the flags below: no sandbox, GPU, network
 services or first-run dialogs; a new empty profile directory each time) in a window ``--width`` wide and
-``--height`` tall; rows of plain background at the bottom are cropped and the PNG gets a 256-colour palette. The check: the PNG's grey levels vary
-(standard deviation >= 20), at least 5 % of its pixels differ from the page background, and at least 1 % are
-saturated colour (only the figures are coloured: text, tables and the note are grey or pale), i.e. the page
-and its images were drawn. It writes the PNG (default ``OUT/report_screenshot.png``) and
+``--height`` tall; rows of plain background at the bottom are cropped and the PNG gets a 256-colour
+palette. It is rendered a second time with images disabled (``--blink-settings=imagesEnabled=false``: what
+a page whose figures fail to load looks like, their alt texts as blue links). The check: the PNG's grey
+levels vary (standard deviation >= 20) and at least 5 % of its pixels differ from the page background (the
+page drew), and it has at least 5,000 more pixels of saturated colour than the image-less rendering (the
+figures drew: text, tables and the note are grey or pale). It writes the PNG (default
+``OUT/report_screenshot.png``) and
 ``OUT/report_screenshot.json`` (the numbers, the page, the Chromium version) and exits 1 when a check
 fails, 2 when no Chromium is found (``$CHROMIUM``, else ``chromium``, ``chromium-browser``,
 ``google-chrome`` on ``PATH``; Debian: ``apt-get install chromium``).
@@ -58,7 +61,7 @@ CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrom
 #: the thresholds of :func:`check_png` (see the module docstring)
 MIN_GREY_STD = 20.0
 MIN_INK_FRACTION = 0.05
-MIN_COLOUR_FRACTION = 0.01
+MIN_COLOUR_PIXELS = 5000
 
 
 def find_chromium() -> str | None:
@@ -77,9 +80,17 @@ def chromium_version(chromium: str) -> str:
 
 
 def screenshot(
-    page: Path, png: Path, *, chromium: str, width: int, height: int, timeout_s: float = 180
+    page: Path,
+    png: Path,
+    *,
+    chromium: str,
+    width: int,
+    height: int,
+    images: bool = True,
+    timeout_s: float = 180,
 ) -> Path:
-    """Render ``page`` (a local HTML file) headless into ``png``, ``width`` x ``height`` pixels."""
+    """Render ``page`` (a local HTML file) headless into ``png``, ``width`` x ``height`` pixels (``images=False``:
+    with images disabled)."""
     png.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="mmots-chromium-") as profile:
         cmd = [
@@ -87,6 +98,7 @@ def screenshot(
             *CHROMIUM_FLAGS,
             f"--user-data-dir={profile}",
             f"--window-size={width},{height}",
+            *([] if images else ["--blink-settings=imagesEnabled=false"]),
             f"--screenshot={png.resolve()}",
             page.resolve().as_uri(),
         ]
@@ -113,30 +125,45 @@ def crop_and_pack(png: Path, *, margin: int = 24) -> tuple[int, int, bool]:
     return rgb.shape[1], bottom, bottom < rgb.shape[0]
 
 
-def check_png(png: Path) -> dict[str, Any]:
-    """The numbers of the not-blank check and whether each passed (``ok``: all of them)."""
+def _rgb(png: Path) -> Any:
     import numpy as np
     from PIL import Image
 
     with Image.open(png) as im:
-        rgb = np.asarray(im.convert("RGB")).astype(np.float64)
+        return np.asarray(im.convert("RGB")).astype(np.float64)
+
+
+def colour_pixels(rgb: Any) -> int:
+    """Pixels of saturated colour (saturation > 0.5, not dark): plot lines, bars and markers; not text."""
+    import numpy as np
+
+    top, low = rgb.max(axis=2), rgb.min(axis=2)
+    saturation = np.where(top > 0, (top - low) / np.maximum(top, 1), 0.0)
+    return int(np.count_nonzero((saturation > 0.5) & (top > 64)))
+
+
+def check_png(png: Path, without_images: Path) -> dict[str, Any]:
+    """The numbers of the check (``png`` against the same page rendered with images disabled) and whether
+    each passed (``ok``: all of them)."""
+    import numpy as np
+
+    rgb = _rgb(png)
     grey = rgb.mean(axis=2)
     background = rgb[0, 0]
     ink = float(np.mean(np.abs(rgb - background).max(axis=2) > 16))
-    top, low = rgb.max(axis=2), rgb.min(axis=2)
-    saturation = np.where(top > 0, (top - low) / np.maximum(top, 1), 0.0)
-    colour = float(np.mean((saturation > 0.5) & (top > 64)))
+    colour, colour_without = colour_pixels(rgb), colour_pixels(_rgb(without_images))
     stats = {
         "width": int(rgb.shape[1]),
         "height": int(rgb.shape[0]),
         "grey_std": round(float(grey.std()), 2),
         "ink_fraction": round(ink, 4),
-        "colour_fraction": round(colour, 4),
+        "colour_pixels": colour,
+        "colour_pixels_without_images": colour_without,
     }
     checks = {
         "grey_std": stats["grey_std"] >= MIN_GREY_STD,
         "ink_fraction": stats["ink_fraction"] >= MIN_INK_FRACTION,
-        "colour_fraction": stats["colour_fraction"] >= MIN_COLOUR_FRACTION,
+        "images_drawn": colour - colour_without >= MIN_COLOUR_PIXELS,
     }
     return {**stats, "checks": checks, "ok": all(checks.values())}
 
@@ -238,7 +265,10 @@ def main(argv: list[str] | None = None) -> int:
     *size, whole = crop_and_pack(png)
     if not whole:
         print(f"report_screenshot: the page is taller than --height {args.height}; the screenshot is its top")
-    stats = check_png(png)
+    with tempfile.TemporaryDirectory(prefix="mmots-shot-") as scratch:
+        bare = Path(scratch) / "without_images.png"
+        screenshot(page, bare, chromium=chromium, width=args.width, height=args.height, images=False)
+        stats = check_png(png, bare)
     record = {
         "command": " ".join([Path(sys.argv[0]).as_posix(), *(argv if argv is not None else sys.argv[1:])]),
         "page": str(page),
@@ -253,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     verdict = "ok" if stats["ok"] else "FAILED: " + ", ".join(k for k, v in stats["checks"].items() if not v)
     print(
         f"{page} -> {png} ({stats['width']} x {stats['height']} px; grey std {stats['grey_std']}, "
-        f"ink {stats['ink_fraction']:.1%}, colour {stats['colour_fraction']:.1%}): {verdict}"
+        f"ink {stats['ink_fraction']:.1%}, {stats['colour_pixels']:,} colour pixels, "
+        f"{stats['colour_pixels_without_images']:,} with images disabled): {verdict}"
     )
     print(f"wrote {png} and {out / 'report_screenshot.json'}")
     return 0 if stats["ok"] else 1

@@ -141,22 +141,26 @@ def test_the_stage_table_shows_the_device_a_stage_recorded(tmp_path):
     assert _stage_device(stage) == "cpu"
 
 
-def test_the_screenshot_check_tells_a_blank_page_from_a_drawn_one(tmp_path, load_benchmark):
+def test_the_screenshot_check_tells_a_blank_page_and_missing_figures_from_a_drawn_page(
+    tmp_path, load_benchmark
+):
     import numpy as np
 
     shot = load_benchmark("report_screenshot")
     blank = tmp_path / "blank.png"
     Image.new("RGB", (400, 300), "white").save(blank)
-    assert shot.check_png(blank)["ok"] is False
+    assert shot.check_png(blank, blank)["ok"] is False
     text_only = np.full((300, 400, 3), 255, np.uint8)
     text_only[::6, ::2] = 30  # dark ink, no colour: the page drew, its figures did not
+    text_only[290:, :200] = (0, 0, 238)  # a line of blue links (alt texts of images that did not load)
     Image.fromarray(text_only).save(tmp_path / "text.png")
-    stats = shot.check_png(tmp_path / "text.png")
-    assert stats["checks"]["grey_std"] and not stats["checks"]["colour_fraction"] and not stats["ok"]
+    stats = shot.check_png(tmp_path / "text.png", tmp_path / "text.png")
+    assert stats["checks"]["grey_std"] and stats["checks"]["ink_fraction"]
+    assert not stats["checks"]["images_drawn"] and not stats["ok"]  # as drawn with images disabled
     drawn = text_only.copy()
     drawn[100:200, 100:300] = (31, 119, 180)  # a block of matplotlib's first colour: a figure
     Image.fromarray(drawn).save(tmp_path / "drawn.png")
-    assert shot.check_png(tmp_path / "drawn.png")["ok"] is True
+    assert shot.check_png(tmp_path / "drawn.png", tmp_path / "text.png")["ok"] is True
 
 
 @pytest.mark.slow
