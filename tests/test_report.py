@@ -59,8 +59,16 @@ def run_dir(tmp_path_factory):
         extra_policies=(),
         workers=1,
     )
-    reproduce(profile, out, progress=False, log=None)
+    reproduce(profile, out, progress=False, log=_LOG.append)
     return out
+
+
+_LOG: list[str] = []  #: what the fixture's reproduce logged
+
+
+def test_the_log_names_the_report_and_its_animation(run_dir):
+    (wrote,) = [line for line in _LOG if line.startswith("reproduce: wrote ")]
+    assert f"{ANIMATION_NAME}, " in wrote and f"{REPORT_NAME}, " in wrote and wrote.endswith(f" to {run_dir}")
 
 
 def test_reproduce_writes_the_report_and_its_animation(run_dir):

@@ -841,9 +841,11 @@ def write_report(
         )
     files["fig8"] = figures.fig8_success_bars(rows, out / "fig8_success_rate.png")
     files["run_json"] = atomic_write_json(out / "run.json", run_info(prof, runs, wall_s))
-    from mmots.eval.report import write_html_report
+    from mmots.eval.report import ANIMATION_NAME, write_html_report
 
     files["report"] = write_html_report(out, results, prof.policies)  # report.html + fig6_trajectory.gif
+    if (out / ANIMATION_NAME).is_file():
+        files["animation"] = out / ANIMATION_NAME  # so that "wrote ..." names it too
     return files
 
 
