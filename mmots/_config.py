@@ -193,6 +193,8 @@ def read_config_file(path: str | Path, table: str | None = None) -> dict[str, An
                 raise ValueError(" ".join(str(exc).split())) from exc
     except ValueError as exc:  # the parsers' errors, and UnicodeDecodeError: one line naming the file
         raise ValueError(f"config: {str(path)!r} is not valid {kind} ({exc})") from None
+    except OSError as exc:  # unreadable (permissions, a device)
+        raise ValueError(f"config: cannot read {str(path)!r} ({exc.strerror or exc})") from None
     if not isinstance(data, dict):
         raise ValueError(f"config: {str(path)!r} holds a {type(data).__name__}, expected a mapping of fields")
     if table is not None and isinstance(data.get(table), dict):

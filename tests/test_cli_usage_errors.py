@@ -89,3 +89,19 @@ def test_a_config_file_that_does_not_parse_is_named_in_one_line(tmp_path, capsys
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert err.startswith(f"mmots train-dt: error: config: {str(path)!r} is not valid {kind} ("), err
+
+
+def test_an_unreadable_config_file_is_a_value_error_naming_it(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from mmots._config import read_config_file
+
+    path = tmp_path / "c.json"
+    path.write_text("{}")
+
+    def refuse(self, *args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(Path, "read_text", refuse)  # root reads any file: the refusal is simulated
+    with pytest.raises(ValueError, match=r"^config: cannot read '.*c\.json' \(Permission denied\)$"):
+        read_config_file(path)
