@@ -57,3 +57,51 @@ def test_the_box_is_read_up_to_its_rule():
         "  ------------------\n  For full helptext, run:  \n      mmots train-dt --help  \n"
     )
     assert usage_error_line(plain, "train-dt") == "missing required option --dataset DS"
+
+
+def test_missing_required_options_are_named_with_what_they_expect(capsys):
+    assert main(["train-dt"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert err == (
+        "mmots train-dt: error: missing required options --dataset DS: dataset directory written by mmots "
+        "collection; --out M: model directory to write (replaced atomically)\n"
+    )
+
+
+def test_a_missing_positional_argument_is_named_too(capsys):
+    assert main(["dataset-info"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err
+        == "mmots dataset-info: error: missing required option DS: dataset directory (written by mmots collect)\n"
+    )
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "kind"),
+    [("bad.json", "{bad", "JSON"), ("bad.toml", "x = [", "TOML"), ("bad.yaml", "a: [1, 2", "YAML")],
+)
+def test_a_config_file_that_does_not_parse_is_named_in_one_line(tmp_path, capsys, name, text, kind):
+    path = tmp_path / name
+    path.write_text(text)
+    assert main(["train-dt", "--dataset", "DS", "--out", "M", "--config", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"mmots train-dt: error: config: {str(path)!r} is not valid {kind} ("), err
+
+
+def test_an_unreadable_config_file_is_a_value_error_naming_it(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from mmots._config import read_config_file
+
+    path = tmp_path / "c.json"
+    path.write_text("{}")
+
+    def refuse(self, *args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(Path, "read_text", refuse)  # root reads any file: the refusal is simulated
+    with pytest.raises(ValueError, match=r"^config: cannot read '.*c\.json' \(Permission denied\)$"):
+        read_config_file(path)

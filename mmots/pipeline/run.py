@@ -842,9 +842,11 @@ def write_report(
         )
     files["fig8"] = figures.fig8_success_bars(rows, out / "fig8_success_rate.png")
     files["run_json"] = atomic_write_json(out / "run.json", run_info(prof, runs, wall_s))
-    from mmots.eval.report import write_html_report
+    from mmots.eval.report import ANIMATION_NAME, write_html_report
 
     files["report"] = write_html_report(out, results, prof.policies)  # report.html + fig6_trajectory.gif
+    if (out / ANIMATION_NAME).is_file():
+        files["animation"] = out / ANIMATION_NAME  # so that "wrote ..." names it too
     return files
 
 
@@ -885,6 +887,13 @@ def _git_commit() -> str:
         return "unknown"
 
 
+def _default_devices() -> str:
+    """run.json's ``device`` of a run given no ``--device``: each stage's default, and what ``auto`` picked."""
+    from mmots._util import resolve_device
+
+    return f"stage defaults (stage 1 and flight: cpu; DT/BC training: auto, here {resolve_device('auto')})"
+
+
 def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str, Any]:
     """The content of ``run.json``."""
     return {
@@ -898,8 +907,7 @@ def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str
             "hostname": platform.node(),
         },
         "wall_s": wall_s,
-        "device": os.environ.get("MMOTS_DEVICE")
-        or "stage defaults (stage 1 and flight: cpu; DT/BC training: auto)",
+        "device": os.environ.get("MMOTS_DEVICE") or _default_devices(),
         "stages": [
             {"stage": r.name, "dir": r.root.name, "cached": r.cached, "seconds": r.seconds, "node": r.node}
             for r in runs
