@@ -105,3 +105,18 @@ def test_an_unreadable_config_file_is_a_value_error_naming_it(tmp_path, monkeypa
     monkeypatch.setattr(Path, "read_text", refuse)  # root reads any file: the refusal is simulated
     with pytest.raises(ValueError, match=r"^config: cannot read '.*c\.json' \(Permission denied\)$"):
         read_config_file(path)
+
+
+def test_help_into_a_closed_pipe_prints_no_traceback():
+    """``mmots evaluate --help | head -1``: the reader leaves early; no BrokenPipe traceback."""
+    import subprocess
+    import sys
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mmots", "evaluate", "--help"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    assert p.stdout is not None and p.stderr is not None
+    p.stdout.close()  # before the child writes: its first write fails with EPIPE
+    err = p.stderr.read().decode()
+    p.wait(60)
+    assert "Traceback" not in err and "BrokenPipe" not in err, err

@@ -26,7 +26,7 @@ class SweepArgs:
     """FIELD=V1,V2,...: a Profile field (episodes) or a stage config's (dt.hidden_size, data.episodes,
     sac.timesteps); values are JSON or words, lists in brackets ([2],[2,4]); repeat --set for a cross product"""
     profile: str = "quick"
-    """the profile every variant starts from (smoke, quick, full)"""
+    """the profile every variant starts from (smoke, quick, full, paper-literal)"""
     seeds: str | None = None
     """pipeline seeds of every variant, comma-separated (0,1,2); default: the profile's"""
     backend: Literal["local", "ray"] = "local"
