@@ -135,3 +135,89 @@ def test_a_model_without_a_manifest_loads_with_a_warning_naming_the_file(tmp_pat
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         load_model(save_with_manifest(tiny_model(), tmp_path / "with"))
+
+
+# ------------------------------------------------------------------------------------------------ issue 12 (2)
+RESULTS_MODELS = Path(__file__).resolve().parents[1] / "results" / "models"
+
+
+def test_every_committed_model_manifest_covers_every_file_and_verifies():
+    """The published models' manifests hash every file (stage.json, the pipeline's record, aside)."""
+    import warnings
+
+    from mmots.dt.model import UNHASHED, verify_model_dir
+    from mmots.dt.team import is_team_dir, verify_team_dir
+    from mmots.marl.policy import _verified_manifest
+
+    seen = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "unverified" would be a warning
+        for d in sorted(RESULTS_MODELS.iterdir()):
+            if is_team_dir(d):
+                listed = set(verify_team_dir(d)["files"])
+                members = [m for m in d.glob("n*") if m.is_dir()]
+                for m in members:
+                    assert set(verify_model_dir(m)["files"]) | set(UNHASHED) >= {p.name for p in m.iterdir()}
+            elif (d / "model.safetensors").is_file():
+                listed = set(verify_model_dir(d)["files"])
+            else:
+                listed = set(_verified_manifest(d / "best")["sha256"]) | {"best/manifest.json"}
+                listed |= {f"best/{n}" for n in listed} | set(_verified_manifest(d, run=True)["sha256"])
+            files = {p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file()}
+            assert files - listed <= {"manifest.json", "stage.json", "best/manifest.json"}, d
+            seen += 1
+    assert seen >= 18
+
+
+def test_a_manifest_that_leaves_out_the_config_is_refused(model_dir):
+    m = json.loads((model_dir / "manifest.json").read_text())
+    del m["files"]["config.json"]
+    (model_dir / "manifest.json").write_text(json.dumps(m))
+    one_line_error(lambda: load_model(model_dir), r"manifest\.json' does not cover config\.json")
+
+
+def test_a_manifest_without_hashes_loads_with_a_warning(model_dir):
+    (model_dir / "manifest.json").write_text(json.dumps({"kind": "mmots-maidt"}))
+    with pytest.warns(UserWarning, match="lists no file hashes.*unverified"):
+        load_model(model_dir)
+
+
+def _team(tmp_path: Path) -> Path:
+    from mmots.dt.team import write_team
+
+    root = tmp_path / "team"
+    for n in (2, 3):
+        save_with_manifest(tiny_model(), root / f"n{n}")
+    write_team(root, "dt", [2, 3])
+    return root
+
+
+def test_an_edited_team_member_or_team_file_is_refused_naming_it(tmp_path):
+    from mmots.dt.team import TeamPolicy
+
+    root = _team(tmp_path)
+    TeamPolicy(root)
+    cfg = json.loads((root / "n3" / "config.json").read_text())
+    cfg["mmots"]["target_return"] = 1e9
+    (root / "n3" / "config.json").write_text(json.dumps(cfg))
+    one_line_error(lambda: TeamPolicy(root), r"team: .*n3/config\.json.*SHA-256")
+    root = _team(tmp_path / "again")
+    t = json.loads((root / "team.json").read_text())
+    t["models"] = {"2": "n3", "3": "n2"}  # swapped members
+    (root / "team.json").write_text(json.dumps(t))
+    one_line_error(lambda: TeamPolicy(root), r"team: .*team\.json.*SHA-256")
+
+
+def test_an_edited_run_config_is_refused_when_the_run_is_flown(tmp_path):
+    import shutil
+
+    from mmots.marl.policy import SACExpertPolicy
+
+    run = tmp_path / "run"
+    shutil.copytree(RESULTS_MODELS / "sac-experts-seed0", run)
+    SACExpertPolicy.load(run)
+    with open(run / "config.json", "a") as f:
+        f.write(" ")
+    one_line_error(lambda: SACExpertPolicy.load(run), r"policies: .*config\.json.*SHA-256")
+    (run / "best" / "pursuer_9.zip").write_bytes((run / "best" / "pursuer_0.zip").read_bytes())
+    one_line_error(lambda: SACExpertPolicy.load(run / "best"), r"does not cover pursuer_9\.zip")

@@ -11,15 +11,17 @@ keeps predicted actions in ``[-1, 1]``; ``max_ep_len`` (timestep embedding size)
 limit; ``bos/eos_token_id`` are cleared because the default 50256 lies outside the size-1 vocabulary and
 makes transformers warn on every load.
 
-Verified when read (:func:`load_model`): a model directory's ``manifest.json`` lists the SHA-256 of
-``config.json`` (the metadata above, the architecture) and ``model.safetensors`` under ``files``, so a
-flipped byte or an edited number is a one-line ``ValueError`` naming the file; a truncated file, weights
-that do not fit the configured architecture (a wrong layer count) or a ``context_length`` the position
-table cannot hold are one-line ``ValueError`` s too, never a traceback or a silently re-initialised layer.
-A manifest without ``files`` (older mmots) is read without the hash check. A directory with no
-``manifest.json`` at all is loaded with a warning naming the missing file, not refused: ``save_pretrained``
-alone writes such a directory and ``DecisionTransformerPolicy.from_pretrained`` documents it as enough (the
-tests and ``benchmarks/perf_dt.py`` fly them); ``train-dt``/``train-bc`` always write the manifest, last.
+Verified when read (:func:`load_model`): a model directory's ``manifest.json`` lists under ``files`` the
+SHA-256 of every file ``train-dt``/``train-bc`` wrote into it (:func:`model_file_hashes`): ``config.json``
+(the metadata above, the architecture), ``model.safetensors``, the training config, log and curve, so a
+flipped byte or an edited number is a one-line ``ValueError`` naming the file. A ``files`` that leaves out a
+file the loader reads (:data:`MODEL_FILES`) is refused too. A truncated file, weights that do not fit the
+configured architecture (a wrong layer count) or a ``context_length`` the position table cannot hold are
+one-line ``ValueError`` s, never a traceback or a silently re-initialised layer. A directory with no
+``manifest.json``, or one whose manifest has no ``files`` (an older mmots), is loaded with a ``UserWarning``
+saying it is unverified, not refused: ``save_pretrained`` alone writes such a directory and
+``DecisionTransformerPolicy.from_pretrained`` documents it as enough (the tests and ``benchmarks/perf_dt.py``
+fly them); ``train-dt``/``train-bc`` always write the manifest, last.
 """
 
 from __future__ import annotations
@@ -36,14 +38,17 @@ import numpy as np
 import torch
 from transformers import DecisionTransformerConfig, DecisionTransformerModel
 
-from mmots._fs import MANIFEST, bad_listed_file, describe_dir, file_sha256
+from mmots._fs import MANIFEST, bad_listed_file, describe_dir, tree_sha256
 from mmots.dt.config import DTConfig
 from mmots.policy import ACT_DIM, OBS_DIM
 
 #: version of the ``mmots`` metadata block stored in the model config
 META_VERSION = 1
-#: the files of a model directory that :func:`load_model` reads, hashed in its manifest
+#: the files of a model directory that :func:`load_model` reads: its manifest's ``files`` must list them
 MODEL_FILES = ("config.json", "model.safetensors")
+#: names in a model directory that its manifest does not cover: the manifest itself, and the pipeline's stage
+#: record (``mmots.pipeline.stages`` writes ``stage.json`` beside a finished model, after its manifest)
+UNHASHED = (MANIFEST, "stage.json")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,26 +175,31 @@ def _model_type(path: Path) -> str | None:
 
 
 def model_file_hashes(path: str | Path) -> dict[str, str]:
-    """``{name: sha256}`` of the :data:`MODEL_FILES` in ``path``: the ``files`` of a model manifest."""
-    path = Path(path)
-    return {name: file_sha256(path / name) for name in MODEL_FILES if (path / name).is_file()}
+    """``{relative path: sha256}`` of every file under the model directory ``path`` but :data:`UNHASHED`: the
+    ``files`` of a model manifest (``train_dt`` computes it in the staged directory, before the manifest)."""
+    return tree_sha256(path, exclude=UNHASHED)
+
+
+def _unverified(mpath: Path, why: str) -> None:
+    warnings.warn(
+        f"model: {str(mpath)!r} {why}, so {' and '.join(MODEL_FILES)} are loaded unverified "
+        "(a save_pretrained directory or an older mmots, not a train-dt/train-bc output)",
+        UserWarning,
+        stacklevel=4,
+    )
 
 
 def verify_model_dir(path: str | Path) -> dict[str, Any]:
     """Check a model directory against its manifest's ``files`` hashes; return the manifest (``{}`` if none).
 
-    ``ValueError`` (one line, naming the file) when the manifest is unreadable or a listed file is missing
-    or differs from its SHA-256. No manifest: a ``UserWarning`` naming it (see the module docstring), ``{}``.
+    ``ValueError`` (one line, naming the file) when the manifest is unreadable, leaves out a file of
+    :data:`MODEL_FILES`, or a listed file is missing or differs from its SHA-256. No manifest, or one without
+    ``files``: a ``UserWarning`` naming it (see the module docstring).
     """
     path = Path(path)
     mpath = path / MANIFEST
     if not mpath.is_file():
-        warnings.warn(
-            f"model: {str(mpath)!r} is missing, so {' and '.join(MODEL_FILES)} are loaded unverified "
-            "(a save_pretrained directory, not a train-dt/train-bc output)",
-            UserWarning,
-            stacklevel=3,
-        )
+        _unverified(mpath, "is missing")
         return {}
     try:
         manifest = json.loads(mpath.read_text(encoding="utf-8"))
@@ -197,9 +207,15 @@ def verify_model_dir(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"model: {str(mpath)!r} is unreadable ({type(e).__name__}: {e})") from e
     if not isinstance(manifest, dict):
         raise ValueError(f"model: {str(mpath)!r} is not a JSON object")
-    files = manifest.get("files", {})
-    if not isinstance(files, dict):
-        raise ValueError(f"model: {str(mpath)!r}: files is not an object")
+    if "files" not in manifest:
+        _unverified(mpath, "lists no file hashes")
+        return manifest
+    files = manifest["files"]
+    if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
+        raise ValueError(f"model: {str(mpath)!r}: files is not an object of SHA-256 strings")
+    unlisted = [name for name in MODEL_FILES if name not in files]
+    if unlisted:
+        raise ValueError(f"model: {str(mpath)!r} does not cover {unlisted[0]} (no SHA-256 under files)")
     bad = bad_listed_file(path, files)
     if bad is not None:
         fp = path / bad[0]

@@ -7,6 +7,12 @@ and a ``team.json`` that lists them::
     DIR/team.json   {"kind": "mmots.team", "policy": "dt", "team_sizes": [2, 3, 4], "models": {"2": "n2", ...}}
     DIR/n2/         a dt:/bc: model directory trained on the games of 2 pursuers
     DIR/n3/ ...
+    DIR/manifest.json  {"kind": "mmots.team", "files": {"team.json": SHA-256, "n2/model.safetensors": ...}}
+
+The manifest is written last and covers ``team.json`` and every file of every member (their own manifests
+included); :class:`TeamPolicy` checks it before flying (:func:`verify_team_dir`: a one-line ``ValueError``
+naming the file that differs), so that a swapped or edited member is never flown silently. A team directory
+without one (an older mmots) is flown with a ``UserWarning`` saying it is unverified.
 
 :class:`TeamPolicy` picks, at every :meth:`~TeamPolicy.reset`, the model of the number of pursuers it is
 asked to fly (the distinct ``pursuer_*`` ids of its slots: a batched evaluation of one cell has one team
@@ -18,13 +24,14 @@ the tables and :func:`train_team` trains the models (``mmots.pipeline.run``).
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mmots._fs import atomic_write_json
+from mmots._fs import MANIFEST, atomic_write_json, bad_listed_file, tree_sha256
 from mmots.policy import Policy
 
 TEAM_KIND = "mmots.team"
@@ -71,10 +78,12 @@ def is_team_dir(path: str | Path) -> bool:
 
 
 def write_team(root: str | Path, policy: str, team_sizes: Sequence[int]) -> Path:
-    """Write ``team.json`` for the models ``root/n<N>`` (written last: it marks a complete team)."""
+    """Write ``team.json`` for the models ``root/n<N>``, then the team's ``manifest.json`` (last: it marks a
+    complete team and covers every file, :func:`team_file_hashes`)."""
     sizes = sorted(int(n) for n in team_sizes)
-    return atomic_write_json(
-        Path(root) / TEAM_FILE,
+    root = Path(root)
+    atomic_write_json(
+        root / TEAM_FILE,
         {
             "kind": TEAM_KIND,
             "policy": policy,
@@ -82,6 +91,62 @@ def write_team(root: str | Path, policy: str, team_sizes: Sequence[int]) -> Path
             "models": {str(n): team_member_dir(".", n).name for n in sizes},
         },
     )
+    write_team_manifest(root)
+    return root / TEAM_FILE
+
+
+def team_file_hashes(root: str | Path) -> dict[str, str]:
+    """``{relative path: sha256}`` of ``team.json`` and every member's files, their manifests included: the
+    ``files`` of a team manifest (the pipeline's ``stage.json`` is left out, as in a model's)."""
+    from mmots.dt.model import UNHASHED
+
+    return {k: v for k, v in tree_sha256(root, exclude=set(UNHASHED) - {MANIFEST}).items() if k != MANIFEST}
+
+
+def write_team_manifest(root: str | Path) -> Path:
+    """Write (atomically) the ``manifest.json`` of a finished team directory."""
+    return atomic_write_json(Path(root) / MANIFEST, {"kind": TEAM_KIND, "files": team_file_hashes(root)})
+
+
+def verify_team_dir(path: str | Path) -> dict[str, Any]:
+    """Check a team directory against its ``manifest.json``; return the manifest (``{}`` when it has none).
+
+    ``ValueError`` (one line, naming the file) when the manifest is unreadable, does not cover ``team.json``
+    and every listed member's ``config.json`` and ``model.safetensors``, or a listed file is missing or
+    differs. No manifest: a ``UserWarning`` (see the module docstring).
+    """
+    from mmots.dt.model import MODEL_FILES
+
+    root = Path(path)
+    mpath = root / MANIFEST
+    if not mpath.is_file():
+        warnings.warn(
+            f"team: {str(mpath)!r} is missing, so {TEAM_FILE} and its models are flown unverified "
+            "(a team directory of an older mmots)",
+            UserWarning,
+            stacklevel=3,
+        )
+        return {}
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"team: {str(mpath)!r} is unreadable ({type(e).__name__}: {e})") from e
+    files = manifest.get("files") if isinstance(manifest, dict) else None
+    if not isinstance(files, dict):
+        raise ValueError(f"team: {str(mpath)!r} has no files object of SHA-256 strings")
+    needed = [TEAM_FILE] + [
+        f"{rel}/{name}" for rel in read_team(root)["models"].values() for name in MODEL_FILES
+    ]
+    unlisted = [name for name in needed if name not in files]
+    if unlisted:
+        raise ValueError(f"team: {str(mpath)!r} does not cover {unlisted[0]} (no SHA-256 under files)")
+    bad = bad_listed_file(root, files)
+    if bad is not None:
+        fp = root / bad[0]
+        if bad[1] == "missing":
+            raise ValueError(f"team: {str(fp)!r} is missing (listed in {MANIFEST})")
+        raise ValueError(f"team: {str(fp)!r} is corrupt or was edited (its SHA-256 differs from {MANIFEST})")
+    return manifest
 
 
 def train_team(
@@ -119,6 +184,7 @@ class TeamPolicy(Policy):
     def __init__(self, path: str | Path, **kwargs: Any) -> None:
         self.path = Path(path)
         self.meta = read_team(self.path)
+        self.manifest = verify_team_dir(self.path)
         self.kwargs = dict(kwargs)
         self._members: dict[int, Policy] = {}
         self.active: Policy | None = None

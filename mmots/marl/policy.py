@@ -23,6 +23,7 @@ import json
 import os
 import re
 import sys
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -54,14 +55,30 @@ def resolve_policy_dir(path: str | os.PathLike) -> Path:
     )
 
 
-def _verified_manifest(d: Path) -> dict[str, Any]:
-    """The policy set's ``manifest.json`` (``{}`` when it has none), its ``sha256`` entries checked.
+#: the manifest ``kind`` of a whole-team checkpoint, whose ``files`` are ``{name: sha256}`` (a policy set's
+#: ``files`` name each agent's zip and its hashes are under ``sha256``)
+_CHECKPOINT_KIND = "mmots.marl.checkpoint"
 
-    ``ValueError`` naming the file when the manifest is unreadable or a hashed file is missing or differs
-    (a manifest of an older mmots has no ``sha256`` and is read as it is).
+
+def _listed_hashes(manifest: dict[str, Any]) -> Any:
+    if manifest.get("kind") == _CHECKPOINT_KIND:
+        return manifest.get("files")
+    return manifest.get("sha256")
+
+
+def _verified_manifest(d: Path, *, run: bool = False) -> dict[str, Any]:
+    """The ``manifest.json`` of a policy set, a checkpoint or (``run``) a ``train-sac`` run, its hashes checked.
+
+    ``ValueError`` naming the file when the manifest is unreadable, when a policy set's or checkpoint's
+    hashes leave out one of its ``<agent_id>.zip``, or a hashed file is missing or differs. A policy set
+    with no manifest or no hashes (an older mmots, a folder of foreign zips) is read with a ``UserWarning``
+    saying it is unverified; a run's manifest without hashes is read as it is (its ``best/`` is checked).
+    Returns ``{}`` when there is no manifest.
     """
     man = d / "manifest.json"
     if not man.is_file():
+        if not run:
+            _unverified(man, "is missing")
         return {}
     try:
         manifest = json.loads(man.read_text())
@@ -69,7 +86,18 @@ def _verified_manifest(d: Path) -> dict[str, Any]:
         raise ValueError(f"policies: {str(man)!r} is unreadable ({type(e).__name__}: {e})") from e
     if not isinstance(manifest, dict):
         raise ValueError(f"policies: {str(man)!r} is not a JSON object")
-    bad = bad_listed_file(d, dict(manifest.get("sha256") or {}))
+    hashes = _listed_hashes(manifest)
+    if hashes is None:
+        if not run:
+            _unverified(man, "lists no SHA-256")
+        return manifest
+    if not isinstance(hashes, dict) or not all(isinstance(v, str) for v in hashes.values()):
+        raise ValueError(f"policies: {str(man)!r}: its SHA-256 entries are not an object of strings")
+    if not run:
+        unlisted = [z.name for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem) and z.name not in hashes]
+        if unlisted:
+            raise ValueError(f"policies: {str(man)!r} does not cover {unlisted[0]} (no SHA-256)")
+    bad = bad_listed_file(d, hashes)
     if bad is not None:
         fp = d / bad[0]
         if bad[1] == "missing":
@@ -78,6 +106,15 @@ def _verified_manifest(d: Path) -> dict[str, Any]:
             f"policies: {str(fp)!r} is corrupt or was edited (SHA-256 differs from manifest.json)"
         )
     return manifest
+
+
+def _unverified(man: Path, why: str) -> None:
+    warnings.warn(
+        f"policies: {str(man)!r} {why}, so the policies beside it are flown unverified "
+        "(an older mmots or zips mmots did not write)",
+        UserWarning,
+        stacklevel=4,
+    )
 
 
 class SACExpertPolicy(Policy):
@@ -137,6 +174,8 @@ class SACExpertPolicy(Policy):
 
         device = resolve_device(device, default="cpu")
         d = resolve_policy_dir(path)
+        if d != Path(path):  # a train-sac run: its own manifest covers its config and episode log
+            _verified_manifest(Path(path), run=True)
         manifest = _verified_manifest(d)
         models: dict[str, SAC | Actor] = {}
         for z in sorted(d.glob("*.zip")):

@@ -9,7 +9,8 @@ Layout of ``out_dir``::
     final/                 the learners at the end of training (same layout)
     checkpoints/epNNNNNN/  whole-team checkpoints (models, replay buffers, RNG states, counters)
     tensorboard/<agent_id>/ and tensorboard/team/
-    manifest.json          written last: status, budget, counts, best, wall-clock
+    manifest.json          written last: status, budget, counts, best, wall-clock, SHA-256 of config.json and
+                           episodes.csv (removed when a resume starts, written again when it ends)
     .mmots-output.json     the output marker ``{"kind": "mmots.train-sac"}`` (:func:`prepare_out_dir`)
 """
 
@@ -25,7 +26,7 @@ from typing import Any
 
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from mmots._fs import atomic_write_json, claim_output_dir
+from mmots._fs import atomic_write_json, claim_output_dir, file_sha256
 from mmots._util import resolve_device, set_torch_threads
 from mmots.marl.callbacks import (
     BestPolicyCallback,
@@ -61,6 +62,8 @@ OWNED = (
     "tensorboard",
     STOP_FILE,
 )
+#: the files directly in a run that its manifest hashes (``sha256``)
+RUN_HASHED = ("config.json", "episodes.csv")
 #: the fields a resumed run may change: its budget (a resume continues to the new total) and display
 RESUMABLE_CHANGES = ("episodes", "timesteps", "progress_bar")
 
@@ -121,6 +124,10 @@ def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: 
                 f"(changed: {', '.join(changed)}); a resumed run may change only its budget "
                 "(episodes/timesteps); use another --out or --overwrite"
             )
+    if state == "resume":
+        # the run is no longer finished: its manifest (which hashes config.json and episodes.csv, both about
+        # to change) is written again, last, when the resumed run ends
+        (out / "manifest.json").unlink(missing_ok=True)
     return state
 
 
@@ -265,6 +272,8 @@ def finish_run(
         "wall_s": round(wall, 2),
         "wall_s_note": "training wall-clock (s) over all processes of the run (resumes included)",
         "setup_s": round(setup_s, 2),
+        # checked when the run is flown as sac:RUN (best/, final/ and checkpoints hash their own files)
+        "sha256": {name: file_sha256(out / name) for name in RUN_HASHED if (out / name).is_file()},
     }
     atomic_write_json(out / "manifest.json", manifest)
     return manifest
