@@ -128,6 +128,42 @@ def test_the_checkpoint_refusal_names_the_flag_and_the_environment_trusts_too(tm
     assert marker.exists()
 
 
+def _trust_seen_by_the_worker():
+    import os
+
+    return os.environ.get(TRUST_PICKLE_ENV)
+
+
+def test_a_ray_task_gets_trust_pickle_from_the_driver_not_from_its_own_environment(monkeypatch, ray_local):
+    """A Ray worker (on this node or another) does not inherit what the driver set after ``ray.init``: the
+    choice travels with the task, and holds only while it runs."""
+    from mmots.pipeline.backends import RayBackend, StageTask, worker_env
+
+    backend = RayBackend()
+    task = StageTask(0, "trust probe", _trust_seen_by_the_worker)
+    assert worker_env() == {} and [r for _, r in backend.run([task], 1)] == [None]
+    monkeypatch.setenv(TRUST_PICKLE_ENV, "1")  # what --trust-pickle does, after Ray's workers started
+    assert worker_env() == {TRUST_PICKLE_ENV: "1"}
+    assert [r for _, r in backend.run([task], 1)] == ["1"]
+    monkeypatch.delenv(TRUST_PICKLE_ENV)
+    assert [r for _, r in backend.run([task] * 2, 1)] == [None, None]  # restored in the reused workers
+
+
+def test_the_ray_task_body_sets_the_drivers_choice_only_while_the_job_runs(monkeypatch):
+    """The same without Ray installed: ``_ray_task`` with a stand-in ``ray`` module."""
+    import os
+    import sys
+
+    from mmots.pipeline import backends
+
+    fake = SimpleNamespace(get_runtime_context=lambda: SimpleNamespace(get_node_id=lambda: "n0"))
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    monkeypatch.setenv(backends.NODE_ENV, "x")
+    assert backends._ray_task(_trust_seen_by_the_worker, {TRUST_PICKLE_ENV: "1"}) == "1"
+    assert TRUST_PICKLE_ENV not in os.environ
+    assert backends._ray_task(_trust_seen_by_the_worker, {}) is None
+
+
 # ------------------------------------------------------------------------------------------------ evaluate --out
 GRID4 = ["--capture-distance", "6", "8", "--pursuers", "2", "3", "--episodes", "2", "--max-steps", "15"]
 

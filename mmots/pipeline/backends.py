@@ -17,6 +17,9 @@ content-addressed, so every backend writes the same bytes (the test: ``table2.cs
   cluster's free CPUs, not ``workers``, bound how many run together. With no address, a Ray instance is
   started on this machine; ``address="auto"`` joins the cluster this machine belongs to (``ray start``), and
   ``"ray://HOST:10001"`` a remote one through Ray Client. ``OUT`` must be on storage every node sees.
+  A worker on another node does not inherit the driver's environment, so the choices a command makes
+  through it (``--trust-pickle``: ``$MMOTS_TRUST_PICKLE``) travel with each task (:func:`worker_env`) and
+  hold only while that task runs.
 
 The Ray connection is made once per process and kept (Ray shuts it down when the process exits); a later
 ``reproduce`` in the same process reuses it, whatever its ``address``.
@@ -32,7 +35,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Literal, Protocol
 
-from mmots._util import one_thread_per_worker, set_torch_threads
+from mmots._util import TRUST_PICKLE_ENV, one_thread_per_worker, pickle_trusted, set_torch_threads
 from mmots.pipeline.stages import NODE_ENV, StageRun
 
 #: the backend names of ``reproduce(backend=...)`` and ``--backend``
@@ -117,15 +120,31 @@ def _import_ray() -> Any:
     return ray
 
 
-def _ray_task(call: Callable[[], StageRun]) -> StageRun:
+def worker_env() -> dict[str, str]:
+    """The environment variables a remote task gets from the driver: ``$MMOTS_TRUST_PICKLE`` when the
+    command trusts pickles (``--trust-pickle``), else nothing."""
+    return {TRUST_PICKLE_ENV: "1"} if pickle_trusted() else {}
+
+
+def _ray_task(call: Callable[[], StageRun], env: Mapping[str, str] | None = None) -> StageRun:
     """The body of every Ray task: one torch thread (as in the local pool's workers; a grid's own cell workers
-    are processes), its node recorded, then the job."""
+    are processes), its node recorded, the driver's :func:`worker_env` set for the job and restored after
+    (a Ray worker process runs the tasks of later runs too), then the job."""
     import ray
 
     one_thread_per_worker()
     set_torch_threads(1)
     os.environ[NODE_ENV] = f"ray:{ray.get_runtime_context().get_node_id()}"
-    return call()
+    before = {k: os.environ.get(k) for k in (env or {})}
+    os.environ.update(env or {})
+    try:
+        return call()
+    finally:
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class RayBackend:
@@ -161,10 +180,11 @@ class RayBackend:
     def run(self, tasks: Sequence[StageTask], workers: int) -> Iterator[tuple[int, StageRun]]:
         ray = self._ray
         has_gpu = self._largest("GPU") > 0
+        env = worker_env()
         refs = {
             self._remote.options(
                 num_cpus=t.num_cpus, num_gpus=t.num_gpus if has_gpu else 0, name=f"mmots {t.label}"
-            ).remote(t.call): t.index
+            ).remote(t.call, env): t.index
             for t in tasks
         }
         try:
