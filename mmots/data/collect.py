@@ -31,7 +31,8 @@ index of the layout of the episodes reset with ``episode_seeds[k]``, every tier'
 Reproducibility: the same :class:`CollectConfig` and policy files give a bit-identical table (same content
 SHA-256). Stochastic policies draw from a generator seeded by ``(seed, tier, batch)``, so ``batch_episodes``
 is part of the recipe; so it is for a deterministic SAC tier too, whose batched forward pass rounds differently
-for another batch size (actions differ by ~1e-8, and the episodes then drift apart): the manifest records it.
+for another batch size (on the committed experts, 24 observations flown one by one or at once: actions up
+to 6e-7 apart; the episodes then drift apart): the manifest records it.
 """
 
 from __future__ import annotations
