@@ -7,8 +7,8 @@ settings in a temporary directory, and checks what mmots does: a pickle payload 
 ``touch``-es a marker file when unpickled), a refusal is one line naming the field or the file, nothing the
 command did not write is deleted or overwritten, a killed run resumes to the bytes of an uninterrupted one.
 The script prints one table (section of the issue's "Why", case, expected behaviour, observed, ok) and the
-counts; it exits 1 when any case is not ok. ``--fast`` runs the cases that need no training and no
-subprocess (``tests/test_hostile_script.py`` runs them, so that the list cannot rot); ``--only`` the cases
+counts; it exits 1 when any case is not ok. ``--fast`` runs the cases that need no training and kill
+nothing (``tests/test_hostile_script.py`` runs them, so that the list cannot rot); ``--only`` the cases
 whose name contains one of the substrings. Commands run in this process through ``mmots.cli.main`` (one
 torch thread); the ``kill -9`` cases run the killed command in a subprocess and resume it here.
 """
@@ -1001,7 +1001,7 @@ def select(only: Sequence[str], fast: bool) -> list[Case]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", nargs="*", default=(), help="run the cases whose name holds a substring")
-    parser.add_argument("--fast", action="store_true", help="only the cases with no training, no subprocess")
+    parser.add_argument("--fast", action="store_true", help="only the cases with no training and no kill")
     parser.add_argument("--keep", help="work in this (new) directory and keep it")
     args = parser.parse_args(argv)
     from mmots._util import set_torch_threads
