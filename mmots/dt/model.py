@@ -13,9 +13,9 @@ makes transformers warn on every load.
 
 Verified when read (:func:`load_model`): a model directory's ``manifest.json`` lists under ``files`` the
 SHA-256 of every file ``train-dt``/``train-bc`` wrote into it (:func:`model_file_hashes`): ``config.json``
-(the metadata above, the architecture), ``model.safetensors``, the training config, log and curve, so a
-flipped byte or an edited number is a one-line ``ValueError`` naming the file. A ``files`` that leaves out a
-file the loader reads (:data:`MODEL_FILES`) is refused too. A truncated file, weights that do not fit the
+(the metadata above, the architecture), ``model.safetensors``, the training config, log and curve (the
+TensorBoard logs aside: :data:`UNHASHED`), so a flipped byte or an edited number is a one-line ``ValueError``
+naming the file. A ``files`` that leaves out a file the loader reads (:data:`MODEL_FILES`) is refused too. A truncated file, weights that do not fit the
 configured architecture (a wrong layer count) or a ``context_length`` the position table cannot hold are
 one-line ``ValueError`` s, never a traceback or a silently re-initialised layer. A directory with no
 ``manifest.json``, or one whose manifest has no ``files`` (an older mmots), is loaded with a ``UserWarning``
@@ -46,9 +46,10 @@ from mmots.policy import ACT_DIM, OBS_DIM
 META_VERSION = 1
 #: the files of a model directory that :func:`load_model` reads: its manifest's ``files`` must list them
 MODEL_FILES = ("config.json", "model.safetensors")
-#: names in a model directory that its manifest does not cover: the manifest itself, and the pipeline's stage
-#: record (``mmots.pipeline.stages`` writes ``stage.json`` beside a finished model, after its manifest)
-UNHASHED = (MANIFEST, "stage.json")
+#: names in a model directory that its manifest does not cover: the manifest itself, the pipeline's stage
+#: record (``mmots.pipeline.stages`` writes ``stage.json`` beside a finished model, after its manifest) and the
+#: TensorBoard logs (nothing loads them; ``benchmarks/publish_run.py`` leaves them out of ``results/``)
+UNHASHED = (MANIFEST, "stage.json", "tensorboard")
 
 
 @dataclasses.dataclass(frozen=True)
