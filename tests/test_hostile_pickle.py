@@ -253,3 +253,21 @@ def test_pickles_beside_an_evaluation_are_never_loaded(tmp_path):
     with pytest.warns(UserWarning, match="not loaded"):
         GridResult.load(out)
     assert not marker.exists()
+
+
+def test_a_resume_refused_for_an_old_format_checkpoint_keeps_the_run_finished(tmp_path):
+    """The manifest goes only once the checkpoint loaded: a refused resume leaves the run as it was."""
+    from mmots.marl import TrainSACConfig
+    from mmots.marl.train import train_sac
+
+    cfg = TrainSACConfig(arena=ARENA, sac=TINY, seed=0, episodes=2, checkpoint_every=1, progress_bar=False)
+    train_sac(cfg, tmp_path)
+    before = (tmp_path / "manifest.json").read_bytes()
+    ck = sorted((tmp_path / "checkpoints").iterdir())[-1]
+    (ck / "rng.json").unlink()
+    (ck / "rng.pkl").write_bytes(payload_bytes(tmp_path / "ran"))
+    rehash(ck, format=1)
+    with pytest.raises(CheckpointError, match="--trust-pickle"):
+        train_sac(cfg.replace(episodes=3), tmp_path, resume=True)
+    assert (tmp_path / "manifest.json").read_bytes() == before
+    assert not (tmp_path / "ran").exists()

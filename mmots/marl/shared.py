@@ -77,7 +77,6 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from mmots._fs import atomic_write_json
 from mmots._util import pickle_trusted, set_torch_threads
 from mmots.marl.callbacks import (
     callback_key,
@@ -499,7 +498,14 @@ def train_shared_sac(
     ``learners``, ``fixed_policies`` and ``agent_sac`` must be unset (every pursuer learns, with one
     network); ``resume`` continues from the newest complete checkpoint to the same total budget.
     """
-    from mmots.marl.train import STOP_FILE, finish_run, make_env, prepare_out_dir, team_callbacks
+    from mmots.marl.train import (
+        STOP_FILE,
+        finish_run,
+        make_env,
+        prepare_out_dir,
+        team_callbacks,
+        write_run_config,
+    )
 
     # config.json says how the run trained, so that train_sac (and a pipeline stage) resumes it as shared;
     # the checks of learners, fixed_policies and agent_sac are TrainSACConfig's own (sharing='shared')
@@ -528,7 +534,7 @@ def train_shared_sac(
         log.info("resumed from %s (episode %d, %d joint steps)", path, run.num_episodes, run.num_timesteps)
     else:
         run = SharedSAC(env, sac_kwargs=config.sac, seed=config.seed, tensorboard_log=tb, arena=arena)
-    atomic_write_json(out / "config.json", config.to_dict())
+    write_run_config(config, out)
     run.learn(
         total_timesteps=config.timesteps,
         episodes=config.episodes,

@@ -141,11 +141,15 @@ def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: 
                 f"(changed: {', '.join(changed)}); a resumed run may change only its budget "
                 "(episodes/timesteps); use another --out or --overwrite"
             )
-    if state == "resume":
-        # the run is no longer finished: its manifest (which hashes config.json and episodes.csv, both about
-        # to change) is written again, last, when the resumed run ends
-        (out / "manifest.json").unlink(missing_ok=True)
     return state
+
+
+def write_run_config(config: TrainSACConfig, out: Path) -> None:
+    """Write ``config.json`` as training starts (after a resume's checkpoint loaded). A resumed run is no
+    longer finished: its manifest, which hashes config.json and episodes.csv (both about to change), goes
+    first and is written again, last, when the run ends. A resume refused before this keeps its manifest."""
+    (out / "manifest.json").unlink(missing_ok=True)
+    atomic_write_json(out / "config.json", config.to_dict())
 
 
 def make_env(config: TrainSACConfig) -> Any:
@@ -226,7 +230,7 @@ def train_sac(
         manager = MultiAgentSAC(
             env, learners=config.learners, seed=config.seed, tensorboard_log=tb, device=dev, **manager_kwargs
         )
-    atomic_write_json(out / "config.json", config.to_dict())
+    write_run_config(config, out)
     manager.learn(
         total_timesteps=config.timesteps,
         episodes=config.episodes,
