@@ -68,22 +68,29 @@ def test_batched_actions_equal_one_slot_at_a_time(models):
     np.testing.assert_allclose(batched, np.stack(alone), rtol=0, atol=1e-5)
 
 
+def forward_sizes(policy) -> list[int]:
+    """Batch sizes of the forward passes ``policy`` runs from now on (lean or transformers': ``_forward``)."""
+    sizes: list[int] = []
+    one_pass = policy._forward
+
+    def counted(states, *args):
+        sizes.append(states.shape[0])
+        return one_pass(states, *args)
+
+    policy._forward = counted
+    return sizes
+
+
 def test_one_forward_pass_per_act_for_all_slots(models):
     p = DecisionTransformerPolicy.from_pretrained(models[0])
-    sizes = []
-    p.model.register_forward_hook(
-        lambda mod, args, kwargs, out: sizes.append(kwargs["states"].shape[0]), with_kwargs=True
-    )
+    sizes = forward_sizes(p)
     fly(p, 8, 3)
     assert sizes == [8, 8, 8]
 
 
 def test_ended_slots_are_left_out_of_the_forward_pass(models):
     p = DecisionTransformerPolicy.from_pretrained(models[0])
-    sizes = []
-    p.model.register_forward_hook(
-        lambda mod, args, kwargs, out: sizes.append(kwargs["states"].shape[0]), with_kwargs=True
-    )
+    sizes = forward_sizes(p)
     ref = DecisionTransformerPolicy.from_pretrained(models[0])
     p.reset(["pursuer_0", "pursuer_1", "pursuer_2"])
     ref.reset(["pursuer_0", "pursuer_1", "pursuer_2"])

@@ -6,7 +6,9 @@ only its own history, so a model trained on two-pursuer data flies a team of any
 pursuer. Every :meth:`~DecisionTransformerPolicy.act` runs ONE forward pass for all live slots (every
 pursuer of every parallel episode; slots whose episode has ended are skipped and get zero actions); slots
 with shorter histories are left-padded and masked, which gives the same actions as flying each slot alone
-(tested to 1e-5).
+(tested to 1e-5). On CPU with one torch thread the pass is :class:`mmots.dt.lean.LeanActionForward`: the
+actions of ``DecisionTransformerModel.forward`` to the bit, with less work (``hf_forward=True``, another
+device or more threads fly the transformers forward itself).
 
 Return conditioning follows the paper: a slot starts from the target return (by default the highest
 stage-1 episode return, stored in the model) and :meth:`~DecisionTransformerPolicy.observe` subtracts each
@@ -25,6 +27,7 @@ import torch
 from transformers import DecisionTransformerModel
 
 from mmots._util import resolve_device
+from mmots.dt.lean import LeanActionForward, lean_forward_applies
 from mmots.dt.model import load_model, model_meta
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
@@ -34,7 +37,10 @@ class DecisionTransformerPolicy(Policy):
 
     ``target_return`` (reward units) overrides the stored default target; ``target_scale`` multiplies the
     target (the default or ``target_return``), which is how a target-return sweep is given to models whose
-    default targets differ (``mmots.eval.levers.target_return_sweep``).
+    default targets differ (``mmots.eval.levers.target_return_sweep``). ``hf_forward=True`` always flies
+    ``DecisionTransformerModel.forward`` (the reference :class:`~mmots.dt.lean.LeanActionForward` is tested
+    against); by default the lean pass flies wherever :func:`~mmots.dt.lean.lean_forward_applies` allows,
+    with the same actions.
     """
 
     name = "maidt"
@@ -48,6 +54,7 @@ class DecisionTransformerPolicy(Policy):
         target_return: float | None = None,
         device: str | torch.device = "cpu",
         target_scale: float = 1.0,
+        hf_forward: bool = False,
     ):
         meta = model_meta(model)
         if meta.return_conditioned != self.return_conditioned:
@@ -76,6 +83,10 @@ class DecisionTransformerPolicy(Policy):
         base = float(meta.target_return if target_return is None else target_return)
         self.target_return = base * float(target_scale)
         self._n = -1
+        self.hf_forward = bool(hf_forward)
+        #: why the lean pass does not fly this model (``None``: it does, unless threads or device change)
+        self.lean_refused = "hf_forward=True" if hf_forward else lean_forward_applies(self.model, self.device)
+        self._lean = LeanActionForward(self.model) if self.lean_refused is None else None
 
     @classmethod
     def from_pretrained(
@@ -84,6 +95,7 @@ class DecisionTransformerPolicy(Policy):
         target_return: float | None = None,
         device: str | torch.device | None = None,
         target_scale: float = 1.0,
+        hf_forward: bool = False,
     ) -> DecisionTransformerPolicy:
         """Load a saved model directory (``save_pretrained`` output; nothing else is needed).
 
@@ -92,7 +104,11 @@ class DecisionTransformerPolicy(Policy):
         if not isinstance(device, torch.device):
             device = resolve_device(device, default="cpu")
         return cls(
-            load_model(path, device), target_return=target_return, device=device, target_scale=target_scale
+            load_model(path, device),
+            target_return=target_return,
+            device=device,
+            target_scale=target_scale,
+            hf_forward=hf_forward,
         )
 
     @classmethod
@@ -147,18 +163,38 @@ class DecisionTransformerPolicy(Policy):
         # ended slots are skipped: the caller ignores their actions, and an evaluation batch is mostly
         # ended slots once the quick episodes are over
         rows = slice(None) if len(live) == self._n else live
-        with torch.inference_mode():
-            out = self.model(
-                states=self._tensor(self._states[rows]),
-                actions=self._tensor(self._actions[rows]),
-                returns_to_go=self._tensor(self._rtg[rows]),
-                timesteps=self._tensor(self._timesteps[rows]),
-                attention_mask=self._tensor(self._mask[rows]),
-                return_dict=True,
-            )
-        actions[live] = np.clip(out.action_preds[:, -1].float().cpu().numpy(), -1.0, 1.0)
+        preds = self._forward(
+            self._tensor(self._states[rows]),
+            self._tensor(self._actions[rows]),
+            self._tensor(self._rtg[rows]),
+            self._tensor(self._timesteps[rows]),
+            self._tensor(self._mask[rows]),
+        )
+        actions[live] = np.clip(preds.float().cpu().numpy(), -1.0, 1.0)
         self._actions[:, -1] = actions
         return actions
+
+    def _forward(
+        self,
+        states: torch.Tensor,
+        actions: torch.Tensor,
+        returns_to_go: torch.Tensor,
+        timesteps: torch.Tensor,
+        attention_mask: torch.Tensor,
+    ) -> torch.Tensor:
+        """The last step's ``[B, 2]`` predicted actions of ``B`` windows: ONE forward pass (lean or transformers')."""
+        if self._lean is not None and torch.get_num_threads() == 1 and not self.model.training:
+            return self._lean(states, actions, returns_to_go, timesteps, attention_mask)
+        with torch.inference_mode():
+            out = self.model(
+                states=states,
+                actions=actions,
+                returns_to_go=returns_to_go,
+                timesteps=timesteps,
+                attention_mask=attention_mask,
+                return_dict=True,
+            )
+        return out.action_preds[:, -1]
 
     def _tensor(self, a: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(a)).to(self.device)
