@@ -1,13 +1,17 @@
 """Speed of mmots against its peers, section by section; prints a table and writes JSON.
 
-    python benchmarks/perf.py [--quick] [--sections env,arena,marl,dt,cli,shared] [--out results/perf.json]
+    python benchmarks/perf.py [--quick] [--sections env,arena,grid,marl,dt,cli,shared] [--out results/perf.json]
+                              [--merge]
 
-Each section lives in its own module (``perf_env.py``, ``perf_arena.py``, ``perf_marl.py``, ``perf_dt.py``,
-``perf_cli.py``, ``perf_shared.py``) with a ``run(quick) -> dict`` function, and compares against a peer
-measured in the same run (pymunk segment queries, VMAS, the commit before the batched arena, a lone SB3 SAC,
-a plain DecisionTransformerModel loop). Timings are medians over repeats; the machine is shared, so compare
-the ratios, not the absolute numbers, across runs. The JSON holds the results, the targets, and the facts
-of the run: the command, the commit, the machine, the library versions and the load before and after.
+Each section lives in its own module (``perf_env.py``, ``perf_arena.py``, ``perf_grid.py``, ``perf_marl.py``,
+``perf_dt.py``, ``perf_cli.py``, ``perf_shared.py``) with a ``run(quick) -> dict`` function, and compares
+against a peer measured in the same run (pymunk segment queries, VMAS, the commit before the batched arena
+and the transformers forward, a lone SB3 SAC, a plain DecisionTransformerModel loop). Timings are medians
+over repeats; the machine is shared, so compare the ratios, not the absolute numbers, across runs. The JSON
+holds the results, the targets, and the facts of the run: the command, the commit, the machine, the
+library versions and the load before and after; ``meta.sections`` has the command, commit, time and load of
+the run each section's numbers come from. ``--merge`` keeps the other sections of an existing ``--out``
+file (their numbers and their ``meta.sections`` entries) and replaces only the sections run.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-SECTIONS = ("env", "arena", "marl", "dt", "cli", "shared")
+SECTIONS = ("env", "arena", "grid", "marl", "dt", "cli", "shared")
 TARGETS = {  # the performance budgets of the project (README speed table), as (key, minimum)
     "env_steps_per_s_5uav_game": 5000.0,
     "lidar_speedup": 3.0,
@@ -37,7 +41,7 @@ TARGETS = {  # the performance budgets of the project (README speed table), as (
     "batched_vs_vmas_n16": 1.0,
     "batched_vs_vmas_n64": 1.0,
     "batched_vs_vmas_n256": 1.0,
-    # issue 17: the evaluation grid at least twice as fast as before the batched arena
+    # issue 17: the evaluation grid at least twice as fast as before the batched arena (section grid)
     "grid_scripted_speedup_cpu": 2.0,
     "grid_dt_speedup_cpu": 2.0,
 }
@@ -48,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke check, not a measurement)")
     p.add_argument("--sections", default=",".join(SECTIONS), help="comma-separated: " + ",".join(SECTIONS))
     p.add_argument("--out", default="results/perf.json", help="JSON output path")
+    p.add_argument("--merge", action="store_true", help="keep the other sections of an existing --out file")
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from mmots._fs import atomic_write_text
@@ -58,19 +63,34 @@ def main(argv: list[str] | None = None) -> int:
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     results: dict[str, Any] = {}  # numbers, and a few notes and nested tables (the dt section's)
     timing: dict[str, float] = {}
-    for name in args.sections.split(","):
-        name = name.strip()
+    names = [name.strip() for name in args.sections.split(",")]
+    for name in names:
         if name not in SECTIONS:
             raise SystemExit(f"--sections: unknown section {name!r}; expected {SECTIONS}")
+    command = " ".join(["python", "benchmarks/perf.py", *sys.argv[1:]])
+    commit = _commit()
+    sections: dict[str, Any] = {}
+    for name in names:
         mod = importlib.import_module(f"perf_{name}")
+        section_load = os.getloadavg()
         t0 = time.perf_counter()
         results.update(mod.run(quick=args.quick))
         timing[name] = time.perf_counter() - t0
+        sections[name] = {
+            "command": command,
+            "commit": commit,
+            "started_utc": started,
+            "seconds": timing[name],
+            "load_average_before": section_load,
+            "load_average_after": os.getloadavg(),
+        }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    if args.merge and out.is_file():
+        results, sections = _merged(json.loads(out.read_text(encoding="utf-8")), results, sections)
     meta = {
-        "command": " ".join(["python", "benchmarks/perf.py", *sys.argv[1:]]),
-        "commit": _commit(),
+        "command": command,
+        "commit": commit,
         "started_utc": started,
         "machine": platform.platform(),
         "processor": _cpu_model(),
@@ -80,7 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         "section_seconds": timing,
         "load_average_before": load_before,
         "load_average_after": os.getloadavg(),
-        "clock": "rates: medians of process CPU time over repeats; grid: one run per tree, wall and CPU",
+        "clock": "rates: medians of process CPU time over repeats; grid: medians over rounds, wall and CPU",
+        "sections": sections,
     }
     # insertion order kept (the sections in the order they ran), so not _fs.dumps_json's sorted keys
     atomic_write_text(out, json.dumps({"results": results, "targets": TARGETS, "meta": meta}, indent=2))
@@ -95,6 +116,26 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{k:45s} {v:14.4g}  {mark}")
     print(f"wrote {out}")
     return 0
+
+
+def _merged(
+    previous: dict[str, Any], results: dict[str, Any], sections: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``previous`` (an earlier ``--out`` file) with this run's ``results`` and ``sections`` laid over it. A
+    file from before ``meta.sections`` existed gets entries from its own ``meta`` for the sections its
+    command ran."""
+    old_meta = previous.get("meta", {})
+    old_sections = dict(old_meta.get("sections") or {})
+    if not old_sections and old_meta.get("command"):
+        words = str(old_meta["command"]).split()
+        ran = words[words.index("--sections") + 1].split(",") if "--sections" in words else list(SECTIONS)
+        for name in ran:
+            old_sections[name] = {
+                k: old_meta.get(k)
+                for k in ("command", "commit", "started_utc", "load_average_before", "load_average_after")
+            }
+            old_sections[name]["seconds"] = old_meta.get("section_seconds", {}).get(name)
+    return {**previous.get("results", {}), **results}, {**old_sections, **sections}
 
 
 def _commit() -> str:
