@@ -187,9 +187,12 @@ class LeanActionForward:
         # DecisionTransformerGPT2Model.forward: position ids are all zero; dropout is off in eval mode. The
         # current step's action token (a placeholder) is left out: causally it only ever feeds itself
         x = x[:, :N] + self.wpe0
-        padded = not bool(attention_mask.all())
-        keep = attention_mask.bool()[:, :, None].expand(B, K, 3).reshape(B, T)[:, :N]  # (R, s, a) per step
-        mask = causal[None, None] & keep[:, None, None, :] if padded else None
+        mask = None  # no window padded: is_causal, as transformers gives it
+        if not bool(attention_mask.all()):
+            keep = (
+                attention_mask.bool()[:, :, None].expand(B, K, 3).reshape(B, T)[:, :N]
+            )  # (R, s, a) per step
+            mask = causal[None, None] & keep[:, None, None, :]
         last = len(self.blocks) - 1
         t = N
         for i, blk in enumerate(self.blocks):
@@ -202,8 +205,10 @@ class LeanActionForward:
             v = v.view(B, N, nh, hd).transpose(1, 2)
             if i == last and rows is not None:  # the rows the last state token needs: module docstring
                 t = len(rows)
-                m = (causal[None, None, lo : lo + t] & keep[:, None, None, :]).expand(B, 1, t, N)
-                y = F.scaled_dot_product_attention(q[:, :, rows], k, v, attn_mask=m.contiguous(), scale=scale)
+                m = causal[None, None, lo : lo + t] if mask is None else mask[:, :, lo : lo + t]
+                y = F.scaled_dot_product_attention(
+                    q[:, :, rows], k, v, attn_mask=m.expand(B, 1, t, N).contiguous(), scale=scale
+                )
                 x = x[:, lo : lo + t]
             else:
                 y = F.scaled_dot_product_attention(
