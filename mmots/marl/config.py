@@ -43,8 +43,9 @@ class TrainSACConfig:
     0: only ``best/`` and ``final/``"""
     sharing: Literal["independent", "shared"] = "independent"
     """independent: one SAC per pursuer (MAISAC, the paper's); shared: ONE SAC for every pursuer through
-    SuperSuit (:func:`mmots.marl.shared.train_shared_sac`: the parameter-sharing baseline). Left
-    out of a pipeline stage's cache key when independent, so every earlier stage-1 key is unchanged"""
+    SuperSuit (:func:`mmots.marl.shared.train_shared_sac`: the parameter-sharing baseline). Independent is
+    the default: the stage-2 levers rows ``shared-sac-experts`` and ``shared-sac-data`` (results/stage2_levers/)
+    fly 10-25 points lower with 2 and 4 pursuers. Left out of a pipeline stage's cache key when independent"""
     log_interval: PositiveInt = 1
     """SB3 ``dump_logs`` every this many episodes of a learner"""
     torch_threads: PositiveInt = 1
