@@ -58,6 +58,37 @@ def _only(policy: str, flee: bool = False) -> Callable[[Profile], Profile]:
     return change
 
 
+#: the cluttered evaluation rows (issue 18): ``Profile.extra_layouts`` flown against ``avoid`` on protocol seed
+#: ``CLUTTER_PROTOCOL_SEED + s``, 50 episodes per cell and seed (the budget; Table 2's cells keep 100)
+CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
+CLUTTER_EPISODES = 50
+#: stage 1 on randomised layouts (``mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA``, spelled out here so that
+#: this module imports no numba): a new ``cluttered_random`` layout of 2 + 30 obstacles every episode, half of
+#: the targets' starts and respawns behind an obstacle
+CLUTTER_SAC_ARENA = {"obstacles": "cluttered_random", "n_random_obstacles": 30, "hidden_target_fraction": 0.5}
+#: the team data's games on the same kind of layout (Fig. 6 starts: a new layout of 2 corridor blockers + 30)
+CLUTTER_GAMES_ARENA = {"obstacles": "cluttered_random", "n_random_obstacles": 30}
+
+
+def _clutter(policy: str, stage1: bool, games: bool) -> Callable[[Profile], Profile]:
+    """Fly ``policy`` on Table 2 and on the cluttered rows; stage 1 and/or the team data on random layouts."""
+
+    def change(p: Profile) -> Profile:
+        if stage1:
+            p = p.replace(sac=p.sac.replace(arena={**p.sac.arena, **CLUTTER_SAC_ARENA}))
+        if games:
+            p = p.replace(team_data=TeamData(arena=CLUTTER_GAMES_ARENA))
+        return p.replace(
+            policies=(policy,),
+            extra_evaders=(),
+            extra_policies=(policy,),
+            extra_layouts=CLUTTER_LAYOUTS,
+            extra_episodes=CLUTTER_EPISODES,
+        )
+
+    return change
+
+
 LEVERS: dict[str, Lever] = {
     "paper-literal": Lever(
         "one MAIDT on stage 1's 2-vs-2 data (the paper read literally)", "dt", lambda p: _only("dt", True)(p)
@@ -109,6 +140,27 @@ LEVERS: dict[str, Lever] = {
         "team data flown by the shared SAC learner's π* (the row above), one MAIDT per team size",
         "dt-team",
         lambda p: _only("dt-team")(p.replace(sac=p.sac.replace(sharing="shared"))),
+    ),
+    "clutter-default-experts": Lever(
+        "the default SAC experts (stage 1 on the fixed default layout), with the cluttered rows",
+        "sac",
+        _clutter("sac", stage1=False, games=False),
+    ),
+    "clutter-default-maidt": Lever(
+        "the default MAIDT (team data on the default layout), with the cluttered rows",
+        "dt-team",
+        _clutter("dt-team", stage1=False, games=False),
+    ),
+    "clutter-experts": Lever(
+        "stage 1 on randomised cluttered layouts (2 + 30 obstacles, new every episode, half the targets "
+        "behind one): the experts",
+        "sac",
+        _clutter("sac", stage1=True, games=False),
+    ),
+    "clutter-data": Lever(
+        "MAIDT on team data flown by the row above's π* on random cluttered layouts (2 + 30 obstacles)",
+        "dt-team",
+        _clutter("dt-team", stage1=True, games=True),
     ),
     "paper-dt-size": Lever(
         "team data, the paper's DT size (K 20, hidden 128)",

@@ -91,8 +91,20 @@ class TeamData:
     ``results/stage2_levers/`` chose ``best/`` on all 3 seeds"""
     expert_episodes: PositiveInt = 20
     """selection games per team size and candidate when ``expert="evaluated"``"""
+    arena: ArenaOverrides = field(default_factory=dict)
+    """``ArenaConfig`` fields of the collected games over the profile's (e.g. ``{"obstacles":
+    "cluttered_random", "n_random_obstacles": 30}``: a new cluttered layout every game, issue 18's
+    ``clutter-data`` lever); the grid's team size, capture distance, evader, starts and step limit stay
+    the stage's own. Empty (the default) leaves the stage's cache key as it was before the field existed"""
 
     def _check(self) -> None:
+        if self.arena:
+            from mmots.envs.config import ArenaConfig
+
+            try:
+                ArenaConfig.from_dict(dict(self.arena))
+            except ValueError as e:
+                raise ValueError(f"arena.{e}") from e
         if not self.evaders or len(set(self.evaders)) != len(self.evaders):
             raise ValueError(f"evaders: expected distinct evader behaviours, got {self.evaders!r}")
         for evader in self.evaders:
@@ -195,6 +207,8 @@ class Profile:
         chosen = dataclasses.asdict(self.team_data)
         if self.team_data.expert == "best":  # the stage's key from before π* could be chosen by evaluation
             del chosen["expert"], chosen["expert_episodes"]
+        if not self.team_data.arena:  # the stage's key from before the games could change the arena
+            del chosen["arena"]
         return {
             **chosen,
             "evaders": list(self.team_data.evaders),
@@ -423,6 +437,7 @@ def stage_team_data(config: Mapping[str, Any], work: Path) -> Path:
     opts = dict(config["options"])
     evaders = list(opts["evaders"])
     shared = {k: v for k, v in dict(config["arena"]).items() if k != "max_steps"}
+    shared.update(dict(opts.get("arena", {})))  # TeamData.arena: the games' own layout (issue 18)
     tiers: tuple[str, ...] = ("expert",)  # stage 1's best/
     if opts.get("expert", "best") == "evaluated":
         tiers = (f"expert=sac:{_choose_expert(config, opts, shared, work)}",)
