@@ -252,7 +252,7 @@ def test_cluttered_evaluation_seeds_are_disjoint_from_everything_else(load_bench
 
 
 # ------------------------------------------------------------------------------------------ pipeline rows
-def test_reproduce_flies_the_extra_layouts_as_their_own_rows(tmp_path):
+def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path):
     import json
 
     from mmots.pipeline.run import Profile, reproduce
@@ -275,7 +275,13 @@ def test_reproduce_flies_the_extra_layouts_as_their_own_rows(tmp_path):
     with (tmp_path / "out" / "layouts.csv").open(newline="") as f:
         (row,) = list(csv.DictReader(f))
     assert row["layout"] == "cluttered" and row["policy"] == "scripted" and row["episodes"] == "2"
-    assert all("layout" not in r for r in res.rows)  # Table 2 keeps only the default layout's rows
+    assert all("layout" not in r for r in res.rows)  # cells.csv and the figures: the default layout only
+    with (tmp_path / "out" / "table2.csv").open(newline="") as f:
+        table = list(csv.DictReader(f))
+    assert [(r["layout"], r["paper_mean_pct"]) for r in table] == [("default", "83.8"), ("cluttered", "nan")]
+    assert {"scripted_obstacle_collision_rate_pct", "scripted_wall_collision_rate_pct"} <= set(table[0])
+    md = (tmp_path / "out" / "table2.md").read_text()
+    assert "| avoid | cluttered | fig6 | 8 | 2 | — |" in md and "(cluttered layout)" in md
     grids = [
         json.loads((p / "cells.json").read_text())["grid"]["protocol"]
         for p in (tmp_path / "out" / "stages").glob("eval-*")

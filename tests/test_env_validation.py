@@ -164,3 +164,20 @@ def test_actions_that_are_not_real_numbers_are_refused(env, action, what):
 def test_integer_and_float_actions_of_any_width_are_accepted(env):
     env.step({"pursuer_0": [1, 0], "pursuer_1": np.array([0.5, -0.5], dtype=np.float16)})
     assert env.num_steps == 1
+
+
+def test_an_obstacle_checked_again_comes_back_equal_and_as_a_fresh_dict():
+    """Layouts are resolved at every reset, so a valid obstacle's checks are remembered (issue 17); what
+    comes back must still be the normalised obstacle, a new object each time, and a bad one must still fail."""
+    from mmots.envs.layouts import _normalise, _normalise_checked
+
+    clockwise = {"type": "polygon", "vertices": [[0, 0], [0, 10], [10, 10], [10, 0]]}
+    first, again = _normalise(clockwise, 0), _normalise(clockwise, 3)
+    assert first == again == _normalise_checked(clockwise, 0)
+    assert again["vertices"] == [[10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]]  # counter-clockwise
+    again["vertices"].append([99.0, 99.0])
+    assert _normalise(clockwise, 0) == first  # mutating a result does not reach the next one
+    star = {"type": "polygon", "vertices": [[0, 10], [6, -8], [-9, 3], [9, 3], [-6, -8]]}
+    for i in (0, 5):  # refused every time, naming the index it was given
+        with pytest.raises(ValueError, match=rf"obstacles\[{i}\]\.vertices"):
+            _normalise(star, i)

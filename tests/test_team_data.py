@@ -189,6 +189,61 @@ def test_default_profile_flies_the_team_models_beside_the_paper_literal_maidt():
     assert stage_config(full, "team_bc10", 0)["options"] == {"top_fraction": 0.1}
 
 
+def test_full_profile_team_data_keys_are_the_committed_models_inputs():
+    """Adding ``TeamData`` fields (``expert``, ``arena``) left the default stage keys as the committed
+    models' stage.json files name them (stage 1's key, then the team data's from it)."""
+    from mmots.pipeline.run import _job
+    from mmots.pipeline.stages import stage_dir
+
+    root = Path(__file__).resolve().parents[1] / "results" / "models"
+    prof = get_profile("full")
+    assert "arena" not in prof.team_options()
+    for s in (0, 1, 2):
+        sac_key, _ = stage_dir("", "sac", _job("sac", stage_config(prof, "sac", s), {}).config)
+        assert sac_key == json.loads((root / f"sac-experts-seed{s}" / "stage.json").read_text())["key"]
+
+        class Sac:  # the stage run _job reads: its key and where its artefact is
+            key, artefact = sac_key, Path("sac")
+
+        job = _job("team_data", stage_config(prof, "team_data", s), {"sac": Sac()})  # type: ignore[dict-item]
+        team = json.loads((root / f"maidt-team-seed{s}" / "stage.json").read_text())
+        assert stage_dir("", "team_data", job.config)[0] == team["config"]["inputs"]["team_data"]
+
+
+def test_team_data_games_fly_on_the_layout_team_data_arena_names(tmp_path):
+    from mmots.envs import pursuit_evasion_v0
+    from mmots.envs.layouts import load_layout
+    from mmots.pipeline.run import stage_team_data
+
+    prof = get_profile("full").replace(
+        n_pursuers=(2,),
+        eval_max_steps=5,
+        team_data=TeamData(episodes=2, arena={"obstacles": "cluttered_random", "n_random_obstacles": 3}),
+    )
+    config = stage_config(prof, "team_data", 0)
+    assert config["options"]["arena"] == {"obstacles": "cluttered_random", "n_random_obstacles": 3}
+    sac = Path(__file__).resolve().parents[1] / "results" / "models" / "sac-experts-seed0"
+    work = stage_team_data({**config, "inputs": {"sac": str(sac)}}, tmp_path / "team")
+    recipe = json.loads((work / "n2" / "manifest.json").read_text())["config"]
+    default = [dict(o) for o in load_layout("default")]
+    assert len(recipe["layouts"]) == 2  # a new layout every game, none of them the default one
+    for k, seed in enumerate(recipe["episode_seeds"]):
+        layout = recipe["layouts"][recipe["episode_layouts"][k]]
+        assert layout != default and len(layout) == 2 + 3
+        env = pursuit_evasion_v0.parallel_env(
+            obstacles="cluttered_random", n_random_obstacles=3, mode="game", n_pursuers=2, n_evaders=1
+        )
+        env.reset(seed=seed)
+        assert layout == [dict(o) for o in env.obstacles]
+
+
+def test_team_data_arena_is_validated_at_the_config():
+    with pytest.raises(ValueError, match="arena.n_random_obstacles"):
+        TeamData(arena={"n_random_obstacles": -1})
+    with pytest.raises(ValueError, match="arena.bogus"):
+        TeamData(arena={"bogus": 1})
+
+
 # ----------------------------------------------------------------------------------------- the levers table
 def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_benchmark):
     levers = load_benchmark("stage2_levers")

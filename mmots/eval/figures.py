@@ -280,7 +280,7 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
     (the interval Table 2 prints in brackets). The paper's Table 2 values are black diamonds with their ±.
     The legend lists the team sizes in order, then the paper.
     """
-    summary = {k: v for k, v in summarize_rows(rows).items() if k[0] == evader}
+    summary = {k: v for k, v in summarize_rows(rows).items() if k[0] == evader and k[4] == "default"}
     policies = policy_order(p for per in summary.values() for p in per)
     distances = sorted({k[2] for k in summary})
     teams = sorted({k[3] for k in summary})

@@ -164,6 +164,8 @@ class SeedSummary:
     timeout_rate: float  #: pooled
     uav_collision_rate: float = math.nan
     """pooled fraction of episodes in which a pursuer crashed into another UAV (NaN: not recorded)"""
+    obstacle_collision_rate: float = math.nan  #: ... into an obstacle
+    wall_collision_rate: float = math.nan  #: ... into the site wall
 
     def as_dict(self) -> dict[str, float | int]:
         return asdict(self)
@@ -200,4 +202,6 @@ def summarize_seeds(cells: Sequence[CellMetrics]) -> SeedSummary:
         collision_rate=sum(c.collision_rate * c.episodes for c in cells) / n,
         timeout_rate=sum(c.timeout_rate * c.episodes for c in cells) / n,
         uav_collision_rate=sum(float(c.uav_collision_rate) * c.episodes for c in cells) / n,
+        obstacle_collision_rate=sum(float(c.obstacle_collision_rate) * c.episodes for c in cells) / n,
+        wall_collision_rate=sum(float(c.wall_collision_rate) * c.episodes for c in cells) / n,
     )

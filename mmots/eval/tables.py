@@ -54,17 +54,36 @@ def policy_order(policies: Iterable[str]) -> list[str]:
     return sorted(set(policies), key=lambda p: (known.index(p) if p in known else len(known), p))
 
 
+#: the obstacle layout of a row that names none: Table 2's own (``obstacle_layouts/default.json``)
+DEFAULT_LAYOUT = "default"
+
+
+def row_layout(row: Mapping[str, Any]) -> str:
+    """The obstacle layout a cell row was flown on (``layout``; rows without one are Table 2's own)."""
+    return str(row.get("layout") or DEFAULT_LAYOUT)
+
+
 def summarize_rows(rows: Sequence[Mapping[str, Any]]) -> dict[tuple, dict[str, SeedSummary]]:
-    """Group per-seed cell rows into ``{(evader, start, capture_distance_m, n_pursuers): {policy: summary}}``."""
+    """Group per-seed cell rows into ``{(evader, start, capture_distance_m, n_pursuers, layout): {policy:
+    summary}}``: Table 2's layout first, then the extra layouts (the cluttered rows) in the order they come."""
     groups: dict[tuple, dict[str, list[CellMetrics]]] = {}
     for row in rows:
-        key = (row["evader"], row["start"], float(row["capture_distance_m"]), int(row["n_pursuers"]))
+        layout = row_layout(row)
+        key = (row["evader"], row["start"], float(row["capture_distance_m"]), int(row["n_pursuers"]), layout)
         cell = CellMetrics(**{f: row[f] for f in _CELL_FIELDS if f in row})  # older rows lack new fields
         groups.setdefault(key, {}).setdefault(row["policy"], []).append(cell)
     evaders = EVADER_BEHAVIOURS.names()  # registration order: avoid, flee, static, then plugins
     rank = {e: i for i, e in enumerate(evaders)}
-    ordered = sorted(groups, key=lambda k: (rank.get(k[0], len(evaders)), k[0], k[1], k[2], k[3]))
+    layouts = list(dict.fromkeys([DEFAULT_LAYOUT, *(k[4] for k in groups)]))
+    ordered = sorted(
+        groups, key=lambda k: (layouts.index(k[4]), rank.get(k[0], len(evaders)), k[0], k[1], k[2], k[3])
+    )
     return {k: {p: summarize_seeds(c) for p, c in groups[k].items()} for k in ordered}
+
+
+def _has_layouts(summary: Mapping[tuple, Any]) -> bool:
+    """Whether a table shows extra layouts: then it has a ``layout`` column and the obstacle/wall rates."""
+    return any(k[4] != DEFAULT_LAYOUT for k in summary)
 
 
 def _pct(x: float) -> str:
@@ -81,10 +100,20 @@ def _cell_text(s: SeedSummary | None) -> str:
 def table2_markdown(
     rows: Sequence[Mapping[str, Any]], title: str = "Table 2 — pursuit success rate (%)"
 ) -> str:
-    """The Markdown table: one line per evader x start x capture distance x team size."""
+    """The Markdown table: one line per evader x start x capture distance x team size (x obstacle layout,
+    when rows of extra layouts are given: a ``layout`` column after ``evader``; the paper measured none of
+    them, so their paper column is "—")."""
     summary = summarize_rows(rows)
+    layouts = _has_layouts(summary)
     policies = policy_order(p for per in summary.values() for p in per)
-    head = ["evader", "start", "capture distance (m)", "pursuers", "paper MMOTS"]
+    head = [
+        "evader",
+        *(["layout"] if layouts else []),
+        "start",
+        "capture distance (m)",
+        "pursuers",
+        "paper MMOTS",
+    ]
     head += [policy_label(p) for p in policies]
     main = next((p for p in MAIDT_POLICIES if p in policies), None)  # the MAIDT set against the paper
     if main:
@@ -92,9 +121,10 @@ def table2_markdown(
     lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     seeds = 0
     episodes: dict[str, set[int]] = {}  # evader -> episodes per cell and seed
-    for (evader, start, cd, n), per in summary.items():
-        paper = PAPER_TABLE2.get((cd, n))
-        cells = [evader, start, f"{cd:g}", str(n), f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "—"]
+    for (evader, start, cd, n, layout), per in summary.items():
+        paper = PAPER_TABLE2.get((cd, n)) if layout == DEFAULT_LAYOUT else None
+        cells = [evader, *([layout] if layouts else []), start, f"{cd:g}", str(n)]
+        cells.append(f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "—")
         cells += [_cell_text(per.get(p)) for p in policies]
         if main:
             dt = per.get(main)
@@ -102,8 +132,12 @@ def table2_markdown(
         lines.append("| " + " | ".join(cells) + " |")
         for s in per.values():
             seeds = max(seeds, s.seeds)
-            episodes.setdefault(evader, set()).add(s.episodes // max(s.seeds, 1))
-    counts = ", ".join(f"{'/'.join(map(str, sorted(v)))} ({e} evader)" for e, v in episodes.items())
+            what = evader if layout == DEFAULT_LAYOUT else f"{layout} layout"
+            episodes.setdefault(what, set()).add(s.episodes // max(s.seeds, 1))
+    counts = ", ".join(
+        f"{'/'.join(map(str, sorted(v)))} ({e}{'' if e.endswith(' layout') else ' evader'})"
+        for e, v in episodes.items()
+    )
     lines += [
         "",
         f"Ours: mean ± std of the success rate over {seeds} pipeline seed(s) "
@@ -117,11 +151,14 @@ def table2_markdown(
 
 
 def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The CSV table (percent): the paper's mean and std, then mean/std/Wilson/n of every policy."""
+    """The CSV table (percent): the paper's mean and std, then mean/std/Wilson/n of every policy (with rows of
+    extra layouts: a ``layout`` column after ``evader`` and each policy's obstacle and wall collision rates)."""
     summary = summarize_rows(rows)
+    layouts = _has_layouts(summary)
     policies = policy_order(p for per in summary.values() for p in per)
-    head = ["evader", "start", "capture_distance_m", "n_pursuers", "paper_mean_pct", "paper_std_pct"]
-    stats = (
+    head = ["evader", *(["layout"] if layouts else []), "start", "capture_distance_m", "n_pursuers"]
+    head += ["paper_mean_pct", "paper_std_pct"]
+    stats: tuple[str, ...] = (
         "mean_pct",
         "std_pct",
         "wilson_low_pct",
@@ -133,13 +170,17 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
         "timeout_rate_pct",
         "uav_collision_rate_pct",
     )
+    if layouts:
+        stats += ("obstacle_collision_rate_pct", "wall_collision_rate_pct")
     head += [f"{p}_{s}" for p in policies for s in stats]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(head)
-    for (evader, start, cd, n), per in summary.items():
-        paper = PAPER_TABLE2.get((cd, n), (math.nan, math.nan))
-        line: list[Any] = [evader, start, f"{cd:g}", n, paper[0], paper[1]]
+    for (evader, start, cd, n, layout), per in summary.items():
+        paper = (
+            PAPER_TABLE2.get((cd, n), (math.nan, math.nan)) if layout == DEFAULT_LAYOUT else (math.nan,) * 2
+        )
+        line: list[Any] = [evader, *([layout] if layouts else []), start, f"{cd:g}", n, paper[0], paper[1]]
         for p in policies:
             s = per.get(p)
             if s is None:
@@ -157,6 +198,11 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
                 round(100 * s.timeout_rate, 2),
                 "" if math.isnan(s.uav_collision_rate) else round(100 * s.uav_collision_rate, 2),
             ]
+            if layouts:
+                line += [
+                    "" if math.isnan(r) else round(100 * r, 2)
+                    for r in (s.obstacle_collision_rate, s.wall_collision_rate)
+                ]
         w.writerow(line)
     return buf.getvalue()
 

@@ -793,9 +793,10 @@ def reproduce(
     loaded = [(GridResult.load(run.artefact), e[3]) for run, e in zip(eval_runs, evals)]
     results = [g for g, layout in loaded if layout is None]
     rows = [r for g in results for r in g.rows()]
-    if prof.extra_layouts:  # the cluttered rows: their own table, beside Table 2
-        _write_rows(out / "layouts.csv", [{"layout": lay, **r} for g, lay in loaded if lay for r in g.rows()])
-    files = write_report(out, prof, rows, results, runs, time.perf_counter() - t_start)
+    layout_rows = [{"layout": lay, **r} for g, lay in loaded if lay for r in g.rows()]
+    if layout_rows:  # the cluttered rows: Table 2's extra rows, and their own per-seed cells beside cells.csv
+        _write_rows(out / "layouts.csv", layout_rows)
+    files = write_report(out, prof, rows, results, runs, time.perf_counter() - t_start, layout_rows)
     if log:
         log(f"reproduce: wrote {', '.join(sorted(p.name for p in files.values()))} to {out}")
     return ReproduceResult(out, rows, runs, files)
@@ -809,12 +810,15 @@ def write_report(
     results: Sequence[GridResult],
     runs: Sequence[StageRun],
     wall_s: float,
+    layout_rows: Sequence[Mapping[str, Any]] = (),
 ) -> dict[str, Path]:
-    """Write the tables, the figures and ``run.json`` of a finished pipeline."""
+    """Write the tables, the figures and ``run.json`` of a finished pipeline. ``layout_rows`` (the cells of
+    the extra layouts, each naming its ``layout``) are Table 2's extra rows; the figures and ``cells.csv``
+    hold Table 2's own layout only."""
     from mmots.eval import figures
 
     files: dict[str, Path] = {}
-    files["table2_md"], files["table2_csv"] = write_table2(rows, out)
+    files["table2_md"], files["table2_csv"] = write_table2([*rows, *layout_rows], out)
     files["cells_csv"] = _write_rows(out / "cells.csv", rows)
 
     sac_runs = [r for r in runs if r.name == "sac"]
