@@ -83,7 +83,7 @@ def _clutter(policy: str, stage1: bool, games: bool) -> Callable[[Profile], Prof
             extra_evaders=(),
             extra_policies=(policy,),
             extra_layouts=CLUTTER_LAYOUTS,
-            extra_episodes=CLUTTER_EPISODES,
+            layout_episodes=CLUTTER_EPISODES,
         )
 
     return change

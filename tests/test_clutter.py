@@ -335,3 +335,16 @@ def test_dataset_records_the_layout_of_every_evader_blocks_episode(tmp_path):
         env.reset(seed=seed)
         assert recipe["layouts"][recipe["episode_layouts"][k]] == [dict(o) for o in env.obstacles]
     assert len(recipe["layouts"]) == 4
+
+
+def test_the_cluttered_rows_have_their_own_episode_count():
+    from mmots.pipeline.run import get_profile
+
+    full = get_profile("full").replace(extra_layouts=("cluttered",))
+    assert full.layout_episodes is None and full.grid(0, layout="cluttered").protocol.episodes == 100
+    cut = full.replace(layout_episodes=50)
+    assert cut.grid(0, layout="cluttered").protocol.episodes == 50
+    assert cut.grid(0, layout="cluttered").protocol.seed == 1800
+    # the other rows keep theirs (and so their cache keys)
+    assert cut.grid(0, "flee").to_dict() == full.grid(0, "flee").to_dict()
+    assert cut.grid(0).to_dict() == get_profile("full").grid(0).to_dict()

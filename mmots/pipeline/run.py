@@ -170,7 +170,10 @@ class Profile:
     """evaluation episodes per cell and seed of the extra rows"""
     extra_layouts: Annotated[tuple[str, ...], Lax] = ()
     """obstacle layouts (e.g. ``cluttered``, ``cluttered_random``) flown by ``extra_policies`` against the ``avoid``
-    evader on protocol seed ``CLUTTER_PROTOCOL_SEED + seed``; their rows go to ``layouts.csv``, not Table 2"""
+    evader on protocol seed ``CLUTTER_PROTOCOL_SEED + seed``: Table 2's extra rows (its ``layout`` column), their
+    per-seed cells in ``layouts.csv`` beside ``cells.csv``"""
+    layout_episodes: PositiveInt | None = None
+    """evaluation episodes per cell and seed of the ``extra_layouts`` rows (``None``: ``extra_episodes``)"""
     workers: PositiveInt = 2
     """worker processes: the seeds of a training phase, the cells of an evaluation grid"""
     torch_threads: PositiveInt = 1
@@ -225,8 +228,12 @@ class Profile:
             from mmots.envs.layouts_clutter import CLUTTER_PROTOCOL_SEED  # numba (lidar): only when used
 
             arena, seed = {**arena, "obstacles": layout}, CLUTTER_PROTOCOL_SEED + seed
+        if layout is not None:
+            episodes = self.layout_episodes or self.extra_episodes
+        else:
+            episodes = self.episodes if evader == "avoid" else self.extra_episodes
         return Protocol(
-            episodes=self.episodes if evader == "avoid" and layout is None else self.extra_episodes,
+            episodes=episodes,
             seed=seed,
             start=self.start,
             start_jitter_m=self.start_jitter_m,
