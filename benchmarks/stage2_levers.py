@@ -291,6 +291,8 @@ TITLES = {
 
 
 def _cell_rows(path: Path, lever: str, policy: str, command: str) -> list[dict[str, Any]]:
+    """The lever's cells of ``path`` (a run's ``cells.csv``, or its ``layouts.csv``: the cluttered rows, each
+    naming its ``layout``; Table 2's own rows are layout ``default``)."""
     out = []
     with path.open(newline="") as f:
         for r in csv.DictReader(f):
@@ -307,6 +309,8 @@ def _cell_rows(path: Path, lever: str, policy: str, command: str) -> list[dict[s
                     "episodes": int(r["episodes"]),
                     **{k: float(r[k]) for k in FIELDS},
                     "command": command,
+                    "layout": r.get("layout") or "default",
+                    "obstacle_collision_rate": float(r.get("obstacle_collision_rate") or "nan"),
                 }
             )
     return out
@@ -328,19 +332,24 @@ def cmd_table(args: argparse.Namespace) -> None:
         command = command.replace(str(Path(args.out).resolve().parent) + "/", "runs/")
         command = command if command.startswith("python ") else f"python {command}"
         rows += _cell_rows(cells, name, lever.policy, command)
+        if (cells.parent / "layouts.csv").is_file():
+            rows += _cell_rows(cells.parent / "layouts.csv", name, lever.policy, command)
     res = Path(args.results)
     _write_csv(res / "levers.csv", rows)
     lines = [
-        "Success % (teammate collisions: % of episodes; time to capture: s), mean over the seeds named.",
+        "Success % (teammate collisions: % of episodes; time to capture: s), mean over the seeds named. On the "
+        "cluttered rows (evader `avoid, <layout>`) the parenthesis starts with the episodes ending in an obstacle "
+        "collision (%).",
         "",
         "| lever | policy | evader | seeds | "
         + " | ".join(f"{d:g} m / {n}" for n in (2, 3, 4) for d in (6, 7, 8))
         + " |",
         "|---|---|---|---|" + "---|" * 9,
     ]
+    layouts = list(dict.fromkeys(["default", *(r["layout"] for r in rows)]))
     for name in dict.fromkeys([r["lever"] for r in rows]):
-        for evader in ("avoid", "flee"):
-            mine = [r for r in rows if r["lever"] == name and r["evader"] == evader]
+        for evader, layout in [(e, lay) for lay in layouts for e in ("avoid", "flee")]:
+            mine = [r for r in rows if r["lever"] == name and r["evader"] == evader and r["layout"] == layout]
             if not mine:
                 continue
             seeds = sorted({r["pipeline_seed"] for r in mine})
@@ -355,9 +364,12 @@ def cmd_table(args: argparse.Namespace) -> None:
                     coll = 100 * np.mean([r["uav_collision_rate"] for r in c])
                     tcap = np.nanmean([r["mean_time_to_capture_s"] for r in c])
                     cause = "—" if np.isnan(coll) else f"{coll:.0f} %"  # causes not recorded by that run
+                    if layout != "default":
+                        cause = f"{100 * np.mean([r['obstacle_collision_rate'] for r in c]):.0f} % obstacle, {cause}"
                     cells.append(f"{succ:.1f} ({cause}, {tcap:.0f} s)")
+            shown = evader if layout == "default" else f"{evader}, {layout}"
             lines.append(
-                f"| {name}: {TITLES[name]} | `{mine[0]['policy']}` | {evader} | {','.join(map(str, seeds))} | "
+                f"| {name}: {TITLES[name]} | `{mine[0]['policy']}` | {shown} | {','.join(map(str, seeds))} | "
                 + " | ".join(cells)
                 + " |"
             )

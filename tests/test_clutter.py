@@ -348,3 +348,34 @@ def test_the_cluttered_rows_have_their_own_episode_count():
     # the other rows keep theirs (and so their cache keys)
     assert cut.grid(0, "flee").to_dict() == full.grid(0, "flee").to_dict()
     assert cut.grid(0).to_dict() == get_profile("full").grid(0).to_dict()
+
+
+def test_layout_policies_choose_who_flies_the_cluttered_rows(tmp_path):
+    from mmots.pipeline.run import Profile, reproduce
+
+    prof = Profile(
+        name="test",
+        seeds=(0,),
+        policies=("scripted",),
+        capture_distances_m=(8.0,),
+        n_pursuers=(2,),
+        episodes=2,
+        eval_max_steps=30,
+        extra_evaders=("flee",),
+        extra_policies=("scripted",),
+        extra_layouts=("cluttered",),
+        layout_policies=("scripted", "scripted-detour"),
+        layout_episodes=3,
+        workers=1,
+    )
+    reproduce(prof, tmp_path / "out", progress=False, log=None)
+    with (tmp_path / "out" / "layouts.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["policy"], r["episodes"]) for r in rows] == [("scripted", "3"), ("scripted-detour", "3")]
+    with (tmp_path / "out" / "cells.csv").open(newline="") as f:
+        assert [(r["policy"], r["evader"]) for r in csv.DictReader(f)] == [
+            ("scripted", "avoid"),
+            ("scripted", "flee"),
+        ]
+    with pytest.raises(ValueError, match="layout_policies: unknown pipeline policy 'scriptd'"):
+        prof.replace(layout_policies=("scriptd",))

@@ -169,11 +169,13 @@ class Profile:
     extra_episodes: PositiveInt = 100
     """evaluation episodes per cell and seed of the extra rows"""
     extra_layouts: Annotated[tuple[str, ...], Lax] = ()
-    """obstacle layouts (e.g. ``cluttered``, ``cluttered_random``) flown by ``extra_policies`` against the ``avoid``
-    evader on protocol seed ``CLUTTER_PROTOCOL_SEED + seed``: Table 2's extra rows (its ``layout`` column), their
+    """obstacle layouts (e.g. ``cluttered``, ``cluttered_random``) flown by ``layout_policies`` against the
+    ``avoid`` evader on protocol seed ``CLUTTER_PROTOCOL_SEED + seed``: Table 2's extra rows (its ``layout`` column), their
     per-seed cells in ``layouts.csv`` beside ``cells.csv``"""
     layout_episodes: PositiveInt | None = None
     """evaluation episodes per cell and seed of the ``extra_layouts`` rows (``None``: ``extra_episodes``)"""
+    layout_policies: Annotated[tuple[str, ...], Lax] | None = None
+    """the policies flown on the ``extra_layouts`` rows (``None``: ``extra_policies``)"""
     workers: PositiveInt = 2
     """worker processes: the seeds of a training phase, the cells of an evaluation grid"""
     torch_threads: PositiveInt = 1
@@ -182,11 +184,11 @@ class Profile:
     def _check(self) -> None:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds: expected distinct pipeline seeds, got {self.seeds!r}")
-        for p in (*self.policies, *self.extra_policies):
-            if p not in PIPELINE_POLICIES:
-                raise ValueError(
-                    f"policies: unknown pipeline policy {p!r}; known: {', '.join(PIPELINE_POLICIES.names())}"
-                )
+        for name in ("policies", "extra_policies", "layout_policies"):
+            for p in getattr(self, name) or ():
+                if p not in PIPELINE_POLICIES:
+                    known = ", ".join(PIPELINE_POLICIES.names())
+                    raise ValueError(f"{name}: unknown pipeline policy {p!r}; known: {known}")
         if not self.policies:
             raise ValueError("policies: at least one policy is needed")
         for evader in self.extra_evaders:
@@ -731,8 +733,16 @@ def reproduce(
     a local one when ``None``); every backend writes the same bytes.
     """
     prof = get_profile(profile) if isinstance(profile, str) else profile
-    extra = prof.extra_evaders or prof.extra_layouts
-    evaluated = list(dict.fromkeys((*prof.policies, *(prof.extra_policies if extra else ()))))
+    on_layouts = prof.extra_policies if prof.layout_policies is None else prof.layout_policies
+    evaluated = list(
+        dict.fromkeys(
+            (
+                *prof.policies,
+                *(prof.extra_policies if prof.extra_evaders else ()),
+                *(on_layouts if prof.extra_layouts else ()),
+            )
+        )
+    )
     needed = needed_stages(evaluated)
     fns: dict[str, StageFn] = {s: PIPELINE_STAGES.get(s).function() for s in needed}
     fns = {**fns, EVAL_STAGE: stage_eval, **(stages or {})}
@@ -751,7 +761,7 @@ def reproduce(
         for s in prof.seeds
         for evader in ("avoid", *prof.extra_evaders)
         for policy in (prof.policies if evader == "avoid" else prof.extra_policies)
-    ] + [(s, "avoid", p, lay) for s in prof.seeds for lay in prof.extra_layouts for p in prof.extra_policies]
+    ] + [(s, "avoid", p, lay) for s in prof.seeds for lay in prof.extra_layouts for p in on_layouts]
     total = len(prof.seeds) * sum(len(level) for level in levels) + len(evals)
     finished = 0
 
