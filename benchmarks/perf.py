@@ -1,10 +1,11 @@
 """Speed of mmots against its peers, section by section; prints a table and writes JSON.
 
     python benchmarks/perf.py [--quick] [--sections env,arena,grid,marl,dt,cli,shared] [--out results/perf.json]
-                              [--merge]
+                              [--merge] [--add SECTION=FILE.json]
 
 Each section lives in its own module (``perf_env.py``, ``perf_arena.py``, ``perf_grid.py``, ``perf_marl.py``,
-``perf_dt.py``, ``perf_cli.py``, ``perf_shared.py``) with a ``run(quick) -> dict`` function, and compares
+``perf_dt.py``, ``perf_cli.py``, ``perf_shared.py``, ``perf_eval_stage.py``) with a ``run(quick) -> dict``
+function, and compares
 against a peer measured in the same run (pymunk segment queries, VMAS, the commit before the batched arena
 and the transformers forward, a lone SB3 SAC, a plain DecisionTransformerModel loop). Timings are medians
 over repeats; the machine is shared, so compare the ratios, not the absolute numbers, across runs. The JSON
@@ -12,6 +13,11 @@ holds the results, the targets, and the facts of the run: the command, the commi
 library versions and the load before and after; ``meta.sections`` has the command, commit, time and load of
 the run each section's numbers come from. ``--merge`` keeps the other sections of an existing ``--out``
 file (their numbers and their ``meta.sections`` entries) and replaces only the sections run.
+
+``eval_stage`` (one seed's whole evaluation stage of the full profile, this tree against the commit before
+the batched arena: about an hour of two cores) is not in the default list; name it in ``--sections``, or run
+``perf_eval_stage.py --out FILE`` alone and merge its JSON with ``--add eval_stage=FILE`` (implies
+``--merge``; the section's entry in ``meta.sections`` then names that script's command, commit and load).
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from pathlib import Path
 from typing import Any
 
 SECTIONS = ("env", "arena", "grid", "marl", "dt", "cli", "shared")
+#: sections run only when named (long)
+EXTRA_SECTIONS = ("eval_stage",)
 TARGETS = {  # the performance budgets of the project (README speed table), as (key, minimum)
     "env_steps_per_s_5uav_game": 5000.0,
     "lidar_speedup": 3.0,
@@ -44,6 +52,8 @@ TARGETS = {  # the performance budgets of the project (README speed table), as (
     # issue 17: the evaluation grid at least twice as fast as before the batched arena (section grid)
     "grid_scripted_speedup_cpu": 2.0,
     "grid_dt_speedup_cpu": 2.0,
+    # issue 17: the full profile's evaluation stage (one seed, all 16 grids) at least twice as fast
+    "eval_stage_speedup_cpu": 2.0,
 }
 
 
@@ -53,6 +63,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sections", default=",".join(SECTIONS), help="comma-separated: " + ",".join(SECTIONS))
     p.add_argument("--out", default="results/perf.json", help="JSON output path")
     p.add_argument("--merge", action="store_true", help="keep the other sections of an existing --out file")
+    p.add_argument(
+        "--add",
+        action="append",
+        default=[],
+        metavar="SECTION=FILE",
+        help="merge a section measured by its own script (its --out JSON) instead of running it",
+    )
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from mmots._fs import atomic_write_text
@@ -63,10 +80,11 @@ def main(argv: list[str] | None = None) -> int:
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     results: dict[str, Any] = {}  # numbers, and a few notes and nested tables (the dt section's)
     timing: dict[str, float] = {}
-    names = [name.strip() for name in args.sections.split(",")]
+    names = [name.strip() for name in args.sections.split(",")] if not args.add else []
     for name in names:
-        if name not in SECTIONS:
-            raise SystemExit(f"--sections: unknown section {name!r}; expected {SECTIONS}")
+        if name not in SECTIONS + EXTRA_SECTIONS:
+            raise SystemExit(f"--sections: unknown section {name!r}; expected {SECTIONS + EXTRA_SECTIONS}")
+    added = [_added(spec) for spec in args.add]
     command = " ".join(["python", "benchmarks/perf.py", *sys.argv[1:]])
     commit = _commit()
     sections: dict[str, Any] = {}
@@ -84,9 +102,12 @@ def main(argv: list[str] | None = None) -> int:
             "load_average_before": section_load,
             "load_average_after": os.getloadavg(),
         }
+    for name, numbers, entry in added:
+        results.update(numbers)
+        sections[name] = entry
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if args.merge and out.is_file():
+    if (args.merge or added) and out.is_file():
         results, sections = _merged(json.loads(out.read_text(encoding="utf-8")), results, sections)
     meta = {
         "command": command,
@@ -116,6 +137,31 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{k:45s} {v:14.4g}  {mark}")
     print(f"wrote {out}")
     return 0
+
+
+def _added(spec: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
+    """``SECTION=FILE``: the JSON a section's own script wrote, and its ``meta.sections`` entry."""
+    name, sep, path = spec.partition("=")
+    if not sep or name not in EXTRA_SECTIONS:
+        raise SystemExit(f"--add: expected SECTION=FILE with SECTION one of {EXTRA_SECTIONS}, got {spec!r}")
+    try:
+        numbers = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"--add: cannot read {path!r}: {e}") from None
+    if not isinstance(numbers, dict) or not any(k.startswith(f"{name}_") for k in numbers):
+        raise SystemExit(f"--add: {path!r} holds no {name}_* numbers")
+    entry = {
+        "command": numbers.get(
+            f"{name}_command", f"python benchmarks/perf_{name}.py --seed {numbers.get(f'{name}_seed', 0)}"
+        ),
+        "commit": numbers.get(f"{name}_commit"),
+        "started_utc": numbers.get(f"{name}_started"),
+        "seconds": numbers.get(f"{name}_seconds"),
+        "load_average_before": numbers.get(f"{name}_load_start"),
+        "load_average_after": numbers.get(f"{name}_load_end"),
+        "merged_from": str(path),
+    }
+    return name, numbers, entry
 
 
 def _merged(

@@ -95,6 +95,7 @@ def eval_stage_section(
 ) -> dict[str, object]:
     """CPU and wall seconds of one seed's evaluation stage in this tree and in ``before`` (module docstring)."""
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    t_begin = time.perf_counter()
     load0 = os.getloadavg()[0]
 
     def log(msg: str) -> None:
@@ -126,6 +127,10 @@ def eval_stage_section(
         ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
     ).stdout.strip()
     return {
+        "eval_stage_command": " ".join(["python", "benchmarks/perf_eval_stage.py", *sys.argv[1:]])
+        if Path(sys.argv[0]).name == "perf_eval_stage.py"
+        else f"python benchmarks/perf.py --sections eval_stage (seed {seed}, {episodes} episodes per cell)",
+        "eval_stage_seconds": time.perf_counter() - t_begin,
         "eval_stage_seed": seed,
         "eval_stage_episodes_per_cell": episodes,
         "eval_stage_grids": len(runs["after"]),
