@@ -304,3 +304,10 @@ PIPELINE_POLICIES.register("bc", PipelinePolicy("BC, paper-literal", "bc:{artefa
 PIPELINE_POLICIES.register("sac", PipelinePolicy("SAC experts", "sac:{artefact}", "sac"))
 PIPELINE_POLICIES.register("scripted", PipelinePolicy("scripted", "scripted"))
 PIPELINE_POLICIES.register("scripted-detour", PipelinePolicy("scripted, detours", "scripted-detour"))
+# the default MAIDT and the experts behind the collision shield (mmots.safety; issue 18's cluttered rows)
+PIPELINE_POLICIES.register(
+    "dt-team-shielded", PipelinePolicy("MAIDT + shield", "shielded:team:{artefact}", "team_dt")
+)
+PIPELINE_POLICIES.register(
+    "sac-shielded", PipelinePolicy("SAC experts + shield", "shielded:sac:{artefact}", "sac")
+)

@@ -379,3 +379,22 @@ def test_layout_policies_choose_who_flies_the_cluttered_rows(tmp_path):
         ]
     with pytest.raises(ValueError, match="layout_policies: unknown pipeline policy 'scriptd'"):
         prof.replace(layout_policies=("scriptd",))
+
+
+def test_the_shielded_columns_fly_the_default_models_behind_the_shield():
+    from pathlib import Path
+
+    from mmots.dt.team import TeamPolicy
+    from mmots.registry import PIPELINE_POLICIES, load_policy
+    from mmots.safety import Shielded
+
+    root = Path(__file__).resolve().parents[1] / "results" / "models"
+    for name, stage, model in (
+        ("dt-team-shielded", "team_dt", "maidt-team-seed0"),
+        ("sac-shielded", "sac", "sac-experts-seed0"),
+    ):
+        entry = PIPELINE_POLICIES.get(name)
+        assert entry.stage == stage and entry.label.endswith("+ shield")
+        policy = load_policy(entry.spec.format(artefact=root / model))
+        assert isinstance(policy, Shielded)
+        assert isinstance(policy.inner, TeamPolicy) == (name == "dt-team-shielded")
