@@ -252,7 +252,7 @@ def test_cluttered_evaluation_seeds_are_disjoint_from_everything_else(load_bench
 
 
 # ------------------------------------------------------------------------------------------ pipeline rows
-def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path):
+def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path, load_benchmark):
     import json
 
     from mmots.pipeline.run import Profile, reproduce
@@ -282,6 +282,12 @@ def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path):
     assert {"scripted_obstacle_collision_rate_pct", "scripted_wall_collision_rate_pct"} <= set(table[0])
     md = (tmp_path / "out" / "table2.md").read_text()
     assert "| avoid | cluttered | fig6 | 8 | 2 | — |" in md and "(cluttered layout)" in md
+    # benchmarks/table2_clutter.py: the cluttered rows with what went wrong in them
+    text = load_benchmark("table2_clutter").clutter_markdown(tmp_path / "out" / "table2.csv")
+    (line,) = [r for r in text.splitlines() if r.startswith("| cluttered | scripted |")]
+    cells = [c.strip() for c in line.strip("|").split("|")][2:]
+    assert [c == "—" for c in cells] == [True, True, False] + [True] * 6  # only 8 m / 2 pursuers was flown
+    assert cells[2].count("/") == 2 and "; " in cells[2]
     grids = [
         json.loads((p / "cells.json").read_text())["grid"]["protocol"]
         for p in (tmp_path / "out" / "stages").glob("eval-*")
