@@ -2,7 +2,7 @@
 
 ``mmots reproduce ... --extra-layouts cluttered cluttered_random`` adds Table 2 rows on those layouts (a
 ``layout`` column; ``table2.md`` shows their success rate like every other row). This script reads the run's
-``table2.csv`` and writes, for every policy and cluttered cell, the success rate with the share of episodes in
+per-seed cells of those rows (``layouts.csv``) and writes, for every policy and cluttered cell, the success rate with the share of episodes in
 which a pursuer flew into an obstacle, into a teammate, into the wall, and the time to capture, pooled over
 the pipeline seeds (mean success over seeds as in Table 2):
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import math
 from pathlib import Path
 
@@ -33,11 +34,25 @@ def _num(text: str) -> float:
     return float(text) if text not in ("", None) else math.nan
 
 
-def clutter_markdown(table2_csv: Path) -> str:
-    with table2_csv.open(newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r.get("layout", "default") != "default"]
-    if not rows:
-        raise SystemExit(f"{table2_csv}: no cluttered rows (run reproduce with --extra-layouts)")
+def _typed(row: dict[str, str]) -> dict[str, object]:
+    out: dict[str, object] = dict(row)
+    for k, v in row.items():
+        if k not in ("layout", "policy", "evader", "start"):
+            out[k] = int(v) if k in ("episodes", "successes", "n_pursuers", "pipeline_seed") else _num(v)
+    return out
+
+
+def clutter_markdown(run: Path) -> str:
+    """The Markdown table of the cluttered rows of the ``reproduce`` output ``run`` (its ``layouts.csv``: the
+    per-seed cells, pooled here exactly as Table 2 pools them)."""
+    from mmots.eval.tables import table2_csv
+
+    source = run / "layouts.csv"
+    if not source.is_file():
+        raise SystemExit(f"{source}: missing (run reproduce with --extra-layouts)")
+    with source.open(newline="") as f:
+        cells = [_typed(r) for r in csv.DictReader(f)]
+    rows = list(csv.DictReader(io.StringIO(table2_csv(cells))))
     policies = [c[: -len("_mean_pct")] for c in rows[0] if c.endswith("_mean_pct") and c != "paper_mean_pct"]
     policies = [p for p in policies if any(r[f"{p}_mean_pct"] for r in rows)]
     seeds = sorted({r[f"{p}_seeds"] for r in rows for p in policies if r[f"{p}_seeds"]})
@@ -79,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run", required=True, help="a reproduce output directory (its table2.csv)")
     ap.add_argument("--out", required=True, help="the Markdown file to write")
     a = ap.parse_args(argv)
-    text = clutter_markdown(Path(a.run) / "table2.csv")
+    text = clutter_markdown(Path(a.run))
     atomic_write_text(Path(a.out), text)
     print(text)
     return 0

@@ -283,7 +283,7 @@ def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path, loa
     md = (tmp_path / "out" / "table2.md").read_text()
     assert "| avoid | cluttered | fig6 | 8 | 2 | — |" in md and "(cluttered layout)" in md
     # benchmarks/table2_clutter.py: the cluttered rows with what went wrong in them
-    text = load_benchmark("table2_clutter").clutter_markdown(tmp_path / "out" / "table2.csv")
+    text = load_benchmark("table2_clutter").clutter_markdown(tmp_path / "out")
     (line,) = [r for r in text.splitlines() if r.startswith("| cluttered | scripted |")]
     cells = [c.strip() for c in line.strip("|").split("|")][2:]
     assert [c == "—" for c in cells] == [True, True, False] + [True] * 6  # only 8 m / 2 pursuers was flown

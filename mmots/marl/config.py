@@ -18,7 +18,11 @@ class TrainSACConfig:
     """A stage-1 MAISAC run: arena, SAC hyper-parameters, who learns, budget and run settings."""
 
     arena: ArenaOverrides = field(default_factory=lambda: dict(STAGE1_ARENA))
-    """``ArenaConfig`` fields over :data:`STAGE1_ARENA` (the paper's stage-1 2 v 2 train setting)"""
+    """``ArenaConfig`` fields over :data:`STAGE1_ARENA` (the paper's stage-1 2 v 2 train setting). Training on
+    random clutter (``mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA``) is the ``clutter-experts`` row of
+    ``results/stage2_levers/``: it cuts obstacle crashes on the cluttered rows from 47–68 % of the episodes to
+    9–22 % but costs 7–8 points on Table 2's 2- and 4-pursuer cells (2 seeds), so the fixed layout stays the
+    default (``results/clutter/README.md``)"""
     sac: Mapping[str, Any] = field(default_factory=dict)
     """SAC keyword arguments shared by all learners, over ``mmots.marl.DEFAULT_SAC_KWARGS``"""
     agent_sac: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)

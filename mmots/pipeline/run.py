@@ -95,7 +95,10 @@ class TeamData:
     """``ArenaConfig`` fields of the collected games over the profile's (e.g. ``{"obstacles":
     "cluttered_random", "n_random_obstacles": 30}``: a new cluttered layout every game, issue 18's
     ``clutter-data`` lever); the grid's team size, capture distance, evader, starts and step limit stay
-    the stage's own. Empty (the default) leaves the stage's cache key as it was before the field existed"""
+    the stage's own. Empty (the default) leaves the stage's cache key as it was before the field existed. Empty
+    stays the default: row "clutter-data" of ``results/stage2_levers/`` (these games, flown by experts trained on
+    random clutter) cuts MAIDT's obstacle crashes on the cluttered rows from 52–91 % of the episodes to 1–18 %
+    but costs 5–9 points on Table 2's 2- and 4-pursuer cells (2 seeds; ``results/clutter/README.md``)"""
 
     def _check(self) -> None:
         if self.arena:
