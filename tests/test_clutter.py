@@ -252,12 +252,12 @@ def test_cluttered_evaluation_seeds_are_disjoint_from_everything_else(load_bench
 
 
 # ------------------------------------------------------------------------------------------ pipeline rows
-def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path, load_benchmark):
-    import json
+def _tiny_cluttered_profile(**changes):
+    """The scripted pursuer, one seed, one cell (8 m, 2 pursuers), 2 episodes of 30 steps, plus the cluttered
+    layout's rows."""
+    from mmots.pipeline.run import Profile
 
-    from mmots.pipeline.run import Profile, reproduce
-
-    prof = Profile(
+    base = dict(
         name="test",
         seeds=(0,),
         policies=("scripted",),
@@ -271,6 +271,15 @@ def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path, loa
         extra_episodes=2,
         workers=1,
     )
+    return Profile(**{**base, **changes})
+
+
+def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path, load_benchmark):
+    import json
+
+    from mmots.pipeline.run import reproduce
+
+    prof = _tiny_cluttered_profile()
     res = reproduce(prof, tmp_path / "out", progress=False, log=None)
     with (tmp_path / "out" / "layouts.csv").open(newline="") as f:
         (row,) = list(csv.DictReader(f))
@@ -357,22 +366,10 @@ def test_the_cluttered_rows_have_their_own_episode_count():
 
 
 def test_layout_policies_choose_who_flies_the_cluttered_rows(tmp_path):
-    from mmots.pipeline.run import Profile, reproduce
+    from mmots.pipeline.run import reproduce
 
-    prof = Profile(
-        name="test",
-        seeds=(0,),
-        policies=("scripted",),
-        capture_distances_m=(8.0,),
-        n_pursuers=(2,),
-        episodes=2,
-        eval_max_steps=30,
-        extra_evaders=("flee",),
-        extra_policies=("scripted",),
-        extra_layouts=("cluttered",),
-        layout_policies=("scripted", "scripted-detour"),
-        layout_episodes=3,
-        workers=1,
+    prof = _tiny_cluttered_profile(
+        extra_evaders=("flee",), layout_policies=("scripted", "scripted-detour"), layout_episodes=3
     )
     reproduce(prof, tmp_path / "out", progress=False, log=None)
     with (tmp_path / "out" / "layouts.csv").open(newline="") as f:
