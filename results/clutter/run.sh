@@ -5,9 +5,11 @@
 # (Table 2's own rows keep 100). The stages of the full run are reused from runs/full/stages.
 set -euo pipefail
 export OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1
-# 1. Table 2 with its cluttered rows: every policy of the full profile and the scripted pursuer with detours
+# 1. Table 2 with its cluttered rows: every policy of the full profile, the scripted pursuer with detours, and
+#    the default MAIDT and experts behind the collision shield
 mmots reproduce --profile full --out runs/full --workers 2 --extra-layouts cluttered cluttered_random \
-  --layout-episodes 50 --layout-policies dt-team bc-team bc10-team dt sac scripted scripted-detour
+  --layout-episodes 50 --layout-policies dt-team bc-team bc10-team dt sac scripted scripted-detour \
+  dt-team-shielded sac-shielded
 cp runs/full/table2.md runs/full/table2.csv runs/full/layouts.csv runs/full/run.json results/
 # 2. the cluttered rows with their crash shares
 python benchmarks/table2_clutter.py --run results --out results/clutter/table2_cluttered.md
