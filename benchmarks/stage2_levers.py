@@ -62,22 +62,22 @@ def _only(policy: str, flee: bool = False) -> Callable[[Profile], Profile]:
 #: ``CLUTTER_PROTOCOL_SEED + s``, 50 episodes per cell and seed (the budget; Table 2's cells keep 100)
 CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
 CLUTTER_EPISODES = 50
-#: stage 1 on randomised layouts (``mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA``, spelled out here so that
-#: this module imports no numba): a new ``cluttered_random`` layout of 2 + 30 obstacles every episode, half of
-#: the targets' starts and respawns behind an obstacle
-CLUTTER_SAC_ARENA = {"obstacles": "cluttered_random", "n_random_obstacles": 30, "hidden_target_fraction": 0.5}
-#: the team data's games on the same kind of layout (Fig. 6 starts: a new layout of 2 corridor blockers + 30)
-CLUTTER_GAMES_ARENA = {"obstacles": "cluttered_random", "n_random_obstacles": 30}
 
 
 def _clutter(policy: str, stage1: bool, games: bool) -> Callable[[Profile], Profile]:
     """Fly ``policy`` on Table 2 and on the cluttered rows; stage 1 and/or the team data on random layouts."""
 
     def change(p: Profile) -> Profile:
+        # stage 1: a new cluttered_random layout of 2 + 30 obstacles every episode, half of the targets' starts
+        # and respawns behind an obstacle; the team games: the same layouts (Fig. 6 starts: nothing to hide).
+        # Imported here: the module pulls numba (lidar), which building a profile does not need otherwise
+        from mmots.envs.layouts_clutter import CLUTTER_STAGE1_ARENA
+
         if stage1:
-            p = p.replace(sac=p.sac.replace(arena={**p.sac.arena, **CLUTTER_SAC_ARENA}))
+            p = p.replace(sac=p.sac.replace(arena={**p.sac.arena, **CLUTTER_STAGE1_ARENA}))
         if games:
-            p = p.replace(team_data=TeamData(arena=CLUTTER_GAMES_ARENA))
+            games_arena = {k: v for k, v in CLUTTER_STAGE1_ARENA.items() if k != "hidden_target_fraction"}
+            p = p.replace(team_data=TeamData(arena=games_arena))
         return p.replace(
             policies=(policy,),
             extra_evaders=(),
