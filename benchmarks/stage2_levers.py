@@ -162,6 +162,16 @@ LEVERS: dict[str, Lever] = {
         "dt-team",
         _clutter("dt-team", stage1=True, games=True),
     ),
+    "clutter-experts-shielded": Lever(
+        "the clutter-trained experts (clutter-experts) behind the collision shield (`mmots.safety.Shielded`)",
+        "sac-shielded",
+        _clutter("sac-shielded", stage1=True, games=False),
+    ),
+    "clutter-data-shielded": Lever(
+        "the clutter-trained MAIDT (clutter-data) behind the collision shield (`mmots.safety.Shielded`)",
+        "dt-team-shielded",
+        _clutter("dt-team-shielded", stage1=True, games=True),
+    ),
     "paper-dt-size": Lever(
         "team data, the paper's DT size (K 20, hidden 128)",
         "dt-team",

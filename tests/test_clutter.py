@@ -401,3 +401,23 @@ def test_the_shielded_columns_fly_the_default_models_behind_the_shield():
         policy = load_policy(entry.spec.format(artefact=root / model))
         assert isinstance(policy, Shielded)
         assert isinstance(policy.inner, TeamPolicy) == (name == "dt-team-shielded")
+
+
+@pytest.mark.parametrize("lever", ["clutter-experts", "clutter-data"])
+def test_a_shielded_clutter_lever_flies_its_twins_models_behind_the_shield(lever, load_benchmark):
+    # the shield is a runtime layer: the shielded lever trains nothing of its own, every stage it needs is the
+    # unshielded lever's (the same cache keys), and only the policy flown differs
+    from mmots.pipeline.run import stage_config
+    from mmots.registry import PIPELINE_POLICIES
+
+    levers = load_benchmark("stage2_levers")
+    plain = levers.lever_profile(lever, [0, 1, 2])
+    shielded = levers.lever_profile(f"{lever}-shielded", [0, 1, 2])
+    for stage in ("sac", "team_data", "team_dt"):
+        for seed in (0, 2):
+            assert stage_config(shielded, stage, seed) == stage_config(plain, stage, seed)
+    policy = levers.LEVERS[f"{lever}-shielded"].policy
+    assert shielded.policies == (policy,) and shielded.extra_policies == (policy,)
+    assert PIPELINE_POLICIES.get(policy).spec.startswith("shielded:")
+    assert PIPELINE_POLICIES.get(policy).stage == PIPELINE_POLICIES.get(levers.LEVERS[lever].policy).stage
+    assert shielded.extra_layouts == plain.extra_layouts == levers.CLUTTER_LAYOUTS
