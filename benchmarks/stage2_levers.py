@@ -13,6 +13,9 @@ capture) and ``levers.md`` (means over the seeds that finished, with the seeds n
     python benchmarks/stage2_levers.py run --lever flee-data --seeds 0 --cache runs/full/stages --out runs/levers
     python benchmarks/stage2_levers.py sweep --lever team-data --seeds 0 1 2 --cache runs/full/stages --out runs/levers
     python benchmarks/stage2_levers.py table --out runs/levers --results results/stage2_levers --full-cells results/cells.csv
+    python benchmarks/stage2_levers.py summary --levers clutter-default-experts clutter-experts
+
+``summary`` prints (and with ``--out`` writes) the means over the capture distances of some levers per layout.
 
 Two runs that share a cache must not compute the same stage at the same time (no locks yet: issue 14).
 """
@@ -387,6 +390,46 @@ def cmd_table(args: argparse.Namespace) -> None:
     print("\n".join(lines))
 
 
+def summary_markdown(levers_csv: Path, names: list[str]) -> str:
+    """Per lever of ``names`` and layout: success % (and, on a cluttered layout, the episodes that lost a pursuer
+    to an obstacle %) per team size, the mean over the three capture distances and the seeds that finished
+    (``levers.csv`` of ``table``): the short table of ``results/clutter/README.md``."""
+    with levers_csv.open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["lever"] in names and r["evader"] == "avoid"]
+    missing = [n for n in names if not any(r["lever"] == n for r in rows)]
+    if missing:
+        raise SystemExit(f"summary: no avoid rows of {', '.join(missing)} in {levers_csv}")
+    lines = [
+        "| lever | policy | layout | seeds | 2 pursuers | 3 pursuers | 4 pursuers |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for layout in dict.fromkeys(r.get("layout") or "default" for r in rows):
+        for name in names:
+            mine = [r for r in rows if r["lever"] == name and (r.get("layout") or "default") == layout]
+            if not mine:
+                continue
+            cells = []
+            for n in (2, 3, 4):
+                c = [r for r in mine if int(r["n_pursuers"]) == n]
+                text = f"{100 * np.mean([float(r['success_rate']) for r in c]):.1f}"
+                if layout != "default":
+                    text += f" / {100 * np.mean([float(r['obstacle_collision_rate']) for r in c]):.0f}"
+                cells.append(text)
+            seeds = ",".join(sorted({r["pipeline_seed"] for r in mine}, key=int))
+            shown = "Table 2's own" if layout == "default" else f"`{layout}`"
+            lines.append(
+                f"| {name} | `{mine[0]['policy']}` | {shown} | {seeds} | " + " | ".join(cells) + " |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def cmd_summary(args: argparse.Namespace) -> None:
+    text = summary_markdown(Path(args.results) / "levers.csv", args.levers)
+    if args.out:
+        Path(args.out).write_text(text)
+    print(text, end="")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -400,8 +443,12 @@ def main() -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--results", default="results/stage2_levers")
     p.add_argument("--full-cells", default="results/cells.csv", help="the full run's cells.csv")
+    p = sub.add_parser("summary", help="means over the capture distances of some levers (avoid), per layout")
+    p.add_argument("--results", default="results/stage2_levers")
+    p.add_argument("--levers", nargs="+", choices=[*FULL_RUN_ROWS, *LEVERS], required=True)
+    p.add_argument("--out", help="also write the Markdown table here")
     args = ap.parse_args()
-    {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table}[args.cmd](args)
+    {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table, "summary": cmd_summary}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -287,3 +287,22 @@ def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_be
     md = (res / "levers.md").read_text()
     assert md.count("| flee-data:") == 2 and md.count("| sac-experts:") == 1
     assert "50.0 (25 %, 20 s)" in md
+
+
+def test_levers_summary_averages_the_capture_distances_per_team_size_and_layout(tmp_path, load_benchmark):
+    levers = load_benchmark("stage2_levers")
+    head = "lever,policy,evader,pipeline_seed,capture_distance_m,n_pursuers,success_rate,layout,obstacle_collision_rate"
+    rows = [head]
+    for layout, obstacle in (("default", "nan"), ("cluttered", "0.5")):
+        for d, success in ((6.0, 0.6), (7.0, 0.7), (8.0, 0.8)):
+            for n in (2, 3, 4):
+                rows.append(f"clutter-data,dt-team,avoid,0,{d},{n},{success},{layout},{obstacle}")
+                rows.append(
+                    f"clutter-data,dt-team,flee,0,{d},{n},0.0,{layout},{obstacle}"
+                )  # not a summary row
+    (tmp_path / "levers.csv").write_text("\n".join(rows) + "\n")
+    md = levers.summary_markdown(tmp_path / "levers.csv", ["clutter-data"])
+    assert "| clutter-data | `dt-team` | Table 2's own | 0 | 70.0 | 70.0 | 70.0 |" in md
+    assert "| clutter-data | `dt-team` | `cluttered` | 0 | 70.0 / 50 | 70.0 / 50 | 70.0 / 50 |" in md
+    with pytest.raises(SystemExit, match="clutter-experts"):
+        levers.summary_markdown(tmp_path / "levers.csv", ["clutter-data", "clutter-experts"])
