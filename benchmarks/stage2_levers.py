@@ -35,7 +35,14 @@ from typing import Any
 import numpy as np
 
 from mmots.dt.config import DTConfig
-from mmots.pipeline.run import Profile, TeamData, get_profile
+from mmots.pipeline.run import (
+    CLUTTER_EPISODES,
+    CLUTTER_LAYOUTS,
+    Profile,
+    TeamData,
+    get_profile,
+    train_on_clutter,
+)
 
 #: the selection seed of the target-return sweep (never a protocol seed of Table 2)
 SELECTION_SEED = 100
@@ -61,27 +68,12 @@ def _only(policy: str, flee: bool = False) -> Callable[[Profile], Profile]:
     return change
 
 
-#: the cluttered evaluation rows (issue 18): ``Profile.extra_layouts`` flown against ``avoid`` on protocol seed
-#: ``CLUTTER_PROTOCOL_SEED + s``, 50 episodes per cell and seed (the budget; Table 2's cells keep 100)
-CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
-CLUTTER_EPISODES = 50
-
-
 def _clutter(policy: str, stage1: bool, games: bool) -> Callable[[Profile], Profile]:
-    """Fly ``policy`` on Table 2 and on the cluttered rows; stage 1 and/or the team data on random layouts."""
+    """Fly ``policy`` on Table 2 and on the cluttered rows; stage 1 and/or the team data on random layouts
+    (:func:`mmots.pipeline.run.train_on_clutter`)."""
 
     def change(p: Profile) -> Profile:
-        # stage 1: a new cluttered_random layout of 2 + 30 obstacles every episode, half of the targets' starts
-        # and respawns behind an obstacle; the team games: the same layouts (Fig. 6 starts: nothing to hide).
-        # Imported here: the module pulls numba (lidar), which building a profile does not need otherwise
-        from mmots.envs.layouts_clutter import CLUTTER_STAGE1_ARENA
-
-        if stage1:
-            p = p.replace(sac=p.sac.replace(arena={**p.sac.arena, **CLUTTER_STAGE1_ARENA}))
-        if games:
-            games_arena = {k: v for k, v in CLUTTER_STAGE1_ARENA.items() if k != "hidden_target_fraction"}
-            p = p.replace(team_data=TeamData(arena=games_arena))
-        return p.replace(
+        return train_on_clutter(p, stage1=stage1, games=games).replace(
             policies=(policy,),
             extra_evaders=(),
             extra_policies=(policy,),

@@ -421,3 +421,33 @@ def test_a_shielded_clutter_lever_flies_its_twins_models_behind_the_shield(lever
     assert PIPELINE_POLICIES.get(policy).spec.startswith("shielded:")
     assert PIPELINE_POLICIES.get(policy).stage == PIPELINE_POLICIES.get(levers.LEVERS[lever].policy).stage
     assert shielded.extra_layouts == plain.extra_layouts == levers.CLUTTER_LAYOUTS
+
+
+def test_the_clutter_profile_trains_what_the_clutter_levers_train(load_benchmark):
+    # `mmots reproduce --profile clutter` is the clutter-data / clutter-experts rows in one command: the same
+    # stage configurations (so the same cache keys), flown bare and behind the shield on the cluttered rows
+    from mmots.envs.layouts_clutter import CLUTTER_STAGE1_ARENA
+    from mmots.pipeline.run import CLUTTER_LAYOUTS, CLUTTER_POLICIES, get_profile, stage_config
+
+    levers = load_benchmark("stage2_levers")
+    prof = get_profile("clutter")
+    data = levers.lever_profile("clutter-data", [0, 1, 2])
+    for stage in ("sac", "team_data", "team_dt"):
+        assert stage_config(prof, stage, 1) == stage_config(data, stage, 1)
+    assert stage_config(prof, "sac", 0) == stage_config(levers.lever_profile("clutter-experts", [0]), "sac", 0)
+    assert stage_config(prof, "sac", 0) != stage_config(get_profile("full"), "sac", 0)
+    assert dict(prof.sac.arena).items() >= dict(CLUTTER_STAGE1_ARENA).items()
+    assert "hidden_target_fraction" not in prof.team_data.arena  # Fig. 6 starts: nothing to hide
+    assert prof.policies == CLUTTER_POLICIES and prof.extra_layouts == CLUTTER_LAYOUTS
+    assert prof.extra_evaders == () and prof.layout_episodes == 50
+
+
+def test_train_on_clutter_switches_stage1_and_the_games_separately():
+    from mmots.pipeline.run import get_profile, train_on_clutter
+
+    full = get_profile("full")
+    experts = train_on_clutter(full, stage1=True, games=False)
+    games = train_on_clutter(full, stage1=False, games=True)
+    assert experts.sac.arena["obstacles"] == "cluttered_random" and not experts.team_data.arena
+    assert games.sac == full.sac and games.team_data.arena["obstacles"] == "cluttered_random"
+    assert train_on_clutter(full, stage1=False, games=False) == full

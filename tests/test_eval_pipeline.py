@@ -117,7 +117,7 @@ def test_profiles_follow_the_protocol_sizes():
         100,
         9,
     )
-    assert set(PROFILES) == {"smoke", "quick", "full", "paper-literal"}
+    assert set(PROFILES) == {"smoke", "quick", "full", "paper-literal", "clutter"}
     with pytest.raises(ValueError, match="profile"):
         get_profile("huge")
 

@@ -3,7 +3,7 @@
 mmots evaluate --policy KIND:PATH [--capture-distance 6 7 8] [--pursuers 2 3 4] [--episodes 100]
                [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR]
                [--device cpu|cuda|auto] ...
-mmots reproduce --profile smoke|quick|full --out DIR [--policies dt bc sac scripted] [--seeds 0 1 2]
+mmots reproduce --profile smoke|quick|full|paper-literal|clutter --out DIR [--policies dt bc sac scripted] [--seeds 0 1 2]
                 [--device cpu|cuda|auto] [--dt.max-steps 500 ...] [--backend local|ray] [--address auto|ray://HOST:10001]
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is

@@ -20,9 +20,9 @@ class TrainSACConfig:
     arena: ArenaOverrides = field(default_factory=lambda: dict(STAGE1_ARENA))
     """``ArenaConfig`` fields over :data:`STAGE1_ARENA` (the paper's stage-1 2 v 2 train setting). Training on
     random clutter (``mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA``) is the ``clutter-experts`` row of
-    ``results/stage2_levers/``: it cuts obstacle crashes on the cluttered rows from 47–68 % of the episodes to
-    9–22 % but costs 7–8 points on Table 2's 2- and 4-pursuer cells (2 seeds), so the fixed layout stays the
-    default (``results/clutter/README.md``)"""
+    ``results/stage2_levers/``: it cuts obstacle crashes on the cluttered rows from 50–77 % of the episodes to
+    13–38 % but costs 2 and 8 points on Table 2's 2- and 4-pursuer cells (3 seeds, means over the capture
+    distances), so the fixed layout stays the default (``results/clutter/README.md``)"""
     sac: Mapping[str, Any] = field(default_factory=dict)
     """SAC keyword arguments shared by all learners, over ``mmots.marl.DEFAULT_SAC_KWARGS``"""
     agent_sac: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)

@@ -58,6 +58,13 @@ PAPER_LITERAL_POLICIES = ("dt", "bc", "sac", "scripted")
 #: that return conditioning helps) with one model per team size (:class:`TeamData`) beside the paper-literal
 #: MAIDT (its own column), the experts and the scripted baseline
 POLICIES = ("dt-team", "bc-team", "bc10-team", "dt", "sac", "scripted")
+#: the policies of the ``clutter`` profile (issue 18): MAIDT and the experts trained on random clutter, each
+#: bare and behind the collision shield, and the scripted pursuer with detours
+CLUTTER_POLICIES = ("dt-team", "dt-team-shielded", "sac", "sac-shielded", "scripted-detour")
+#: the cluttered evaluation rows (issue 18): ``Profile.extra_layouts`` flown against ``avoid`` on protocol seed
+#: ``CLUTTER_PROTOCOL_SEED + s``, 50 episodes per cell and seed (the CPU budget; Table 2's cells keep 100)
+CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
+CLUTTER_EPISODES = 50
 
 
 @config
@@ -97,8 +104,9 @@ class TeamData:
     ``clutter-data`` lever); the grid's team size, capture distance, evader, starts and step limit stay
     the stage's own. Empty (the default) leaves the stage's cache key as it was before the field existed. Empty
     stays the default: row "clutter-data" of ``results/stage2_levers/`` (these games, flown by experts trained on
-    random clutter) cuts MAIDT's obstacle crashes on the cluttered rows from 52–91 % of the episodes to 1–18 %
-    but costs 5–9 points on Table 2's 2- and 4-pursuer cells (2 seeds; ``results/clutter/README.md``)"""
+    random clutter) cuts MAIDT's obstacle crashes on the cluttered rows from 55–92 % of the episodes to 6–34 %
+    but costs 3–4 points on Table 2's 2- and 4-pursuer cells (3 seeds, means over the capture distances;
+    ``results/clutter/README.md``)"""
 
     def _check(self) -> None:
         if self.arena:
@@ -354,8 +362,41 @@ PROFILES: Mapping[str, Profile] = _Presets(
             policies=PAPER_LITERAL_POLICIES,
             extra_policies=("dt", "scripted"),
         ),
+        # Issue 18: the full profile with stage 1 and the team games on random clutter (train_on_clutter),
+        # flown bare and behind the shield on Table 2's cells and on its cluttered rows (no flee/static rows).
+        # Not the default: results/clutter/README.md has what it gains in clutter and costs on Table 2.
+        "clutter": lambda: train_on_clutter(
+            Profile(
+                name="clutter",
+                sac=TrainSACConfig(timesteps=100_000),
+                policies=CLUTTER_POLICIES,
+                extra_evaders=(),
+                extra_policies=CLUTTER_POLICIES,
+                extra_layouts=CLUTTER_LAYOUTS,
+                layout_episodes=CLUTTER_EPISODES,
+            )
+        ),
     }
 )
+
+
+def train_on_clutter(p: Profile, stage1: bool = True, games: bool = True) -> Profile:
+    """``p`` with stage 1 and/or the team games on random cluttered layouts (issue 18's switch).
+
+    Stage 1 gets :data:`~mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA` over its arena: a new seeded
+    ``cluttered_random`` layout of 2 corridor blockers + 30 obstacles every episode, half of the targets'
+    starts and respawns behind an obstacle. The team games (``TeamData.arena``) fly the same layouts without
+    the hidden targets (their Fig. 6 starts have nothing to hide). Levers ``clutter-experts``/``clutter-data``
+    of ``results/stage2_levers/`` and the ``clutter`` profile are this function.
+    """
+    from mmots.envs.layouts_clutter import CLUTTER_STAGE1_ARENA  # numba (lidar): only when used
+
+    if stage1:
+        p = p.replace(sac=p.sac.replace(arena={**p.sac.arena, **CLUTTER_STAGE1_ARENA}))
+    if games:
+        games_arena = {k: v for k, v in CLUTTER_STAGE1_ARENA.items() if k != "hidden_target_fraction"}
+        p = p.replace(team_data=dataclasses.replace(p.team_data, arena={**p.team_data.arena, **games_arena}))
+    return p
 
 
 def get_profile(name: str) -> Profile:
