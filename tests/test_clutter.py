@@ -434,7 +434,9 @@ def test_the_clutter_profile_trains_what_the_clutter_levers_train(load_benchmark
     data = levers.lever_profile("clutter-data", [0, 1, 2])
     for stage in ("sac", "team_data", "team_dt"):
         assert stage_config(prof, stage, 1) == stage_config(data, stage, 1)
-    assert stage_config(prof, "sac", 0) == stage_config(levers.lever_profile("clutter-experts", [0]), "sac", 0)
+    assert stage_config(prof, "sac", 0) == stage_config(
+        levers.lever_profile("clutter-experts", [0]), "sac", 0
+    )
     assert stage_config(prof, "sac", 0) != stage_config(get_profile("full"), "sac", 0)
     assert dict(prof.sac.arena).items() >= dict(CLUTTER_STAGE1_ARENA).items()
     assert "hidden_target_fraction" not in prof.team_data.arena  # Fig. 6 starts: nothing to hide
