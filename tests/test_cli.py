@@ -144,3 +144,23 @@ def test_train_dt_shows_dataset_and_out_as_required(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "--dataset DS dataset directory written by mmots collection (required)" in text
     assert "--out M model directory to write (replaced atomically) (required)" in text
+
+
+def test_reproduce_shares_a_stage_cache_given_by_cache(tmp_path, monkeypatch):
+    # --cache DIR: the stage cache of another run (default: OUT/stages, i.e. cache_dir None)
+    from types import SimpleNamespace
+
+    import mmots.pipeline
+
+    seen: list[tuple[str, object]] = []
+
+    def fake_reproduce(profile, out, **kwargs):
+        seen.append((profile.name, kwargs["cache_dir"]))
+        (tmp_path / "table2.md").write_text("table\n")
+        return SimpleNamespace(out_dir=tmp_path)
+
+    monkeypatch.setattr(mmots.pipeline, "reproduce", fake_reproduce)
+    argv = ["reproduce", "--profile", "clutter", "--out", str(tmp_path / "o"), "--quiet"]
+    assert main(argv) == 0
+    assert main([*argv, "--cache", str(tmp_path / "stages")]) == 0
+    assert seen == [("clutter", None), ("clutter", str(tmp_path / "stages"))]

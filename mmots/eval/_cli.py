@@ -3,7 +3,8 @@
 mmots evaluate --policy KIND:PATH [--capture-distance 6 7 8] [--pursuers 2 3 4] [--episodes 100]
                [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR]
                [--device cpu|cuda|auto] ...
-mmots reproduce --profile smoke|quick|full|paper-literal|clutter --out DIR [--policies dt bc sac scripted] [--seeds 0 1 2]
+mmots reproduce --profile smoke|quick|full|paper-literal|clutter --out DIR [--cache DIR] [--policies dt-team sac ...]
+                [--seeds 0 1 2]
                 [--device cpu|cuda|auto] [--dt.max-steps 500 ...] [--backend local|ray] [--address auto|ray://HOST:10001]
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is
@@ -88,7 +89,11 @@ class ReproduceArgs:
     out: str
     """output directory (rerun with the same one to resume)"""
     profile: str = "quick"
-    """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h): the defaults of the options below"""
+    """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h), paper-literal, clutter: the defaults of the options
+    below"""
+    cache: Annotated[str | None, tyro.conf.arg(metavar="DIR")] = None
+    """the stage cache (default OUT/stages): runs of several profiles sharing one compute each common stage once
+    (e.g. --profile clutter --out runs/clutter --cache runs/full/stages reuses the full run's stages)"""
     quiet: bool = False
     """no progress bars or stage log"""
     device: Device | None = None
@@ -250,6 +255,7 @@ def _reproduce(argv: list[str]) -> int:
     result = reproduce(
         profile,
         args.out,
+        cache_dir=args.cache,
         progress=not args.quiet,
         log=None if args.quiet else print,
         backend=args.backend,
