@@ -84,6 +84,10 @@ def _clutter(policy: str, stage1: bool, games: bool) -> Callable[[Profile], Prof
     return change
 
 
+def _clutter_lever(title: str, policy: str, stage1: bool, games: bool) -> Lever:
+    return Lever(title, policy, _clutter(policy, stage1=stage1, games=games))
+
+
 LEVERS: dict[str, Lever] = {
     "paper-literal": Lever(
         "one MAIDT on stage 1's 2-vs-2 data (the paper read literally)", "dt", lambda p: _only("dt", True)(p)
@@ -136,36 +140,42 @@ LEVERS: dict[str, Lever] = {
         "dt-team",
         lambda p: _only("dt-team")(p.replace(sac=p.sac.replace(sharing="shared"))),
     ),
-    "clutter-default-experts": Lever(
+    "clutter-default-experts": _clutter_lever(
         "the default SAC experts (stage 1 on the fixed default layout), with the cluttered rows",
         "sac",
-        _clutter("sac", stage1=False, games=False),
+        stage1=False,
+        games=False,
     ),
-    "clutter-default-maidt": Lever(
+    "clutter-default-maidt": _clutter_lever(
         "the default MAIDT (team data on the default layout), with the cluttered rows",
         "dt-team",
-        _clutter("dt-team", stage1=False, games=False),
+        stage1=False,
+        games=False,
     ),
-    "clutter-experts": Lever(
+    "clutter-experts": _clutter_lever(
         "stage 1 on randomised cluttered layouts (2 + 30 obstacles, new every episode, half the targets "
         "behind one): the experts",
         "sac",
-        _clutter("sac", stage1=True, games=False),
+        stage1=True,
+        games=False,
     ),
-    "clutter-data": Lever(
+    "clutter-data": _clutter_lever(
         "MAIDT on team data flown by the row above's π* on random cluttered layouts (2 + 30 obstacles)",
         "dt-team",
-        _clutter("dt-team", stage1=True, games=True),
+        stage1=True,
+        games=True,
     ),
-    "clutter-experts-shielded": Lever(
+    "clutter-experts-shielded": _clutter_lever(
         "the clutter-trained experts (clutter-experts) behind the collision shield (`mmots.safety.Shielded`)",
         "sac-shielded",
-        _clutter("sac-shielded", stage1=True, games=False),
+        stage1=True,
+        games=False,
     ),
-    "clutter-data-shielded": Lever(
+    "clutter-data-shielded": _clutter_lever(
         "the clutter-trained MAIDT (clutter-data) behind the collision shield (`mmots.safety.Shielded`)",
         "dt-team-shielded",
-        _clutter("dt-team-shielded", stage1=True, games=True),
+        stage1=True,
+        games=True,
     ),
     "paper-dt-size": Lever(
         "team data, the paper's DT size (K 20, hidden 128)",
