@@ -11,7 +11,9 @@ named after it (``hidden_size`` -> ``--hidden-size``) whose help is the field's 
 default, and "required" where there is no default. Adding a field to a config adds its option; nothing
 is declared twice. A mapping field (``arena``, ``sac``) takes ``KEY=VALUE`` pairs whose values are JSON
 (``--arena max_steps=500 obstacles=empty``). ``--config FILE`` (JSON, TOML or YAML) sets the defaults that
-the other options then override.
+the other options then override; a mapping option lays its pairs over the default's mapping (the file's, or
+the ``--profile``'s: ``reproduce --profile clutter --sac.arena max_steps=500`` keeps the clutter layout), so
+it changes only the keys it names.
 
 Why tyro: it builds argparse from dataclasses and their attribute docstrings, the form the configs already
 have (CleanRL's ``tyro.cli(Args)``), nests and flattens them, shows required options and defaults, and
@@ -137,7 +139,7 @@ def parse(
     try:
         os.environ.update(wide)
         with contextlib.redirect_stderr(captured):
-            return tyro.cli(  # type: ignore[no-any-return]
+            parsed: T = tyro.cli(
                 cls,
                 args=args,
                 prog=f"mmots {command}",
@@ -156,12 +158,82 @@ def parse(
         raise
     else:
         sys.stderr.write(captured.getvalue())  # warnings of a parse that succeeded
+        if default is not None:  # a mapping option lays its pairs over the default's mapping
+            parsed = _merge_mapping_options(parsed, default, args)
+        return parsed
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def mapping_options(cls: Any, prefix: str = "", omit: bool = False) -> list[tuple[tuple[str, ...], str]]:
+    """``(field path, option)`` of every mapping field of the dataclass ``cls`` and of the configs nested in it,
+    named as tyro names them (``("run", "sac", "arena")``, ``--sac.arena``): a field's name with hyphens, under
+    its parent's name and a dot, no prefix under ``tyro.conf.arg(name="")`` or ``OmitArgPrefixes``."""
+    import collections.abc
+    import dataclasses
+    import types
+    import typing
+
+    import tyro
+
+    out: list[tuple[tuple[str, ...], str]] = []
+    hints = typing.get_type_hints(cls, include_extras=True)
+    for f in dataclasses.fields(cls):
+        tp: Any = hints[f.name]
+        metas: list[Any] = []
+        if typing.get_origin(tp) is typing.Annotated:
+            tp, *metas = typing.get_args(tp)
+        if typing.get_origin(tp) in (typing.Union, types.UnionType):  # ``X | None``
+            members = [m for m in typing.get_args(tp) if m is not type(None)]
+            tp = members[0] if len(members) == 1 else tp
+        name = f.name.replace("_", "-")
+        for m in metas:
+            if type(m).__name__ == "_ArgConfig" and getattr(m, "name", None) is not None:
+                name = m.name
+        omit_below = omit or any(m is tyro.conf.OmitArgPrefixes for m in metas)
+        if dataclasses.is_dataclass(tp):
+            below = prefix if omit_below or not name else f"{prefix}{name}."
+            out += [((f.name, *path), flag) for path, flag in mapping_options(tp, below, omit_below)]
+        elif (typing.get_origin(tp) or tp) in (dict, collections.abc.Mapping):
+            out.append(((f.name,), f"--{name if omit else prefix + name}"))
+    return out
+
+
+def _merge_mapping_options(parsed: T, default: T, args: Sequence[str]) -> T:
+    """``parsed`` with every mapping option given in ``args`` laid over the mapping of ``default`` (from
+    ``--config`` or ``--profile``): ``--sac gamma=0.9`` keeps the file's other SAC arguments, ``--sac.arena
+    max_steps=50`` the profile's layout. tyro alone would replace the whole mapping."""
+    import dataclasses
+
+    for path, flag in mapping_options(type(parsed)):
+        pairs: dict[str, Any] = {}
+        for i, token in enumerate(args):
+            if token == flag:
+                values = []
+                for t in args[i + 1 :]:
+                    if t.startswith("-"):
+                        break
+                    values.append(t)
+                pairs.update(_key_values(values))
+            elif token.startswith(flag + "="):
+                pairs.update(_key_values([token[len(flag) + 1 :]]))
+        if not pairs:
+            continue
+        base: Any = default
+        for name in path:
+            base = getattr(base, name)
+        parents: list[Any] = [parsed]
+        for name in path[:-1]:
+            parents.append(getattr(parents[-1], name))
+        value: Any = {**dict(base), **pairs}
+        for obj, name in zip(reversed(parents), reversed(path)):
+            value = dataclasses.replace(obj, **{name: value})
+        parsed = value
+    return parsed
 
 
 def usage_error_line(text: str, command: str = "COMMAND") -> str:

@@ -164,3 +164,72 @@ def test_reproduce_shares_a_stage_cache_given_by_cache(tmp_path, monkeypatch):
     assert main(argv) == 0
     assert main([*argv, "--cache", str(tmp_path / "stages")]) == 0
     assert seen == [("clutter", None), ("clutter", str(tmp_path / "stages"))]
+
+
+@pytest.mark.parametrize(("command", "argv"), [("train-sac", []), ("reproduce", ["--profile", "clutter"])])
+def test_every_mapping_option_is_named_as_the_help_names_it(command, argv, capsys):
+    # the merge of mapping options (below) finds them by the names tyro gives them
+    from mmots.cli import mapping_options
+    from mmots.eval._cli import ReproduceArgs
+    from mmots.marl._cli import TrainSACArgs
+
+    cls = {"train-sac": TrainSACArgs, "reproduce": ReproduceArgs}[command]
+    flags = [flag for _, flag in mapping_options(cls)]
+    assert "--arena" in flags and len(flags) >= 4
+    assert main([command, *argv, "--help"]) == 0
+    text = capsys.readouterr().out
+    for flag in flags:
+        assert f"{flag} KEY=VALUE" in text, flag
+
+
+def test_a_mapping_option_lays_its_pairs_over_the_config_files_mapping(tmp_path):
+    import tyro
+
+    from mmots.cli import parse
+    from mmots.marl._cli import TrainSACArgs, build_config
+
+    cfg = tmp_path / "c.json"
+    cfg.write_text('{"sac": {"learning_rate": 0.001, "batch_size": 64}, "arena": {"n_random_obstacles": 3}}')
+    argv = ["--out", str(tmp_path / "o"), "--config", str(cfg), "--sac", "gamma=0.9", "--arena=max_steps=50"]
+    args = parse(
+        TrainSACArgs, "train-sac", argv, default=TrainSACArgs(out=tyro.MISSING, run=build_config(argv))
+    )
+    assert dict(args.run.sac) == {"learning_rate": 0.001, "batch_size": 64, "gamma": 0.9}
+    assert args.run.arena["n_random_obstacles"] == 3 and args.run.arena["max_steps"] == 50
+    assert args.run.arena["mode"] == "train"  # STAGE1_ARENA stays the base
+    plain = parse(
+        TrainSACArgs, "train-sac", argv[:4], default=TrainSACArgs(out=tyro.MISSING, run=build_config(argv))
+    )
+    assert dict(plain.run.sac) == {"learning_rate": 0.001, "batch_size": 64}
+
+
+def test_a_mapping_option_keeps_the_profiles_other_keys(tmp_path):
+    import tyro
+
+    from mmots.cli import parse
+    from mmots.eval._cli import ReproduceArgs
+    from mmots.pipeline import get_profile
+
+    base = get_profile("clutter")
+    argv = [
+        "--profile",
+        "clutter",
+        "--out",
+        str(tmp_path),
+        "--sac.arena",
+        "max_steps=50",
+        "--sac.timesteps",
+        "10",
+    ]
+    args = parse(
+        ReproduceArgs, "reproduce", argv, default=ReproduceArgs(out=tyro.MISSING, profile="clutter", run=base)
+    )
+    assert args.run.sac.arena["obstacles"] == "cluttered_random" and args.run.sac.arena["max_steps"] == 50
+    assert args.run.sac.timesteps == 10 and args.run.team_data == base.team_data
+    with pytest.raises(SystemExit):  # refused by the config's own validation, in one line
+        parse(
+            ReproduceArgs,
+            "reproduce",
+            [*argv, "--team-data.arena", "n_random_obstacles=-1"],
+            default=ReproduceArgs(out=tyro.MISSING, profile="clutter", run=base),
+        )
