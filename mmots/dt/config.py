@@ -14,8 +14,10 @@ cannot afford: the evaluation grid flies every pursuer of 100 parallel episodes 
 cost of one action grows with K x hidden^2 (plus K^2 x hidden for attention). ``DTConfig.paper()`` gives the
 paper's settings for a run that can afford them.
 
-Issue 10's levers table (``results/stage2_levers/README.md``) did not change these: its "paper's DT size" row
-was not measured (budget), and its target-return sweep found the default target (``target_return=None``: the
+Issue 10's levers table (``results/stage2_levers/README.md``) did not change these: its "paper-dt-size" row
+(the paper's K 20 / hidden 128 on the team data, pipeline seeds 0 and 1 so far) flies 2.5–4 points higher with
+2 pursuers and 3.5–7.5 lower with 4 than these defaults on the same seeds, at about 5x the training time, and
+its target-return sweep found the default target (``target_return=None``: the
 highest return of the training table) best or within a point of the best of x 0.25 ... 1.5 on the selection
 seed. ``top_fraction`` (1: every episode) is the switch of its "10 % BC" row (``bc10-team``).
 """
