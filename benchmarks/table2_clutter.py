@@ -2,9 +2,9 @@
 
 ``mmots reproduce ... --extra-layouts cluttered cluttered_random`` adds Table 2 rows on those layouts (a
 ``layout`` column; ``table2.md`` shows their success rate like every other row). This script reads the run's
-per-seed cells of those rows (``layouts.csv``) and writes, for every policy and cluttered cell, the success rate with the share of episodes in
-which a pursuer flew into an obstacle, into a teammate, into the wall, and the time to capture, pooled over
-the pipeline seeds (mean success over seeds as in Table 2):
+per-seed cells of those rows (``layouts.csv``) and writes, for every policy and cluttered cell, the success
+rate with the share of episodes in which a pursuer flew into an obstacle, into a teammate, into the wall, and
+the time to capture, pooled over the pipeline seeds (mean success over seeds as in Table 2):
 
     python benchmarks/table2_clutter.py --run runs/full --out results/clutter/table2_cluttered.md
 """
