@@ -2,6 +2,8 @@
 
 import csv
 import json
+import time
+from pathlib import Path
 
 import pytest
 from PIL import Image
@@ -150,6 +152,41 @@ def test_seeds_of_a_training_phase_run_in_parallel_processes_and_are_cached(tmp_
     assert [(r.artefact / "seed.txt").read_text() for r in runs] == ["0", "1"]
     assert not any(r.cached for r in runs)
     again = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
+    assert all(r.cached for r in again) and [r.root for r in again] == [r.root for r in runs]
+
+
+def _stage1_of_seed_2_waits_for_data_of_seed_0(config, work):
+    """A stage-1 stand-in (module-level: worker processes import it): seed 2's run ends only once seed 0's
+    data stage has run beside it, which a level-by-level scheduler (all stage 1s, then all data) never does."""
+    (work / "seed.txt").write_text(str(config["seed"]))
+    if config["seed"] == 2:
+        mark, deadline = work.parent / "data-seed0.mark", time.monotonic() + 60
+        while not mark.exists():
+            if time.monotonic() > deadline:
+                raise RuntimeError("seed 0's data stage did not run while seed 2's stage 1 did")
+            time.sleep(0.02)
+    return work
+
+
+def _data_marks_its_seed(config, work):
+    assert (Path(config["inputs"]["sac"]) / "seed.txt").read_text() == str(config["seed"])  # its own input
+    (work.parent / f"data-seed{config['seed']}.mark").write_text("")
+    return work
+
+
+def test_a_training_stage_starts_as_soon_as_its_own_inputs_are_done(tmp_path):
+    """Stage 1 of seeds 0 and 1 on the two workers, then seed 2's stage 1 beside seed 0's data stage: no
+    worker waits for a whole level of the stage graph; the inputs' keys and artefact paths are each seed's."""
+    from mmots.pipeline.run import _run_phase, _training_jobs
+
+    pairs, jobs, needs = _training_jobs(_tiny(seeds=(0, 1, 2)), [["sac"], ["data"]], tmp_path)
+    assert pairs == [(0, "sac"), (1, "sac"), (2, "sac"), (0, "data"), (1, "data"), (2, "data")]
+    assert needs == [{}, {}, {}, {"sac": 0}, {"sac": 1}, {"sac": 2}]
+    fns = {"sac": _stage1_of_seed_2_waits_for_data_of_seed_0, "data": _data_marks_its_seed}
+    runs = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None, needs=needs)
+    assert [r.name for r in runs] == ["sac"] * 3 + ["data"] * 3 and not any(r.cached for r in runs)
+    assert [j.config["inputs"] for j in jobs[3:]] == [{"sac": r.key} for r in runs[:3]]
+    again = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None, needs=needs)
     assert all(r.cached for r in again) and [r.root for r in again] == [r.root for r in runs]
 
 

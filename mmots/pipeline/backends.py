@@ -1,8 +1,10 @@
 """Where the jobs of a pipeline phase run: the local process pool (the default) or a Ray cluster.
 
-A backend is the small piece that maps the pending stage jobs of one phase (stage 1 of every seed, the
-evaluation grids, ...) to their results; the stages, their cache (:mod:`mmots.pipeline.stages`) and the phase
-order stay the pipeline's. Each job travels as a :class:`StageTask`: a call of a module-level function on its
+A backend is the small piece that maps the pending stage jobs of a run (the training stages of every seed,
+the evaluation grids, ...) to their results; the stages, their cache (:mod:`mmots.pipeline.stages`) and the
+order of the jobs stay the pipeline's. ``run(tasks, workers, more)`` starts ``tasks`` and, after each job it
+yields, the jobs ``more()`` hands it: those whose inputs that job finished (the pipeline's stage graph), so a
+worker never waits for a whole phase of other seeds. Each job travels as a :class:`StageTask`: a call of a module-level function on its
 stage's cache key configuration and its inputs' artefact *paths* (strings), never as loaded models or tables,
 so a remote worker reads and writes the same ``OUT/stages`` directories as the local pool. Results are
 content-addressed, so every backend writes the same bytes (the test: ``table2.csv`` of the smoke profile).
@@ -13,7 +15,7 @@ content-addressed, so every backend writes the same bytes (the test: ``table2.cs
   declares its resources (:func:`stage_resources`: one CPU per stage process, one per evaluation worker of a
   grid, a GPU when the stage asks for one and the cluster has one) and is retried when its worker dies
   (:data:`RAY_MAX_RETRIES`, Ray's ``max_retries``: a ``kill -9`` of the worker, a lost node); the retry
-  resumes from the stage's ``.partial`` directory. All the jobs of a phase are submitted at once: the
+  resumes from the stage's ``.partial`` directory. Every job is submitted as soon as it is ready: the
   cluster's free CPUs, not ``workers``, bound how many run together. With no address, a Ray instance is
   started on this machine; ``address="auto"`` joins the cluster this machine belongs to (``ray start``), and
   ``"ray://HOST:10001"`` a remote one through Ray Client. ``OUT`` must be on storage every node sees.
@@ -29,8 +31,9 @@ from __future__ import annotations
 
 import functools
 import os
+from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Literal, Protocol
@@ -76,8 +79,16 @@ def stage_resources(config: Mapping[str, Any], extras: Mapping[str, Any]) -> tup
     return cpus, int(device.startswith("cuda"))
 
 
+#: ``more()`` of :meth:`Backend.run`: the jobs that became ready since it was last called
+MoreTasks = Callable[[], Sequence[StageTask]]
+
+
+def _no_more() -> Sequence[StageTask]:
+    return ()
+
+
 class Backend(Protocol):
-    """Runs the pending jobs of one phase; yields ``(index, run)`` as each finishes."""
+    """Runs pending jobs; yields ``(index, run)`` as each finishes, then starts the jobs ``more()`` returns."""
 
     name: str
 
@@ -85,7 +96,9 @@ class Backend(Protocol):
         """The extras the jobs get (no progress bars when they run side by side)."""
         ...
 
-    def run(self, tasks: Sequence[StageTask], workers: int) -> Iterator[tuple[int, StageRun]]: ...
+    def run(
+        self, tasks: Sequence[StageTask], workers: int, more: MoreTasks = _no_more
+    ) -> Iterator[tuple[int, StageRun]]: ...
 
 
 class LocalBackend:
@@ -98,18 +111,26 @@ class LocalBackend:
         parallel = workers > 1 and pending > 1
         return {**extras, "progress": False} if parallel else dict(extras)  # parallel bars would interleave
 
-    def run(self, tasks: Sequence[StageTask], workers: int) -> Iterator[tuple[int, StageRun]]:
-        if workers > 1 and len(tasks) > 1:
+    def run(
+        self, tasks: Sequence[StageTask], workers: int, more: MoreTasks = _no_more
+    ) -> Iterator[tuple[int, StageRun]]:
+        """A pool of ``workers`` processes when ``workers > 1``, else one job after another in this process
+        (the caller passes ``workers = 1`` when at most one job is due: no pool to start)."""
+        if workers > 1:
             ctx = get_context("spawn")
-            with ProcessPoolExecutor(
-                min(workers, len(tasks)), mp_context=ctx, initializer=one_thread_per_worker
-            ) as ex:
+            with ProcessPoolExecutor(workers, mp_context=ctx, initializer=one_thread_per_worker) as ex:
                 futures = {ex.submit(t.call): t.index for t in tasks}
-                for fut in as_completed(futures):
-                    yield futures[fut], fut.result()
+                while futures:
+                    finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+                    for fut in sorted(finished, key=futures.__getitem__):
+                        yield futures.pop(fut), fut.result()
+                    futures.update({ex.submit(t.call): t.index for t in more()})
         else:
-            for t in tasks:
+            queue = deque(tasks)
+            while queue:
+                t = queue.popleft()
                 yield t.index, t.call()
+                queue.extend(more())
 
 
 def _import_ray() -> Any:
@@ -177,16 +198,22 @@ class RayBackend:
             out["workers_per_grid"] = max(1, min(int(out["workers_per_grid"]), self._largest("CPU")))
         return out
 
-    def run(self, tasks: Sequence[StageTask], workers: int) -> Iterator[tuple[int, StageRun]]:
+    def run(
+        self, tasks: Sequence[StageTask], workers: int, more: MoreTasks = _no_more
+    ) -> Iterator[tuple[int, StageRun]]:
         ray = self._ray
         has_gpu = self._largest("GPU") > 0
         env = worker_env()
-        refs = {
-            self._remote.options(
-                num_cpus=t.num_cpus, num_gpus=t.num_gpus if has_gpu else 0, name=f"mmots {t.label}"
-            ).remote(t.call, env): t.index
-            for t in tasks
-        }
+
+        def submit(ts: Sequence[StageTask]) -> dict[Any, int]:
+            return {
+                self._remote.options(
+                    num_cpus=t.num_cpus, num_gpus=t.num_gpus if has_gpu else 0, name=f"mmots {t.label}"
+                ).remote(t.call, env): t.index
+                for t in ts
+            }
+
+        refs = submit(tasks)
         try:
             while refs:
                 ready, _ = ray.wait(list(refs), num_returns=1)
@@ -197,6 +224,7 @@ class RayBackend:
                     except ray.exceptions.RayTaskError as exc:  # the stage's own error, as itself
                         raise exc.as_instanceof_cause() from None
                     yield index, run
+                refs.update(submit(more()))
         finally:
             for ref in refs:  # interrupted or failed: stop the others (each resumes from its .partial)
                 ray.cancel(ref, force=True)

@@ -48,8 +48,8 @@ from mmots.eval.grid import FIGURE_CELL, Grid, GridResult, evaluate_grid, grid_l
 from mmots.eval.protocol import Protocol
 from mmots.eval.tables import policy_label, write_table2
 from mmots.marl.config import TrainSACConfig
-from mmots.pipeline.backends import Backend, get_backend, task_for
-from mmots.pipeline.stages import StageFn, StageRun, load_stage, run_stage
+from mmots.pipeline.backends import Backend, StageTask, get_backend, task_for
+from mmots.pipeline.stages import StageFn, StageRun, load_stage, run_stage, stage_dir
 from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS, PIPELINE_POLICIES, PIPELINE_STAGES
 
 #: the policies of Table 2 in the paper-literal reading (MAIDT and BC on stage 1's 2-vs-2 training data)
@@ -188,7 +188,7 @@ class Profile:
     layout_policies: Annotated[tuple[str, ...], Lax] | None = None
     """the policies flown on the ``extra_layouts`` rows (``None``: ``extra_policies``)"""
     workers: PositiveInt = 2
-    """worker processes: the seeds of a training phase, the cells of an evaluation grid"""
+    """worker processes: the training stages of the seeds side by side, the cells of an evaluation grid"""
     torch_threads: PositiveInt = 1
     """torch intra-op threads for the whole run (1 measured fastest for these small models on 2 shared cores)"""
 
@@ -600,7 +600,8 @@ def needed_stages(policies: Sequence[str]) -> list[str]:
 
 
 def stage_levels(stages: Sequence[str]) -> list[list[str]]:
-    """``stages`` grouped into phases: a stage runs in the phase after the last of its inputs."""
+    """``stages`` grouped into levels: a stage's level is one more than the last of its inputs' (the order
+    in which :func:`reproduce` lists the jobs; each starts as soon as its own inputs are done)."""
     level: dict[str, int] = {}
 
     def depth(stage: str, path: tuple[str, ...] = ()) -> int:
@@ -717,14 +718,20 @@ def _run_phase(
     log: Any,
     on_done: Callable[[_Job, StageRun], None] | None = None,
     *,
+    needs: Sequence[Mapping[str, int]] | None = None,
     backend: str | Backend = "local",
     address: str | None = None,
 ) -> list[StageRun]:
-    """Run independent jobs (e.g. stage 1 of every seed) on ``backend`` (:mod:`mmots.pipeline.backends`):
-    ``local`` runs them in ``workers`` processes when more than one is due, ``ray`` as Ray tasks.
+    """Run ``jobs`` on ``backend`` (:mod:`mmots.pipeline.backends`): ``local`` runs them in ``workers``
+    processes when more than one is due, ``ray`` as Ray tasks.
 
-    ``on_done(job, run)`` is called in this process as each job finishes (cached ones first).
+    ``needs[i]`` maps each input of job ``i`` to the index of the job that makes it (none: every job is
+    independent, e.g. stage 1 of every seed); ``jobs[i].config`` already holds those inputs' keys, and the
+    job starts as soon as they are finished, with their artefact paths, so no worker waits for a whole
+    level of the stage graph. ``on_done(job, run)`` is called in this process as each job finishes (cached
+    ones first).
     """
+    needs = needs if needs is not None else [{} for _ in jobs]
     done = {i: r for i, j in enumerate(jobs) if (r := load_stage(root, j.name, j.config)) is not None}
     pending = [i for i in range(len(jobs)) if i not in done]
     for i, r in done.items():
@@ -738,17 +745,48 @@ def _run_phase(
     if runner.name != "local":
         root = Path(root).resolve()  # a remote worker does not share this process's working directory
     more = runner.prepare(extras, workers, len(pending))
-    tasks = [
-        task_for(
-            i, jobs[i].label, _run_job, (root, jobs[i], fns[jobs[i].name], more, log), jobs[i].config, more
-        )
-        for i in pending
-    ]
-    for i, run in runner.run(tasks, workers):
+    started: set[int] = set()
+
+    def ready() -> list[StageTask]:  # the pending jobs whose inputs are all done, in job order
+        tasks = []
+        for i in pending:
+            if i not in started and all(d in done for d in needs[i].values()):
+                started.add(i)
+                job = jobs[i]
+                if needs[i]:
+                    job = dataclasses.replace(
+                        job, inputs={k: str(done[d].artefact) for k, d in needs[i].items()}
+                    )
+                tasks.append(
+                    task_for(i, job.label, _run_job, (root, job, fns[job.name], more, log), job.config, more)
+                )
+        return tasks
+
+    for i, run in runner.run(ready(), min(workers, len(pending)), ready):
         done[i] = run
         if on_done:
             on_done(jobs[i], run)
     return [done[i] for i in range(len(jobs))]
+
+
+def _training_jobs(
+    prof: Profile, levels: Sequence[Sequence[str]], root: Path
+) -> tuple[list[tuple[int, str]], list[_Job], list[dict[str, int]]]:
+    """The training stages of every seed as one graph: ``(seed, stage)`` pairs level by level (stage 1 of
+    every seed first), each pair's job keyed on its inputs' keys (computed from their configurations, so
+    before they run), and ``needs``: each input's index in that list."""
+    pairs = [(s, k) for level in levels for s in prof.seeds for k in level]
+    index = {pair: n for n, pair in enumerate(pairs)}
+    keys: dict[tuple[int, str], str] = {}
+    jobs: list[_Job] = []
+    needs: list[dict[str, int]] = []
+    for s, k in pairs:
+        inputs = PIPELINE_STAGES.get(k).inputs
+        config = {**stage_config(prof, k, s), "inputs": {i: keys[(s, i)] for i in inputs}}
+        keys[(s, k)] = stage_dir(root, k, config)[0]
+        jobs.append(_Job(k, config, {}, f"{k} seed {s}"))
+        needs.append({i: index[(s, i)] for i in inputs})
+    return pairs, jobs, needs
 
 
 def reproduce(
@@ -764,15 +802,15 @@ def reproduce(
 ) -> ReproduceResult:
     """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
 
-    The stages of different seeds are independent: each training phase (stage 1, collection, stage 2 + BC)
-    runs its seeds in ``profile.workers`` processes; the evaluation runs grid by grid with its cells in
-    ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
+    The training stages of every seed (stage 1, collection, stage 2 + BC) run in ``profile.workers``
+    processes, each as soon as its own inputs are done (a worker does not wait for the other seeds' stage 1);
+    then the evaluation runs grid by grid with its cells in ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
     ``bc``, ``eval``, or any registered stage), e.g. in tests (with ``workers=1``: a replacement need not be
     picklable). ``out_dir`` is checked first (:func:`mmots._fs.claim_output_dir`): it must be missing,
     empty, or an earlier ``reproduce`` output (which is resumed). ``cache_dir`` (default ``OUT/stages``)
     holds the stage cache: runs of several profiles that share a ``cache_dir`` compute each common stage
     once (``benchmarks/stage2_levers.py``; a file lock per stage keeps two runs from computing one stage twice).
-    empty, or an earlier ``reproduce`` output (which is resumed). ``backend`` runs the jobs of each phase
+    empty, or an earlier ``reproduce`` output (which is resumed). ``backend`` runs the jobs
     (:mod:`mmots.pipeline.backends`: ``local`` processes, or ``ray`` tasks on the cluster at ``address``,
     a local one when ``None``); every backend writes the same bytes.
     """
@@ -816,28 +854,33 @@ def reproduce(
             how = "cached" if run.cached else f"{run.seconds:.0f} s"
             log(f"reproduce: {finished}/{total} stages done ({job.label}: {how})")
 
-    def phase(jobs: Sequence[_Job], workers: int = prof.workers, **more: Any) -> list[StageRun]:
+    def phase(
+        jobs: Sequence[_Job],
+        workers: int = prof.workers,
+        needs: Sequence[Mapping[str, int]] | None = None,
+        **more: Any,
+    ) -> list[StageRun]:
         done = _run_phase(
-            root, jobs, fns, {**extras, **more}, workers, log, on_done=count, backend=backend, address=address
+            root,
+            jobs,
+            fns,
+            {**extras, **more},
+            workers,
+            log,
+            on_done=count,
+            needs=needs,
+            backend=backend,
+            address=address,
         )
         runs.extend(done)
         return done
 
     trained: dict[int, dict[str, StageRun]] = {seed: {} for seed in prof.seeds}
-    # One phase per level of the stage graph (sac; data; dt and bc), the seeds of a phase side by side.
-    for level in levels:
-        pairs = [(s, k) for s in prof.seeds for k in level]
-        jobs = [
-            _job(
-                k,
-                stage_config(prof, k, s),
-                {i: trained[s][i] for i in PIPELINE_STAGES.get(k).inputs},
-                label=f"{k} seed {s}",
-            )
-            for s, k in pairs
-        ]
-        for (s, k), r in zip(pairs, phase(jobs)):
-            trained[s][k] = r
+    # The training stages of every seed as one graph (sac; data; dt and bc): a stage starts as soon as its
+    # own inputs are done, so a worker free while another seed's stage 1 runs goes on to the next stage.
+    pairs, jobs, needs = _training_jobs(prof, levels, root)
+    for (s, k), r in zip(pairs, phase(jobs, needs=needs)):
+        trained[s][k] = r
 
     jobs = [
         _job(
