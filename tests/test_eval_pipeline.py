@@ -203,3 +203,24 @@ def test_the_pipeline_logs_stages_done_out_of_total_and_names_each_grid(tmp_path
     lines.clear()
     reproduce(_tiny(), tmp_path, stages=Stages().mapping(), progress=False, log=lines.append)
     assert "reproduce: 9/9 stages done (eval dt vs flee, seed 0: cached)" in lines
+
+
+def test_the_schedule_estimate_replays_both_schedules(load_benchmark):
+    """benchmarks/schedule_estimate.py: 3 seeds' stage 1 (10 s) and data (1 s) on 2 workers take 22 s level by
+    level (seed 2's stage 1 alone, then the data stages) and 21 s as a graph (seeds 0 and 1's data beside it)."""
+    est = load_benchmark("schedule_estimate")
+    sac = [{"name": "sac", "key": f"s{i}", "seconds": 10.0, "seed": i, "inputs": []} for i in range(3)]
+    data = [
+        {"name": "data", "key": f"d{i}", "seconds": 1.0, "seed": i, "inputs": [f"s{i}"]} for i in range(3)
+    ]
+    grid = [{"name": "eval", "key": "e", "seconds": 5.0, "seed": 0, "inputs": ["d0"]}]
+    assert est.estimate(sac + data + grid, 2) == {
+        "training_levels_s": 22.0,
+        "training_graph_s": 21.0,
+        "eval_s": 5.0,
+    }
+    assert (
+        est.estimate(sac + data, 3)["training_graph_s"]
+        == est.estimate(sac + data, 3)["training_levels_s"]
+        == 11.0
+    )
