@@ -15,8 +15,9 @@ cost of one action grows with K x hidden^2 (plus K^2 x hidden for attention). ``
 paper's settings for a run that can afford them.
 
 Issue 10's levers table (``results/stage2_levers/README.md``) did not change these: its "paper-dt-size" row
-(the paper's K 20 / hidden 128 on the team data, pipeline seeds 0 and 1 so far) flies 2.5–4 points higher with
-2 pursuers and 3.5–7.5 lower with 4 than these defaults on the same seeds, at about 5x the training time, and
+(the paper's K 20 / hidden 128 on the team data, 3 pipeline seeds) flies 2.7–4.4 points higher with 2 pursuers
+and 6.0–6.6 lower with 4 than these defaults, so it misses the paper's mean in the three 4-pursuer cells where
+these defaults miss it in one, at about 5x the training time; and
 its target-return sweep found the default target (``target_return=None``: the
 highest return of the training table) best or within a point of the best of x 0.25 ... 1.5 on the selection
 seed. ``top_fraction`` (1: every episode) is the switch of its "10 % BC" row (``bc10-team``).
