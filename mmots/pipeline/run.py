@@ -804,13 +804,13 @@ def reproduce(
 
     The training stages of every seed (stage 1, collection, stage 2 + BC) run in ``profile.workers``
     processes, each as soon as its own inputs are done (a worker does not wait for the other seeds' stage 1);
-    then the evaluation runs grid by grid with its cells in ``profile.workers`` processes. ``stages`` replaces stage functions by name (``sac``, ``data``, ``dt``,
-    ``bc``, ``eval``, or any registered stage), e.g. in tests (with ``workers=1``: a replacement need not be
-    picklable). ``out_dir`` is checked first (:func:`mmots._fs.claim_output_dir`): it must be missing,
-    empty, or an earlier ``reproduce`` output (which is resumed). ``cache_dir`` (default ``OUT/stages``)
-    holds the stage cache: runs of several profiles that share a ``cache_dir`` compute each common stage
-    once (``benchmarks/stage2_levers.py``; a file lock per stage keeps two runs from computing one stage twice).
-    empty, or an earlier ``reproduce`` output (which is resumed). ``backend`` runs the jobs
+    then the evaluation runs grid by grid with its cells in ``profile.workers`` processes. ``stages``
+    replaces stage functions by name (``sac``, ``data``, ``dt``, ``bc``, ``eval``, or any registered stage),
+    e.g. in tests (with ``workers=1``: a replacement need not be picklable). ``out_dir`` is checked first
+    (:func:`mmots._fs.claim_output_dir`): it must be missing, empty, or an earlier ``reproduce`` output
+    (which is resumed). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
+    profiles that share a ``cache_dir`` compute each common stage once (``benchmarks/stage2_levers.py``; a
+    file lock per stage keeps two runs from computing one stage twice). ``backend`` runs the jobs
     (:mod:`mmots.pipeline.backends`: ``local`` processes, or ``ray`` tasks on the cluster at ``address``,
     a local one when ``None``); every backend writes the same bytes.
     """
