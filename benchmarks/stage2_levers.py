@@ -14,10 +14,14 @@ capture) and ``levers.md`` (means over the seeds that finished, with the seeds n
     python benchmarks/stage2_levers.py sweep --lever team-data --seeds 0 1 2 --cache runs/full/stages --out runs/levers
     python benchmarks/stage2_levers.py table --out runs/levers --results results/stage2_levers --full-cells results/cells.csv
     python benchmarks/stage2_levers.py summary --levers clutter-default-experts clutter-experts
+    python benchmarks/stage2_levers.py selection --levers expert-eval expert-top5 --cache runs/full/stages
+
+``selection`` writes ``expert_selection.csv``: how the levers that choose π* by evaluation chose it.
 
 ``summary`` prints (and with ``--out`` writes) the means over the capture distances of some levers per layout.
 
-Two runs that share a cache must not compute the same stage at the same time (no locks yet: issue 14).
+Runs that share a cache may run at once: a file lock per stage lets one compute it while the others wait for it
+(:mod:`mmots.pipeline.stages`).
 """
 
 from __future__ import annotations
@@ -201,34 +205,32 @@ def cmd_run(args: argparse.Namespace) -> None:
     )
 
 
-def cmd_sweep(args: argparse.Namespace) -> None:
-    from mmots.eval.levers import target_return_sweep
+def resolve_stage(prof: Profile, stage: str, seed: int, cache: str | Path, what: str = "lever") -> Any:
+    """The finished ``stage`` of pipeline seed ``seed`` of ``prof`` in the stage cache (its inputs resolved the
+    same way), or a ``SystemExit`` naming what to run first."""
     from mmots.pipeline.run import _job, stage_config
     from mmots.pipeline.stages import load_stage
+    from mmots.registry import PIPELINE_STAGES
+
+    inputs = {i: resolve_stage(prof, i, seed, cache, what) for i in PIPELINE_STAGES.get(stage).inputs}
+    job = _job(stage, stage_config(prof, stage, seed), inputs)
+    run = load_stage(cache, stage, job.config)
+    if run is None:
+        raise SystemExit(f"stage {stage} of seed {seed} is not in {cache}; run the {what} first")
+    return run
+
+
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from mmots.eval.levers import target_return_sweep
+    from mmots.registry import PIPELINE_POLICIES
 
     prof = lever_profile(args.lever, args.seeds)
     lever = LEVERS[args.lever]
-    from mmots.registry import PIPELINE_POLICIES, PIPELINE_STAGES
-
     entry = PIPELINE_POLICIES.get(lever.policy)
     rows: list[dict[str, Any]] = []
     for s in args.seeds:
-        runs: dict[str, Any] = {}
-
-        def resolve(stage: str, s: int = s, runs: dict[str, Any] = runs) -> Any:
-            if stage not in runs:
-                inputs = {i: resolve(i) for i in PIPELINE_STAGES.get(stage).inputs}
-                job = _job(stage, stage_config(prof, stage, s), inputs)
-                run = load_stage(args.cache, stage, job.config)
-                if run is None:
-                    raise SystemExit(
-                        f"sweep: stage {stage} of seed {s} is not in {args.cache}; run the lever first"
-                    )
-                runs[stage] = run
-            return runs[stage]
-
         assert entry.stage is not None
-        spec = entry.spec.format(artefact=resolve(entry.stage).artefact)
+        spec = entry.spec.format(artefact=resolve_stage(prof, entry.stage, s, args.cache).artefact)
         grid = prof.grid(SELECTION_SEED)
         for row in target_return_sweep(spec, grid, SCALES, name=lever.policy, pipeline_seed=s):
             rows.append({"lever": args.lever, **row})
@@ -237,6 +239,62 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     _write_csv(out, rows)
     png = plot_sweep(rows, out.with_suffix(".png"), LEVERS[args.lever].title)
     print(f"sweep: wrote {out} and {png}")
+
+
+def _table_hashes(team_data: Path) -> dict[str, str]:
+    """``{n2: content SHA-256, ...}`` of a team-data stage's tables (their manifests)."""
+    return {
+        d.name: json.loads((d / "manifest.json").read_text())["content_sha256"]
+        for d in sorted(team_data.iterdir())
+        if (d / "manifest.json").is_file()
+    }
+
+
+def selection_rows(levers: list[str], seeds: list[int], cache: str | Path) -> list[dict[str, Any]]:
+    """How π* was chosen by each lever of ``levers`` (``TeamData.expert = "evaluated"``): every candidate's
+    selection games per team size (the team-data stage's ``expert.csv``), with ``dir`` relative to the stage
+    cache, and whether the tables it then collected are the default team data's (content SHA-256 of every
+    team size's table equal)."""
+    rows: list[dict[str, Any]] = []
+    full = get_profile("full")
+    root = Path(cache).resolve()
+    for name in levers:
+        prof = lever_profile(name, seeds)
+        for s in seeds:
+            mine = resolve_stage(prof, "team_data", s, cache).artefact
+            default = resolve_stage(full, "team_data", s, cache, what="full profile").artefact
+            identical = _table_hashes(Path(mine)) == _table_hashes(Path(default))
+            with (Path(mine) / "expert.csv").open(newline="") as f:
+                for r in csv.DictReader(f):
+                    where = Path(r.pop("dir")).resolve()
+                    rows.append(
+                        {
+                            "lever": name,
+                            "pipeline_seed": s,
+                            **{k: r[k] for k in ("candidate", "episode", "n_pursuers")},
+                            "dir_in_cache": str(where.relative_to(root))
+                            if where.is_relative_to(root)
+                            else str(where),
+                            **{k: r[k] for k in ("success_rate", "uav_collision_rate", "chosen")},
+                            "tables_identical_to_team_data": identical,
+                        }
+                    )
+    return rows
+
+
+def cmd_selection(args: argparse.Namespace) -> None:
+    rows = selection_rows(args.levers, args.seeds, args.cache)
+    out = Path(args.results) / "expert_selection.csv"
+    _write_csv(out, rows)
+    for name in args.levers:
+        for s in args.seeds:
+            mine = [r for r in rows if r["lever"] == name and r["pipeline_seed"] == s]
+            chosen = sorted({r["candidate"] for r in mine if r["chosen"] == "True"})
+            print(
+                f"{name} seed {s}: chose {', '.join(chosen)} of {len({r['candidate'] for r in mine})}; "
+                f"tables identical to the team data: {mine[0]['tables_identical_to_team_data']}"
+            )
+    print(f"selection: wrote {out}")
 
 
 def plot_sweep(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
@@ -441,6 +499,11 @@ def main() -> None:
         p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
         p.add_argument("--cache", required=True, help="the shared stage cache (e.g. a full run's stages/)")
         p.add_argument("--out", required=True)
+    p = sub.add_parser("selection", help="how the levers that choose pi* by evaluation chose it")
+    p.add_argument("--levers", nargs="+", choices=list(LEVERS), default=["expert-eval", "expert-top5"])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--cache", required=True, help="the shared stage cache (e.g. a full run's stages/)")
+    p.add_argument("--results", default="results/stage2_levers")
     p = sub.add_parser("table")
     p.add_argument("--out", required=True)
     p.add_argument("--results", default="results/stage2_levers")
@@ -450,7 +513,13 @@ def main() -> None:
     p.add_argument("--levers", nargs="+", choices=[*FULL_RUN_ROWS, *LEVERS], required=True)
     p.add_argument("--out", help="also write the Markdown table here")
     args = ap.parse_args()
-    {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table, "summary": cmd_summary}[args.cmd](args)
+    {
+        "run": cmd_run,
+        "sweep": cmd_sweep,
+        "selection": cmd_selection,
+        "table": cmd_table,
+        "summary": cmd_summary,
+    }[args.cmd](args)
 
 
 if __name__ == "__main__":

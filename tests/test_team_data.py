@@ -306,3 +306,49 @@ def test_levers_summary_averages_the_capture_distances_per_team_size_and_layout(
     assert "| clutter-data | `dt-team` | `cluttered` | 0 | 70.0 / 50 | 70.0 / 50 | 70.0 / 50 |" in md
     with pytest.raises(SystemExit, match="clutter-experts"):
         levers.summary_markdown(tmp_path / "levers.csv", ["clutter-data", "clutter-experts"])
+
+
+def _stand_in_sac(config, work):
+    return work
+
+
+def _stand_in_team_data(config, work):
+    """A team-data stage: one table per size whose content hash says whether π* was chosen by evaluation,
+    and, when it was, the selection games of two candidates (the second chosen on seed 0 only)."""
+    evaluated = config["options"].get("expert") == "evaluated"
+    for n in (2, 3):
+        (work / f"n{n}").mkdir()
+        sha = f"top-{config['seed']}" if evaluated and config["seed"] == 0 else "best"
+        (work / f"n{n}" / "manifest.json").write_text(json.dumps({"content_sha256": f"{sha}-{n}"}))
+    if evaluated:
+        sac = Path(config["inputs"]["sac"])
+        rows = ["candidate,dir,episode,n_pursuers,success_rate,uav_collision_rate,chosen"]
+        for cand, ep in (("best", 4), ("top/ep000003", 3)):
+            chosen = (cand != "best") == (config["seed"] == 0)
+            rows += [f"{cand},{sac / cand},{ep},{n},0.5,0.1,{chosen}" for n in (2, 3)]
+        (work / "expert.csv").write_text("\n".join(rows) + "\n")
+    return work
+
+
+def test_expert_selection_rows_name_each_candidate_and_compare_the_tables(tmp_path, load_benchmark):
+    """``stage2_levers.py selection``: the candidates' selection games of each lever and seed, their dirs
+    relative to the cache, and whether the tables collected are the default team data's (by content hash)."""
+    from mmots.pipeline.run import _run_phase, _training_jobs, get_profile
+
+    levers = load_benchmark("stage2_levers")
+    fns = {"sac": _stand_in_sac, "team_data": _stand_in_team_data}
+    for prof in (get_profile("full"), levers.lever_profile("expert-top5", [0, 1])):
+        _, jobs, needs = _training_jobs(prof.replace(seeds=(0, 1)), [["sac"], ["team_data"]], tmp_path)
+        _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=1, log=None, needs=needs)
+    rows = levers.selection_rows(["expert-top5"], [0, 1], tmp_path)
+    assert [(r["pipeline_seed"], r["candidate"], r["n_pursuers"]) for r in rows] == [
+        (s, c, n) for s in (0, 1) for c in ("best", "top/ep000003") for n in ("2", "3")
+    ]
+    chosen = {(r["pipeline_seed"], r["candidate"]) for r in rows if r["chosen"] == "True"}
+    assert chosen == {(0, "top/ep000003"), (1, "best")}
+    assert [r["tables_identical_to_team_data"] for r in rows] == [False] * 4 + [True] * 4
+    assert all(
+        r["dir_in_cache"].startswith("sac-") and r["dir_in_cache"].endswith(r["candidate"]) for r in rows
+    )
+    with pytest.raises(SystemExit, match="stage sac of seed 2 is not in .*; run the lever first"):
+        levers.selection_rows(["expert-top5"], [2], tmp_path)
