@@ -44,7 +44,8 @@ class TrainSACConfig:
     keep_top: NonNegativeInt = 0
     """also keep the policy sets after the ``keep_top`` highest-return training episodes as
     ``top/epNNNNNN/`` (models only; the candidates when π* is chosen by evaluation, ``TeamData.expert``);
-    0: only ``best/`` and ``final/``"""
+    0: only ``best/`` and ``final/`` (the default; the training itself is the same whatever ``keep_top``:
+    row "expert-top5" of ``results/stage2_levers/``)"""
     sharing: Literal["independent", "shared"] = "independent"
     """independent: one SAC per pursuer (MAISAC, the paper's); shared: ONE SAC for every pursuer through
     SuperSuit (:func:`mmots.marl.shared.train_shared_sac`: the parameter-sharing baseline). Independent is

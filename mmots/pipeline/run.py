@@ -95,7 +95,9 @@ class TeamData:
     """the π* that flies the games: ``best`` (stage 1's best training episode, the paper's) or
     ``evaluated`` (the candidate policy set with the highest success in ``expert_episodes`` selection games
     per team size, :func:`mmots.eval.expert.select_expert`). ``best`` stays the default: row "expert-eval" of
-    ``results/stage2_levers/`` chose ``best/`` on all 3 seeds"""
+    ``results/stage2_levers/`` chose ``best/`` on all 3 seeds, and row "expert-top5" (6 candidates, stage 1
+    with ``keep_top=5``) chose other snapshots on 2 seeds, whose MAIDT flew 3.7–7.0 points lower with 2
+    pursuers"""
     expert_episodes: PositiveInt = 20
     """selection games per team size and candidate when ``expert="evaluated"``"""
     arena: ArenaOverrides = field(default_factory=dict)
