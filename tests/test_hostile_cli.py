@@ -139,6 +139,7 @@ def test_a_ray_task_gets_trust_pickle_from_the_driver_not_from_its_own_environme
     choice travels with the task, and holds only while it runs."""
     from mmots.pipeline.backends import RayBackend, StageTask, worker_env
 
+    monkeypatch.delenv("MMOTS_DEVICE", raising=False)  # an earlier in-process command may have set it
     backend = RayBackend()
     task = StageTask(0, "trust probe", _trust_seen_by_the_worker)
     assert worker_env() == {} and [r for _, r in backend.run([task], 1)] == [None]
@@ -147,6 +148,20 @@ def test_a_ray_task_gets_trust_pickle_from_the_driver_not_from_its_own_environme
     assert [r for _, r in backend.run([task], 1)] == ["1"]
     monkeypatch.delenv(TRUST_PICKLE_ENV)
     assert [r for _, r in backend.run([task] * 2, 1)] == [None, None]  # restored in the reused workers
+
+
+def test_the_device_the_driver_resolved_travels_with_a_ray_task(monkeypatch):
+    """``--device`` is resolved once, on the driver, into ``$MMOTS_DEVICE``; a node with a GPU must not
+    resolve ``auto`` on its own."""
+    from mmots.pipeline.backends import worker_env
+
+    monkeypatch.delenv(TRUST_PICKLE_ENV, raising=False)
+    monkeypatch.delenv("MMOTS_DEVICE", raising=False)
+    assert worker_env() == {}
+    monkeypatch.setenv("MMOTS_DEVICE", "cpu")
+    assert worker_env() == {"MMOTS_DEVICE": "cpu"}
+    monkeypatch.setenv(TRUST_PICKLE_ENV, "1")
+    assert worker_env() == {TRUST_PICKLE_ENV: "1", "MMOTS_DEVICE": "cpu"}
 
 
 def test_the_ray_task_body_sets_the_drivers_choice_only_while_the_job_runs(monkeypatch):

@@ -20,8 +20,8 @@ content-addressed, so every backend writes the same bytes (the test: ``table2.cs
   started on this machine; ``address="auto"`` joins the cluster this machine belongs to (``ray start``), and
   ``"ray://HOST:10001"`` a remote one through Ray Client. ``OUT`` must be on storage every node sees.
   A worker on another node does not inherit the driver's environment, so the choices a command makes
-  through it (``--trust-pickle``: ``$MMOTS_TRUST_PICKLE``) travel with each task (:func:`worker_env`) and
-  hold only while that task runs.
+  through it (``--trust-pickle``: ``$MMOTS_TRUST_PICKLE``; ``--device``: ``$MMOTS_DEVICE``) travel with
+  each task (:func:`worker_env`) and hold only while that task runs.
 
 The Ray connection is made once per process and kept (Ray shuts it down when the process exits); a later
 ``reproduce`` in the same process reuses it, whatever its ``address``.
@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Literal, Protocol
 
-from mmots._util import TRUST_PICKLE_ENV, one_thread_per_worker, pickle_trusted, set_torch_threads
+from mmots._util import DEVICE_ENV, TRUST_PICKLE_ENV, one_thread_per_worker, pickle_trusted, set_torch_threads
 from mmots.pipeline.stages import NODE_ENV, StageRun
 
 #: the backend names of ``reproduce(backend=...)`` and ``--backend``
@@ -143,8 +143,12 @@ def _import_ray() -> Any:
 
 def worker_env() -> dict[str, str]:
     """The environment variables a remote task gets from the driver: ``$MMOTS_TRUST_PICKLE`` when the
-    command trusts pickles (``--trust-pickle``), else nothing."""
-    return {TRUST_PICKLE_ENV: "1"} if pickle_trusted() else {}
+    command trusts pickles (``--trust-pickle``), and ``$MMOTS_DEVICE`` when it is set (the device ``--device``
+    resolved: a node with a GPU would otherwise resolve ``auto`` on its own); else nothing."""
+    env = {TRUST_PICKLE_ENV: "1"} if pickle_trusted() else {}
+    if os.environ.get(DEVICE_ENV):
+        env[DEVICE_ENV] = os.environ[DEVICE_ENV]
+    return env
 
 
 def _ray_task(call: Callable[[], StageRun], env: Mapping[str, str] | None = None) -> StageRun:
