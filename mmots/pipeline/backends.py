@@ -1,12 +1,12 @@
-"""Where the jobs of a pipeline phase run: the local process pool (the default) or a Ray cluster.
+"""Where the stage jobs of a pipeline run: the local process pool (the default) or a Ray cluster.
 
 A backend is the small piece that maps the pending stage jobs of a run (the training stages of every seed,
 the evaluation grids, ...) to their results; the stages, their cache (:mod:`mmots.pipeline.stages`) and the
 order of the jobs stay the pipeline's. ``run(tasks, workers, more)`` starts ``tasks`` and, after each job it
-yields, the jobs ``more()`` hands it: those whose inputs that job finished (the pipeline's stage graph), so a
-worker never waits for a whole phase of other seeds. Each job travels as a :class:`StageTask`: a call of a module-level function on its
-stage's cache key configuration and its inputs' artefact *paths* (strings), never as loaded models or tables,
-so a remote worker reads and writes the same ``OUT/stages`` directories as the local pool. Results are
+yields, the jobs ``more()`` hands it: those whose inputs are now all done (the pipeline's stage graph), so a
+worker never waits for the other seeds. Each job travels as a :class:`StageTask`: a call of a module-level
+function on its stage's cache key configuration and its inputs' artefact *paths* (strings), never as loaded
+models or tables, so a remote worker reads and writes the same ``OUT/stages`` directories as the local pool. Results are
 content-addressed, so every backend writes the same bytes (the test: ``table2.csv`` of the smoke profile).
 
 - ``local`` (:class:`LocalBackend`): the jobs run in this process, or in ``workers`` spawned processes with
