@@ -252,9 +252,9 @@ def _table_hashes(team_data: Path) -> dict[str, str]:
 
 def selection_rows(levers: list[str], seeds: list[int], cache: str | Path) -> list[dict[str, Any]]:
     """How π* was chosen by each lever of ``levers`` (``TeamData.expert = "evaluated"``): every candidate's
-    selection games per team size (the team-data stage's ``expert.csv``), with ``dir`` relative to the stage
-    cache, and whether the tables it then collected are the default team data's (content SHA-256 of every
-    team size's table equal)."""
+    selection games per team size (the team-data stage's ``expert.csv``), its ``dir`` as ``dir_in_cache``
+    (relative to the stage cache), and whether the tables it then collected are the default team data's
+    (content SHA-256 of every team size's table equal)."""
     rows: list[dict[str, Any]] = []
     full = get_profile("full")
     root = Path(cache).resolve()
