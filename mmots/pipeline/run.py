@@ -696,9 +696,13 @@ def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
     return config
 
 
+def _keyed(config: Mapping[str, Any], input_keys: Mapping[str, str]) -> dict[str, Any]:
+    """A stage's cache-key configuration: its own, plus its inputs' keys (not their paths, which move with OUT)."""
+    return {**config, "inputs": dict(input_keys)}
+
+
 def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun], label: str = "") -> _Job:
-    # The cache key holds the inputs' keys; the function gets their paths (which move with OUT).
-    keyed = {**config, "inputs": {k: r.key for k, r in inputs.items()}}
+    keyed = _keyed(config, {k: r.key for k, r in inputs.items()})
     return _Job(name, keyed, {k: str(r.artefact) for k, r in inputs.items()}, label or name)
 
 
@@ -784,7 +788,7 @@ def _training_jobs(
     needs: list[dict[str, int]] = []
     for s, k in pairs:
         inputs = PIPELINE_STAGES.get(k).inputs
-        config = {**stage_config(prof, k, s), "inputs": {i: keys[(s, i)] for i in inputs}}
+        config = _keyed(stage_config(prof, k, s), {i: keys[(s, i)] for i in inputs})
         keys[(s, k)] = stage_dir(root, k, config)[0]
         jobs.append(_Job(k, config, {}, f"{k} seed {s}"))
         needs.append({i: index[(s, i)] for i in inputs})
