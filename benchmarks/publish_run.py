@@ -4,7 +4,8 @@
 
 What it writes (``<s>`` is the pipeline seed, read from each stage's ``stage.json``):
 
-- ``OUT/table2.md``, ``table2.csv``, ``cells.csv``, ``run.json``, ``fig*.png``: the report, as the run wrote it;
+- ``OUT/table2.md``, ``table2.csv``, ``cells.csv``, ``layouts.csv`` (the ``--extra-layouts`` cells, when flown),
+  ``run.json``, ``fig*.png``: the report, as the run wrote it;
 - ``OUT/models/sac-experts-seed<s>/``: stage 1's best policy set π* (``best/``: one SB3 zip per pursuer, the
   observation normalization, its manifest), ``episodes.csv`` (Fig. 4), ``config.json``, ``manifest.json``;
 - ``OUT/datasets/seed<s>/``: the offline dataset's ``manifest.json`` (recipe, file and content SHA-256: the Arrow
@@ -13,7 +14,7 @@ What it writes (``<s>`` is the pipeline seed, read from each stage's ``stage.jso
   ``config.json``, ``train_config.json``, ``log_history.json`` (Fig. 5), loss curve, manifest);
 - ``OUT/datasets/team-seed<s>/n<N>/``, ``OUT/models/maidt-team-seed<s>/``, ``OUT/models/bc-team-seed<s>/`` and
   ``OUT/models/bc10-team-seed<s>/`` (10 % BC): the default profile's tables and models of each team size ``N`` (``team:OUT/models/maidt-team-seed0``
-  flies every cell with the model of its team size).
+  flies every cell with the model of its team size; the team's ``manifest.json``, which the loader checks, goes with it).
 
 Every folder also gets its stage's ``stage.json`` (configuration, inputs' keys, seconds); its ``key`` is the
 ``<kind>-<key>`` directory that ``run.json`` lists. ``sac:OUT/models/sac-experts-seed0``,
@@ -39,7 +40,7 @@ import shutil
 import sys
 from pathlib import Path
 
-REPORT = ("table2.md", "table2.csv", "cells.csv", "run.json")
+REPORT = ("table2.md", "table2.csv", "cells.csv", "layouts.csv", "run.json")
 #: per stage kind: the published folder (``{seed}`` = the pipeline seed) and the paths, relative to the
 #: stage's artefact directory, worth committing
 LAYOUT: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -66,7 +67,7 @@ LAYOUT["team_data"] = (
 )
 LAYOUT["team_dt"] = (
     "models/maidt-team-seed{seed}",
-    ("team.json", *(f"n{n}/{f}" for n in TEAM_SIZES for f in LAYOUT["dt"][1])),
+    ("team.json", "manifest.json", *(f"n{n}/{f}" for n in TEAM_SIZES for f in LAYOUT["dt"][1])),
 )
 LAYOUT["team_bc"] = ("models/bc-team-seed{seed}", LAYOUT["team_dt"][1])
 LAYOUT["team_bc10"] = ("models/bc10-team-seed{seed}", LAYOUT["team_dt"][1])

@@ -67,6 +67,8 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     ):
         model = out / "models" / f"{folder}-seed{seed}"
         assert json.loads((model / "stage.json").read_text())["config"]["seed"] == seed
+        if kind == "team":  # the team's manifest goes with it, so the loader still checks what it flies
+            assert json.loads((model / "manifest.json").read_text())["kind"] == "mmots.team"
         (record,) = run_episodes(arena.replace(max_steps=5), load_policy(f"{kind}:{model}"), seeds=[0])
         assert record.length <= 5
     assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 0  # the same run again: a no-op
@@ -97,3 +99,14 @@ def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_
         head = next(csv.reader(f))
     assert "dt_mean_pct" in head and "sac_mean_pct" in head and "bc_mean_pct" not in head
     assert mod.main(["--base", "nope", "--out", str(tmp_path)]) == 2
+
+
+def test_publish_run_copies_the_cluttered_cells_when_the_run_flew_them(tmp_path, load_benchmark):
+    publish_run = load_benchmark("publish_run")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.json").write_text('{"stages": []}')
+    (run / "table2.md").write_text("| table |")
+    (run / "layouts.csv").write_text("layout,policy\ncluttered,dt-team\n")
+    pairs, _ = publish_run.plan(run)
+    assert sorted(str(dst) for _, dst in pairs) == ["layouts.csv", "run.json", "table2.md"]
