@@ -31,6 +31,7 @@ import dataclasses
 import io
 import os
 import platform
+import re
 import subprocess
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -1001,19 +1002,29 @@ def _featured(results: Sequence[GridResult], prof: Profile) -> GridResult | None
     return default[0] if default else None
 
 
-def _git_commit() -> str:
+def _git_commit(here: Path | None = None) -> str:
+    """The commit of the code that runs, for ``run.json``: ``git rev-parse HEAD`` (``-dirty`` with local
+    changes); outside a checkout (a ``git archive`` export or a forge's source tarball) the commit that
+    ``export-subst`` wrote into ``mmots/_git_archival.txt``, marked ``-archive`` (local changes are not
+    checked there); else ``unknown``."""
+    here = here or Path(__file__).resolve().parents[1]
     try:
-        here = Path(__file__).resolve().parent
         out = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
         )
-        commit = out.stdout.strip() if out.returncode == 0 else "unknown"
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain"], cwd=here, capture_output=True, text=True, timeout=10
-        )
-        return commit + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+        if out.returncode == 0:
+            dirty = subprocess.run(
+                ["git", "status", "--porcelain"], cwd=here, capture_output=True, text=True, timeout=10
+            )
+            changed = dirty.returncode == 0 and dirty.stdout.strip()
+            return out.stdout.strip() + ("-dirty" if changed else "")
     except (OSError, subprocess.SubprocessError):
+        pass
+    try:
+        node = (here / "_git_archival.txt").read_text().partition("node:")[2].strip()
+    except OSError:
         return "unknown"
+    return f"{node}-archive" if re.fullmatch(r"[0-9a-f]{40}", node) else "unknown"
 
 
 def _default_devices() -> str:
