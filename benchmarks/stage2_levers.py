@@ -134,6 +134,11 @@ LEVERS: dict[str, Lever] = {
         "dt-team",
         lambda p: _only("dt-team")(p.replace(sac=p.sac.replace(timesteps=None, episodes=150))),
     ),
+    "sac-150-experts": Lever(
+        "the SAC experts (π*) of stage 1 at 150 episodes (the row above's teachers)",
+        "sac",
+        lambda p: _only("sac")(p.replace(sac=p.sac.replace(timesteps=None, episodes=150))),
+    ),
     "shared-sac-experts": Lever(
         "stage 1 as ONE shared SAC for every pursuer (SuperSuit; `TrainSACConfig.sharing`): the learner itself",
         "sac",

@@ -352,3 +352,19 @@ def test_expert_selection_rows_name_each_candidate_and_compare_the_tables(tmp_pa
     )
     with pytest.raises(SystemExit, match="stage sac of seed 2 is not in .*; run the lever first"):
         levers.selection_rows(["expert-top5"], [2], tmp_path)
+
+
+def test_an_experts_lever_flies_the_stage_1_its_twin_trains(load_benchmark):
+    # `sac-150-experts` measures the teachers of `sac-150-episodes`: the same stage-1 configuration (so the same
+    # cache directory), and only the SAC experts are flown; the default stage 1 is another one
+    from mmots.pipeline.run import get_profile, stage_config
+
+    levers = load_benchmark("stage2_levers")
+    twin = levers.lever_profile("sac-150-episodes", [0, 1, 2])
+    experts = levers.lever_profile("sac-150-experts", [0, 1, 2])
+    for seed in (0, 1, 2):
+        assert stage_config(experts, "sac", seed) == stage_config(twin, "sac", seed)
+        assert stage_config(experts, "sac", seed) != stage_config(get_profile("full"), "sac", seed)
+    assert experts.sac.episodes == 150 and experts.sac.timesteps is None
+    assert experts.policies == ("sac",) and levers.LEVERS["sac-150-experts"].policy == "sac"
+    assert twin.policies == ("dt-team",)

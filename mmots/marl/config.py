@@ -36,7 +36,8 @@ class TrainSACConfig:
     episodes: PositiveInt | None = None
     """budget in finished joint episodes (default 150, the paper's, when ``timesteps`` is unset too)"""
     timesteps: PositiveInt | None = None
-    """budget in joint environment steps"""
+    """budget in joint environment steps (the ``full`` profile: 100k, chosen over the paper's 150 episodes by
+    rows "sac-150-episodes" and "sac-150-experts" of ``results/stage2_levers/``)"""
     checkpoint_every: PositiveInt = 5
     """write a whole-team checkpoint every this many episodes (and at the end)"""
     keep_checkpoints: PositiveInt = 2

@@ -354,7 +354,9 @@ PROFILES: Mapping[str, Profile] = _Presets(
         # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (budget: <= 3 h; the committed run's
         # wall-clock is in results/run.json). Stage 1 gets the 100k joint steps of
         # results/models/sac-experts-seed0/config.json, stage 2 the paper's 5000 iterations; collection and the
-        # SAC hyper-parameters are those packages' defaults.
+        # SAC hyper-parameters are those packages' defaults. 100k joint steps, not the paper's 150 episodes:
+        # rows "sac-150-episodes"/"sac-150-experts" of results/stage2_levers/ (3 seeds: 150 episodes lifts the
+        # 4-pursuer cells but leaves MAIDT below the paper and 7-8 points below its experts with 2 pursuers).
         "full": lambda: Profile(name="full", sac=TrainSACConfig(timesteps=100_000)),
         # The reading of the paper the pipeline used before issue 10, kept runnable: MAIDT and BC trained on
         # stage 1's 2-vs-2 training-mode data, one model for every team size. Its stage configurations are
