@@ -38,6 +38,27 @@ GOLDEN_ROLLOUT = {
     ("game", "avoid"): "1544bf5478e7491b",
     ("game", "flee"): "6453a31acf7cd4c7",
 }
+#: numpy's float64 ``arctan2``/``cos``/``sin`` (the evaders' steering) differ in the last bit from CPU to
+#: CPU: those of the project machine (AVX-512 ones, by all signs) against the baseline ``arctan2`` and AVX2
+#: ``cos``/``sin`` of an AVX2 AMD EPYC. Where the loops are those of such a machine, the goldens are
+#: afc736e's own streams flown there (21 Dec 2026: every env stream equal to the project machine's, one
+#: rollout not)
+AVX2_LOOPS = ("baseline(X86_V2)", "X86_V3", "X86_V3")
+GOLDEN_ROLLOUT_AVX2 = {**GOLDEN_ROLLOUT, ("train", "avoid"): "90cd98911d86bf33"}
+
+
+def _numpy_loops() -> tuple[str, ...]:
+    """The dispatch targets numpy runs float64 ``arctan2``, ``cos`` and ``sin`` on here."""
+    try:
+        from numpy.lib.introspect import opt_func_info  # numpy >= 2.0
+    except ImportError:
+        return ()
+    info = opt_func_info(func_name="arctan2|cos|sin", signature="float64")
+    return tuple(next(iter(info[f].values()))["current"] for f in ("arctan2", "cos", "sin"))
+
+
+def _golden_rollout() -> dict:
+    return GOLDEN_ROLLOUT_AVX2 if _numpy_loops() == AVX2_LOOPS else GOLDEN_ROLLOUT
 
 
 def _team(mode):
@@ -106,7 +127,7 @@ def test_env_streams_are_the_single_episode_env_of_before_to_the_bit(mode, layou
 
 @pytest.mark.parametrize(("mode", "evader"), list(GOLDEN_ROLLOUT))
 def test_run_episodes_records_are_those_of_before_to_the_bit(mode, evader):
-    assert _rollout_hash(mode, evader) == GOLDEN_ROLLOUT[(mode, evader)]
+    assert _rollout_hash(mode, evader) == _golden_rollout()[(mode, evader)]
 
 
 @pytest.mark.parametrize(("mode", "evader"), list(itertools.product(("train", "game"), ("avoid", "flee"))))

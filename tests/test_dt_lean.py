@@ -15,7 +15,16 @@ import torch
 
 from mmots._util import torch_threads
 from mmots.dt.config import DTConfig
-from mmots.dt.lean import LeanActionForward, lean_forward_applies
+from mmots.dt.lean import (
+    MIN_LAST_BLOCK_ROWS,
+    PLANS,
+    PROBE_BATCHES,
+    LeanActionForward,
+    calibrated_plan,
+    lean_forward_applies,
+    probe_windows,
+    transformers_actions,
+)
 from mmots.dt.model import ModelMeta, build_model, load_model
 from mmots.dt.policy import BCPolicy, DecisionTransformerPolicy
 
@@ -31,34 +40,8 @@ def one_thread():
 
 
 def windows(B: int, K: int, gen: torch.Generator, padded: bool):
-    """Random flight inputs for ``B`` windows of ``K`` steps; ``padded``: each window left-padded at random as
-    the policy pads a young episode (zeros, timestep 0, mask 0), the current action a zero placeholder."""
-    states = torch.randn(B, K, 28, generator=gen) * 2
-    actions = torch.rand(B, K, 2, generator=gen) * 2 - 1
-    rtg = torch.randn(B, K, 1, generator=gen) * 3
-    steps = torch.randint(0, 3000, (B, K), generator=gen)
-    mask = torch.ones(B, K)
-    if padded:
-        pad = torch.randint(0, K, (B,), generator=gen)
-        for b, p in enumerate(pad.tolist()):
-            mask[b, :p] = 0
-            states[b, :p] = actions[b, :p] = rtg[b, :p] = 0
-            steps[b, :p] = 0
-    actions[:, -1] = 0
-    return states, actions, rtg, steps, mask
-
-
-def reference(model, states, actions, rtg, steps, mask) -> torch.Tensor:
-    with torch.inference_mode():
-        out = model(
-            states=states,
-            actions=actions,
-            returns_to_go=rtg,
-            timesteps=steps,
-            attention_mask=mask,
-            return_dict=True,
-        )
-    return out.action_preds[:, -1]
+    """Random flight inputs for ``B`` windows of ``K`` steps (28 observations, 2 actions, timesteps < 3000)."""
+    return probe_windows(B, K, 28, 2, 3000, gen, padded)
 
 
 @pytest.mark.parametrize("path", [MAIDT, BC], ids=["maidt-seed0", "bc-seed0"])
@@ -72,7 +55,7 @@ def test_committed_models_give_the_transformers_actions_bit_for_bit(path):
     for B in (1, 2, 3, 5, 40, 131, 400):
         for padded in (False, True):
             args = windows(B, K, gen, padded)
-            assert torch.equal(lean(*args), reference(model, *args)), (B, padded)
+            assert torch.equal(lean(*args), transformers_actions(model, *args)), (B, padded)
 
 
 @pytest.mark.parametrize(
@@ -88,7 +71,7 @@ def test_other_shapes_give_the_transformers_actions_bit_for_bit(K, hidden, layer
     for B in (1, 2, 7, 64):
         for padded in (False, True):
             args = windows(B, K, gen, padded)
-            assert torch.equal(lean(*args), reference(model, *args)), (B, padded)
+            assert torch.equal(lean(*args), transformers_actions(model, *args)), (B, padded)
 
 
 def forwards_seen(policy) -> list[int]:
@@ -153,3 +136,37 @@ def test_the_transformers_forward_flies_where_the_lean_one_is_not_checked():
     model.config._attn_implementation = "eager"
     assert "eager" in str(lean_forward_applies(model, torch.device("cpu")))
     assert "meta" in str(lean_forward_applies(model.eval(), torch.device("meta")))
+
+
+def test_the_plan_is_the_first_that_gives_transformers_bits_on_this_machine():
+    model = load_model(MAIDT)
+    plan = calibrated_plan(model)
+    assert plan is not None and plan.rows >= MIN_LAST_BLOCK_ROWS
+    assert LeanActionForward(model).plan == plan
+    gen = torch.Generator().manual_seed(0)
+    K = int(model.config.mmots["context_length"])
+    probes = [windows(B, K, gen, padded) for B in PROBE_BATCHES for padded in (False, True)]
+    for cheaper in PLANS[: PLANS.index(plan)]:  # each plan tried before misses some window by a bit
+        lean = LeanActionForward(model, cheaper)
+        assert not all(torch.equal(lean(*w), transformers_actions(model, *w)) for w in probes)
+
+
+def test_a_model_no_lean_plan_makes_exact_is_refused_and_transformers_flies(monkeypatch):
+    forward = LeanActionForward._forward
+
+    def one_ulp_off(self, *args):
+        out = forward(self, *args)
+        return torch.nextafter(out, torch.full_like(out, 2.0))
+
+    monkeypatch.setattr(LeanActionForward, "_forward", one_ulp_off)
+    model = load_model(MAIDT)  # a fresh model object: calibrated anew
+    assert calibrated_plan(model) is None
+    assert "to the bit on this machine" in str(lean_forward_applies(model, torch.device("cpu")))
+    with pytest.raises(ValueError, match="LeanActionForward"):
+        LeanActionForward(model)
+    policy = DecisionTransformerPolicy.from_pretrained(MAIDT)
+    assert policy.lean_refused is not None and policy._lean is None
+    calls = forwards_seen(policy)
+    policy.reset(["pursuer_0", "pursuer_1"])
+    policy.act(np.zeros((2, 28), np.float32))
+    assert calls == [2]

@@ -9,7 +9,7 @@ weights, with less work around and inside them:
 - the state and return heads (unused in flight) are not computed;
 - the current step's action token (a zero placeholder after the state token) is left out of every block:
   attention is causal, so it only ever feeds itself;
-- the last GPT-2 block runs its attention, projection and MLP for the last three tokens of each window
+- the last GPT-2 block runs its attention, projection and MLP for the last few tokens of each window
   only (its query rows; keys and values stay the full window), then the final layer norm and the action
   head see the last state token only. Every earlier block runs as in transformers, on all other tokens.
 
@@ -19,16 +19,24 @@ stated here as the conditions the class relies on; where they are not known to h
 :func:`lean_forward_applies` says so and the policy flies the transformers forward):
 
 - **one torch thread on CPU, float32.** There, row ``i`` of ``torch.addmm(b, X, W)`` (GPT-2's ``Conv1D``)
-  does not depend on how many other rows ``X`` has once it has at least two (MKL's one-row path differs in
-  the last bit), and ``F.layer_norm`` works row by row; so a block run on a subset of rows gives those
-  rows' numbers exactly. The rows kept in the last block are at least three per window.
-- **attention with three or more query rows.** ``F.scaled_dot_product_attention`` on CPU gives the same
-  bits for a subset of at least three query rows against the full keys and values, with the boolean
+  does not depend on how many other rows ``X`` has once it has a few (``r``, below; MKL takes another path
+  for fewer rows, which differs in the last bit), and ``F.layer_norm`` works row by row; so a block run on
+  a subset of rows gives those rows' numbers exactly. The rows kept in the last block are ``r`` per window.
+- **attention with ``r`` or more query rows.** ``F.scaled_dot_product_attention`` on CPU gives the same
+  bits for a subset of at least ``r`` query rows against the full keys and values, with the boolean
   causal-and-padding mask of those rows, as for all rows with ``is_causal=True`` or with the full boolean
-  mask (with one or two query rows it does not); so does one key and query fewer at the end (the left-out
+  mask (with fewer query rows it does not); so does one key and query fewer at the end (the left-out
   placeholder), which every other row masks anyway. The earlier blocks get what transformers gives them:
   ``is_causal=True`` and no mask when no window of the batch is padded, else the boolean mask
   ``causal & padding``.
+- **the plan is measured on the machine, not assumed.** These thresholds are the CPU's: on the AVX-512
+  machine this class was written on, ``r = 3`` rows and the left-out placeholder gave transformers' bits;
+  on an AVX2 AMD EPYC three rows did not (the committed models' actions differed in the last bit), four
+  did, and for a context of 4 steps the placeholder could not be left out (one window in a few dozen
+  differed). :func:`calibrated_plan` picks, once per model object, the cheapest :class:`LeanPlan` (placeholder
+  left out or not, ``r`` from 3 to 8) whose actions equal the transformers forward's on random windows with
+  the model's own weights; where none does, :func:`lean_forward_applies` refuses and the transformers
+  forward flies.
 - **the action head on the layout transformers uses.** ``nn.Linear(hidden, act_dim)`` then ``tanh`` are
   applied to a ``[B, K, hidden]`` view with the same strides as transformers' ``x[:, 1]`` (only its last
   row per window filled; a row's result does not depend on the others), because for that narrow output
@@ -41,6 +49,7 @@ than one torch thread, which the policy checks at every step.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -48,8 +57,87 @@ import torch
 import torch.nn.functional as F
 from transformers import DecisionTransformerModel
 
-#: query rows of the last block per window (three: see the module docstring)
-LAST_BLOCK_ROWS = 3
+from mmots._util import torch_threads
+
+#: the fewest and the most query rows per window the last block runs (:func:`calibrated_plan`)
+MIN_LAST_BLOCK_ROWS, MAX_LAST_BLOCK_ROWS = 3, 8
+#: batch sizes of the calibration windows: one slot left, a few, 10 episodes x 4 pursuers, 131
+PROBE_BATCHES = (1, 2, 3, 5, 40, 131)
+
+
+class LeanPlan(NamedTuple):
+    """How much work :class:`LeanActionForward` leaves out (module docstring)."""
+
+    omit_placeholder: bool  #: leave the current step's action token out of every block
+    rows: int  #: query rows per window of the last block
+
+
+#: the plans :func:`calibrated_plan` tries, cheapest first
+PLANS = tuple(
+    LeanPlan(omit, r) for omit in (True, False) for r in range(MIN_LAST_BLOCK_ROWS, MAX_LAST_BLOCK_ROWS + 1)
+)
+_PLANS: weakref.WeakKeyDictionary[DecisionTransformerModel, LeanPlan | None] = weakref.WeakKeyDictionary()
+
+
+def probe_windows(
+    B: int, K: int, state_dim: int, act_dim: int, max_ep_len: int, gen: torch.Generator, padded: bool
+) -> tuple[torch.Tensor, ...]:
+    """Random flight inputs ``(states, actions, returns_to_go, timesteps, attention_mask)`` for ``B``
+    windows of ``K`` steps; ``padded``: each window left-padded at random as the policy pads a young
+    episode (zeros, timestep 0, mask 0); the current action a zero placeholder."""
+    states = torch.randn(B, K, state_dim, generator=gen) * 2
+    actions = torch.rand(B, K, act_dim, generator=gen) * 2 - 1
+    rtg = torch.randn(B, K, 1, generator=gen) * 3
+    steps = torch.randint(0, max_ep_len, (B, K), generator=gen)
+    mask = torch.ones(B, K)
+    if padded:
+        for b, pad in enumerate(torch.randint(0, K, (B,), generator=gen).tolist()):
+            mask[b, :pad] = 0
+            states[b, :pad] = actions[b, :pad] = rtg[b, :pad] = 0
+            steps[b, :pad] = 0
+    actions[:, -1] = 0
+    return states, actions, rtg, steps, mask
+
+
+def transformers_actions(model: DecisionTransformerModel, *window: torch.Tensor) -> torch.Tensor:
+    """``action_preds[:, -1]`` of ``DecisionTransformerModel.forward``: the reference of the lean pass."""
+    states, actions, rtg, steps, mask = window
+    with torch.inference_mode():
+        out = model(
+            states=states,
+            actions=actions,
+            returns_to_go=rtg,
+            timesteps=steps,
+            attention_mask=mask,
+            return_dict=True,
+        )
+    return out.action_preds[:, -1]
+
+
+def calibrated_plan(model: DecisionTransformerModel) -> LeanPlan | None:
+    """The first of :data:`PLANS` for which the lean pass gives ``model``'s transformers-forward actions to the
+    bit on this machine, with one torch thread, on random windows of the model's context length
+    (:data:`PROBE_BATCHES`, each unpadded and left-padded: 364 windows, generator seed 0); ``None`` when none
+    does. Calibrated once per model object, on its own weights (a fraction of a second per plan tried). A
+    sample, not a proof: a mismatch rarer than these windows show would go unseen (``tests/test_dt_lean.py``
+    and ``benchmarks/perf_grid.py`` fly more)."""
+    if model not in _PLANS:
+        cfg = model.config
+        meta = getattr(cfg, "mmots", None) or {}
+        K = int(meta.get("context_length", cfg.n_positions // 3))
+        dims = (int(cfg.state_dim), int(cfg.act_dim), int(cfg.max_ep_len))
+        found = None
+        with torch_threads(1):
+            for plan in PLANS:
+                lean, gen = LeanActionForward(model, plan), torch.Generator().manual_seed(0)
+                windows = [
+                    probe_windows(B, K, *dims, gen, pad) for B in PROBE_BATCHES for pad in (False, True)
+                ]
+                if all(torch.equal(lean(*w), transformers_actions(model, *w)) for w in windows):
+                    found = plan
+                    break
+        _PLANS[model] = found
+    return _PLANS[model]
 
 
 def lean_forward_applies(model: DecisionTransformerModel, device: torch.device) -> str | None:
@@ -67,6 +155,8 @@ def lean_forward_applies(model: DecisionTransformerModel, device: torch.device) 
         return "cross-attention or reorder_and_upcast_attn"
     if any(p.dtype != torch.float32 for p in model.parameters()):
         return "weights not float32"
+    if calibrated_plan(model) is None:
+        return "no lean plan gives the transformers forward's actions to the bit on this machine (calibrated_plan)"
     return None
 
 
@@ -124,9 +214,14 @@ class LeanActionForward:
     actions of ``model`` (same shapes and dtypes as ``DecisionTransformerModel.forward``'s arguments; the
     attention mask is 1.0 for real steps, 0.0 for left padding). See the module docstring."""
 
-    def __init__(self, model: DecisionTransformerModel):
+    def __init__(self, model: DecisionTransformerModel, plan: LeanPlan | None = None):
         cfg = model.config
         self.hidden = int(cfg.hidden_size)
+        plan = calibrated_plan(model) if plan is None else plan
+        if plan is None:
+            raise ValueError(f"LeanActionForward: {lean_forward_applies(model, torch.device('cpu'))}")
+        #: what this pass leaves out (:func:`calibrated_plan` unless given)
+        self.plan = plan
         enc = model.encoder
         self.blocks = [_block(b) for b in enc.h]
         self.ln_f = _norm(enc.ln_f)
@@ -155,13 +250,14 @@ class LeanActionForward:
 
     def _masks(self, K: int) -> tuple[int, int, torch.Tensor, torch.Tensor | None]:
         """``(N, lo, causal [N, N], rows)`` for windows of ``K`` steps: the ``N`` tokens run (all but the last
-        when that leaves at least three), the first query row ``lo`` of the last block and its rows (``None``:
-        the last block runs every row)."""
+        when the plan omits the placeholder and ``T - 1 >= 2 + rows``), the first query row ``lo`` of the last
+        block and its ``rows`` rows (``None``: the last block runs every row)."""
         if K not in self._mask_cache:
             T = 3 * K
-            N = T - 1 if T - 1 >= 2 + LAST_BLOCK_ROWS else T
+            omit, n_rows = self.plan
+            N = T - 1 if omit and T - 1 >= 2 + n_rows else T
             end = N if N < T else T - 1  # the rows up to the last state token (position T - 2)
-            lo = end - LAST_BLOCK_ROWS
+            lo = end - n_rows
             rows = torch.arange(lo, end) if lo > 0 else None
             self._mask_cache[K] = (N, lo, torch.ones(N, N, dtype=torch.bool).tril(), rows)
         return self._mask_cache[K]

@@ -27,7 +27,7 @@ import torch
 from transformers import DecisionTransformerModel
 
 from mmots._util import resolve_device
-from mmots.dt.lean import LeanActionForward, lean_forward_applies
+from mmots.dt.lean import LeanActionForward, lean_forward_applies, transformers_actions
 from mmots.dt.model import load_model, model_meta
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
@@ -185,16 +185,7 @@ class DecisionTransformerPolicy(Policy):
         """The last step's ``[B, 2]`` predicted actions of ``B`` windows: ONE forward pass (lean or transformers')."""
         if self._lean is not None and torch.get_num_threads() == 1 and not self.model.training:
             return self._lean(states, actions, returns_to_go, timesteps, attention_mask)
-        with torch.inference_mode():
-            out = self.model(
-                states=states,
-                actions=actions,
-                returns_to_go=returns_to_go,
-                timesteps=timesteps,
-                attention_mask=attention_mask,
-                return_dict=True,
-            )
-        return out.action_preds[:, -1]
+        return transformers_actions(self.model, states, actions, returns_to_go, timesteps, attention_mask)
 
     def _tensor(self, a: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(a)).to(self.device)
