@@ -394,15 +394,42 @@ def _cell_rows(path: Path, lever: str, policy: str, command: str) -> list[dict[s
     return out
 
 
+def _kept_rows(path: Path) -> dict[str, list[dict[str, Any]]]:
+    """The rows of an existing ``levers.csv`` per lever, typed as :func:`_cell_rows` types them."""
+    if not path.is_file():
+        return {}
+    ints, floats = ("pipeline_seed", "n_pursuers", "episodes"), ("capture_distance_m", *FIELDS)
+    kept: dict[str, list[dict[str, Any]]] = {}
+    with path.open(newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, Any] = {
+                k: int(v) if k in ints else float(v) if k in floats else v for k, v in r.items()
+            }
+            row["obstacle_collision_rate"] = float(r.get("obstacle_collision_rate") or "nan")
+            kept.setdefault(r["lever"], []).append(row)
+    return kept
+
+
 def cmd_table(args: argparse.Namespace) -> None:
     """``levers.csv`` (every row per seed and cell, with its command) and ``levers.md`` (means over seeds):
-    the full run's policies from ``--full-cells``, then every lever run found under ``--out``."""
+    the full run's policies from ``--full-cells``, then every lever run found under ``--out``. A lever with no
+    run under ``--out`` keeps its rows of the ``levers.csv`` already in ``--results`` (a fresh machine has
+    none of the runs the committed table was made from; its rows name their commands), so regenerating the
+    table never drops a measured row."""
     rows: list[dict[str, Any]] = []
     for name, (policy, command) in FULL_RUN_ROWS.items():
         rows += _cell_rows(Path(args.full_cells), name, policy, command)
+    kept = _kept_rows(Path(args.results) / "levers.csv")
     for name, lever in LEVERS.items():
         cells = Path(args.out) / name / "cells.csv"
-        if name in FULL_RUN_ROWS or not cells.is_file():
+        if name in FULL_RUN_ROWS:
+            continue
+        if not cells.is_file():
+            if name in kept:
+                print(
+                    f"table: {name}: no run under {args.out}; kept its {len(kept[name])} rows of levers.csv"
+                )
+                rows += kept[name]
             continue
         meta = json.loads((Path(args.out) / name / "lever.json").read_text())
         # the command as a reader runs it: the script from the repo, the run folders under runs/

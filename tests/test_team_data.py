@@ -288,6 +288,19 @@ def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_be
     assert md.count("| flee-data:") == 2 and md.count("| sac-experts:") == 1
     assert "50.0 (25 %, 20 s)" in md
 
+    # on a machine without the lever runs the table keeps the measured rows it already holds, byte for byte
+    before = ((res / "levers.csv").read_bytes(), md)
+    ns.out = str(tmp_path / "fresh" / "levers")
+    levers.cmd_table(ns)
+    assert ((res / "levers.csv").read_bytes(), (res / "levers.md").read_text()) == before
+    # and a run found under --out replaces the kept rows of its lever
+    cells(Path(ns.out) / "flee-data" / "cells.csv", "dt-team", [2])
+    (Path(ns.out) / "flee-data" / "lever.json").write_text(json.dumps({"lever": "flee-data", "command": cmd}))
+    levers.cmd_table(ns)
+    with (res / "levers.csv").open() as f:
+        flee = [r for r in csv.DictReader(f) if r["lever"] == "flee-data"]
+    assert {r["pipeline_seed"] for r in flee} == {"2"} and len(flee) == 2 * 9
+
 
 def test_levers_summary_averages_the_capture_distances_per_team_size_and_layout(tmp_path, load_benchmark):
     levers = load_benchmark("stage2_levers")
