@@ -32,8 +32,8 @@ stated here as the conditions the class relies on; where they are not known to h
 - **the plan is measured on the machine, not assumed.** These thresholds are the CPU's: on the AVX-512
   machine this class was written on, ``r = 3`` rows and the left-out placeholder gave transformers' bits;
   on an AVX2 AMD EPYC three rows did not (the committed models' actions differed in the last bit), four
-  did, and for a context of 4 steps the placeholder could not be left out (one window in a few dozen
-  differed). :func:`calibrated_plan` picks, once per model object, the cheapest :class:`LeanPlan` (placeholder
+  did, and for a context of 4 steps the placeholder could not be left out (about one window in a
+  hundred differed). :func:`calibrated_plan` picks, once per model object, the cheapest :class:`LeanPlan` (placeholder
   left out or not, ``r`` from 3 to 8) whose actions equal the transformers forward's on random windows with
   the model's own weights; where none does, :func:`lean_forward_applies` refuses and the transformers
   forward flies.
@@ -126,17 +126,16 @@ def calibrated_plan(model: DecisionTransformerModel) -> LeanPlan | None:
         meta = getattr(cfg, "mmots", None) or {}
         K = int(meta.get("context_length", cfg.n_positions // 3))
         dims = (int(cfg.state_dim), int(cfg.act_dim), int(cfg.max_ep_len))
-        found = None
+        gen = torch.Generator().manual_seed(0)
+        windows = [probe_windows(B, K, *dims, gen, pad) for B in PROBE_BATCHES for pad in (False, True)]
         with torch_threads(1):
+            wanted = [transformers_actions(model, *w) for w in windows]
+            _PLANS[model] = None
             for plan in PLANS:
-                lean, gen = LeanActionForward(model, plan), torch.Generator().manual_seed(0)
-                windows = [
-                    probe_windows(B, K, *dims, gen, pad) for B in PROBE_BATCHES for pad in (False, True)
-                ]
-                if all(torch.equal(lean(*w), transformers_actions(model, *w)) for w in windows):
-                    found = plan
+                lean = LeanActionForward(model, plan)
+                if all(torch.equal(lean(*w), a) for w, a in zip(windows, wanted)):
+                    _PLANS[model] = plan
                     break
-        _PLANS[model] = found
     return _PLANS[model]
 
 
