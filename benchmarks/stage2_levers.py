@@ -398,14 +398,12 @@ def _kept_rows(path: Path) -> dict[str, list[dict[str, Any]]]:
     """The rows of an existing ``levers.csv`` per lever, typed as :func:`_cell_rows` types them."""
     if not path.is_file():
         return {}
-    ints, floats = ("pipeline_seed", "n_pursuers", "episodes"), ("capture_distance_m", *FIELDS)
+    ints = ("pipeline_seed", "n_pursuers", "episodes")
+    floats = ("capture_distance_m", *FIELDS, "obstacle_collision_rate")
     kept: dict[str, list[dict[str, Any]]] = {}
     with path.open(newline="") as f:
         for r in csv.DictReader(f):
-            row: dict[str, Any] = {
-                k: int(v) if k in ints else float(v) if k in floats else v for k, v in r.items()
-            }
-            row["obstacle_collision_rate"] = float(r.get("obstacle_collision_rate") or "nan")
+            row = {k: int(v) if k in ints else float(v or "nan") if k in floats else v for k, v in r.items()}
             kept.setdefault(r["lever"], []).append(row)
     return kept
 
