@@ -21,6 +21,7 @@ from typing import Any, overload
 
 import numpy as np
 
+from mmots.envs.backends import make_arena
 from mmots.envs.batched import CAUSES, OBS_DIM, BatchedArena
 from mmots.envs.config import ArenaConfig, make_config
 from mmots.policy import Policy, as_policy
@@ -90,6 +91,7 @@ def run_episodes(
     record: bool = True,
     progress: bool = False,
     policy_rng: np.random.Generator | None = None,
+    backend: str | None = None,
 ) -> list[EpisodeRecord]:
     """Fly ``policy`` for the pursuers of one episode per seed, batched; returns one record per seed.
 
@@ -97,7 +99,8 @@ def run_episodes(
     given to the policies' ``reset`` (default: a generator seeded with ``seeds``), so a stochastic policy
     is reproducible for the same batch of seeds. ``record=False`` keeps only outcomes, returns and
     positions (less memory for large evaluations). The ``infos`` a policy gets are built when it reads
-    them (a sequence valid until the next step).
+    them (a sequence valid until the next step). ``backend`` picks the physics (:mod:`mmots.envs.backends`:
+    ``None`` the 2-D arena, ``"mujoco"`` quadrotors in 3-D); the loop and the rules are the same.
     """
     cfg = make_config(config)
     seeds = [int(s) for s in seeds]
@@ -107,7 +110,7 @@ def run_episodes(
     ev_policy = as_policy(evader_policy) if evader_policy is not None else None
     opts = _per_episode(options, len(seeds))
     E, n_p, n_e = len(seeds), cfg.n_pursuers, cfg.n_evaders
-    arena = BatchedArena(cfg, E)
+    arena: BatchedArena = make_arena(cfg, E, backend)
     M = arena.m
     for e, (s, o) in enumerate(zip(seeds, opts)):
         arena.reset(e, seed=s, options=o)

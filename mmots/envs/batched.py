@@ -742,11 +742,8 @@ class BatchedArena:
             name = self.evaders[int(es[flown[0]])].name
             raise ValueError(f"evader: the behaviour {name!r} returned non-finite actions")
         self.last_action[es] = act
-        worlds = [self.worlds[e] for e in es]
         stack, sids = self._geom(es)
-        near = may_touch(stack, self.pos, self.alive, es, sids, cfg, self._fastest)
-        state = (self.pos, self.heading, self.speed, self.yaw_rate, self.alive)
-        step_worlds(worlds, act, near, state, es)  # type: ignore[arg-type]
+        self._advance(es, act, stack, sids)
 
         clearance = clearance_grid(stack, self.pos, self.alive, es, sids, live, self.counts, cfg.uav_radius)[
             0
@@ -790,6 +787,20 @@ class BatchedArena:
                 assert world is not None
                 world.remove(int(i))
         return StepResult(es, live, rewards, term, trunc, captured, collided)
+
+    def _advance(self, es: np.ndarray, act: np.ndarray, stack: SceneStack, sids: np.ndarray) -> None:
+        """The physics of one step: move the UAVs of episodes ``es`` (scenes ``sids`` of ``stack``) with the
+        clipped actions ``act [K, M, 2]``, writing ``pos``, ``heading``, ``speed`` and ``yaw_rate`` (another
+        physics backend overrides this; everything the step judges afterwards is shared)."""
+        worlds = [self.worlds[e] for e in es]
+        near = may_touch(stack, self.pos, self.alive, es, sids, self.config, self._fastest)
+        state = (self.pos, self.heading, self.speed, self.yaw_rate, self.alive)
+        step_worlds(worlds, act, near, state, es)  # type: ignore[arg-type]
+
+    def _sense(self, es: np.ndarray, rows: np.ndarray, mat: np.ndarray) -> None:
+        """Hook for another sensor model: may overwrite the lidar columns 0..23 and their minimum (column 25)
+        of the observation rows ``mat [R, 28]`` of ``rows [K, M]`` of episodes ``es`` (this arena's lidar
+        is already in them)."""
 
     def _evader_actions(self, eps: np.ndarray) -> np.ndarray:
         """Actions ``[K, n_e, 2]`` (as the behaviours return them: not clipped, not checked) of the evader
@@ -892,6 +903,7 @@ class BatchedArena:
             cfg.lidar_range,
             cfg.uav_radius,
         )
+        self._sense(es, rows, mat)
         _snapshot(
             es,
             rows,

@@ -76,6 +76,10 @@ class EvaluateArgs:
     device: Device = "cpu"
     """torch device of the flown policy (dt:, bc:, sac:): cpu, cuda, or auto (cuda when torch sees a GPU).
     cpu by default: one batched forward pass per step of small models"""
+    backend: str = "pymunk"
+    """the arena's physics: pymunk (the 2-D arena) or mujoco (6-DoF quadrotors in a 3-D extrusion of it; the
+    mujoco extra), with settings as mujoco:FIELD=VALUE,... (mmots.envs.mujoco.MujocoConfig, e.g.
+    mujoco:wind_speed=3,wind_gust=1); the same protocol, seeds and starts"""
     protocol: Annotated[Protocol, tyro.conf.arg(name="")] = Protocol()
     """the seeded episodes of every cell"""
 
@@ -152,6 +156,9 @@ def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
     from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
 
     grid = Grid(args.capture_distance, args.pursuers, args.protocol)  # its bounds, before --out is claimed
+    from mmots.envs.backends import check_backend
+
+    check_backend(args.backend)  # an unknown backend or a missing extra: one line, before any work
     if args.out:  # before any episode runs
         from mmots._fs import claim_output_dir, remove_dead_temporaries
 
@@ -190,6 +197,7 @@ def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
         # per-cell checkpoints (docs/CONTRACTS.md), keyed by the arguments and what the policy's files hold
         checkpoint_dir=Path(args.out) / "cells" if args.out else None,
         checkpoint_key={"policy_files": policy_files_key(spec)} if args.out else None,
+        backend=None if args.backend == "pymunk" else args.backend,
     )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {spec}"))

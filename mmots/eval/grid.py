@@ -309,8 +309,10 @@ def evaluate_cell(
     *,
     keep_sample: bool = False,
     progress: bool = False,
+    backend: str | None = None,
 ) -> CellResult:
-    """Fly ``policy`` on the protocol's episodes of one cell (all episodes batched in one call)."""
+    """Fly ``policy`` on the protocol's episodes of one cell (all episodes batched in one call; ``backend``:
+    the arena's physics, :mod:`mmots.envs.backends`)."""
     from mmots.rollout import run_episodes
 
     t0 = time.perf_counter()
@@ -325,6 +327,7 @@ def evaluate_cell(
         options=[s.options for s in specs],
         record=False,
         progress=progress,
+        backend=backend,
     )
     outcomes = [outcome_from_record(r, config.dt) for r in records]
     sample = None
@@ -355,6 +358,7 @@ def evaluate_grid(
     torch_threads: int | None = 1,
     checkpoint_dir: str | Path | None = None,
     checkpoint_key: Mapping[str, Any] | None = None,
+    backend: str | None = None,
 ) -> GridResult:
     """Run ``policy`` over every cell of ``grid``.
 
@@ -367,7 +371,8 @@ def evaluate_grid(
     finishes) and an interrupted grid run again with the same arguments only runs the cells it had not
     finished: a saved cell is reused only when the policy spec, the grid, ``sample_cells`` and
     ``checkpoint_key`` (JSON, e.g. :func:`policy_files_key`: what the spec's files hold) are the same.
-    ``progress`` shows cells done/total under :func:`grid_label` on ``progress_file`` (default stderr): a
+    ``backend`` is the arena's physics (:mod:`mmots.envs.backends`; ``None``: the 2-D arena); a saved cell
+    of another backend is never reused. ``progress`` shows cells done/total under :func:`grid_label` on ``progress_file`` (default stderr): a
     bar on a terminal, one line per cell elsewhere (:func:`mmots._util.progress_bar`).
     """
     if not isinstance(workers, int) or workers < 1:
@@ -383,6 +388,8 @@ def evaluate_grid(
     }
     if checkpoint_key is not None:
         ident["key"] = dict(checkpoint_key)
+    if backend not in (None, "", "pymunk"):  # the 2-D arena's cells keep the keys they were saved with
+        ident["backend"] = backend
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
     done = _load_cells(ckpt, ident) if ckpt is not None else {}
     todo = [c for c in grid.cells if c not in done]
@@ -409,7 +416,9 @@ def evaluate_grid(
             min(workers, len(todo)), mp_context=ctx, initializer=one_thread_per_worker
         ) as ex:
             futures = [
-                ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
+                ex.submit(
+                    evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep, backend=backend
+                )
                 for cd, n in todo
             ]
             for fut in as_completed(futures):  # saved as each finishes: a kill loses only running cells
@@ -418,7 +427,7 @@ def evaluate_grid(
         pol = load_policy(policy) if isinstance(policy, str) else policy
         with limit_torch_threads(torch_threads):
             for cd, n in todo:
-                finish(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep))
+                finish(evaluate_cell(pol, grid.protocol, cd, n, keep_sample=(cd, n) in keep, backend=backend))
     bar.close()
     return GridResult(key, grid, pipeline_seed, [done[c] for c in grid.cells])
 
