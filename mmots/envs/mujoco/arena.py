@@ -67,7 +67,8 @@ class MujocoArena(BatchedArena):
         self.data = mujoco.MjData(self.model)
         self._qpos = self.data.qpos.reshape(b, 7)
         self._qvel = self.data.qvel.reshape(b, 6)
-        self._ctrl = self.data.ctrl.reshape(b, 4)
+        #: the four rotor thrusts (N) of every body at the last controller period
+        self.rotor_thrust = np.zeros((b, 4))
         self._xfrc = self.data.xfrc_applied[1:]
         # the setpoint (the 2-D unicycle the actions drive) and the controller's state, per body
         self.ref_pos = np.zeros((self.n, self.m, 2))
@@ -184,7 +185,7 @@ class MujocoArena(BatchedArena):
             _control(
                 self._qpos,
                 self._qvel,
-                self._ctrl,
+                self.rotor_thrust,
                 self._xfrc,
                 self._integ,
                 self._rotor,
@@ -307,7 +308,8 @@ def _control(
     unicycle states ``vx, vy, vs, ws, ps [n_sub, B]`` and the step's start ``v0, psi0 [B]``, ``p0 [B, 2]``),
     the cascade position -> velocity -> thrust vector -> attitude -> body rates -> torques -> rotor thrusts,
     the rotors' lag (``rotor [B, 4]``, rad/s), and the drag of the air-relative velocity (``wind [B, 2]``).
-    Writes ``ctrl [B, 4]`` (rotor thrusts, N) and ``xfrc [B, 6]`` (drag, N, world frame)."""
+    Writes ``ctrl [B, 4]`` (the rotor thrusts, N) and ``xfrc [B, 6]`` (the world-frame wrench on the centre
+    of mass: the rotors' thrust and moments, and the drag)."""
     dt, kp_p, kp_v, ki_v, kp_z, kp_vz, ki_vz, kp_att, kp_rate, tan_tilt = (
         prm[0],
         prm[1],
@@ -382,8 +384,6 @@ def _control(
         fx = -mass * kdrag * speed_air * ax_ - crd * spin * px_
         fy = -mass * kdrag * speed_air * ay_ - crd * spin * py_
         fz = -mass * kdrag * speed_air * az_ - crd * spin * pz_
-        xfrc[b, 0], xfrc[b, 1], xfrc[b, 2] = fx, fy, fz
-        xfrc[b, 3], xfrc[b, 4], xfrc[b, 5] = 0.0, 0.0, 0.0
         # position and velocity loops (horizontal), altitude and climb-rate loops
         ex, ey = px - x, py - y
         e_norm = math.sqrt(ex * ex + ey * ey)
@@ -464,6 +464,15 @@ def _control(
             w_now_k += (w_cmd - w_now_k) * (a_up if w_cmd > w_now_k else a_down)
             rotor[b, k] = w_now_k
             ctrl[b, k] = kf * w_now_k * w_now_k
+        t0, t1, t2, t3 = ctrl[b, 0], ctrl[b, 1], ctrl[b, 2], ctrl[b, 3]
+        total = t0 + t1 + t2 + t3
+        mx, my, mz = arm * (t1 - t3), arm * (t2 - t0), km * (-t0 + t1 - t2 + t3)
+        xfrc[b, 0] = fx + r02 * total
+        xfrc[b, 1] = fy + r12 * total
+        xfrc[b, 2] = fz + r22 * total
+        xfrc[b, 3] = r00 * mx + r01 * my + r02 * mz
+        xfrc[b, 4] = r10 * mx + r11 * my + r12 * mz
+        xfrc[b, 5] = r20 * mx + r21 * my + r22 * mz
 
 
 @njit(cache=True)

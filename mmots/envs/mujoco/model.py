@@ -1,7 +1,7 @@
 """MJCF of the 3-D backend: the quadrotor bodies (one dynamics model) and the extruded scene (lidar models).
 
-The dynamics model holds every UAV of every episode of a batch as a free body with four thrust actuators
-on its rotor sites; it has no geoms, because the bodies never touch anything (contacts are off; the game's
+The dynamics model holds every UAV of every episode of a batch as a free body (its rotors' wrench is applied
+by the controller, :func:`dynamics_xml`); it has no geoms, because the bodies never touch anything (contacts are off; the game's
 collision rule is judged on the exact clearances) and the episodes must not see each other. Each episode's
 lidar is cast in a scene model of its own obstacle layout (the 2-D shapes extruded to a height, the walls,
 the ground), in which the episode's UAVs are mocap spheres placed where the dynamics put them.
@@ -15,10 +15,6 @@ from typing import Any
 
 from mmots.envs.mujoco.config import GRAVITY, Quadrotor
 
-#: rotor positions on the body (unit vectors times the arm) and the sign of each rotor's drag torque about
-#: body z: rotors 0 and 2 turn counter-clockwise seen from above, so their reaction torque is clockwise
-ROTOR_XY = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
-ROTOR_TORQUE_SIGN = (-1.0, 1.0, -1.0, 1.0)
 #: half-thickness (m) of the boxes that extrude a polygon's edges (their outer faces are the edges)
 EDGE_HALF_THICKNESS = 0.05
 _WALL_HALF_THICKNESS = 10.0
@@ -27,31 +23,21 @@ PARKED_Z = -1.0e4
 
 
 def dynamics_xml(n_bodies: int, quad: Quadrotor, timestep_s: float, altitude_m: float) -> str:
-    """MJCF of ``n_bodies`` quadrotors (body ``b + 1``, free joint ``b``, actuators ``4 b .. 4 b + 3``: the
-    rotor thrusts in N, clipped to ``[0, quad.max_thrust_n]``)."""
+    """MJCF of ``n_bodies`` quadrotors (body ``b + 1``, free joint ``b``). The four rotor thrusts act through
+    the body's ``xfrc_applied`` as the wrench they exert about the centre of mass (their sum along body z,
+    the arms' moments, the rotors' drag torques), which is exactly what four site actuators would apply; site
+    actuators would cost MuJoCo a Jacobian over every degree of freedom of the batch each."""
     ix, iy, iz = quad.inertia_kg_m2
-    bodies, motors = [], []
-    for b in range(n_bodies):
-        sites = "".join(
-            f'<site name="r{b}_{k}" pos="{x * quad.arm_m:.6g} {y * quad.arm_m:.6g} 0"/>'
-            for k, (x, y) in enumerate(ROTOR_XY)
-        )
-        bodies.append(
-            f'<body name="uav{b}" pos="0 0 {altitude_m:.6g}"><freejoint/>'
-            f'<inertial pos="0 0 0" mass="{quad.mass_kg:.9g}" diaginertia="{ix:.9g} {iy:.9g} {iz:.9g}"/>'
-            f"{sites}</body>"
-        )
-        for k, sign in enumerate(ROTOR_TORQUE_SIGN):
-            motors.append(
-                f'<general site="r{b}_{k}" gear="0 0 1 0 0 {sign * quad.moment_constant:.9g}" '
-                f'ctrlrange="0 {quad.max_thrust_n:.9g}" ctrllimited="true"/>'
-            )
+    bodies = [
+        f'<body name="uav{b}" pos="0 0 {altitude_m:.6g}"><freejoint/>'
+        f'<inertial pos="0 0 0" mass="{quad.mass_kg:.9g}" diaginertia="{ix:.9g} {iy:.9g} {iz:.9g}"/></body>'
+        for b in range(n_bodies)
+    ]
     return (
         '<mujoco model="mmots-quadrotors">'
         f'<option timestep="{timestep_s:.9g}" gravity="0 0 {-GRAVITY:.9g}" density="0" viscosity="0">'
         '<flag contact="disable"/></option>'
-        f"<worldbody>{''.join(bodies)}</worldbody>"
-        f"<actuator>{''.join(motors)}</actuator></mujoco>"
+        f"<worldbody>{''.join(bodies)}</worldbody></mujoco>"
     )
 
 
