@@ -171,3 +171,17 @@ def test_a_safe_distance_without_room_for_the_missing_contacts_is_refused() -> N
     cfg, _ = _cell()
     with pytest.raises(ValueError, match=r"^safe_distance: the mujoco backend has no contact physics"):
         MujocoArena(cfg.replace(safe_distance=2.0), 1)
+
+
+def test_a_body_mounted_lidar_reads_the_level_scan_while_the_body_is_level() -> None:
+    cfg, specs = _cell()
+    level, body = MujocoArena(cfg, 1), MujocoArena(cfg, 1, MujocoConfig(lidar_mount="body"))
+    for a in (level, body):
+        a.reset(0, seed=specs[0].seed, options=specs[0].options)
+    np.testing.assert_allclose(body.last_obs, level.last_obs, atol=1e-6)
+
+
+def test_velocity_tracking_drifts_from_the_2d_path_more_than_trajectory_tracking() -> None:
+    drift = _fly_side_by_side(MujocoConfig(tracking="velocity"), steps=30)
+    held = _fly_side_by_side(MujocoConfig(), steps=30)
+    assert np.median(drift["pos"]) > np.median(held["pos"])
