@@ -103,15 +103,13 @@ class MujocoArena(BatchedArena):
 
     def _sync(self, es: np.ndarray) -> None:
         """Put into MuJoCo every body of episodes ``es`` the shared code placed since the last physics call."""
-        for e in es.tolist():
-            for i in range(self.m):
-                if not self.alive[e, i]:
-                    self._known_alive[e, i] = False
-                    continue
-                moved = self._fresh[e] or not self._known_alive[e, i]
-                moved = moved or not np.array_equal(self.pos[e, i], self._known_pos[e, i])
-                if moved:
-                    self._place(e, i)
+        alive = self.alive[es]
+        moved = (self._known_pos[es] != self.pos[es]).any(axis=2) | ~self._known_alive[es]
+        moved = alive & (moved | self._fresh[es][:, None])
+        self._known_alive[es] &= alive
+        for k, i in zip(*np.nonzero(moved)):
+            self._place(int(es[k]), int(i))
+        for e in es[self._fresh[es]].tolist():
             if self._fresh[e]:
                 self._fresh[e] = False
                 key = json.dumps([dict(o) for o in self.obstacles[e]], sort_keys=True)
@@ -240,32 +238,35 @@ class MujocoArena(BatchedArena):
         level = self.settings.lidar_mount == "level"
         qpos = self._qpos
         geomid = np.zeros(nb, dtype=np.int32)
-        dist = np.zeros(nb)
+        # every observed body's beam directions at once, then one mj_multiRay per body
+        obs_k, obs_i = np.nonzero(rows)
+        bodies = es[obs_k] * self.m + obs_i
+        vecs = _beam_directions(qpos[bodies, 3:7], level)
+        origins = qpos[bodies, :3].copy()
+        parked = np.zeros((self.m, 3))
+        parked[:, 2] = PARKED_Z - 10.0 * np.arange(self.m)
+        dist = np.full((len(bodies), nb), rng)
+        cast = self.alive[es[obs_k], obs_i]
+        alive_l, rows_l = self.alive.tolist(), rows.tolist()
         r = 0
         for k, e in enumerate(es.tolist()):
             scene = self._scene_of[e]
             assert scene is not None
             model, data = scene
             base = e * self.m
-            for i in range(self.m):
-                if self.alive[e, i]:
-                    data.mocap_pos[i] = qpos[base + i, :3]
-                else:
-                    data.mocap_pos[i] = (0.0, 0.0, PARKED_Z - 10.0 * i)
+            data.mocap_pos[:] = np.where(self.alive[e][:, None], qpos[base : base + self.m, :3], parked)
             mj.mj_kinematics(model, data)
             for i in range(self.m):
-                if not rows[k, i]:
+                if not rows_l[k][i]:
                     continue
-                if self.alive[e, i]:
-                    q = qpos[base + i]
-                    vec = _beam_directions(q[3:7], level)
+                if alive_l[e][i]:
                     mj.mj_multiRay(
-                        model, data, q[:3].copy(), vec, None, 1, i + 1, geomid, dist, None, nb, rng
+                        model, data, origins[r], vecs[r], None, 1, i + 1, geomid, dist[r], None, nb, rng
                     )
-                    out = np.where((dist < 0.0) | (dist > rng), rng, dist)
-                    mat[r, :nb] = out
-                    mat[r, 25] = out.min()
                 r += 1
+        dist = np.where((dist < 0.0) | (dist > rng), rng, dist)
+        mat[cast, :nb] = dist[cast]
+        mat[cast, 25] = dist[cast].min(axis=1)
 
 
 def _controller_params(s: MujocoConfig, q: Quadrotor, cfg: ArenaConfig) -> np.ndarray:
@@ -494,22 +495,23 @@ def _measure(qpos, qvel, flown, pos, heading, speed, yaw_rate):  # pragma: no co
 
 
 def _beam_directions(quat: np.ndarray, level: bool) -> np.ndarray:
-    """Unit directions ``[24 * 3]`` of the beams of a body with orientation ``quat`` (w, x, y, z): beam k at
-    yaw + k * 15 deg in the horizontal plane (``level``), or in the body's x-y plane."""
-    qw, qx, qy, qz = (float(v) for v in quat)
+    """Unit directions ``[R, 24 * 3]`` of the beams of bodies with orientations ``quat [R, 4]`` (w, x, y, z):
+    beam k at yaw + k * 15 deg in the horizontal plane (``level``), or in the body's x-y plane."""
+    qw, qx, qy, qz = (np.ascontiguousarray(quat[:, j]) for j in range(4))
     if level:
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        c, s = math.cos(yaw), math.sin(yaw)
+        yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         d = np.stack(
-            [c * BEAM_COS - s * BEAM_SIN, s * BEAM_COS + c * BEAM_SIN, np.zeros_like(BEAM_COS)], axis=1
+            [c * BEAM_COS - s * BEAM_SIN, s * BEAM_COS + c * BEAM_SIN, np.zeros_like(c * BEAM_COS)], axis=2
         )
-        return np.ascontiguousarray(d.reshape(-1))
-    rot = np.array(
+        return np.ascontiguousarray(d.reshape(len(quat), -1))
+    rot = np.stack(
         [
-            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
-            [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
-            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)],
-        ]
-    )
-    local = np.stack([BEAM_COS, BEAM_SIN, np.zeros_like(BEAM_COS)], axis=1)
-    return np.ascontiguousarray((local @ rot.T).reshape(-1))
+            np.stack([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)], axis=1),
+            np.stack([2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)], axis=1),
+            np.stack([2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)], axis=1),
+        ],
+        axis=1,
+    )  # [R, 3, 3]
+    local = np.stack([BEAM_COS, BEAM_SIN, np.zeros_like(BEAM_COS)], axis=1)  # [24, 3]
+    return np.ascontiguousarray(np.einsum("rij,bj->rbi", rot, local).reshape(len(quat), -1))
