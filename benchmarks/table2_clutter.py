@@ -53,7 +53,11 @@ def clutter_markdown(run: Path) -> str:
     with source.open(newline="") as f:
         cells = [_typed(r) for r in csv.DictReader(f)]
     rows = list(csv.DictReader(io.StringIO(table2_csv(cells))))
-    policies = [c[: -len("_mean_pct")] for c in rows[0] if c.endswith("_mean_pct") and c != "paper_mean_pct"]
+    policies = [
+        c[: -len("_mean_pct")]
+        for c in rows[0]
+        if c.endswith("_mean_pct") and c != "paper_mean_pct" and not c.endswith("_clean_capture_mean_pct")
+    ]
     policies = [p for p in policies if any(r[f"{p}_mean_pct"] for r in rows)]
     seeds = sorted({r[f"{p}_seeds"] for r in rows for p in policies if r[f"{p}_seeds"]})
     episodes = sorted({r[f"{p}_episodes"] for r in rows for p in policies if r[f"{p}_episodes"]})

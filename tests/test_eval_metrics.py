@@ -113,3 +113,62 @@ def test_summarize_seeds_reports_mean_std_and_pooled_wilson():
 
 def test_mean_std_of_one_seed_has_zero_std():
     assert mean_std([0.4]) == (0.4, 0.0)
+
+
+# ------------------------------------------------------------------ losses: clean capture, pursuers lost
+def _lossy(success, causes, n=4):
+    return EpisodeOutcome(
+        seed=0,
+        n_pursuers=n,
+        success=success,
+        steps=10,
+        dt_s=0.5,
+        pursuers_crashed=sum(causes.values()),
+        timeout=not success,
+        min_separation_m=3.0,
+        evader_crashed=False,
+        crash_causes={"uav": 0, "obstacle": 0, "wall": 0, **causes},
+    )
+
+
+def test_a_capture_that_cost_uavs_is_not_a_clean_capture():
+    cell = cell_metrics(
+        [
+            _lossy(True, {}),  # clean
+            _lossy(True, {"uav": 2}),  # captured, two pursuers lost to each other
+            _lossy(True, {"obstacle": 1}),
+            _lossy(False, {"wall": 1, "uav": 2}),
+        ]
+    )
+    assert cell.successes == 3 and cell.clean_captures == 1 and cell.clean_capture_rate == 0.25
+    assert (cell.clean_wilson_low, cell.clean_wilson_high) == pytest.approx(wilson_interval(1, 4))
+    assert cell.collision_rate == 0.75  # episodes losing at least one pursuer
+    assert cell.pursuers_lost_mean == pytest.approx(6 / 4)
+    assert (cell.uav_lost_mean, cell.obstacle_lost_mean, cell.wall_lost_mean) == pytest.approx(
+        (1.0, 0.25, 0.25)
+    )
+
+
+def test_losses_without_recorded_causes_keep_the_total_and_leave_the_split_nan():
+    cell = cell_metrics([_outcome(success=True, crashed=1), _outcome(success=True)])
+    assert cell.clean_captures == 1 and cell.pursuers_lost_mean == 0.5
+    assert math.isnan(cell.uav_lost_mean) and math.isnan(cell.wall_lost_mean)
+
+
+def test_seed_summary_pools_clean_captures_and_losses():
+    a = cell_metrics([_lossy(True, {}), _lossy(True, {"uav": 2})])  # 50 % clean, 1 lost per episode
+    b = cell_metrics([_lossy(True, {}), _lossy(True, {}), _lossy(True, {}), _lossy(False, {"uav": 4})])
+    s = summarize_seeds([a, b])
+    assert s.clean_mean == pytest.approx(0.625) and s.clean_std == pytest.approx(math.sqrt(0.03125))
+    assert (s.clean_wilson_low, s.clean_wilson_high) == pytest.approx(wilson_interval(4, 6))
+    assert s.pursuers_lost_mean == pytest.approx(6 / 6) and s.uav_lost_mean == pytest.approx(1.0)
+
+
+def test_rows_written_before_the_loss_fields_summarise_with_nan_clean_capture():
+    old = cell_metrics([_outcome()]).as_dict()
+    for k in ("clean_captures", "clean_capture_rate", "clean_wilson_low", "clean_wilson_high"):
+        old.pop(k)
+    from mmots.eval.metrics import CellMetrics
+
+    s = summarize_seeds([CellMetrics(**old), cell_metrics([_outcome()])])
+    assert s.success_mean == 1.0 and math.isnan(s.clean_mean) and math.isnan(s.pursuers_lost_mean)

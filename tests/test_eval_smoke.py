@@ -5,6 +5,7 @@ import json
 
 from PIL import Image
 
+from mmots.eval.tables import LOSSES_TITLE
 from mmots.pipeline import get_profile, reproduce
 
 FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
@@ -21,8 +22,9 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert [r["evader"] for r in rows[:cells]] == ["avoid"] * cells
     for policy in profile.policies:
         assert all(r[f"{policy}_episodes"] == str(profile.episodes) for r in rows[:cells]), policy
-    md = (tmp_path / "table2.md").read_text().splitlines()
-    assert sum(line.startswith("| avoid") for line in md) == cells
+    success, losses = (tmp_path / "table2.md").read_text().split(LOSSES_TITLE)
+    assert sum(line.startswith("| avoid") for line in success.splitlines()) == cells
+    assert sum(line.startswith("| avoid") for line in losses.splitlines()) == cells  # one losses row per cell
     for name in FIGURES:
         with Image.open(tmp_path / f"{name}.png") as im:
             im.verify()

@@ -9,7 +9,7 @@ from PIL import Image
 
 from mmots.eval.figures import fig4_sac_returns, fig5_dt_loss, fig7_per_uav_returns, fig8_success_bars
 from mmots.eval.metrics import EpisodeOutcome, cell_metrics
-from mmots.eval.tables import PAPER_TABLE2, table2_csv, table2_markdown, write_table2
+from mmots.eval.tables import LOSSES_TITLE, PAPER_TABLE2, table2_csv, table2_markdown, write_table2
 
 
 def _row(policy, seed, cd, n, k, episodes=10, evader="avoid"):
@@ -145,3 +145,76 @@ def test_crash_cause_table_pools_runs_and_marks_unrecorded_causes(tmp_path, load
     assert mod.main(["--evals", old, "--out", str(out)]) == 0
     assert "| — | — | — |" in out.read_text()
     assert mod.main(["--evals", str(tmp_path / "missing")]) == 2
+
+
+# ------------------------------------------------------------------ losses beside the success rate
+def _lossy_row(policy, seed, cd, n, lost_in):
+    """10 captures; the first ``lost_in`` episodes each lose 2 pursuers to each other on the way."""
+    outcomes = [
+        EpisodeOutcome(
+            seed=i,
+            n_pursuers=n,
+            success=True,
+            steps=20,
+            dt_s=0.5,
+            pursuers_crashed=2 if i < lost_in else 0,
+            timeout=False,
+            min_separation_m=7.0,
+            crash_causes={"uav": 2 if i < lost_in else 0, "obstacle": 0, "wall": 0},
+        )
+        for i in range(10)
+    ]
+    return {
+        "policy": policy,
+        "evader": "avoid",
+        "start": "fig6",
+        "pipeline_seed": seed,
+        "capture_distance_m": cd,
+        "n_pursuers": n,
+        **cell_metrics(outcomes).as_dict(),
+    }
+
+
+def _lossy_rows():
+    return [
+        _lossy_row("dt-team", s, cd, n, lost_in=s + 2)
+        for s in (0, 1)
+        for cd in (6.0, 7.0, 8.0)
+        for n in (2, 3, 4)
+    ]
+
+
+def test_csv_shows_clean_capture_and_losses_beside_the_success_rate():
+    rows = list(csv.DictReader(io.StringIO(table2_csv(_lossy_rows()))))
+    r = rows[0]
+    assert float(r["dt-team_mean_pct"]) == 100.0
+    assert float(r["dt-team_clean_capture_mean_pct"]) == pytest.approx(75.0)  # 8/10 and 7/10 clean
+    assert float(r["dt-team_clean_capture_std_pct"]) == pytest.approx(
+        100 * np.std([0.8, 0.7], ddof=1), abs=0.01
+    )  # rounded to 2 places
+    low, high = (
+        float(r["dt-team_clean_capture_wilson_low_pct"]),
+        float(r["dt-team_clean_capture_wilson_high_pct"]),
+    )
+    assert low < 75.0 < high
+    assert float(r["dt-team_pursuers_lost_mean"]) == pytest.approx(0.5)  # 5 of 20 episodes lost 2 each
+    assert float(r["dt-team_uav_lost_mean"]) == pytest.approx(0.5)
+    assert float(r["dt-team_obstacle_lost_mean"]) == 0.0 and float(r["dt-team_wall_lost_mean"]) == 0.0
+
+
+def test_markdown_has_a_losses_table_and_marks_rows_that_did_not_record_them():
+    old = [
+        {k: v for k, v in row.items() if not k.startswith("clean")} for row in _grid_rows(policies=("sac",))
+    ]
+    md = table2_markdown([*_lossy_rows(), *old], LOSSES_TITLE, clean=True)
+    body = [ln for ln in md.splitlines() if ln.startswith("| avoid")]
+    assert len(body) == 9
+    cells = [c.strip() for c in body[0].strip("|").split("|")]
+    assert any(c.startswith("75.0 ± 7.1 [") and c.endswith("(0.50 lost)") for c in cells)
+    assert "—" in cells  # the SAC rows carry no clean-capture counts
+
+
+def test_write_table2_writes_the_success_table_then_the_losses_table(tmp_path):
+    md, _ = write_table2(_lossy_rows(), tmp_path)
+    text = md.read_text()
+    assert text.index("Table 2 — pursuit success rate") < text.index(LOSSES_TITLE)

@@ -99,8 +99,9 @@ def test_fig8_bars_carry_the_pooled_wilson_interval(tmp_path, rows, drawn):
     figures.fig8_success_bars(rows, tmp_path / "fig8.png")
     fig = drawn[-1]
     ax = fig.axes[0]
-    bars = [c for c in ax.containers if isinstance(c, matplotlib.container.BarContainer)]
-    assert len(bars) == 2 and all(b.errorbar is not None for b in bars)
+    containers = [c for c in ax.containers if isinstance(c, matplotlib.container.BarContainer)]
+    bars = [c for c in containers if c.errorbar is not None]
+    assert len(bars) == 2
     for bar, row in zip(bars, sorted(rows, key=lambda r: r["n_pursuers"])):
         (segments,) = [c for c in bar.errorbar.lines[2]]  # the vertical whisker of the one bar
         (low, high) = sorted(segments.get_segments()[0][:, 1])
@@ -112,7 +113,25 @@ def test_fig8_bars_carry_the_pooled_wilson_interval(tmp_path, rows, drawn):
 def test_fig8_legend_lists_team_sizes_in_order_then_the_paper(tmp_path, rows, drawn):
     figures.fig8_success_bars(rows, tmp_path / "fig8.png")
     (legend,) = drawn[-1].legends
-    assert _legend_texts(legend) == ["2 pursuers", "3 pursuers", "paper MMOTS (± as printed)"]
+    assert _legend_texts(legend) == [
+        "2 pursuers",
+        "3 pursuers",
+        "clean capture (hatched)",
+        "paper MMOTS (± as printed)",
+    ]
+
+
+def test_fig8_hatched_bars_are_the_clean_capture_rate(tmp_path, rows, drawn):
+    figures.fig8_success_bars(rows, tmp_path / "fig8.png")
+    ax = drawn[-1].axes[0]
+    hatched = [
+        c for c in ax.containers if isinstance(c, matplotlib.container.BarContainer) and c.errorbar is None
+    ]
+    assert len(hatched) == 2
+    for bar, row in zip(hatched, sorted(rows, key=lambda r: r["n_pursuers"])):
+        (patch,) = bar.patches
+        assert patch.get_hatch() == "////"
+        assert patch.get_height() == pytest.approx(100 * row["clean_capture_rate"])
 
 
 def test_gif_has_real_frame_timing_loops_and_shows_axes_and_a_clock(tmp_path, record, drawn):

@@ -277,8 +277,10 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
     """Fig. 8: success rate (%) per capture distance, one bar per team size, one panel per policy.
 
     A bar is our mean over pipeline seeds; its error bar is the Wilson 95 % interval of the pooled episodes
-    (the interval Table 2 prints in brackets). The paper's Table 2 values are black diamonds with their ±.
-    The legend lists the team sizes in order, then the paper.
+    (the interval Table 2 prints in brackets). The hatched part of a bar is the clean-capture rate (captured
+    with every pursuer intact; absent for rows that did not record it): the plain part above it is the
+    captures that cost UAVs. The paper's Table 2 values are black diamonds with their ±. The legend lists
+    the team sizes in order, then the clean captures, then the paper.
     """
     summary = {k: v for k, v in summarize_rows(rows).items() if k[0] == evader and k[4] == "default"}
     policies = policy_order(p for per in summary.values() for p in per)
@@ -292,6 +294,7 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
     for ax, policy in zip(axes[0], policies):
         for j, n in enumerate(teams):
             xs, ys, lo, hi, px, py, pe = [], [], [], [], [], [], []
+            cx, cy = [], []
             for i, cd in enumerate(distances):
                 x = i + (j - (len(teams) - 1) / 2) * width
                 per = [v for k, v in summary.items() if k[2] == cd and k[3] == n and policy in v]
@@ -302,6 +305,9 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
                     ys.append(mean)
                     lo.append(max(mean - 100 * s.pooled_wilson_low, 0.0))
                     hi.append(max(100 * s.pooled_wilson_high - mean, 0.0))
+                    if not np.isnan(s.clean_mean):
+                        cx.append(x)
+                        cy.append(100 * s.clean_mean)
                 if (cd, n) in PAPER_TABLE2:
                     px.append(x)
                     py.append(PAPER_TABLE2[(cd, n)][0])
@@ -317,6 +323,9 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
                 label=f"{n} pursuers",
             )
             handles.setdefault(f"{n} pursuers", bars)
+            if cx:
+                clean = ax.bar(cx, cy, width * 0.95, color="none", edgecolor="white", hatch="////", lw=0)
+                handles.setdefault("clean capture (hatched)", clean)
             paper = ax.errorbar(px, py, yerr=pe, fmt="D", color="black", markersize=3, elinewidth=0.8)
             handles.setdefault("paper MMOTS (± as printed)", paper)
         ax.set_xticks(range(len(distances)), [f"{d:g} m" for d in distances])
@@ -326,6 +335,7 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel("success rate (%)")
     labels = [f"{n} pursuers" for n in teams if f"{n} pursuers" in handles]
+    labels += [k for k in handles if k.startswith("clean")]
     labels += [k for k in handles if k.startswith("paper")]
     fig.legend(
         [handles[k] for k in labels],
@@ -336,7 +346,8 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
         bbox_to_anchor=(0.5, -0.08),
     )
     fig.suptitle(
-        f"Fig. 8 — pursuit success rate (evader: {evader}); ours: mean over seeds, Wilson 95 % interval",
+        f"Fig. 8 — pursuit success rate (evader: {evader}; hatched: clean capture); ours: mean over seeds, "
+        "Wilson 95 % interval",
         fontsize=10,
     )
     return _save(fig, path)

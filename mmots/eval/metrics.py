@@ -6,6 +6,12 @@ one cell (one capture distance x one team size x one pipeline seed) into a :clas
 :func:`summarize_seeds` combines the cells of the same grid point over pipeline seeds the way the paper's
 Table 2 reports them: the mean ± standard deviation of the per-seed success rates, plus a Wilson 95 %
 interval on the pooled episodes.
+
+A capture that cost UAVs is not the same result as one that did not, so every cell also carries the
+*clean-capture rate* (captured with every pursuer intact, the paper's constraint (10) kept), the share of
+episodes that lose at least one pursuer, and the mean number of pursuers lost per episode, in all and by
+cause (``uav``: another pursuer, since closing in on the evader is a capture, not a collision;
+``obstacle``; ``wall``).
 """
 
 from __future__ import annotations
@@ -67,6 +73,11 @@ class EpisodeOutcome:
     """crashed pursuers by what they hit: ``{"uav": k, "wall": k, "obstacle": k}`` (None: not recorded)"""
 
     @property
+    def clean_capture(self) -> bool:
+        """True when the evader was caught and no pursuer was lost on the way."""
+        return self.success and self.pursuers_crashed == 0
+
+    @property
     def all_crashed(self) -> bool:
         """True when the episode ended because no pursuer was left."""
         return not (self.success or self.timeout or self.evader_crashed)
@@ -99,6 +110,15 @@ class CellMetrics:
     """fraction of episodes in which a pursuer crashed into another UAV (NaN: causes not recorded)"""
     obstacle_collision_rate: float = math.nan  #: ... into an obstacle
     wall_collision_rate: float = math.nan  #: ... into the site wall
+    clean_captures: int = -1
+    """episodes captured with every pursuer intact (-1: not recorded, a row written before the field)"""
+    clean_capture_rate: float = math.nan  #: ``clean_captures / episodes``
+    clean_wilson_low: float = math.nan  #: Wilson 95 % interval of the clean-capture rate
+    clean_wilson_high: float = math.nan
+    pursuers_lost_mean: float = math.nan  #: pursuers lost (crashed) per episode, all causes
+    uav_lost_mean: float = math.nan  #: pursuers lost per episode by hitting another UAV
+    obstacle_lost_mean: float = math.nan  #: ... by hitting an obstacle
+    wall_lost_mean: float = math.nan  #: ... by hitting the site wall
 
     def as_dict(self) -> dict[str, float | int]:
         return asdict(self)
@@ -121,6 +141,8 @@ def cell_metrics(outcomes: Sequence[EpisodeOutcome]) -> CellMetrics:
     crashed = sum(o.pursuers_crashed for o in outcomes)
     slots = sum(o.n_pursuers for o in outcomes)
     seps = [o.min_separation_m for o in outcomes]
+    clean = sum(o.clean_capture for o in outcomes)
+    c_low, c_high = wilson_interval(clean, n)
     return CellMetrics(
         episodes=n,
         successes=k,
@@ -137,7 +159,19 @@ def cell_metrics(outcomes: Sequence[EpisodeOutcome]) -> CellMetrics:
         mean_min_separation_m=_nanmean(seps),
         min_separation_m=float(np.nanmin(seps)) if not np.all(np.isnan(seps)) else math.nan,
         **{f"{kind}_collision_rate": _cause_rate(outcomes, kind) for kind in CRASH_CAUSES},
+        clean_captures=clean,
+        clean_capture_rate=clean / n,
+        clean_wilson_low=c_low,
+        clean_wilson_high=c_high,
+        pursuers_lost_mean=crashed / n,
+        **{f"{kind}_lost_mean": _cause_mean(outcomes, kind) for kind in CRASH_CAUSES},
     )
+
+
+def _cause_mean(outcomes: Sequence[EpisodeOutcome], kind: str) -> float:
+    if any(o.crash_causes is None for o in outcomes):
+        return math.nan
+    return sum(o.crash_causes.get(kind, 0) for o in outcomes if o.crash_causes is not None) / len(outcomes)
 
 
 def _cause_rate(outcomes: Sequence[EpisodeOutcome], kind: str) -> float:
@@ -166,6 +200,14 @@ class SeedSummary:
     """pooled fraction of episodes in which a pursuer crashed into another UAV (NaN: not recorded)"""
     obstacle_collision_rate: float = math.nan  #: ... into an obstacle
     wall_collision_rate: float = math.nan  #: ... into the site wall
+    clean_mean: float = math.nan  #: mean of the per-seed clean-capture rates (NaN: not recorded)
+    clean_std: float = math.nan  #: their sample standard deviation (ddof=1; 0 for one seed)
+    clean_wilson_low: float = math.nan  #: Wilson 95 % interval of the pooled clean captures
+    clean_wilson_high: float = math.nan
+    pursuers_lost_mean: float = math.nan  #: pooled pursuers lost per episode, all causes
+    uav_lost_mean: float = math.nan  #: pooled pursuers lost per episode by hitting another UAV
+    obstacle_lost_mean: float = math.nan  #: ... an obstacle
+    wall_lost_mean: float = math.nan  #: ... the site wall
 
     def as_dict(self) -> dict[str, float | int]:
         return asdict(self)
@@ -204,4 +246,17 @@ def summarize_seeds(cells: Sequence[CellMetrics]) -> SeedSummary:
         uav_collision_rate=sum(float(c.uav_collision_rate) * c.episodes for c in cells) / n,
         obstacle_collision_rate=sum(float(c.obstacle_collision_rate) * c.episodes for c in cells) / n,
         wall_collision_rate=sum(float(c.wall_collision_rate) * c.episodes for c in cells) / n,
+        **_clean_summary(cells, n),
     )
+
+
+def _clean_summary(cells: Sequence[CellMetrics], n: int) -> dict[str, float]:
+    """The clean-capture and loss fields of :class:`SeedSummary` (NaN when any cell lacks them)."""
+    if any(c.clean_captures < 0 for c in cells):
+        return {}
+    mean, std = mean_std([c.clean_capture_rate for c in cells])
+    low, high = wilson_interval(sum(c.clean_captures for c in cells), n)
+    out = {"clean_mean": mean, "clean_std": std, "clean_wilson_low": low, "clean_wilson_high": high}
+    for name in ("pursuers_lost_mean", *(f"{kind}_lost_mean" for kind in CRASH_CAUSES)):
+        out[name] = sum(float(getattr(c, name)) * c.episodes for c in cells) / n
+    return out

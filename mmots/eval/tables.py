@@ -4,6 +4,8 @@ The input is the tidy list of per-cell rows that :func:`mmots.eval.grid.evaluate
 per policy x evader x start x pipeline seed x capture distance x team size). Rows of the same grid point
 are combined over pipeline seeds with :func:`mmots.eval.metrics.summarize_seeds`: each table cell shows the
 mean ± standard deviation of the per-seed success rates and the Wilson 95 % interval of the pooled episodes.
+A second table beside it shows the same cells' clean-capture rate (captured with every pursuer intact) and
+the pursuers lost per episode: a capture that cost UAVs is not the same result as one that did not.
 """
 
 from __future__ import annotations
@@ -97,12 +99,30 @@ def _cell_text(s: SeedSummary | None) -> str:
     return f"{100 * s.success_mean:.1f}{spread} [{_pct(s.pooled_wilson_low)}, {_pct(s.pooled_wilson_high)}]"
 
 
+def _clean_text(s: SeedSummary | None) -> str:
+    if s is None or math.isnan(s.clean_mean):
+        return "—"
+    spread = f" ± {100 * s.clean_std:.1f}" if s.seeds > 1 else ""
+    return (
+        f"{100 * s.clean_mean:.1f}{spread} [{_pct(s.clean_wilson_low)}, {_pct(s.clean_wilson_high)}]"
+        f" ({s.pursuers_lost_mean:.2f} lost)"
+    )
+
+
+#: the title of the losses table (:func:`table2_markdown` with ``clean=True``)
+LOSSES_TITLE = "Table 2, losses — clean-capture rate (%: captured with every pursuer intact) and pursuers lost per episode"
+
+
 def table2_markdown(
-    rows: Sequence[Mapping[str, Any]], title: str = "Table 2 — pursuit success rate (%)"
+    rows: Sequence[Mapping[str, Any]],
+    title: str = "Table 2 — pursuit success rate (%)",
+    *,
+    clean: bool = False,
 ) -> str:
-    """The Markdown table: one line per evader x start x capture distance x team size (x obstacle layout,
+    """One Markdown table: one line per evader x start x capture distance x team size (x obstacle layout,
     when rows of extra layouts are given: a ``layout`` column after ``evader``; the paper measured none of
-    them, so their paper column is "—")."""
+    them, so their paper column is "—"). ``clean=False``: the success rate; ``clean=True``: the clean-capture
+    rate and the pursuers lost per episode of the same cells."""
     summary = summarize_rows(rows)
     layouts = _has_layouts(summary)
     policies = policy_order(p for per in summary.values() for p in per)
@@ -116,7 +136,7 @@ def table2_markdown(
     ]
     head += [policy_label(p) for p in policies]
     main = next((p for p in MAIDT_POLICIES if p in policies), None)  # the MAIDT set against the paper
-    if main:
+    if main and not clean:
         head.append("MAIDT − paper (pts)")
     lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     seeds = 0
@@ -125,8 +145,8 @@ def table2_markdown(
         paper = PAPER_TABLE2.get((cd, n)) if layout == DEFAULT_LAYOUT else None
         cells = [evader, *([layout] if layouts else []), start, f"{cd:g}", str(n)]
         cells.append(f"{paper[0]:.1f} ± {paper[1]:.1f}" if paper else "—")
-        cells += [_cell_text(per.get(p)) for p in policies]
-        if main:
+        cells += [(_clean_text if clean else _cell_text)(per.get(p)) for p in policies]
+        if main and not clean:
             dt = per.get(main)
             cells.append(f"{100 * dt.success_mean - paper[0]:+.1f}" if dt and paper else "—")
         lines.append("| " + " | ".join(cells) + " |")
@@ -138,6 +158,15 @@ def table2_markdown(
         f"{'/'.join(map(str, sorted(v)))} ({e}{'' if e.endswith(' layout') else ' evader'})"
         for e, v in episodes.items()
     )
+    if clean:
+        lines += [
+            "",
+            f"Ours: mean ± std of the clean-capture rate over {seeds} pipeline seed(s) [Wilson 95 % interval "
+            "of the pooled episodes] (pursuers lost per episode, pooled, every cause). The paper's column is "
+            "its success rate: it reports no losses.",
+            "",
+        ]
+        return "\n".join(lines)
     lines += [
         "",
         f"Ours: mean ± std of the success rate over {seeds} pipeline seed(s) "
@@ -169,6 +198,14 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
         "collision_rate_pct",
         "timeout_rate_pct",
         "uav_collision_rate_pct",
+        "clean_capture_mean_pct",
+        "clean_capture_std_pct",
+        "clean_capture_wilson_low_pct",
+        "clean_capture_wilson_high_pct",
+        "pursuers_lost_mean",
+        "uav_lost_mean",
+        "obstacle_lost_mean",
+        "wall_lost_mean",
     )
     if layouts:
         stats += ("obstacle_collision_rate_pct", "wall_collision_rate_pct")
@@ -197,6 +234,14 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
                 round(100 * s.collision_rate, 2),
                 round(100 * s.timeout_rate, 2),
                 "" if math.isnan(s.uav_collision_rate) else round(100 * s.uav_collision_rate, 2),
+                *(
+                    "" if math.isnan(v) else round(100 * v, 2)
+                    for v in (s.clean_mean, s.clean_std, s.clean_wilson_low, s.clean_wilson_high)
+                ),
+                *(
+                    "" if math.isnan(v) else round(v, 3)
+                    for v in (s.pursuers_lost_mean, s.uav_lost_mean, s.obstacle_lost_mean, s.wall_lost_mean)
+                ),
             ]
             if layouts:
                 line += [
@@ -208,9 +253,10 @@ def table2_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def write_table2(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
-    """Write ``out_dir/table2.md`` and ``out_dir/table2.csv`` atomically; returns both paths."""
+    """Write ``out_dir/table2.md`` (the success table, then the losses table) and ``out_dir/table2.csv``
+    atomically; returns both paths."""
     out = Path(out_dir)
     md, cs = out / "table2.md", out / "table2.csv"
-    atomic_write_text(md, table2_markdown(rows))
+    atomic_write_text(md, table2_markdown(rows) + "\n" + table2_markdown(rows, LOSSES_TITLE, clean=True))
     atomic_write_text(cs, table2_csv(rows))
     return md, cs
