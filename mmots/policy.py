@@ -48,6 +48,9 @@ class Policy(abc.ABC):
     name: str = "policy"
     #: whether the ``KIND:PATH`` spec of this policy kind needs a ``PATH`` (a saved model's directory)
     needs_path: ClassVar[bool] = False
+    #: the per-slot ``infos`` keys :meth:`act` cannot do without; whoever flies the policy checks them with
+    #: :func:`check_infos` before the first step (an environment that cannot serve one refuses the policy)
+    requires_infos: tuple[str, ...] = ()
 
     @classmethod
     def from_spec(cls, path: str, **kwargs: Any) -> Policy:
@@ -115,6 +118,17 @@ class RandomPolicy(Policy):
     def act(self, obs, infos=None):
         rng = getattr(self, "rng", None) or self._own_rng
         return rng.uniform(-1.0, 1.0, size=(len(obs), ACT_DIM)).astype(np.float32)
+
+
+def check_infos(policy: Policy, served: Sequence[str], where: str) -> None:
+    """Refuse, with one ``ValueError`` naming the missing key, a ``policy`` whose :attr:`Policy.requires_infos`
+    are not all among the info keys ``served`` by the environment or view ``where``."""
+    missing = [k for k in getattr(policy, "requires_infos", ()) if k not in served]
+    if missing:
+        raise ValueError(
+            f"policy {policy.name!r} needs the info key(s) {', '.join(map(repr, missing))}, which {where} "
+            f"does not serve (it serves: {', '.join(served) or 'none'})"
+        )
 
 
 def as_policy(obj: Policy | Callable[..., np.ndarray]) -> Policy:

@@ -216,7 +216,9 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
     ``KIND`` is a :data:`POLICY_KINDS` or :data:`EVADER_BEHAVIOURS` name. Built in: ``scripted`` (pursuit
     with lidar avoidance), ``random``, ``hover`` (brakes and stays), ``static``/``avoid``/``flee`` (the evader
     behaviours), ``sac:DIR`` (the stage-1 experts in ``DIR``, a ``train-sac`` output or its ``best/``
-    folder), ``dt:DIR`` (a saved MAIDT model) and ``bc:DIR`` (a saved behaviour-cloning model).
+    folder), ``dt:DIR`` (a saved MAIDT model), ``bc:DIR`` (a saved behaviour-cloning model), ``team:DIR``
+    (one model per team size), ``shielded:SPEC`` and ``radar:SPEC`` (a safety layer around another spec)
+    and ``default[:SEED]`` (the shipped flight, :mod:`mmots.eval.default_flight`).
     """
     if not isinstance(spec, str):
         raise ValueError(f"policy: expected a 'KIND[:PATH]' string, got {spec!r}")
@@ -231,7 +233,7 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
         raise ValueError(f"policy: unknown kind {kind!r} in {spec!r}; known: {known}")
     if cls.needs_path and not path:
         raise ValueError(f"policy: kind {kind!r} needs a path, as in '{kind}:DIR' (got {spec!r})")
-    if path and not cls.needs_path:
+    if path and not (cls.needs_path or getattr(cls, "takes_path", False)):
         raise ValueError(f"policy: kind {kind!r} takes no path (got {spec!r})")
     return cls.from_spec(path, **kwargs)
 
@@ -246,6 +248,12 @@ POLICY_KINDS.register("dt", "mmots.dt.policy:DecisionTransformerPolicy")
 POLICY_KINDS.register("bc", "mmots.dt.policy:BCPolicy")
 POLICY_KINDS.register("team", "mmots.dt.team:TeamPolicy")  # team:DIR, one dt/bc model per team size
 POLICY_KINDS.register("shielded", "mmots.safety:Shielded")  # shielded:SPEC, the collision shield around SPEC
+POLICY_KINDS.register(
+    "radar", "mmots.safety:RadarFiltered"
+)  # radar:SPEC, the teammate-aware filter around SPEC
+POLICY_KINDS.register(
+    "default", "mmots.eval.default_flight:DefaultFlight"
+)  # the shipped flight, default[:SEED]
 POLICY_KINDS.register("scripted-detour", "mmots.envs.behaviours:DetourPursuer")  # issue 18: around clutter
 
 # Registration order is the row order of the tables (the default protocol's ``avoid`` first).
@@ -296,6 +304,7 @@ PIPELINE_STAGES.register(
 )
 
 # Registration order is the column order of the tables.
+PIPELINE_POLICIES.register("default", PipelinePolicy("default", "radar:team:{artefact}", "team_dt"))
 PIPELINE_POLICIES.register("dt-team", PipelinePolicy("MAIDT", "team:{artefact}", "team_dt"))
 PIPELINE_POLICIES.register("bc-team", PipelinePolicy("BC", "team:{artefact}", "team_bc"))
 PIPELINE_POLICIES.register("bc10-team", PipelinePolicy("10 % BC", "team:{artefact}", "team_bc10"))

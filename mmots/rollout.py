@@ -21,9 +21,9 @@ from typing import Any, overload
 
 import numpy as np
 
-from mmots.envs.batched import CAUSES, OBS_DIM, BatchedArena
+from mmots.envs.batched import CAUSES, EVADER_INFO_KEYS, INFO_KEYS, OBS_DIM, BatchedArena
 from mmots.envs.config import ArenaConfig, make_config
-from mmots.policy import Policy, as_policy
+from mmots.policy import Policy, as_policy, check_infos
 
 
 @dataclass
@@ -104,7 +104,10 @@ def run_episodes(
     if not seeds:
         return []
     policy = as_policy(policy)
+    check_infos(policy, INFO_KEYS, "a pursuer's info")
     ev_policy = as_policy(evader_policy) if evader_policy is not None else None
+    if ev_policy is not None:
+        check_infos(ev_policy, EVADER_INFO_KEYS, "an evader's info")
     opts = _per_episode(options, len(seeds))
     E, n_p, n_e = len(seeds), cfg.n_pursuers, cfg.n_evaders
     arena = BatchedArena(cfg, E)
@@ -256,6 +259,13 @@ class _Infos(Sequence[Mapping[str, Any]]):
 
     def __init__(self, arena: BatchedArena, slots: list[tuple[int, int]]):
         self._arena, self._slots = arena, slots
+        self._es = np.array([e for e, _ in slots], dtype=np.int64)
+        self._rows = np.array([i for _, i in slots], dtype=np.int64)
+
+    def radar_states(self) -> dict[str, np.ndarray]:
+        """Every slot's own state and its teammates' at once (:meth:`BatchedArena.radar_states`): the fast
+        path of the radar safety filter, the same numbers as the ``teammates`` infos."""
+        return self._arena.radar_states(self._es, self._rows)
 
     def __len__(self) -> int:
         return len(self._slots)

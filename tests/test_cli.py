@@ -49,7 +49,10 @@ def test_every_config_field_is_an_option_with_its_docstring_as_help(command, con
         option = f.name.replace("_", "-")
         assert f"--{option} " in text or f"--no-{option} " in text, f.name  # a flag when its default is True
     assert "heads per block (divides hidden_size)" in text or "episodes per cell" in text
-    assert "required" in text  # the command's own path options have no default
+    if command == "evaluate":  # its one path-like option, --policy, defaults to the shipped flight
+        assert "(default: default)" in text
+    else:
+        assert "required" in text  # the command's own path options have no default
 
 
 def test_reproduce_options_nest_each_stage_config_under_its_name(capsys):

@@ -59,6 +59,25 @@ OBS_DIM = 28
 _SCENE_0 = np.zeros(1, dtype=np.int64)  # a lone episode's scene row in its world's stack
 #: what a collision was with (the ``collided_with`` info), ``""`` for none
 CAUSES = ("", "uav", "wall", "obstacle")
+#: the keys of a pursuer's info dict (:meth:`BatchedArena.infos`): what a policy that reads infos may rely on
+INFO_KEYS = (
+    "position",
+    "heading",
+    "speed",
+    "yaw_rate",
+    "clearance",
+    "target",
+    "target_distance",
+    "captured",
+    "collided",
+    "collided_with",
+    "captures",
+    "action",
+    "role",
+    "teammates",
+)
+#: the keys of an evader's info dict: no teammates; the pursuers' positions instead (the paper's radar)
+EVADER_INFO_KEYS = (*INFO_KEYS[:-1], "pursuer_positions")
 
 
 @njit(cache=True)
@@ -947,6 +966,7 @@ class BatchedArena:
         n_cap, tgt_l = self._i_captures[e, rl].tolist(), self._i_tgt[e, rl].tolist()
         acts = self._i_action[e, rl]
         pursuer_pos = None
+        team = None
         infos: dict[str, dict[str, Any]] = {}
         for k, i in enumerate(rl):
             info = {
@@ -968,8 +988,40 @@ class BatchedArena:
                 if pursuer_pos is None:
                     pursuer_pos = self._i_ppos[e][self._i_palive[e]]
                 info["pursuer_positions"] = pursuer_pos
+            else:
+                if team is None:
+                    team = self._team_states(e)
+                others = self.alive[e, :n_p].copy()
+                others[i] = False
+                info["teammates"] = team[others]
             infos[names[i]] = info
         return infos
+
+    def _team_states(self, e: int) -> np.ndarray:
+        """``float64 [n_pursuers, 4]``: every pursuer's ``x, y`` (m), heading (rad) and speed (m/s) at its
+        last observation in episode ``e`` (the radar picture of the ``teammates`` info)."""
+        n_p = self.n_p
+        return np.column_stack([self._i_pos[e, :n_p], self._i_heading[e, :n_p], self._i_speed[e, :n_p]])
+
+    def radar_states(self, es: np.ndarray, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The radar picture of pursuer slots ``(es[k], rows[k])`` at their last observation, vectorised:
+        what the ``position``, ``heading``, ``speed``, ``yaw_rate`` and ``teammates`` infos hold, as
+        ``pos [n, 2]``, ``psi``, ``v``, ``w [n]``, ``team [n, n_pursuers, 4]`` (every pursuer's ``x, y``,
+        heading, speed) and ``known [n, n_pursuers]`` (the other living pursuers)."""
+        es, rows = np.asarray(es, dtype=np.int64), np.asarray(rows, dtype=np.int64)
+        n_p = self.n_p
+        team = np.concatenate(
+            [self._i_pos[es, :n_p], self._i_heading[es, :n_p, None], self._i_speed[es, :n_p, None]], axis=2
+        )
+        known = self.alive[es, :n_p] & (np.arange(n_p)[None, :] != rows[:, None])
+        return {
+            "pos": self._i_pos[es, rows].copy(),
+            "psi": self._i_heading[es, rows].copy(),
+            "v": self._i_speed[es, rows].copy(),
+            "w": self._i_yaw[es, rows].copy(),
+            "team": team,
+            "known": known,
+        }
 
     def info(self, e: int, i: int) -> dict[str, Any]:
         """The info dict of UAV ``i`` of episode ``e`` at its last observation."""

@@ -62,6 +62,10 @@ is left out is flown by the ``evader`` behaviour (``static``, ``avoid``, ``flee`
 ``collided`` (events of this step), ``collided_with`` (what a colliding UAV came within ``safe_distance`` of:
 ``"uav"``, ``"wall"`` or ``"obstacle"``, the nearest one; ``""`` without a collision), ``captures`` (count so
 far), ``action`` (the clipped action applied this step), ``role``; evaders also get ``pursuer_positions`` (``[k, 2]``, the living pursuers: the paper's radar).
+Pursuers get ``teammates`` (``float64 [k, 4]``: ``x``, ``y`` (m), heading (rad) and speed (m/s) of the other
+living pursuers): the paper's "with the help of radar, UAVs know the specific locations of each other". No
+observation holds it (eq. 5 does not); safety layers may read it (``mmots.safety.radar``). ``INFO_KEYS`` lists
+every key a pursuer's info holds.
 
 **Arguments.** The fields of :class:`mmots.envs.ArenaConfig` as keyword arguments (or ``config=``). Start states:
 ``reset(seed, options={"start": {agent: [x, y, heading], ...}})`` places agents exactly (every agent must be
@@ -104,6 +108,7 @@ from mmots.envs.batched import (
     APPROACH_REWARD,
     CAPTURE_REWARD,
     COLLISION_REWARD,
+    INFO_KEYS,  # noqa: F401 - re-exported: the keys of a pursuer's info (see the docstring)
     BatchedArena,
     evader_rewards,
     pursuer_rewards,

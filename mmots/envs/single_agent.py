@@ -22,10 +22,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from mmots.envs.batched import EVADER_INFO_KEYS, INFO_KEYS
 from mmots.envs.behaviours import ScriptedPursuer
 from mmots.envs.config import ArenaConfig
 from mmots.envs.pursuit_evasion_v0 import PursuitEvasionEnv
-from mmots.policy import Policy, as_policy
+from mmots.policy import Policy, as_policy, check_infos
 
 
 class SingleAgentView(gym.Env):
@@ -58,6 +59,8 @@ class SingleAgentView(gym.Env):
                 pol = ScriptedPursuer()
             if pol is not None:
                 self._drivers[a] = as_policy(pol)
+                served = INFO_KEYS if role == "pursuer" else EVADER_INFO_KEYS
+                check_infos(self._drivers[a], served, f"the info of {a}")
         self._obs: dict[str, np.ndarray] = {}
         self._infos: dict[str, dict[str, Any]] = {}
 

@@ -45,8 +45,10 @@ class EvaluateArgs:
     """Evaluate a policy on the seeded Table 2 episodes (the same for every policy) and print the success
     rate per cell with its Wilson 95 % interval."""
 
-    policy: str
-    """KIND[:PATH]: scripted, hover, random, sac:DIR, dt:DIR, bc:DIR, shielded:SPEC (mmots.registry.POLICY_KINDS)"""
+    policy: str = "default"
+    """KIND[:PATH]: default[:SEED] (the shipped flight: the committed team MAIDT behind the radar safety
+    filter), scripted, hover, random, sac:DIR, dt:DIR, bc:DIR, team:DIR, shielded:SPEC, radar:SPEC
+    (mmots.registry.POLICY_KINDS)"""
     capture_distance: tuple[float, ...] = (6.0, 7.0, 8.0)
     """capture distances of the grid (m)"""
     pursuers: tuple[int, ...] = (2, 3, 4)
@@ -193,6 +195,7 @@ def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
     )
     rows = result.rows()
     print(table2_markdown(rows, title=f"success rate (%) of {spec}"))
+    print(table2_markdown(rows, title=f"clean-capture rate (%) and pursuers lost of {spec}", clean=True))
     if args.out:
         out = Path(args.out)
         write_table2(rows, out)

@@ -433,6 +433,11 @@ def policy_files_key(spec: str) -> dict[str, str]:
     :data:`NOT_FLOWN` folders). ``{}`` for a kind without files (``scripted``). Used as the
     ``checkpoint_key`` of ``evaluate --out``, so that a cell saved before the model was replaced is not reused.
     """
+    kind, _, seed = spec.partition(":")
+    if kind.strip().lower() == "default":  # the shipped flight: the files of the spec it stands for
+        from mmots.eval.default_flight import default_spec
+
+        spec = default_spec(int(seed.strip() or 0)) if (seed.strip() or "0").isdigit() else spec
     rest = spec
     while ":" in rest:
         rest = rest.split(":", 1)[1]

@@ -55,10 +55,11 @@ from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS, PIPELINE_POLICIE
 
 #: the policies of Table 2 in the paper-literal reading (MAIDT and BC on stage 1's 2-vs-2 training data)
 PAPER_LITERAL_POLICIES = ("dt", "bc", "sac", "scripted")
-#: the policies of Table 2 by default: MAIDT, BC and 10 % BC (CORL's filtered BC: MAIDT must beat it to claim
-#: that return conditioning helps) with one model per team size (:class:`TeamData`) beside the paper-literal
-#: MAIDT (its own column), the experts and the scripted baseline
-POLICIES = ("dt-team", "bc-team", "bc10-team", "dt", "sac", "scripted")
+#: the policies of Table 2 by default: the shipped flight (``default``: the team MAIDT behind the radar safety
+#: filter, :mod:`mmots.eval.default_flight`), MAIDT, BC and 10 % BC (CORL's filtered BC: MAIDT must beat it to
+#: claim that return conditioning helps) with one model per team size (:class:`TeamData`) beside the
+#: paper-literal MAIDT (its own column), the experts and the scripted baseline
+POLICIES = ("default", "dt-team", "bc-team", "bc10-team", "dt", "sac", "scripted")
 #: the policies of the ``clutter`` profile (issue 18): MAIDT and the experts trained on random clutter, each
 #: bare and behind the collision shield, and the scripted pursuer with detours
 CLUTTER_POLICIES = ("dt-team", "dt-team-shielded", "sac", "sac-shielded", "scripted-detour")
@@ -178,7 +179,14 @@ class Profile:
     """step limit of an evaluation episode"""
     extra_evaders: Annotated[tuple[str, ...], Lax] = ("flee", "static")
     """evader behaviours evaluated as extra rows, besides the default ``avoid``"""
-    extra_policies: Annotated[tuple[str, ...], Lax] = ("dt-team", "bc-team", "dt", "sac", "scripted")
+    extra_policies: Annotated[tuple[str, ...], Lax] = (
+        "default",
+        "dt-team",
+        "bc-team",
+        "dt",
+        "sac",
+        "scripted",
+    )
     """the policies evaluated against the extra evaders"""
     extra_episodes: PositiveInt = 100
     """evaluation episodes per cell and seed of the extra rows"""

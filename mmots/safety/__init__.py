@@ -2,10 +2,15 @@
 
 - :mod:`mmots.safety.shield` — :class:`Shielded`, a decentralised collision shield (each UAV from its own
   lidar, speed and heading), with its parameters in :class:`ShieldConfig`.
+- :mod:`mmots.safety.radar` — :class:`RadarFiltered`, a teammate-aware safety filter (teammates' states by
+  radar, obstacles by lidar; a discrete-time barrier per pair), with its parameters in
+  :class:`RadarFilterConfig`.
 
-``load_policy("shielded:dt:DIR")`` (or ``mmots evaluate --shield``) flies a policy behind the shield.
+``load_policy("shielded:dt:DIR")`` (or ``mmots evaluate --shield``) flies a policy behind the shield,
+``load_policy("radar:dt:DIR")`` behind the radar filter.
 """
 
+from mmots.safety.radar import RadarFilterConfig, RadarFiltered
 from mmots.safety.shield import ShieldConfig, Shielded
 
-__all__ = ["ShieldConfig", "Shielded"]
+__all__ = ["RadarFilterConfig", "RadarFiltered", "ShieldConfig", "Shielded"]

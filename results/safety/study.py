@@ -1,0 +1,393 @@
+"""The safety study: the radar filter's guarantee, the safety levers on selection seeds, and Table 2 re-flown.
+
+    python results/safety/study.py guarantee --episodes 10000 --batch 500 --out runs/safety/guarantee-scripted
+    python results/safety/study.py guarantee --episodes 2000 --inner 'team:results/models/maidt-team-seed{s}' \
+        --out runs/safety/guarantee-maidt
+    python results/safety/study.py cost --episodes 30 --out results/safety/cost.json
+    python results/safety/study.py levers --out runs/safety/levers
+    python results/safety/study.py levers-table --out runs/safety/levers --results results/safety
+    python results/safety/study.py table2 --out runs/safety/table2 --results results
+    python results/safety/study.py table2 --columns default dt-team --merge --out runs/safety/table2
+
+``guarantee`` flies every pursuer of 4-pursuer games behind the radar filter (``radar:`` around ``--inner``: the
+scripted pursuer by default, or the committed team MAIDT of pipeline seeds 0, 1, 2 in turn; capture distances
+6, 7, 8 m in turn; Fig. 6 starts with jitter)
+on protocol seeds ``GUARANTEE_SEED + b`` (batch ``b``), which no other evaluation uses, and counts the
+collisions that remain, the filter's interventions and infeasible decisions, and its cost per decision.
+
+``levers`` flies each safety lever (:data:`LEVERS`) over Table 2's grid on the selection protocol seeds
+``SELECTION_SEED + s`` for pipeline seed ``s`` (never a Table 2 episode), 100 episodes per cell; ``levers-table``
+writes ``levers.csv`` (one row per lever, evader, seed and cell) and ``levers.md`` (means over seeds).
+
+``table2`` flies the committed models of every Table 2 column (and ``default``) on the full profile's protocol
+(protocol seed = pipeline seed; ``avoid``, ``flee``, ``static``) and writes ``table2.md``/``.csv``,
+``cells.csv`` and Fig. 8 into ``--results``. Every command resumes: a finished grid is not flown again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmots.eval.grid import Grid, GridResult, evaluate_grid, outcome_from_record
+from mmots.eval.metrics import cell_metrics
+from mmots.eval.protocol import Protocol
+
+ROOT = Path(__file__).resolve().parents[2]
+MODELS = ROOT / "results" / "models"
+#: protocol seeds of the guarantee batches (Table 2 uses 0-2, the levers 100-102, clutter 1800-1802)
+GUARANTEE_SEED = 50_000
+#: the selection protocol seed of pipeline seed 0 (as benchmarks/stage2_levers.py's target-return sweep)
+SELECTION_SEED = 100
+SEEDS = (0, 1, 2)
+CELLS = [(cd, n) for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)]
+
+#: Table 2's columns: key -> spec of the committed model of pipeline seed {s}
+COLUMNS = {
+    "default": "default:{s}",
+    "dt-team": "team:" + str(MODELS / "maidt-team-seed{s}"),
+    "bc-team": "team:" + str(MODELS / "bc-team-seed{s}"),
+    "bc10-team": "team:" + str(MODELS / "bc10-team-seed{s}"),
+    "dt": "dt:" + str(MODELS / "maidt-seed{s}"),
+    "sac": "sac:" + str(MODELS / "sac-experts-seed{s}" / "best"),
+    "scripted": "scripted",
+}
+#: the full profile's columns per evader (its ``policies`` and ``extra_policies``)
+EVADER_COLUMNS = {
+    "avoid": tuple(COLUMNS),
+    "flee": ("default", "dt-team", "bc-team", "dt", "sac", "scripted"),
+    "static": ("default", "dt-team", "bc-team", "dt", "sac", "scripted"),
+}
+#: the safety levers: name -> (spec template, evaders flown)
+LEVERS = {
+    "maidt": (COLUMNS["dt-team"], ("avoid", "flee")),
+    "maidt+shield": ("shielded:" + COLUMNS["dt-team"], ("avoid",)),
+    "maidt+radar": ("radar:" + COLUMNS["dt-team"], ("avoid", "flee")),
+    "bc": (COLUMNS["bc-team"], ("avoid",)),
+    "bc+radar": ("radar:" + COLUMNS["bc-team"], ("avoid", "flee")),
+    "sac+radar": ("radar:" + COLUMNS["sac"], ("avoid",)),
+    "scripted+radar": ("radar:scripted", ("avoid",)),
+}
+
+
+def _grid(seed: int, evader: str, episodes: int = 100) -> Grid:
+    return Grid((6.0, 7.0, 8.0), (2, 3, 4), Protocol(episodes=episodes, seed=seed, evader=evader))
+
+
+def _fly(spec: str, name: str, grid: Grid, pipeline_seed: int, out: Path, workers: int) -> GridResult:
+    if (out / "cells.json").is_file():
+        return GridResult.load(out)
+    res = evaluate_grid(
+        spec, grid, name=name, pipeline_seed=pipeline_seed, workers=workers, checkpoint_dir=out / "cells"
+    )
+    res.save(out)
+    return res
+
+
+def guarantee(args: argparse.Namespace) -> int:
+    from mmots.registry import load_policy
+    from mmots.rollout import run_episodes
+    from mmots.safety import RadarFiltered
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "batches.jsonl"
+    done = [json.loads(line) for line in log.read_text().splitlines()] if log.is_file() else []
+    n_batches = math.ceil(args.episodes / args.batch)
+    for b in range(len(done), n_batches):
+        seed, cd = SEEDS[b % 3], (6.0, 7.0, 8.0)[(b // 3) % 3]
+        policy = load_policy(f"radar:{args.inner.format(s=seed)}")
+        assert isinstance(policy, RadarFiltered)
+        spent = [0.0]
+        inner_filter = policy.filter
+
+        def timed(*a: Any, _f: Any = inner_filter, spent: list[float] = spent) -> np.ndarray:
+            t0 = time.perf_counter()
+            r = _f(*a)
+            spent[0] += time.perf_counter() - t0
+            return r
+
+        policy.filter = timed  # type: ignore[method-assign]
+        proto = Protocol(episodes=args.batch, seed=GUARANTEE_SEED + b, evader=args.evader)
+        cfg = proto.arena_config(cd, 4)
+        specs = proto.episode_specs(4)
+        t0 = time.perf_counter()
+        recs = run_episodes(
+            cfg, policy, [s.seed for s in specs], options=[s.options for s in specs], record=False
+        )
+        wall = time.perf_counter() - t0
+        outs = [outcome_from_record(r, cfg.dt) for r in recs]
+        m = cell_metrics(outs)
+        row = {
+            "batch": b,
+            "pipeline_seed": seed,
+            "capture_distance_m": cd,
+            "protocol_seed": GUARANTEE_SEED + b,
+            "episodes": len(outs),
+            "successes": m.successes,
+            "clean_captures": m.clean_captures,
+            "teammate_collisions": int(sum(o.crash_causes["uav"] for o in outs)),
+            "obstacle_collisions": int(sum(o.crash_causes["obstacle"] for o in outs)),
+            "wall_collisions": int(sum(o.crash_causes["wall"] for o in outs)),
+            "steps": int(sum(o.steps for o in outs)),
+            "decisions": policy.decisions,
+            "interventions": policy.interventions,
+            "infeasible": policy.infeasible,
+            "filter_s": spent[0],
+            "wall_s": wall,
+        }
+        with log.open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        done.append(row)
+        print(json.dumps(row), flush=True)
+    tot = {
+        k: sum(r[k] for r in done)
+        for k in done[0]
+        if k not in ("batch", "pipeline_seed", "capture_distance_m", "protocol_seed")
+    }
+    tot["ms_per_decision"] = 1000 * tot["filter_s"] / tot["decisions"]
+    tot["ms_per_decision_median_batch"] = float(
+        np.median([1000 * r["filter_s"] / r["decisions"] for r in done])
+    )
+    (out / "summary.json").write_text(json.dumps(tot, indent=1) + "\n")
+    print(json.dumps(tot, indent=1))
+    return 0
+
+
+def cost(args: argparse.Namespace) -> int:
+    """The filter's cost when one game is flown alone (every call filters that game's 4 pursuers)."""
+    from mmots.registry import load_policy
+    from mmots.rollout import run_episodes
+
+    proto = Protocol(episodes=args.episodes, seed=GUARANTEE_SEED + 1000, evader="avoid")
+    cfg = proto.arena_config(8.0, 4)
+    result: dict[str, Any] = {"episodes": args.episodes, "capture_distance_m": 8.0, "n_pursuers": 4}
+    for label, inner in (("scripted", "scripted"), ("maidt", COLUMNS["dt-team"].format(s=0))):
+        policy = load_policy(f"radar:{inner}")
+        calls: list[float] = []
+        inner_filter = policy.filter
+
+        def timed(*a: Any, _f: Any = inner_filter, calls: list[float] = calls) -> np.ndarray:
+            t0 = time.perf_counter()
+            r = _f(*a)
+            calls.append(time.perf_counter() - t0)
+            return r
+
+        policy.filter = timed  # type: ignore[method-assign]
+        t0 = time.perf_counter()
+        for spec in proto.episode_specs(4):
+            run_episodes(cfg, policy, [spec.seed], options=[spec.options], record=False)
+        wall = time.perf_counter() - t0
+        result[label] = {
+            "calls": len(calls),
+            "decisions": policy.decisions,
+            "median_ms_per_call": 1000 * float(np.median(calls)),
+            "p95_ms_per_call": 1000 * float(np.percentile(calls, 95)),
+            "ms_per_decision": 1000 * sum(calls) / policy.decisions,
+            "share_of_wall": sum(calls) / wall,
+        }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+def levers(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    names = args.levers or list(LEVERS)
+    for name in names:
+        spec, evaders = LEVERS[name]
+        for evader in evaders:
+            for s in SEEDS:
+                d = out / name / f"{evader}-seed{s}"
+                _fly(spec.format(s=s), name, _grid(SELECTION_SEED + s, evader), s, d, args.workers)
+                print(f"{name} {evader} seed {s}: done", flush=True)
+    return 0
+
+
+FIELDS = (
+    "success_rate",
+    "clean_capture_rate",
+    "collision_rate",
+    "pursuers_lost_mean",
+    "uav_lost_mean",
+    "obstacle_lost_mean",
+    "wall_lost_mean",
+    "mean_time_to_capture_s",
+)
+
+
+def levers_table(args: argparse.Namespace) -> int:
+    out, res_dir = Path(args.out), Path(args.results)
+    rows: list[dict[str, Any]] = []
+    for name, (spec, evaders) in LEVERS.items():
+        for evader in evaders:
+            for s in SEEDS:
+                d = out / name / f"{evader}-seed{s}"
+                if not (d / "cells.json").is_file():
+                    continue
+                for r in GridResult.load(d).rows():
+                    rows.append(
+                        {
+                            "lever": name,
+                            "spec": spec.format(s=s).replace(str(ROOT) + "/", ""),
+                            "evader": evader,
+                            "pipeline_seed": s,
+                            "protocol_seed": SELECTION_SEED + s,
+                            "capture_distance_m": r["capture_distance_m"],
+                            "n_pursuers": r["n_pursuers"],
+                            "episodes": r["episodes"],
+                            **{k: r[k] for k in FIELDS},
+                        }
+                    )
+    res_dir.mkdir(parents=True, exist_ok=True)
+    with (res_dir / "levers.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    lines = [
+        "| lever | evader | seeds | cell (m, pursuers) | success % | clean capture % | episodes losing a pursuer % "
+        "| pursuers lost / episode (teammate, obstacle, wall) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    keys = list(dict.fromkeys((r["lever"], r["evader"]) for r in rows))
+    for lever, evader in keys:
+        sel = [r for r in rows if r["lever"] == lever and r["evader"] == evader]
+        seeds = sorted({r["pipeline_seed"] for r in sel})
+        for cd, n in [*CELLS, (None, None)]:
+            c = [r for r in sel if cd is None or (r["capture_distance_m"] == cd and r["n_pursuers"] == n)]
+            mean = {k: float(np.mean([r[k] for r in c])) for k in FIELDS}
+            label = "all 9 cells" if cd is None else f"{cd:g}, {n}"
+            lines.append(
+                f"| {lever} | {evader} | {','.join(map(str, seeds))} | {label} | {100 * mean['success_rate']:.1f} | "
+                f"{100 * mean['clean_capture_rate']:.1f} | {100 * mean['collision_rate']:.1f} | "
+                f"{mean['pursuers_lost_mean']:.3f} ({mean['uav_lost_mean']:.3f}, {mean['obstacle_lost_mean']:.3f}, "
+                f"{mean['wall_lost_mean']:.3f}) |"
+            )
+    (res_dir / "levers.md").write_text(
+        "# Safety levers on the selection seeds\n\n"
+        f"Each lever flown over Table 2's grid on protocol seed {SELECTION_SEED} + s for pipeline seed s "
+        "(100 episodes per cell; no Table 2 episode), means over the seeds. Made by `python results/safety/"
+        "study.py levers` and `levers-table` (this folder's README).\n\n" + "\n".join(lines) + "\n"
+    )
+    print((res_dir / "levers.md").read_text())
+    return 0
+
+
+def table2(args: argparse.Namespace) -> int:
+    from mmots.eval import figures
+    from mmots.eval.tables import write_table2
+
+    out, res_dir = Path(args.out), Path(args.results)
+    results = []
+    for evader, cols in EVADER_COLUMNS.items():
+        for key in args.columns or cols:
+            if key not in cols:
+                continue
+            for s in SEEDS:
+                d = out / key / f"{evader}-seed{s}"
+                results.append(_fly(COLUMNS[key].format(s=s), key, _grid(s, evader), s, d, args.workers))
+                print(f"{key} {evader} seed {s}: done", flush=True)
+    if args.columns and not args.merge:
+        return 0
+    rows = [r for res in results for r in res.rows()]
+    layout_rows: list[dict[str, Any]] = []
+    if (
+        args.merge
+    ):  # the committed cells of the columns not flown here, and the cluttered rows, kept as they are
+        flown = {(r["policy"], r["evader"]) for r in rows}
+        kept = [r for r in _read_rows(res_dir / "cells.csv") if (r["policy"], r["evader"]) not in flown]
+        rows = [*rows, *kept]
+        layout_rows = _read_rows(res_dir / "layouts.csv")
+    write_table2([*rows, *layout_rows], res_dir)
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with (res_dir / "cells.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n", restval="")
+        w.writeheader()
+        w.writerows(rows)
+    figures.fig8_success_bars(rows, res_dir / "fig8_success_rate.png")
+    return 0
+
+
+#: the text columns of a cells CSV (every other column is a number)
+TEXT_FIELDS = ("policy", "evader", "start", "layout")
+
+
+def _read_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of a committed ``cells.csv``/``layouts.csv``, numbers parsed; empty fields left out."""
+    if not path.is_file():
+        return []
+    out = []
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            parsed: dict[str, Any] = {}
+            for k, v in row.items():
+                if v == "":
+                    continue
+                if k in TEXT_FIELDS:
+                    parsed[k] = v
+                else:
+                    num = float(v)
+                    parsed[k] = int(num) if num.is_integer() and k in INT_FIELDS else num
+            out.append(parsed)
+    return out
+
+
+#: the integer columns of a cells CSV
+INT_FIELDS = ("pipeline_seed", "n_pursuers", "episodes", "successes", "clean_captures")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    g = sub.add_parser("guarantee", help="the radar filter on many 4-pursuer games")
+    g.add_argument("--episodes", type=int, default=10_000)
+    g.add_argument("--batch", type=int, default=250)
+    g.add_argument("--evader", default="avoid")
+    g.add_argument(
+        "--inner",
+        default="scripted",
+        help="the spec flown behind the filter ({s}: the pipeline seed), e.g. " + COLUMNS["dt-team"],
+    )
+    g.add_argument("--out", required=True)
+    c = sub.add_parser("cost", help="the filter's cost per decision, one game flown at a time")
+    c.add_argument("--episodes", type=int, default=30)
+    c.add_argument("--out", required=True)
+    lv = sub.add_parser("levers", help="fly the safety levers on the selection seeds")
+    lv.add_argument("--out", required=True)
+    lv.add_argument("--levers", nargs="*", choices=list(LEVERS))
+    lv.add_argument("--workers", type=int, default=1)
+    lt = sub.add_parser("levers-table", help="levers.csv and levers.md from the flown levers")
+    lt.add_argument("--out", required=True)
+    lt.add_argument("--results", default=str(ROOT / "results" / "safety"))
+    t2 = sub.add_parser("table2", help="fly the committed models of every Table 2 column")
+    t2.add_argument("--out", required=True)
+    t2.add_argument("--results", default=str(ROOT / "results"))
+    t2.add_argument("--columns", nargs="*", choices=list(COLUMNS), help="fly only these (no tables written)")
+    t2.add_argument("--workers", type=int, default=1)
+    t2.add_argument(
+        "--merge",
+        action="store_true",
+        help="keep the committed cells.csv rows of the columns not flown and layouts.csv's cluttered rows",
+    )
+    args = p.parse_args(argv)
+    return {
+        "guarantee": guarantee,
+        "cost": cost,
+        "levers": levers,
+        "levers-table": levers_table,
+        "table2": table2,
+    }[args.cmd](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,229 @@
+"""The teammate-aware safety filter (mmots.safety.radar): the barrier holds, exact kinematics, minimal change,
+decentralised, the infos it needs refused where they are not served, the shipped ``default`` flight."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mmots.envs import ArenaConfig
+from mmots.envs.batched import INFO_KEYS, BatchedArena
+from mmots.policy import ConstantPolicy, FunctionPolicy, Policy, RandomPolicy, check_infos
+from mmots.registry import load_policy
+from mmots.rollout import run_episodes
+from mmots.safety import RadarFilterConfig, RadarFiltered
+
+SCENE = dict(mode="game", n_pursuers=2, obstacles="empty", evader="static", max_steps=80)
+FULL_AHEAD = (1.0, 0.0)
+HEAD_ON = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [40.0, 0.0, np.pi], "evader_0": [0.0, 150.0, 0.0]}
+
+
+def _fly(policy, start, seeds=(0,), **arena):
+    return run_episodes({**SCENE, **arena}, policy, list(seeds), options={"start": start})
+
+
+def _min_pair_distance(rec, names):
+    best = np.inf
+    for a in range(len(names)):
+        for b in range(a + 1, len(names)):
+            p, q = rec.positions[names[a]], rec.positions[names[b]]
+            n = min(len(p), len(q))
+            best = min(best, float(np.hypot(*(p[:n] - q[:n]).T).min()))
+    return best
+
+
+def test_head_on_pursuers_keep_the_safe_distance_behind_the_filter():
+    assert _fly(ConstantPolicy(FULL_AHEAD), HEAD_ON)[0].collided["pursuer_0"]  # the scene is a collision bare
+    filt = RadarFiltered(ConstantPolicy(FULL_AHEAD))
+    rec = _fly(filt, HEAD_ON)[0]
+    assert not any(rec.collided.values())
+    cfg = ArenaConfig()
+    assert _min_pair_distance(rec, ["pursuer_0", "pursuer_1"]) >= cfg.safe_distance + cfg.uav_radius
+    assert filt.interventions > 0 and filt.infeasible == 0
+
+
+def test_random_crowded_teams_never_collide_with_each_other():
+    # four pursuers 14 m apart flying uniform random actions: the hardest teammates a filter can have
+    start = {f"pursuer_{i}": [14.0 * i, 0.0, 1.3 * i] for i in range(4)}
+    start["evader_0"] = [0.0, 180.0, 0.0]
+    bare = _fly(RandomPolicy(), start, seeds=range(8), n_pursuers=4, max_steps=120)
+    assert sum(r.collided_with[a] == "uav" for r in bare for a in r.pursuers) > 0
+    filt = RadarFiltered(RandomPolicy())
+    recs = _fly(filt, start, seeds=range(8), n_pursuers=4, max_steps=120)
+    assert not any(r.collided[a] for r in recs for a in r.pursuers)
+    assert filt.infeasible == 0 and filt.interventions > 0
+
+
+def test_full_speed_at_a_wall_stops_in_time():
+    start = {
+        "pursuer_0": [280.0, 0.0, 0.0],
+        "pursuer_1": [-250.0, 100.0, np.pi / 2],
+        "evader_0": [-250, -150, 0],
+    }
+    assert _fly(ConstantPolicy(FULL_AHEAD), start)[0].collided_with["pursuer_0"] == "wall"
+    rec = _fly(RadarFiltered(ConstantPolicy(FULL_AHEAD)), start)[0]
+    assert not any(rec.collided.values())
+
+
+def test_the_prediction_is_the_arenas_own_kinematics():
+    # one step of a known action from a moving state: the filter's displacement equals the arena's
+    cfg = ArenaConfig(**SCENE)
+    arena = BatchedArena(cfg, 1)
+    arena.reset(0, seed=0, options={"start": HEAD_ON})
+    filt = RadarFiltered(ConstantPolicy(FULL_AHEAD), RadarFilterConfig.from_arena(cfg))
+    for u in ([1.0, 0.0], [0.3, -0.7], [1.0, 1.0]):
+        info = arena.infos(0, [0])["pursuer_0"]
+        state = filt._state([info], 1)
+        cons = filt._constraints(arena.last_obs[0, :1].astype(np.float64), state)
+        before = arena.pos[0, 0].copy()
+        cand = np.array([[u]])
+        # c(u) for a constraint with normal (1, 0) and rhs 0 is delta_x + b(v) - b(v')
+        probe = type(cons)(np.array([[[1.0, 0.0]]]), np.zeros((1, 1)), np.ones((1, 1), dtype=bool))
+        slack = filt._slack(state, probe, cand)[0, 0]
+        acts = np.zeros((1, arena.m, 2), dtype=np.float32)
+        acts[0, 0] = u
+        arena.step(acts)
+        dx = arena.pos[0, 0, 0] - before[0]
+        b = filt.config.braking_m
+        expected = dx + b(np.array(state["v"]))[0] - b(np.array([arena.speed[0, 0]]))[0]
+        assert slack == pytest.approx(expected, abs=1e-6)  # the env flies the action rounded to float32
+        assert cons.valid.shape[1] == 1 + 24  # one teammate, then the beams
+
+
+def test_an_admissible_action_is_returned_bit_exactly():
+    rec_actions = []
+
+    def probe(obs, infos=None):
+        a = np.tile(np.float32([0.123456789, -0.987654321]), (len(obs), 1))
+        rec_actions.append(a.copy())
+        return a
+
+    filt = RadarFiltered(FunctionPolicy(probe))
+    far = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [0.0, -150.0, 0.0], "evader_0": [100.0, 100.0, 0.0]}
+    arena = BatchedArena(ArenaConfig(**SCENE), 1)
+    arena.reset(0, seed=0, options={"start": far})
+    infos = [arena.infos(0, [0, 1])[a] for a in ("pursuer_0", "pursuer_1")]
+    out = filt.act(arena.last_obs[0, :2], infos)
+    assert out.dtype == np.float32 and np.array_equal(out, rec_actions[-1])
+    assert filt.interventions == 0
+
+
+def test_a_repaired_action_is_admissible_and_closer_than_braking():
+    filt = RadarFiltered(ConstantPolicy(FULL_AHEAD))
+    arena = BatchedArena(ArenaConfig(**SCENE), 1)
+    near = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [8.0, 0.0, np.pi], "evader_0": [0.0, 150.0, 0.0]}
+    arena.reset(0, seed=0, options={"start": near})
+    infos = [arena.infos(0, [0, 1])[a] for a in ("pursuer_0", "pursuer_1")]
+    obs = arena.last_obs[0, :2]
+    out = filt.act(obs, infos)
+    assert not np.allclose(out, FULL_AHEAD)
+    state = filt._state(infos, 2)
+    slack = filt._slack(
+        state, filt._constraints(obs.astype(np.float64), state), out.astype(np.float64)[:, None]
+    )
+    assert (slack >= 0).all()
+    assert np.all(np.abs(out) <= 1.0)
+
+
+def test_batched_equals_slot_by_slot():
+    arena = BatchedArena(ArenaConfig(**{**SCENE, "n_pursuers": 3}), 1)
+    start = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [9.0, 0.0, np.pi], "pursuer_2": [4.0, 8.0, -1.5]}
+    start["evader_0"] = [0.0, 150.0, 0.0]
+    arena.reset(0, seed=0, options={"start": start})
+    names = ["pursuer_0", "pursuer_1", "pursuer_2"]
+    infos = [arena.infos(0, [0, 1, 2])[a] for a in names]
+    obs = arena.last_obs[0, :3]
+    rng = np.random.default_rng(0)
+    proposed = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+    filt = RadarFiltered(ConstantPolicy())
+    together = filt.filter(obs, proposed, infos)
+    alone = np.concatenate(
+        [filt.filter(obs[k : k + 1], proposed[k : k + 1], infos[k : k + 1]) for k in range(3)]
+    )
+    assert np.array_equal(together, alone)
+
+
+def test_a_start_inside_the_barrier_is_counted_infeasible_and_stays_bounded():
+    filt = RadarFiltered(ConstantPolicy(FULL_AHEAD))
+    close = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [6.45, 0.0, np.pi], "evader_0": [0.0, 150.0, 0.0]}
+    arena = BatchedArena(ArenaConfig(**SCENE), 1)
+    arena.reset(0, seed=0, options={"start": close})
+    infos = [arena.infos(0, [0, 1])[a] for a in ("pursuer_0", "pursuer_1")]
+    out = filt.act(arena.last_obs[0, :2], infos)
+    assert filt.infeasible == 2
+    assert np.isfinite(out).all() and np.all(np.abs(out) <= 1.0)
+
+
+def test_missing_teammate_states_are_refused_naming_the_key():
+    filt = RadarFiltered(ConstantPolicy())
+    obs = np.zeros((1, 28), dtype=np.float32)
+    info = {"position": [0.0, 0.0], "heading": 0.0, "speed": 0.0, "yaw_rate": 0.0}
+    with pytest.raises(ValueError, match="'teammates'"):
+        filt.act(obs, [info])
+    with pytest.raises(ValueError, match="infos"):
+        filt.act(obs, None)
+
+
+def test_an_environment_that_cannot_serve_the_radar_refuses_the_policy_at_construction():
+    filt = RadarFiltered(ConstantPolicy())
+    with pytest.raises(ValueError, match="'teammates'.*my view"):
+        check_infos(filt, [k for k in INFO_KEYS if k != "teammates"], "my view")
+    check_infos(filt, INFO_KEYS, "the arena")  # served: no error
+    # an evader's info has no teammates: a radar-filtered evader is refused before any step
+    with pytest.raises(ValueError, match="'teammates'"):
+        run_episodes(SCENE, ConstantPolicy(), [0], evader_policy=RadarFiltered(ConstantPolicy()))
+
+
+def test_pursuers_info_holds_the_other_living_pursuers():
+    arena = BatchedArena(ArenaConfig(**{**SCENE, "n_pursuers": 3}), 1)
+    start = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [30.0, 0.0, 1.0], "pursuer_2": [0.0, 40.0, 2.0]}
+    start["evader_0"] = [100.0, 150.0, 0.0]
+    arena.reset(0, seed=0, options={"start": start})
+    infos = arena.infos(0, [0, 1, 2, 3])
+    mates = infos["pursuer_1"]["teammates"]
+    assert mates.shape == (2, 4)
+    assert np.allclose(mates[:, :3], [[0.0, 0.0, 0.0], [0.0, 40.0, 2.0]])
+    assert "teammates" not in infos["evader_0"] and "pursuer_positions" in infos["evader_0"]
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("alpha", 0.0), ("alpha", 1.5), ("grid", 4), ("grid", 1), ("margin_m", -1.0)]
+)
+def test_config_rejects_bad_values_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        RadarFilterConfig(**{field: value})
+
+
+def test_config_from_arena_copies_the_kinematics():
+    cfg = RadarFilterConfig.from_arena(ArenaConfig(max_accel=4.0, safe_distance=5.0))
+    assert cfg.max_accel_mps2 == 4.0 and cfg.safe_distance_m == 5.0
+    assert cfg.pair_distance_m == pytest.approx(5.0 + 0.5 + cfg.margin_m)
+
+
+def test_radar_spec_and_the_default_flight():
+    filt = load_policy("radar:scripted")
+    assert isinstance(filt, RadarFiltered) and filt.inner.name == "scripted"
+    default = load_policy("default")
+    assert isinstance(default, RadarFiltered) and default.name == "default"
+    assert type(default.inner).__name__ == "TeamPolicy"
+    assert str(default.inner.path).endswith("maidt-team-seed0")
+    assert str(load_policy("default:2").inner.path).endswith("maidt-team-seed2")
+    with pytest.raises(ValueError, match="pipeline seed"):
+        load_policy("default:7")
+
+
+def test_the_default_flight_names_a_missing_model_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("MMOTS_MODELS", str(tmp_path))
+    with pytest.raises(ValueError, match="maidt-team-seed0.*MMOTS_MODELS"):
+        load_policy("default")
+
+
+def test_the_filter_is_deterministic_and_a_policy():
+    start = {f"pursuer_{i}": [14.0 * i, 0.0, 0.5 * i] for i in range(3)}
+    start["evader_0"] = [0.0, 120.0, 0.0]
+    a = _fly(RadarFiltered(RandomPolicy()), start, seeds=(3, 4), n_pursuers=3, max_steps=40)
+    b = _fly(RadarFiltered(RandomPolicy()), start, seeds=(3, 4), n_pursuers=3, max_steps=40)
+    for ra, rb in zip(a, b):
+        for k in ra.positions:
+            assert np.array_equal(ra.positions[k], rb.positions[k])
+    assert isinstance(RadarFiltered(ConstantPolicy()), Policy)
