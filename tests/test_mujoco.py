@@ -185,3 +185,27 @@ def test_velocity_tracking_drifts_from_the_2d_path_more_than_trajectory_tracking
     drift = _fly_side_by_side(MujocoConfig(tracking="velocity"), steps=30)
     held = _fly_side_by_side(MujocoConfig(), steps=30)
     assert np.median(drift["pos"]) > np.median(held["pos"])
+
+
+def test_pursuers_info_holds_the_other_living_pursuers_3d_states() -> None:
+    cfg, specs = _cell(n_pursuers=3, episodes=1)
+    arena = MujocoArena(cfg, 1)
+    arena.reset(0, seed=specs[0].seed, options=specs[0].options)
+    for _ in range(5):
+        arena.step(np.tile([[1.0, 0.3]], (arena.n, arena.m, 1)))
+    infos = arena.infos(0, range(arena.m))
+    mates = infos["pursuer_1"]["teammates"]
+    assert mates.dtype == np.float64 and mates.shape == (2, 4)
+    state = np.column_stack([arena.pos[0], arena.heading[0], arena.speed[0]])  # the bodies' measured states
+    np.testing.assert_allclose(mates, state[[0, 2]])
+    radar = _Infos(arena, [(0, 1)]).radar_states()
+    np.testing.assert_allclose(radar["team"][0][radar["known"][0]], mates)
+    assert "teammates" not in infos["evader_0"]
+
+
+def test_the_radar_filtered_default_flight_flies_on_the_mujoco_backend() -> None:
+    cfg, specs = _cell(n_pursuers=2, episodes=1, max_steps=5)
+    (rec,) = run_episodes(
+        cfg, load_policy("default"), [specs[0].seed], options=[specs[0].options], backend="mujoco"
+    )
+    assert rec.length >= 1 and np.isfinite(rec.positions["pursuer_0"]).all()
