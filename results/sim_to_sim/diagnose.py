@@ -1,6 +1,6 @@
 """Why the 3-D numbers differ from the 2-D ones: tracking error, attitude, rotor saturation, lidar differences.
 
-    python results/sim_to_sim/diagnose.py [--policies scripted team:... sac:...] [--episodes 20]
+    python results/sim_to_sim/diagnose.py [--policies default scripted team:... sac:...] [--episodes 20]
                                           [--backends mujoco mujoco:wind_speed=3,wind_gust=1] [--out FILE.csv]
 
 Flies each policy closed-loop on the 3-D backend over the protocol's first ``--episodes`` episodes of the
@@ -70,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         "--policies",
         nargs="+",
         default=[
+            "default",
             "scripted",
             "team:results/models/maidt-team-seed0",
             "sac:results/models/sac-experts-seed0/best",

@@ -5,8 +5,9 @@
 ``DIR/<condition>/<policy>-seed<s>/`` are the ``mmots evaluate --out`` outputs of ``run.sh`` (conditions ``2d``,
 ``mujoco``, ``wind``; the same protocol: protocol seed = pipeline seed, 100 episodes per cell, Fig. 6 starts, the
 avoid evader). From each finished run's ``outcomes.jsonl`` it writes ``OUT/cells/<condition>/<policy>-seed<s>.csv``
-(per cell: episodes, successes, clean captures, pursuers lost by cause, mean time to capture), then ``OUT/table.csv``
-(one row per policy x condition x cell, pooled over the seeds found) and ``OUT/table.md``. A run still missing
+(per cell: episodes, successes, clean captures, pursuers lost by cause, capture steps, and the cell's wall-clock
+seconds from ``cells.json``), then ``OUT/table.csv`` (one row per policy x condition x cell, pooled over the seeds
+found) and ``OUT/table.md`` (ending with what a grid cost per condition). A run still missing
 (unfinished) is left out and the seeds of every column are named in the table; the ``default`` flight has a slot
 (``DIR/<condition>/default-seed<s>/``) that fills when its runs are there.
 """
@@ -17,6 +18,7 @@ import argparse
 import csv
 import json
 import math
+import statistics
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -30,7 +32,21 @@ POLICIES = {
 CONDITIONS = {"2d": "2-D arena", "mujoco": "3-D, no wind", "wind": "3-D, wind 3 m/s + 1 m/s gusts"}
 CELLS = [(cd, n) for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)]
 CAUSES = ("uav", "obstacle", "wall")
-FIELDS = ["episodes", "successes", "clean_captures", *(f"lost_{c}" for c in CAUSES), "capture_steps", "dt_s"]
+FIELDS = [
+    "episodes",
+    "successes",
+    "clean_captures",
+    *(f"lost_{c}" for c in CAUSES),
+    "capture_steps",
+    "dt_s",
+    "seconds",
+]
+
+
+def run_seconds(run: Path) -> dict[tuple[float, int], float]:
+    """Per cell of one run: the wall-clock seconds its evaluation took (``cells.json``)."""
+    rows = json.loads((run / "cells.json").read_text())["rows"]
+    return {(float(r["capture_distance_m"]), int(r["n_pursuers"])): float(r["seconds"]) for r in rows}
 
 
 def run_cells(outcomes: Path) -> dict[tuple[float, int], dict[str, float]]:
@@ -91,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
                 if not (run / "cells.json").is_file():
                     continue  # not finished
                 per_cell = run_cells(run / "outcomes.jsonl")
+                for key, sec in run_seconds(run).items():
+                    per_cell[key]["seconds"] = sec
                 dst = args.out / "cells" / cond / f"{pol}-seed{s}.csv"
                 dst.parent.mkdir(parents=True, exist_ok=True)
                 with open(dst, "w", newline="") as f:
@@ -122,13 +140,17 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(table)
 
+    per_run = {int(c["episodes"]) for by_cell in cells.values() for runs in by_cell.values() for c in runs}
+    episodes = "/".join(str(e) for e in sorted(per_run))
     md = [
         "# Sim-to-sim: Table 2's grid on the 2-D arena and on 6-DoF quadrotors in MuJoCo",
         "",
         "Each entry: success % (mean ± std over the pipeline seeds) · clean capture % (captured with every pursuer "
-        "intact, pooled) · pursuers lost per episode to a teammate / an obstacle / a wall · mean time to capture (s). "
-        "Protocol seed = pipeline seed, 100 episodes per cell and seed, Fig. 6 starts with 5 m jitter, `avoid` "
-        "evader, 3000-step limit; the same seeded episodes in every column.",
+        "intact, pooled) · pursuers lost per episode to a teammate / an obstacle / a wall · mean time to capture (s); "
+        "the ± is left out where a column has one seed. "
+        f"Protocol seed = pipeline seed, {episodes} episodes per cell and seed (the protocol's first {episodes} of "
+        "each cell), Fig. 6 starts with 5 m jitter, `avoid` evader, 3000-step limit; the same seeded episodes in "
+        "every column.",
         "",
     ]
     for pol, title in POLICIES.items():
@@ -149,13 +171,35 @@ def main(argv: list[str] | None = None) -> int:
                     cols.append("")
                     continue
                 s = pooled(per_seed)
+                pm = f" ± {100 * s['success_std']:.1f}" if s["seeds"] > 1 else ""
                 cols.append(
-                    f"{100 * s['success_mean']:.1f} ± {100 * s['success_std']:.1f} · {100 * s['clean_capture_rate']:.0f} · "
+                    f"{100 * s['success_mean']:.1f}{pm} · {100 * s['clean_capture_rate']:.0f} · "
                     f"{s['lost_uav_per_episode']:.2f}/{s['lost_obstacle_per_episode']:.2f}/{s['lost_wall_per_episode']:.2f} · "
                     f"{s['time_to_capture_s']:.1f}"
                 )
             md.append(f"| {cd:g} m × {n} | " + " | ".join(cols) + " |")
         md.append("")
+    md += [
+        "## What a grid cost",
+        "",
+        "Wall-clock minutes of one run (9 cells, one pipeline seed; median over the finished runs, from the "
+        "`seconds` column of `cells/`), serial, on the machine and under the load the runs had.",
+        "",
+        "| policy | " + " | ".join(CONDITIONS.values()) + " |",
+        "|---|" + "---|" * len(CONDITIONS),
+    ]
+    for pol in POLICIES:
+        cols = []
+        for c in CONDITIONS:
+            by_cell = cells.get((c, pol), {})
+            n_runs = len(seeds.get((c, pol), []))
+            if not n_runs:
+                cols.append("")
+                continue
+            mid = statistics.median(sum(by_cell[k][r]["seconds"] for k in by_cell) for r in range(n_runs))
+            cols.append(f"{mid / 60:.1f} ({n_runs} run{'s' if n_runs > 1 else ''})")
+        md.append(f"| {pol} | " + " | ".join(cols) + " |")
+    md.append("")
     (args.out / "table.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     return 0
