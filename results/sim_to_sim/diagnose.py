@@ -6,9 +6,11 @@
 Flies each policy closed-loop on the 3-D backend over the protocol's first ``--episodes`` episodes of the
 8 m x 4 pursuers cell (protocol seed 0, the Table 2 protocol otherwise) and records, on every step of every
 flying UAV: the horizontal distance between the body and the 2-D setpoint its actions drive (tracking error,
-m), the heading error to the setpoint (rad), the tilt (rad), the share of steps that end with a rotor at 0 or
-at full thrust (saturation), and the largest difference between the 3-D lidar (mj_multiRay) and the
-2-D lidar at the same pose (m). Prints medians and 95th percentiles and writes them as CSV.
+m), the heading error to the setpoint (rad), the tilt (rad) and the share of steps at the controller's tilt limit
+(within 0.01 rad of ``max_tilt_rad``), the share of steps that end with a rotor at 0 or at full thrust
+(saturation), and the largest difference between the 3-D lidar (mj_multiRay) and the 2-D lidar at the same pose
+(m) with the share of beams off by more than 0.1 m; and, of the policy, the share of steps whose yaw action is at
+95 % of its limit or more (bang-bang turning). Prints medians and 95th percentiles and writes them as CSV.
 """
 
 from __future__ import annotations
@@ -39,7 +41,10 @@ class RecordingArena(MujocoArena):
             "heading": [],
             "tilt": [],
             "saturated": [],
+            "tilt_limited": [],
+            "yaw_full": [],
             "lidar": [],
+            "lidar_off": [],
         }
 
     def _advance(self, es: np.ndarray, act: np.ndarray, stack: Any, sids: np.ndarray) -> None:
@@ -56,12 +61,18 @@ class RecordingArena(MujocoArena):
         self.log["heading"] += dpsi.tolist()
         self.log["tilt"] += tilt.tolist()
         self.log["saturated"] += sat.astype(float).tolist()
+        yaw = np.zeros((self.n, self.m))
+        yaw[es] = act[..., 1]
+        self.log["yaw_full"] += (np.abs(yaw[flying]) >= 0.95).astype(float).tolist()
+        self.log["tilt_limited"] += (tilt >= self.settings.max_tilt_rad - 0.01).astype(float).tolist()
 
     def _sense(self, es: np.ndarray, rows: np.ndarray, mat: np.ndarray) -> None:
         flat = mat[:, :24].copy()  # the 2-D lidar at the same poses (the shared code cast it)
         super()._sense(es, rows, mat)
         if self.num_steps[es].min() > 0:
-            self.log["lidar"] += np.abs(mat[:, :24] - flat).max(axis=1).tolist()
+            diff = np.abs(mat[:, :24] - flat)
+            self.log["lidar"] += diff.max(axis=1).tolist()
+            self.log["lidar_off"] += (diff > 0.1).mean(axis=1).tolist()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -122,12 +133,17 @@ def main(argv: list[str] | None = None) -> int:
                 row[f"{key}_p95"] = float(np.percentile(v, 95)) if len(v) else math.nan
                 row[f"{key}_max"] = float(v.max()) if len(v) else math.nan
             row["saturated_share"] = float(np.mean(log["saturated"]))
+            row["yaw_action_full_share"] = float(np.mean(log["yaw_full"]))
+            row["tilt_limited_share"] = float(np.mean(log["tilt_limited"]))
+            row["lidar_beams_off_share"] = float(np.mean(log["lidar_off"])) if log["lidar_off"] else math.nan
             rows.append(row)
             print(
                 f"{spec:36s} {pol:45s} success {row['success_rate']:.2f} | tracking median {row['track_median']:.3f} "
                 f"p95 {row['track_p95']:.3f} m | heading p95 {row['heading_p95']:.3f} rad | tilt p95 "
-                f"{row['tilt_p95']:.3f} rad | saturated {row['saturated_share']:.3f} | lidar diff p95 "
-                f"{row['lidar_p95']:.2e} max {row['lidar_max']:.2e} m",
+                f"{row['tilt_p95']:.3f} rad (at the limit {row['tilt_limited_share']:.3f}) | saturated "
+                f"{row['saturated_share']:.3f} | full yaw action {row['yaw_action_full_share']:.3f} | lidar diff p95 "
+                f"{row['lidar_p95']:.2e} max {row['lidar_max']:.2e} m (beams off by > 0.1 m "
+                f"{row['lidar_beams_off_share']:.4f})",
                 flush=True,
             )
     if args.out:
