@@ -14,8 +14,8 @@ one process, medians over ``--repeats``:
 
 A joint step is one environment step of one episode (all its UAVs). Then ``cell``: what one evaluation cell
 costs on each backend (the scripted pursuer, 8 m x 4 pursuers, ``--cell-episodes`` episodes of the
-protocol, batched as ``mmots evaluate`` flies them), and the whole Table 2 grid (9 cells x 100 episodes)
-extrapolated from it. Writes the numbers, the command and the machine's load to ``--out`` (JSON) and a
+protocol, batched as ``mmots evaluate`` flies them, after a one-episode cell of the same backend has warmed
+up the process), and the whole Table 2 grid (9 cells x 100 episodes) extrapolated from it. Writes the numbers, the command and the machine's load to ``--out`` (JSON) and a
 Markdown table beside it.
 """
 
@@ -92,8 +92,11 @@ def _cell_seconds(backend: str | None, episodes: int) -> dict[str, float]:
     from mmots.eval.protocol import Protocol
     from mmots.registry import load_policy
 
+    policy = load_policy("scripted")
+    # warm-up: compiles the numba kernels and builds the scene model once
+    evaluate_cell(policy, Protocol(episodes=1), 8.0, 4, backend=backend)
     t0 = time.perf_counter()
-    cell = evaluate_cell(load_policy("scripted"), Protocol(episodes=episodes), 8.0, 4, backend=backend)
+    cell = evaluate_cell(policy, Protocol(episodes=episodes), 8.0, 4, backend=backend)
     seconds = time.perf_counter() - t0
     steps = sum(o.steps for o in cell.outcomes)
     return {
