@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         md.append(
             f"\none cell (8 m x 4 pursuers, scripted, {v['episodes']} episodes) on {name}: {v['seconds']:.1f} s "
             f"({v['joint_steps_per_s']:.0f} joint steps/s); Table 2's grid (9 cells x 100 episodes) about "
-            f"{v['table2_grid_hours_extrapolated']:.2f} h"
+            f"{60 * v['table2_grid_hours_extrapolated']:.1f} min"
         )
     print("\n".join(md))
     if args.out:

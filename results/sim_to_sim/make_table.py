@@ -180,6 +180,33 @@ def main(argv: list[str] | None = None) -> int:
             md.append(f"| {cd:g} m × {n} | " + " | ".join(cols) + " |")
         md.append("")
     md += [
+        "## All nine cells together",
+        "",
+        "Per policy and condition, the nine cells' episodes pooled (every seed found): success %, clean capture %, "
+        "pursuers lost per episode to a teammate / an obstacle / a wall, mean time to capture (s).",
+        "",
+        "| policy | " + " | ".join(CONDITIONS.values()) + " |",
+        "|---|" + "---|" * len(CONDITIONS),
+    ]
+    for pol in POLICIES:
+        cols = []
+        for c in CONDITIONS:
+            runs = [
+                r for by_cell in [cells.get((c, pol), {})] for per_seed in by_cell.values() for r in per_seed
+            ]
+            if not runs:
+                cols.append("")
+                continue
+            n = sum(r["episodes"] for r in runs)
+            caps = sum(r["successes"] for r in runs)
+            lost = "/".join(f"{sum(r[f'lost_{k}'] for r in runs) / n:.2f}" for k in CAUSES)
+            ttc = sum(r["capture_steps"] * r["dt_s"] for r in runs) / caps if caps else math.nan
+            cols.append(
+                f"{100 * caps / n:.1f} · {100 * sum(r['clean_captures'] for r in runs) / n:.1f} · {lost} · {ttc:.1f}"
+            )
+        md.append(f"| {pol} | " + " | ".join(cols) + " |")
+    md += [
+        "",
         "## What a grid cost",
         "",
         "Wall-clock minutes of one run (9 cells, one pipeline seed; median over the finished runs, from the "
