@@ -191,9 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     for pol in POLICIES:
         cols = []
         for c in CONDITIONS:
-            runs = [
-                r for by_cell in [cells.get((c, pol), {})] for per_seed in by_cell.values() for r in per_seed
-            ]
+            runs = [r for per_seed in cells.get((c, pol), {}).values() for r in per_seed]
             if not runs:
                 cols.append("")
                 continue
