@@ -207,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "## What a grid cost",
         "",
-        "Wall-clock minutes of one run (9 cells, one pipeline seed; median over the finished runs, from the "
+        "Wall-clock seconds of one run (9 cells, one pipeline seed; median over the finished runs, from the "
         "`seconds` column of `cells/`), serial, on the machine and under the load the runs had.",
         "",
         "| policy | " + " | ".join(CONDITIONS.values()) + " |",
@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
                 cols.append("")
                 continue
             mid = statistics.median(sum(by_cell[k][r]["seconds"] for k in by_cell) for r in range(n_runs))
-            cols.append(f"{mid / 60:.1f} ({n_runs} run{'s' if n_runs > 1 else ''})")
+            cols.append(f"{mid:.0f} ({n_runs} run{'s' if n_runs > 1 else ''})")
         md.append(f"| {pol} | " + " | ".join(cols) + " |")
     md.append("")
     (args.out / "table.md").write_text("\n".join(md) + "\n")
