@@ -3,13 +3,12 @@
     python results/sim_to_sim/make_table.py --runs DIR [--out results/sim_to_sim]
 
 ``DIR/<condition>/<policy>-seed<s>/`` are the ``mmots evaluate --out`` outputs of ``run.sh`` (conditions ``2d``,
-``mujoco``, ``wind``; the same protocol: protocol seed = pipeline seed, 100 episodes per cell, Fig. 6 starts, the
-avoid evader). From each finished run's ``outcomes.jsonl`` it writes ``OUT/cells/<condition>/<policy>-seed<s>.csv``
+``mujoco``, ``wind``; the same protocol: protocol seed = pipeline seed, ``run.sh``'s episodes per cell (100 by
+default), Fig. 6 starts, the avoid evader). From each finished run's ``outcomes.jsonl`` it writes ``OUT/cells/<condition>/<policy>-seed<s>.csv``
 (per cell: episodes, successes, clean captures, pursuers lost by cause, capture steps, and the cell's wall-clock
 seconds from ``cells.json``), then ``OUT/table.csv`` (one row per policy x condition x cell, pooled over the seeds
-found) and ``OUT/table.md`` (ending with what a grid cost per condition). A run still missing
-(unfinished) is left out and the seeds of every column are named in the table; the ``default`` flight has a slot
-(``DIR/<condition>/default-seed<s>/``) that fills when its runs are there.
+found) and ``OUT/table.md`` (then the nine cells pooled, and what a grid cost per condition). A run still missing
+(unfinished) is left out and the seeds of every column are named in the table.
 """
 
 from __future__ import annotations
@@ -24,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 POLICIES = {
-    "default": "the shipped flight (default)",
+    "default": "the shipped flight (default:{s})",
     "dt-team": "MAIDT (team:results/models/maidt-team-seed{s})",
     "sac": "SAC experts (sac:results/models/sac-experts-seed{s}/best)",
     "scripted": "scripted pursuer",
