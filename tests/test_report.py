@@ -99,6 +99,7 @@ def test_the_report_shows_table2_and_the_run(run_dir):
     text = " ".join(page.text)
     assert page.tags.count("table") >= 2  # Table 2 and the run's facts
     assert "Table 2 — pursuit success rate (%)" in text and "scripted" in text
+    assert "clean-capture rate" in text and " lost)" in text  # the losses table beside the success table
     run = json.loads((run_dir / "run.json").read_text())
     assert run["git_commit"] in text and "plumbing check" in text  # 2 episodes of 60 steps: not the paper's
 
