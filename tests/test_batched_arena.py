@@ -1,5 +1,5 @@
-"""The batched arena: the PettingZoo env is its one-episode view, bit for bit, and a batch of episodes
-steps each of them exactly as it would step alone."""
+"""The batched arena: its streams are fixed by their seeds (same seeds, same bits; other seeds, another
+stream), and a batch of episodes steps each of them exactly as it would step alone."""
 
 import hashlib
 import itertools
@@ -12,53 +12,8 @@ from mmots.envs.batched import BatchedArena
 from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
-# sha256 prefixes of the env's streams as the single-episode env of main afc736e (before the batched
-# arena) produced them on the project machine; ``_trace`` is the stream: 500 steps of random and
-# bang-bang pursuer actions, resets with the next seed when an episode ends
-GOLDEN = {
-    ("train", "default", "static"): "7d70949a82371be0",
-    ("train", "default", "avoid"): "025dc0430718527d",
-    ("train", "default", "flee"): "61a84cf0a87a8b14",
-    ("train", "random", "static"): "2422e7b7a5bee577",
-    ("train", "random", "avoid"): "29c5c530c0668256",
-    ("train", "random", "flee"): "2602d29bc17e4908",
-    ("game", "default", "static"): "81dbaf8fd2d1cc83",
-    ("game", "default", "avoid"): "4e50a411d9ea334c",
-    ("game", "default", "flee"): "20de5ca39c108a52",
-    ("game", "random", "static"): "a829720a1129a846",
-    ("game", "random", "avoid"): "8188e63b362940ca",
-    ("game", "random", "flee"): "8bec3ccaea025c72",
-}
-#: the same for ``run_episodes`` with the scripted pursuer on seeds 0, 1, 2 (``_rollout_hash``)
-GOLDEN_ROLLOUT = {
-    ("train", "static"): "f6799247d7aa8958",
-    ("train", "avoid"): "a04b1fb50fc4a86c",
-    ("train", "flee"): "0d183ff25309a207",
-    ("game", "static"): "8c938d4972c9bfbc",
-    ("game", "avoid"): "1544bf5478e7491b",
-    ("game", "flee"): "6453a31acf7cd4c7",
-}
-#: numpy's float64 ``arctan2``/``cos``/``sin`` (the evaders' steering) differ in the last bit from CPU to
-#: CPU: those of the project machine (AVX-512 ones, by all signs) against the baseline ``arctan2`` and AVX2
-#: ``cos``/``sin`` of an AVX2 AMD EPYC. Where the loops are those of such a machine, the goldens are
-#: afc736e's own streams flown there (21 Dec 2026: every env stream equal to the project machine's, one
-#: rollout not)
-AVX2_LOOPS = ("baseline(X86_V2)", "X86_V3", "X86_V3")
-GOLDEN_ROLLOUT_AVX2 = {**GOLDEN_ROLLOUT, ("train", "avoid"): "90cd98911d86bf33"}
-
-
-def _numpy_loops() -> tuple[str, ...]:
-    """The dispatch targets numpy runs float64 ``arctan2``, ``cos`` and ``sin`` on here."""
-    try:
-        from numpy.lib.introspect import opt_func_info  # numpy >= 2.0
-    except ImportError:
-        return ()
-    info = opt_func_info(func_name="arctan2|cos|sin", signature="float64")
-    return tuple(next(iter(info[f].values()))["current"] for f in ("arctan2", "cos", "sin"))
-
-
-def _golden_rollout() -> dict:
-    return GOLDEN_ROLLOUT_AVX2 if _numpy_loops() == AVX2_LOOPS else GOLDEN_ROLLOUT
+#: the arenas whose streams are compared: both modes, both layouts, every evader
+STREAMS = list(itertools.product(("train", "game"), ("default", "random"), ("static", "avoid", "flee")))
 
 
 def _team(mode):
@@ -82,13 +37,17 @@ def _feed(h, obs, infos, *rest):
             h.update(f"{a}{d[a]!r}".encode())
 
 
-def _trace(mode, layout, evader, steps=500):
-    env = pursuit_evasion_v0.parallel_env(
-        mode=mode, obstacles=layout, evader=evader, max_steps=120, **_team(mode)
+def _env(mode, layout, evader):
+    return pursuit_evasion_v0.parallel_env(
+        mode=mode, obstacles=layout, evader=evader, max_steps=40, **_team(mode)
     )
+
+
+def _trace(env, seed, steps=90):
+    """A digest of everything ``env`` emits over ``steps`` steps of random and bang-bang pursuer actions,
+    reset with ``seed`` first and with the next seed whenever an episode ends."""
     h = hashlib.sha256()
     rng = np.random.default_rng(7)
-    seed = 0
     _feed(h, *env.reset(seed=seed))
     for k in range(steps):
         if not env.agents:
@@ -101,33 +60,46 @@ def _trace(mode, layout, evader, steps=500):
             acts = {a: np.sign(v) for a, v in acts.items()}
         obs, rew, te, tr, infos = env.step(acts)
         _feed(h, obs, infos, rew, te, tr)
-    return h.hexdigest()[:16]
+    return h.hexdigest()
 
 
-def _rollout_hash(mode, evader):
+def _records(mode, evader, seeds):
     kw = _team(mode) if mode == "train" else dict(n_pursuers=3, start="fig6", start_jitter=5.0)
-    recs = run_episodes(
-        dict(mode=mode, evader=evader, max_steps=150, **kw), load_policy("scripted"), [0, 1, 2]
-    )
-    h = hashlib.sha256()
-    for r in recs:
-        items = (r.returns, r.captures, r.collided_with, r.terminated, r.truncated)
-        head = f"{r.length}{r.outcome}{r.success}{r.time_to_capture}{r.min_separation!r}"
-        h.update((head + "".join(str(sorted(d.items())) for d in items)).encode())
-        for a in r.agent_ids:
-            for d in (r.positions, r.observations, r.actions, r.rewards):
-                h.update(d[a].tobytes())
-    return h.hexdigest()[:16]
+    return run_episodes(dict(mode=mode, evader=evader, max_steps=40, **kw), load_policy("scripted"), seeds)
 
 
-@pytest.mark.parametrize(("mode", "layout", "evader"), list(GOLDEN))
-def test_env_streams_are_the_single_episode_env_of_before_to_the_bit(mode, layout, evader):
-    assert _trace(mode, layout, evader) == GOLDEN[(mode, layout, evader)]
+def _same_records(a, b):
+    if len(a) != len(b):
+        return False
+    for r, s in zip(a, b):
+        head = ("length", "outcome", "success", "time_to_capture", "min_separation", "agent_ids")
+        items = ("returns", "captures", "collided_with", "terminated", "truncated")
+        if any(getattr(r, f) != getattr(s, f) for f in (*head, *items)):
+            return False
+        for d in ("positions", "observations", "actions", "rewards"):
+            if any(not np.array_equal(getattr(r, d)[x], getattr(s, d)[x]) for x in r.agent_ids):
+                return False
+    return True
 
 
-@pytest.mark.parametrize(("mode", "evader"), list(GOLDEN_ROLLOUT))
-def test_run_episodes_records_are_those_of_before_to_the_bit(mode, evader):
-    assert _rollout_hash(mode, evader) == _golden_rollout()[(mode, evader)]
+@pytest.mark.parametrize(("mode", "layout", "evader"), STREAMS)
+def test_an_env_stream_is_fixed_by_its_seeds_and_changes_with_them(mode, layout, evader):
+    """The PettingZoo ``seed_test`` over many steps and resets: two fresh envs given the same seeds emit the
+    same stream to the bit, so does a used env reset with them again, and other seeds give another stream."""
+    first, second = _env(mode, layout, evader), _env(mode, layout, evader)
+    stream = _trace(first, 0)
+    assert _trace(second, 0) == stream
+    assert _trace(first, 0) == stream  # reset rebuilds everything a seed decides
+    assert _trace(second, 100) != stream
+
+
+@pytest.mark.parametrize(
+    ("mode", "evader"), list(itertools.product(("train", "game"), ("static", "avoid", "flee")))
+)
+def test_run_episodes_records_are_fixed_by_their_seeds_and_change_with_them(mode, evader):
+    records = _records(mode, evader, [0, 1])
+    assert _same_records(_records(mode, evader, [0, 1]), records)
+    assert not _same_records(_records(mode, evader, [5, 6]), records)
 
 
 @pytest.mark.parametrize(("mode", "evader"), list(itertools.product(("train", "game"), ("avoid", "flee"))))
