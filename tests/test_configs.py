@@ -1,11 +1,14 @@
 """Every configuration dataclass refuses a wrong type, an out-of-range value and an unknown key at construction,
-naming the field; a profile's stage configs are typed; and stage cache keys are those of the committed runs.
+naming the field; a profile's stage configs are typed; and stage cache keys are those of the committed run at its key version.
 
 The per-field rules live in the annotations (pydantic, ``mmots._config``): one case of each kind per class
 covers the mechanism. The checks across fields are specified beside each config's own tests.
 """
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +20,8 @@ from mmots.eval.grid import Grid, evaluate_grid
 from mmots.eval.protocol import Protocol
 from mmots.marl.config import TrainSACConfig
 from mmots.pipeline import Profile, get_profile, reproduce
+from mmots.pipeline import run as pipeline_run
+from mmots.registry import PIPELINE_STAGES
 
 
 def _profile(**kw):
@@ -85,20 +90,12 @@ def test_numbers_keep_their_json_type():
     assert type(d["start_jitter_m"]) is float and d["sac"]["sac"]["policy_kwargs"] == {"net_arch": [32, 32]}
 
 
-#: ``ls results/full_run`` at commit 83284cc: the stage directories of the committed full run of that time,
-#: whose profile is now ``paper-literal``
-FULL_RUN = """
-bc-48a35619362f bc-5d66795f5dfe bc-955886327e7a data-398ff853f975 data-da7f811f1d20 data-f75d4dea1005
-dt-5fbd295a4645 dt-6ee476adfada dt-dbb011e431eb eval-1a03e88737e6 eval-2d7086611206 eval-46a51e35a437
-eval-47cb5aee2787 eval-48340de18ac7 eval-544648ff0782 eval-6f4c709352e6 eval-80fbaf24b094 eval-8b0750ccbc67
-eval-8d368c925b66 eval-9a3fd67cd8a9 eval-a0bedfbb04c8 eval-a6fe13f05afc eval-afc322e76127 eval-b3cde737a817
-eval-bb13ce0f477d eval-beeec47b0c58 eval-c10208f46c10 eval-c4d00de6194a eval-cddc7e8ef14e eval-db6b7089c01b
-eval-e1373ab089bf eval-e609b3a82fa7 eval-fd1619892d77 sac-428e9a9299b9 sac-e680c023369e sac-e9e6d282a261
-""".split()
+RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
-def test_paper_literal_profile_stage_keys_are_the_committed_run_directories(tmp_path):
-    """The keys come from the pipeline itself: stand-in stages, each grid flown for one step of one cell."""
+def _stage_dirs(prof, tmp_path, monkeypatch):
+    """The stage directories ``reproduce`` keys for ``prof``: stand-in stages, each grid flown for one step of
+    one cell, no report (the keys come from the pipeline itself, not from a copy of its rules)."""
 
     def train(config, work):
         return work
@@ -110,11 +107,30 @@ def test_paper_literal_profile_stage_keys_are_the_committed_run_directories(tmp_
         )
         return evaluate_grid("scripted", tiny, name=config["policy"], progress=False).save(work)
 
-    stages = {"sac": train, "data": train, "dt": train, "bc": train, "eval": one_step_grid}
-    result = reproduce(
-        get_profile("paper-literal").replace(workers=1), tmp_path, stages=stages, progress=False, log=None
-    )
-    assert sorted(f"{run.name}-{run.key}" for run in result.stages) == FULL_RUN
+    monkeypatch.setattr(pipeline_run, "write_report", lambda *a, **k: {})
+    stages = {name: train for name in PIPELINE_STAGES.names()}
+    stages[pipeline_run.EVAL_STAGE] = one_step_grid
+    result = reproduce(prof.replace(workers=1), tmp_path / "out", stages=stages, progress=False, log=None)
+    return sorted(run.root.name for run in result.stages)
+
+
+def test_the_committed_run_has_the_stage_keys_of_its_key_version(tmp_path, monkeypatch):
+    """``results/run.json`` records the key version of its stage directories; while the code keys at that
+    version, its keys are the committed run's. A change that moves a key must bump ``STAGE_KEY_VERSION``."""
+    run = json.loads((RESULTS / "run.json").read_text())
+    if run["stage_key_version"] != pipeline_run.STAGE_KEY_VERSION:
+        pytest.skip("the committed run was keyed at another version: its keys are not the code's")
+    prof = get_profile(run["profile"]["name"])
+    assert _stage_dirs(prof, tmp_path, monkeypatch) == sorted(s["dir"] for s in run["stages"])
+
+
+def test_a_new_key_version_moves_every_stage_key(tmp_path, monkeypatch):
+    prof = get_profile("smoke").replace(seeds=(0,))
+    before = _stage_dirs(prof, tmp_path / "a", monkeypatch)
+    monkeypatch.setattr(pipeline_run, "STAGE_KEY_VERSION", pipeline_run.STAGE_KEY_VERSION + 1)
+    after = _stage_dirs(prof, tmp_path / "b", monkeypatch)
+    assert len(after) == len(before) > 1 and not set(after) & set(before)
+    assert [d.split("-")[0] for d in after] == [d.split("-")[0] for d in before]
 
 
 @pytest.mark.parametrize("name", ["smoke", "quick", "full", "paper-literal"])

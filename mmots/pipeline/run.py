@@ -224,9 +224,10 @@ class Profile:
     def team_options(self) -> dict[str, Any]:
         """The ``team_data`` stage's options: what it collects for every team size of the grid."""
         chosen = dataclasses.asdict(self.team_data)
-        if self.team_data.expert == "best":  # the stage's key from before π* could be chosen by evaluation
+        # the default expert and arena stay out of the key (``expert_episodes`` counts only for ``evaluated``)
+        if self.team_data.expert == "best":
             del chosen["expert"], chosen["expert_episodes"]
-        if not self.team_data.arena:  # the stage's key from before the games could change the arena
+        if not self.team_data.arena:
             del chosen["arena"]
         return {
             **chosen,
@@ -358,9 +359,8 @@ PROFILES: Mapping[str, Profile] = _Presets(
         # rows "sac-150-episodes"/"sac-150-experts" of results/stage2_levers/ (3 seeds: 150 episodes lifts the
         # 4-pursuer cells but leaves MAIDT below the paper and 7-8 points below its experts with 2 pursuers).
         "full": lambda: Profile(name="full", sac=TrainSACConfig(timesteps=100_000)),
-        # The reading of the paper the pipeline used before issue 10, kept runnable: MAIDT and BC trained on
-        # stage 1's 2-vs-2 training-mode data, one model for every team size. Its stage configurations are
-        # those of the committed full run of that time (same cache keys; tests/test_configs.py).
+        # The paper-literal reading, kept runnable: MAIDT and BC trained on stage 1's 2-vs-2 training-mode
+        # data, one model for every team size.
         "paper-literal": lambda: Profile(
             name="paper-literal",
             sac=TrainSACConfig(timesteps=100_000),
@@ -642,6 +642,11 @@ def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
 
 #: the evaluation stage (the training stages are in :data:`mmots.registry.PIPELINE_STAGES`)
 EVAL_STAGE = "eval"
+#: the version of the stage cache keys, recorded in ``run.json``. Bump it with any change that gives a stage
+#: another artefact for the same configuration, or another key for an unchanged one: every key then moves,
+#: so no cache resumes into the artefacts of the old code. Version 1's keys hold no version field (the
+#: scheme of the committed runs); later versions hash ``key_version`` into every stage's key.
+STAGE_KEY_VERSION = 1
 
 #: the kind of a ``reproduce`` output directory and the top-level names it writes
 REPRODUCE_KIND = "mmots.reproduce"
@@ -700,8 +705,12 @@ def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
 
 
 def _keyed(config: Mapping[str, Any], input_keys: Mapping[str, str]) -> dict[str, Any]:
-    """A stage's cache-key configuration: its own, plus its inputs' keys (not their paths, which move with OUT)."""
-    return {**config, "inputs": dict(input_keys)}
+    """A stage's cache-key configuration: its own, plus its inputs' keys (not their paths, which move with OUT)
+    and, from :data:`STAGE_KEY_VERSION` 2 on, that version."""
+    keyed = {**config, "inputs": dict(input_keys)}
+    if STAGE_KEY_VERSION > 1:
+        keyed["key_version"] = STAGE_KEY_VERSION
+    return keyed
 
 
 def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun], label: str = "") -> _Job:
@@ -1042,6 +1051,7 @@ def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str
         "profile": prof.to_dict(),
         "git_commit": _git_commit(),
         "versions": library_versions(),
+        "stage_key_version": STAGE_KEY_VERSION,
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(),
