@@ -225,7 +225,7 @@ def rows_to_dataset(rows: Iterable[Mapping[str, Any]], chunk_rows: int = 64) -> 
     """Build an in-memory ``datasets.Dataset`` with :data:`FEATURES` from rows made by :func:`make_row`.
 
     The Arrow columns are assembled directly from numpy buffers, ``chunk_rows`` rows per record batch
-    (about 5x faster than ``Dataset.from_dict`` on 3000-step rows, and 32-bit offsets never overflow), in
+    (faster than ``Dataset.from_dict`` on long rows, and 32-bit offsets never overflow), in
     memory: never ``from_generator``, whose on-disk cache may hand back a stale table (a known trap of ``datasets``).
     """
     rows = list(rows)

@@ -30,7 +30,7 @@ class TrainDTArgs:
     config: Annotated[str | None, tyro.conf.arg(metavar="FILE")] = None
     """JSON or TOML file of DTConfig fields (the defaults of the options below)"""
     threads: Annotated[int, tyro.conf.arg(metavar="N")] = 1
-    """torch intra-op threads (1 measured fastest on the 2-core machine)"""
+    """torch intra-op threads (1: the fastest for these small models, results/sizing.md)"""
     quiet: bool = False
     """no progress bar"""
     device: Device = "auto"
@@ -58,7 +58,7 @@ def main(command: str, argv: list[str]) -> int:
     from mmots._util import torch_threads
     from mmots.dt.train import train_dt
 
-    # one thread: much faster than torch's default on a 2-core machine (results/sizing.md)
+    # one thread by default: faster than torch's default for these small models (results/sizing.md)
     with torch_threads(args.threads):
         result = train_dt(args.dataset, args.out, args.dt, progress=not args.quiet, device=device)
     kind = "MAIDT" if args.dt.return_conditioned else "BC"

@@ -5,8 +5,8 @@ checked at construction by pydantic (:mod:`mmots._config`), bad values raise ``V
 and the value. A config is dumped next to the model it trained (``train_config.json``) and can be read back
 from a JSON or TOML file (``DTConfig.from_file``) for ``mmots train-dt --config FILE``.
 
-Defaults, chosen by measurement on the 2-core CPU (``python benchmarks/perf_dt.py``, its ``sizing`` block;
-the table is in ``results/sizing.md``). The paper (Table 1: 5000 iterations) used "the usual Decision
+Defaults, chosen by measurement on a CPU (``python benchmarks/perf_dt.py``, its ``sizing`` block; the table
+is in ``results/sizing.md``). The paper (Table 1: 5000 iterations) used "the usual Decision
 Transformer settings" of Chen et al.: K = 20, 3 layers, 1 head, hidden 128, lr 1e-4 with warm-up, dropout 0.1,
 batch 64. We keep the depth, head count, learning rate, warm-up, dropout, batch size and the 5000 iterations,
 and halve the context (K = 10) and the width (hidden 64), because flight, not training, is what the budget
@@ -14,13 +14,11 @@ cannot afford: the evaluation grid flies every pursuer of 100 parallel episodes 
 cost of one action grows with K x hidden^2 (plus K^2 x hidden for attention). ``DTConfig.paper()`` gives the
 paper's settings for a run that can afford them.
 
-Issue 10's levers table (``results/stage2_levers/README.md``) did not change these: its "paper-dt-size" row
-(the paper's K 20 / hidden 128 on the team data, 3 pipeline seeds) flies 2.7–4.4 points higher with 2 pursuers
-and 6.0–6.6 lower with 4 than these defaults, so it misses the paper's mean in the three 4-pursuer cells where
-these defaults miss it in one, at about 5x the training time; and
-its target-return sweep found the default target (``target_return=None``: the
-highest return of the training table) best or within a point of the best of x 0.25 ... 1.5 on the selection
-seed. ``top_fraction`` (1: every episode) is the switch of its "10 % BC" row (``bc10-team``).
+The stage-2 levers (``results/stage2_levers/README.md``) kept these: row ``paper-dt-size`` of
+``levers.md`` (the paper's K 20 / hidden 128 on the team data) against row ``team-data``, and the
+target-return sweep (``team-data-target-sweep.csv``) for the default target (``target_return=None``: the
+highest return of the training table). ``top_fraction`` (1: every episode) is the switch of its "10 % BC"
+row (``bc10-team``).
 """
 
 from __future__ import annotations

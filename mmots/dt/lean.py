@@ -29,11 +29,9 @@ stated here as the conditions the class relies on; where they are not known to h
   placeholder), which every other row masks anyway. The earlier blocks get what transformers gives them:
   ``is_causal=True`` and no mask when no window of the batch is padded, else the boolean mask
   ``causal & padding``.
-- **the plan is measured on the machine, not assumed.** These thresholds are the CPU's: on the AVX-512
-  machine this class was written on, ``r = 3`` rows and the left-out placeholder gave transformers' bits;
-  on an AVX2 AMD EPYC three rows did not (the committed models' actions differed in the last bit), four
-  did, and for a context of 4 steps the placeholder could not be left out (about one window in a
-  hundred differed). :func:`calibrated_plan` picks, once per model object, the cheapest :class:`LeanPlan` (placeholder
+- **the plan is measured on the machine, not assumed.** These thresholds depend on the CPU's kernels
+  (one CPU gives transformers' bits with ``r = 3`` and the left-out placeholder, another needs more rows
+  or the placeholder kept). :func:`calibrated_plan` picks, once per model object, the cheapest :class:`LeanPlan` (placeholder
   left out or not, ``r`` from 3 to 8) whose actions equal the transformers forward's on random windows with
   the model's own weights; where none does, :func:`lean_forward_applies` refuses and the transformers
   forward flies.

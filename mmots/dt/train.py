@@ -20,7 +20,7 @@ work directory ``.OUT.work`` beside ``OUT``, each marked complete once written; 
 with the same settings and data resumes from the newest complete one and ends with the same weights as an
 uninterrupted run. The work directory is deleted once the model is committed.
 
-Its cost is measured by ``benchmarks/perf_dt.py`` (the README's speed table; ``results/sizing.md``).
+Its cost is measured by ``benchmarks/perf_dt.py`` (``results/sizing.md``).
 Training is bit-identical for a seed on one machine.
 """
 

@@ -667,7 +667,7 @@ class BatchedArena:
     ) -> np.ndarray:
         """A clear point ``lo..hi`` m from ``near`` behind an obstacle as seen from ``near``: the first of up to
         2000 draws that is (else the first clear one). The draws come in blocks of 100, each block checked in
-        one call (a respawn with no hidden point in reach tries all 2000: one at a time that was ~0.6 s)."""
+        one call (a respawn with no hidden point in reach tries all 2000)."""
         world, rng = self.worlds[e], self.rngs[e]
         assert world is not None
         others = np.asarray(avoid, dtype=np.float64).reshape(-1, 2)

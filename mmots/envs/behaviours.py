@@ -28,7 +28,7 @@ info dicts.
     from the change of heading between calls (one stateful estimate per slot). In front of a wall across
     the way the two pulls cancel and it stops there.
 ``scripted-detour``
-    the same with ``detour=True`` (issue 18, for the cluttered rows): when the way to the target is blocked
+    the same with ``detour=True`` (for the cluttered rows): when the way to the target is blocked
     (a beam next to its bearing sees something short of the target within ``look_ahead`` = 40 m, and so
     does a neighbour of that beam: a lone return, such as a teammate's body, is left to the repulsion) it
     aims instead at the open gap nearest the bearing (three neighbouring beams that see nothing that close:
@@ -355,7 +355,7 @@ def make_behaviour(name: str, **kwargs: Any) -> Policy:
 
 
 class DetourPursuer(ScriptedPursuer):
-    """The scripted pursuer with its detours on (``scripted-detour``; issue 18's fix for clutter)."""
+    """The scripted pursuer with its detours on (``scripted-detour``, for clutter)."""
 
     name = "scripted-detour"
 

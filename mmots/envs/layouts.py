@@ -45,8 +45,8 @@ def _finite_pair(v: Any) -> TypeGuard[Sequence[Any]]:
     )
 
 
-#: obstacle (as JSON) -> its normalised dict (as JSON): every episode reset resolves its layout again (the
-#: shipped default's 14 obstacles took ~2.6 ms of checks per reset), so a valid obstacle is checked once
+#: obstacle (as JSON) -> its normalised dict (as JSON): every episode reset resolves its layout again, so a
+#: valid obstacle is checked once
 _NORMALISED: dict[str, str] = {}
 _NORMALISED_MAX = 4096
 

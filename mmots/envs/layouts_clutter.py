@@ -58,8 +58,8 @@ CLUTTER_PROTOCOL_SEED = 1800
 
 #: the stage-1 switch for training on randomised layouts (``ArenaConfig`` fields over ``STAGE1_ARENA``):
 #: a new ``cluttered_random`` layout of 2 + 30 obstacles every episode, and half of the evaders' starts and
-#: respawns drawn behind an obstacle as their pursuer sees it (30 % of the start pairs end up hidden, against
-#: 0 % with 14 obstacles and none drawn behind: ``tests/test_clutter.py`` measures the share). Use it as
+#: respawns drawn behind an obstacle as their pursuer sees it (``tests/test_clutter.py`` measures the hidden
+#: share). Use it as
 #: ``TrainSACConfig(arena=CLUTTER_STAGE1_ARENA)`` or ``mmots train-sac --arena obstacles=cluttered_random
 #: n_random_obstacles=30 hidden_target_fraction=0.5``.
 CLUTTER_STAGE1_ARENA: Mapping[str, Any] = MappingProxyType(

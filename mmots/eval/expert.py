@@ -1,4 +1,4 @@
-"""Choosing π* by evaluation (issue 10's "choosing π*" lever; ``TeamData.expert="evaluated"``).
+"""Choosing π* by evaluation (the "choosing π*" lever; ``TeamData.expert="evaluated"``).
 
 The paper's π* is the stage-1 policy set of the highest training return (``RUN/best/``). A training episode
 is one draw of a noisy game, and that policy set crashes in about half of fresh starts, so

@@ -362,8 +362,7 @@ def evaluate_grid(
     ``workers > 1`` runs cells in that many processes; it needs a string (a policy object runs in this
     process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
     ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
-    small model's per-step forward pass is much slower with 2 threads than with 1 on a 2-core machine
-    (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there (atomically, as it
+    small model's per-step forward pass is fastest with 1 thread on a few cores (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there (atomically, as it
     finishes) and an interrupted grid run again with the same arguments only runs the cells it had not
     finished: a saved cell is reused only when the policy spec, the grid, ``sample_cells`` and
     ``checkpoint_key`` (JSON, e.g. :func:`policy_files_key`: what the spec's files hold) are the same.

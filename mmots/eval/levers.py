@@ -1,4 +1,4 @@
-"""Measurements of stage-2 levers that are not pipeline stages (issue 10): the target-return sweep.
+"""Measurements of stage-2 levers that are not pipeline stages: the target-return sweep.
 
 A Decision Transformer is prompted with a target return (by default the highest episode return of the table
 it was trained on, ``DTConfig.target_return``). :func:`target_return_sweep` flies one saved model (``dt:DIR``

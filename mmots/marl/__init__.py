@@ -22,10 +22,10 @@ checkpoints and resume), ``normalize`` (the fixed observation scaling inside eac
 
 Hyper-parameters. The paper's Table 1: learning rate 3e-4, gamma 0.99, tau 0.01, initial entropy
 coefficient 0.2 with automatic tuning (``ent_coef="auto_0.2"``, target entropy -2), replay buffer 5e5,
-batch 256. Our choices for the 2-core CPU, by measurement (the sweep is in ``results/sizing.md``):
+batch 256. Our choices for a CPU, by measurement (the sweep is in ``results/sizing.md``):
 **[64, 64] hidden units, train_freq=1, gradient_steps=1** (one update per environment step, as in the paper's
 Algorithm 1), cheaper than SB3's default width for an observation of only 28 numbers; **one torch thread** per
-process (more threads were slower on 2 cores), so seeds run as parallel processes instead.
+process (more threads were slower, ``results/sizing.md``), so seeds run as parallel processes instead.
 ``learning_starts=1000`` uniform random steps fill the buffers first.
 
 Scaling a trained team to more pursuers: :class:`SACExpertPolicy` routes ``pursuer_i`` to the model of

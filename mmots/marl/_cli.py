@@ -35,8 +35,7 @@ class TrainSACArgs:
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     device: Device = "cpu"
     """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default, where
-    stage 1 has always run (small networks, one transition per step; not measured on a GPU here). --sharing
-    shared: cpu only"""
+    stage 1 runs by default (small networks, one transition per step). --sharing shared: cpu only"""
     run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
     """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 

@@ -19,10 +19,9 @@ class TrainSACConfig:
 
     arena: ArenaOverrides = field(default_factory=lambda: dict(STAGE1_ARENA))
     """``ArenaConfig`` fields over :data:`STAGE1_ARENA` (the paper's stage-1 2 v 2 train setting). Training on
-    random clutter (``mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA``) is the ``clutter-experts`` row of
-    ``results/stage2_levers/``: it cuts obstacle crashes on the cluttered rows from 50–77 % of the episodes to
-    13–38 % but costs 2 and 8 points on Table 2's 2- and 4-pursuer cells (3 seeds, means over the capture
-    distances), so the fixed layout stays the default (``results/clutter/README.md``)"""
+    random clutter (``mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA``) is row ``clutter-experts`` of
+    ``results/stage2_levers/levers.md``: fewer obstacle crashes on the cluttered rows, lower success on Table
+    2's cells, so the fixed layout stays the default (``results/clutter/README.md``)"""
     sac: Mapping[str, Any] = field(default_factory=dict)
     """SAC keyword arguments shared by all learners, over ``mmots.marl.DEFAULT_SAC_KWARGS``"""
     agent_sac: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -36,8 +35,8 @@ class TrainSACConfig:
     episodes: PositiveInt | None = None
     """budget in finished joint episodes (default 150, the paper's, when ``timesteps`` is unset too)"""
     timesteps: PositiveInt | None = None
-    """budget in joint environment steps (the ``full`` profile: 100k, chosen over the paper's 150 episodes by
-    rows "sac-150-episodes" and "sac-150-experts" of ``results/stage2_levers/``)"""
+    """budget in joint environment steps (the ``full`` profile: 100k, chosen over the paper's 150 episodes
+    from ``results/stage2_levers/levers.md``, rows ``sac-150-episodes`` and ``sac-150-experts``)"""
     checkpoint_every: PositiveInt = 5
     """write a whole-team checkpoint every this many episodes (and at the end)"""
     keep_checkpoints: PositiveInt = 2
@@ -46,16 +45,16 @@ class TrainSACConfig:
     """also keep the policy sets after the ``keep_top`` highest-return training episodes as
     ``top/epNNNNNN/`` (models only; the candidates when π* is chosen by evaluation, ``TeamData.expert``);
     0: only ``best/`` and ``final/`` (the default; the training itself is the same whatever ``keep_top``:
-    row "expert-top5" of ``results/stage2_levers/``)"""
+    row ``expert-top5`` of ``results/stage2_levers/levers.md``)"""
     sharing: Literal["independent", "shared"] = "independent"
     """independent: one SAC per pursuer (MAISAC, the paper's); shared: ONE SAC for every pursuer through
     SuperSuit (:func:`mmots.marl.shared.train_shared_sac`: the parameter-sharing baseline). Independent is
-    the default: the stage-2 levers rows ``shared-sac-experts`` and ``shared-sac-data`` (results/stage2_levers/)
-    fly 10-25 points lower with 2 and 4 pursuers. Left out of a pipeline stage's cache key when independent"""
+    the default, chosen from ``results/stage2_levers/levers.md``, rows ``shared-sac-experts`` and
+    ``shared-sac-data``. Left out of a pipeline stage's cache key when independent"""
     log_interval: PositiveInt = 1
     """SB3 ``dump_logs`` every this many episodes of a learner"""
     torch_threads: PositiveInt = 1
-    """torch intra-op threads (1 measured fastest for these small nets on 2 shared cores)"""
+    """torch intra-op threads (1: the fastest for these small nets, ``results/sizing.md``)"""
     progress_bar: bool = True
     """show a tqdm progress bar"""
 

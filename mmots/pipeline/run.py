@@ -59,10 +59,10 @@ PAPER_LITERAL_POLICIES = ("dt", "bc", "sac", "scripted")
 #: that return conditioning helps) with one model per team size (:class:`TeamData`) beside the paper-literal
 #: MAIDT (its own column), the experts and the scripted baseline
 POLICIES = ("dt-team", "bc-team", "bc10-team", "dt", "sac", "scripted")
-#: the policies of the ``clutter`` profile (issue 18): MAIDT and the experts trained on random clutter, each
+#: the policies of the ``clutter`` profile: MAIDT and the experts trained on random clutter, each
 #: bare and behind the collision shield, and the scripted pursuer with detours
 CLUTTER_POLICIES = ("dt-team", "dt-team-shielded", "sac", "sac-shielded", "scripted-detour")
-#: the cluttered evaluation rows (issue 18): ``Profile.extra_layouts`` flown against ``avoid`` on protocol seed
+#: the cluttered evaluation rows: ``Profile.extra_layouts`` flown against ``avoid`` on protocol seed
 #: ``CLUTTER_PROTOCOL_SEED + s``, 50 episodes per cell and seed (the CPU budget; Table 2's cells keep 100)
 CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
 CLUTTER_EPISODES = 50
@@ -70,7 +70,7 @@ CLUTTER_EPISODES = 50
 
 @config
 class TeamData:
-    """The stage-2 data of each team size (the ``team_data`` stage; issue 10's first lever).
+    """The stage-2 data of each team size (the ``team_data`` stage).
 
     The paper's Fig. 5 caption ("the MAIDT model when the target distance is 8 m and the number of PUAVs is
     4") reads as a model per team size. For every team size ``n`` of the grid, π* (stage 1's best policies)
@@ -78,38 +78,34 @@ class TeamData:
     ``capture_distance_m``, from the profile's start states (Fig. 6 with its jitter), with collection seeds
     (``mmots.data.collect.collection_seed``: a stream disjoint from the protocol's, asserted in
     ``tests/test_team_data.py``). ``team_dt`` / ``team_bc`` train one model per table and ``team:DIR`` flies
-    each cell with the model of its team size. Chosen by row "team data" of ``results/stage2_levers/``
-    (MAIDT +15 to +33 points with 2 and 4 pursuers over the paper-literal reading, 3 seeds).
+    each cell with the model of its team size. Chosen from ``results/stage2_levers/levers.md``, row
+    ``team-data`` against row ``paper-literal``.
     """
 
     episodes: PositiveInt = 100
-    """games per team size and evader behaviour: 100, chosen by rows "team data" and "episodes-300" of
-    ``results/stage2_levers/`` (300 games, same training steps: 0–3.7 points lower, 3 seeds)"""
+    """games per team size and evader behaviour: 100, chosen from ``results/stage2_levers/levers.md``, rows
+    ``team-data`` and ``episodes-300`` (300 games, same training steps)"""
     capture_distance_m: PositiveFloat = 8.0
     """capture distance of the collected games (m; the Fig. 5 caption's 8 m)"""
     evaders: Annotated[tuple[str, ...], Lax] = ("avoid",)
     """evader behaviours of the games, one block of ``episodes`` each. ``("avoid",)`` was chosen over
-    ``("avoid", "flee")`` by rows "team data" and "flee-data" of ``results/stage2_levers/`` (3 seeds: flee games
-    help the 3-pursuer flee cells but cost 3.5–6.6 points in the 2-pursuer cells of the paper's protocol)"""
+    ``("avoid", "flee")`` from ``results/stage2_levers/levers.md``, rows ``team-data`` and ``flee-data``"""
 
     expert: Literal["best", "evaluated"] = "best"
     """the π* that flies the games: ``best`` (stage 1's best training episode, the paper's) or
     ``evaluated`` (the candidate policy set with the highest success in ``expert_episodes`` selection games
-    per team size, :func:`mmots.eval.expert.select_expert`). ``best`` stays the default: row "expert-eval" of
-    ``results/stage2_levers/`` chose ``best/`` on all 3 seeds, and row "expert-top5" (6 candidates, stage 1
-    with ``keep_top=5``) chose other snapshots on 2 seeds, whose MAIDT flew 3.7–7.0 points lower with 2
-    pursuers"""
+    per team size, :func:`mmots.eval.expert.select_expert`). ``best`` stays the default, chosen from
+    ``results/stage2_levers/`` (``README.md``, rows ``expert-eval`` and ``expert-top5``; the selections are in
+    ``expert_selection.csv``)"""
     expert_episodes: PositiveInt = 20
     """selection games per team size and candidate when ``expert="evaluated"``"""
     arena: ArenaOverrides = field(default_factory=dict)
     """``ArenaConfig`` fields of the collected games over the profile's (e.g. ``{"obstacles":
-    "cluttered_random", "n_random_obstacles": 30}``: a new cluttered layout every game, issue 18's
-    ``clutter-data`` lever); the grid's team size, capture distance, evader, starts and step limit stay
-    the stage's own. Empty (the default) leaves the stage's cache key as it was before the field existed. Empty
-    stays the default: row "clutter-data" of ``results/stage2_levers/`` (these games, flown by experts trained on
-    random clutter) cuts MAIDT's obstacle crashes on the cluttered rows from 55–92 % of the episodes to 6–34 %
-    but costs 3–4 points on Table 2's 2- and 4-pursuer cells (3 seeds, means over the capture distances;
-    ``results/clutter/README.md``)"""
+    "cluttered_random", "n_random_obstacles": 30}``: a new cluttered layout every game, the ``clutter-data``
+    lever); the grid's team size, capture distance, evader, starts and step limit stay the stage's own. Empty
+    (the default) stays out of the stage's cache key. Empty stays the default, chosen from
+    ``results/stage2_levers/levers.md``, row ``clutter-data`` (fewer obstacle crashes on the cluttered rows,
+    lower success on Table 2's cells; ``results/clutter/README.md``)"""
 
     def _check(self) -> None:
         if self.arena:
@@ -193,7 +189,7 @@ class Profile:
     workers: PositiveInt = 2
     """worker processes: the training stages of the seeds side by side, the cells of an evaluation grid"""
     torch_threads: PositiveInt = 1
-    """torch intra-op threads for the whole run (1 measured fastest for these small models on 2 shared cores)"""
+    """torch intra-op threads for the whole run (1: the fastest for these small models, ``results/sizing.md``)"""
 
     def _check(self) -> None:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
@@ -308,7 +304,7 @@ class _Presets(Mapping[str, Profile]):
 
 PROFILES: Mapping[str, Profile] = _Presets(
     {
-        # CI: every stage runs, tiny; checks plumbing, not results (budget: <= 2 min on the 2-core machine).
+        # CI: every stage runs, tiny; checks plumbing, not results.
         "smoke": lambda: Profile(
             name="smoke",
             seeds=(0,),
@@ -335,8 +331,8 @@ PROFILES: Mapping[str, Profile] = _Presets(
             extra_episodes=2,
             workers=1,
         ),
-        # A real but small run (budget: <= 10 min; its wall-clock is in the README): one seed, 5k joint steps
-        # of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
+        # A real but small run: one seed, 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell
+        # of at most 600 steps (300 s).
         "quick": lambda: Profile(
             name="quick",
             seeds=(0,),
@@ -352,12 +348,11 @@ PROFILES: Mapping[str, Profile] = _Presets(
             extra_evaders=("flee",),
             extra_episodes=10,
         ),
-        # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (budget: <= 3 h; the committed run's
-        # wall-clock is in results/run.json). Stage 1 gets the 100k joint steps of
-        # results/models/sac-experts-seed0/config.json, stage 2 the paper's 5000 iterations; collection and the
-        # SAC hyper-parameters are those packages' defaults. 100k joint steps, not the paper's 150 episodes:
-        # rows "sac-150-episodes"/"sac-150-experts" of results/stage2_levers/ (3 seeds: 150 episodes lifts the
-        # 4-pursuer cells but leaves MAIDT below the paper and 7-8 points below its experts with 2 pursuers).
+        # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (the committed run is
+        # results/run.json). Stage 1 gets the 100k joint steps of results/models/sac-experts-seed0/config.json,
+        # stage 2 the paper's 5000 iterations; collection and the SAC hyper-parameters are those packages'
+        # defaults. 100k joint steps, not the paper's 150 episodes: chosen from
+        # results/stage2_levers/levers.md, rows "sac-150-episodes" and "sac-150-experts".
         "full": lambda: Profile(name="full", sac=TrainSACConfig(timesteps=100_000)),
         # The paper-literal reading, kept runnable: MAIDT and BC trained on stage 1's 2-vs-2 training-mode
         # data, one model for every team size.
@@ -367,7 +362,7 @@ PROFILES: Mapping[str, Profile] = _Presets(
             policies=PAPER_LITERAL_POLICIES,
             extra_policies=("dt", "scripted"),
         ),
-        # Issue 18: the full profile with stage 1 and the team games on random clutter (train_on_clutter),
+        # The full profile with stage 1 and the team games on random clutter (train_on_clutter),
         # flown bare and behind the shield on Table 2's cells and on its cluttered rows (no flee/static rows).
         # Not the default: results/clutter/README.md has what it gains in clutter and costs on Table 2.
         "clutter": lambda: train_on_clutter(
@@ -386,7 +381,7 @@ PROFILES: Mapping[str, Profile] = _Presets(
 
 
 def train_on_clutter(p: Profile, stage1: bool = True, games: bool = True) -> Profile:
-    """``p`` with stage 1 and/or the team games on random cluttered layouts (issue 18's switch).
+    """``p`` with stage 1 and/or the team games on random cluttered layouts (the ``clutter`` levers' switch).
 
     Stage 1 gets :data:`~mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA` over its arena: a new seeded
     ``cluttered_random`` layout of 2 corridor blockers + 30 obstacles every episode, half of the targets'
@@ -495,7 +490,7 @@ def stage_team_data(config: Mapping[str, Any], work: Path) -> Path:
     opts = dict(config["options"])
     evaders = list(opts["evaders"])
     shared = {k: v for k, v in dict(config["arena"]).items() if k != "max_steps"}
-    shared.update(dict(opts.get("arena", {})))  # TeamData.arena: the games' own layout (issue 18)
+    shared.update(dict(opts.get("arena", {})))  # TeamData.arena: the games' own layout
     tiers: tuple[str, ...] = ("expert",)  # stage 1's best/
     if opts.get("expert", "best") == "evaluated":
         tiers = (f"expert=sac:{_choose_expert(config, opts, shared, work)}",)
