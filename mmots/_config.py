@@ -12,12 +12,11 @@ Either way a bad value raises a ``ValueError`` with one line per problem, ``fiel
 
 Why pydantic dataclasses (tried on these configs: types, ``Literal``, ``X | None``, ranges, unknown keys, the
 messages, ``replace``/``asdict``/pickle, tyro): the alternative, a small generic ``isinstance`` checker over
-standard dataclasses, would need its own code for each of those (the hand-written ``__post_init__`` checks it
-replaces were exactly that, once per config); pydantic (v2, already installed with the Hugging Face stack) does
+standard dataclasses, would need its own code for each of those, once per config; pydantic (v2, already installed with the Hugging Face stack) does
 all of it from the annotations, its ``ValidationError`` is a ``ValueError``
 whose message names the field, the offending value and the rule, and the classes stay plain dataclasses, so
 the CLI (tyro, :mod:`mmots.cli`) reads them as dataclasses with their attribute docstrings. ``strict=True``
-keeps the old strictness: ``True`` is not an integer, ``2.5`` or ``"3"`` not a step count (an ``int`` is
+keeps the checks strict: ``True`` is not an integer, ``2.5`` or ``"3"`` not a step count (an ``int`` is
 accepted for a ``float`` field and stored as a ``float``); tuples also accept lists (JSON has no tuples).
 
 :func:`overrides` is the cache-key form of a config: only what differs from the defaults (see its doc).

@@ -13,7 +13,9 @@ is declared twice. A mapping field (``arena``, ``sac``) takes ``KEY=VALUE`` pair
 (``--arena max_steps=500 obstacles=empty``). ``--config FILE`` (JSON, TOML or YAML) sets the defaults that
 the other options then override; a mapping option lays its pairs over the default's mapping (the file's, or
 the ``--profile``'s: ``reproduce --profile clutter --sac.arena max_steps=500`` keeps the clutter layout), so
-it changes only the keys it names.
+it changes only the keys it names. ``--help`` describes the command's own options and lists the fields of its
+configuration dataclasses by name (each is documented where the dataclass is); ``--help-all`` describes every
+option.
 
 Why tyro: it builds argparse from dataclasses and their attribute docstrings, the form the configs already
 have (CleanRL's ``tyro.cli(Args)``), nests and flattens them, shows required options and defaults, and
@@ -131,14 +133,18 @@ def parse(
     import tyro
 
     args = [aliases.get(a, a) if aliases else a for a in argv]
+    full_help = "--help-all" in args
+    args = ["--help" if a == "--help-all" else a for a in args]
     kwargs: dict[str, Any] = {} if default is None else {"default": default}
     # tyro draws its usage errors as a box (rich, on stderr): caught here and said in one line instead
     captured = io.StringIO()
-    wide = {} if {"-h", "--help"} & set(args) else {"COLUMNS": "1000"}  # an error box wraps at its width
+    # an error box wraps at its width; the help is rendered at 80 columns (one column of groups)
+    wide = {"COLUMNS": "80"} if {"-h", "--help"} & set(args) else {"COLUMNS": "1000"}
     saved = {k: os.environ.get(k) for k in wide}
+    helped = io.StringIO()
     try:
         os.environ.update(wide)
-        with contextlib.redirect_stderr(captured):
+        with contextlib.redirect_stderr(captured), contextlib.redirect_stdout(helped):
             parsed: T = tyro.cli(
                 cls,
                 args=args,
@@ -148,7 +154,11 @@ def parse(
                 registry=_registry(),
                 **kwargs,
             )
+        sys.stdout.write(helped.getvalue())
     except SystemExit as exc:
+        text = helped.getvalue()
+        if exc.code in (0, None) and text:  # --help
+            sys.stdout.write(text if full_help else short_help(text, _own_options(cls), command))
         if exc.code not in (0, None) and captured.getvalue().strip():
             print(
                 f"mmots {command}: error: {usage_error_line(captured.getvalue(), command)}", file=sys.stderr
@@ -167,6 +177,79 @@ def parse(
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _own_options(cls: Any) -> set[str]:
+    """The options of ``cls``'s own fields (``--out``, ``--resume``): not those of a nested dataclass."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls, include_extras=True)
+    own = set()
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        inner = typing.get_args(hint)[0] if typing.get_origin(hint) is typing.Annotated else hint
+        if not (isinstance(inner, type) and dataclasses.is_dataclass(inner)):
+            own.add("--" + f.name.replace("_", "-"))
+    return own
+
+
+def short_help(text: str, keep: set[str], command: str) -> str:
+    """tyro's plain help ``text`` (no boxes: it is rendered into a string, 80 columns) with only the options in
+    ``keep`` (and ``-h``) described: every other option of a group is listed there by name, and a last line
+    points to ``--help-all``."""
+    out: list[str] = []
+    named = False
+    listed: list[str] = []
+    kept = True
+
+    groups: dict[tuple[str, ...], str] = {}  # fields -> the first prefix that listed them
+
+    def list_names() -> None:
+        nonlocal named
+        if not listed:
+            return
+        named = True
+        prefix = listed[0].rsplit(".", 1)[0] + "." if "." in listed[0] else "--"
+        fields = tuple(n[len(prefix) :] if n.startswith(prefix) else n for n in listed)
+        listed.clear()
+        if prefix != "--" and fields in groups:
+            out.append(f"  {prefix}FIELD: the fields of {groups[fields]}FIELD")
+            return
+        groups.setdefault(fields, prefix)
+        row = f"{prefix}FIELD:" if prefix != "--" else ""
+        for name in fields if prefix != "--" else listed_flags(fields):
+            if row and len(row) + 1 + len(name) > 76:
+                out.append(f"  {row}")
+                row = f"  {name}"
+            else:
+                row = f"{row} {name}" if row else name
+        out.append(f"  {row}")
+
+    def listed_flags(fields: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(f if f.startswith("-") else f"--{f}" for f in fields)
+
+    for line in text.splitlines():
+        body = line.strip()
+        if line.startswith("  -") and set(body) == {"-"}:  # the rule under a group's description
+            continue
+        if line.startswith("  -"):  # an option: its flags, then its help
+            flag = body.split()[0].rstrip(",")
+            kept = flag in keep or flag == "-h"
+            if not kept:
+                listed.append(flag)
+                continue
+        elif line.startswith("   ") and body:  # the help of the option above
+            if not kept:
+                continue
+        else:  # a group's heading, rule or description, or a blank line between groups
+            list_names()
+            kept = True
+        out.append(line.rstrip())
+    list_names()
+    if named:
+        out.append(f"Options named without a help: `mmots {command} --help-all` describes them.")
+    return "\n".join(out) + "\n"
 
 
 def mapping_options(cls: Any, prefix: str = "", omit: bool = False) -> list[tuple[tuple[str, ...], str]]:

@@ -43,7 +43,7 @@ def test_python_dash_m_mmots_help_imports_no_stage():
 
 @pytest.mark.parametrize(("command", "config"), [("train-dt", DTConfig), ("evaluate", Protocol)])
 def test_every_config_field_is_an_option_with_its_docstring_as_help(command, config, capsys):
-    assert main([command, "--help"]) == 0
+    assert main([command, "--help-all"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     for f in dataclasses.fields(config):
         option = f.name.replace("_", "-")
@@ -52,8 +52,32 @@ def test_every_config_field_is_an_option_with_its_docstring_as_help(command, con
     assert "required" in text  # the command's own path options have no default
 
 
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_help_fits_80_lines_describing_the_commands_own_options_and_naming_the_rest(command, capsys):
+    assert main([command, "--help"]) == 0
+    short = capsys.readouterr().out
+    assert main([command, "--help-all"]) == 0
+    full = capsys.readouterr().out
+    assert len(short.splitlines()) <= 80 and max(len(line) for line in short.splitlines()[3:]) <= 80
+    assert "--help" in short
+    if len(full.splitlines()) > len(
+        short.splitlines()
+    ):  # the config fields are named, described in --help-all
+        assert f"mmots {command} --help-all" in short
+
+
+def test_short_help_names_every_config_field(capsys):
+    assert main(["reproduce", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "--out STR" in text and "output directory" in text  # its own options, described
+    assert (
+        "--dt.FIELD:" in text and " hidden-size " in text and "--bc.FIELD: the fields of --dt.FIELD" in text
+    )
+    assert "--seeds" in text and "pipeline seeds" not in text
+
+
 def test_reproduce_options_nest_each_stage_config_under_its_name(capsys):
-    assert main(["reproduce", "--profile", "smoke", "--help"]) == 0
+    assert main(["reproduce", "--profile", "smoke", "--help-all"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "--dt.hidden-size" in text and "--bc.max-steps" in text and "--sac.timesteps" in text
     assert "--data.episodes" in text and "--seeds" in text and "(default: 20)" in text  # the smoke profile's
@@ -176,7 +200,7 @@ def test_every_mapping_option_is_named_as_the_help_names_it(command, argv, capsy
     cls = {"train-sac": TrainSACArgs, "reproduce": ReproduceArgs}[command]
     flags = [flag for _, flag in mapping_options(cls)]
     assert "--arena" in flags and len(flags) >= 4
-    assert main([command, *argv, "--help"]) == 0
+    assert main([command, *argv, "--help-all"]) == 0
     text = capsys.readouterr().out
     for flag in flags:
         assert f"{flag} KEY=VALUE" in text, flag

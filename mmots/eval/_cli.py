@@ -89,19 +89,19 @@ class ReproduceArgs:
     out: str
     """output directory (rerun with the same one to resume)"""
     profile: str = "quick"
-    """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h), paper-literal, clutter: the defaults of the options
-    below"""
+    """smoke (every stage, tiny), quick (one seed, small), full (the paper's protocol, 3 seeds),
+    paper-literal, clutter (``mmots.pipeline.PROFILES``): the defaults of the options below"""
     cache: Annotated[str | None, tyro.conf.arg(metavar="DIR")] = None
-    """the stage cache (default OUT/stages): runs of several profiles sharing one compute each common stage once
-    (e.g. --profile clutter --out runs/clutter --cache runs/full/stages reuses the full run's stages)"""
+    """the stage cache (default OUT/stages): runs of several profiles sharing one compute each common stage
+    once"""
     quiet: bool = False
     """no progress bars or stage log"""
     device: Device | None = None
     """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
     (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
     trust_pickle: bool = False
-    """let stage 1 resume from a checkpoint of an older mmots (format 1: pickled rng.pkl and SB3 zips) left in
-    OUT/stages by a killed run; unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
+    """let stage 1 resume from a pickled checkpoint (format 1: rng.pkl and SB3 zips) left in OUT/stages;
+    unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
     backend: Literal["local", "ray"] = "local"
     """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
     address: str | None = None

@@ -29,8 +29,8 @@ class TrainSACArgs:
     """continue the run in DIR from its newest complete checkpoint (the configuration must be the saved
     config.json's but for the budget)"""
     trust_pickle: bool = False
-    """with --resume: accept a checkpoint written by an older mmots (pickled rng.pkl and SB3 zips); unpickling
-    runs whatever code a tampered file holds, so give it only for files you trust"""
+    """with --resume: accept a pickled checkpoint (format 1: rng.pkl and SB3 zips); unpickling runs whatever
+    code a tampered file holds, so give it only for files you trust"""
     overwrite: bool = False
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     device: Device = "cpu"
