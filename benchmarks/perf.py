@@ -41,7 +41,7 @@ TARGETS = {  # the performance budgets of the project (README speed table), as (
     "lidar_speedup": 3.0,
     "manager_overhead_ratio": 0.95,
     "dt_train_speed_ratio": 1.0,
-    # issue 17: the batched arena (5 UAVs, 24 beams); at least VMAS's rate at every N <= 256
+    # the batched arena (5 UAVs, 24 beams); at least VMAS's rate at every N <= 256
     "batched_steps_per_s_5uav_n1": 7500.0,
     "batched_steps_per_s_5uav_n64": 15000.0,
     "batched_steps_per_s_5uav_n256": 15000.0,
@@ -49,10 +49,10 @@ TARGETS = {  # the performance budgets of the project (README speed table), as (
     "batched_vs_vmas_n16": 1.0,
     "batched_vs_vmas_n64": 1.0,
     "batched_vs_vmas_n256": 1.0,
-    # issue 17: the evaluation grid at least twice as fast as before the batched arena (section grid)
+    # the evaluation grid at least twice as fast as before the batched arena (section grid)
     "grid_scripted_speedup_cpu": 2.0,
     "grid_dt_speedup_cpu": 2.0,
-    # issue 17: the full profile's evaluation stage (one seed, all 16 grids) at least twice as fast
+    # the full profile's evaluation stage (one seed, all 16 grids) at least twice as fast
     "eval_stage_speedup_cpu": 2.0,
 }
 

@@ -1,4 +1,4 @@
-"""The arena at simulator scale (issue 17): the batched arena at N = 1, 16, 64, 256 episodes against VMAS at
+"""The arena at simulator scale: the batched arena at N = 1, 16, 64, 256 episodes against VMAS at
 the same N (the evaluation grid's time against the commit before the batched arena is ``perf_grid.py``).
 
 Run alone (``python benchmarks/perf_arena.py``) or through ``benchmarks/perf.py`` (section ``arena``).
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import statistics
-import sys
 import time
 
 import numpy as np
@@ -95,4 +94,8 @@ def run(quick: bool = False) -> dict[str, float | str]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(run("--quick" in sys.argv), indent=2))
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats and batch sizes (a smoke check)")
+    print(json.dumps(run(parser.parse_args().quick), indent=2))

@@ -106,6 +106,9 @@ def run(quick: bool = False) -> dict[str, float]:
 
 
 if __name__ == "__main__":
+    import argparse
     import json
 
-    print(json.dumps(run(), indent=2))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer steps and repeats (a smoke check)")
+    print(json.dumps(run(parser.parse_args().quick), indent=2))

@@ -1,4 +1,4 @@
-"""The full profile's evaluation stage, timed as a whole (issue 17): this tree against the commit before the
+"""The full profile's evaluation stage, timed as a whole: this tree against the commit before the
 batched arena.
 
 The full profile evaluates, for every pipeline seed, 16 grids: the Table 2 grid (9 cells, 6/7/8 m x 2/3/4

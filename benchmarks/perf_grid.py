@@ -1,4 +1,4 @@
-"""The evaluation grid's time (issue 17): this tree against the commit before the batched arena, and the MAIDT
+"""The evaluation grid's time: this tree against the commit before the batched arena, and the MAIDT
 grid flown through the lean forward against the transformers forward of the same tree.
 
 Run alone (``python benchmarks/perf_grid.py [--quick] [--episodes N] [--rounds R]``, prints JSON) or through

@@ -4,7 +4,7 @@
         [--stage1 runs/stage1] [--dt-model runs/models/maidt_seed0] [--featured MAIDT]
 
 ``mmots reproduce`` writes the same files for a whole pipeline run; this script is for policies that were
-trained and evaluated step by step (as the first session's ``results/table2`` was, in git at 83284cc).
+trained and evaluated step by step.
 """
 
 from __future__ import annotations

@@ -19,12 +19,13 @@ set_torch_threads(1)  # every test module runs with one torch thread (the one pl
 
 @pytest.fixture
 def load_benchmark():
-    """``load_benchmark("publish_run")``: a script of ``benchmarks/`` imported as a module (not a package)."""
+    """``load_benchmark("publish_run")``: a script of ``benchmarks/`` imported as a module (not a package);
+    ``load_benchmark("results/clutter/table2_clutter")``: a study's script beside its results."""
 
     def load(name: str):
-        spec = importlib.util.spec_from_file_location(
-            name, Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
-        )
+        path = Path(__file__).parents[1] / (name if "/" in name else f"benchmarks/{name}")
+        name = path.name
+        spec = importlib.util.spec_from_file_location(name, path.with_suffix(".py"))
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module  # dataclasses look their module up there
         spec.loader.exec_module(module)

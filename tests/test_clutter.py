@@ -240,7 +240,7 @@ def test_randomised_layout_training_is_seeded_and_reproducible(tmp_path):
 
 # ------------------------------------------------------------------------------------------ seeds
 def test_cluttered_evaluation_seeds_are_disjoint_from_everything_else(load_benchmark):
-    bench = load_benchmark("clutter_table")
+    bench = load_benchmark("results/clutter/clutter_table")
     from pathlib import Path
 
     used = bench.used_episode_seeds(Path(__file__).parents[1] / "results")
@@ -291,8 +291,8 @@ def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path, loa
     assert {"scripted_obstacle_collision_rate_pct", "scripted_wall_collision_rate_pct"} <= set(table[0])
     md = (tmp_path / "out" / "table2.md").read_text()
     assert "| avoid | cluttered | fig6 | 8 | 2 | — |" in md and "(cluttered layout)" in md
-    # benchmarks/table2_clutter.py: the cluttered rows with what went wrong in them
-    text = load_benchmark("table2_clutter").clutter_markdown(tmp_path / "out")
+    # results/clutter/table2_clutter.py: the cluttered rows with what went wrong in them
+    text = load_benchmark("results/clutter/table2_clutter").clutter_markdown(tmp_path / "out")
     (line,) = [r for r in text.splitlines() if r.startswith("| cluttered | scripted |")]
     cells = [c.strip() for c in line.strip("|").split("|")][2:]
     assert [c == "—" for c in cells] == [True, True, False] + [True] * 6  # only 8 m / 2 pursuers was flown

@@ -84,7 +84,7 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
 def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_same_grid(
     tmp_path, load_benchmark
 ):
-    mod = load_benchmark("ablation_shared_target")
+    mod = load_benchmark("results/ablation_shared_target/ablation_shared_target")
     prof = mod.shared_target_profile("smoke", (0,))
     base = get_profile("smoke")
     assert prof.grid(0).to_dict() == base.grid(0).to_dict()  # the same evaluation episodes

@@ -1,7 +1,8 @@
-"""The scripts outside the package (benchmarks/, examples/) name only things mmots has.
+"""The scripts outside the package (benchmarks/, examples/, the studies beside their results) name only things
+mmots has; the maintained tools of benchmarks/ take ``--help`` and use only public names.
 
 mypy checks the package alone, and most scripts import mmots inside functions, so a renamed or removed module
-(e.g. ``mmots.eval.io`` after issue 11) would otherwise surface only when someone runs the script.
+would otherwise surface only when someone runs the script.
 """
 
 import ast
@@ -11,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = sorted([*ROOT.glob("benchmarks/*.py"), *ROOT.glob("examples/*.py")])
+SCRIPTS = sorted([*ROOT.glob("benchmarks/*.py"), *ROOT.glob("examples/*.py"), *ROOT.glob("results/*/*.py")])
 
 
 def _mmots_imports(path: Path):
@@ -40,3 +41,28 @@ def test_every_mmots_name_a_script_imports_exists(path):
             except ImportError:
                 missing.append(f"{module}.{name}")
     assert not missing, f"{path.name} imports names mmots does not have: {missing}"
+
+
+TOOLS = sorted(ROOT.glob("benchmarks/*.py"))
+#: tools that still reach a private name (to be moved to public API)
+PRIVATE_USERS = {"stage2_levers.py"}
+
+
+def _parses_arguments(tree: ast.AST) -> bool:
+    """Whether the script builds an ``argparse.ArgumentParser`` or hands its arguments to ``mmots.cli``."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+            if name == "ArgumentParser" or (name == "main" and "mmots.cli" in ast.unparse(tree)):
+                return True
+    return False
+
+
+@pytest.mark.parametrize("path", TOOLS, ids=lambda p: p.name)
+def test_a_benchmark_tool_takes_help_and_imports_no_private_name(path):
+    tree = ast.parse(path.read_text())
+    assert _parses_arguments(tree), f"{path.name}: no argparse parser, so --help would run it"
+    private = [f"{m}.{n}" for m, n in _mmots_imports(path) if n is not None and n.startswith("_")]
+    if path.name not in PRIVATE_USERS:
+        assert not private, f"{path.name} imports private names: {private}"

@@ -53,7 +53,7 @@ OBSTACLE_SIZE_M = (6.0, 20.0)
 WALL_MARGIN_M = 20.0
 _TRIES_PER_OBSTACLE = 200
 #: protocol seed of the cluttered evaluation rows of pipeline seed s: ``CLUTTER_PROTOCOL_SEED + s`` (no other
-#: table, model selection or development run uses 1800..1899; ``benchmarks/clutter_table.py`` asserts it)
+#: table, model selection or development run uses 1800..1899; ``results/clutter/clutter_table.py`` asserts it)
 CLUTTER_PROTOCOL_SEED = 1800
 
 #: the stage-1 switch for training on randomised layouts (``ArenaConfig`` fields over ``STAGE1_ARENA``):

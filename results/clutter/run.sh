@@ -12,7 +12,7 @@ mmots reproduce --profile full --out runs/full --workers 2 --extra-layouts clutt
   dt-team-shielded sac-shielded
 cp runs/full/table2.md runs/full/table2.csv runs/full/layouts.csv runs/full/run.json results/
 # 2. the cluttered rows with their crash shares
-python benchmarks/table2_clutter.py --run results --out results/clutter/table2_cluttered.md
+python results/clutter/table2_clutter.py --run results --out results/clutter/table2_cluttered.md
 # 3. stage 1 on randomised layouts, bare and behind the shield, and the defaults on the same rows (the levers
 #    table and its short summary)
 for lever in clutter-data clutter-experts clutter-data-shielded clutter-experts-shielded clutter-default-experts \
@@ -28,4 +28,4 @@ mkdir -p results/clutter/profile
 cp runs/clutter/table2.md runs/clutter/table2.csv runs/clutter/cells.csv runs/clutter/layouts.csv \
   runs/clutter/run.json results/clutter/profile/
 # 5. the pictures
-python benchmarks/clutter_layouts.py --policy scripted-detour --name scripted --out results/clutter --pursuers 3
+python results/clutter/clutter_layouts.py --policy scripted-detour --name scripted --out results/clutter --pursuers 3

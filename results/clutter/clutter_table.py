@@ -12,7 +12,7 @@ layout into ``OUT/<layout>/<NAME>-seed<s>/`` (a ``GridResult``: ``cells.json``, 
 (``.csv`` and ``.md``): success (mean ± std over seeds), the pooled % of episodes in which a pursuer crashed
 into an obstacle, a teammate, the wall, the timeouts and the mean time to capture.
 
-    python benchmarks/clutter_table.py --out runs/clutter --table results/clutter/clutter_table \\
+    python results/clutter/clutter_table.py --out runs/clutter --table results/clutter/clutter_table \\
         --seeds 0,1,2 --episodes 50 --capture-distance 8 --max-steps 600 \\
         --policy MAIDT=dt:results/models/maidt-seed{s} --policy scripted=scripted \\
         --policy "scripted, detours=scripted-detour"

@@ -1,4 +1,4 @@
-"""The cluttered rows of a run's Table 2, one Markdown table with what goes wrong (issue 18).
+"""The cluttered rows of a run's Table 2, one Markdown table with what goes wrong.
 
 ``mmots reproduce ... --extra-layouts cluttered cluttered_random`` adds Table 2 rows on those layouts (a
 ``layout`` column; ``table2.md`` shows their success rate like every other row). This script reads the run's
@@ -6,7 +6,7 @@ per-seed cells of those rows (``layouts.csv``) and writes, for every policy and 
 rate with the share of episodes in which a pursuer flew into an obstacle, into a teammate, into the wall, and
 the time to capture, pooled over the pipeline seeds (mean success over seeds as in Table 2):
 
-    python benchmarks/table2_clutter.py --run runs/full --out results/clutter/table2_cluttered.md
+    python results/clutter/table2_clutter.py --run runs/full --out results/clutter/table2_cluttered.md
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Ablation (not in the paper): stage 1 with both pursuers chasing one shared evader.
 
-    python benchmarks/ablation_shared_target.py --base full --seeds 0,1 --out runs/shared_target [--workers 2]
+    python results/ablation_shared_target/ablation_shared_target.py --base full --seeds 0,1 --out runs/shared_target [--workers 2]
 
 The paper trains its two pursuers on two static evaders, one each ("pursue two EUAVs respectively"), and then
 flies the policies as a team against one evader. This runs the same pipeline (``mmots reproduce`` with the

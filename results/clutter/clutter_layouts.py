@@ -4,7 +4,7 @@ Flies ``--policy`` on the first episode of the clutter protocol of pipeline seed
 the ``avoid`` evader, protocol seed ``CLUTTER_PROTOCOL_SEED``) and saves a Fig. 6-style trajectory plot per
 layout into ``OUT/<layout>_<name>.png``.
 
-    python benchmarks/clutter_layouts.py --policy scripted-detour --name scripted --out results/clutter
+    python results/clutter/clutter_layouts.py --policy scripted-detour --name scripted --out results/clutter
 """
 
 from __future__ import annotations

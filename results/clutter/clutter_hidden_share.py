@@ -1,10 +1,10 @@
-"""How often stage 1's clutter arena starts a target hidden from its pursuer (issue 18's stage-1 switch).
+"""How often stage 1's clutter arena starts a target hidden from its pursuer (stage 1's clutter switch).
 
 For ``hidden_target_fraction`` 0, 0.5 and 1 in ``CLUTTER_STAGE1_ARENA`` (train mode, 2 pursuers, 2 paired
 static evaders), resets 100 seeds and prints the % of (pursuer i, evader i) start pairs whose straight line
 crosses an obstacle (:func:`mmots.envs.layouts_clutter.line_of_sight_blocked`).
 
-    python benchmarks/clutter_hidden_share.py
+    python results/clutter/clutter_hidden_share.py
 """
 
 from __future__ import annotations

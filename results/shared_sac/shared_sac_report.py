@@ -1,7 +1,7 @@
 """The parameter-sharing baseline beside the committed results: Table 2 with a "shared SAC" column and a
 Fig. 4-style plot of the stage-1 total reward of the shared learner beside the independent ones (MAISAC).
 
-    python benchmarks/shared_sac_report.py \
+    python results/shared_sac/shared_sac_report.py \
         --shared-evals runs/shared_eval/seed0,runs/shared_eval/seed1 \
         --shared-runs runs/shared_sac/seed0,runs/shared_sac/seed1 \
         --out results/shared_sac
@@ -24,7 +24,7 @@ import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHARED_KEY = "shared_sac"
 SHARED_LABEL = "shared SAC"
 
