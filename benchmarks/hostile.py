@@ -1,4 +1,4 @@
-"""Hostile files and careless commands (issue 12): every case of the issue, tried again, in one table.
+"""Hostile files and careless commands: every case, tried again, in one table.
 
     python benchmarks/hostile.py [--only SUBSTRING ...] [--fast] [--keep DIR]
 
@@ -6,7 +6,7 @@ Each case plants a payload, edits a file, gives a careless command or kills a ru
 settings in a temporary directory, and checks what mmots does: a pickle payload never runs (each one
 ``touch``-es a marker file when unpickled), a refusal is one line naming the field or the file, nothing the
 command did not write is deleted or overwritten, a killed run resumes to the bytes of an uninterrupted one.
-The script prints one table (section of the issue's "Why", case, expected behaviour, observed, ok) and the
+The script prints one table (section (the kind of hostile input), case, expected behaviour, observed, ok) and the
 counts; it exits 1 when any case is not ok. ``--fast`` runs the cases that need no training and kill
 nothing (``tests/test_hostile_script.py`` runs them, so that the list cannot rot); ``--only`` the cases
 whose name contains one of the substrings. Commands run in this process through ``mmots.cli.main`` (one
@@ -344,19 +344,24 @@ def _() -> str:
     return refused_in_one_line(r, "pursuer_0.zip")
 
 
-@case("1", "rng.pkl payload in a checkpoint: train-sac --resume", "refused naming --trust-pickle; never runs")
+@case(
+    "1",
+    "rng.pkl payload in a checkpoint: train-sac --resume",
+    "skipped naming format 1, resume refused; never runs",
+)
 def _() -> str:
     from mmots.marl.checkpoint import list_checkpoints
 
     d = TMP.copy(TMP.sac_run, "1-rng")
     marker = d / "RAN"
-    ck = list_checkpoints(d / "checkpoints")[-1]
-    (ck / "rng.json").unlink()
-    (ck / "rng.pkl").write_bytes(pickle.dumps(Payload(marker)))
-    rehash(ck, key="files", format=1)
+    for ck in list_checkpoints(d / "checkpoints"):
+        (ck / "rng.json").unlink()
+        (ck / "rng.pkl").write_bytes(pickle.dumps(Payload(marker)))
+        rehash(ck, key="files", format=1)
     r = cli("train-sac", "--out", str(d), "--config", str(TMP.config_file), "--resume", "--episodes", "3")
     check(not marker.exists(), "payload RAN")
-    return refused_in_one_line(r, "--trust-pickle")
+    check("format 1" in r.err, "the skipped checkpoints' format is not named")
+    return refused_in_one_line(r, "another format")
 
 
 @case(

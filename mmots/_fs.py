@@ -422,7 +422,6 @@ def claim_output_dir(
     *,
     resume: bool = False,
     overwrite: bool = False,
-    legacy: Any = None,
     option: str = "out",
     flags: tuple[str, ...] = ("--resume", "--overwrite"),
 ) -> str:
@@ -433,7 +432,7 @@ def claim_output_dir(
     - a missing path or an empty directory is claimed (``"fresh"``);
     - a path that is not a directory (or lies under a file) is refused;
     - a non-empty directory that is not a run of ``kind`` is refused (its marker names another kind, or it has
-      none and ``legacy(path)``, a predicate recognising outputs written before the marker, is not true);
+      none);
     - a run of ``kind`` needs ``resume`` (``"resume"``: the caller continues it; nothing is removed) or
       ``overwrite`` (``"overwrite"``: the entries named in ``owned`` are deleted, and only them; refused when
       the directory holds any other entry, listed in the message).
@@ -457,8 +456,7 @@ def claim_output_dir(
         state = "fresh"
     else:
         found = output_kind(path)
-        ours = found == kind or (found is None and legacy is not None and bool(legacy(path)))
-        if not ours:
+        if found != kind:
             what = f"an output of {found}" if found else "not an mmots output directory"
             raise ValueError(
                 f"{where} is not empty and is {what}; refusing to write into it (choose another {option})"

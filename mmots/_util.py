@@ -44,8 +44,8 @@ def set_torch_threads(n: int | None) -> int | None:
     """Set torch's intra-op threads to ``n`` (``None``: leave them); returns the number before (``None``: untouched).
 
     The one place mmots sets torch threads: stage 1, collection, stage 2, evaluation, the pipeline and the
-    benchmarks all run one thread per process by default (small networks on 2 shared cores run fastest so,
-    see the ``torch_threads`` field of each stage's config). ``ValueError`` unless ``n`` is ``None`` or an
+    benchmarks all run one thread per process by default and parallelise over processes instead (the
+    measurement is in ``results/sizing.md``; see the ``torch_threads`` field of each stage's config). ``ValueError`` unless ``n`` is ``None`` or an
     integer >= 1. torch is imported only when ``n`` is given.
     """
     if n is None:
@@ -78,10 +78,10 @@ def one_thread_per_worker() -> None:
 
 
 # ------------------------------------------------------------------------------------------------ pickles
-#: ``MMOTS_TRUST_PICKLE=1`` in the environment: the loaders may unpickle the files of an older or foreign
-#: origin (a format-1 stage-1 checkpoint, an SB3 zip mmots did not write), which runs whatever code a tampered
-#: file holds. ``--trust-pickle`` on ``evaluate``, ``collect``, ``train-sac``, ``reproduce`` and ``sweep`` sets
-#: it, so that the worker processes a command spawns inherit the choice.
+#: ``MMOTS_TRUST_PICKLE=1`` in the environment: the loaders may unpickle files of a foreign origin (an SB3
+#: zip mmots did not write), which runs whatever code a tampered file holds. ``--trust-pickle`` on
+#: ``evaluate``, ``collect``, ``reproduce`` and ``sweep`` sets it, so that the worker processes a command
+#: spawns inherit the choice.
 TRUST_PICKLE_ENV = "MMOTS_TRUST_PICKLE"
 
 

@@ -123,8 +123,8 @@ def parse(
 ) -> T:
     """Parse ``argv`` into ``cls`` (a dataclass) with tyro: the options of ``mmots COMMAND``.
 
-    ``default`` gives the defaults (an instance, e.g. read from ``--config``); ``aliases`` maps an older
-    option name to its generated one (``{"--tier": "--tiers"}``), so existing scripts keep working.
+    ``default`` gives the defaults (an instance, e.g. read from ``--config``); ``aliases`` maps a short
+    option name to its generated one (``{"--no-progress": "--no-progress-bar"}``).
     """
     import contextlib
     import io

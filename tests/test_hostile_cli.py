@@ -79,8 +79,8 @@ def test_collect_refuses_a_foreign_zip_naming_the_flag_and_trusts_it_with_the_fl
 
 @pytest.mark.parametrize("command", ["reproduce", "sweep"])
 def test_reproduce_and_sweep_pass_trust_pickle_to_every_stage(command, tmp_path, monkeypatch):
-    """Their stage 1 may resume a format-1 checkpoint a killed run left; the stages (and their worker
-    processes) read the choice from the environment."""
+    """A stage may fly a foreign SB3 zip (a sac: policy); the stages (and their worker processes) read the
+    choice from the environment."""
     import mmots.pipeline
     import mmots.pipeline.sweep
 
@@ -102,30 +102,6 @@ def test_reproduce_and_sweep_pass_trust_pickle_to_every_stage(command, tmp_path,
     assert cli.main(argv) == 0
     assert cli.main([*argv, "--trust-pickle"]) == 0
     assert seen == [None, "1"]
-
-
-def test_the_checkpoint_refusal_names_the_flag_and_the_environment_trusts_too(tmp_path, monkeypatch):
-    """A format-1 checkpoint: refused naming ``--trust-pickle``; ``MMOTS_TRUST_PICKLE=1`` (what the flag of
-    reproduce sets for its stages) unpickles it, as ``trust_pickle=True`` does."""
-    from test_hostile_pickle import TINY, make_env, payload_bytes, rehash
-
-    from mmots.envs import pursuit_evasion_v0
-    from mmots.marl import CheckpointError, MultiAgentSAC, load_checkpoint, save_checkpoint
-
-    marker = tmp_path / "ran"
-    team = MultiAgentSAC(pursuit_evasion_v0.parallel_env(**ARENA), sac_kwargs=TINY, seed=4)
-    team.learn(episodes=1)
-    ck = save_checkpoint(team, tmp_path / "ck")
-    (ck / "rng.json").unlink()
-    (ck / "rng.pkl").write_bytes(payload_bytes(marker))
-    rehash(ck, format=1)
-    with pytest.raises(CheckpointError, match="--trust-pickle on train-sac --resume, reproduce or sweep"):
-        load_checkpoint(ck, make_env(), sac_kwargs=TINY)
-    assert not marker.exists()
-    monkeypatch.setenv(TRUST_PICKLE_ENV, "1")
-    with pytest.raises(Exception):  # noqa: B017 - the payload ran; restoring its return value then fails
-        load_checkpoint(ck, make_env(), sac_kwargs=TINY)
-    assert marker.exists()
 
 
 def _trust_seen_by_the_worker():

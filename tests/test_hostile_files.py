@@ -137,7 +137,7 @@ def test_a_model_without_a_manifest_loads_with_a_warning_naming_the_file(tmp_pat
         load_model(save_with_manifest(tiny_model(), tmp_path / "with"))
 
 
-# ------------------------------------------------------------------------------------------------ issue 12 (2)
+# ------------------------------------------------------------------------------------- edited committed files
 RESULTS_MODELS = Path(__file__).resolve().parents[1] / "results" / "models"
 
 
@@ -176,10 +176,9 @@ def test_a_manifest_that_leaves_out_the_config_is_refused(model_dir):
     one_line_error(lambda: load_model(model_dir), r"manifest\.json' does not cover config\.json")
 
 
-def test_a_manifest_without_hashes_loads_with_a_warning(model_dir):
+def test_a_manifest_without_hashes_is_refused(model_dir):
     (model_dir / "manifest.json").write_text(json.dumps({"kind": "mmots-maidt"}))
-    with pytest.warns(UserWarning, match="lists no file hashes.*unverified"):
-        load_model(model_dir)
+    one_line_error(lambda: load_model(model_dir), r"manifest\.json': files is not an object")
 
 
 def _team(tmp_path: Path) -> Path:

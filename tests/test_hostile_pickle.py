@@ -207,13 +207,18 @@ def test_payloads_planted_in_a_checkpoint_never_run_on_resume(tmp_path):
     assert not marker.exists()
 
 
-def test_an_old_format_checkpoint_is_refused_without_trust_pickle(tmp_path):
+@pytest.mark.parametrize("trusted", [False, True])
+def test_a_format_1_checkpoint_is_refused_even_when_pickles_are_trusted(tmp_path, monkeypatch, trusted):
+    """Only format 2 is read: a checkpoint of another format (the pickled ``rng.pkl`` of format 1) is refused
+    by its manifest, and nothing in it runs, whatever ``MMOTS_TRUST_PICKLE`` says."""
+    if trusted:
+        monkeypatch.setenv("MMOTS_TRUST_PICKLE", "1")
     marker = tmp_path / "ran"
     ck = _checkpoint(tmp_path)
     (ck / "rng.json").unlink()
     (ck / "rng.pkl").write_bytes(payload_bytes(marker))
     rehash(ck, format=1)
-    with pytest.raises(CheckpointError, match="--trust-pickle"):
+    with pytest.raises(CheckpointError, match=r"format 1, expected one of \(2,\)"):
         load_checkpoint(ck, make_env(), sac_kwargs=TINY)
     assert not marker.exists()
 
@@ -238,8 +243,7 @@ def test_pickles_beside_an_evaluation_are_never_loaded(tmp_path):
     first = evaluate_grid("scripted", grid, progress=False, checkpoint_dir=ckpt, sample_cells=[(6.0, 2)])
     assert [p.name for p in ckpt.iterdir()] == ["cell_6m_2p.json"]
     (ckpt / "cell_6m_2p.pkl").write_bytes(payload_bytes(marker))
-    with pytest.warns(UserWarning, match="not loaded"):
-        again = evaluate_grid("scripted", grid, progress=False, checkpoint_dir=ckpt, sample_cells=[(6.0, 2)])
+    again = evaluate_grid("scripted", grid, progress=False, checkpoint_dir=ckpt, sample_cells=[(6.0, 2)])
     assert again.rows() == first.rows()  # from the JSON checkpoint
     out = tmp_path / "eval"
     first.save(out)
@@ -250,12 +254,11 @@ def test_pickles_beside_an_evaluation_are_never_loaded(tmp_path):
     )
     (out / "sample_episodes.json").unlink()
     (out / "sample_episodes.pkl").write_bytes(payload_bytes(marker))
-    with pytest.warns(UserWarning, match="not loaded"):
-        GridResult.load(out)
+    assert GridResult.load(out).rows() == first.rows()  # without its recorded episodes
     assert not marker.exists()
 
 
-def test_a_resume_refused_for_an_old_format_checkpoint_keeps_the_run_finished(tmp_path):
+def test_a_resume_refused_for_a_format_1_checkpoint_keeps_the_run_finished(tmp_path):
     """The manifest goes only once the checkpoint loaded: a refused resume leaves the run as it was."""
     from mmots.marl import TrainSACConfig
     from mmots.marl.train import train_sac
@@ -263,11 +266,14 @@ def test_a_resume_refused_for_an_old_format_checkpoint_keeps_the_run_finished(tm
     cfg = TrainSACConfig(arena=ARENA, sac=TINY, seed=0, episodes=2, checkpoint_every=1, progress_bar=False)
     train_sac(cfg, tmp_path)
     before = (tmp_path / "manifest.json").read_bytes()
-    ck = sorted((tmp_path / "checkpoints").iterdir())[-1]
-    (ck / "rng.json").unlink()
-    (ck / "rng.pkl").write_bytes(payload_bytes(tmp_path / "ran"))
-    rehash(ck, format=1)
-    with pytest.raises(CheckpointError, match="--trust-pickle"):
+    for ck in sorted((tmp_path / "checkpoints").iterdir()):
+        (ck / "rng.json").unlink()
+        (ck / "rng.pkl").write_bytes(payload_bytes(tmp_path / "ran"))
+        rehash(ck, format=1)
+    with (
+        pytest.warns(UserWarning, match="format 1, expected one of"),
+        pytest.raises(CheckpointError, match="or of another format"),
+    ):
         train_sac(cfg.replace(episodes=3), tmp_path, resume=True)
     assert (tmp_path / "manifest.json").read_bytes() == before
     assert not (tmp_path / "ran").exists()

@@ -271,8 +271,8 @@ def test_train_sac_with_sharing_shared_is_the_shared_trainer_and_records_it(tmp_
         train_sac(tiny_config(sharing="shared"), tmp_path / "c", device="cuda")
 
 
-def test_a_shared_run_saved_before_the_sharing_field_resumes_as_shared(tmp_path):
-    """Its config.json has no ``sharing``; its manifest says ``shared``, so the resume is not refused."""
+def test_a_resume_refuses_a_saved_config_that_lacks_a_field_naming_it(tmp_path):
+    """A config.json without ``sharing`` is not read as the default: the resume is refused by name."""
     from mmots.marl.train import train_sac
 
     with pytest.raises(KeyboardInterrupt):
@@ -280,11 +280,8 @@ def test_a_shared_run_saved_before_the_sharing_field_resumes_as_shared(tmp_path)
     saved = json.loads((tmp_path / "config.json").read_text())
     del saved["sharing"]
     (tmp_path / "config.json").write_text(json.dumps(saved))
-    (tmp_path / "manifest.json").write_text(json.dumps({"kind": "mmots.train-sac", "sharing": "shared"}))
-    man = train_sac(tiny_config(sharing="shared"), tmp_path, resume=True)
-    assert man["resumed_from"] == "ep000002" and man["episodes"] == 4
-    with pytest.raises(ValueError, match="sharing: .*--sharing shared"):
-        train_sac(tiny_config(episodes=5), tmp_path, resume=True)
+    with pytest.raises(ValueError, match="sharing"):
+        train_sac(tiny_config(sharing="shared"), tmp_path, resume=True)
 
 
 def test_sharing_is_left_out_of_stage_keys_when_independent():

@@ -1,4 +1,4 @@
-"""No command deletes or overwrites what it did not write (issue 12): ``train-sac``, ``evaluate`` and
+"""No command deletes or overwrites what it did not write: ``train-sac``, ``evaluate`` and
 ``reproduce`` check ``--out`` before any work through one function, :func:`mmots._fs.claim_output_dir`."""
 
 import json
@@ -238,9 +238,10 @@ def test_reproduce_resumes_its_own_earlier_run_directory(tmp_path):
     assert not any(r.cached for r in first.stages)
     again = reproduce(profile, tmp_path / "out", progress=False, log=None)
     assert all(r.cached for r in again.stages)
-    old = tmp_path / "old"  # a run written before the output marker existed, with a user's file beside it
-    shutil.copytree(tmp_path / "out", old)
-    (old / _fs.OUTPUT_MARKER).unlink()
-    f = _user_file(old)
-    assert all(r.cached for r in reproduce(profile, old, progress=False, log=None).stages)
-    assert f.read_text() == USER_TEXT and _fs.output_kind(old) == "mmots.reproduce"
+    bare = tmp_path / "bare"  # the same files without the output marker: not known to be a reproduce run
+    shutil.copytree(tmp_path / "out", bare)
+    (bare / _fs.OUTPUT_MARKER).unlink()
+    f = _user_file(bare)
+    with pytest.raises(ValueError, match="not an mmots output directory"):
+        reproduce(profile, bare, progress=False, log=None)
+    assert f.read_text() == USER_TEXT and _fs.output_kind(bare) is None

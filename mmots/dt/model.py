@@ -17,9 +17,9 @@ SHA-256 of every file ``train-dt``/``train-bc`` wrote into it (:func:`model_file
 TensorBoard logs aside: :data:`UNHASHED`), so a flipped byte or an edited number is a one-line ``ValueError``
 naming the file. A ``files`` that leaves out a file the loader reads (:data:`MODEL_FILES`) is refused too. A truncated file, weights that do not fit the
 configured architecture (a wrong layer count) or a ``context_length`` the position table cannot hold are
-one-line ``ValueError`` s, never a traceback or a silently re-initialised layer. A directory with no
-``manifest.json``, or one whose manifest has no ``files`` (an older mmots), is loaded with a ``UserWarning``
-saying it is unverified, not refused: ``save_pretrained`` alone writes such a directory and
+one-line ``ValueError`` s, never a traceback or a silently re-initialised layer; so is a manifest without
+``files``. A directory with no ``manifest.json`` is loaded with a ``UserWarning`` saying it is unverified,
+not refused: ``save_pretrained`` alone writes such a directory and
 ``DecisionTransformerPolicy.from_pretrained`` documents it as enough (the tests and ``benchmarks/perf_dt.py``
 fly them); ``train-dt``/``train-bc`` always write the manifest, last.
 """
@@ -184,7 +184,7 @@ def model_file_hashes(path: str | Path) -> dict[str, str]:
 def _unverified(mpath: Path, why: str) -> None:
     warnings.warn(
         f"model: {str(mpath)!r} {why}, so {' and '.join(MODEL_FILES)} are loaded unverified "
-        "(a save_pretrained directory or an older mmots, not a train-dt/train-bc output)",
+        "(a save_pretrained directory, not a train-dt/train-bc output)",
         UserWarning,
         stacklevel=4,
     )
@@ -194,8 +194,8 @@ def verify_model_dir(path: str | Path) -> dict[str, Any]:
     """Check a model directory against its manifest's ``files`` hashes; return the manifest (``{}`` if none).
 
     ``ValueError`` (one line, naming the file) when the manifest is unreadable, leaves out a file of
-    :data:`MODEL_FILES`, or a listed file is missing or differs from its SHA-256. No manifest, or one without
-    ``files``: a ``UserWarning`` naming it (see the module docstring).
+    :data:`MODEL_FILES` (or has no ``files``), or a listed file is missing or differs from its SHA-256. No
+    manifest: a ``UserWarning`` naming it (see the module docstring).
     """
     path = Path(path)
     mpath = path / MANIFEST
@@ -208,10 +208,7 @@ def verify_model_dir(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"model: {str(mpath)!r} is unreadable ({type(e).__name__}: {e})") from e
     if not isinstance(manifest, dict):
         raise ValueError(f"model: {str(mpath)!r} is not a JSON object")
-    if "files" not in manifest:
-        _unverified(mpath, "lists no file hashes")
-        return manifest
-    files = manifest["files"]
+    files = manifest.get("files")
     if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
         raise ValueError(f"model: {str(mpath)!r}: files is not an object of SHA-256 strings")
     unlisted = [name for name in MODEL_FILES if name not in files]

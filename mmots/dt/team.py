@@ -12,7 +12,7 @@ and a ``team.json`` that lists them::
 The manifest is written last and covers ``team.json`` and every file of every member (their own manifests
 included); :class:`TeamPolicy` checks it before flying (:func:`verify_team_dir`: a one-line ``ValueError``
 naming the file that differs), so that a swapped or edited member is never flown silently. A team directory
-without one (an older mmots) is flown with a ``UserWarning`` saying it is unverified.
+without one (unfinished, or not written by :func:`write_team`) is refused.
 
 :class:`TeamPolicy` picks, at every :meth:`~TeamPolicy.reset`, the model of the number of pursuers it is
 asked to fly (the distinct ``pursuer_*`` ids of its slots: a batched evaluation of one cell has one team
@@ -24,7 +24,6 @@ the tables and :func:`train_team` trains the models (``mmots.pipeline.run``).
 from __future__ import annotations
 
 import json
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -109,24 +108,20 @@ def write_team_manifest(root: str | Path) -> Path:
 
 
 def verify_team_dir(path: str | Path) -> dict[str, Any]:
-    """Check a team directory against its ``manifest.json``; return the manifest (``{}`` when it has none).
+    """Check a team directory against its ``manifest.json``; return the manifest.
 
     ``ValueError`` (one line, naming the file) when the manifest is unreadable, does not cover ``team.json``
     and every listed member's ``config.json`` and ``model.safetensors``, or a listed file is missing or
-    differs. No manifest: a ``UserWarning`` (see the module docstring).
+    differs, and when there is no manifest.
     """
     from mmots.dt.model import MODEL_FILES
 
     root = Path(path)
     mpath = root / MANIFEST
     if not mpath.is_file():
-        warnings.warn(
-            f"team: {str(mpath)!r} is missing, so {TEAM_FILE} and its models are flown unverified "
-            "(a team directory of an older mmots)",
-            UserWarning,
-            stacklevel=3,
+        raise ValueError(
+            f"team: {str(mpath)!r} is missing (a team directory is finished by its manifest, last)"
         )
-        return {}
     try:
         manifest = json.loads(mpath.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as e:

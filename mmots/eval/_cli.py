@@ -100,8 +100,8 @@ class ReproduceArgs:
     """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
     (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
     trust_pickle: bool = False
-    """let stage 1 resume from a pickled checkpoint (format 1: rng.pkl and SB3 zips) left in OUT/stages;
-    unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
+    """let every stage load an SB3 zip mmots did not write (a sac: policy of another architecture) with
+    SAC.load, which unpickles it and so runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
     backend: Literal["local", "ray"] = "local"
     """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
     address: str | None = None
@@ -112,7 +112,7 @@ class ReproduceArgs:
 
 def main(command: str, argv: list[str]) -> int:
     if command == "evaluate":
-        args = parse(EvaluateArgs, command, argv, aliases={"--jitter": "--start-jitter-m"})
+        args = parse(EvaluateArgs, command, argv)
         return _evaluate(args, device_given=option_given(argv, "--device"))
     return _reproduce(argv)
 
@@ -124,7 +124,6 @@ EVALUATE_OWNED = (
     "cells.csv",
     "outcomes.jsonl",
     "sample_episodes.json",
-    "sample_episodes.pkl",  # written by an older mmots
     "table2.md",
     "table2.csv",
     "fig8_success_rate.png",
@@ -133,12 +132,6 @@ EVALUATE_OWNED = (
     "fig7_per_uav_returns.png",
     "cells",  # the per-cell checkpoints docs/CONTRACTS.md promises
 )
-
-
-def _legacy_evaluate_dir(path: Path) -> bool:
-    """An evaluate output written before the output marker: only its own files, ``cells.json`` among them."""
-    names = {p.name for p in path.iterdir()}
-    return "cells.json" in names and names <= set(EVALUATE_OWNED)
 
 
 def _interrupted_evaluate_dir(path: Path) -> bool:
@@ -162,7 +155,6 @@ def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
             EVALUATE_OWNED,
             resume=not args.overwrite and _interrupted_evaluate_dir(out),
             overwrite=args.overwrite,
-            legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
         remove_dead_temporaries(out / "cells")  # cell files a killed run was writing

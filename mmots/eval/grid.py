@@ -9,8 +9,8 @@ trajectory figure. The episodes of a cell run batched in one call; cells run in 
 
 Everything it writes is JSON and nothing it reads is unpickled: the recorded episodes go to
 ``sample_episodes.json`` and the per-cell checkpoints to ``cell_<cd>m_<n>p.json`` (arrays as
-``{"__ndarray__": dtype, "shape", "data"}``, floats written with ``repr`` so they round-trip exactly). A
-``sample_episodes.pkl`` or ``cell_*.pkl`` of an older mmots is ignored (with a warning), never loaded.
+``{"__ndarray__": dtype, "shape", "data"}``, floats written with ``repr`` so they round-trip exactly). Any
+other file beside them (a ``*.pkl`` among them) is never read.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: the cell whose episodes feed Figs. 6 and 7 (the paper's example: 8 m, four pursuers)
 FIGURE_CELL = (8.0, 4)
-#: the recorded episodes of a saved grid (JSON; an older mmots wrote a pickle, which is never read)
+#: the recorded episodes of a saved grid (JSON)
 SAMPLES_FILE = "sample_episodes.json"
 
 
@@ -253,12 +253,6 @@ class GridResult:
                     samples[(float(s["cell"][0]), int(s["cell"][1]))] = record_from_json(s["episode"])
             except (ValueError, KeyError, TypeError) as e:
                 raise ValueError(f"{samples_path}: not a valid samples file ({type(e).__name__}: {e})") from e
-        elif (out / "sample_episodes.pkl").is_file():
-            warnings.warn(
-                f"{out / 'sample_episodes.pkl'}: a pickle of an older mmots, not loaded (loading runs code); "
-                "the grid is read without its recorded episodes",
-                stacklevel=2,
-            )
         names = {f.name for f in dataclasses.fields(CellMetrics)}
         cells = []
         for r in meta["rows"]:
@@ -445,10 +439,6 @@ def _load_cells(ckpt: Path, ident: dict[str, Any]) -> dict[tuple[float, int], Ce
     """The finished cells saved in ``ckpt`` by a run with the same policy and grid (others are ignored)."""
     out: dict[tuple[float, int], CellResult] = {}
     ident = json.loads(json.dumps(ident))  # as it reads back (tuples become lists)
-    for path in sorted(ckpt.glob("cell_*.pkl")):
-        warnings.warn(
-            f"{path}: a pickled cell of an older mmots, not loaded (the cell runs again)", stacklevel=3
-        )
     for path in sorted(ckpt.glob("cell_*.json")):
         try:
             saved = json.loads(path.read_text())

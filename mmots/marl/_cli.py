@@ -28,9 +28,6 @@ class TrainSACArgs:
     resume: bool = False
     """continue the run in DIR from its newest complete checkpoint (the configuration must be the saved
     config.json's but for the budget)"""
-    trust_pickle: bool = False
-    """with --resume: accept a pickled checkpoint (format 1: rng.pkl and SB3 zips); unpickling runs whatever
-    code a tampered file holds, so give it only for files you trust"""
     overwrite: bool = False
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     device: Device = "cpu"
@@ -66,7 +63,6 @@ def main(command: str, argv: list[str]) -> int:
         resume=args.resume,
         overwrite=args.overwrite,
         device=device,
-        trust_pickle=args.trust_pickle,
     )
     print(
         json.dumps(

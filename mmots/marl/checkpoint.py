@@ -13,13 +13,11 @@ old set of checkpoints or the new one.
 SB3's own ``save``/``save_replay_buffer`` write in place and keep no RNG state; this
 module wraps them into one unit.
 
-Nothing is unpickled on resume (format 2): every learner is built afresh from the run's configuration and
-its zip's weights, optimisers and counters are put back by :func:`mmots.marl._sb3.restore_sac` (``*.pth``
-read with ``torch.load(weights_only=True)``, the plain JSON of ``data``); RNG states are JSON, replay
-buffers ``np.load(allow_pickle=False)``. A format-1 checkpoint (older mmots: ``rng.pkl`` and ``SAC.load``)
-loads only with ``trust_pickle=True`` or ``MMOTS_TRUST_PICKLE=1`` (``--trust-pickle`` on ``train-sac --resume``,
-``reproduce``, ``sweep``), since a replaced ``rng.pkl``
-or zip entry would run code (the manifest's SHA-256 is recomputable, not a signature).
+Nothing is unpickled on resume (format 2, the only one read): every learner is built afresh from the
+run's configuration and its zip's weights, optimisers and counters are put back by
+:func:`mmots.marl._sb3.restore_sac` (``*.pth`` read with ``torch.load(weights_only=True)``, the plain JSON
+of ``data``); RNG states are JSON, replay buffers ``np.load(allow_pickle=False)``. A checkpoint of any other
+format is refused by :func:`verify_checkpoint` (a change of layout bumps :data:`FORMAT_VERSION`).
 :func:`latest_checkpoint` returns the newest checkpoint that verifies,
 warning about (and skipping) incomplete or corrupt newer ones; :func:`verify_checkpoint` raises
 :class:`CheckpointError` naming what is wrong.
@@ -32,7 +30,6 @@ import os
 import random
 import re
 import shutil
-import sys
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -51,13 +48,12 @@ from mmots._fs import (
     file_sha256,
     remove_dead_temporaries,
 )
-from mmots._util import pickle_trusted
 from mmots.marl._sb3 import restore_sac, sb3_episode_state
-from mmots.marl.manager import MultiAgentSAC, placeholder_env
+from mmots.marl.manager import MultiAgentSAC
 
 FORMAT_VERSION = 2
-#: checkpoint formats :func:`verify_checkpoint` accepts; 1 (``rng.pkl``) loads only with ``trust_pickle``
-READABLE_FORMATS = (1, 2)
+#: checkpoint formats :func:`verify_checkpoint` accepts
+READABLE_FORMATS = (FORMAT_VERSION,)
 RNG_FILE = "rng.json"
 _NAME = re.compile(r"^ep(\d{6,})$")
 _BUFFER_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -180,44 +176,14 @@ def set_rng_state_json(manager: MultiAgentSAC, state: Mapping[str, Any], where: 
         raise CheckpointError(f"{where}: not a valid RNG state ({type(e).__name__}: {e})") from e
 
 
-def set_rng_state(manager: MultiAgentSAC, state: Mapping[str, Any]) -> None:
-    """Restore what :func:`rng_state` captured (a format-1 ``rng.pkl``, loaded only on ``trust_pickle``)."""
-    random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
-    torch.set_rng_state(state["torch"])
-    for a, m in manager.models.items():
-        m.action_space.np_random.bit_generator.state = state["action_space"][a]
-        m.action_noise = state["action_noise"][a]
-    env_rng = getattr(manager.env, "np_random", None)
-    if state.get("env") is not None and isinstance(env_rng, np.random.Generator):
-        env_rng.bit_generator.state = state["env"]
-
-
-def load_rng_file(manager: MultiAgentSAC, path: Path, trust_pickle: bool = False) -> None:
-    """Restore the RNG states of checkpoint ``path``: ``rng.json``, or an old ``rng.pkl`` on ``trust_pickle``."""
+def load_rng_file(manager: MultiAgentSAC, path: Path) -> None:
+    """Restore the RNG states of checkpoint ``path`` from its ``rng.json``."""
     js = path / RNG_FILE
-    if js.is_file():
-        try:
-            state = json.loads(js.read_text())
-        except (OSError, ValueError) as e:
-            raise CheckpointError(f"{js}: unreadable ({e})") from e
-        set_rng_state_json(manager, state, str(js))
-        return
-    pkl = path / "rng.pkl"
-    if not pickle_trusted(trust_pickle):
-        raise CheckpointError(f"{pkl}: {PICKLE_REFUSAL}")
-    import pickle
-
-    print(f"mmots: warning: unpickling {pkl} (--trust-pickle; it may run code)", file=sys.stderr)
-    with open(pkl, "rb") as f:
-        set_rng_state(manager, pickle.load(f))
-
-
-PICKLE_REFUSAL = (
-    "a checkpoint of an older mmots (format 1, pickled RNG state and SB3 zips); loading it unpickles, "
-    "which runs any code planted in it: refused unless you trust the files (--trust-pickle on train-sac "
-    "--resume, reproduce or sweep; MMOTS_TRUST_PICKLE=1)"
-)
+    try:
+        state = json.loads(js.read_text())
+    except (OSError, ValueError) as e:
+        raise CheckpointError(f"{js}: unreadable ({e})") from e
+    set_rng_state_json(manager, state, str(js))
 
 
 def restore_learner(model: SAC, path: Path, agent: str) -> None:
@@ -326,7 +292,11 @@ def latest_checkpoint(root: str | os.PathLike) -> Path:
             warnings.warn(f"{e}; falling back to the previous checkpoint", stacklevel=2)
     raise CheckpointError(
         f"checkpoints {Path(root)}: no complete checkpoint to resume from"
-        + (f" ({len(candidates)} found, all incomplete or corrupt)" if candidates else " (none found)")
+        + (
+            f" ({len(candidates)} found, all incomplete, corrupt or of another format)"
+            if candidates
+            else " (none found)"
+        )
     )
 
 
@@ -362,18 +332,16 @@ def load_checkpoint(
     env: Any,
     tensorboard_log: str | None = None,
     device: str = "cpu",
-    trust_pickle: bool = False,
     **manager_kwargs: Any,
 ) -> tuple[MultiAgentSAC, dict[str, Any]]:
     """Rebuild the manager saved in checkpoint ``path`` on ``env``; returns ``(manager, extra)``.
 
     ``manager_kwargs`` are the :class:`MultiAgentSAC` arguments of the original run (``sac_kwargs``,
     ``fixed_policies``, ...): the learners are built from them and the checkpoint's state is put back
-    (nothing unpickled); learners, seed and counters come from the checkpoint. A format-1 checkpoint
-    needs ``trust_pickle`` (see the module docstring).
+    (nothing unpickled); learners, seed and counters come from the checkpoint.
     """
     path = Path(path)
-    manifest = verify_checkpoint(path)
+    verify_checkpoint(path)
     saved = read_manager_json(path)
     state = saved["manager"]
     if state.get("sharing", "independent") != "independent":
@@ -381,31 +349,19 @@ def load_checkpoint(
             f"sharing: checkpoint {path} is of a {state['sharing']!r} run; resume it with "
             f"--sharing {state['sharing']} (mmots.marl.shared.train_shared_sac)"
         )
-    models: dict[str, SAC] = {}
-    if manifest.get("format") == 1:
-        if not pickle_trusted(trust_pickle):
-            raise CheckpointError(f"checkpoint {path}: {PICKLE_REFUSAL}")
-        print(f"mmots: warning: unpickling the SB3 zips of {path} (--trust-pickle)", file=sys.stderr)
-        for a in state["learners"]:
-            m = SAC.load(path / f"{a}.zip", env=placeholder_env(env, a), device=device)
-            assert m.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
-            load_replay_buffer(m.replay_buffer, path / f"{a}.replay.npz")
-            models[a] = m
     manager = MultiAgentSAC(
         env,
         learners=state["learners"],
         seed=int(state["seed"]),
-        models=models if manifest.get("format") == 1 else None,
         tensorboard_log=tensorboard_log,
         device=device,
         **manager_kwargs,
     )
-    if manifest.get("format") != 1:
-        for a in state["learners"]:
-            restore_learner(manager.models[a], path, a)
+    for a in state["learners"]:
+        restore_learner(manager.models[a], path, a)
     if tensorboard_log is not None:
         for m in manager.models.values():
             purge_tensorboard_from(m.logger, m.num_timesteps + 1)  # what a killed process logged after it
     manager.load_state(state)
-    load_rng_file(manager, path, trust_pickle)
+    load_rng_file(manager, path)
     return manager, dict(saved.get("extra", {}))

@@ -71,7 +71,7 @@ def _verified_manifest(d: Path, *, run: bool = False) -> dict[str, Any]:
 
     ``ValueError`` naming the file when the manifest is unreadable, when a policy set's or checkpoint's
     hashes leave out one of its ``<agent_id>.zip``, or a hashed file is missing or differs. A policy set
-    with no manifest or no hashes (an older mmots, a folder of foreign zips) is read with a ``UserWarning``
+    with no manifest or no hashes (a folder of zips mmots did not write) is read with a ``UserWarning``
     saying it is unverified; a run's manifest without hashes is read as it is (its ``best/`` is checked).
     Returns ``{}`` when there is no manifest.
     """
@@ -111,7 +111,7 @@ def _verified_manifest(d: Path, *, run: bool = False) -> dict[str, Any]:
 def _unverified(man: Path, why: str) -> None:
     warnings.warn(
         f"policies: {str(man)!r} {why}, so the policies beside it are flown unverified "
-        "(an older mmots or zips mmots did not write)",
+        "(zips mmots did not write)",
         UserWarning,
         stacklevel=4,
     )

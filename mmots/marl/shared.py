@@ -51,8 +51,8 @@ SuperSuit 3.11.0 behaviour this module handles explicitly (pinned by ``tests/tes
 Episode ends and checkpoints. SB3's loop is ``on_rollout_start`` -> step -> ``on_step`` -> store the
 transition -> ``on_rollout_end`` -> ``train``. The bridge notes an episode end in ``on_step`` and runs the team
 callbacks' ``on_episode_end`` at the next ``on_rollout_start`` (or at the end of training): the last
-transition is stored and trained on, as in MAISAC. A checkpoint taken there resumes exactly: ``SAC.load`` on
-a fresh vector env whose counter starts at the checkpoint's episode resets to the same start state.
+transition is stored and trained on, as in MAISAC. A checkpoint taken there resumes exactly: the SAC rebuilt
+on a fresh vector env whose counter starts at the checkpoint's episode resets to the same start state.
 A stop (the ``STOP`` file, an ``episodes`` budget, a team callback's ``False``) is honoured at the next step,
 which SB3 then does not store.
 """
@@ -62,7 +62,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import sys
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -77,16 +76,13 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from mmots._util import pickle_trusted, set_torch_threads
+from mmots._util import set_torch_threads
 from mmots.marl.callbacks import (
     callback_key,
 )
 from mmots.marl.checkpoint import (
-    PICKLE_REFUSAL,
-    CheckpointError,
     latest_checkpoint,
     list_checkpoints,
-    load_replay_buffer,
     load_rng_file,
     purge_tensorboard_from,
     read_manager_json,
@@ -445,15 +441,14 @@ def load_shared_checkpoint(
     tensorboard_log: str | None = None,
     arena: Any | None = None,
     sac_kwargs: Mapping[str, Any] | None = None,
-    trust_pickle: bool = False,
 ) -> tuple[SharedSAC, dict[str, Any]]:
     """Rebuild the :class:`SharedSAC` saved in checkpoint ``path`` on ``env``; returns ``(run, extra)``.
 
     The network is built from ``sac_kwargs`` (the run's) and the checkpoint's state put back, nothing
-    unpickled (:func:`mmots.marl.checkpoint.restore_learner`); a format-1 checkpoint needs ``trust_pickle``.
+    unpickled (:func:`mmots.marl.checkpoint.restore_learner`).
     """
     path = Path(path)
-    manifest = verify_checkpoint(path)
+    verify_checkpoint(path)
     saved = read_manager_json(path)
     state = saved["manager"]
     if state.get("sharing") != SharedSAC.sharing:
@@ -462,25 +457,14 @@ def load_shared_checkpoint(
             "resume it with --sharing independent"
         )
     first = int(state["num_episodes"])
-    if manifest.get("format") == 1:
-        if not pickle_trusted(trust_pickle):
-            raise CheckpointError(f"checkpoint {path}: {PICKLE_REFUSAL}")
-        print(f"mmots: warning: unpickling the SB3 zip of {path} (--trust-pickle)", file=sys.stderr)
-        vec = make_shared_vec_env(env, int(state["seed"]), first)
-        model = SAC.load(path / f"{SHARED_ID}.zip", env=vec, device="cpu")  # force_reset: learn resets vec
-        assert model.replay_buffer is not None  # SAC.load builds the (empty) buffer in _setup_model
-        load_replay_buffer(model.replay_buffer, path / f"{SHARED_ID}.replay.npz")
-        run = SharedSAC(env, seed=int(state["seed"]), model=model, first_episode=first, arena=arena)
-        run.vec_env = vec
-    else:
-        run = SharedSAC(env, sac_kwargs=sac_kwargs, seed=int(state["seed"]), first_episode=first, arena=arena)
-        restore_learner(run.model, path, SHARED_ID)
+    run = SharedSAC(env, sac_kwargs=sac_kwargs, seed=int(state["seed"]), first_episode=first, arena=arena)
+    restore_learner(run.model, path, SHARED_ID)
     if tensorboard_log is not None:
         run.tensorboard_log = tensorboard_log
         run.model.set_logger(configure(f"{tensorboard_log}/shared", ["tensorboard"]))
         purge_tensorboard_from(run.model.logger, run.model.num_timesteps + 1)
     run.load_state(state)
-    load_rng_file(cast(MultiAgentSAC, run), path, trust_pickle)
+    load_rng_file(cast(MultiAgentSAC, run), path)
     return run, dict(saved.get("extra", {}))
 
 
@@ -491,7 +475,6 @@ def train_shared_sac(
     extra_callbacks: Sequence[TeamCallback] = (),
     env: Any | None = None,
     overwrite: bool = False,
-    trust_pickle: bool = False,
 ) -> dict[str, Any]:
     """:func:`mmots.marl.train_sac` with one shared SAC: the same ``out_dir`` layout and manifest.
 
@@ -524,9 +507,7 @@ def train_shared_sac(
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
-        run, extra = load_shared_checkpoint(
-            path, env, tensorboard_log=tb, arena=arena, sac_kwargs=config.sac, trust_pickle=trust_pickle
-        )
+        run, extra = load_shared_checkpoint(path, env, tensorboard_log=tb, arena=arena, sac_kwargs=config.sac)
         states = extra.get("callbacks", {})
         for i, cb in enumerate(team):
             cb.load_state_dict(states.get(callback_key(cb, i), {}))

@@ -68,16 +68,6 @@ RUN_HASHED = ("config.json", "episodes.csv")
 RESUMABLE_CHANGES = ("episodes", "timesteps", "progress_bar")
 
 
-def _legacy_run(path: Path) -> bool:
-    """A run written before the output marker: its manifest says so, or it has checkpoints and a config."""
-    try:
-        if json.loads((path / "manifest.json").read_text()).get("kind") == KIND:
-            return True
-    except (OSError, ValueError, AttributeError):
-        pass
-    return (path / "checkpoints").is_dir() and (path / "config.json").is_file()
-
-
 def _differences(saved: Any, new: Any, prefix: str = "") -> list[str]:
     """Dotted names of the fields where two JSON configurations differ (``arena.capture_distance``)."""
     if isinstance(saved, dict) and isinstance(new, dict):
@@ -91,16 +81,6 @@ def _differences(saved: Any, new: Any, prefix: str = "") -> list[str]:
     return [] if saved == new else [prefix.rstrip(".")]
 
 
-def _saved_sharing(out: Path) -> str:
-    """``sharing`` of a run saved before ``TrainSACConfig.sharing`` existed (its ``manifest.json`` has it)."""
-    try:
-        manifest = json.loads((out / "manifest.json").read_text())
-    except (OSError, ValueError):
-        return "independent"
-    sharing = manifest.get("sharing", "independent") if isinstance(manifest, dict) else "independent"
-    return sharing if sharing in ("independent", "shared") else "independent"
-
-
 def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: bool) -> str:
     """Claim ``out`` for a stage-1 run before any work (:func:`mmots._fs.claim_output_dir`).
 
@@ -111,7 +91,7 @@ def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: 
     """
     if resume and overwrite:
         raise ValueError("overwrite: give resume or overwrite, not both")
-    state = claim_output_dir(out, KIND, OWNED, resume=resume, overwrite=overwrite, legacy=_legacy_run)
+    state = claim_output_dir(out, KIND, OWNED, resume=resume, overwrite=overwrite)
     saved_path = out / "config.json"
     if state == "resume" and saved_path.is_file():
         try:
@@ -120,16 +100,11 @@ def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: 
             raise ValueError(f"resume: {str(saved_path)!r} is not valid JSON ({e})") from e
         new = config.to_dict()
         if isinstance(saved, dict):
-            # a field added since the run was saved reads as its default (the run trained without it)
-            defaults = TrainSACConfig().to_dict()
-            if "sharing" not in saved:  # runs saved before the field: their manifest says how they trained
-                defaults["sharing"] = _saved_sharing(out)
-            saved = {**{k: defaults[k] for k in new if k not in saved and k in defaults}, **saved}
             for k in RESUMABLE_CHANGES:
                 saved.pop(k, None)
                 new.pop(k, None)
         changed = _differences(saved, new)
-        if "sharing" in changed:
+        if "sharing" in changed and "sharing" in saved:
             raise ValueError(
                 f"sharing: the run in {str(out)!r} was trained with sharing={saved['sharing']!r}; resume it "
                 f"with --sharing {saved['sharing']} (got {new['sharing']!r})"
@@ -168,7 +143,6 @@ def train_sac(
     env: Any | None = None,
     overwrite: bool = False,
     device: str | None = None,
-    trust_pickle: bool = False,
 ) -> dict[str, Any]:
     """Run (or, with ``resume``, continue) stage 1 into ``out_dir``; returns the final manifest.
 
@@ -177,8 +151,7 @@ def train_sac(
     (:func:`prepare_out_dir`): a fresh run refuses a directory that holds a run (``overwrite`` replaces it)
     or anything else. ``env`` overrides the environment built from ``config.arena``. ``device`` (``cpu``,
     ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``, where stage 1 has always run) is recorded in
-    the manifest and is no part of the configuration, so a run resumes on another device. ``trust_pickle``
-    lets ``resume`` load a checkpoint of an older mmots, which unpickles (see :mod:`mmots.marl.checkpoint`).
+    the manifest and is no part of the configuration, so a run resumes on another device.
     """
     if config.sharing == "shared":  # the parameter-sharing baseline: one SAC, same layout and manifest
         from mmots.marl.shared import train_shared_sac
@@ -194,7 +167,6 @@ def train_sac(
             extra_callbacks=extra_callbacks,
             env=env,
             overwrite=overwrite,
-            trust_pickle=trust_pickle,
         )
     dev = resolve_device(device, default="cpu")
     out = Path(out_dir)
@@ -216,9 +188,7 @@ def train_sac(
     resumed_from = None
     if resume and list_checkpoints(ckroot):
         path = latest_checkpoint(ckroot)
-        manager, extra = load_checkpoint(
-            path, env, tensorboard_log=tb, device=dev, trust_pickle=trust_pickle, **manager_kwargs
-        )
+        manager, extra = load_checkpoint(path, env, tensorboard_log=tb, device=dev, **manager_kwargs)
         states = extra.get("callbacks", {})
         for i, cb in enumerate(team):
             cb.load_state_dict(states.get(callback_key(cb, i), {}))

@@ -39,8 +39,8 @@ class SweepArgs:
     quiet: bool = False
     """no progress bars or stage log"""
     trust_pickle: bool = False
-    """let stage 1 resume from a pickled checkpoint (format 1: rng.pkl and SB3 zips) left in OUT/stages;
-    unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
+    """let every stage load an SB3 zip mmots did not write (a sac: policy of another architecture) with
+    SAC.load, which unpickles it and so runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
 
 
 def _seeds(text: str) -> tuple[int, ...]:

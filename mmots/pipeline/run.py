@@ -662,11 +662,6 @@ REPRODUCE_OWNED = (
 )
 
 
-def _legacy_reproduce_dir(path: Path) -> bool:
-    """A reproduce output written before the output marker: it has the stage cache ``stages/``."""
-    return (path / "stages").is_dir()
-
-
 # --------------------------------------------------------------------------------------------- the run
 @dataclass
 class ReproduceResult:
@@ -844,7 +839,7 @@ def reproduce(
     out = Path(out_dir)
     # before any work: a file, or a non-empty directory that is not a reproduce run, is refused; an earlier
     # run of this command is resumed (its stage cache), never deleted
-    claim_output_dir(out, REPRODUCE_KIND, REPRODUCE_OWNED, resume=True, legacy=_legacy_reproduce_dir)
+    claim_output_dir(out, REPRODUCE_KIND, REPRODUCE_OWNED, resume=True)
     set_torch_threads(prof.torch_threads)
     root = Path(cache_dir) if cache_dir is not None else out / "stages"
     t_start = time.perf_counter()

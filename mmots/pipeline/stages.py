@@ -58,7 +58,7 @@ class StageRun:
     artefact: Path  #: the directory the stage function returned (``root`` or inside it)
     cached: bool  #: True when it was reused from an earlier run
     seconds: float  #: wall-clock of the run that computed it (s)
-    node: str = ""  #: where it was computed (:func:`current_node`; empty for stages older than the field)
+    node: str = ""  #: where it was computed (:func:`current_node`; empty when its stage.json names none)
 
 
 def stage_dir(root: str | Path, name: str, config: Mapping[str, Any]) -> tuple[str, Path]:
