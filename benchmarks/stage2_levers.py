@@ -1,4 +1,4 @@
-"""The stage-2 levers of issue 10, each a configuration switch of the pipeline, run through ``reproduce``.
+"""The stage-2 levers, each a configuration switch of the pipeline, run through ``reproduce``.
 
 Every lever is a change to the full profile (:data:`LEVERS`); ``run`` reproduces it for the given pipeline
 seeds into ``OUT/<lever>/`` with one stage cache shared by all levers (``--cache``; pass the full run's

@@ -1,13 +1,20 @@
 """Evaluate the scripted pursuer on a small Table 2 grid and print the table beside the paper's numbers.
 
-python examples/evaluate_scripted.py
+python examples/evaluate_scripted.py [--episodes 10]
 """
+
+import argparse
 
 from mmots.eval import Grid, Protocol, evaluate_grid, table2_markdown
 
 if __name__ == "__main__":  # the guard matters when workers > 1 (they are spawned processes)
-    # 10 seeded episodes per cell, the paper's Fig. 6 starts with 5 m of jitter, the `avoid` evader.
-    protocol = Protocol(episodes=10, seed=0, start="fig6", start_jitter_m=5.0, evader="avoid", max_steps=1000)
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=10, help="seeded episodes per cell (default 10)")
+    args = p.parse_args()
+    # seeded episodes per cell, the paper's Fig. 6 starts with 5 m of jitter, the `avoid` evader.
+    protocol = Protocol(
+        episodes=args.episodes, seed=0, start="fig6", start_jitter_m=5.0, evader="avoid", max_steps=1000
+    )
     grid = Grid(capture_distances_m=(6.0, 8.0), n_pursuers=(2, 4), protocol=protocol)
     result = evaluate_grid("scripted", grid)
     print(table2_markdown(result.rows(), title="scripted pursuer, success rate (%)"))

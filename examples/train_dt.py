@@ -10,20 +10,15 @@ per step) from the same kind of starts on 20 other seeds, beside the random poli
 scripted teacher on the same episodes.
 
 What to expect: it prints the dataset, the training progress (loss, steps/s, ETA; 20 lines), where it wrote
-the model, and per team size the captures of each policy with their Wilson 95 % intervals and how MAIDT's
-other episodes ended. It takes about two minutes: measured on the shared 2-core CPU at a load of ~5
-(16 Dec 2026, ``/usr/bin/time python examples/train_dt.py --demo --out runs/demo_dt2``): 102 s wall, 42 s of
-CPU, 59 s of it training at 8.4 steps/s (~17 steps/s on an idle machine: the README's speed table). The
-result (the same on every run on one machine: seeded):
+the model, and per team size the captures of each policy out of 20 with their Wilson 95 % intervals and how
+MAIDT's other episodes ended, in this form:
 
     pursuers   MAIDT              random (a floor)   scripted (the teacher)
            2    7/20 [ 18%,  57%]  1/20 [  1%,  24%] 20/20 [ 84%, 100%] (MAIDT: 7 captured, 9 pursuers_crashed, 4 timeout)
-           3   11/20 [ 34%,  74%]  1/20 [  1%,  24%] 20/20 [ 84%, 100%] (MAIDT: 11 captured, 9 timeout)
-           4   10/20 [ 30%,  70%]  1/20 [  1%,  24%] 20/20 [ 84%, 100%] (MAIDT: 10 captured, 7 pursuers_crashed, 3 timeout)
 
-So from 16 episodes and 500 steps MAIDT learned to pursue (35-55 % against random's 5 %; with 3 and 4
-pursuers the intervals do not overlap, with 2 they touch), well below its teacher: its other games end in
-pursuer crashes or at the 300-step limit. It shows the machinery on a small dataset; it is not the paper's
+The episodes are seeded, but the learned column may differ by an episode or two from one machine to another
+(training rounds differently); what holds on any machine: MAIDT captures more often than random and less
+often than its teacher, its other games ending in pursuer crashes or at the 300-step limit. It shows the machinery on a small dataset; it is not the paper's
 experiment (``mmots reproduce --profile full``; Table 2 in the README).
 """
 

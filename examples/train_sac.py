@@ -3,8 +3,8 @@
     python examples/train_sac.py [--out runs/example_sac] [--timesteps 3000] [--seed 0]
 
 The same as ``mmots train-sac --out DIR --timesteps N --seed S``, plus a check flight of ``DIR/best``.
-A few thousand steps only show the machinery; the stage-1 results used 180,000 joint steps per seed
-(``git show 83284cc:results/stage1/README.md``).
+A few thousand steps only show the machinery; the committed experts trained 100,000 joint steps per seed
+(``timesteps`` in ``results/models/sac-experts-seed0/config.json``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Pursuit through clutter (issue 18): the cluttered layouts, hidden targets, the scripted pursuer's detours,
+"""Pursuit through clutter: the cluttered layouts, hidden targets, the scripted pursuer's detours,
 randomised-layout training, and the seeds of the cluttered evaluation."""
 
 from __future__ import annotations

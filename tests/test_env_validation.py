@@ -167,7 +167,7 @@ def test_integer_and_float_actions_of_any_width_are_accepted(env):
 
 
 def test_an_obstacle_checked_again_comes_back_equal_and_as_a_fresh_dict():
-    """Layouts are resolved at every reset, so a valid obstacle's checks are remembered (issue 17); what
+    """Layouts are resolved at every reset, so a valid obstacle's checks are remembered; what
     comes back must still be the normalised obstacle, a new object each time, and a bad one must still fail."""
     from mmots.envs.layouts import _normalise, _normalise_checked
 

@@ -1,5 +1,5 @@
 """Choosing π* by evaluation: stage 1 keeps its top-k policy sets, the candidates, the selection rule and its
-seeds, and the ``team_data`` stage's key (issue 10's "choosing π*" lever)."""
+seeds, and the ``team_data`` stage's key (the "choosing π*" lever of ``results/stage2_levers/``)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""``benchmarks/hostile.py`` (issue 12's fuzz-and-fault script) keeps working: its fast cases (no training, no
-subprocess) pass here, and every section of the issue's "Why" has cases, the kill -9 resumes included."""
+"""``benchmarks/hostile.py`` (the fuzz-and-fault script) keeps working: its fast cases (no training, no
+subprocess) pass here, and every kind of hostile input has cases, the kill -9 resumes included."""
 
 from __future__ import annotations
 

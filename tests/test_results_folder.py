@@ -1,5 +1,7 @@
-"""The committed ``results/``: its index names every entry, and the published models fly from their folders."""
+"""The committed ``results/``: its index names every entry, every study's README names each file beside it
+and the commands that made them, and the published models fly from their folders."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,21 @@ def test_the_index_names_every_file_and_folder_of_results():
     assert len(entries) > 12
     missing = [e for e in entries if f"`{e}" not in index]
     assert not missing
+
+
+#: a command as a results README quotes it (in a code block or in backticks)
+COMMAND = re.compile(r"(?m)(?:^|`)(?:\$ )?(?:python|mmots|bash|HF_HUB_OFFLINE=1 python) \S+")
+
+
+@pytest.mark.parametrize("readme", sorted(RESULTS.glob("*/README.md")), ids=lambda p: p.parent.name)
+def test_a_study_readme_names_every_file_beside_it_and_its_commands(readme):
+    """A file is named by its name or by its stem (``table.md``, ``.csv``); the README quotes at least one
+    command (what made the files; a ``run.sh`` beside it counts as the list of commands)."""
+    text = readme.read_text(encoding="utf-8")
+    here = [p for p in sorted(readme.parent.iterdir()) if p.name != "README.md"]
+    unnamed = [p.name for p in here if p.name not in text and p.name.split(".")[0] not in text]
+    assert not unnamed, f"{readme.relative_to(RESULTS)} does not name {unnamed}"
+    assert COMMAND.search(text) or (readme.parent / "run.sh").is_file(), readme
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,4 @@
-"""Specifications of issue 10's stage-2 levers: team data, one model per team size, filtered BC, the
+"""Specifications of the stage-2 levers: team data, one model per team size, filtered BC, the
 target-return sweep, and the paper-literal profile kept beside the new default."""
 
 from __future__ import annotations
