@@ -213,13 +213,12 @@ def cmd_run(args: argparse.Namespace) -> None:
 def resolve_stage(prof: Profile, stage: str, seed: int, cache: str | Path, what: str = "lever") -> Any:
     """The finished ``stage`` of pipeline seed ``seed`` of ``prof`` in the stage cache (its inputs resolved the
     same way), or a ``SystemExit`` naming what to run first."""
-    from mmots.pipeline.run import _job, stage_config
-    from mmots.pipeline.stages import load_stage
+    from mmots.pipeline.run import finished_stage
     from mmots.registry import PIPELINE_STAGES
 
-    inputs = {i: resolve_stage(prof, i, seed, cache, what) for i in PIPELINE_STAGES.get(stage).inputs}
-    job = _job(stage, stage_config(prof, stage, seed), inputs)
-    run = load_stage(cache, stage, job.config)
+    for name in PIPELINE_STAGES.get(stage).inputs:
+        resolve_stage(prof, name, seed, cache, what)  # names the first input that has not finished
+    run = finished_stage(cache, prof, stage, seed)
     if run is None:
         raise SystemExit(f"stage {stage} of seed {seed} is not in {cache}; run the {what} first")
     return run

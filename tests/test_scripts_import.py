@@ -44,8 +44,6 @@ def test_every_mmots_name_a_script_imports_exists(path):
 
 
 TOOLS = sorted(ROOT.glob("benchmarks/*.py"))
-#: tools that still reach a private name (to be moved to public API)
-PRIVATE_USERS = {"stage2_levers.py"}
 
 
 def _parses_arguments(tree: ast.AST) -> bool:
@@ -64,5 +62,4 @@ def test_a_benchmark_tool_takes_help_and_imports_no_private_name(path):
     tree = ast.parse(path.read_text())
     assert _parses_arguments(tree), f"{path.name}: no argparse parser, so --help would run it"
     private = [f"{m}.{n}" for m, n in _mmots_imports(path) if n is not None and n.startswith("_")]
-    if path.name not in PRIVATE_USERS:
-        assert not private, f"{path.name} imports private names: {private}"
+    assert not private, f"{path.name} imports private names: {private}"

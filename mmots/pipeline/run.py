@@ -708,6 +708,19 @@ def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun], labe
     return _Job(name, keyed, {k: str(r.artefact) for k, r in inputs.items()}, label or name)
 
 
+def finished_stage(root: str | Path, prof: Profile, stage: str, seed: int) -> StageRun | None:
+    """The finished ``stage`` of pipeline seed ``seed`` of ``prof`` in the stage cache ``root`` (a run's
+    ``stages/`` folder), its inputs looked up the same way; ``None`` when it or one of its inputs has not
+    finished there. Nothing is computed."""
+    inputs: dict[str, StageRun] = {}
+    for name in PIPELINE_STAGES.get(stage).inputs:
+        found = finished_stage(root, prof, name, seed)
+        if found is None:
+            return None
+        inputs[name] = found
+    return load_stage(root, stage, _job(stage, stage_config(prof, stage, seed), inputs).config)
+
+
 def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log: Any) -> StageRun:
     """Run one job through the cache; ``extras`` (progress, workers) reach the function but not the key."""
 
