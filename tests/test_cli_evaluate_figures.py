@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import pytest
 from PIL import Image
 
 from mmots.cli import main
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_evaluate_out_draws_the_figures_of_its_example_cell(tmp_path, capsys):
     out = tmp_path / "eval"
     argv = ["evaluate", "--policy", "scripted", "--capture-distance", "8", "--pursuers", "2", "3"]

@@ -81,6 +81,7 @@ def test_pipeline_writes_table_figures_and_run_json(tmp_path):
     assert all(s["seconds"] >= 0 for s in run["stages"]) and result.files["table2_md"].is_file()
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_interrupted_run_resumes_without_recomputing_finished_stages(tmp_path):
     stages = Stages(fail_once={"dt"})
     with pytest.raises(KeyboardInterrupt):
@@ -93,6 +94,7 @@ def test_interrupted_run_resumes_without_recomputing_finished_stages(tmp_path):
     assert all(run.cached for run in again.stages)
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_changing_the_evaluation_reruns_only_the_evaluation(tmp_path):
     stages = Stages()
     reproduce(_tiny(), tmp_path, stages=stages.mapping(), progress=False, log=None)
@@ -190,6 +192,7 @@ def test_a_training_stage_starts_as_soon_as_its_own_inputs_are_done(tmp_path):
     assert all(r.cached for r in again) and [r.root for r in again] == [r.root for r in runs]
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_the_pipeline_logs_stages_done_out_of_total_and_names_each_grid(tmp_path):
     lines = []
     reproduce(_tiny(), tmp_path, stages=Stages().mapping(), progress=False, log=lines.append)

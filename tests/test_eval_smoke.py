@@ -3,6 +3,7 @@
 import csv
 import json
 
+import pytest
 from PIL import Image
 
 from mmots.pipeline import get_profile, reproduce
@@ -10,6 +11,7 @@ from mmots.pipeline import get_profile, reproduce
 FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_path, load_benchmark):
     profile = get_profile("smoke")
     first = reproduce(profile, tmp_path, progress=False, log=None)
@@ -81,6 +83,7 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert publish_run.main(["--run", str(tmp_path / "nothing"), "--out", str(out)]) == 2
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_same_grid(
     tmp_path, load_benchmark
 ):

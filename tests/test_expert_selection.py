@@ -70,15 +70,15 @@ def test_keep_top_off_writes_no_top_dir_and_the_default_key_is_unchanged(tmp_pat
     assert tiny_config().keep_top == 0
 
 
-def test_a_run_saved_before_keep_top_existed_still_resumes(tmp_path):
+def test_a_saved_config_without_keep_top_is_refused_on_resume_naming_it(tmp_path):
+    """A missing field is not read as its default: the run's config.json is the whole configuration."""
     out = tmp_path / "run"
     train_sac(tiny_config(episodes=2), out)
     saved = json.loads((out / "config.json").read_text())
-    del saved["keep_top"]  # as written by an mmots without the field
+    del saved["keep_top"]
     (out / "config.json").write_text(json.dumps(saved))
-    assert prepare_out_dir(tiny_config(episodes=3), out, resume=True, overwrite=False) == "resume"
     with pytest.raises(ValueError, match="keep_top"):
-        prepare_out_dir(tiny_config(episodes=3, keep_top=2), out, resume=True, overwrite=False)
+        prepare_out_dir(tiny_config(episodes=3), out, resume=True, overwrite=False)
 
 
 class _Rec:

@@ -113,6 +113,7 @@ def plugin(tmp_path, monkeypatch):
     sys.modules.pop(name, None)
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_mmots_evaluate_flies_a_plugin_policy_kind_against_a_plugin_evader(plugin, tmp_path):
     out = tmp_path / "eval"
     repo = Path(__file__).resolve().parents[1]

@@ -166,6 +166,7 @@ def _cells_without_seconds(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_others(tmp_path, monkeypatch):
     import mmots.eval.grid as grid_module
 

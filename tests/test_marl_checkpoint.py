@@ -81,7 +81,7 @@ def test_split_run_resumed_in_the_same_process_equals_a_straight_run(tmp_path):
         assert torch.equal(m.log_ent_coef, resumed.models[a].log_ent_coef)
 
 
-@pytest.mark.slow  # three Python processes: about 30 s on an idle 2-core machine, minutes on a busy one
+@pytest.mark.slow  # three Python processes, each training a run
 def test_split_run_resumed_in_a_new_process_equals_a_straight_run(tmp_path):
     straight = train_sac(tiny_config(), tmp_path / "straight")
     split = tmp_path / "split"

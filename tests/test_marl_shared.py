@@ -174,6 +174,7 @@ class _Crash(TeamCallback):
         return True
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_a_killed_run_resumes_from_its_last_checkpoint_and_equals_a_straight_run(tmp_path):
     straight = train_shared_sac(tiny_config(), tmp_path / "straight")
     with pytest.raises(KeyboardInterrupt):

@@ -63,6 +63,7 @@ def _sweep_two_dt_sizes(out, **kwargs):
     return sweep(tiny(), ["dt.hidden_size=32,64"], out, stages=stages(), progress=False, log=None, **kwargs)
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_a_sweep_shares_the_stages_its_variants_have_in_common_and_writes_a_row_each(tmp_path):
     result = _sweep_two_dt_sizes(tmp_path)
     # stage 1, the data, BC and every grid but MAIDT's are the same stages in both variants
@@ -87,6 +88,7 @@ def test_a_sweep_shares_the_stages_its_variants_have_in_common_and_writes_a_row_
     assert calls(tmp_path, "eval") == 7 and again.rows == result.rows
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_a_sweep_with_a_cache_reuses_the_stages_another_run_finished(tmp_path):
     """``--cache runs/full/stages``: a variant equal to that run computes nothing (a levers row by sweep)."""
     from mmots.pipeline.run import reproduce

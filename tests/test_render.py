@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from mmots.cli import main
@@ -33,6 +34,7 @@ def test_trajectory_plot_is_a_readable_png(tmp_path):
         assert img.format == "PNG" and img.size[0] > 400
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_demo_command_writes_png_gif_and_summary(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--pursuers", "2", "--gif", "--max-steps", "60"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())

@@ -66,17 +66,20 @@ def run_dir(tmp_path_factory):
 _LOG: list[str] = []  #: what the fixture's reproduce logged
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_the_log_names_the_report_and_its_animation(run_dir):
     (wrote,) = [line for line in _LOG if line.startswith("reproduce: wrote ")]
     assert f"{ANIMATION_NAME}, " in wrote and f"{REPORT_NAME}, " in wrote and wrote.endswith(f" to {run_dir}")
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_reproduce_writes_the_report_and_its_animation(run_dir):
     assert (run_dir / REPORT_NAME).is_file()
     with Image.open(run_dir / ANIMATION_NAME) as gif:
         assert gif.format == "GIF" and gif.n_frames > 1 and gif.info["loop"] == 0
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_every_link_of_the_report_is_relative_and_resolves(run_dir):
     page = _parse(run_dir / REPORT_NAME)
     assert page.links, "the page links nothing"
@@ -94,6 +97,7 @@ def test_every_link_of_the_report_is_relative_and_resolves(run_dir):
     assert not {"script", "link", "iframe"} & set(page.tags)  # nothing that could fetch from elsewhere
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_the_report_shows_table2_and_the_run(run_dir):
     page = _parse(run_dir / REPORT_NAME)
     text = " ".join(page.text)
@@ -103,6 +107,7 @@ def test_the_report_shows_table2_and_the_run(run_dir):
     assert run["git_commit"] in text and "plumbing check" in text  # 2 episodes of 60 steps: not the paper's
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_a_second_run_in_the_same_folder_replaces_the_report(run_dir):
     before = (run_dir / REPORT_NAME).read_text()
     reproduce(

@@ -10,8 +10,9 @@ from mmots.envs import pursuit_evasion_v0
 from mmots.envs.starts import FIG6_HEADING, fig6_starts
 from mmots.eval.protocol import Protocol
 
-# Computed with the protocol's own code before the jitter moved to mmots.envs.starts (commit 83284cc):
-# Protocol(seed=0).episode_specs(4), the episodes every Table 2 result of pipeline seed 0 was flown on.
+# Protocol(seed=0).episode_specs(4), the episodes every Table 2 result of pipeline seed 0 was flown on: a
+# contract of the committed results, exact on any CPU (numpy's PCG64 stream and IEEE additions, nothing that
+# vectorises differently).
 SEED0_EPISODES = [
     (
         3800422286,
