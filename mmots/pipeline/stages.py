@@ -155,5 +155,5 @@ def _compute(
             "node": node,
         },
     )
-    replace_dir(work, final)  # replaces a directory left without a marker by an older, broken run
+    replace_dir(work, final)  # replaces a directory a broken run left without its stage.json
     return StageRun(name, key, final, final / rel, False, seconds, node)
