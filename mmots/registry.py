@@ -254,7 +254,7 @@ POLICY_KINDS.register(
 POLICY_KINDS.register(
     "default", "mmots.eval.default_flight:DefaultFlight"
 )  # the shipped flight, default[:SEED]
-POLICY_KINDS.register("scripted-detour", "mmots.envs.behaviours:DetourPursuer")  # issue 18: around clutter
+POLICY_KINDS.register("scripted-detour", "mmots.envs.behaviours:DetourPursuer")  # around clutter
 
 # Registration order is the row order of the tables (the default protocol's ``avoid`` first).
 EVADER_BEHAVIOURS.register("avoid", "mmots.envs.behaviours:AvoidBehaviour")
@@ -313,7 +313,7 @@ PIPELINE_POLICIES.register("bc", PipelinePolicy("BC, paper-literal", "bc:{artefa
 PIPELINE_POLICIES.register("sac", PipelinePolicy("SAC experts", "sac:{artefact}", "sac"))
 PIPELINE_POLICIES.register("scripted", PipelinePolicy("scripted", "scripted"))
 PIPELINE_POLICIES.register("scripted-detour", PipelinePolicy("scripted, detours", "scripted-detour"))
-# the default MAIDT and the experts behind the collision shield (mmots.safety; issue 18's cluttered rows)
+# the default MAIDT and the experts behind the collision shield (mmots.safety; the cluttered rows)
 PIPELINE_POLICIES.register(
     "dt-team-shielded", PipelinePolicy("MAIDT + shield", "shielded:team:{artefact}", "team_dt")
 )

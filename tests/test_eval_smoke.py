@@ -3,6 +3,7 @@
 import csv
 import json
 
+import pytest
 from PIL import Image
 
 from mmots.eval.tables import LOSSES_TITLE
@@ -11,6 +12,7 @@ from mmots.pipeline import get_profile, reproduce
 FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_path, load_benchmark):
     profile = get_profile("smoke")
     first = reproduce(profile, tmp_path, progress=False, log=None)
@@ -83,10 +85,11 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert publish_run.main(["--run", str(tmp_path / "nothing"), "--out", str(out)]) == 2
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_same_grid(
     tmp_path, load_benchmark
 ):
-    mod = load_benchmark("ablation_shared_target")
+    mod = load_benchmark("results/ablation_shared_target/ablation_shared_target")
     prof = mod.shared_target_profile("smoke", (0,))
     base = get_profile("smoke")
     assert prof.grid(0).to_dict() == base.grid(0).to_dict()  # the same evaluation episodes

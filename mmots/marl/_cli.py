@@ -28,15 +28,11 @@ class TrainSACArgs:
     resume: bool = False
     """continue the run in DIR from its newest complete checkpoint (the configuration must be the saved
     config.json's but for the budget)"""
-    trust_pickle: bool = False
-    """with --resume: accept a checkpoint written by an older mmots (pickled rng.pkl and SB3 zips); unpickling
-    runs whatever code a tampered file holds, so give it only for files you trust"""
     overwrite: bool = False
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     device: Device = "cpu"
     """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default, where
-    stage 1 has always run (small networks, one transition per step; not measured on a GPU here). --sharing
-    shared: cpu only"""
+    stage 1 runs by default (small networks, one transition per step). --sharing shared: cpu only"""
     run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
     """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 
@@ -67,7 +63,6 @@ def main(command: str, argv: list[str]) -> int:
         resume=args.resume,
         overwrite=args.overwrite,
         device=device,
-        trust_pickle=args.trust_pickle,
     )
     print(
         json.dumps(

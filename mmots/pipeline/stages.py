@@ -58,7 +58,7 @@ class StageRun:
     artefact: Path  #: the directory the stage function returned (``root`` or inside it)
     cached: bool  #: True when it was reused from an earlier run
     seconds: float  #: wall-clock of the run that computed it (s)
-    node: str = ""  #: where it was computed (:func:`current_node`; empty for stages older than the field)
+    node: str = ""  #: where it was computed (:func:`current_node`; empty when its stage.json names none)
 
 
 def stage_dir(root: str | Path, name: str, config: Mapping[str, Any]) -> tuple[str, Path]:
@@ -155,5 +155,5 @@ def _compute(
             "node": node,
         },
     )
-    replace_dir(work, final)  # replaces a directory left without a marker by an older, broken run
+    replace_dir(work, final)  # replaces a directory a broken run left without its stage.json
     return StageRun(name, key, final, final / rel, False, seconds, node)
