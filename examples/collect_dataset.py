@@ -11,11 +11,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
-from mmots.data import load_dataset, read_manifest, select_rows
-from mmots.data.collect import CollectConfig, collect_to_disk
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(
@@ -26,6 +21,11 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=4, help="episodes per tier")
     parser.add_argument("--max-steps", type=int, default=300, help="episode truncation (steps of 0.5 s)")
     args = parser.parse_args()
+    # imported after the arguments are read: --help answers without loading torch
+    import numpy as np
+
+    from mmots.data import load_dataset, read_manifest, select_rows
+    from mmots.data.collect import CollectConfig, collect_to_disk
 
     expert = "expert" if args.policies else "expert=scripted"
     config = CollectConfig(

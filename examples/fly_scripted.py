@@ -8,16 +8,17 @@ Uses mmots as a library: an ArenaConfig, the shared batched episode loop and a s
 import argparse
 from pathlib import Path
 
-from mmots.envs import ArenaConfig, plot_trajectories
-from mmots.registry import load_policy
-from mmots.rollout import run_episodes
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/example_scripted", help="output folder for the PNG files")
     parser.add_argument("--episodes", type=int, default=20, help="seeded episodes per evader behaviour")
     args = parser.parse_args()
+    # imported after the arguments are read: --help answers at once
+    from mmots.envs import ArenaConfig, plot_trajectories
+    from mmots.registry import load_policy
+    from mmots.rollout import run_episodes
+
     out = Path(args.out)
     for evader in ("static", "avoid", "flee"):
         cfg = ArenaConfig(n_pursuers=3, mode="game", evader=evader, start="fig6", start_jitter=5.0)

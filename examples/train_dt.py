@@ -33,22 +33,18 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
-
-from mmots._util import torch_threads
-from mmots.dt import DecisionTransformerPolicy, DTConfig, train_dt
-from mmots.eval.metrics import wilson_interval
-from mmots.registry import load_policy
-from mmots.rollout import run_episodes
-
 #: the demo's game: the paper's Fig. 6 starts, jittered by up to 5 m per coordinate
 DEMO_ARENA = {"n_pursuers": 2, "mode": "game", "start": "fig6", "start_jitter": 5.0, "max_steps": 200}
 
 
 def demo_dataset(episodes: int = 16):
     """A small two-pursuer dataset flown by the scripted pursuer; returns ``(table, stats, arena)``."""
+    import numpy as np
+
     from mmots.data import rows_to_dataset
     from mmots.data.collect import episode_rows
+    from mmots.registry import load_policy
+    from mmots.rollout import run_episodes
 
     records = run_episodes(DEMO_ARENA, load_policy("scripted"), seeds=list(range(episodes)))
     rows = [
@@ -78,6 +74,12 @@ def main() -> None:
         parser.error("give --dataset DIR or --demo")
     if args.steps < 1 or args.episodes < 1 or args.max_steps < 1:
         parser.error("--steps, --episodes and --max-steps must be >= 1")
+    # imported after the arguments are read: --help answers without loading torch
+    from mmots._util import torch_threads
+    from mmots.dt import DecisionTransformerPolicy, DTConfig, train_dt
+    from mmots.eval.metrics import wilson_interval
+    from mmots.registry import load_policy
+    from mmots.rollout import run_episodes
 
     t0 = time.perf_counter()
     config = DTConfig(max_steps=args.steps, eval_steps=max(1, args.steps // 5))

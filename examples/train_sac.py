@@ -13,10 +13,6 @@ import argparse
 import json
 from pathlib import Path
 
-from mmots._util import set_torch_threads
-from mmots.marl import SACExpertPolicy, TrainSACConfig, train_sac
-from mmots.marl.report import check_flight
-
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -25,6 +21,11 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true")
     args = p.parse_args()
+    # imported after the arguments are read: --help answers without loading torch
+    from mmots._util import set_torch_threads
+    from mmots.marl import SACExpertPolicy, TrainSACConfig, train_sac
+    from mmots.marl.report import check_flight
+
     set_torch_threads(1)
 
     # the paper's stage-1 setting (2 pursuers, 2 static evaders, train mode) with Table 1's SAC

@@ -12,6 +12,30 @@ The pipeline, one sub-package per stage:
 :mod:`mmots.policy` holds the one policy interface that all of them share, :mod:`mmots.registry` the
 registries of policy kinds, evader behaviours, obstacle layouts and pipeline stages and policies (the
 extension points), and :mod:`mmots.rollout` the one batched episode loop used by collection and evaluation.
+
+The names a script needs first are here, imported on first use so that ``import mmots`` stays cheap:
+:func:`load_policy` (a ``KIND:PATH`` spec to a policy), :func:`evaluate_grid` (the Table 2 grid) and
+:func:`parallel_env` (the PettingZoo environment).
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mmots._lazy import lazy_exports
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mmots.envs.pursuit_evasion_v0 import parallel_env
+    from mmots.eval.grid import evaluate_grid
+    from mmots.registry import load_policy
+
 __version__ = "0.1.0"
+
+_EXPORTS = {
+    "load_policy": "mmots.registry",
+    "evaluate_grid": "mmots.eval.grid",
+    "parallel_env": "mmots.envs.pursuit_evasion_v0",
+}
+__getattr__ = lazy_exports(__name__, _EXPORTS)
+
+__all__ = ["__version__", "evaluate_grid", "load_policy", "parallel_env"]

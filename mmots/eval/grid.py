@@ -15,6 +15,7 @@ Everything it writes is JSON and nothing it reads is unpickled: the recorded epi
 
 from __future__ import annotations
 
+import ast
 import csv
 import dataclasses
 import functools
@@ -342,6 +343,39 @@ def _load_policy(spec: str) -> Policy:
     return load_policy(spec)
 
 
+def check_main_guard() -> None:
+    """Raise at once (one line) when worker processes would re-run the calling script's top level.
+
+    Worker processes are spawned: each one imports the ``__main__`` script again, so a script that calls
+    :func:`evaluate_grid` with ``workers > 1`` outside an ``if __name__ == "__main__":`` block would start
+    workers from every worker. A session with no script file (the REPL, a notebook) and a package's
+    ``__main__`` module (which spawned processes do not re-run) need no guard.
+    """
+    import multiprocessing.process
+    import sys
+
+    inheriting = getattr(multiprocessing.process.current_process(), "_inheriting", False)
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if getattr(getattr(main, "__spec__", None), "name", "").endswith("__main__"):
+        path = None
+    guarded = True
+    if not inheriting and path and str(path).endswith(".py") and Path(path).is_file():
+        try:
+            tree = ast.parse(Path(path).read_text(encoding="utf-8"))
+        except (SyntaxError, UnicodeDecodeError, OSError):
+            tree = None
+        if tree is not None:
+            guarded = any(
+                isinstance(node, ast.If) and "__name__" in ast.unparse(node.test) for node in tree.body
+            )
+    if inheriting or not guarded:
+        raise RuntimeError(
+            f"workers > 1 spawns processes that re-import {Path(path or '__main__').name}: put the call under "
+            '`if __name__ == "__main__":` (or pass workers=1)'
+        )
+
+
 def evaluate_grid(
     policy: str | Policy,
     grid: Grid,
@@ -360,7 +394,9 @@ def evaluate_grid(
 
     ``policy`` is a ``KIND:PATH`` string (see :func:`mmots.registry.load_policy`) or a :class:`Policy`.
     ``workers > 1`` runs cells in that many processes; it needs a string (a policy object runs in this
-    process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
+    process), and a script that calls it so needs an ``if __name__ == "__main__":`` guard
+    (:func:`check_main_guard` says so at once). ``sample_cells`` are the cells whose first successful
+    episode is kept for Fig. 6.
     ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
     small model's per-step forward pass is much slower with 2 threads than with 1 on a 2-core machine
     (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there (atomically, as it
@@ -404,6 +440,7 @@ def evaluate_grid(
         bar.update(1)
 
     if workers > 1 and isinstance(policy, str) and len(todo) > 1:
+        check_main_guard()
         ctx = get_context("spawn")  # fork after torch/pymunk are loaded is not safe
         with ProcessPoolExecutor(
             min(workers, len(todo)), mp_context=ctx, initializer=one_thread_per_worker
