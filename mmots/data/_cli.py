@@ -6,8 +6,6 @@
 
 from __future__ import annotations
 
-import json
-import shlex
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -58,20 +56,9 @@ def main(command: str, argv: list[str]) -> int:
 
 def command_line(args: CollectArgs) -> str:
     """The canonical ``mmots collect ...`` command that reproduces ``args`` (stored in the manifest)."""
-    c = args.collection
-    parts = ["mmots", "collect"]
-    if c.policies is not None:
-        parts += ["--policies", c.policies]
-    parts += ["--out", args.out, "--episodes", str(c.episodes), "--mode", c.mode, "--seed", str(c.seed)]
-    parts += ["--tiers", *c.tiers]
-    if c.arena:
-        parts += ["--arena", *(f"{k}={json.dumps(v)}" for k, v in c.arena.items())]
-    if c.evader:
-        parts += ["--evader", c.evader]
-    parts += ["--batch-episodes", str(c.batch_episodes)]
-    if c.stochastic:
-        parts.append("--stochastic")
-    return shlex.join(parts)
+    from mmots.data.io import collect_command
+
+    return collect_command(args.collection.to_dict(), args.out)
 
 
 def run_collect(args: CollectArgs, *, device_given: bool = True) -> int:
@@ -91,10 +78,18 @@ def run_collect(args: CollectArgs, *, device_given: bool = True) -> int:
 
 
 def run_info(args: DatasetInfoArgs) -> int:
-    from mmots.data.io import load_dataset, read_manifest
+    from mmots.data.io import load_dataset, read_manifest, rebuild_command, table_files_present
 
+    manifest = read_manifest(args.path)
+    if not table_files_present(args.path, manifest):  # a committed dataset: manifest and card only
+        print(_summary(manifest, args.path))
+        print(
+            "  table: not in this folder (manifest and card only); this command rebuilds it to the same "
+            f"content sha256:\n    {rebuild_command(args.path, manifest)}"
+        )
+        return 0
     load_dataset(args.path, verify=not args.fast)
-    print(_summary(read_manifest(args.path), args.path))
+    print(_summary(manifest, args.path))
     return 0
 
 

@@ -15,6 +15,7 @@ changed, or whose table fails :func:`mmots.data.integrity.check_dataset` or its 
 from __future__ import annotations
 
 import json
+import shlex
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -192,7 +193,8 @@ def load_dataset(path: str | Path, *, verify: bool = True) -> datasets.Dataset:
     for rel, info in files.items():
         p = path / rel
         if not p.is_file():
-            raise IntegrityError(f"dataset: {str(path)!r} is incomplete: {rel} is missing")
+            hint = rebuild_hint(path, manifest) if not table_files_present(path, manifest) else ""
+            raise IntegrityError(f"dataset: {str(path)!r} is incomplete: {rel} is missing{hint}")
         size = p.stat().st_size
         if size != info["bytes"]:
             raise IntegrityError(
@@ -222,6 +224,110 @@ def load_dataset(path: str | Path, *, verify: bool = True) -> datasets.Dataset:
     elif len(ds) != manifest.get("rows"):
         raise IntegrityError(f"rows: the table has {len(ds)}, the manifest says {manifest.get('rows')}")
     return ds.with_format("numpy")
+
+
+def table_files_present(path: str | Path, manifest: Mapping[str, Any]) -> bool:
+    """Whether the Arrow shards the manifest lists are all in ``path`` (a committed dataset may hold only its
+    manifest and card: its table is then rebuilt by :func:`rebuild_command`)."""
+    return all((Path(path) / rel).is_file() for rel in manifest.get("files", {}) if rel.endswith(".arrow"))
+
+
+def collect_command(config: Mapping[str, Any], out: str | Path, *, policies: str | None = None) -> str:
+    """The canonical ``mmots collect ...`` command line of a collection config (a
+    :meth:`~mmots.data.config.CollectConfig.to_dict` or a manifest's ``config``), writing to ``out``;
+    ``policies`` replaces the config's stage-1 run directory (the same policy files elsewhere)."""
+    parts = ["mmots", "collect"]
+    run = policies if policies is not None else config.get("policies")
+    if run is not None:
+        parts += ["--policies", str(run)]
+    parts += ["--out", str(out), "--episodes", str(config["episodes"]), "--mode", str(config["mode"])]
+    parts += ["--seed", str(config["seed"]), "--tiers", *config["tiers"]]
+    if config.get("arena"):
+        parts += ["--arena", *(f"{k}={json.dumps(v)}" for k, v in config["arena"].items())]
+    if config.get("evader"):
+        parts += ["--evader", str(config["evader"])]
+    if config.get("evaders"):
+        parts += ["--evaders", *config["evaders"]]
+    parts += ["--batch-episodes", str(config.get("batch_episodes", 8))]
+    if config.get("stochastic"):
+        parts.append("--stochastic")
+    return shlex.join(parts)
+
+
+def _same_files(folder: Path, files: Mapping[str, str]) -> bool:
+    return bool(files) and all(
+        (folder / rel).is_file() and file_sha256(folder / rel) == digest for rel, digest in files.items()
+    )
+
+
+def find_policies(path: str | Path, manifest: Mapping[str, Any]) -> str | None:
+    """The stage-1 run directory whose ``best/`` holds the policy files a dataset was collected with: the
+    recorded ``config.policies`` when it still holds them, else a ``models/*`` folder beside one of the
+    dataset's parent folders (``results/models/`` for ``results/datasets/*``) with the same SHA-256s;
+    ``None`` when none does (or the dataset used no stage-1 run)."""
+    recorded = manifest.get("config", {}).get("policies")
+    if recorded is None:
+        return None
+    wanted = [
+        p["files"]
+        for p in manifest.get("policies", {}).values()
+        if isinstance(p, dict) and p.get("name") == "sac" and p.get("files")
+    ]
+    if not wanted:
+        return str(recorded)
+    candidates = [Path(recorded)]
+    for parent in Path(path).resolve().parents[:4]:
+        if (parent / "models").is_dir():
+            candidates += sorted(p for p in (parent / "models").iterdir() if (p / "best").is_dir())
+    for run in candidates:
+        if _same_files(run / "best", wanted[0]):
+            try:
+                return str(run.resolve().relative_to(Path.cwd().resolve()))
+            except ValueError:
+                return str(run)
+    return None
+
+
+def rebuild_out(path: str | Path) -> str:
+    """Where :func:`rebuild_command` writes by default: ``runs/datasets/<the path after 'datasets/'>``
+    (a fresh folder: the committed one is left as it is), else ``<path>-rebuilt``."""
+    parts = Path(path).parts
+    if "datasets" in parts[:-1]:
+        i = len(parts) - 1 - parts[::-1].index("datasets")
+        return str(Path("runs", "datasets", *parts[i + 1 :]))
+    return f"{str(path).rstrip('/')}-rebuilt"
+
+
+def rebuild_command(
+    path: str | Path, manifest: Mapping[str, Any] | None = None, out: str | None = None
+) -> str:
+    """The one ``mmots collect`` command that rebuilds the table of the dataset at ``path`` to the same
+    content SHA-256 (the manifest holds the collection config and the SHA-256 of the policy files flown),
+    writing to ``out`` (default :func:`rebuild_out`). ``ValueError`` when the stage-1 policy files it was
+    collected with are nowhere to be found."""
+    manifest = read_manifest(path) if manifest is None else manifest
+    config = manifest.get("config")
+    if not isinstance(config, dict):
+        raise IntegrityError(f"dataset: the manifest of {str(path)!r} holds no collection config")
+    policies = find_policies(path, manifest)
+    if config.get("policies") is not None and policies is None:
+        raise IntegrityError(
+            f"dataset: the stage-1 policies of {str(path)!r} ({config['policies']}) are not there and no "
+            "models/*/best folder beside it holds the same files; rebuild the stage-1 run first"
+        )
+    return collect_command(config, out or rebuild_out(path), policies=policies)
+
+
+def rebuild_hint(path: str | Path, manifest: Mapping[str, Any]) -> str:
+    """``"; rebuild it ... with: CMD"`` for an error message, or ``""`` when no command can rebuild it."""
+    try:
+        cmd = rebuild_command(path, manifest)
+    except (ValueError, KeyError, TypeError):
+        return ""
+    return (
+        f"; its table is not committed: rebuild it (same content SHA-256 {manifest.get('content_sha256')}) "
+        f"with `{cmd}` and use that --out folder"
+    )
 
 
 def select_rows(
