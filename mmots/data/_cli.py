@@ -85,7 +85,8 @@ def run_info(args: DatasetInfoArgs) -> int:
         print(_summary(manifest, args.path))
         print(
             "  table: not in this folder (manifest and card only); this command rebuilds it to the same "
-            f"content sha256:\n    {rebuild_command(args.path, manifest)}"
+            "content sha256 (where numpy and torch run the float kernels of the machine that made it):\n"
+            f"    {rebuild_command(args.path, manifest)}"
         )
         return 0
     load_dataset(args.path, verify=not args.fast)

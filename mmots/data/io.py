@@ -303,7 +303,9 @@ def rebuild_command(
 ) -> str:
     """The one ``mmots collect`` command that rebuilds the table of the dataset at ``path`` to the same
     content SHA-256 (the manifest holds the collection config and the SHA-256 of the policy files flown),
-    writing to ``out`` (default :func:`rebuild_out`). ``ValueError`` when the stage-1 policy files it was
+    writing to ``out`` (default :func:`rebuild_out`). Seeded collection is bit-identical where numpy and torch
+    run the same floating-point kernels; on a CPU whose float64 ``arctan2``/``cos``/``sin`` or matmul
+    kernels round otherwise, long episodes drift apart and the hash differs. ``ValueError`` when the stage-1 policy files it was
     collected with are nowhere to be found."""
     manifest = read_manifest(path) if manifest is None else manifest
     config = manifest.get("config")
@@ -325,8 +327,9 @@ def rebuild_hint(path: str | Path, manifest: Mapping[str, Any]) -> str:
     except (ValueError, KeyError, TypeError):
         return ""
     return (
-        f"; its table is not committed: rebuild it (same content SHA-256 {manifest.get('content_sha256')}) "
-        f"with `{cmd}` and use that --out folder"
+        f"; its table is not committed: rebuild it with `{cmd}` and use that --out folder (its manifest's "
+        f"recipe: content SHA-256 {manifest.get('content_sha256')} where numpy and torch run the same "
+        "floating-point kernels as the machine that made it)"
     )
 
 

@@ -460,8 +460,9 @@ def evaluate_grid(
     return GridResult(key, grid, pipeline_seed, [done[c] for c in grid.cells])
 
 
-#: folders of a policy directory that no policy kind flies (stage-1 checkpoints, logs): not in its key
-NOT_FLOWN = ("checkpoints", "tensorboard")
+#: folders and files of a policy directory that no policy kind flies (stage-1 checkpoints, logs, the model
+#: card): not in its key
+NOT_FLOWN = ("checkpoints", "tensorboard", "README.md")
 
 
 def policy_files_key(spec: str) -> dict[str, str]:

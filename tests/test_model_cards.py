@@ -1,0 +1,133 @@
+"""The committed models are findable: results/models/index.json lists each one, each folder has a model card
+in the Hugging Face Hub's form, and the cards (or any other extra file) leave what the loaders verify alone."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mmots.registry import load_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results"
+INDEX = json.loads((RESULTS / "models" / "index.json").read_text())["models"]
+
+
+def _front_matter(text: str) -> dict:
+    assert text.startswith("---\n")
+    return yaml.safe_load(text.split("---\n", 2)[1])
+
+
+def test_the_index_lists_every_committed_model_folder():
+    folders = sorted(p.name for p in (RESULTS / "models").iterdir() if p.is_dir())
+    assert [e["name"] for e in INDEX] == folders
+
+
+def test_index_and_cards_are_what_the_generator_writes_from_the_committed_results(
+    load_benchmark, monkeypatch
+):
+    publish_run = load_benchmark("publish_run")
+    monkeypatch.chdir(ROOT)
+    entries = publish_run.model_index(Path("results"))
+    assert entries == INDEX
+    for e in entries:
+        card = (RESULTS / "models" / e["name"] / "README.md").read_text()
+        assert card == publish_run.model_card(e), (
+            f"{e['name']}: run python benchmarks/publish_run.py --cards results"
+        )
+
+
+@pytest.mark.parametrize("entry", INDEX, ids=lambda e: e["name"])
+def test_each_entry_names_its_kind_seed_team_sizes_data_and_table2_cells(entry):
+    name = entry["name"]
+    assert entry["spec"] == f"{entry['kind']}:results/models/{name}"
+    assert name.endswith(f"-seed{entry['pipeline_seed']}")
+    assert entry["team_sizes"] == ([2, 3, 4] if entry["kind"] == "team" else [2])
+    for d in entry["trained_on"]:
+        if "folder" in d:  # the dataset's own manifest holds the same content hash
+            manifest = json.loads((ROOT / d["folder"] / "manifest.json").read_text())
+            assert manifest["content_sha256"] == d["content_sha256"]
+    if entry["table2_column"] is not None:
+        cells = {(c["evader"], c["capture_distance_m"], c["n_pursuers"]) for c in entry["cells"]}
+        assert {(cd, n) for e, cd, n in cells if e == "avoid"} == {
+            (cd, n) for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)
+        }
+
+
+def test_the_index_cells_are_the_cells_csv_rows_of_the_seed():
+    import csv
+
+    with open(RESULTS / "cells.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["policy"] == "dt-team" and r["pipeline_seed"] == "0"]
+    entry = next(e for e in INDEX if e["name"] == "maidt-team-seed0")
+    got = {
+        (c["evader"], c["capture_distance_m"], c["n_pursuers"]): c["success_rate_pct"] for c in entry["cells"]
+    }
+    want = {
+        (r["evader"], float(r["capture_distance_m"]), int(r["n_pursuers"])): round(
+            100 * float(r["success_rate"]), 2
+        )
+        for r in rows
+    }
+    assert got == want
+
+
+@pytest.mark.parametrize("entry", INDEX, ids=lambda e: e["name"])
+def test_each_card_is_a_hub_model_card_with_metrics_and_the_command_that_measured_them(entry):
+    from huggingface_hub import ModelCard
+
+    path = RESULTS / "models" / entry["name"] / "README.md"
+    meta = _front_matter(path.read_text())
+    assert meta["library_name"] == "mmots" and "reinforcement-learning" in meta["tags"]
+    for d in meta.get("datasets", []):
+        assert (ROOT / d / "manifest.json").is_file()
+    card = ModelCard.load(path)  # the Hub library parses model-index into its EvalResult objects
+    results = card.data.eval_results or []
+    assert len(results) == len(entry["cells"])
+    for r in results:
+        assert r.metric_type == "success_rate" and 0 <= r.metric_value <= 100
+        assert r.source_name.startswith(
+            f"mmots evaluate --policy {entry['spec']} --seed {entry['pipeline_seed']}"
+        )
+
+
+def test_the_generator_never_replaces_a_card_it_did_not_write(load_benchmark, tmp_path):
+    publish_run = load_benchmark("publish_run")
+    results = tmp_path / "results"
+    shutil.copytree(RESULTS / "models" / "maidt-seed0", results / "models" / "maidt-seed0")
+    (results / "models" / "maidt-seed0" / "README.md").write_text("# my own notes\n")
+    with pytest.raises(ValueError, match="not written by this script"):
+        publish_run.write_model_cards(results)
+    assert (results / "models" / "maidt-seed0" / "README.md").read_text() == "# my own notes\n"
+
+
+@pytest.mark.parametrize("name", ["sac-experts-seed0", "maidt-seed0", "bc-seed0", "maidt-team-seed0"])
+def test_a_card_and_other_extra_files_in_a_model_folder_leave_loading_alone(name, tmp_path):
+    spec = next(e["spec"] for e in INDEX if e["name"] == name)
+    kind = spec.split(":", 1)[0]
+    folder = tmp_path / name
+    shutil.copytree(RESULTS / "models" / name, folder)
+    assert (folder / "README.md").is_file()
+    for sub in [folder, *(p for p in folder.iterdir() if p.is_dir())]:
+        (sub / "NOTES.txt").write_text("a reader's notes\n")
+    policy = load_policy(f"{kind}:{folder}")
+    assert policy is not None
+    # a tampered listed file is still refused: the extra files did not switch verification off
+    listed = next(p for p in sorted(folder.rglob("*.json")) if p.name == "config.json")
+    listed.write_text(listed.read_text() + " ")
+    with pytest.raises(ValueError):
+        load_policy(f"{kind}:{folder}")
+
+
+def test_the_card_is_not_part_of_a_policy_folders_evaluate_key(tmp_path):
+    from mmots.eval.grid import policy_files_key
+
+    folder = tmp_path / "maidt-seed0"
+    shutil.copytree(RESULTS / "models" / "maidt-seed0", folder)
+    before = policy_files_key(f"dt:{folder}")
+    (folder / "README.md").write_text("another card\n")
+    assert policy_files_key(f"dt:{folder}") == before
