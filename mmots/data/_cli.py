@@ -1,4 +1,5 @@
-"""``mmots collect``: roll policies out into an offline dataset directory; ``mmots dataset-info``: check one.
+"""``mmots collect``: roll policies out into an offline dataset directory; ``mmots dataset-info``: check one
+(or name the command that rebuilds a committed one's table); ``mmots export-minari``: write it as Minari datasets.
 
 ``collect``'s options after ``--out``, ``--overwrite`` and ``--no-progress`` are the fields of
 :class:`~mmots.data.config.CollectConfig` (``--tier`` is accepted for ``--tiers``).
@@ -7,7 +8,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import tyro
 
@@ -47,9 +48,29 @@ class DatasetInfoArgs:
     """skip the full checks (file sizes only)"""
 
 
+@dataclass(frozen=True)
+class ExportMinariArgs:
+    """Write mmots datasets as Minari datasets (one per learner or per team-size table: per-agent episodes of
+    the mmots/PursuitEvasion-v0 view, its spaces and env spec, a data card), for minari.load_dataset."""
+
+    paths: Annotated[tyro.conf.Positional[tuple[str, ...]], tyro.conf.arg(metavar="DS")]
+    """dataset directories (written by mmots collect; a team folder's n2/, n3/, ... each)"""
+    root: str | None = None
+    """Minari datasets folder to write into (default: $MINARI_DATASETS_PATH, else ~/.minari/datasets)"""
+    namespace: str = "mmots"
+    """first part of the dataset ids NAMESPACE/pursuit-evasion/NAME-v0"""
+    per: Literal["auto", "learner", "table"] = "auto"
+    """one Minari dataset per learner (agent id) or per table; auto: learner for train-mode tables (stage 1),
+    table for game-mode ones (a team size)"""
+    role: Literal["pursuer", "evader"] = "pursuer"
+    """whose rows become episodes"""
+
+
 def main(command: str, argv: list[str]) -> int:
     if command == "dataset-info":
         return run_info(parse(DatasetInfoArgs, command, argv))
+    if command == "export-minari":
+        return run_export_minari(parse(ExportMinariArgs, command, argv))
     args = parse(CollectArgs, command, argv, aliases={"--tier": "--tiers"})
     return run_collect(args, device_given=option_given(argv, "--device"))
 
@@ -91,6 +112,22 @@ def run_info(args: DatasetInfoArgs) -> int:
         return 0
     load_dataset(args.path, verify=not args.fast)
     print(_summary(manifest, args.path))
+    return 0
+
+
+def run_export_minari(args: ExportMinariArgs) -> int:
+    import os
+    from pathlib import Path
+
+    from mmots.data.minari import export_minari
+
+    if not args.paths:
+        raise ValueError("paths: give at least one dataset directory")
+    root = args.root or os.environ.get("MINARI_DATASETS_PATH") or str(Path.home() / ".minari" / "datasets")
+    for path in args.paths:
+        for dataset_id in export_minari(path, root, namespace=args.namespace, per=args.per, role=args.role):
+            print(f"{path} -> {dataset_id} (under {root})")
+    print(f'load them with: MINARI_DATASETS_PATH={root} python -c "import minari; minari.load_dataset(ID)"')
     return 0
 
 
