@@ -23,9 +23,11 @@ palette. It is rendered a second time with images disabled (``--blink-settings=i
 a page whose figures fail to load looks like, their alt texts as blue links). The check: the PNG's grey
 levels vary (standard deviation >= 20) and at least 5 % of its pixels differ from the page background (the
 page drew), and it has at least 5,000 more pixels of saturated colour than the image-less rendering (the
-figures drew: text, tables and the note are grey or pale). It writes the PNG (default
-``OUT/report_screenshot.png``) and
-``OUT/report_screenshot.json`` (the numbers, the page, the Chromium version) and exits 1 when a check
+figures drew: text, tables and the note are grey or pale). Then every ``<img>`` of the page must have
+loaded and decoded in Chromium (``--dump-dom`` of a copy with a probe script: each image's
+``naturalWidth``), and every relative ``src``/``href`` must name a file beside the page. It writes the PNG
+(default ``OUT/report_screenshot.png``) and ``OUT/report_screenshot.json`` (the numbers, each figure and
+whether it loaded, the page, the Chromium version) and exits 1 when a check
 fails, 2 when no Chromium is found (``$CHROMIUM``, else ``chromium``, ``chromium-browser``,
 ``google-chrome`` on ``PATH``; Debian: ``apt-get install chromium``).
 """
@@ -33,14 +35,18 @@ fails, 2 when no Chromium is found (``$CHROMIUM``, else ``chromium``, ``chromium
 from __future__ import annotations
 
 import argparse
+import html
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote
 
 #: Chromium's flags for a machine without a display, a sandbox or a network (each start would otherwise try
 #: to reach Google's services)
@@ -168,6 +174,68 @@ def check_png(png: Path, without_images: Path) -> dict[str, Any]:
     return {**stats, "checks": checks, "ok": all(checks.values())}
 
 
+#: appended to a copy of the page: after the load event it lists every ``<img>`` and whether it decoded
+#: (``naturalWidth > 0``) in a ``<pre>`` that ``--dump-dom`` prints
+IMAGE_PROBE = (
+    '<script>addEventListener("load", () => { const p = document.createElement("pre"); '
+    'p.id = "mmots-image-probe"; p.textContent = JSON.stringify([...document.images].map(i => '
+    '({src: i.getAttribute("src"), ok: i.complete && i.naturalWidth > 0}))); '
+    "document.body.appendChild(p); });</script>"
+)
+
+
+class _Links(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.links: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        for name, value in attrs:
+            if name in ("src", "href") and value:
+                self.links.append(value)
+
+
+def missing_links(page: Path) -> list[str]:
+    """The page's relative ``src``/``href`` targets that are not files next to it (``#...``, ``data:`` and
+    absolute URLs are not checked)."""
+    parser = _Links()
+    parser.feed(page.read_text(encoding="utf-8"))
+    local = [u.split("#", 1)[0] for u in parser.links if not re.match(r"^([a-z]+:|#|//)", u)]
+    return [u for u in dict.fromkeys(local) if u and not (page.parent / unquote(u)).is_file()]
+
+
+def figures_loaded(page: Path, *, chromium: str, timeout_s: float = 180) -> list[dict[str, Any]]:
+    """Every ``<img>`` of ``page`` as Chromium loaded it: ``[{"src", "ok"}]`` (``ok``: it decoded). The page
+    is copied into a scratch folder with a ``<base>`` of its own folder and :data:`IMAGE_PROBE` (nothing is
+    written next to it), then printed by ``--dump-dom``."""
+    text = page.read_text(encoding="utf-8")
+    base = f'<base href="{page.parent.resolve().as_uri()}/">'
+    text = (
+        re.sub(r"(<head[^>]*>)", lambda m: m.group(1) + base, text, count=1)
+        if "<head" in text
+        else base + text
+    )
+    text = text.replace("</body>", IMAGE_PROBE + "</body>") if "</body>" in text else text + IMAGE_PROBE
+    with tempfile.TemporaryDirectory(prefix="mmots-chromium-") as scratch:
+        probe = Path(scratch) / "page.html"
+        probe.write_text(text, encoding="utf-8")
+        cmd = [
+            chromium,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={Path(scratch) / 'profile'}",
+            "--allow-file-access-from-files",
+            "--virtual-time-budget=10000",
+            "--dump-dom",
+            probe.as_uri(),
+        ]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+    found = re.search(r'<pre id="mmots-image-probe">(.*?)</pre>', done.stdout, re.S)
+    if found is None:
+        tail = "\n".join((done.stderr or "").splitlines()[-5:])
+        raise RuntimeError(f"chromium printed no image list (exit {done.returncode}):\n{tail}")
+    return list(json.loads(html.unescape(found.group(1))))
+
+
 def tiny_run(out: Path) -> Path:
     """``reproduce`` of the scripted pursuer alone (no training): a run folder with its ``report.html``."""
     from mmots.pipeline import Profile, reproduce
@@ -269,6 +337,18 @@ def main(argv: list[str] | None = None) -> int:
         bare = Path(scratch) / "without_images.png"
         screenshot(page, bare, chromium=chromium, width=args.width, height=args.height, images=False)
         stats = check_png(png, bare)
+    images = figures_loaded(page, chromium=chromium)
+    missing = missing_links(page)
+    broken = [i["src"] for i in images if not i["ok"]]
+    stats["figures"] = images
+    stats["missing_links"] = missing
+    stats["checks"]["figures_loaded"] = bool(images) and not broken
+    stats["checks"]["links_resolve"] = not missing
+    stats["ok"] = all(stats["checks"].values())
+    for src in broken:
+        print(f"report_screenshot: the figure {src} did not load")
+    for link in missing:
+        print(f"report_screenshot: the link {link} names no file beside the page")
     record = {
         "command": " ".join([Path(sys.argv[0]).as_posix(), *(argv if argv is not None else sys.argv[1:])]),
         "page": str(page),
@@ -284,7 +364,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{page} -> {png} ({stats['width']} x {stats['height']} px; grey std {stats['grey_std']}, "
         f"ink {stats['ink_fraction']:.1%}, {stats['colour_pixels']:,} colour pixels, "
-        f"{stats['colour_pixels_without_images']:,} with images disabled): {verdict}"
+        f"{stats['colour_pixels_without_images']:,} with images disabled; "
+        f"{sum(i['ok'] for i in images)}/{len(images)} figures loaded): {verdict}"
     )
     print(f"wrote {png} and {out / 'report_screenshot.json'}")
     return 0 if stats["ok"] else 1

@@ -2,12 +2,14 @@
 
 The page is checked with the standard library's HTML parser (every ``src``/``href`` is a relative path to a
 file in the run's folder) and, in a ``slow`` test, rendered by headless Chromium
-(``benchmarks/report_screenshot.py``): the test skips where no Chromium is installed (CI has none).
+(``benchmarks/report_screenshot.py``): the test skips where no Chromium is installed (``.ci/run`` installs
+Debian's).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import urlparse
@@ -175,10 +177,30 @@ def test_the_screenshot_check_tells_a_blank_page_and_missing_figures_from_a_draw
 def test_the_report_renders_in_headless_chromium(tmp_path, load_benchmark):
     shot = load_benchmark("report_screenshot")
     if shot.find_chromium() is None:
-        pytest.skip("no Chromium on this machine (CI has none): apt-get install chromium, or set $CHROMIUM")
+        pytest.skip(
+            "no Chromium on this machine: apt-get install chromium (as .ci/run does), or set $CHROMIUM"
+        )
     assert shot.main(["--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "report_screenshot.json").read_text())
     assert record["ok"], record
     assert record["height"] > 1500  # the whole page: table, four figures, the animation, the run
     with Image.open(tmp_path / "report_screenshot.png") as png:
         assert png.size == (record["width"], record["height"])
+    assert record["checks"]["figures_loaded"] and len(record["figures"]) >= 4  # every figure decoded
+    assert all(f["ok"] for f in record["figures"]) and record["missing_links"] == []
+
+    # the same page with one figure gone: Chromium loads every other one, the check names the missing one
+    run = tmp_path / "broken"
+    shutil.copytree(tmp_path / "run", run)
+    gone = next(f["src"] for f in record["figures"] if f["src"].endswith(".png"))
+    (run / gone).unlink()
+    assert shot.main(["--run", str(run), "--out", str(tmp_path / "shot_broken")]) == 1
+    broken = json.loads((tmp_path / "shot_broken" / "report_screenshot.json").read_text())
+    assert not broken["checks"]["figures_loaded"] and gone in broken["missing_links"]
+    assert [f["src"] for f in broken["figures"] if not f["ok"]] == [gone]
+
+    # a blank page fails
+    blank = tmp_path / "blank"
+    blank.mkdir()
+    (blank / "report.html").write_text("<!doctype html><html><head></head><body></body></html>")
+    assert shot.main(["--run", str(blank), "--out", str(tmp_path / "shot_blank")]) == 1

@@ -26,7 +26,7 @@ class CollectArgs:
     overwrite: bool = False
     """replace an existing dataset at --out"""
     no_progress: bool = False
-    """no progress bar"""
+    """no progress bar (also --quiet)"""
     trust_pickle: bool = False
     """let a sac: policy load an SB3 zip mmots did not write (another architecture) with SAC.load, which
     unpickles it and so runs whatever code a tampered file holds: only for files you trust (as
@@ -71,7 +71,7 @@ def main(command: str, argv: list[str]) -> int:
         return run_info(parse(DatasetInfoArgs, command, argv))
     if command == "export-minari":
         return run_export_minari(parse(ExportMinariArgs, command, argv))
-    args = parse(CollectArgs, command, argv, aliases={"--tier": "--tiers"})
+    args = parse(CollectArgs, command, argv, aliases={"--tier": "--tiers", "--quiet": "--no-progress"})
     return run_collect(args, device_given=option_given(argv, "--device"))
 
 

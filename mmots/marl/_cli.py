@@ -55,7 +55,13 @@ def build_config(argv: list[str]) -> TrainSACConfig:
 
 def main(command: str, argv: list[str]) -> int:
     default = TrainSACArgs(out=tyro.MISSING, run=build_config(argv))  # type: ignore[arg-type]
-    args = parse(TrainSACArgs, command, argv, default=default, aliases={"--no-progress": "--no-progress-bar"})
+    args = parse(
+        TrainSACArgs,
+        command,
+        argv,
+        default=default,
+        aliases={"--no-progress": "--no-progress-bar", "--quiet": "--no-progress-bar"},
+    )
     from mmots.marl.train import train_sac
 
     if args.run.sharing == "shared" and args.device != "cpu":
