@@ -699,6 +699,45 @@ def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
     return config
 
 
+class _LabelledLines(io.TextIOBase):
+    """A stream that writes each complete line to ``stream`` as ``LABEL | line`` and is no terminal, so that
+    :func:`mmots._util.progress_bar` writes a bounded number of plain lines: stages running side by side in
+    worker processes show their progress without their bars overwriting each other."""
+
+    def __init__(self, label: str, stream: Any) -> None:
+        self.label, self.stream, self._part = label, stream, ""
+
+    def write(self, text: str) -> int:
+        lines = (self._part + text.replace("\r", "\n")).split("\n")
+        self._part = lines.pop()
+        for line in lines:
+            if line.strip():
+                self.stream.write(f"{self.label} | {line}\n")
+        self.stream.flush()
+        return len(text)
+
+    def isatty(self) -> bool:
+        return False
+
+
+class _labelled_stderr:
+    """``with _labelled_stderr(label):`` sends ``sys.stderr`` through :class:`_LabelledLines`."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+
+    def __enter__(self) -> None:
+        import sys
+
+        self.old = sys.stderr
+        sys.stderr = _LabelledLines(self.label, self.old)
+
+    def __exit__(self, *exc: object) -> None:
+        import sys
+
+        sys.stderr = self.old
+
+
 def _keyed(config: Mapping[str, Any], input_keys: Mapping[str, str]) -> dict[str, Any]:
     """A stage's cache-key configuration: its own, plus its inputs' keys (not their paths, which move with OUT)."""
     return {**config, "inputs": dict(input_keys)}
@@ -713,6 +752,9 @@ def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log:
     """Run one job through the cache; ``extras`` (progress, workers) reach the function but not the key."""
 
     def call(cfg: Mapping[str, Any], work: Path) -> Any:
+        if extras.get("progress_lines") and not extras.get("progress"):  # side by side: labelled lines
+            with _labelled_stderr(job.label or job.name):
+                return fn({**cfg, "inputs": job.inputs, **extras, "progress": True}, work)
         return fn({**cfg, "inputs": job.inputs, **extras}, work)
 
     return run_stage(root, job.name, job.config, call, log=log, label=job.label or None)
@@ -845,7 +887,7 @@ def reproduce(
     root = Path(cache_dir) if cache_dir is not None else out / "stages"
     t_start = time.perf_counter()
     runs: list[StageRun] = []
-    extras = {"progress": progress}
+    extras = {"progress": progress, "progress_lines": progress}  # lines when stages run side by side
     levels = stage_levels(needed)
     evals = [
         (s, evader, policy, None)
