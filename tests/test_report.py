@@ -136,7 +136,7 @@ def test_protocol_note_names_what_differs_from_the_paper():
     quick = get_profile("quick").to_dict()
     note = protocol_note(quick)
     assert note is not None and note.startswith("The quick profile is a plumbing check")
-    assert "cut at 600 steps (300 s)" in note and "20 episodes per cell" in note and "1 pipeline seed" in note
+    assert "cut at 600 steps (300 s)" in note and "10 episodes per cell" in note and "1 pipeline seed" in note
     assert protocol_note(get_profile("full").to_dict()) is None
 
 

@@ -273,6 +273,8 @@ class Profile:
 
 
 #: the smoke profile's stage-2 models (MAIDT and BC alike): a few seconds of training
+#: the quick profile's DT/BC: the default model, 200 steps, held-out loss every 50
+_QUICK_DT = DTConfig(max_steps=200, eval_steps=50, warmup_steps=50)
 _TINY_DT = DTConfig(
     max_steps=20,
     batch_size=8,
@@ -334,22 +336,24 @@ PROFILES: Mapping[str, Profile] = _Presets(
             extra_episodes=2,
             workers=1,
         ),
-        # A real but small run (budget: <= 10 min; its wall-clock is in the README): one seed, 5k joint steps
-        # of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
+        # Every stage of the full run, small: a plumbing check (budget: <= 10 min on the 2-core machine; its
+        # wall-clock is in the README). One seed, 3k joint steps of stage 1, 200 DT/BC steps per model (the
+        # team stages train one model per team size: most of the run), 10 episodes per cell of at most 600
+        # steps (300 s), 5 per flee cell.
         "quick": lambda: Profile(
             name="quick",
             seeds=(0,),
             arena={"max_steps": 1000},
-            sac=TrainSACConfig(timesteps=5000, checkpoint_every=10),
+            sac=TrainSACConfig(timesteps=3000, checkpoint_every=10),
             data=CollectConfig(episodes=20),
-            dt=DTConfig(max_steps=500),
-            bc=DTConfig(max_steps=500),
-            bc10=DTConfig(max_steps=500, top_fraction=0.1),
+            dt=_QUICK_DT,
+            bc=_QUICK_DT,
+            bc10=_QUICK_DT.replace(top_fraction=0.1),
             team_data=TeamData(episodes=20),
-            episodes=20,
+            episodes=10,
             eval_max_steps=600,
             extra_evaders=("flee",),
-            extra_episodes=10,
+            extra_episodes=5,
         ),
         # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (budget: <= 3 h; the committed run's
         # wall-clock is in results/run.json). Stage 1 gets the 100k joint steps of
