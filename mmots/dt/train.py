@@ -398,8 +398,10 @@ def train_dt(
         callbacks=[TensorBoardCallback(tb_writer=writer), _MarkComplete(), *callbacks],
     )
     trainer.remove_callback(PrinterCallback)  # it prints every log dict when tqdm is off
-    if progress:
-        trainer.add_callback(_TrainProgress("train-dt" if config.return_conditioned else "train-bc"))
+    if progress:  # named by the team size of its data: a team stage trains one model per size
+        desc = "train-dt" if config.return_conditioned else "train-bc"
+        n = source.arena.get("n_pursuers")
+        trainer.add_callback(_TrainProgress(f"{desc} n{n}" if isinstance(n, int) else desc))
     t0 = time.perf_counter()
     try:
         with hf_progress_bars_off():  # its checkpoints' "Writing model shards" bars
