@@ -15,6 +15,7 @@ from mmots.registry import load_policy
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 INDEX = json.loads((RESULTS / "models" / "index.json").read_text())["models"]
+FLIGHTS = json.loads((RESULTS / "models" / "index.json").read_text())["flights"]
 
 
 def _front_matter(text: str) -> dict:
@@ -34,9 +35,11 @@ def test_index_and_cards_are_what_the_generator_writes_from_the_committed_result
     monkeypatch.chdir(ROOT)
     entries = publish_run.model_index(Path("results"))
     assert entries == INDEX
+    flights = publish_run.flight_index(Path("results"), entries)
+    assert flights == FLIGHTS
     for e in entries:
         card = (RESULTS / "models" / e["name"] / "README.md").read_text()
-        assert card == publish_run.model_card(e), (
+        assert card == publish_run.model_card(e, [f for f in flights if f["wraps"] == e["name"]]), (
             f"{e['name']}: run python benchmarks/publish_run.py --cards results"
         )
 
@@ -87,12 +90,54 @@ def test_each_card_is_a_hub_model_card_with_metrics_and_the_command_that_measure
         assert (ROOT / d / "manifest.json").is_file()
     card = ModelCard.load(path)  # the Hub library parses model-index into its EvalResult objects
     results = card.data.eval_results or []
-    assert len(results) == len(entry["cells"])
+    flights = [f for f in FLIGHTS if f["wraps"] == entry["name"]]
+    assert len(results) == len(entry["cells"]) + sum(len(f["cells"]) for f in flights)
+    specs = [entry["spec"], *(f["spec"] for f in flights)]
     for r in results:
         assert r.metric_type == "success_rate" and 0 <= r.metric_value <= 100
-        assert r.source_name.startswith(
-            f"mmots evaluate --policy {entry['spec']} --seed {entry['pipeline_seed']}"
+        assert any(
+            r.source_name.startswith(f"mmots evaluate --policy {s} --seed {entry['pipeline_seed']}")
+            for s in specs
         )
+
+
+def test_a_flight_around_a_model_is_listed_with_its_cells_and_shown_on_that_models_card(
+    load_benchmark, monkeypatch, tmp_path
+):
+    import csv
+
+    from huggingface_hub import ModelCard
+
+    publish_run = load_benchmark("publish_run")
+    results = tmp_path / "results"
+    for name in ("maidt-team-seed0", "maidt-seed0"):
+        shutil.copytree(RESULTS / "models" / name, results / "models" / name)
+    with open(RESULTS / "cells.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        fields, rows = reader.fieldnames, [r for r in reader if r["policy"] == "dt-team"]
+    with open(results / "cells.csv", "w", newline="") as f:  # the same cells again under the flight's column
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows([*rows, *({**r, "policy": "guarded"} for r in rows)])
+    spec = "radar:team:results/models/maidt-team-seed{seed}"
+    monkeypatch.setitem(
+        publish_run.FLIGHTS, "guarded", (spec, "maidt-team", "the team MAIDT behind a filter")
+    )
+    publish_run.write_model_cards(results)
+
+    index = json.loads((results / "models" / "index.json").read_text())
+    [flight] = index["flights"]
+    assert flight["name"] == "guarded-seed0" and flight["wraps"] == "maidt-team-seed0"
+    assert flight["spec"] == spec.format(seed=0) and flight["table2_column"] == "guarded"
+    seed0 = [r for r in rows if r["pipeline_seed"] == "0"]
+    assert len(flight["cells"]) == len(seed0)
+    card_path = results / "models" / "maidt-team-seed0" / "README.md"
+    card = ModelCard.load(card_path)
+    sources = {r.source_name for r in card.data.eval_results}
+    assert f"mmots evaluate --policy {spec.format(seed=0)} --seed 0" in sources
+    assert len(card.data.eval_results) == 2 * len(seed0)
+    assert f"## Flown as `guarded`: `--policy {spec.format(seed=0)}`" in card_path.read_text()
+    assert "Flown as" not in (results / "models" / "maidt-seed0" / "README.md").read_text()
 
 
 def test_the_generator_never_replaces_a_card_it_did_not_write(load_benchmark, tmp_path):
