@@ -303,3 +303,10 @@ def test_collection_progress_in_a_log_file_is_one_line_per_batch_at_most(capsys)
     collect(_cfg(episodes=4, batch_episodes=1, tiers=("random",)), progress=True)  # stderr: not a terminal
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("collect")]
     assert len(lines) == 4 and lines[-1].startswith("collect: 4/4 episodes, tier=random, steps_per_s=")
+
+
+def test_game_mode_collection_progress_names_the_team_size(capsys):
+    # a team stage collects one table per team size: each line says which
+    collect(_cfg(episodes=2, mode="game", tiers=("random",), arena={**SHORT, "n_pursuers": 3}), progress=True)
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("collect")]
+    assert lines and all(line.startswith("collect n3: ") for line in lines)

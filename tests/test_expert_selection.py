@@ -139,6 +139,29 @@ def test_selection_picks_the_highest_success_then_fewer_collisions_then_the_earl
     assert path == tmp_path / "t"
 
 
+def test_selection_progress_is_one_bar_over_the_candidates(monkeypatch, tmp_path, capsys):
+    cands = [("best", tmp_path / "b"), ("final", tmp_path / "f")]
+
+    class _Result:
+        def rows(self):
+            return [{"n_pursuers": 2, "success_rate": 0.5, "uav_collision_rate": 0.0}]
+
+    seen = []
+    monkeypatch.setattr("mmots.marl.outputs.policy_candidates", lambda run: cands)
+    monkeypatch.setattr("mmots.marl.outputs.policy_manifest", lambda p: {"episode": 1})
+    monkeypatch.setattr(
+        "mmots.eval.grid.evaluate_grid",
+        lambda spec, grid, name, **kw: seen.append(kw["progress"]) or _Result(),
+    )
+    kw = dict(episodes=3, capture_distance_m=8.0, evader="avoid")
+    expert_mod.select_expert(tmp_path, [2], progress=True, **kw)
+    lines = capsys.readouterr().err.splitlines()  # not a terminal: plain lines
+    assert seen == [False, False]  # no bar per candidate's grid
+    assert lines[-1].startswith("select-expert: 2/2 candidates, best_success=50%")
+    expert_mod.select_expert(tmp_path, [2], progress=False, **kw)
+    assert capsys.readouterr().err == ""
+
+
 def test_selection_episodes_are_disjoint_from_table2_and_collection():
     sel = set(Protocol(episodes=300, seed=expert_mod.SELECTION_SEED).episode_seeds())
     table2 = set().union(*(Protocol(episodes=300, seed=s).episode_seeds() for s in (0, 1, 2)))

@@ -235,8 +235,9 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
     seeds = [collection_seed(config.seed, k) for k in range(config.episodes * n_blocks)]
 
     bar = None
-    if progress:  # a bar on a terminal, at most 20 plain lines in a log file
-        bar = progress_bar(config.episodes * len(tiers) * n_blocks, "collect", unit="episode", leave=True)
+    if progress:  # a bar on a terminal, at most 20 plain lines in a log file; a game's team size in its name
+        desc = "collect" if arena.mode == "train" else f"collect n{arena.n_pursuers}"
+        bar = progress_bar(config.episodes * len(tiers) * n_blocks, desc, unit="episode", leave=True)
     rows: list[dict[str, Any]] = []
     policies: dict[str, Any] = {}
     layouts: dict[int, list[dict[str, Any]]] = {}  # seed k -> its obstacles (the seed draws them at reset)

@@ -41,8 +41,10 @@ def select_expert(
 
     Each row: ``candidate``, ``dir``, ``episode`` (the training episode it was saved after), ``n_pursuers``,
     ``success_rate``, ``uav_collision_rate``, ``chosen`` (bool). ``arena`` are ``ArenaConfig`` overrides of
-    the games (the pipeline's shared arena).
+    the games (the pipeline's shared arena). ``progress``: one bar over the candidates (with the best mean
+    success so far), not one per candidate's grid.
     """
+    from mmots._util import progress_bar
     from mmots.eval.grid import Grid, evaluate_grid
     from mmots.eval.protocol import Protocol
     from mmots.marl.outputs import policy_candidates, policy_manifest
@@ -60,8 +62,9 @@ def select_expert(
     rows: list[dict[str, Any]] = []
     scores: list[tuple[float, float]] = []
     candidates = policy_candidates(run)
+    bar = progress_bar(len(candidates), "select-expert", unit="candidate", enabled=progress, leave=True)
     for name, path in candidates:
-        result = evaluate_grid(f"sac:{path}", grid, name=name, progress=progress, sample_cells=())
+        result = evaluate_grid(f"sac:{path}", grid, name=name, progress=False, sample_cells=())
         cells = result.rows()
         episode = policy_manifest(path).get("episode")
         for c in cells:
@@ -81,6 +84,9 @@ def select_expert(
                 float(np.nanmean([float(c["uav_collision_rate"]) for c in cells] + [0.0])),
             )
         )
+        bar.set_postfix(best_success=f"{max(s for s, _ in scores):.0%}")
+        bar.update(1)
+    bar.close()
     # highest success, then fewest teammate collisions, then the earlier candidate
     best = min(range(len(candidates)), key=lambda i: (-scores[i][0], scores[i][1], i))
     for r in rows:

@@ -288,7 +288,11 @@ class TeamTensorBoard(TeamCallback):
 
 class TeamProgressBar(TeamCallback):
     """Progress over joint steps (``unit="step"``) or episodes (``unit="episode"``): a tqdm bar on a terminal,
-    at most 20 plain lines in a log file."""
+    at most 20 plain lines in a log file, with the last episode, its total reward and the best so far.
+
+    One bar for the team rather than SB3's ``ProgressBarCallback``: that one counts the steps of one
+    learner's ``learn`` call, and the manager drives every learner in lock-step (one bar each would repeat
+    the same count), so the team bar counts joint steps and shows the team's return."""
 
     def __init__(self, total: int, unit: str = "step", disable: bool = False):
         if unit not in ("step", "episode"):

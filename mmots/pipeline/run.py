@@ -556,6 +556,7 @@ def _choose_expert(
         start_jitter_m=float(opts["start_jitter_m"]),
         max_steps=int(opts["max_steps"]),
         arena=arena,
+        progress=bool(config.get("progress", False)),
     )
     work.mkdir(parents=True, exist_ok=True)
     _write_rows(table, rows)
