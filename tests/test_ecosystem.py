@@ -27,9 +27,13 @@ def test_gymnasium_module_prefixed_id_makes_the_env_in_a_fresh_interpreter():
         "env = gym.make('mmots.envs:mmots/PursuitEvasion-v0')\n"
         "obs, info = env.reset(seed=0)\n"
         "print(obs.shape, env.action_space.shape)\n"
+        "game = gym.make('mmots.envs:mmots/PursuitEvasion-v0', agent='pursuer_0', n_pursuers=3, mode='game')\n"
+        "print(sorted(game.unwrapped.parallel.possible_agents), game.spec.id)\n"
     )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "(28,) (2,)"
+    lines = proc.stdout.splitlines()
+    assert lines[0] == "(28,) (2,)"
+    assert lines[1] == "['evader_0', 'pursuer_0', 'pursuer_1', 'pursuer_2'] mmots/PursuitEvasion-v0"
 
 
 def test_top_level_names_import_and_import_mmots_stays_cheap():
