@@ -1,4 +1,5 @@
-"""``mmots collect``: roll policies out into an offline dataset directory; ``mmots dataset-info``: check one.
+"""``mmots collect``: roll policies out into an offline dataset directory; ``mmots dataset-info``: check one
+(or name the command that rebuilds a committed one's table); ``mmots export-minari``: write it as Minari datasets.
 
 ``collect``'s options after ``--out``, ``--overwrite`` and ``--no-progress`` are the fields of
 :class:`~mmots.data.config.CollectConfig` (``--tier`` is accepted for ``--tiers``).
@@ -6,10 +7,8 @@
 
 from __future__ import annotations
 
-import json
-import shlex
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import tyro
 
@@ -27,7 +26,7 @@ class CollectArgs:
     overwrite: bool = False
     """replace an existing dataset at --out"""
     no_progress: bool = False
-    """no progress bar"""
+    """no progress bar (also --quiet)"""
     trust_pickle: bool = False
     """let a sac: policy load an SB3 zip mmots did not write (another architecture) with SAC.load, which
     unpickles it and so runs whatever code a tampered file holds: only for files you trust (as
@@ -49,29 +48,38 @@ class DatasetInfoArgs:
     """skip the full checks (file sizes only)"""
 
 
+@dataclass(frozen=True)
+class ExportMinariArgs:
+    """Write mmots datasets as Minari datasets (one per learner or per team-size table: per-agent episodes of
+    the mmots/PursuitEvasion-v0 view, its spaces and env spec, a data card), for minari.load_dataset."""
+
+    paths: Annotated[tyro.conf.Positional[tuple[str, ...]], tyro.conf.arg(metavar="DS")]
+    """dataset directories (written by mmots collect; a team folder's n2/, n3/, ... each)"""
+    root: str | None = None
+    """Minari datasets folder to write into (default: $MINARI_DATASETS_PATH, else ~/.minari/datasets)"""
+    namespace: str = "mmots"
+    """first part of the dataset ids NAMESPACE/pursuit-evasion/NAME-v0"""
+    per: Literal["auto", "learner", "table"] = "auto"
+    """one Minari dataset per learner (agent id) or per table; auto: learner for train-mode tables (stage 1),
+    table for game-mode ones (a team size)"""
+    role: Literal["pursuer", "evader"] = "pursuer"
+    """whose rows become episodes"""
+
+
 def main(command: str, argv: list[str]) -> int:
     if command == "dataset-info":
         return run_info(parse(DatasetInfoArgs, command, argv))
-    args = parse(CollectArgs, command, argv, aliases={"--tier": "--tiers"})
+    if command == "export-minari":
+        return run_export_minari(parse(ExportMinariArgs, command, argv))
+    args = parse(CollectArgs, command, argv, aliases={"--tier": "--tiers", "--quiet": "--no-progress"})
     return run_collect(args, device_given=option_given(argv, "--device"))
 
 
 def command_line(args: CollectArgs) -> str:
     """The canonical ``mmots collect ...`` command that reproduces ``args`` (stored in the manifest)."""
-    c = args.collection
-    parts = ["mmots", "collect"]
-    if c.policies is not None:
-        parts += ["--policies", c.policies]
-    parts += ["--out", args.out, "--episodes", str(c.episodes), "--mode", c.mode, "--seed", str(c.seed)]
-    parts += ["--tiers", *c.tiers]
-    if c.arena:
-        parts += ["--arena", *(f"{k}={json.dumps(v)}" for k, v in c.arena.items())]
-    if c.evader:
-        parts += ["--evader", c.evader]
-    parts += ["--batch-episodes", str(c.batch_episodes)]
-    if c.stochastic:
-        parts.append("--stochastic")
-    return shlex.join(parts)
+    from mmots.data.io import collect_command
+
+    return collect_command(args.collection.to_dict(), args.out)
 
 
 def run_collect(args: CollectArgs, *, device_given: bool = True) -> int:
@@ -91,10 +99,35 @@ def run_collect(args: CollectArgs, *, device_given: bool = True) -> int:
 
 
 def run_info(args: DatasetInfoArgs) -> int:
-    from mmots.data.io import load_dataset, read_manifest
+    from mmots.data.io import load_dataset, read_manifest, rebuild_command, table_files_present
 
+    manifest = read_manifest(args.path)
+    if not table_files_present(args.path, manifest):  # a committed dataset: manifest and card only
+        print(_summary(manifest, args.path))
+        print(
+            "  table: not in this folder (manifest and card only); this command rebuilds it to the same "
+            "content sha256 (where numpy and torch run the float kernels of the machine that made it):\n"
+            f"    {rebuild_command(args.path, manifest)}"
+        )
+        return 0
     load_dataset(args.path, verify=not args.fast)
-    print(_summary(read_manifest(args.path), args.path))
+    print(_summary(manifest, args.path))
+    return 0
+
+
+def run_export_minari(args: ExportMinariArgs) -> int:
+    import os
+    from pathlib import Path
+
+    from mmots.data.minari import export_minari
+
+    if not args.paths:
+        raise ValueError("paths: give at least one dataset directory")
+    root = args.root or os.environ.get("MINARI_DATASETS_PATH") or str(Path.home() / ".minari" / "datasets")
+    for path in args.paths:
+        for dataset_id in export_minari(path, root, namespace=args.namespace, per=args.per, role=args.role):
+            print(f"{path} -> {dataset_id} (under {root})")
+    print(f'load them with: MINARI_DATASETS_PATH={root} python -c "import minari; minari.load_dataset(ID)"')
     return 0
 
 

@@ -278,6 +278,8 @@ class Profile:
 
 
 #: the smoke profile's stage-2 models (MAIDT and BC alike): a few seconds of training
+#: the quick profile's DT/BC: the default model, 200 steps, held-out loss every 50
+_QUICK_DT = DTConfig(max_steps=200, eval_steps=50, warmup_steps=50)
 _TINY_DT = DTConfig(
     max_steps=20,
     batch_size=8,
@@ -339,22 +341,23 @@ PROFILES: Mapping[str, Profile] = _Presets(
             extra_episodes=2,
             workers=1,
         ),
-        # A real but small run: one seed, 5k joint steps of stage 1, 500 DT/BC steps, 20 episodes per cell
-        # of at most 600 steps (300 s).
+        # Every stage of the full run, small: a plumbing check (its wall-clock is in the README). One seed,
+        # 3k joint steps of stage 1, 200 DT/BC steps per model (the team stages train one model per team
+        # size: most of the run), 10 episodes per cell of at most 600 steps (300 s), 5 per flee cell.
         "quick": lambda: Profile(
             name="quick",
             seeds=(0,),
             arena={"max_steps": 1000},
-            sac=TrainSACConfig(timesteps=5000, checkpoint_every=10),
+            sac=TrainSACConfig(timesteps=3000, checkpoint_every=10),
             data=CollectConfig(episodes=20),
-            dt=DTConfig(max_steps=500),
-            bc=DTConfig(max_steps=500),
-            bc10=DTConfig(max_steps=500, top_fraction=0.1),
+            dt=_QUICK_DT,
+            bc=_QUICK_DT,
+            bc10=_QUICK_DT.replace(top_fraction=0.1),
             team_data=TeamData(episodes=20),
-            episodes=20,
+            episodes=10,
             eval_max_steps=600,
             extra_evaders=("flee",),
-            extra_episodes=10,
+            extra_episodes=5,
         ),
         # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (the committed run is
         # results/run.json). Stage 1 gets the 100k joint steps of results/models/sac-experts-seed0/config.json,
@@ -555,6 +558,7 @@ def _choose_expert(
         start_jitter_m=float(opts["start_jitter_m"]),
         max_steps=int(opts["max_steps"]),
         arena=arena,
+        progress=bool(config.get("progress", False)),
     )
     work.mkdir(parents=True, exist_ok=True)
     _write_rows(table, rows)
@@ -702,6 +706,45 @@ def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
     return config
 
 
+class _LabelledLines(io.TextIOBase):
+    """A stream that writes each complete line to ``stream`` as ``LABEL | line`` and is no terminal, so that
+    :func:`mmots._util.progress_bar` writes a bounded number of plain lines: stages running side by side in
+    worker processes show their progress without their bars overwriting each other."""
+
+    def __init__(self, label: str, stream: Any) -> None:
+        self.label, self.stream, self._part = label, stream, ""
+
+    def write(self, text: str) -> int:
+        lines = (self._part + text.replace("\r", "\n")).split("\n")
+        self._part = lines.pop()
+        for line in lines:
+            if line.strip():
+                self.stream.write(f"{self.label} | {line}\n")
+        self.stream.flush()
+        return len(text)
+
+    def isatty(self) -> bool:
+        return False
+
+
+class _labelled_stderr:
+    """``with _labelled_stderr(label):`` sends ``sys.stderr`` through :class:`_LabelledLines`."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+
+    def __enter__(self) -> None:
+        import sys
+
+        self.old = sys.stderr
+        sys.stderr = _LabelledLines(self.label, self.old)
+
+    def __exit__(self, *exc: object) -> None:
+        import sys
+
+        sys.stderr = self.old
+
+
 def _keyed(config: Mapping[str, Any], input_keys: Mapping[str, str]) -> dict[str, Any]:
     """A stage's cache-key configuration: its own, plus its inputs' keys (not their paths, which move with OUT)
     and, from :data:`STAGE_KEY_VERSION` 2 on, that version."""
@@ -733,6 +776,9 @@ def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log:
     """Run one job through the cache; ``extras`` (progress, workers) reach the function but not the key."""
 
     def call(cfg: Mapping[str, Any], work: Path) -> Any:
+        if extras.get("progress_lines") and not extras.get("progress"):  # side by side: labelled lines
+            with _labelled_stderr(job.label or job.name):
+                return fn({**cfg, "inputs": job.inputs, **extras, "progress": True}, work)
         return fn({**cfg, "inputs": job.inputs, **extras}, work)
 
     return run_stage(root, job.name, job.config, call, log=log, label=job.label or None)
@@ -865,7 +911,7 @@ def reproduce(
     root = Path(cache_dir) if cache_dir is not None else out / "stages"
     t_start = time.perf_counter()
     runs: list[StageRun] = []
-    extras = {"progress": progress}
+    extras = {"progress": progress, "progress_lines": progress}  # lines when stages run side by side
     levels = stage_levels(needed)
     evals = [
         (s, evader, policy, None)
