@@ -126,7 +126,7 @@ def test_a_flight_around_a_model_is_listed_with_its_cells_and_shown_on_that_mode
     publish_run.write_model_cards(results)
 
     index = json.loads((results / "models" / "index.json").read_text())
-    [flight] = index["flights"]
+    [flight] = [f for f in index["flights"] if f["table2_column"] == "guarded"]
     assert flight["name"] == "guarded-seed0" and flight["wraps"] == "maidt-team-seed0"
     assert flight["spec"] == spec.format(seed=0) and flight["table2_column"] == "guarded"
     seed0 = [r for r in rows if r["pipeline_seed"] == "0"]
@@ -135,7 +135,8 @@ def test_a_flight_around_a_model_is_listed_with_its_cells_and_shown_on_that_mode
     card = ModelCard.load(card_path)
     sources = {r.source_name for r in card.data.eval_results}
     assert f"mmots evaluate --policy {spec.format(seed=0)} --seed 0" in sources
-    assert len(card.data.eval_results) == 2 * len(seed0)
+    flown = [r for r in card.data.eval_results if spec.format(seed=0) in r.source_name]
+    assert len(flown) == len(seed0)  # the flight's cells, beside the model's own
     assert f"## Flown as `guarded`: `--policy {spec.format(seed=0)}`" in card_path.read_text()
     assert "Flown as" not in (results / "models" / "maidt-seed0" / "README.md").read_text()
 

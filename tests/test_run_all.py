@@ -17,14 +17,14 @@ def _calls(load_benchmark, monkeypatch, argv, rc=0):
     return run_all.run(argv), calls
 
 
-def test_the_quick_profile_then_flies_the_committed_default_maidt_on_the_full_protocol(
+def test_the_quick_profile_then_flies_the_shipped_default_flight_on_the_full_protocol(
     load_benchmark, monkeypatch
 ):
     rc, calls = _calls(load_benchmark, monkeypatch, ["--profile", "quick", "--out", "runs/q", "--quiet"])
     assert rc == 0
     assert calls[0] == ["reproduce", "--profile", "quick", "--out", "runs/q", "--quiet"]
     assert calls[1] == [
-        "evaluate", "--policy", "team:results/models/maidt-team-seed0", "--seed", "0", "--workers", "2", "--quiet",
+        "evaluate", "--policy", "default", "--seed", "0", "--workers", "2", "--quiet",
     ]  # fmt: skip
     assert len(calls) == 2  # the protocol's defaults: 9 cells x 100 episodes of up to 3000 steps
 
