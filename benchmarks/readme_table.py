@@ -1,0 +1,143 @@
+"""The README's results summary, generated from a Table 2 CSV: the 9 ``avoid`` cells against the paper.
+
+    python benchmarks/readme_table.py [--table results/table2.csv]            # print the block
+    python benchmarks/readme_table.py --readme README.md --write              # replace it in the README
+    python benchmarks/readme_table.py --readme README.md --check              # exit 1 if it is out of date
+
+The block is a Markdown table with one row per cell of Table 2 (capture distance 6/7/8 m x 2/3/4 pursuers,
+the ``avoid`` evader, the Fig. 6 starts, the default obstacle layout): the paper's MMOTS (mean ± std as
+printed in its Table 2), then for each of :data:`POLICIES` the success rate (mean ± std over the pipeline
+seeds) and the clean-capture rate (captured with every pursuer intact, mean over the seeds). A policy or a
+clean-capture column that the CSV does not have is shown as "—", so the block can be made from a table of
+any version. The README holds it between :data:`START` and :data:`END`; ``--write`` replaces only what lies
+between them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import stat
+import sys
+import tempfile
+from pathlib import Path
+
+#: the README's markers around the generated block
+START, END = "<!-- table2:start -->", "<!-- table2:end -->"
+#: (column prefix in table2.csv, heading): the shipped flight, then the team MAIDT
+POLICIES = (("default", "`default`"), ("dt-team", "MAIDT"))
+#: the cells shown, in order: (capture distance in m, pursuers)
+CELLS = tuple((d, n) for d in (6, 7, 8) for n in (2, 3, 4))
+DASH = "—"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _num(row: dict[str, str], column: str) -> float | None:
+    """The float in ``column`` of ``row``; None where the column is missing or empty."""
+    text = (row.get(column) or "").strip()
+    return float(text) if text else None
+
+
+def _mean_std(row: dict[str, str], prefix: str) -> str:
+    mean, std = _num(row, f"{prefix}_mean_pct"), _num(row, f"{prefix}_std_pct")
+    if mean is None:
+        return DASH
+    return f"{mean:.1f}" if std is None else f"{mean:.1f} ± {std:.1f}"
+
+
+def _avoid_rows(table: Path) -> dict[tuple[int, int], dict[str, str]]:
+    """The ``avoid`` rows of Table 2's own cells (Fig. 6 starts, default layout), keyed by (distance, pursuers)."""
+    with open(table, newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    found: dict[tuple[int, int], dict[str, str]] = {}
+    for row in rows:
+        if row.get("evader") != "avoid" or row.get("layout", "default") not in ("", "default"):
+            continue
+        if row.get("start", "fig6") != "fig6":
+            continue
+        key = (round(float(row["capture_distance_m"])), int(row["n_pursuers"]))
+        if key in found:
+            raise ValueError(f"table: two avoid rows for cell {key} in {table}")
+        found[key] = row
+    missing = [c for c in CELLS if c not in found]
+    if missing:
+        raise ValueError(f"table: no avoid row for cells {missing} in {table}")
+    return found
+
+
+def table2_block(table: str | os.PathLike[str]) -> str:
+    """The Markdown table of the README's results summary, made from the Table 2 CSV ``table``."""
+    rows = _avoid_rows(Path(table))
+    head = ["capture distance (m)", "pursuers", "paper MMOTS"]
+    for _, name in POLICIES:
+        head += [f"{name}: success", f"{name}: clean capture"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for d, n in CELLS:
+        row = rows[(d, n)]
+        cells = [str(d), str(n), _mean_std(row, "paper")]
+        for prefix, _ in POLICIES:
+            clean = _num(row, f"{prefix}_clean_capture_mean_pct")
+            cells += [_mean_std(row, prefix), DASH if clean is None else f"{clean:.1f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def replace_block(text: str, block: str) -> str:
+    """``text`` with what lies between :data:`START` and :data:`END` replaced by ``block``."""
+    if text.count(START) != 1 or text.count(END) != 1 or text.index(START) > text.index(END):
+        raise ValueError(f"readme: expected one {START} followed by one {END}")
+    head, rest = text.split(START)
+    _, tail = rest.split(END)
+    return f"{head}{START}\n{block}{END}{tail}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 2)[2])
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("--table", type=Path, default=ROOT / "results" / "table2.csv", help="the Table 2 CSV")
+    parser.add_argument("--readme", type=Path, default=None, help="the README holding the markers")
+    what = parser.add_mutually_exclusive_group()
+    what.add_argument("--write", action="store_true", help="replace the block in --readme")
+    what.add_argument("--check", action="store_true", help="exit 1 if --readme's block differs")
+    args = parser.parse_args(argv)
+    if (args.write or args.check) and args.readme is None:
+        parser.error("--write and --check need --readme")
+    block = table2_block(args.table)
+    if args.readme is None:
+        sys.stdout.write(block)
+        return 0
+    text = args.readme.read_text(encoding="utf-8")
+    new = replace_block(text, block)
+    if args.check:
+        if new != text:
+            print(
+                f"{args.readme}: the results block differs from {args.table} "
+                f"(python benchmarks/readme_table.py --readme {args.readme} --write)",
+                file=sys.stderr,
+            )
+            return 1
+        return 0
+    if not args.write:
+        sys.stdout.write(block)
+        return 0
+    if new != text:
+        _write_beside(args.readme, new)
+    return 0
+
+
+def _write_beside(path: Path, text: str) -> None:
+    """Replace ``path`` by ``text`` atomically (a temporary file beside it, then a rename), keeping its mode."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.chmod(tmp, stat.S_IMODE(path.stat().st_mode))
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())
