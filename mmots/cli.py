@@ -49,7 +49,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "roll policies out over seeded episodes into a datasets table (the offline dataset)",
     ),
     "dataset-info": ("mmots.data._cli", "verify a dataset directory and print its manifest summary"),
-    "export-minari": ("mmots.data._cli", "write datasets as Minari datasets (minari.load_dataset reads them)"),
+    "export-minari": (
+        "mmots.data._cli",
+        "write datasets as Minari datasets (minari.load_dataset reads them)",
+    ),
     "train-dt": ("mmots.dt._cli", "stage 2: train MAIDT (a Decision Transformer) on an offline dataset"),
     "train-bc": ("mmots.dt._cli", "stage 2: train the behaviour-cloning baseline on an offline dataset"),
     "evaluate": ("mmots.eval._cli", "fly a policy over the Table 2 grid (capture distance x pursuers)"),

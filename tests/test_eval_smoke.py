@@ -77,7 +77,9 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
         assert record.length <= 5
         assert (model / "README.md").read_text().startswith("---\nlibrary_name: mmots\n")  # its model card
     index = json.loads((out / "models" / "index.json").read_text())["models"]
-    assert sorted(e["name"] for e in index) == sorted(p.name for p in (out / "models").iterdir() if p.is_dir())
+    assert sorted(e["name"] for e in index) == sorted(
+        p.name for p in (out / "models").iterdir() if p.is_dir()
+    )
     assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 0  # the same run again: a no-op
     (out / "table2.md").write_text("edited")
     assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 2  # never overwrites

@@ -207,6 +207,8 @@ def levers(args: argparse.Namespace) -> int:
     for name in names:
         spec, evaders = LEVERS[name]
         for evader in evaders:
+            if args.evaders and evader not in args.evaders:
+                continue
             for s in SEEDS:
                 d = out / name / f"{evader}-seed{s}"
                 _fly(spec.format(s=s), name, _grid(SELECTION_SEED + s, evader), s, d, args.workers)
@@ -290,6 +292,8 @@ def table2(args: argparse.Namespace) -> int:
     out, res_dir = Path(args.out), Path(args.results)
     results = []
     for evader, cols in EVADER_COLUMNS.items():
+        if args.evaders and evader not in args.evaders:
+            continue
         for key in args.columns or cols:
             if key not in cols:
                 continue
@@ -366,6 +370,7 @@ def main(argv: list[str] | None = None) -> int:
     lv.add_argument("--out", required=True)
     lv.add_argument("--levers", nargs="*", choices=list(LEVERS))
     lv.add_argument("--workers", type=int, default=1)
+    lv.add_argument("--evaders", nargs="*", help="fly only these of each lever's evaders")
     lt = sub.add_parser("levers-table", help="levers.csv and levers.md from the flown levers")
     lt.add_argument("--out", required=True)
     lt.add_argument("--results", default=str(ROOT / "results" / "safety"))
@@ -374,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
     t2.add_argument("--results", default=str(ROOT / "results"))
     t2.add_argument("--columns", nargs="*", choices=list(COLUMNS), help="fly only these (no tables written)")
     t2.add_argument("--workers", type=int, default=1)
+    t2.add_argument("--evaders", nargs="*", choices=list(EVADER_COLUMNS), help="fly only these evaders' rows")
     t2.add_argument(
         "--merge",
         action="store_true",
