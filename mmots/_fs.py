@@ -36,10 +36,13 @@ import re
 import secrets
 import shutil
 import sys
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ParamSpec, TypeVar
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 #: the file name of a directory's manifest, written last
 MANIFEST = "manifest.json"
@@ -368,7 +371,11 @@ class StagedDir:
 
 @contextlib.contextmanager
 def atomic_dir(
-    path: str | os.PathLike[str], *, manifest_name: str = MANIFEST, allow_nan: bool = True
+    path: str | os.PathLike[str],
+    *,
+    manifest_name: str = MANIFEST,
+    allow_nan: bool = True,
+    owner: str | None = None,
 ) -> Iterator[StagedDir]:
     """Build a directory that appears at ``path`` complete or not at all, its manifest written last.
 
@@ -376,7 +383,10 @@ def atomic_dir(
     ends, every file is fsync'd, ``d.manifest`` is written as ``manifest_name`` and the directory replaces
     ``path`` (:func:`replace_dir`). An exception in the block, or a block that sets no manifest
     (``ValueError``), leaves ``path`` as it was and deletes the temporary. Temporaries left by dead
-    writers of ``path`` are removed first. The caller decides whether ``path`` may be replaced.
+    writers of ``path`` are removed first. The caller decides whether ``path`` may be replaced
+    (:func:`claim_replaced_dir`). ``owner`` (a kind, ``"mmots.train-dt"``) also writes the directory's
+    ownership record (:data:`OUTPUT_MARKER`, listing every top-level entry), just before the manifest, so that
+    a later ``--overwrite`` can prove the directory holds only what mmots wrote.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -391,6 +401,9 @@ def atomic_dir(
             if p.is_file() and not p.is_symlink():
                 os.chmod(p, file_mode())
         _fsync_tree(staged.path)
+        if owner is not None:
+            names = {p.name for p in staged.path.iterdir()} | {manifest_name, OUTPUT_MARKER}
+            atomic_write_json(staged.path / OUTPUT_MARKER, {"kind": owner, "entries": sorted(names)})
         atomic_write_json(staged.path / manifest_name, staged.manifest, allow_nan=allow_nan)
         _fsync_dir(staged.path)
         replace_dir(staged.path, path)
@@ -400,18 +413,128 @@ def atomic_dir(
 
 
 # ------------------------------------------------------------------------------------------------ output dirs
-#: the marker a command writes into an output directory it claims: ``{"kind": "mmots.<command>"}``
+#: the ownership record of an output directory, ``{"kind": "mmots.<command>", "entries": [names]}``: written
+#: before anything else goes in, it lists the top-level names mmots writes there; only those are ever removed
 OUTPUT_MARKER = ".mmots-output.json"
+#: the lock file inside an output directory (and ``.NAME.mmots-lock`` beside a directory replaced whole)
+OUTPUT_LOCK = ".mmots-output.lock"
+#: the marker file inside a scratch directory (:func:`scratch_dir`): only directories holding it are removed
+SCRATCH_MARKER = ".mmots-scratch.json"
+
+_HELD: dict[str, int] = {}  # lock file -> the open descriptor holding its flock, for this process's life
+
+
+def read_output_record(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The ownership record (:data:`OUTPUT_MARKER`) of directory ``path`` as ``{"kind", "entries"}``, or
+    ``None`` when it has none or it is unreadable. A record written before ``entries`` existed gives
+    ``entries: None`` (the caller supplies the names its command writes)."""
+    try:
+        data = json.loads((Path(path) / OUTPUT_MARKER).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("kind"), str):
+        return None
+    entries = data.get("entries")
+    if entries is not None and not (isinstance(entries, list) and all(isinstance(e, str) for e in entries)):
+        return None
+    return {"kind": data["kind"], "entries": entries}
 
 
 def output_kind(path: str | os.PathLike[str]) -> str | None:
     """The kind (``"mmots.train-sac"``, ...) recorded in a directory's :data:`OUTPUT_MARKER`, or ``None``."""
+    record = read_output_record(path)
+    return None if record is None else record["kind"]
+
+
+def hold_lock(lock_path: str | os.PathLike[str], what: str) -> None:
+    """Take the exclusive OS lock (``flock``) of the file ``lock_path`` for the rest of this process (or
+    until :func:`release_locks`, which deletes the file); a lock another process holds raises ``ValueError``
+    naming ``what`` and that process. The lock dies with its process, so a killed writer leaves at most an
+    empty lock file, which the next writer takes over. A lock this process already holds is kept
+    (re-claiming one's own output is not a second writer). Where the OS has no ``flock`` (Windows) nothing
+    is locked."""
     try:
-        data = json.loads((Path(path) / OUTPUT_MARKER).read_text())
-    except (OSError, ValueError):
-        return None
-    kind = data.get("kind") if isinstance(data, dict) else None
-    return kind if isinstance(kind, str) else None
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return
+    key = os.path.abspath(lock_path)
+    if key in _HELD:
+        return
+    while True:
+        fd = os.open(key, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as e:
+            holder = ""
+            with contextlib.suppress(OSError, ValueError):
+                holder = f" (pid {int(os.read(fd, 32).decode().strip())})"
+            os.close(fd)
+            if e.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise
+            raise ValueError(
+                f"{what} is being written by another mmots process{holder}; wait for it to finish or choose "
+                "another path"
+            ) from None
+        try:  # the holder before may have deleted the file as it let go: lock the file that is there now
+            same = os.stat(key).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    _HELD[key] = fd
+
+
+def _release(key: str) -> None:
+    fd = _HELD.pop(key)
+    with contextlib.suppress(OSError):
+        os.unlink(key)  # still locked: a writer that opened it meanwhile sees it is gone and retries
+    os.close(fd)
+
+
+def release_locks(under: str | os.PathLike[str] | None = None) -> None:
+    """Release (and delete the files of) the locks :func:`hold_lock` took in this process: all of them, or
+    those at or under ``under``."""
+    root = None if under is None else os.path.abspath(under)
+    for key in list(_HELD):
+        if root is None or key == root or key.startswith(root + os.sep):
+            _release(key)
+
+
+def releases_locks(fn: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Decorate a writer (``train_sac``, ``save_dataset``, ``reproduce``, ...): the output locks it took
+    (:func:`claim_output_dir`, :func:`claim_replaced_dir`) are released when it returns or raises, so a
+    later writer in another process is not refused for as long as this process lives."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        before = set(_HELD)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            for key in set(_HELD) - before:
+                _release(key)
+
+    return wrapper
+
+
+def _check_parents(path: Path, where: str, option: str) -> None:
+    for parent in (path, *path.parents):
+        if parent.exists() or parent.is_symlink():
+            if parent != path and not parent.is_dir():
+                raise ValueError(f"{where} lies under {str(parent)!r}, which is not a directory")
+            break
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{where} is an existing file, not a directory; choose another {option}")
+
+
+def _foreign(path: Path, entries: list[str], owned: Iterable[str]) -> list[str]:
+    """The names in ``entries`` that are neither in ``owned`` nor a temporary of one of them."""
+    owned = set(owned)
+    temps = [_temp_pattern(path / name) for name in owned]
+    return [e for e in entries if e not in owned and not any(t.match(e) for t in temps)]
 
 
 def claim_output_dir(
@@ -421,66 +544,146 @@ def claim_output_dir(
     *,
     resume: bool = False,
     overwrite: bool = False,
-    legacy: Any = None,
     option: str = "out",
     flags: tuple[str, ...] = ("--resume", "--overwrite"),
 ) -> str:
-    """Check and claim ``path`` as the output directory of a command of ``kind``, before any work.
+    """Check, lock and claim ``path`` as the output directory of a command of ``kind``, before any work.
 
     The one rule of every writer: no command deletes or overwrites what it did not write.
 
-    - a missing path or an empty directory is claimed (``"fresh"``);
+    - a missing path or an empty directory is claimed (``"fresh"``): its ownership record
+      (:data:`OUTPUT_MARKER`, listing ``owned``) is written before anything else;
     - a path that is not a directory (or lies under a file) is refused;
-    - a non-empty directory that is not a run of ``kind`` is refused (its marker names another kind, or it has
-      none and ``legacy(path)``, a predicate recognising outputs written before the marker, is not true);
+    - a non-empty directory whose ownership record does not name ``kind`` is refused: mmots cannot prove it
+      wrote it (another tool's folder, a user's, an older mmots's without a record, another command's);
     - a run of ``kind`` needs ``resume`` (``"resume"``: the caller continues it; nothing is removed) or
-      ``overwrite`` (``"overwrite"``: the entries named in ``owned`` are deleted, and only them; refused when
-      the directory holds any other entry, listed in the message).
+      ``overwrite`` (``"overwrite"``: the entries the record lists are deleted, and only them; refused when
+      the directory holds any other entry, named in the message).
 
-    ``owned`` are the top-level names the writer creates (files or folders); the marker and the temporaries
-    of owned names (:func:`temp_sibling`) are owned too. ``flags`` name the options of the refusal message.
-    Raises ``ValueError`` naming ``option`` and the path. Returns ``"fresh"``, ``"resume"`` or ``"overwrite"``.
+    ``owned`` are the top-level names the writer creates (files or folders); the record, the lock and the
+    temporaries of owned names (:func:`temp_sibling`) are owned too. The directory stays locked
+    (:data:`OUTPUT_LOCK`, :func:`hold_lock`) until this process ends or calls :func:`release_locks`, so a
+    second writer of it is refused in one line. ``flags`` name the options of the refusal message. Raises
+    ``ValueError`` naming ``option`` and the path. Returns ``"fresh"``, ``"resume"`` or ``"overwrite"``.
     """
     path = Path(path)
-    owned = set(owned) | {OUTPUT_MARKER}
     where = f"{option}: {str(path)!r}"
-    for parent in (path, *path.parents):
-        if parent.exists() or parent.is_symlink():
-            if parent != path and not parent.is_dir():
-                raise ValueError(f"{where} lies under {str(parent)!r}, which is not a directory")
-            break
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"{where} is an existing file, not a directory; choose another {option}")
-    entries = sorted(p.name for p in path.iterdir()) if path.is_dir() else []
-    if not entries:
-        state = "fresh"
-    else:
-        found = output_kind(path)
-        ours = found == kind or (found is None and legacy is not None and bool(legacy(path)))
-        if not ours:
-            what = f"an output of {found}" if found else "not an mmots output directory"
+    _check_parents(path, where, option)
+    mine = {OUTPUT_MARKER, OUTPUT_LOCK}
+    owned = set(owned)
+
+    def state_of() -> tuple[list[str], dict[str, Any] | None]:
+        entries = sorted(p.name for p in path.iterdir()) if path.is_dir() else []
+        record = read_output_record(path)
+        if [e for e in entries if e not in mine] and (record is None or record["kind"] != kind):
+            found = f"an output of {record['kind']}" if record else "not an mmots output directory"
             raise ValueError(
-                f"{where} is not empty and is {what}; refusing to write into it (choose another {option})"
+                f"{where} is not empty and is {found} (no {OUTPUT_MARKER} of {kind}); refusing to write into "
+                f"it (choose another {option})"
             )
-        if resume:
-            remove_dead_temporaries(path)  # what killed writers of this run left behind
-            state = "resume"
-        elif overwrite:
-            temps = [_temp_pattern(path / name) for name in owned]
-            foreign = [e for e in entries if e not in owned and not any(t.match(e) for t in temps)]
-            if foreign:
-                raise ValueError(
-                    f"{where} holds files this command did not write ({', '.join(foreign)}); "
-                    "refusing to overwrite it (move them or choose another " + option + ")"
-                )
-            for e in entries:
-                _remove(path / e)
-            state = "overwrite"
-        else:
-            raise ValueError(
-                f"{where} already holds a run of {kind}; pass {' or '.join(flags)} (or choose another {option})"
-            )
+        return entries, record
+
+    state_of()  # refuse a foreign folder before writing the lock file into it
     path.mkdir(parents=True, exist_ok=True)
-    if output_kind(path) != kind:
-        atomic_write_json(path / OUTPUT_MARKER, {"kind": kind})
+    hold_lock(path / OUTPUT_LOCK, where)
+    entries, record = state_of()  # again, under the lock: another writer may have claimed it meanwhile
+    listed = set(owned if record is None or record["entries"] is None else record["entries"]) | mine
+    if not [e for e in entries if e not in mine]:
+        state = "fresh"
+    elif resume:
+        remove_dead_temporaries(path)  # what killed writers of this run left behind
+        state = "resume"
+    elif overwrite:
+        foreign = _foreign(path, entries, listed)
+        if foreign:
+            raise ValueError(
+                f"{where} holds files mmots did not write ({', '.join(foreign)}); refusing to overwrite it "
+                f"(move them or choose another {option})"
+            )
+        for e in entries:
+            if e not in mine:
+                _remove(path / e)
+        state = "overwrite"
+    else:
+        raise ValueError(
+            f"{where} already holds a run of {kind}; pass {' or '.join(flags)} (or choose another {option})"
+        )
+    names = sorted(owned | mine | (set(record["entries"] or ()) if record and state == "resume" else set()))
+    if record is None or record["kind"] != kind or record["entries"] != names:
+        atomic_write_json(path / OUTPUT_MARKER, {"kind": kind, "entries": names})
     return state
+
+
+def claim_replaced_dir(
+    path: str | os.PathLike[str],
+    kinds: Iterable[str],
+    *,
+    overwrite: bool = False,
+    option: str = "out",
+    what: str = "output",
+) -> str:
+    """Check and lock ``path``, a directory that :func:`atomic_dir` will replace whole, before any work.
+
+    - missing, or an empty directory: ``"fresh"``;
+    - a file, or under a file: refused;
+    - a directory whose ownership record (written by ``atomic_dir(owner=...)``) names one of ``kinds`` and
+      lists every entry it holds: replaced only with ``overwrite`` (``"overwrite"``), else refused;
+    - anything else (no record, another kind, or an entry the record does not list, such as a user's
+      ``notes.txt``, which the swap would delete): refused, naming what mmots cannot prove it wrote.
+
+    The lock is the file ``.NAME.mmots-lock`` beside ``path`` (the directory itself is swapped), held as
+    :func:`claim_output_dir` holds its own. ``what`` names the kind of directory in messages (``dataset``).
+    """
+    path = Path(path)
+    where = f"{option}: {str(path)!r}"
+    kinds = tuple(kinds)
+    _check_parents(path, where, option)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    hold_lock(path.with_name(f".{path.name}.mmots-lock"), where)
+    if not path.exists() or not any(path.iterdir()):
+        return "fresh"
+    record = read_output_record(path)
+    if record is None or record["kind"] not in kinds or record["entries"] is None:
+        raise ValueError(
+            f"{where} exists and is not an mmots {what} directory (no {OUTPUT_MARKER} of "
+            f"{' or '.join(kinds)}: mmots cannot prove it wrote it); refusing to replace it (choose another "
+            f"{option})"
+        )
+    foreign = _foreign(path, sorted(p.name for p in path.iterdir()), record["entries"])
+    if foreign:
+        raise ValueError(
+            f"{where} holds files mmots did not write ({', '.join(foreign)}); refusing to replace it "
+            f"(move them or choose another {option})"
+        )
+    if not overwrite:
+        raise ValueError(
+            f"{where} already holds a {what}; pass --overwrite to replace it (or choose another {option})"
+        )
+    return "overwrite"
+
+
+def scratch_dir(path: str | os.PathLike[str], purpose: str) -> Path:
+    """Create (or keep) the scratch directory ``path``, marked as mmots's with :data:`SCRATCH_MARKER`.
+
+    A directory at ``path`` without the marker is not mmots's: ``ValueError`` naming it, nothing touched.
+    Name scratch directories so that no user's file is likely to be there (``.OUT.mmots-work``).
+    """
+    path = Path(path)
+    if path.exists() or path.is_symlink():
+        if path.is_symlink() or not path.is_dir() or not (path / SCRATCH_MARKER).is_file():
+            raise ValueError(
+                f"scratch: {str(path)!r} exists and mmots did not make it (no {SCRATCH_MARKER}); move it away"
+            )
+        return path
+    path.mkdir(parents=True)
+    atomic_write_json(path / SCRATCH_MARKER, {"kind": "mmots.scratch", "purpose": purpose})
+    return path
+
+
+def remove_scratch(path: str | os.PathLike[str]) -> bool:
+    """Delete the scratch directory ``path`` if it carries :data:`SCRATCH_MARKER` (mmots made it); True if so."""
+    path = Path(path)
+    if path.is_dir() and not path.is_symlink() and (path / SCRATCH_MARKER).is_file():
+        shutil.rmtree(path, ignore_errors=True)
+        return True
+    return False

@@ -4,6 +4,7 @@ and progress that suits both a terminal and a log file."""
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import platform
 import sys
@@ -75,6 +76,24 @@ def one_thread_per_worker() -> None:
     would thrash two cores). It takes effect because a worker imports torch only after it runs, if at all."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+    # Ctrl-C is the parent's to handle (one line, then it ends the pool: terminate_pool); a worker dies with
+    # its parent (Linux PR_SET_PDEATHSIG), so a grid's cell workers never outlive a stage worker ended so
+    import signal
+
+    with contextlib.suppress(ValueError, OSError):  # not the main thread (a Ray task's own thread)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+
+
+def terminate_pool(executor: Any) -> None:
+    """End a ``ProcessPoolExecutor`` now, on Ctrl-C or an error: its queued jobs cancelled and its worker
+    processes terminated (``shutdown`` alone would wait for every running job, which ignores Ctrl-C)."""
+    for proc in list((getattr(executor, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    executor.shutdown(wait=False, cancel_futures=True)
 
 
 # ------------------------------------------------------------------------------------------------ pickles

@@ -26,6 +26,7 @@ refused on the command line is refused with the same message in Python.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import os
@@ -87,20 +88,60 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     ns = parser.parse_args(args[:1])
-    from mmots.registry import load_plugins
-
-    load_plugins()  # plugins register their policy kinds, behaviours, layouts before a command's parser is built
-    module = importlib.import_module(COMMANDS[ns.command][0])
     try:
+        from mmots.registry import load_plugins
+
+        load_plugins()  # plugins register their policy kinds, behaviours, layouts before a command's parser
+        module = importlib.import_module(COMMANDS[ns.command][0])
         return int(module.main(ns.command, args[1:]) or 0)
     except ValueError as exc:  # bad input: a one-line message, not a traceback
-        print(f"mmots {ns.command}: error: {exc}", file=sys.stderr)
+        print(f"mmots {ns.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except SystemExit as exc:  # tyro's own usage errors and --help
         return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
     except BrokenPipeError:  # `mmots X --help | head`: the reader left; no traceback for that
         _quiet_broken_pipe()
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: what finished was committed atomically and is kept
+        interrupted(ns.command)
+        return INTERRUPTED_EXIT
+    finally:
+        from mmots._fs import release_locks
+
+        release_locks()
+
+
+#: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
+INTERRUPTED_EXIT = 130
+#: what a command stopped by Ctrl-C prints (its one line)
+INTERRUPTED_LINE = "interrupted; run the same command again to resume"
+
+
+def interrupted(command: str) -> None:
+    """Say :data:`INTERRUPTED_LINE` once on stderr, and ignore further Ctrl-C while the process winds down
+    (a second press during the shutdown of a worker pool would otherwise print a traceback)."""
+    import signal
+
+    with contextlib.suppress(ValueError, OSError):  # not the main thread
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(OSError, ValueError):
+        print(f"mmots {command}: {INTERRUPTED_LINE}", file=sys.stderr, flush=True)
+
+
+#: advice some libraries put in their refusals that a user must not follow for a file they do not trust
+_UNSAFE_ADVICE = ("weights_only=False", "allow_pickle=True", "trust_remote_code=True")
+
+
+def one_line(exc: BaseException) -> str:
+    """An error's message as one line: its first line, without advice to turn a safety check off (torch's
+    "re-running with weights_only=False will likely succeed" is the one thing not to do with a hostile file)."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    safe = [ln for ln in lines if not any(a in ln for a in _UNSAFE_ADVICE)]
+    text = (safe or ["(no message)"])[0]
+    for advice in _UNSAFE_ADVICE:  # advice inside a kept line: cut the sentence that gives it
+        if advice in text:
+            text = text.split(advice)[0].rsplit(".", 1)[0].strip() or "(refused)"
+    return text
 
 
 def _quiet_broken_pipe() -> None:

@@ -140,7 +140,10 @@ def test_retraining_replaces_a_previous_model(data, trained, tmp_path):
     table, stats = data
     out = tmp_path / "m"
     shutil.copytree(trained.path, out)
-    r = train_dt(table, out, TINY.replace(max_steps=5, eval_steps=5), progress=False, **stats)
+    cfg = TINY.replace(max_steps=5, eval_steps=5)
+    with pytest.raises(ValueError, match="already holds a model; pass --overwrite"):
+        train_dt(table, out, cfg, progress=False, **stats)
+    r = train_dt(table, out, cfg, progress=False, overwrite=True, **stats)
     assert json.loads((r.path / "manifest.json").read_text())["steps"] == 5
 
 
@@ -192,14 +195,14 @@ def test_killed_run_resumes_from_its_last_checkpoint_with_identical_weights(data
     whole = train_dt(table, tmp_path / "whole", cfg, progress=False, **stats)
     with pytest.raises(RuntimeError, match="simulated kill"):
         train_dt(table, tmp_path / "m", cfg, progress=False, callbacks=[Crash()], **stats)
-    assert not (tmp_path / "m").exists() and (tmp_path / ".m.work").is_dir()
+    assert not (tmp_path / "m").exists() and (tmp_path / ".m.mmots-work").is_dir()
     resumed = train_dt(table, tmp_path / "m", cfg, progress=False, **stats)
     manifest = json.loads((resumed.path / "manifest.json").read_text())
     assert manifest["resumed_from_step"] == 10 and manifest["steps"] == 25
     assert (resumed.path / "model.safetensors").read_bytes() == (
         whole.path / "model.safetensors"
     ).read_bytes()
-    assert not (tmp_path / ".m.work").exists()
+    assert not (tmp_path / ".m.mmots-work").exists()
 
 
 def test_work_directory_of_other_settings_is_not_resumed(data, tmp_path):

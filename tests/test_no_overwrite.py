@@ -77,7 +77,7 @@ def test_an_own_output_needs_a_flag_and_overwrite_deletes_only_what_it_wrote(tmp
     assert f.read_text() == USER_TEXT and (d / "table.csv").read_text() == "old"
     f.unlink()
     assert _fs.claim_output_dir(d, "mmots.x", ("table.csv", "models"), overwrite=True) == "overwrite"
-    assert sorted(p.name for p in d.iterdir()) == [_fs.OUTPUT_MARKER]
+    assert sorted(p.name for p in d.iterdir()) == sorted([_fs.OUTPUT_LOCK, _fs.OUTPUT_MARKER])
 
 
 # --------------------------------------------------------------------------------------------- train-sac
@@ -238,9 +238,13 @@ def test_reproduce_resumes_its_own_earlier_run_directory(tmp_path):
     assert not any(r.cached for r in first.stages)
     again = reproduce(profile, tmp_path / "out", progress=False, log=None)
     assert all(r.cached for r in again.stages)
-    old = tmp_path / "old"  # a run written before the output marker existed, with a user's file beside it
+    # a folder holding a stage cache but no ownership record (another tool's, a user's, an older mmots's):
+    # mmots cannot prove it wrote the report files there, so it is refused and nothing in it is touched
+    old = tmp_path / "old"
     shutil.copytree(tmp_path / "out", old)
     (old / _fs.OUTPUT_MARKER).unlink()
-    f = _user_file(old)
-    assert all(r.cached for r in reproduce(profile, old, progress=False, log=None).stages)
-    assert f.read_text() == USER_TEXT and _fs.output_kind(old) == "mmots.reproduce"
+    (old / "report.html").write_text(USER_TEXT)
+    before = _fs.tree_sha256(old)
+    with pytest.raises(ValueError, match="not an mmots output directory"):
+        reproduce(profile, old, progress=False, log=None)
+    assert _fs.tree_sha256(old) == before

@@ -46,7 +46,7 @@ from typing import Any
 import datasets
 import numpy as np
 
-from mmots._fs import tree_sha256
+from mmots._fs import releases_locks, tree_sha256
 from mmots._util import progress_bar, torch_threads
 from mmots.data.config import CollectConfig, parse_tier
 from mmots.data.io import check_out_path, save_dataset
@@ -294,6 +294,7 @@ def _collect(config: CollectConfig, progress: bool) -> Collected:
     return Collected(ds, cfg, policies, obs_space, collection)
 
 
+@releases_locks
 def collect_to_disk(
     config: CollectConfig,
     out: str | Path,

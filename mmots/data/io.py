@@ -23,7 +23,7 @@ from typing import Any
 import datasets
 import numpy as np
 
-from mmots._fs import MANIFEST, atomic_dir, file_sha256
+from mmots._fs import MANIFEST, atomic_dir, claim_replaced_dir, file_sha256, releases_locks
 from mmots._util import library_versions
 from mmots.data.card import render_card
 from mmots.data.hashing import content_sha256
@@ -53,23 +53,17 @@ def is_dataset_dir(path: str | Path) -> bool:
         return False
 
 
+#: the kind of a dataset directory's ownership record (``--overwrite`` replaces only a directory that has it)
+OWNER_KIND = "mmots.dataset"
+
+
 def check_out_path(path: str | Path, overwrite: bool) -> None:
-    """Raise ``ValueError`` unless ``path`` is free, an empty directory, or a dataset and ``overwrite`` is set."""
-    path = Path(path)
-    if not path.exists():
-        return
-    if path.is_dir() and not any(path.iterdir()):
-        return
-    if not is_dataset_dir(path):
-        raise ValueError(
-            f"out: {str(path)!r} exists and is not an mmots dataset directory; refusing to replace it"
-        )
-    if not overwrite:
-        raise ValueError(
-            f"out: {str(path)!r} already holds a dataset; pass overwrite=True (--overwrite) to replace it"
-        )
+    """Raise ``ValueError`` unless ``path`` is free, an empty directory, or a dataset mmots wrote holding
+    nothing else and ``overwrite`` is set (:func:`mmots._fs.claim_replaced_dir`, which also locks it)."""
+    claim_replaced_dir(path, (OWNER_KIND,), overwrite=overwrite, what="dataset")
 
 
+@releases_locks
 def save_dataset(
     ds: datasets.Dataset,
     path: str | Path,
@@ -122,7 +116,7 @@ def save_dataset(
         "versions": library_versions(),
     }
 
-    with atomic_dir(path, allow_nan=False) as staged:
+    with atomic_dir(path, allow_nan=False, owner=OWNER_KIND) as staged:
         tmp = staged.path
         bar_was_on = datasets.is_progress_bar_enabled()
         datasets.disable_progress_bars()  # "Saving the dataset" redraws into every log for a few MB

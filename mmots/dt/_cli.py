@@ -1,9 +1,9 @@
 """``mmots train-dt`` and ``mmots train-bc``: stage 2 from the command line.
 
-    mmots train-dt --dataset DS --out M [--config FILE] [--max-steps N] [--seed S] [--hidden-size 128 ...]
+    mmots train-dt --dataset DS --out M [--overwrite] [--config FILE] [--max-steps N] [--seed S] [--hidden-size 128 ...]
     mmots train-bc --dataset DS --out M ...        (the behaviour-cloning baseline: return_conditioned off)
 
-The options after ``--dataset``, ``--out``, ``--config``, ``--threads`` and ``--quiet`` are the fields of
+The options after ``--dataset``, ``--out``, ``--overwrite``, ``--config``, ``--threads`` and ``--quiet`` are the fields of
 :class:`~mmots.dt.config.DTConfig`; ``--config`` (a JSON or TOML file of them) gives their defaults.
 ``--steps`` is accepted for ``--max-steps``.
 """
@@ -26,7 +26,10 @@ class TrainDTArgs:
     dataset: Annotated[str, tyro.conf.arg(metavar="DS")]
     """dataset directory written by mmots collection"""
     out: Annotated[str, tyro.conf.arg(metavar="M")]
-    """model directory to write (replaced atomically)"""
+    """model directory to write (replaced atomically): missing or empty, or with --overwrite a model mmots
+    wrote that holds nothing else"""
+    overwrite: bool = False
+    """replace the model already in --out (refused if it holds files mmots did not write)"""
     config: Annotated[str | None, tyro.conf.arg(metavar="FILE")] = None
     """JSON or TOML file of DTConfig fields (the defaults of the options below)"""
     threads: Annotated[int, tyro.conf.arg(metavar="N")] = 1
@@ -60,7 +63,9 @@ def main(command: str, argv: list[str]) -> int:
 
     # one thread: much faster than torch's default on a 2-core machine (results/sizing.md)
     with torch_threads(args.threads):
-        result = train_dt(args.dataset, args.out, args.dt, progress=not args.quiet, device=device)
+        result = train_dt(
+            args.dataset, args.out, args.dt, progress=not args.quiet, device=device, overwrite=args.overwrite
+        )
     kind = "MAIDT" if args.dt.return_conditioned else "BC"
     print(
         f"{kind}: {result.steps} steps in {result.wall_s:.1f} s ({result.steps_per_s:.2f} steps/s); "

@@ -16,7 +16,7 @@ The run writes, atomically (a temporary sibling renamed into place, ``manifest.j
     OUT/manifest.json                    what was trained on, final losses, timings (written last)
 
 While it runs, Trainer checkpoints (weights, optimiser, scheduler, RNG states) go every ``save_steps`` to the
-work directory ``.OUT.work`` beside ``OUT``, each marked complete once written; a killed run started again
+work directory ``.OUT.mmots-work`` beside ``OUT``, each marked complete once written; a killed run started again
 with the same settings and data resumes from the newest complete one and ends with the same weights as an
 uninterrupted run. The work directory is deleted once the model is committed.
 
@@ -41,7 +41,16 @@ from transformers import PrinterCallback, Trainer, TrainerCallback, TrainingArgu
 from transformers.integrations import TensorBoardCallback
 from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR
 
-from mmots._fs import atomic_dir, atomic_write_json, atomic_write_text, json_default
+from mmots._fs import (
+    atomic_dir,
+    atomic_write_json,
+    atomic_write_text,
+    claim_replaced_dir,
+    json_default,
+    releases_locks,
+    remove_scratch,
+    scratch_dir,
+)
 from mmots._util import progress_bar, resolve_device
 from mmots.data import load_dataset, read_manifest
 from mmots.dt.collator import Trajectories, WindowCollator, WindowDataset, normalise_stats
@@ -151,23 +160,10 @@ def resolve_dataset(
 
 
 # --------------------------------------------------------------------------------------------- helpers
-def _check_replaceable(out: Path) -> None:
-    """Refuse to train into ``out`` if it holds something other than an mmots model (it would be replaced)."""
-    if not out.exists():
-        return
-    if out.is_dir() and not any(out.iterdir()):
-        return
-    manifest = out / "manifest.json"
-    kind = None
-    if manifest.is_file():
-        try:
-            kind = json.loads(manifest.read_text()).get("kind")
-        except (json.JSONDecodeError, AttributeError):
-            kind = None
-    if kind not in MANIFEST_KIND.values():
-        raise ValueError(
-            f"out: {str(out)!r} exists and is not an mmots model directory; refusing to replace it"
-        )
+def _check_replaceable(out: Path, overwrite: bool) -> None:
+    """Refuse to train into ``out`` unless it is free, or a model mmots wrote (holding nothing else) and
+    ``overwrite`` is set (:func:`mmots._fs.claim_replaced_dir`, which also locks it against a second writer)."""
+    claim_replaced_dir(out, MANIFEST_KIND.values(), overwrite=overwrite, what="model")
 
 
 def plot_loss_curve(log_history: Sequence[Mapping[str, Any]], path: str | Path, title: str = "MAIDT") -> None:
@@ -331,20 +327,20 @@ def _work_dir(out: Path, fingerprint: dict[str, Any]) -> tuple[Path, Path | None
 
     A work directory left by a run with other settings or data is discarded, never resumed.
     """
-    work = out.parent / f".{out.name}.work"
+    work = scratch_dir(out.parent / f".{out.name}.mmots-work", f"train-dt checkpoints of {out.name}")
     stamp = work / "run.json"
-    if work.exists():
-        same = stamp.is_file() and json.loads(stamp.read_text()) == json.loads(
-            json.dumps(fingerprint, default=json_default)
-        )
-        if not same:
-            shutil.rmtree(work)
-    work.mkdir(parents=True, exist_ok=True)
+    same = stamp.is_file() and json.loads(stamp.read_text()) == json.loads(
+        json.dumps(fingerprint, default=json_default)
+    )
+    if not same and stamp.is_file():
+        remove_scratch(work)
+        work = scratch_dir(work, f"train-dt checkpoints of {out.name}")
     if not stamp.is_file():
         atomic_write_json(stamp, fingerprint)
     return work, _last_complete_checkpoint(work / "trainer")
 
 
+@releases_locks
 def train_dt(
     dataset: Any,
     out: str | Path,
@@ -357,21 +353,23 @@ def train_dt(
     progress: bool = True,
     callbacks: Sequence[TrainerCallback] = (),
     device: str | None = None,
+    overwrite: bool = False,
 ) -> TrainResult:
     """Train a model on ``dataset`` (a dataset directory, or a ``datasets.Dataset`` plus its statistics).
 
     ``config.return_conditioned=False`` trains the behaviour-cloning baseline. Writes ``out`` atomically
     (see the module docstring) and returns a :class:`TrainResult`. Bit-identical for a seed on one machine.
-    Every ``config.save_steps`` a Trainer checkpoint goes to the work directory ``.OUT.work`` beside ``out``;
+    Every ``config.save_steps`` a Trainer checkpoint goes to the work directory ``.OUT.mmots-work`` beside ``out``;
     a run that was killed resumes from its last complete checkpoint, with the same final weights as a run
     that was never interrupted. ``callbacks`` are extra ``TrainerCallback`` objects. ``device`` (``cpu``,
     ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``auto``: CUDA when present) is recorded in the manifest;
-    it is not part of the configuration (a CUDA run is not bit-identical to a CPU one).
+    it is not part of the configuration (a CUDA run is not bit-identical to a CPU one). An existing model at
+    ``out`` is replaced only with ``overwrite`` and only when it holds nothing mmots did not write.
     """
     dev = resolve_device(device, default="auto")
     config = config or DTConfig()
     out = Path(out)
-    _check_replaceable(out)
+    _check_replaceable(out, overwrite)
     source = resolve_dataset(dataset, obs_mean, obs_std, max_return, arena)
     traj, collator, train_ends, eval_ends, meta = prepare(source, config)
     fingerprint = {
@@ -417,7 +415,8 @@ def train_dt(
     done_here = trainer.state.global_step - (int(resume.name.rsplit("-", 1)[1]) if resume else 0)
     steps_per_s = done_here / wall if wall > 0 else float("nan")
 
-    with atomic_dir(out) as staged:  # temporaries of killed runs are removed first
+    # temporaries of killed runs are removed first; the ownership record lets a later --overwrite replace it
+    with atomic_dir(out, owner=MANIFEST_KIND[config.return_conditioned]) as staged:
         tmp = staged.path
         trained = cast("PreTrainedModel", trainer.model)  # the model given to the Trainer above
         with hf_progress_bars_off():
@@ -447,7 +446,7 @@ def train_dt(
             "files": model_file_hashes(tmp),  # checked by load_model
         }
         staged.manifest = manifest  # written last: its presence marks a complete model
-    shutil.rmtree(work, ignore_errors=True)  # the model is committed; its checkpoints are no longer needed
+    remove_scratch(work)  # the model is committed; its checkpoints are no longer needed
     return TrainResult(
         path=out,
         train_loss=result_train,

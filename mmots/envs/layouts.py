@@ -28,6 +28,13 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: the Fig. 6 start zone kept clear by the default and random layouts: (xmin, xmax, ymin, ymax) in m
 FIG6_ZONE = (170.0, 300.0, 60.0, 180.0)
+#: the most obstacles a user list may hold: the arena traces every beam against every obstacle each step,
+#: so a longer list is refused before any work (the shipped layouts hold under 20)
+MAX_OBSTACLES = 1000
+#: the most vertices one polygon may have (checked before anything else is: the checks are O(n log n))
+MAX_POLYGON_VERTICES = 1000
+#: the largest polygon whose non-convexity is told apart as "self-intersecting" (a pairwise edge test)
+_EDGE_TEST_MAX = 64
 
 
 def load_layout(name: str) -> tuple[dict[str, Any], ...]:
@@ -78,41 +85,71 @@ def _normalise_checked(o: Any, i: int) -> dict[str, Any]:
             raise ValueError(f"{where}.radius: expected a finite number > 0, got {r!r}")
         return {"type": "circle", "center": [float(c[0]), float(c[1])], "radius": float(r)}
     vs = o.get("vertices")
+    if isinstance(vs, Sequence) and not isinstance(vs, str) and len(vs) > MAX_POLYGON_VERTICES:
+        raise ValueError(
+            f"{where}.vertices: at most {MAX_POLYGON_VERTICES} vertices per polygon (MAX_POLYGON_VERTICES), "
+            f"got {len(vs)}"
+        )
     if not isinstance(vs, Sequence) or len(vs) < 3 or not all(_finite_pair(v) for v in vs):
-        raise ValueError(f"{where}.vertices: expected >= 3 finite [x, y] points, got {vs!r}")
+        raise ValueError(f"{where}.vertices: expected >= 3 finite [x, y] points, got {_short(vs)}")
     pts = np.asarray(vs, dtype=np.float64)
-    gaps = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
-    same = np.argwhere(np.triu(gaps < 1e-9, k=1))
-    if len(same):
-        j, k = (int(x) for x in same[0])
+    same = _first_repeat(pts)
+    if same is not None:
+        j, k = same
         raise ValueError(
             f"{where}.vertices: repeated vertex {vs[j]!r} (positions {j} and {k}; list each corner once, "
-            f"without closing the ring): {vs!r}"
+            f"without closing the ring): {_short(vs)}"
         )
     area2 = float(np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1]))
     if abs(area2) < 1e-9:
-        raise ValueError(f"{where}.vertices: the polygon has zero area: {vs!r}")
+        raise ValueError(f"{where}.vertices: the polygon has zero area: {_short(vs)}")
     if area2 < 0:  # store counter-clockwise
         pts = pts[::-1]
     e = np.roll(pts, -1, axis=0) - pts
     cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
     if np.any(cross < -1e-9):
-        if _edges_cross(pts):
-            raise ValueError(f"{where}.vertices: the polygon is self-intersecting (two edges cross): {vs!r}")
-        raise ValueError(f"{where}.vertices: the polygon must be convex (split it into convex parts): {vs!r}")
+        if len(pts) <= _EDGE_TEST_MAX and _edges_cross(pts):
+            raise ValueError(f"{where}.vertices: the polygon is self-intersecting (two edges cross): {_short(vs)}")
+        raise ValueError(f"{where}.vertices: the polygon must be convex (split it into convex parts): {_short(vs)}")
     # every turn has one sign; a simple convex polygon turns once around (2 pi), a star (pentagram) twice
     dot = e[:, 0] * np.roll(e, -1, axis=0)[:, 0] + e[:, 1] * np.roll(e, -1, axis=0)[:, 1]
     turning = float(np.sum(np.arctan2(cross, dot)))
     if abs(turning) > 2 * math.pi * (1 + 1e-6):
         raise ValueError(
             f"{where}.vertices: the polygon is self-intersecting (it winds {abs(turning) / (2 * math.pi):.0f} "
-            f"times around, as a star does): {vs!r}"
+            f"times around, as a star does): {_short(vs)}"
         )
     return {"type": "polygon", "vertices": [[float(x), float(y)] for x, y in pts]}
 
 
+def _short(v: Any, limit: int = 200) -> str:
+    """``repr(v)`` cut to ``limit`` characters (an error message names a huge input, not prints it)."""
+    text = repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _first_repeat(pts: np.ndarray, tol: float = 1e-9) -> tuple[int, int] | None:
+    """The first pair ``(j, k)``, ``j < k``, of vertices closer than ``tol``, or ``None``: sorted by ``x``,
+    only neighbours within ``tol`` in ``x`` are compared (O(n log n) for the vertices of any real polygon;
+    at most n^2 / 2 distances where thousands share one ``x``, which :data:`MAX_POLYGON_VERTICES` bounds)."""
+    order = np.lexsort((pts[:, 1], pts[:, 0]))
+    xs = pts[order, 0]
+    best: tuple[int, int] | None = None
+    for d in range(1, len(pts)):
+        near = (xs[d:] - xs[:-d]) < tol  # grows with d (xs is sorted): none near means none further
+        if not near.any():
+            break
+        a, b = order[:-d][near], order[d:][near]
+        hit = np.linalg.norm(pts[a] - pts[b], axis=1) < tol
+        for i, j in zip(a[hit].tolist(), b[hit].tolist()):
+            pair = (min(i, j), max(i, j))
+            best = pair if best is None else min(best, pair)
+    return best
+
+
 def _edges_cross(pts: np.ndarray) -> bool:
-    """Whether two non-adjacent edges of the closed polygon ``pts`` intersect (error path only: O(n^2))."""
+    """Whether two non-adjacent edges of the closed polygon ``pts`` intersect (error path only, for at most
+    :data:`_EDGE_TEST_MAX` vertices: O(n^2))."""
     n = len(pts)
 
     def orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
@@ -147,7 +184,11 @@ def bounding_box(o: Mapping[str, Any]) -> tuple[float, float, float, float]:
 def validate_obstacles(obstacles: Any, cfg: ArenaConfig) -> tuple[dict[str, Any], ...]:
     """Check a user obstacle list against the site; returns normalised dicts (polygons counter-clockwise)."""
     if isinstance(obstacles, Mapping) or not isinstance(obstacles, Sequence):
-        raise ValueError(f"obstacles: expected a layout name or a list of obstacle dicts, got {obstacles!r}")
+        raise ValueError(
+            f"obstacles: expected a layout name or a list of obstacle dicts, got {_short(obstacles)}"
+        )
+    if len(obstacles) > MAX_OBSTACLES:
+        raise ValueError(f"obstacles: at most {MAX_OBSTACLES} obstacles (MAX_OBSTACLES), got {len(obstacles)}")
     out = tuple(_normalise(o, i) for i, o in enumerate(obstacles))
     hw, hh = cfg.site_width / 2, cfg.site_height / 2
     for i, o in enumerate(out):

@@ -22,6 +22,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from mmots._fs import releases_locks
 from mmots._util import DEVICE_ENV, resolve_device
 from mmots.cli import Device, option_given, parse, pre_parse, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
@@ -88,6 +89,9 @@ class ReproduceArgs:
 
     out: str
     """output directory (rerun with the same one to resume)"""
+    overwrite: bool = False
+    """delete the earlier reproduce output in --out (only what mmots wrote there, OUT/stages included) and
+    start over"""
     profile: str = "quick"
     """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h), paper-literal, clutter: the defaults of the options
     below"""
@@ -135,12 +139,6 @@ EVALUATE_OWNED = (
 )
 
 
-def _legacy_evaluate_dir(path: Path) -> bool:
-    """An evaluate output written before the output marker: only its own files, ``cells.json`` among them."""
-    names = {p.name for p in path.iterdir()}
-    return "cells.json" in names and names <= set(EVALUATE_OWNED)
-
-
 def _interrupted_evaluate_dir(path: Path) -> bool:
     """An evaluate output that never finished (killed before it wrote ``cells.json``): it is resumed."""
     from mmots._fs import output_kind
@@ -148,6 +146,7 @@ def _interrupted_evaluate_dir(path: Path) -> bool:
     return path.is_dir() and output_kind(path) == EVALUATE_KIND and not (path / "cells.json").exists()
 
 
+@releases_locks
 def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
     from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
 
@@ -162,7 +161,6 @@ def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
             EVALUATE_OWNED,
             resume=not args.overwrite and _interrupted_evaluate_dir(out),
             overwrite=args.overwrite,
-            legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
         remove_dead_temporaries(out / "cells")  # cell files a killed run was writing
@@ -260,6 +258,7 @@ def _reproduce(argv: list[str]) -> int:
         log=None if args.quiet else print,
         backend=args.backend,
         address=args.address,
+        overwrite=args.overwrite,
     )
     print((result.out_dir / "table2.md").read_text())
     return 0

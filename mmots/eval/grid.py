@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any, TextIO, cast
 import numpy as np
 
 from mmots._fs import atomic_write_json, atomic_write_text, bytes_sha256, canonical_json, tree_sha256
-from mmots._util import one_thread_per_worker, progress_bar
+from mmots._util import one_thread_per_worker, progress_bar, terminate_pool
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol, check_cell_memory
@@ -412,8 +412,12 @@ def evaluate_grid(
                 ex.submit(evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep)
                 for cd, n in todo
             ]
-            for fut in as_completed(futures):  # saved as each finishes: a kill loses only running cells
-                finish(fut.result())
+            try:
+                for fut in as_completed(futures):  # saved as each finishes: a kill loses only running cells
+                    finish(fut.result())
+            except BaseException:  # Ctrl-C (the workers ignore it) or a cell's error: no waiting for the rest
+                terminate_pool(ex)
+                raise
     elif todo:
         pol = load_policy(policy) if isinstance(policy, str) else policy
         with limit_torch_threads(torch_threads):

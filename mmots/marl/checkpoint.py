@@ -75,24 +75,57 @@ def save_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
         np.savez(f, pos=np.int64(buffer.pos), full=np.bool_(buffer.full), **arrays)
 
 
+#: the largest counter a checkpoint may hold (joint steps, episodes): far above any run, far below overflow
+MAX_COUNTER = 2**53
+
+
+def _int_field(value: Any, where: str, field: str, low: int, high: int) -> int:
+    """``value`` as an int in ``[low, high]`` (a 0-d integer array counts), else :class:`CheckpointError`."""
+    v = value.item() if isinstance(value, np.ndarray) and value.ndim == 0 else value
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not low <= int(v) <= high:
+        raise CheckpointError(
+            f"{where}: field {field}: expected an integer in [{low}, {high}], got {value!r}"
+        )
+    return int(v)
+
+
 def load_replay_buffer(buffer: ReplayBuffer, path: str | os.PathLike) -> None:
-    """Fill an SB3 ``ReplayBuffer`` of the same size and spaces from :func:`save_replay_buffer`'s file."""
+    """Fill an SB3 ``ReplayBuffer`` of the same size and spaces from :func:`save_replay_buffer`'s file.
+
+    Every field is checked before the buffer changes: ``pos`` an integer in ``[0, buffer_size]`` (below it
+    when ``full``), ``full`` a boolean, each array numeric, finite, of the buffer's shape and exactly as long
+    as the filled part; else :class:`CheckpointError` naming the file and the field.
+    """
+    size = int(buffer.buffer_size)
     try:
         with np.load(path, allow_pickle=False) as z:
-            pos, full = int(z["pos"]), bool(z["full"])
+            full_arr = z["full"]
+            if full_arr.dtype != np.bool_ or full_arr.ndim != 0:
+                raise CheckpointError(f"{path}: field full: expected a boolean, got {full_arr!r}")
+            full = bool(full_arr)
+            pos = _int_field(z["pos"], str(path), "pos", 0, size - 1 if full else size)
+            n = size if full else pos
+            arrays = {}
             for k in _BUFFER_FIELDS:
                 if k in z.files:
                     arr = z[k]
                     target = getattr(buffer, k)
-                    if arr.shape[1:] != target.shape[1:] or len(arr) > len(target):
+                    if arr.dtype.kind not in "biuf":
+                        raise CheckpointError(f"{path}: field {k}: expected numbers, got dtype {arr.dtype}")
+                    if arr.shape[1:] != target.shape[1:] or len(arr) != n:
                         raise CheckpointError(
-                            f"{path}: replay field {k} has shape {arr.shape}, buffer {target.shape}"
+                            f"{path}: field {k}: shape {arr.shape}, expected {(n, *target.shape[1:])} "
+                            f"(pos {pos}, full {full})"
                         )
-                    target[: len(arr)] = arr
+                    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+                        raise CheckpointError(f"{path}: field {k}: holds NaN or inf")
+                    arrays[k] = arr
     except CheckpointError:
         raise
     except (OSError, ValueError, KeyError, EOFError) as e:  # allow_pickle=False refuses object arrays
         raise CheckpointError(f"{path}: not a valid replay buffer ({type(e).__name__}: {e})") from e
+    for k, arr in arrays.items():
+        getattr(buffer, k)[: len(arr)] = arr
     buffer.pos, buffer.full = pos, full
 
 
@@ -160,8 +193,50 @@ def _set_noise(model: SAC, saved: Any, where: str) -> None:
         setattr(noise, k, arr if arr.ndim else arr.dtype.type(arr))
 
 
+def _check_mt19937(keys: Any, pos: Any, where: str, field: str) -> None:
+    """An MT19937 state: 624 words in ``[0, 2**32)`` and a position in ``[0, 624]``."""
+    if not isinstance(keys, (list, tuple)) or len(keys) != 624:
+        raise CheckpointError(f"{where}: field {field}: expected 624 state words")
+    for i, k in enumerate(keys):
+        _int_field(k, where, f"{field}[{i}]", 0, 2**32 - 1)
+    _int_field(pos, where, f"{field} position", 0, 624)
+
+
+def check_rng_state_json(state: Any, where: str = RNG_FILE) -> None:
+    """Range-check ``rng.json`` before anything is restored (an out-of-range word would raise deep inside
+    numpy or ``random``): :class:`CheckpointError` naming the file and the field."""
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{where}: expected a JSON object")
+    try:
+        version, internal, gauss = state["python"]
+        _int_field(version, where, "python version", 3, 3)
+        if not isinstance(internal, list) or len(internal) != 625:
+            raise CheckpointError(f"{where}: field python: expected 625 state words")
+        _check_mt19937(internal[:624], internal[624], where, "python")
+        if gauss is not None and not (isinstance(gauss, float) and np.isfinite(gauss)):
+            raise CheckpointError(f"{where}: field python gauss: expected a finite number or null")
+        name, keys, pos, has_gauss, cached = state["numpy"]
+        if name != "MT19937":
+            raise CheckpointError(f"{where}: field numpy: expected 'MT19937', got {name!r}")
+        _check_mt19937(keys, pos, where, "numpy")
+        _int_field(has_gauss, where, "numpy has_gauss", 0, 1)
+        if not isinstance(cached, (int, float)) or not np.isfinite(cached):
+            raise CheckpointError(f"{where}: field numpy cached: expected a finite number, got {cached!r}")
+        if not isinstance(state["torch"], str):
+            raise CheckpointError(f"{where}: field torch: expected a hex string")
+        for field in ("action_space", "action_noise"):
+            if not isinstance(state[field], dict):
+                raise CheckpointError(f"{where}: field {field}: expected an object per learner")
+    except (KeyError, TypeError, ValueError) as e:
+        if isinstance(e, CheckpointError):
+            raise
+        raise CheckpointError(f"{where}: not a valid RNG state ({type(e).__name__}: {e})") from None
+
+
 def set_rng_state_json(manager: MultiAgentSAC, state: Mapping[str, Any], where: str = RNG_FILE) -> None:
-    """Restore what :func:`rng_state_json` wrote (after the models are built, which reseeds the globals)."""
+    """Restore what :func:`rng_state_json` wrote (after the models are built, which reseeds the globals).
+    It is range-checked first (:func:`check_rng_state_json`)."""
+    check_rng_state_json(state, where)
     try:
         version, internal, gauss = state["python"]
         random.setstate((int(version), tuple(int(v) for v in internal), gauss))
@@ -176,7 +251,7 @@ def set_rng_state_json(manager: MultiAgentSAC, state: Mapping[str, Any], where: 
         env_rng = getattr(manager.env, "np_random", None)
         if state.get("env") is not None and isinstance(env_rng, np.random.Generator):
             env_rng.bit_generator.state = state["env"]
-    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+    except (KeyError, TypeError, ValueError, RuntimeError, OverflowError, IndexError) as e:
         raise CheckpointError(f"{where}: not a valid RNG state ({type(e).__name__}: {e})") from e
 
 
@@ -347,14 +422,51 @@ def purge_tensorboard_from(logger: Any, step: int) -> None:
             fmt.writer = SummaryWriter(log_dir=log_dir, purge_step=int(step))
 
 
-def read_manager_json(path: Path) -> dict[str, Any]:
-    """The ``manager.json`` of checkpoint ``path`` (``CheckpointError`` when unreadable)."""
+def read_manager_json(path: Path, manifest: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The ``manager.json`` of checkpoint ``path`` (``CheckpointError`` when unreadable), its counters
+    range-checked (:func:`check_counters`) when it has them."""
+    where = str(path / "manager.json")
     try:
         saved = json.loads((path / "manager.json").read_text())
         saved["manager"]["learners"], saved["manager"]["seed"]  # noqa: B018 - the keys a loader needs
     except (OSError, ValueError, KeyError, TypeError) as e:
-        raise CheckpointError(f"{path / 'manager.json'}: unreadable ({type(e).__name__}: {e})") from e
+        raise CheckpointError(f"{where}: unreadable ({type(e).__name__}: {e})") from e
+    if not isinstance(saved["manager"]["learners"], list):
+        raise CheckpointError(f"{where}: field learners: expected a list")
+    _int_field(saved["manager"]["seed"], where, "seed", 0, 2**32 - 1)
+    if "num_episodes" in saved["manager"]:
+        check_counters(path, saved["manager"], manifest)
     return dict(saved)
+
+
+def check_counters(path: Path, state: Mapping[str, Any], manifest: Mapping[str, Any] | None = None) -> None:
+    """The counters of checkpoint ``path``'s ``manager.json``: integers in ``[0, MAX_COUNTER]``, no more
+    episodes than joint steps, and the same as its directory name (``ep<episodes>``) and its manifest's
+    ``episode``/``num_timesteps``; ``wall_s`` finite and >= 0. Else :class:`CheckpointError` naming the field."""
+    where = str(path / "manager.json")
+    steps = _int_field(state.get("num_timesteps"), where, "num_timesteps", 0, MAX_COUNTER)
+    episodes = _int_field(state.get("num_episodes"), where, "num_episodes", 0, steps)
+    m = _NAME.match(path.name)
+    if m is not None and int(m.group(1)) != episodes:
+        raise CheckpointError(f"{where}: field num_episodes: {episodes}, but the checkpoint is {path.name}")
+    if manifest is not None:
+        for field, mine, value in (
+            ("episode", "num_episodes", episodes),
+            ("num_timesteps", "num_timesteps", steps),
+        ):
+            if field in manifest and manifest[field] != value:
+                raise CheckpointError(
+                    f"{where}: field {mine}: {value}, but {MANIFEST} says {field}={manifest[field]!r}"
+                )
+    wall = state.get("wall_s", 0.0)
+    if isinstance(wall, bool) or not isinstance(wall, (int, float)) or not (np.isfinite(wall) and wall >= 0):
+        raise CheckpointError(f"{where}: field wall_s: expected a finite number >= 0, got {wall!r}")
+    chunk = state.get("chunk", {})
+    if not isinstance(chunk, dict) or not all(isinstance(c, list) for c in chunk.values()):
+        raise CheckpointError(f"{where}: field chunk: expected lists per learner")
+    for a, c in chunk.items():
+        for i, v in enumerate(c):
+            _int_field(v, where, f"chunk.{a}[{i}]", -MAX_COUNTER, MAX_COUNTER)
 
 
 def load_checkpoint(
@@ -374,7 +486,7 @@ def load_checkpoint(
     """
     path = Path(path)
     manifest = verify_checkpoint(path)
-    saved = read_manager_json(path)
+    saved = read_manager_json(path, manifest)
     state = saved["manager"]
     if state.get("sharing", "independent") != "independent":
         raise ValueError(

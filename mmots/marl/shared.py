@@ -77,6 +77,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from mmots._fs import releases_locks
 from mmots._util import pickle_trusted, set_torch_threads
 from mmots.marl.callbacks import (
     callback_key,
@@ -484,6 +485,7 @@ def load_shared_checkpoint(
     return run, dict(saved.get("extra", {}))
 
 
+@releases_locks
 def train_shared_sac(
     config: TrainSACConfig,
     out_dir: str | os.PathLike,

@@ -26,7 +26,7 @@ from typing import Any
 
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from mmots._fs import atomic_write_json, claim_output_dir, file_sha256
+from mmots._fs import atomic_write_json, claim_output_dir, file_sha256, releases_locks
 from mmots._util import resolve_device, set_torch_threads
 from mmots.marl.callbacks import (
     BestPolicyCallback,
@@ -68,16 +68,6 @@ RUN_HASHED = ("config.json", "episodes.csv")
 RESUMABLE_CHANGES = ("episodes", "timesteps", "progress_bar")
 
 
-def _legacy_run(path: Path) -> bool:
-    """A run written before the output marker: its manifest says so, or it has checkpoints and a config."""
-    try:
-        if json.loads((path / "manifest.json").read_text()).get("kind") == KIND:
-            return True
-    except (OSError, ValueError, AttributeError):
-        pass
-    return (path / "checkpoints").is_dir() and (path / "config.json").is_file()
-
-
 def _differences(saved: Any, new: Any, prefix: str = "") -> list[str]:
     """Dotted names of the fields where two JSON configurations differ (``arena.capture_distance``)."""
     if isinstance(saved, dict) and isinstance(new, dict):
@@ -111,7 +101,7 @@ def prepare_out_dir(config: TrainSACConfig, out: Path, resume: bool, overwrite: 
     """
     if resume and overwrite:
         raise ValueError("overwrite: give resume or overwrite, not both")
-    state = claim_output_dir(out, KIND, OWNED, resume=resume, overwrite=overwrite, legacy=_legacy_run)
+    state = claim_output_dir(out, KIND, OWNED, resume=resume, overwrite=overwrite)
     saved_path = out / "config.json"
     if state == "resume" and saved_path.is_file():
         try:
@@ -159,6 +149,7 @@ def make_env(config: TrainSACConfig) -> Any:
     return pursuit_evasion_v0.parallel_env(config=config.arena_config())
 
 
+@releases_locks
 def train_sac(
     config: TrainSACConfig,
     out_dir: str | os.PathLike,

@@ -22,6 +22,8 @@ class SweepArgs:
 
     out: str
     """output directory (rerun with the same one to resume)"""
+    overwrite: bool = False
+    """delete the earlier sweep in --out (only what mmots wrote there, its stage cache included) and start over"""
     set: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """FIELD=V1,V2,...: a Profile field (episodes) or a stage config's (dt.hidden_size, data.episodes,
     sac.timesteps); values are JSON or words, lists in brackets ([2],[2,4]); repeat --set for a cross product"""
@@ -95,6 +97,7 @@ def main(command: str, argv: list[str]) -> int:
         progress=not args.quiet,
         log=None if args.quiet else print,
         cache_dir=args.cache,
+        overwrite=args.overwrite,
     )
     print((result.out_dir / "sweep.md").read_text())
     return 0

@@ -10,7 +10,9 @@ models or tables, so a remote worker reads and writes the same ``OUT/stages`` di
 content-addressed, so every backend writes the same bytes (the test: ``table2.csv`` of the smoke profile).
 
 - ``local`` (:class:`LocalBackend`): the jobs run in this process, or in ``workers`` spawned processes with
-  one torch thread each when more than one is due (today's ``ProcessPoolExecutor``).
+  one torch thread each when more than one is due (today's ``ProcessPoolExecutor``). The workers ignore
+  Ctrl-C; the parent, on Ctrl-C or a stage's error, terminates them at once (their stages resume from their
+  ``.partial`` directories) instead of waiting for every running stage to finish.
 - ``ray`` (:class:`RayBackend`, the ``ray`` extra: ``pip install -e '.[ray]'``): every job is a Ray task that
   declares its resources (:func:`stage_resources`: one CPU per stage process, one per evaluation worker of a
   grid, a GPU when the stage asks for one and the cluster has one) and is retried when its worker dies
@@ -38,7 +40,14 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Literal, Protocol
 
-from mmots._util import DEVICE_ENV, TRUST_PICKLE_ENV, one_thread_per_worker, pickle_trusted, set_torch_threads
+from mmots._util import (
+    DEVICE_ENV,
+    TRUST_PICKLE_ENV,
+    one_thread_per_worker,
+    pickle_trusted,
+    set_torch_threads,
+    terminate_pool,
+)
 from mmots.pipeline.stages import NODE_ENV, StageRun
 
 #: the backend names of ``reproduce(backend=...)`` and ``--backend``
@@ -119,12 +128,16 @@ class LocalBackend:
         if workers > 1:
             ctx = get_context("spawn")
             with ProcessPoolExecutor(workers, mp_context=ctx, initializer=one_thread_per_worker) as ex:
-                futures = {ex.submit(t.call): t.index for t in tasks}
-                while futures:
-                    finished, _ = wait(futures, return_when=FIRST_COMPLETED)
-                    for fut in sorted(finished, key=futures.__getitem__):
-                        yield futures.pop(fut), fut.result()
-                    futures.update({ex.submit(t.call): t.index for t in more()})
+                try:
+                    futures = {ex.submit(t.call): t.index for t in tasks}
+                    while futures:
+                        finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+                        for fut in sorted(finished, key=futures.__getitem__):
+                            yield futures.pop(fut), fut.result()
+                        futures.update({ex.submit(t.call): t.index for t in more()})
+                except BaseException:  # Ctrl-C (the workers ignore it), a stage's error, a closed generator
+                    terminate_pool(ex)  # each stopped stage resumes from its .partial directory
+                    raise
         else:
             queue = deque(tasks)
             while queue:

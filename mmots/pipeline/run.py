@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from mmots._config import Lax, NonNegativeInt, PositiveFloat, PositiveInt, config, from_mapping, overrides
-from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir
+from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir, releases_locks
 from mmots._util import library_versions, set_torch_threads
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
@@ -662,11 +662,6 @@ REPRODUCE_OWNED = (
 )
 
 
-def _legacy_reproduce_dir(path: Path) -> bool:
-    """A reproduce output written before the output marker: it has the stage cache ``stages/``."""
-    return (path / "stages").is_dir()
-
-
 # --------------------------------------------------------------------------------------------- the run
 @dataclass
 class ReproduceResult:
@@ -798,6 +793,7 @@ def _training_jobs(
     return pairs, jobs, needs
 
 
+@releases_locks
 def reproduce(
     profile: str | Profile,
     out_dir: str | Path,
@@ -808,6 +804,7 @@ def reproduce(
     cache_dir: str | Path | None = None,
     backend: str | Backend = "local",
     address: str | None = None,
+    overwrite: bool = False,
 ) -> ReproduceResult:
     """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
 
@@ -817,7 +814,7 @@ def reproduce(
     replaces stage functions by name (``sac``, ``data``, ``dt``, ``bc``, ``eval``, or any registered stage),
     e.g. in tests (with ``workers=1``: a replacement need not be picklable). ``out_dir`` is checked first
     (:func:`mmots._fs.claim_output_dir`): it must be missing, empty, or an earlier ``reproduce`` output
-    (which is resumed). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
+    (which is resumed; ``overwrite`` deletes what mmots wrote there instead, and starts over). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
     profiles that share a ``cache_dir`` compute each common stage once (``benchmarks/stage2_levers.py``; a
     file lock per stage keeps two runs from computing one stage twice). ``backend`` runs the jobs
     (:mod:`mmots.pipeline.backends`: ``local`` processes, or ``ray`` tasks on the cluster at ``address``,
@@ -840,7 +837,14 @@ def reproduce(
     out = Path(out_dir)
     # before any work: a file, or a non-empty directory that is not a reproduce run, is refused; an earlier
     # run of this command is resumed (its stage cache), never deleted
-    claim_output_dir(out, REPRODUCE_KIND, REPRODUCE_OWNED, resume=True, legacy=_legacy_reproduce_dir)
+    claim_output_dir(
+        out,
+        REPRODUCE_KIND,
+        REPRODUCE_OWNED,
+        resume=not overwrite,
+        overwrite=overwrite,
+        flags=("--overwrite",),
+    )
     set_torch_threads(prof.torch_threads)
     root = Path(cache_dir) if cache_dir is not None else out / "stages"
     t_start = time.perf_counter()

@@ -6,8 +6,10 @@ named after a hash of ``(stage name, config)`` and runs it at most once:
 - ``ROOT/<name>-<hash>/`` with ``stage.json`` inside is a finished stage: it is reused, not recomputed.
 - ``ROOT/<name>-<hash>.partial/`` is the working directory while it runs. It survives an interruption, so a
   stage that can resume (stage-1 checkpoints, for instance) continues from what it had saved there.
-- When ``fn`` returns, ``stage.json`` (config, artefact path, wall-clock) is written into the working
-  directory last and the directory is renamed into place, so a finished stage is never half-written.
+- When ``fn`` returns, ``stage.json`` (config, artefact path, wall-clock, and the SHA-256 of every file of
+  the stage) is written into the working directory last and the directory is renamed into place, so a
+  finished stage is never half-written; before it is reused every file is checked against those hashes
+  (:func:`verify_stage`), so an edited number is refused, never published.
 
 A downstream stage puts the hash of its inputs into its own ``config`` (see :meth:`StageRun.key`), so
 changing stage 1 reruns everything after it and nothing before it.
@@ -32,7 +34,7 @@ from typing import Any
 
 from filelock import FileLock, Timeout
 
-from mmots._fs import atomic_write_json, config_hash, replace_dir
+from mmots._fs import MANIFEST, atomic_write_json, config_hash, release_locks, replace_dir, tree_sha256
 
 StageFn = Callable[[Mapping[str, Any], Path], "Path | str | None"]
 
@@ -67,13 +69,63 @@ def stage_dir(root: str | Path, name: str, config: Mapping[str, Any]) -> tuple[s
     return key, Path(root) / f"{name}-{key}"
 
 
+def _stage_files(work: Path) -> dict[str, str]:
+    """``{relative path: sha256}`` of every file of a stage directory but its ``stage.json``."""
+    return {k: v for k, v in tree_sha256(work).items() if k != _MARKER}
+
+
+def verify_stage(final: Path, meta: Mapping[str, Any]) -> None:
+    """Check a finished stage directory against the SHA-256 of every file that its ``stage.json`` lists
+    (``files``): a changed, missing or added file raises ``ValueError`` naming the file, before the stage's
+    output is reused or published. Also checks the fields :func:`load_stage` reads."""
+    where = str(final / _MARKER)
+    files = meta.get("files")
+    if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
+        raise ValueError(f"stage: {where!r} has no valid files (the SHA-256 of the stage's files)")
+    for field, kind in (("artefact", str), ("seconds", (int, float))):
+        if not isinstance(meta.get(field), kind) or isinstance(meta.get(field), bool):
+            raise ValueError(f"stage: {where!r} has an invalid {field} ({meta.get(field)!r})")
+    artefact = (final / str(meta["artefact"])).resolve()
+    if not artefact.is_relative_to(final.resolve()):
+        raise ValueError(f"stage: {where!r} has an artefact outside the stage ({meta['artefact']!r})")
+    found = _stage_files(final)
+    for rel in sorted(set(files) | set(found)):
+        if rel not in found:
+            problem = "is missing"
+        elif rel not in files:
+            problem = "was added after the stage finished"
+        elif found[rel] != files[rel]:
+            problem = "does not match the SHA-256 its stage.json records"
+        else:
+            continue
+        raise ValueError(
+            f"stage: {str(final / rel)!r} {problem}; remove {str(final)!r} to compute the stage again"
+        )
+
+
 def load_stage(root: str | Path, name: str, config: Mapping[str, Any]) -> StageRun | None:
-    """The finished stage for ``(name, config)`` under ``root``, or ``None`` if it has not finished."""
+    """The finished stage for ``(name, config)`` under ``root``, or ``None`` if it has not finished.
+
+    A finished stage is verified first (:func:`verify_stage`): a file changed since it finished raises
+    ``ValueError`` naming the file. A stage finished by an older mmots, whose ``stage.json`` lists no hashes,
+    is reused only when its artefact carries a manifest of its own (which the artefact's loader verifies);
+    one without (an evaluation's ``cells.json``) counts as unfinished and is computed again.
+    """
     key, final = stage_dir(root, name, config)
     marker = final / _MARKER
     if not marker.is_file():
         return None
-    meta = json.loads(marker.read_text())
+    try:
+        meta = json.loads(marker.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"stage: {str(marker)!r} is not valid JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"stage: {str(marker)!r} is not a JSON object")
+    if "files" not in meta and isinstance(meta.get("artefact"), str):  # finished before the hashes
+        if not (final / meta["artefact"] / MANIFEST).is_file():
+            return None
+        meta = {**meta, "files": _stage_files(final)}
+    verify_stage(final, meta)
     return StageRun(
         name, key, final, final / meta["artefact"], True, float(meta["seconds"]), str(meta.get("node", ""))
     )
@@ -144,6 +196,7 @@ def _compute(
             f"{name}: the stage returned {artefact}, which is not inside its directory {work}"
         ) from e
     node = current_node()
+    release_locks(under=work)  # the outputs the stage claimed inside its directory are finished
     atomic_write_json(
         work / _MARKER,
         {
@@ -153,6 +206,7 @@ def _compute(
             "artefact": str(rel),
             "seconds": seconds,
             "node": node,
+            "files": _stage_files(work),  # verified before the stage is reused (load_stage)
         },
     )
     replace_dir(work, final)  # replaces a directory left without a marker by an older, broken run

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir
+from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir, releases_locks
 from mmots.pipeline.backends import Backend, check_backend
 from mmots.pipeline.run import REPRODUCE_KIND, REPRODUCE_OWNED, Profile, get_profile, reproduce
 from mmots.pipeline.stages import StageFn
@@ -192,6 +192,7 @@ def variants(
 
 
 # --------------------------------------------------------------------------------------------- the run
+@releases_locks
 def sweep(
     profile: str | Profile,
     settings: Sequence[str] | Mapping[str, Sequence[Any]],
@@ -204,12 +205,14 @@ def sweep(
     progress: bool = True,
     log: Callable[[str], None] | None = print,
     cache_dir: str | Path | None = None,
+    overwrite: bool = False,
 ) -> SweepResult:
     """Run every variant of ``profile`` × ``settings`` into ``out_dir`` and write the comparison table.
 
     ``settings`` are ``FIELD=V1,V2`` strings (or a parsed mapping); ``seeds`` replaces the profile's pipeline
     seeds in every variant. Everything is validated, and ``out_dir`` claimed, before the first stage runs;
-    an earlier sweep in ``out_dir`` is resumed (its finished stages are reused). ``stages`` replaces stage
+    an earlier sweep in ``out_dir`` is resumed (its finished stages are reused; ``overwrite`` deletes what
+    mmots wrote there instead). ``stages`` replaces stage
     functions, as in :func:`reproduce`. ``cache_dir`` (default ``OUT/stages``) is the stage cache every
     variant links to: give another run's ``stages/`` (a full run's, a lever run's) to reuse what it finished.
     """
@@ -218,7 +221,7 @@ def sweep(
         check_backend(backend, address)
     todo = variants(profile, parsed, seeds)
     out = Path(out_dir)
-    claim_output_dir(out, SWEEP_KIND, SWEEP_OWNED, resume=True)
+    claim_output_dir(out, SWEEP_KIND, SWEEP_OWNED, resume=not overwrite, overwrite=overwrite)
     if cache_dir is None:
         (out / "stages").mkdir(exist_ok=True)
         target = Path("..", "..", "stages")
