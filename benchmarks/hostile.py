@@ -1,4 +1,4 @@
-"""Hostile files and careless commands (issue 12): every case of the issue, tried again, in one table.
+"""Hostile files and careless commands: every case of the two reviews, tried again, in one table.
 
     python benchmarks/hostile.py [--only SUBSTRING ...] [--fast] [--keep DIR]
 
@@ -6,7 +6,12 @@ Each case plants a payload, edits a file, gives a careless command or kills a ru
 settings in a temporary directory, and checks what mmots does: a pickle payload never runs (each one
 ``touch``-es a marker file when unpickled), a refusal is one line naming the field or the file, nothing the
 command did not write is deleted or overwritten, a killed run resumes to the bytes of an uninterrupted one.
-The script prints one table (section of the issue's "Why", case, expected behaviour, observed, ok) and the
+Sections ``1`` .. ``6`` and ``kill`` replay the first review (loading runs code, writing over what mmots
+did not write, unchecked numbers, resume, obstacles, sizes, ``kill -9``); ``lost``, ``mixed``, ``one line``
+and ``ray`` the second (user data lost, two writers or an edited cache silently mixed, tracebacks and Ctrl-C
+instead of one line, the Ray backend on the release its extra installs). Every refusal is also checked not
+to advise turning a safety check off (torch's "re-running with weights_only=False will likely succeed").
+The script prints one table (section, case, expected behaviour, observed, ok) and the
 counts; it exits 1 when any case is not ok. ``--fast`` runs the cases that need no training and kill
 nothing (``tests/test_hostile_script.py`` runs them, so that the list cannot rot); ``--only`` the cases
 whose name contains one of the substrings. Commands run in this process through ``mmots.cli.main`` (one
@@ -128,11 +133,22 @@ def cli(*argv: str) -> Ran:
     return Ran(int(rc or 0), out.getvalue(), err.getvalue())
 
 
+#: advice a refusal must never give: to turn the safety check off that refused a hostile file
+UNSAFE_ADVICE = ("weights_only", "allow_pickle=True", "trust_remote_code=True")
+
+
+def no_unsafe_advice(text: str) -> None:
+    found = [a for a in UNSAFE_ADVICE if a in text]
+    check(not found, f"the refusal advises {found}: {text[:150]}")
+
+
 def refused_in_one_line(r: Ran, *needles: str) -> str:
-    """Check ``r`` is exit status 2 with a one-line error holding every needle; return that line."""
+    """Check ``r`` is exit status 2 with a one-line error holding every needle and no advice to disable a
+    safety check; return that line."""
     lines = [ln for ln in r.err_lines if "error" in ln]
     check(r.rc == 2, f"exit {r.rc}: {(r.err_lines or [''])[-1][:150]}")
     check(len(lines) == 1, f"{len(lines)} error lines: {r.err[-200:]!r}")
+    no_unsafe_advice(r.err)
     missing = [n for n in needles if n not in lines[0]]
     check(not missing, f"error lacks {missing}: {lines[0][:160]}")
     return f"exit 2: {short(lines[0])}"
@@ -152,6 +168,7 @@ def value_error(fn: Callable[[], Any], *needles: str) -> str:
     except ValueError as e:
         msg = str(e)
         check("\n" not in msg, f"multi-line: {msg[:120]!r}")
+        no_unsafe_advice(msg)
         missing = [n for n in needles if n not in msg]
         check(not missing, f"message lacks {missing}: {msg[:150]}")
         return f"ValueError: {short(msg, 100)}"
@@ -833,6 +850,370 @@ def _() -> str:
     return "0 duplicate points (team, pursuer_0)"
 
 
+# ---- lost: user data that a careless command used to delete (replayed from the review of the writers)
+@case(
+    "lost",
+    "train-sac --out P --overwrite, P another tool's run (config.json, checkpoints/)",
+    "refused in one line naming P; nothing deleted",
+    fast=True,
+)
+def _() -> str:
+    from mmots._fs import tree_sha256
+
+    p = TMP.path("lost-other-tool")
+    user_file(p, "config.json")
+    user_file(p / "checkpoints", "ep1.bin")
+    before = tree_sha256(p)
+    r = cli("train-sac", "--out", str(p), "--overwrite", "--episodes", "1", "--no-progress-bar")
+    out = refused_in_one_line(r, str(p), "not an mmots output directory")
+    check(tree_sha256(p) == before, "the other tool's files changed")
+    return out
+
+
+@case(
+    "lost",
+    "reproduce --out U, U holding stages/ and the user's report.html, run.json",
+    "refused in one line; report.html and run.json kept",
+    fast=True,
+)
+def _() -> str:
+    from mmots._fs import tree_sha256
+
+    u = TMP.path("lost-reproduce")
+    (u / "stages").mkdir(parents=True)
+    user_file(u, "report.html")
+    user_file(u, "run.json")
+    before = tree_sha256(u)
+    outs = [
+        cli("reproduce", "--profile", "smoke", "--out", str(u), "--quiet", *fl)
+        for fl in ([], ["--overwrite"])
+    ]
+    for r in outs:
+        refused_in_one_line(r, "not an mmots output directory")
+    check(tree_sha256(u) == before, "the user's files changed")
+    return f"2 x {refused_in_one_line(outs[0])[:70]}…"
+
+
+@case(
+    "lost",
+    "train-dt --out M, an existing model holding the user's notes.txt",
+    "without a flag: needs --overwrite; with it: refused naming notes.txt; kept",
+)
+def _() -> str:
+    m = TMP.copy(TMP.model, "lost-model")
+    f = user_file(m)
+    argv = ["train-dt", "--dataset", str(TMP.dataset), "--out", str(m), "--max-steps", "5", *TINY_DT]
+    refused_in_one_line(cli(*argv), "holds files mmots did not write (notes.txt)")
+    (m / "notes.txt").unlink()
+    a = refused_in_one_line(cli(*argv), "pass --overwrite")
+    f = user_file(m)
+    b = refused_in_one_line(cli(*argv, "--overwrite"), "notes.txt")
+    check(f.read_text() == USER_TEXT, "notes.txt changed")
+    return f"{a[:50]}…; {b[:50]}…"
+
+
+@case(
+    "lost",
+    "collect --out DS --overwrite, DS a dataset holding the user's notes.txt",
+    "refused in one line naming notes.txt; kept",
+)
+def _() -> str:
+    ds = TMP.copy(TMP.dataset, "lost-dataset")
+    f = user_file(ds)
+    r = cli("collect", "--out", str(ds), "--overwrite", "--episodes", "1", "--tiers", "random",
+            "--arena", "max_steps=10", "--no-progress")  # fmt: skip
+    out = refused_in_one_line(r, "notes.txt")
+    check(f.read_text() == USER_TEXT and (ds / "manifest.json").is_file(), "the dataset or notes.txt changed")
+    return out
+
+
+@case(
+    "lost",
+    "train-dt --out X beside a user's .X.work/",
+    "trains; .X.work/ untouched (mmots's scratch is .X.mmots-work, marked)",
+)
+def _() -> str:
+    x = TMP.path("lost-x")
+    user = x.parent / f".{x.name}.work"
+    f = user_file(user)
+    r = cli("train-dt", "--dataset", str(TMP.dataset), "--out", str(x), "--max-steps", "5", *TINY_DT)
+    check(r.rc == 0, f"exit {r.rc}: {r.err[-150:]}")
+    check(f.read_text() == USER_TEXT, ".X.work/ was touched")
+    check(not (x.parent / f".{x.name}.mmots-work").exists(), "its own scratch folder was left")
+    return "exit 0; the user's .X.work/ kept, mmots's scratch removed"
+
+
+# ---- mixed: two writers of one output, a cached number edited, counters out of range
+def _together(commands: Sequence[Sequence[str]]) -> list[Ran]:
+    procs = [
+        subprocess.Popen(mmots_argv(*c), env=subprocess_env(), cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+        for c in commands
+    ]  # fmt: skip
+    out = []
+    for p in procs:
+        stdout, stderr = p.communicate(timeout=600)
+        out.append(Ran(p.returncode, stdout, stderr))
+    return out
+
+
+def _one_of_two(runs: Sequence[Ran]) -> Ran:
+    """Check exactly one of two concurrent writers succeeded and the other was refused in one line."""
+    check(sorted(r.rc for r in runs) == [0, 2], f"exit statuses {[r.rc for r in runs]}")
+    loser = next(r for r in runs if r.rc == 2)
+    refused_in_one_line(loser)
+    return loser
+
+
+@case(
+    "mixed",
+    "two train-sac --out R (seeds 1, 2) at once into one fresh folder, 3 tries",
+    "one exits 0, the other is refused in one line; episodes.csv of one seed",
+)
+def _() -> str:
+    lines = set()
+    for t in range(3):
+        r = TMP.path(f"mixed-sac-{t}")
+        base = ["train-sac", "--out", str(r), "--episodes", "1", "--no-progress-bar", "--arena", "max_steps=20",
+                "--sac", "learning_starts=10", "batch_size=8", "buffer_size=500"]  # fmt: skip
+        loser = _one_of_two(_together([[*base, "--seed", "1"], [*base, "--seed", "2"]]))
+        lines.add(refused_in_one_line(loser).split(": ", 1)[-1][-60:])
+        rows = (r / "episodes.csv").read_text().splitlines()
+        check(len(rows) == 2, f"episodes.csv holds {len(rows) - 1} episodes")
+    return f"3/3 one refused ({'; '.join(sorted(lines))[:90]})"
+
+
+@case(
+    "mixed",
+    "two evaluate --out E (scripted, hover) at once, 3 tries",
+    "one exits 0, the other is refused; cells.json and table2.csv of one policy",
+)
+def _() -> str:
+    for t in range(3):
+        e = TMP.path(f"mixed-eval-{t}")
+        base = ["evaluate", *GRID4, "--quiet", "--out", str(e)]
+        runs = _together([[*base, "--policy", "scripted"], [*base, "--policy", "hover"]])
+        _one_of_two(runs)
+        winner = "scripted" if runs[0].rc == 0 else "hover"
+        cells = json.loads((e / "cells.json").read_text())
+        check(winner in json.dumps(cells.get("policy")), f"cells.json names {cells.get('policy')!r}")
+        check(winner in (e / "table2.md").read_text(), "table2.md is of the other policy")
+    return "3/3: one refused in one line; cells.json and table2 of the winner"
+
+
+@case(
+    "mixed",
+    "a success_rate edited in a cached stages/eval-*/cells.json, then reproduce again",
+    "refused in one line naming cells.json; nothing published",
+    fast=True,
+)
+def _() -> str:
+    from mmots.pipeline import Profile, reproduce
+
+    prof = Profile(name="hostile", seeds=(0,), policies=("scripted",), capture_distances_m=(6.0,), n_pursuers=(2,),
+                   episodes=1, eval_max_steps=5, extra_evaders=(), workers=1)  # fmt: skip
+    out = TMP.path("mixed-eval-stage")
+    reproduce(prof, out, progress=False, log=None)
+    table = (out / "table2.csv").read_text()
+    cells = next((out / "stages").glob("eval-*/cells.json"))
+    data = json.loads(cells.read_text())
+    row = data["rows"][0]
+    check("success_rate" in row, f"no success_rate in {sorted(row)}")
+    row["success_rate"] = 1.0 - float(row["success_rate"]) if row["success_rate"] <= 1 else 0.0
+    cells.write_text(json.dumps(data))
+    msg = value_error(lambda: reproduce(prof, out, progress=False, log=None), "cells.json", "SHA-256")
+    check((out / "table2.csv").read_text() == table, "table2.csv was rewritten")
+    return msg
+
+
+def _edited_checkpoint(name: str, edit: Callable[[Path], None]) -> Path:
+    """A copy of the fixture run whose last checkpoint ``edit`` changed and whose hashes were recomputed."""
+    from mmots._fs import file_sha256
+
+    d = TMP.copy(TMP.sac_run, name)
+    ck = sorted((d / "checkpoints").glob("ep*"))[-1]
+    edit(ck)
+    man = json.loads((ck / "manifest.json").read_text())
+    man["files"] = {n: file_sha256(ck / n) for n in man["files"]}
+    (ck / "manifest.json").write_text(json.dumps(man))
+    return d
+
+
+def _resume(d: Path) -> Ran:
+    return cli("train-sac", "--out", str(d), "--config", str(TMP.config_file), "--resume", "--episodes", "3")
+
+
+def _edit_json(path: Path, edit: Callable[[Any], None]) -> None:
+    data = json.loads(path.read_text())
+    edit(data)
+    path.write_text(json.dumps(data))
+
+
+def _edit_npz(path: Path, **changes: Any) -> None:
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays.update(changes)
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+
+
+@case(
+    "mixed",
+    "checkpoint counters num_episodes=1e9 / num_timesteps=-100 (hashes recomputed), then --resume",
+    "refused in one line naming manager.json and the field",
+)
+def _() -> str:
+    outs = []
+    for field, value in (("num_episodes", 10**9), ("num_timesteps", -100)):
+        d = _edited_checkpoint(
+            f"mixed-counter-{field}",
+            lambda ck, f=field, v=value: _edit_json(
+                ck / "manager.json", lambda s: s["manager"].__setitem__(f, v)
+            ),
+        )
+        outs.append(refused_in_one_line(_resume(d), "manager.json", field))
+    return "; ".join(o[:60] + "…" for o in outs)
+
+
+# ---- one line: what used to be a traceback
+@case(
+    "one line",
+    "checkpoint rng.json key 2**40 / replay pos 1e9 / pos -5 / a buffer field as text (hashes recomputed)",
+    "each refused in one line naming the file and the field",
+)
+def _() -> str:
+    def rng_key(ck: Path) -> None:
+        _edit_json(ck / "rng.json", lambda s: s["numpy"][1].__setitem__(3, 2**40))
+
+    edits = {
+        "rng.json": (rng_key, "numpy[3]"),
+        "pos=1e9": (lambda ck: _edit_npz(ck / "pursuer_0.replay.npz", pos=np.int64(10**9)), "pos"),
+        "pos=-5": (lambda ck: _edit_npz(ck / "pursuer_0.replay.npz", pos=np.int64(-5)), "pos"),
+        "text": (lambda ck: _edit_npz(ck / "pursuer_0.replay.npz", rewards=np.array(["x"] * 3)), "rewards"),
+    }
+    seen = []
+    for name, (edit, field) in edits.items():
+        d = _edited_checkpoint(f"line-{name}", edit)
+        file = "rng.json" if name == "rng.json" else "pursuer_0.replay.npz"
+        r = _resume(d)
+        check(r.rc == 2, f"{name}: exit {r.rc}: {(r.err_lines or [''])[-1][:120]}")
+        refused_in_one_line(r, file, field)
+        seen.append(name)
+    return f"{len(seen)}/4 refused in one line naming file and field"
+
+
+@case(
+    "one line",
+    "an obstacle polygon of 100,000 (and 8,000) vertices",
+    "ValueError naming the vertex limit, in well under a second, no big allocation",
+    fast=True,
+)
+def _() -> str:
+    from mmots.envs.config import ArenaConfig
+    from mmots.envs.layouts import MAX_POLYGON_VERTICES
+
+    out = []
+    for n in (100_000, 8_000):
+        ring = [[100 * math.cos(2 * math.pi * k / n), 100 * math.sin(2 * math.pi * k / n)] for k in range(n)]
+        t0 = time.perf_counter()
+        msg = value_error(lambda r=ring: ArenaConfig(obstacles=[{"type": "polygon", "vertices": r}]),
+                          str(MAX_POLYGON_VERTICES))  # fmt: skip
+        secs = time.perf_counter() - t0
+        check(secs < 1.0, f"{n} vertices took {secs:.1f} s")
+        out.append(f"{n}: {secs * 1000:.0f} ms")
+    ring = [
+        [100 * math.cos(2 * math.pi * k / 1000), 100 * math.sin(2 * math.pi * k / 1000)] for k in range(1000)
+    ]
+    t0 = time.perf_counter()
+    ArenaConfig(obstacles=[{"type": "polygon", "vertices": ring}])
+    out.append(f"1000 accepted in {1000 * (time.perf_counter() - t0):.0f} ms")
+    return f"{msg[:60]}…; " + ", ".join(out)
+
+
+@case("one line", "train-dt / train-bc --out /dev/null/x", "refused in one line, no traceback", fast=True)
+def _() -> str:
+    outs = [refused_in_one_line(cli(c, "--dataset", str(TMP.root), "--out", "/dev/null/x", "--quiet"), "/dev/null")
+            for c in ("train-dt", "train-bc")]  # fmt: skip
+    return outs[0]
+
+
+def _interrupt(argv: Sequence[str], after_s: float) -> Ran:
+    """Start ``mmots ARGV`` in its own process group, press Ctrl-C (SIGINT to the group) after ``after_s``."""
+    proc = subprocess.Popen(mmots_argv(*argv), env=subprocess_env(), cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    try:
+        stdout, stderr = proc.communicate(timeout=after_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    return Ran(proc.returncode, stdout, stderr)
+
+
+@case(
+    "one line",
+    "Ctrl-C during reproduce (2 workers) at 4 moments, then the same command again",
+    "one line 'interrupted; run the same command again to resume', exit 130; the rerun finishes",
+)
+def _() -> str:
+    out = TMP.path("line-ctrl-c")
+    argv = ["reproduce", "--profile", "smoke", "--policies", "scripted", "hover", "--seeds", "0", "1",
+            "--episodes", "2", "--eval-max-steps", "200", "--workers", "2", "--quiet", "--out", str(out)]  # fmt: skip
+    seen = []
+    for after in (1.0, 4.0, 8.0, 12.0):
+        r = _interrupt(argv, after)
+        if r.rc == 0:
+            seen.append(f"{after:g} s: finished first")
+            continue
+        lines = [ln for ln in r.err_lines if "warning" not in ln.lower()]
+        check(r.rc == 130, f"{after:g} s: exit {r.rc}: {r.err[-200:]!r}")
+        check(len(lines) == 1 and "interrupted; run the same command again to resume" in lines[0],
+              f"{after:g} s: {len(lines)} lines: {r.err[-200:]!r}")  # fmt: skip
+        seen.append(f"{after:g} s: 130")
+    r = cli(*argv)
+    check(r.rc == 0, f"rerun exit {r.rc}: {r.err[-150:]}")
+    return f"{', '.join(seen)}; rerun exit 0"
+
+
+@case(
+    "one line",
+    "a pickled object as policy.pth: the refusal's text",
+    "one line, without torch's advice to re-run with weights_only=False",
+)
+def _() -> str:
+    import torch
+
+    d = TMP.copy(TMP.sac_run, "line-pth")
+    marker = d / "RAN"
+    buf = io.BytesIO()
+    torch.save({"x": Payload(marker)}, buf)
+    rewrite_zip(d / "best" / "pursuer_0.zip", {"policy.pth": buf.getvalue()})
+    rehash(d / "best")
+    r = cli("evaluate", "--policy", f"sac:{d}", *GRID)
+    out = refused_in_one_line(r, "pursuer_0.zip")
+    check(not marker.exists(), "payload RAN")
+    return out
+
+
+# ---- ray: the backend on the release its extra installs
+@case(
+    "ray",
+    "reproduce --backend ray on the newest release the ray extra admits (2 stages, logging with print)",
+    "exit 0; every stage ran as a Ray task (skipped: ray not installed)",
+)
+def _() -> str:
+    try:
+        import ray
+    except ImportError:
+        return "skipped: the ray extra is not installed"
+    out = TMP.path("ray-smoke")
+    r = cli("reproduce", "--profile", "smoke", "--policies", "scripted", "--seeds", "0", "1", "--episodes", "1",
+            "--eval-max-steps", "5", "--backend", "ray", "--quiet", "--out", str(out))  # fmt: skip
+    check(r.rc == 0, f"exit {r.rc}: {(r.err_lines or [''])[-1][:150]}")
+    nodes = {s["node"] for s in json.loads((out / "run.json").read_text())["stages"]}
+    check(all(n.startswith("ray:") for n in nodes), f"nodes {nodes}")
+    return f"exit 0 on ray {ray.__version__}; stages on {len(nodes)} Ray node(s)"
+
+
 # ---- kill -9 resumes
 def _actor_state(z: Path) -> dict[str, Any]:
     from mmots.marl._sb3 import load_actor
@@ -879,7 +1260,7 @@ def _() -> str:
     straight = TMP.path("k2-straight")
     check(cli("train-dt", "--out", str(straight), *argv).rc == 0, "straight run failed")
     out = TMP.path("k2-killed")
-    work = out.parent / f".{out.name}.work" / "trainer"
+    work = out.parent / f".{out.name}.mmots-work" / "trainer"
     how = killed(
         mmots_argv("train-dt", "--out", str(out), *argv),
         lambda: any(work.glob("checkpoint-*/trainer_state.json")) and any(work.glob("checkpoint-2*")),

@@ -213,3 +213,17 @@ def progress_bar(
             total=total, initial=initial, desc=desc, unit=unit, file=stream, leave=leave, dynamic_ncols=True
         )
     return LineProgress(total, desc, unit, stream, max_lines, initial=initial)
+
+
+# ------------------------------------------------------------------------------------------------ messages
+#: advice that libraries put into their refusals and that a user must not follow for a file they do not
+#: trust (torch: "Re-running `torch.load` with `weights_only` set to `False` will likely succeed")
+UNSAFE_ADVICE = ("weights_only", "allow_pickle=True", "trust_remote_code=True")
+
+
+def one_line(message: object) -> str:
+    """An error's message as one line: its lines joined, those advising to turn a safety check off
+    (:data:`UNSAFE_ADVICE`) left out."""
+    lines = [ln.strip() for ln in str(message).splitlines() if ln.strip()]
+    kept = [ln for ln in lines if not any(a in ln for a in UNSAFE_ADVICE)]
+    return " ".join(kept) if kept else "refused"

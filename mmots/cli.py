@@ -95,6 +95,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         module = importlib.import_module(COMMANDS[ns.command][0])
         return int(module.main(ns.command, args[1:]) or 0)
     except ValueError as exc:  # bad input: a one-line message, not a traceback
+        from mmots._util import one_line
+
         print(f"mmots {ns.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except SystemExit as exc:  # tyro's own usage errors and --help
@@ -126,22 +128,6 @@ def interrupted(command: str) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     with contextlib.suppress(OSError, ValueError):
         print(f"mmots {command}: {INTERRUPTED_LINE}", file=sys.stderr, flush=True)
-
-
-#: advice some libraries put in their refusals that a user must not follow for a file they do not trust
-_UNSAFE_ADVICE = ("weights_only=False", "allow_pickle=True", "trust_remote_code=True")
-
-
-def one_line(exc: BaseException) -> str:
-    """An error's message as one line: its first line, without advice to turn a safety check off (torch's
-    "re-running with weights_only=False will likely succeed" is the one thing not to do with a hostile file)."""
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    safe = [ln for ln in lines if not any(a in ln for a in _UNSAFE_ADVICE)]
-    text = (safe or ["(no message)"])[0]
-    for advice in _UNSAFE_ADVICE:  # advice inside a kept line: cut the sentence that gives it
-        if advice in text:
-            text = text.split(advice)[0].rsplit(".", 1)[0].strip() or "(refused)"
-    return text
 
 
 def _quiet_broken_pipe() -> None:

@@ -24,11 +24,11 @@ def hostile():
 
 def test_every_section_of_the_issue_and_every_kill_has_cases(hostile):
     sections = {c.section for c in hostile.CASES}
-    assert sections == {"1", "2", "3", "4", "5", "6", "kill"}
+    assert sections == {"1", "2", "3", "4", "5", "6", "kill", "lost", "mixed", "one line", "ray"}
     kills = " ".join(c.name for c in hostile.CASES if c.section == "kill")
     for what in ("stage 1", "stage 2", "reproduce", "collect"):
         assert what in kills
-    assert len({c.name for c in hostile.CASES}) == len(hostile.CASES) >= 30
+    assert len({c.name for c in hostile.CASES}) == len(hostile.CASES) >= 45
 
 
 def test_the_fast_cases_pass(hostile, tmp_path, capsys):

@@ -60,6 +60,9 @@ _NORMALISED_MAX = 4096
 
 def _normalise(o: Any, i: int) -> dict[str, Any]:
     """One obstacle checked and normalised (a fresh dict each call); ``i`` names it in errors."""
+    vs = o.get("vertices") if isinstance(o, Mapping) else None
+    if isinstance(vs, Sequence) and len(vs) > MAX_POLYGON_VERTICES:  # refused before the cache key is built
+        return _normalise_checked(o, i)
     try:
         key = json.dumps(o, sort_keys=True, allow_nan=False)
     except (TypeError, ValueError):  # not plain JSON (a numpy scalar, NaN, a non-dict mapping): check it
@@ -109,8 +112,12 @@ def _normalise_checked(o: Any, i: int) -> dict[str, Any]:
     cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
     if np.any(cross < -1e-9):
         if len(pts) <= _EDGE_TEST_MAX and _edges_cross(pts):
-            raise ValueError(f"{where}.vertices: the polygon is self-intersecting (two edges cross): {_short(vs)}")
-        raise ValueError(f"{where}.vertices: the polygon must be convex (split it into convex parts): {_short(vs)}")
+            raise ValueError(
+                f"{where}.vertices: the polygon is self-intersecting (two edges cross): {_short(vs)}"
+            )
+        raise ValueError(
+            f"{where}.vertices: the polygon must be convex (split it into convex parts): {_short(vs)}"
+        )
     # every turn has one sign; a simple convex polygon turns once around (2 pi), a star (pentagram) twice
     dot = e[:, 0] * np.roll(e, -1, axis=0)[:, 0] + e[:, 1] * np.roll(e, -1, axis=0)[:, 1]
     turning = float(np.sum(np.arctan2(cross, dot)))
@@ -188,7 +195,9 @@ def validate_obstacles(obstacles: Any, cfg: ArenaConfig) -> tuple[dict[str, Any]
             f"obstacles: expected a layout name or a list of obstacle dicts, got {_short(obstacles)}"
         )
     if len(obstacles) > MAX_OBSTACLES:
-        raise ValueError(f"obstacles: at most {MAX_OBSTACLES} obstacles (MAX_OBSTACLES), got {len(obstacles)}")
+        raise ValueError(
+            f"obstacles: at most {MAX_OBSTACLES} obstacles (MAX_OBSTACLES), got {len(obstacles)}"
+        )
     out = tuple(_normalise(o, i) for i, o in enumerate(obstacles))
     hw, hh = cfg.site_width / 2, cfg.site_height / 2
     for i, o in enumerate(out):

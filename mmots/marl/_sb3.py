@@ -78,6 +78,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback, TrainFreq
 from stable_baselines3.common.utils import should_collect_more_steps
 from stable_baselines3.sac.policies import Actor
 
+from mmots._util import one_line
 from mmots.marl.normalize import ObsNormalizer
 from mmots.policy import ACT_DIM, OBS_DIM
 
@@ -270,7 +271,10 @@ def read_zip(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, Any], d
     except (OSError, zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError) as e:
         raise ValueError(f"{where}: not a readable stable-baselines3 zip ({type(e).__name__}: {e})") from e
     except Exception as e:  # torch.load(weights_only=True) refusing a pickled object: UnpicklingError
-        raise ValueError(f"{where}: refused, it holds more than tensors ({type(e).__name__}: {e})") from e
+        # torch's message advises weights_only=False, the one thing not to do here: one_line leaves it out
+        raise ValueError(
+            f"{where}: refused, it holds more than tensors ({type(e).__name__}: {one_line(e)})"
+        ) from e
     if not isinstance(raw, dict):
         raise ValueError(f"{where}: its data entry is not a JSON object")
     data = {

@@ -60,7 +60,7 @@ RAY_MAX_RETRIES = 3
 
 #: the message when ``--backend ray`` is asked for without the extra
 RAY_MISSING = (
-    "backend: 'ray' needs Ray, which is not installed; pip install -e '.[ray]' (ray[default]>=2.40,<3)"
+    "backend: 'ray' needs Ray, which is not installed; pip install -e '.[ray]' (ray[default]>=2.40,<=2.61.0)"
 )
 
 

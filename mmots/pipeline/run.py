@@ -713,6 +713,11 @@ def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log:
     return run_stage(root, job.name, job.config, call, log=log, label=job.label or None)
 
 
+def _say(line: str) -> None:
+    """Print one log line of a stage (a module-level function: a worker process or Ray task receives it)."""
+    print(line, flush=True)
+
+
 def _run_phase(
     root: Path,
     jobs: Sequence[_Job],
@@ -750,6 +755,9 @@ def _run_phase(
         root = Path(root).resolve()  # a remote worker does not share this process's working directory
     more = runner.prepare(extras, workers, len(pending))
     started: set[int] = set()
+    # what a worker logs with: the built-in print travels as this module's _say (Ray's workers replace
+    # builtins.print, so pickling the driver's print by reference fails: "not the same object as builtins.print")
+    task_log = _say if getattr(log, "__module__", None) == "builtins" else log
 
     def ready() -> list[StageTask]:  # the pending jobs whose inputs are all done, in job order
         tasks = []
@@ -762,7 +770,9 @@ def _run_phase(
                         job, inputs={k: str(done[d].artefact) for k, d in needs[i].items()}
                     )
                 tasks.append(
-                    task_for(i, job.label, _run_job, (root, job, fns[job.name], more, log), job.config, more)
+                    task_for(
+                        i, job.label, _run_job, (root, job, fns[job.name], more, task_log), job.config, more
+                    )
                 )
         return tasks
 
