@@ -1137,15 +1137,22 @@ def _() -> str:
     return outs[0]
 
 
-def _interrupt(argv: Sequence[str], after_s: float) -> Ran:
-    """Start ``mmots ARGV`` in its own process group, press Ctrl-C (SIGINT to the group) after ``after_s``."""
+def _interrupt(argv: Sequence[str], when: Callable[[], bool], timeout_s: float = 300.0) -> Ran:
+    """Start ``mmots ARGV`` in its own process group and press Ctrl-C (SIGINT to the whole group, as a
+    terminal does) as soon as ``when()`` holds; its exit status and output."""
     proc = subprocess.Popen(mmots_argv(*argv), env=subprocess_env(), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
-    try:
-        stdout, stderr = proc.communicate(timeout=after_s)
-    except subprocess.TimeoutExpired:
+    deadline = time.monotonic() + timeout_s
+    while not when() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGINT)
+    try:
         stdout, stderr = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:  # the signal was swallowed: the run went on
+        os.killpg(proc.pid, signal.SIGKILL)
+        stdout, stderr = proc.communicate()
+        raise NotOk("Ctrl-C was swallowed: still running 120 s later") from None
     return Ran(proc.returncode, stdout, stderr)
 
 
@@ -1156,22 +1163,34 @@ def _interrupt(argv: Sequence[str], after_s: float) -> Ran:
 )
 def _() -> str:
     out = TMP.path("line-ctrl-c")
-    argv = ["reproduce", "--profile", "smoke", "--policies", "scripted", "hover", "--seeds", "0", "1",
-            "--episodes", "2", "--eval-max-steps", "200", "--workers", "2", "--quiet", "--out", str(out)]  # fmt: skip
+    stages = out / "stages"
+    argv = ["reproduce", "--profile", "smoke", "--policies", "scripted", "--seeds", "0", "1", "2", "3",
+            "--episodes", "3", "--eval-max-steps", "300", "--workers", "2", "--quiet", "--out", str(out)]  # fmt: skip
+    t0 = [0.0]
+    moments: dict[str, Callable[[], bool]] = {
+        "at start-up": lambda: time.monotonic() - t0[0] > 0.5,
+        "as the first stage starts": lambda: any(stages.glob("*.partial")),
+        "mid-stage": lambda: (
+            any(stages.glob("*.partial/cells/cell_*.json")) or any(stages.glob("*/stage.json"))
+        ),
+        "after a stage finished": lambda: any(stages.glob("*/stage.json")),
+    }
     seen = []
-    for after in (1.0, 4.0, 8.0, 12.0):
-        r = _interrupt(argv, after)
+    for name, when in moments.items():
+        t0[0] = time.monotonic()
+        r = _interrupt(argv, when)
         if r.rc == 0:
-            seen.append(f"{after:g} s: finished first")
+            seen.append(f"{name}: finished first")
             continue
         lines = [ln for ln in r.err_lines if "warning" not in ln.lower()]
-        check(r.rc == 130, f"{after:g} s: exit {r.rc}: {r.err[-200:]!r}")
+        check(r.rc == 130, f"{name}: exit {r.rc}: {r.err[-200:]!r}")
         check(len(lines) == 1 and "interrupted; run the same command again to resume" in lines[0],
-              f"{after:g} s: {len(lines)} lines: {r.err[-200:]!r}")  # fmt: skip
-        seen.append(f"{after:g} s: 130")
+              f"{name}: {len(lines)} lines: {r.err[-300:]!r}")  # fmt: skip
+        seen.append(f"{name}: 130")
+    done = len(list(stages.glob("*/stage.json")))
     r = cli(*argv)
     check(r.rc == 0, f"rerun exit {r.rc}: {r.err[-150:]}")
-    return f"{', '.join(seen)}; rerun exit 0"
+    return f"{', '.join(seen)}; {done} stages kept; rerun exit 0"
 
 
 @case(

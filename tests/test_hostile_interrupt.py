@@ -1,0 +1,65 @@
+"""Ctrl-C at any moment: one line, exit 130, what finished is kept, never swallowed (a pool's workers ignore
+it and are ended by the parent at once)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mmots.cli import INTERRUPTED_EXIT, INTERRUPTED_LINE, main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def keep_sigint():
+    """:func:`mmots.cli.interrupted` ignores further Ctrl-C while the process ends: put pytest's back."""
+    before = signal.getsignal(signal.SIGINT)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys, keep_sigint):
+    import mmots.dt._cli
+
+    def pressed(command, argv):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mmots.dt._cli, "main", pressed)
+    assert main(["train-dt", "--dataset", "d", "--out", "m"]) == INTERRUPTED_EXIT == 130
+    err = capsys.readouterr().err
+    assert err == f"mmots train-dt: {INTERRUPTED_LINE}\n"
+    assert INTERRUPTED_LINE == "interrupted; run the same command again to resume"
+
+
+def test_ctrl_c_during_a_parallel_evaluate_exits_130_in_one_line_and_keeps_finished_cells(tmp_path):
+    out = tmp_path / "E"
+    argv = [sys.executable, "-m", "mmots", "evaluate", "--policy", "scripted", "--capture-distance", "6", "8",
+            "--pursuers", "2", "3", "--episodes", "2", "--max-steps", "400", "--workers", "2", "--quiet",
+            "--out", str(out)]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    t0 = time.monotonic()
+    while not list((out / "cells").glob("cell_*.json")) and proc.poll() is None:
+        assert time.monotonic() - t0 < 240, "no cell finished"
+        time.sleep(0.02)
+    if proc.poll() is not None:
+        pytest.skip("the evaluation finished before Ctrl-C could be pressed")
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: to the parent and its workers
+    t1 = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t1 < 30, "the running cells were waited for"
+    assert proc.returncode == 130, err
+    assert err.strip() == f"mmots evaluate: {INTERRUPTED_LINE}", err
+    kept = sorted(p.name for p in (out / "cells").glob("cell_*.json"))
+    assert kept and not (out / "cells.json").exists()
+    r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert set(kept) <= {p.name for p in (out / "cells").glob("cell_*.json")}
