@@ -575,7 +575,8 @@ def claim_output_dir(
     def state_of() -> tuple[list[str], dict[str, Any] | None]:
         entries = sorted(p.name for p in path.iterdir()) if path.is_dir() else []
         record = read_output_record(path)
-        if [e for e in entries if e not in mine] and (record is None or record["kind"] != kind):
+        # the lock, the record and a record being written (another writer's claim, an instant before ours)
+        if _foreign(path, entries, mine) and (record is None or record["kind"] != kind):
             found = f"an output of {record['kind']}" if record else "not an mmots output directory"
             raise ValueError(
                 f"{where} is not empty and is {found} (no {OUTPUT_MARKER} of {kind}); refusing to write into "

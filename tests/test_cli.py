@@ -143,7 +143,8 @@ def test_train_dt_shows_dataset_and_out_as_required(capsys):
     assert main(["train-dt", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "--dataset DS dataset directory written by mmots collection (required)" in text
-    assert "--out M model directory to write (replaced atomically) (required)" in text
+    assert "--out M model directory to write (replaced atomically): " in text
+    assert "holds nothing else (required)" in text
 
 
 def test_reproduce_shares_a_stage_cache_given_by_cache(tmp_path, monkeypatch):

@@ -165,6 +165,23 @@ def test_a_second_process_claiming_an_output_folder_is_refused_in_one_line(tmp_p
     _fs.release_locks(out)
 
 
+def test_a_claim_caught_mid_way_is_another_writer_not_a_foreign_folder(tmp_path):
+    # the first writer holds the lock and is writing its record (a temporary of it is all the folder holds)
+    out = tmp_path / "R"
+    out.mkdir()
+    holder = _holder(
+        f"from mmots._fs import hold_lock\nhold_lock({str(out / _fs.OUTPUT_LOCK)!r}, 'out')",
+        tmp_path / "ready",
+    )
+    try:
+        (_fs.temp_sibling(out / _fs.OUTPUT_MARKER)).write_text("{")
+        with pytest.raises(ValueError, match=rf"being written by another mmots process \(pid {holder.pid}\)"):
+            _fs.claim_output_dir(out, "mmots.x", ("a",))
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 def test_a_second_process_writing_one_dataset_or_model_dir_is_refused(tmp_path):
     out = tmp_path / "DS"
     holder = _holder(
@@ -215,3 +232,84 @@ def test_two_train_sacs_into_one_fresh_folder_cannot_both_succeed(tmp_path):
     assert sorted([a.returncode, b.returncode]) == [0, 2], (a.stderr, b.stderr)
     rows = (tmp_path / "R" / "episodes.csv").read_text().splitlines()
     assert len(rows) == 2  # a header and one episode, of one seed only
+
+
+_HOLDER_AFTER_CLAIM = """
+import sys, time
+from mmots import _fs
+from mmots.cli import main
+
+taken = _fs.hold_lock
+
+def hold_then_park(lock_path, what):  # the real command up to the moment its output is locked, then it waits
+    taken(lock_path, what)
+    open({ready!r}, "w").write("1")
+    time.sleep(120)
+
+_fs.hold_lock = hold_then_park
+sys.exit(main({argv!r}))
+"""
+
+
+def _writing_commands(tmp: Path) -> dict[str, list[str]]:
+    """Every command that writes an output, with tiny settings (none of them gets past its claim here)."""
+    return {
+        "demo": ["demo", "--max-steps", "5"],
+        "train-sac": ["train-sac", "--episodes", "1", "--no-progress-bar", "--arena", "max_steps=5"],
+        "collect": ["collect", "--policies", "scripted", "--episodes", "1", "--arena", "max_steps=5"],
+        "train-dt": ["train-dt", "--dataset", str(tmp / "no-dataset"), "--quiet"],
+        "train-bc": ["train-bc", "--dataset", str(tmp / "no-dataset"), "--quiet"],
+        "evaluate": [
+            "evaluate",
+            "--policy",
+            "scripted",
+            *"--capture-distance 6 --pursuers 2".split(),
+            *"--episodes 1 --max-steps 5 --quiet".split(),
+        ],  # fmt: skip
+        "reproduce": ["reproduce", "--profile", "smoke", "--quiet"],
+        "sweep": ["sweep", "--profile", "smoke", "--set", "data.episodes=1,2"],
+    }
+
+
+@pytest.mark.parametrize("command", list(_writing_commands(Path("."))))
+def test_a_second_process_of_any_writing_command_is_refused_in_one_line(command, tmp_path, capsys):
+    # the first is the real command in another process, parked just after it locked its output; the second,
+    # here, must be refused in one line naming the output and the first's pid, before doing any work
+    out = tmp_path / "OUT"
+    argv = [*_writing_commands(tmp_path)[command], "--out", str(out)]
+    ready = tmp_path / "ready"
+    holder = subprocess.Popen([sys.executable, "-c", _HOLDER_AFTER_CLAIM.format(ready=str(ready), argv=argv)],
+                              env=_env(), cwd=tmp_path)  # fmt: skip
+    try:
+        t0 = time.monotonic()
+        while not ready.exists():
+            assert holder.poll() is None, f"the first {command} exited {holder.returncode} before its claim"
+            assert time.monotonic() - t0 < 120, f"the first {command} never locked its output"
+            time.sleep(0.05)
+        capsys.readouterr()
+        assert main(argv) == 2
+        _one_error_line(capsys, f"mmots {command}: error:", str(out), "being written by another mmots process",
+                        f"(pid {holder.pid})")  # fmt: skip
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_demo_writes_only_into_its_own_output_and_replaces_it_only_with_overwrite(tmp_path, capsys):
+    user = tmp_path / "U"
+    user.mkdir()
+    (user / "summary.json").write_text(USER_TEXT)  # a name the demo writes, but the user's file
+    argv = ["demo", "--max-steps", "5"]
+    assert main([*argv, "--out", str(user)]) == 2
+    _one_error_line(capsys, str(user), "not an mmots output directory")
+    assert (user / "summary.json").read_text() == USER_TEXT
+    out = tmp_path / "demo"
+    assert main([*argv, "--out", str(out)]) == 0
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_error_line(capsys, str(out), "pass --overwrite")
+    assert main([*argv, "--out", str(out), "--overwrite", "--seed", "1"]) == 0
+    assert json.loads((out / "summary.json").read_text())["seed"] == 1
+    (out / "notes.txt").write_text(USER_TEXT)
+    assert main([*argv, "--out", str(out), "--overwrite"]) == 2
+    _one_error_line(capsys, "notes.txt")
+    assert (out / "notes.txt").read_text() == USER_TEXT

@@ -12,13 +12,20 @@ import tyro
 from mmots.cli import parse
 from mmots.envs.config import ArenaConfig
 
+#: the ownership record's kind of a demo's output folder, and the names a demo writes there
+DEMO_KIND = "mmots.demo"
+DEMO_OWNED = ("trajectory.png", "episode.gif", "summary.json")
+
 
 @dataclass(frozen=True)
 class DemoArgs:
     """Fly scripted pursuers against an evader; save a trajectory PNG (and a GIF)."""
 
     out: str = "demo"
-    """output directory"""
+    """output directory: missing, empty, or an earlier demo's (then with ``--overwrite``)"""
+    overwrite: bool = False
+    """replace an earlier demo's output in ``--out`` (only the files a demo writes there; a folder holding
+    anything else is refused)"""
     seed: int = 0
     """episode seed"""
     gif: bool = False
@@ -35,6 +42,7 @@ def main(command: str, argv: list[str]) -> int:
 
 
 def run_demo(args: DemoArgs) -> int:
+    from mmots._fs import atomic_write_text, claim_output_dir
     from mmots.envs import plot_trajectories
     from mmots.eval.figures import TRACK_MARGIN_M
     from mmots.registry import load_policy
@@ -42,8 +50,8 @@ def run_demo(args: DemoArgs) -> int:
 
     cfg = args.arena
     out = Path(args.out)
-    try:  # checked before the episode is flown, so a bad --out costs nothing
-        out.mkdir(parents=True, exist_ok=True)
+    try:  # checked (and locked) before the episode is flown, so a bad --out costs nothing
+        claim_output_dir(out, DEMO_KIND, DEMO_OWNED, overwrite=args.overwrite, flags=("--overwrite",))
     except OSError as e:
         raise ValueError(f"out: cannot create the directory {str(out)!r} ({e.strerror or e})") from e
     (rec,) = run_episodes(cfg, load_policy("scripted"), [args.seed])
@@ -65,7 +73,7 @@ def run_demo(args: DemoArgs) -> int:
     }
     if args.gif:
         summary["gif"] = str(write_gif(cfg, rec, out / "episode.gif"))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     return 0
 
