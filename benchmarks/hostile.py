@@ -124,12 +124,18 @@ def cli(*argv: str) -> Ran:
     from mmots.cli import main
 
     out, err = io.StringIO(), io.StringIO()
+    trusted = os.environ.get("MMOTS_TRUST_PICKLE")  # --trust-pickle sets it for the command's process only
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), warnings.catch_warnings():
         warnings.simplefilter("always")
         try:
             rc = main(list(argv))
         except SystemExit as e:
             rc = int(e.code or 0)
+        finally:
+            if trusted is None:
+                os.environ.pop("MMOTS_TRUST_PICKLE", None)
+            else:
+                os.environ["MMOTS_TRUST_PICKLE"] = trusted
     return Ran(int(rc or 0), out.getvalue(), err.getvalue())
 
 
@@ -1196,7 +1202,7 @@ def _() -> str:
 @case(
     "one line",
     "a pickled object as policy.pth: the refusal's text",
-    "one line, without torch's advice to re-run with weights_only=False",
+    "one line, without torch's advice to re-run with weights_only=False (with --trust-pickle too)",
 )
 def _() -> str:
     import torch
@@ -1210,7 +1216,10 @@ def _() -> str:
     r = cli("evaluate", "--policy", f"sac:{d}", *GRID)
     out = refused_in_one_line(r, "pursuer_0.zip")
     check(not marker.exists(), "payload RAN")
-    return out
+    # with --trust-pickle SAC.load reads it, and torch's own check refuses it: still one line, no advice
+    refused_in_one_line(cli("evaluate", "--policy", f"sac:{d}", "--trust-pickle", *GRID), "pursuer_0.zip")
+    check(not marker.exists(), "payload RAN with --trust-pickle")
+    return f"{out}; with --trust-pickle too"
 
 
 # ---- ray: the backend on the release its extra installs

@@ -153,6 +153,28 @@ def test_a_pickled_object_in_the_weights_is_refused_without_running(team_dir, tm
     assert not marker.exists()
 
 
+def test_a_pickled_object_in_the_weights_is_one_line_without_torchs_advice_even_when_trusted(
+    team_dir, tmp_path
+):
+    from mmots._util import UNSAFE_ADVICE, one_line
+
+    marker = tmp_path / "ran"
+    buf = io.BytesIO()
+    torch.save({"actor.mu.weight": Payload(marker)}, buf)
+    bad = tmp_path / "best"
+    bad.mkdir()
+    for f in team_dir.iterdir():
+        (bad / f.name).write_bytes(f.read_bytes())
+    rewrite_zip(bad / "pursuer_0.zip", {"policy.pth": buf.getvalue()})
+    rehash_policies(bad)
+    for trust in (False, True):  # trusted, SAC.load reads it and torch's own check refuses it
+        with pytest.raises(ValueError, match=r"pursuer_0\.zip") as e:
+            SACExpertPolicy.load(bad, trust_pickle=trust)
+        line = one_line(e.value)
+        assert "UnpicklingError" in line and not any(a in line for a in UNSAFE_ADVICE), line
+    assert not marker.exists()
+
+
 @pytest.mark.parametrize(
     "damage",
     [

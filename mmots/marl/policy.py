@@ -34,7 +34,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.sac.policies import Actor
 
 from mmots._fs import bad_listed_file, describe_dir
-from mmots._util import TRUST_PICKLE_ENV, pickle_trusted
+from mmots._util import TRUST_PICKLE_ENV, one_line, pickle_trusted
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
 _AGENT = re.compile(r"^(pursuer|evader)_(\d+)$")
@@ -191,7 +191,13 @@ class SACExpertPolicy(Policy):
                     "unpickled, which runs any code it holds",
                     file=sys.stderr,
                 )
-                models[z.stem] = SAC.load(z, device=device)
+                try:
+                    models[z.stem] = SAC.load(z, device=device)
+                except Exception as trusted_error:  # torch's own refusal (UnpicklingError), a broken zip
+                    raise ValueError(  # one line, without torch's advice to turn its check off (one_line)
+                        f"model {str(z)!r}: SAC.load failed too ({type(trusted_error).__name__}: "
+                        f"{one_line(trusted_error)})"
+                    ) from trusted_error
         policy = cls(models, deterministic=deterministic)
         policy.manifest = manifest
         policy.path = d
