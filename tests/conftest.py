@@ -33,12 +33,33 @@ def load_benchmark():
     return load
 
 
+#: set (to anything but "" or "0") where the Ray tests must run, not be skipped: ``.ci/run`` sets it after it
+#: installed the ``ray`` extra, so that a Ray release that fails to install or import fails CI instead of
+#: skipping every Ray test
+REQUIRE_RAY_ENV = "MMOTS_REQUIRE_RAY"
+
+
+def require_ray():
+    """``import ray``; without it the test is skipped, or fails where :data:`REQUIRE_RAY_ENV` is set."""
+    if os.environ.get(REQUIRE_RAY_ENV, "") not in ("", "0"):
+        import ray
+
+        return ray
+    return pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+
+
+@pytest.fixture(scope="session")
+def ray_installed():
+    """The ``ray`` module (:func:`require_ray`: skipped without it, failed where it is required)."""
+    return require_ray()
+
+
 @pytest.fixture(scope="session")
 def ray_local():
     """One local Ray instance for the whole session (2 CPUs, no dashboard), shut down at the end; skips the
     test when the ``ray`` extra is not installed. Functions of the test modules are sent by value (the Ray
     workers cannot import ``tests/``)."""
-    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+    ray = require_ray()
     import sys
 
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)

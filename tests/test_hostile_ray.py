@@ -1,8 +1,6 @@
 """The Ray backend on the Ray release the ``ray`` extra installs: stages submitted one after another with the
 command line's logger (the built-in ``print``), on a local Ray instance started by the test."""
 
-import pytest
-
 from mmots.pipeline import Profile, reproduce
 
 
@@ -21,8 +19,8 @@ def test_ray_runs_later_stages_logging_with_print(tmp_path, ray_local, capsys):
     assert all(r.cached for r in again.stages)
 
 
-def test_the_extras_ray_pin_admits_the_installed_release():
-    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+def test_the_extras_ray_pin_admits_the_installed_release(ray_installed):
+    ray = ray_installed
     from importlib.metadata import requires
 
     from packaging.requirements import Requirement
