@@ -48,6 +48,16 @@ def require_ray():
     return pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
 
 
+@pytest.fixture
+def keep_sigint():
+    """:func:`mmots.cli.interrupted` ignores further Ctrl-C while the process ends: put pytest's handler back."""
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
 @pytest.fixture(scope="session")
 def ray_installed():
     """The ``ray`` module (:func:`require_ray`: skipped without it, failed where it is required)."""

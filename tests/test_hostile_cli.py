@@ -190,7 +190,9 @@ def _cells_without_seconds(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
 
 
-def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_others(tmp_path, monkeypatch):
+def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_others(
+    tmp_path, monkeypatch, keep_sigint
+):
     import mmots.eval.grid as grid_module
 
     real = grid_module.evaluate_cell
@@ -205,8 +207,7 @@ def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_ot
     out = tmp_path / "ev"
     argv = ["evaluate", "--policy", "scripted", *GRID4, "--quiet", "--out", str(out)]
     monkeypatch.setattr(grid_module, "evaluate_cell", dies_on_the_third_cell)
-    with pytest.raises(KeyboardInterrupt):
-        cli.main(argv)
+    assert cli.main(argv) == cli.INTERRUPTED_EXIT  # Ctrl-C: one line, exit 130
     assert sorted(p.name for p in (out / "cells").iterdir()) == ["cell_6m_2p.json", "cell_6m_3p.json"]
     assert not (out / "cells.json").exists()
 
@@ -228,7 +229,7 @@ def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_ot
     assert cli.main([*argv, "--overwrite"]) == 0 and len(calls) == 4  # ... --overwrite runs it all again
 
 
-def test_saved_cells_are_reused_only_for_the_same_arguments(tmp_path, monkeypatch):
+def test_saved_cells_are_reused_only_for_the_same_arguments(tmp_path, monkeypatch, keep_sigint):
     import mmots.eval.grid as grid_module
 
     out = tmp_path / "ev"
@@ -241,8 +242,7 @@ def test_saved_cells_are_reused_only_for_the_same_arguments(tmp_path, monkeypatc
         return real(policy, protocol, cd, n, **kwargs)
 
     monkeypatch.setattr(grid_module, "evaluate_cell", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        cli.main(argv)
+    assert cli.main(argv) == cli.INTERRUPTED_EXIT  # Ctrl-C: one line, exit 130
     calls: list[tuple[float, int]] = []
     monkeypatch.setattr(grid_module, "evaluate_cell", lambda *a, **k: calls.append(a[2:4]) or real(*a, **k))
     other = [a if a != "2" or i != argv.index("--episodes") + 1 else "3" for i, a in enumerate(argv)]

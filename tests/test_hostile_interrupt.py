@@ -17,14 +17,6 @@ from mmots.cli import INTERRUPTED_EXIT, INTERRUPTED_LINE, main
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture
-def keep_sigint():
-    """:func:`mmots.cli.interrupted` ignores further Ctrl-C while the process ends: put pytest's back."""
-    before = signal.getsignal(signal.SIGINT)
-    yield
-    signal.signal(signal.SIGINT, before)
-
-
 def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys, keep_sigint):
     import mmots.dt._cli
 
