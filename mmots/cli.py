@@ -28,6 +28,7 @@ refused on the command line is refused with the same message in Python.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import os
@@ -93,20 +94,46 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     ns = parser.parse_args(args[:1])
-    from mmots.registry import load_plugins
-
-    load_plugins()  # plugins register their policy kinds, behaviours, layouts before a command's parser is built
-    module = importlib.import_module(COMMANDS[ns.command][0])
     try:
+        from mmots.registry import load_plugins
+
+        load_plugins()  # plugins register their policy kinds, behaviours, layouts before a command's parser
+        module = importlib.import_module(COMMANDS[ns.command][0])
         return int(module.main(ns.command, args[1:]) or 0)
     except ValueError as exc:  # bad input: a one-line message, not a traceback
-        print(f"mmots {ns.command}: error: {exc}", file=sys.stderr)
+        from mmots._util import one_line
+
+        print(f"mmots {ns.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except SystemExit as exc:  # tyro's own usage errors and --help
         return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
     except BrokenPipeError:  # `mmots X --help | head`: the reader left; no traceback for that
         _quiet_broken_pipe()
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: what finished was committed atomically and is kept
+        interrupted(ns.command)
+        return INTERRUPTED_EXIT
+    finally:
+        from mmots._fs import release_locks
+
+        release_locks()
+
+
+#: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
+INTERRUPTED_EXIT = 130
+#: what a command stopped by Ctrl-C prints (its one line)
+INTERRUPTED_LINE = "interrupted; run the same command again to resume"
+
+
+def interrupted(command: str) -> None:
+    """Say :data:`INTERRUPTED_LINE` once on stderr, and ignore further Ctrl-C while the process winds down
+    (a second press during the shutdown of a worker pool would otherwise print a traceback)."""
+    import signal
+
+    with contextlib.suppress(ValueError, OSError):  # not the main thread
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(OSError, ValueError):
+        print(f"mmots {command}: {INTERRUPTED_LINE}", file=sys.stderr, flush=True)
 
 
 def _quiet_broken_pipe() -> None:

@@ -22,6 +22,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from mmots._fs import releases_locks
 from mmots._util import DEVICE_ENV, resolve_device
 from mmots.cli import Device, option_given, parse, pre_parse, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
@@ -90,6 +91,9 @@ class ReproduceArgs:
 
     out: str
     """output directory (rerun with the same one to resume)"""
+    overwrite: bool = False
+    """delete the earlier reproduce output in --out (only what mmots wrote there, OUT/stages included) and
+    start over"""
     profile: str = "quick"
     """smoke (every stage, tiny), quick (one seed, small), full (the paper's protocol, 3 seeds),
     paper-literal, clutter (``mmots.pipeline.PROFILES``): the defaults of the options below"""
@@ -143,6 +147,7 @@ def _interrupted_evaluate_dir(path: Path) -> bool:
     return path.is_dir() and output_kind(path) == EVALUATE_KIND and not (path / "cells.json").exists()
 
 
+@releases_locks
 def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
     from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
 
@@ -255,6 +260,7 @@ def _reproduce(argv: list[str]) -> int:
         log=None if args.quiet else print,
         backend=args.backend,
         address=args.address,
+        overwrite=args.overwrite,
     )
     print((result.out_dir / "table2.md").read_text())
     return 0

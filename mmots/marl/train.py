@@ -26,7 +26,7 @@ from typing import Any
 
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from mmots._fs import atomic_write_json, claim_output_dir, file_sha256
+from mmots._fs import atomic_write_json, claim_output_dir, file_sha256, releases_locks
 from mmots._util import resolve_device, set_torch_threads
 from mmots.marl.callbacks import (
     BestPolicyCallback,
@@ -134,6 +134,7 @@ def make_env(config: TrainSACConfig) -> Any:
     return pursuit_evasion_v0.parallel_env(config=config.arena_config())
 
 
+@releases_locks
 def train_sac(
     config: TrainSACConfig,
     out_dir: str | os.PathLike,

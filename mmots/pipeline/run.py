@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from mmots._config import Lax, NonNegativeInt, PositiveFloat, PositiveInt, config, from_mapping, overrides
-from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir
+from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir, releases_locks
 from mmots._util import library_versions, set_torch_threads
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
@@ -784,6 +784,11 @@ def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log:
     return run_stage(root, job.name, job.config, call, log=log, label=job.label or None)
 
 
+def _say(line: str) -> None:
+    """Print one log line of a stage (a module-level function: a worker process or Ray task receives it)."""
+    print(line, flush=True)
+
+
 def _run_phase(
     root: Path,
     jobs: Sequence[_Job],
@@ -821,6 +826,9 @@ def _run_phase(
         root = Path(root).resolve()  # a remote worker does not share this process's working directory
     more = runner.prepare(extras, workers, len(pending))
     started: set[int] = set()
+    # what a worker logs with: the built-in print travels as this module's _say (Ray's workers replace
+    # builtins.print, so pickling the driver's print by reference fails: "not the same object as builtins.print")
+    task_log = _say if getattr(log, "__module__", None) == "builtins" else log
 
     def ready() -> list[StageTask]:  # the pending jobs whose inputs are all done, in job order
         tasks = []
@@ -833,7 +841,9 @@ def _run_phase(
                         job, inputs={k: str(done[d].artefact) for k, d in needs[i].items()}
                     )
                 tasks.append(
-                    task_for(i, job.label, _run_job, (root, job, fns[job.name], more, log), job.config, more)
+                    task_for(
+                        i, job.label, _run_job, (root, job, fns[job.name], more, task_log), job.config, more
+                    )
                 )
         return tasks
 
@@ -864,6 +874,7 @@ def _training_jobs(
     return pairs, jobs, needs
 
 
+@releases_locks
 def reproduce(
     profile: str | Profile,
     out_dir: str | Path,
@@ -874,6 +885,7 @@ def reproduce(
     cache_dir: str | Path | None = None,
     backend: str | Backend = "local",
     address: str | None = None,
+    overwrite: bool = False,
 ) -> ReproduceResult:
     """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
 
@@ -883,7 +895,7 @@ def reproduce(
     replaces stage functions by name (``sac``, ``data``, ``dt``, ``bc``, ``eval``, or any registered stage),
     e.g. in tests (with ``workers=1``: a replacement need not be picklable). ``out_dir`` is checked first
     (:func:`mmots._fs.claim_output_dir`): it must be missing, empty, or an earlier ``reproduce`` output
-    (which is resumed). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
+    (which is resumed; ``overwrite`` deletes what mmots wrote there instead, and starts over). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
     profiles that share a ``cache_dir`` compute each common stage once (``benchmarks/stage2_levers.py``; a
     file lock per stage keeps two runs from computing one stage twice). ``backend`` runs the jobs
     (:mod:`mmots.pipeline.backends`: ``local`` processes, or ``ray`` tasks on the cluster at ``address``,
@@ -906,7 +918,14 @@ def reproduce(
     out = Path(out_dir)
     # before any work: a file, or a non-empty directory that is not a reproduce run, is refused; an earlier
     # run of this command is resumed (its stage cache), never deleted
-    claim_output_dir(out, REPRODUCE_KIND, REPRODUCE_OWNED, resume=True)
+    claim_output_dir(
+        out,
+        REPRODUCE_KIND,
+        REPRODUCE_OWNED,
+        resume=not overwrite,
+        overwrite=overwrite,
+        flags=("--overwrite",),
+    )
     set_torch_threads(prof.torch_threads)
     root = Path(cache_dir) if cache_dir is not None else out / "stages"
     t_start = time.perf_counter()
