@@ -3,8 +3,8 @@
     python examples/train_sac.py [--out runs/example_sac] [--timesteps 3000] [--seed 0]
 
 The same as ``mmots train-sac --out DIR --timesteps N --seed S``, plus a check flight of ``DIR/best``.
-A few thousand steps only show the machinery; the stage-1 results used 180,000 joint steps per seed
-(``git show 83284cc:results/stage1/README.md``).
+A few thousand steps only show the machinery; the committed experts trained 100,000 joint steps per seed
+(``timesteps`` in ``results/models/sac-experts-seed0/config.json``).
 """
 
 from __future__ import annotations
@@ -12,10 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-
-from mmots._util import set_torch_threads
-from mmots.marl import SACExpertPolicy, TrainSACConfig, train_sac
-from mmots.marl.report import check_flight
 
 
 def main() -> None:
@@ -25,6 +21,11 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true")
     args = p.parse_args()
+    # imported after the arguments are read: --help answers without loading torch
+    from mmots._util import set_torch_threads
+    from mmots.marl import SACExpertPolicy, TrainSACConfig, train_sac
+    from mmots.marl.report import check_flight
+
     set_torch_threads(1)
 
     # the paper's stage-1 setting (2 pursuers, 2 static evaders, train mode) with Table 1's SAC

@@ -4,6 +4,7 @@ and progress that suits both a terminal and a log file."""
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import platform
 import sys
@@ -44,8 +45,8 @@ def set_torch_threads(n: int | None) -> int | None:
     """Set torch's intra-op threads to ``n`` (``None``: leave them); returns the number before (``None``: untouched).
 
     The one place mmots sets torch threads: stage 1, collection, stage 2, evaluation, the pipeline and the
-    benchmarks all run one thread per process by default (small networks on 2 shared cores run fastest so,
-    see the ``torch_threads`` field of each stage's config). ``ValueError`` unless ``n`` is ``None`` or an
+    benchmarks all run one thread per process by default and parallelise over processes instead (the
+    measurement is in ``results/sizing.md``; see the ``torch_threads`` field of each stage's config). ``ValueError`` unless ``n`` is ``None`` or an
     integer >= 1. torch is imported only when ``n`` is given.
     """
     if n is None:
@@ -75,13 +76,31 @@ def one_thread_per_worker() -> None:
     would thrash two cores). It takes effect because a worker imports torch only after it runs, if at all."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+    # Ctrl-C is the parent's to handle (one line, then it ends the pool: terminate_pool); a worker dies with
+    # its parent (Linux PR_SET_PDEATHSIG), so a grid's cell workers never outlive a stage worker ended so
+    import signal
+
+    with contextlib.suppress(ValueError, OSError):  # not the main thread (a Ray task's own thread)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+
+
+def terminate_pool(executor: Any) -> None:
+    """End a ``ProcessPoolExecutor`` now, on Ctrl-C or an error: its queued jobs cancelled and its worker
+    processes terminated (``shutdown`` alone would wait for every running job, which ignores Ctrl-C)."""
+    for proc in list((getattr(executor, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    executor.shutdown(wait=False, cancel_futures=True)
 
 
 # ------------------------------------------------------------------------------------------------ pickles
-#: ``MMOTS_TRUST_PICKLE=1`` in the environment: the loaders may unpickle the files of an older or foreign
-#: origin (a format-1 stage-1 checkpoint, an SB3 zip mmots did not write), which runs whatever code a tampered
-#: file holds. ``--trust-pickle`` on ``evaluate``, ``collect``, ``train-sac``, ``reproduce`` and ``sweep`` sets
-#: it, so that the worker processes a command spawns inherit the choice.
+#: ``MMOTS_TRUST_PICKLE=1`` in the environment: the loaders may unpickle files of a foreign origin (an SB3
+#: zip mmots did not write), which runs whatever code a tampered file holds. ``--trust-pickle`` on
+#: ``evaluate``, ``collect``, ``reproduce`` and ``sweep`` sets it, so that the worker processes a command
+#: spawns inherit the choice.
 TRUST_PICKLE_ENV = "MMOTS_TRUST_PICKLE"
 
 
@@ -194,3 +213,17 @@ def progress_bar(
             total=total, initial=initial, desc=desc, unit=unit, file=stream, leave=leave, dynamic_ncols=True
         )
     return LineProgress(total, desc, unit, stream, max_lines, initial=initial)
+
+
+# ------------------------------------------------------------------------------------------------ messages
+#: advice that libraries put into their refusals and that a user must not follow for a file they do not
+#: trust (torch: "Re-running `torch.load` with `weights_only` set to `False` will likely succeed")
+UNSAFE_ADVICE = ("weights_only", "allow_pickle=True", "trust_remote_code=True")
+
+
+def one_line(message: object) -> str:
+    """An error's message as one line: its lines joined, those advising to turn a safety check off
+    (:data:`UNSAFE_ADVICE`) left out."""
+    lines = [ln.strip() for ln in str(message).splitlines() if ln.strip()]
+    kept = [ln for ln in lines if not any(a in ln for a in UNSAFE_ADVICE)]
+    return " ".join(kept) if kept else "refused"

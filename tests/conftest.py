@@ -19,12 +19,13 @@ set_torch_threads(1)  # every test module runs with one torch thread (the one pl
 
 @pytest.fixture
 def load_benchmark():
-    """``load_benchmark("publish_run")``: a script of ``benchmarks/`` imported as a module (not a package)."""
+    """``load_benchmark("publish_run")``: a script of ``benchmarks/`` imported as a module (not a package);
+    ``load_benchmark("results/clutter/table2_clutter")``: a study's script beside its results."""
 
     def load(name: str):
-        spec = importlib.util.spec_from_file_location(
-            name, Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
-        )
+        path = Path(__file__).parents[1] / (name if "/" in name else f"benchmarks/{name}")
+        name = path.name
+        spec = importlib.util.spec_from_file_location(name, path.with_suffix(".py"))
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module  # dataclasses look their module up there
         spec.loader.exec_module(module)
@@ -33,12 +34,43 @@ def load_benchmark():
     return load
 
 
+#: set (to anything but "" or "0") where the Ray tests must run, not be skipped: ``.ci/run`` sets it after it
+#: installed the ``ray`` extra, so that a Ray release that fails to install or import fails CI instead of
+#: skipping every Ray test
+REQUIRE_RAY_ENV = "MMOTS_REQUIRE_RAY"
+
+
+def require_ray():
+    """``import ray``; without it the test is skipped, or fails where :data:`REQUIRE_RAY_ENV` is set."""
+    if os.environ.get(REQUIRE_RAY_ENV, "") not in ("", "0"):
+        import ray
+
+        return ray
+    return pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+
+
+@pytest.fixture
+def keep_sigint():
+    """:func:`mmots.cli.interrupted` ignores further Ctrl-C while the process ends: put pytest's handler back."""
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+@pytest.fixture(scope="session")
+def ray_installed():
+    """The ``ray`` module (:func:`require_ray`: skipped without it, failed where it is required)."""
+    return require_ray()
+
+
 @pytest.fixture(scope="session")
 def ray_local():
     """One local Ray instance for the whole session (2 CPUs, no dashboard), shut down at the end; skips the
     test when the ``ray`` extra is not installed. Functions of the test modules are sent by value (the Ray
     workers cannot import ``tests/``)."""
-    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+    ray = require_ray()
     import sys
 
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)

@@ -3,6 +3,7 @@
 import csv
 import json
 
+import pytest
 from PIL import Image
 
 from mmots.eval.tables import LOSSES_TITLE
@@ -11,6 +12,7 @@ from mmots.pipeline import get_profile, reproduce
 FIGURES = ("fig4_sac_returns", "fig5_dt_loss", "fig6_trajectory", "fig7_per_uav_returns", "fig8_success_rate")
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_path, load_benchmark):
     profile = get_profile("smoke")
     first = reproduce(profile, tmp_path, progress=False, log=None)
@@ -73,6 +75,11 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
             assert json.loads((model / "manifest.json").read_text())["kind"] == "mmots.team"
         (record,) = run_episodes(arena.replace(max_steps=5), load_policy(f"{kind}:{model}"), seeds=[0])
         assert record.length <= 5
+        assert (model / "README.md").read_text().startswith("---\nlibrary_name: mmots\n")  # its model card
+    index = json.loads((out / "models" / "index.json").read_text())["models"]
+    assert sorted(e["name"] for e in index) == sorted(
+        p.name for p in (out / "models").iterdir() if p.is_dir()
+    )
     assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 0  # the same run again: a no-op
     (out / "table2.md").write_text("edited")
     assert publish_run.main(["--run", str(tmp_path), "--out", str(out)]) == 2  # never overwrites
@@ -83,10 +90,11 @@ def test_smoke_profile_writes_table2_every_figure_and_resumes_from_cache(tmp_pat
     assert publish_run.main(["--run", str(tmp_path / "nothing"), "--out", str(out)]) == 2
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_shared_target_ablation_trains_stage1_with_one_evader_and_evaluates_the_same_grid(
     tmp_path, load_benchmark
 ):
-    mod = load_benchmark("ablation_shared_target")
+    mod = load_benchmark("results/ablation_shared_target/ablation_shared_target")
     prof = mod.shared_target_profile("smoke", (0,))
     base = get_profile("smoke")
     assert prof.grid(0).to_dict() == base.grid(0).to_dict()  # the same evaluation episodes

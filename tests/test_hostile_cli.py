@@ -79,8 +79,8 @@ def test_collect_refuses_a_foreign_zip_naming_the_flag_and_trusts_it_with_the_fl
 
 @pytest.mark.parametrize("command", ["reproduce", "sweep"])
 def test_reproduce_and_sweep_pass_trust_pickle_to_every_stage(command, tmp_path, monkeypatch):
-    """Their stage 1 may resume a format-1 checkpoint a killed run left; the stages (and their worker
-    processes) read the choice from the environment."""
+    """A stage may fly a foreign SB3 zip (a sac: policy); the stages (and their worker processes) read the
+    choice from the environment."""
     import mmots.pipeline
     import mmots.pipeline.sweep
 
@@ -102,30 +102,6 @@ def test_reproduce_and_sweep_pass_trust_pickle_to_every_stage(command, tmp_path,
     assert cli.main(argv) == 0
     assert cli.main([*argv, "--trust-pickle"]) == 0
     assert seen == [None, "1"]
-
-
-def test_the_checkpoint_refusal_names_the_flag_and_the_environment_trusts_too(tmp_path, monkeypatch):
-    """A format-1 checkpoint: refused naming ``--trust-pickle``; ``MMOTS_TRUST_PICKLE=1`` (what the flag of
-    reproduce sets for its stages) unpickles it, as ``trust_pickle=True`` does."""
-    from test_hostile_pickle import TINY, make_env, payload_bytes, rehash
-
-    from mmots.envs import pursuit_evasion_v0
-    from mmots.marl import CheckpointError, MultiAgentSAC, load_checkpoint, save_checkpoint
-
-    marker = tmp_path / "ran"
-    team = MultiAgentSAC(pursuit_evasion_v0.parallel_env(**ARENA), sac_kwargs=TINY, seed=4)
-    team.learn(episodes=1)
-    ck = save_checkpoint(team, tmp_path / "ck")
-    (ck / "rng.json").unlink()
-    (ck / "rng.pkl").write_bytes(payload_bytes(marker))
-    rehash(ck, format=1)
-    with pytest.raises(CheckpointError, match="--trust-pickle on train-sac --resume, reproduce or sweep"):
-        load_checkpoint(ck, make_env(), sac_kwargs=TINY)
-    assert not marker.exists()
-    monkeypatch.setenv(TRUST_PICKLE_ENV, "1")
-    with pytest.raises(Exception):  # noqa: B017 - the payload ran; restoring its return value then fails
-        load_checkpoint(ck, make_env(), sac_kwargs=TINY)
-    assert marker.exists()
 
 
 def _trust_seen_by_the_worker():
@@ -190,7 +166,10 @@ def _cells_without_seconds(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
 
 
-def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_others(tmp_path, monkeypatch):
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
+def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_others(
+    tmp_path, monkeypatch, keep_sigint
+):
     import mmots.eval.grid as grid_module
 
     real = grid_module.evaluate_cell
@@ -205,8 +184,7 @@ def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_ot
     out = tmp_path / "ev"
     argv = ["evaluate", "--policy", "scripted", *GRID4, "--quiet", "--out", str(out)]
     monkeypatch.setattr(grid_module, "evaluate_cell", dies_on_the_third_cell)
-    with pytest.raises(KeyboardInterrupt):
-        cli.main(argv)
+    assert cli.main(argv) == cli.INTERRUPTED_EXIT  # Ctrl-C: one line, exit 130
     assert sorted(p.name for p in (out / "cells").iterdir()) == ["cell_6m_2p.json", "cell_6m_3p.json"]
     assert not (out / "cells.json").exists()
 
@@ -228,7 +206,7 @@ def test_a_killed_evaluate_keeps_its_finished_cells_and_a_rerun_runs_only_the_ot
     assert cli.main([*argv, "--overwrite"]) == 0 and len(calls) == 4  # ... --overwrite runs it all again
 
 
-def test_saved_cells_are_reused_only_for_the_same_arguments(tmp_path, monkeypatch):
+def test_saved_cells_are_reused_only_for_the_same_arguments(tmp_path, monkeypatch, keep_sigint):
     import mmots.eval.grid as grid_module
 
     out = tmp_path / "ev"
@@ -241,8 +219,7 @@ def test_saved_cells_are_reused_only_for_the_same_arguments(tmp_path, monkeypatc
         return real(policy, protocol, cd, n, **kwargs)
 
     monkeypatch.setattr(grid_module, "evaluate_cell", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        cli.main(argv)
+    assert cli.main(argv) == cli.INTERRUPTED_EXIT  # Ctrl-C: one line, exit 130
     calls: list[tuple[float, int]] = []
     monkeypatch.setattr(grid_module, "evaluate_cell", lambda *a, **k: calls.append(a[2:4]) or real(*a, **k))
     other = [a if a != "2" or i != argv.index("--episodes") + 1 else "3" for i, a in enumerate(argv)]

@@ -2,12 +2,14 @@
 
 The page is checked with the standard library's HTML parser (every ``src``/``href`` is a relative path to a
 file in the run's folder) and, in a ``slow`` test, rendered by headless Chromium
-(``benchmarks/report_screenshot.py``): the test skips where no Chromium is installed (CI has none).
+(``benchmarks/report_screenshot.py``): the test skips where no Chromium is installed (``.ci/run`` installs
+Debian's).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import urlparse
@@ -66,17 +68,20 @@ def run_dir(tmp_path_factory):
 _LOG: list[str] = []  #: what the fixture's reproduce logged
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_the_log_names_the_report_and_its_animation(run_dir):
     (wrote,) = [line for line in _LOG if line.startswith("reproduce: wrote ")]
     assert f"{ANIMATION_NAME}, " in wrote and f"{REPORT_NAME}, " in wrote and wrote.endswith(f" to {run_dir}")
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_reproduce_writes_the_report_and_its_animation(run_dir):
     assert (run_dir / REPORT_NAME).is_file()
     with Image.open(run_dir / ANIMATION_NAME) as gif:
         assert gif.format == "GIF" and gif.n_frames > 1 and gif.info["loop"] == 0
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_every_link_of_the_report_is_relative_and_resolves(run_dir):
     page = _parse(run_dir / REPORT_NAME)
     assert page.links, "the page links nothing"
@@ -94,15 +99,18 @@ def test_every_link_of_the_report_is_relative_and_resolves(run_dir):
     assert not {"script", "link", "iframe"} & set(page.tags)  # nothing that could fetch from elsewhere
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_the_report_shows_table2_and_the_run(run_dir):
     page = _parse(run_dir / REPORT_NAME)
     text = " ".join(page.text)
     assert page.tags.count("table") >= 2  # Table 2 and the run's facts
     assert "Table 2 — pursuit success rate (%)" in text and "scripted" in text
+    assert "clean-capture rate" in text and " lost)" in text  # the losses table beside the success table
     run = json.loads((run_dir / "run.json").read_text())
     assert run["git_commit"] in text and "plumbing check" in text  # 2 episodes of 60 steps: not the paper's
 
 
+@pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_a_second_run_in_the_same_folder_replaces_the_report(run_dir):
     before = (run_dir / REPORT_NAME).read_text()
     reproduce(
@@ -134,7 +142,7 @@ def test_protocol_note_names_what_differs_from_the_paper():
     quick = get_profile("quick").to_dict()
     note = protocol_note(quick)
     assert note is not None and note.startswith("The quick profile is a plumbing check")
-    assert "cut at 600 steps (300 s)" in note and "20 episodes per cell" in note and "1 pipeline seed" in note
+    assert "cut at 600 steps (300 s)" in note and "10 episodes per cell" in note and "1 pipeline seed" in note
     assert protocol_note(get_profile("full").to_dict()) is None
 
 
@@ -175,10 +183,30 @@ def test_the_screenshot_check_tells_a_blank_page_and_missing_figures_from_a_draw
 def test_the_report_renders_in_headless_chromium(tmp_path, load_benchmark):
     shot = load_benchmark("report_screenshot")
     if shot.find_chromium() is None:
-        pytest.skip("no Chromium on this machine (CI has none): apt-get install chromium, or set $CHROMIUM")
+        pytest.skip(
+            "no Chromium on this machine: apt-get install chromium (as .ci/run does), or set $CHROMIUM"
+        )
     assert shot.main(["--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "report_screenshot.json").read_text())
     assert record["ok"], record
     assert record["height"] > 1500  # the whole page: table, four figures, the animation, the run
     with Image.open(tmp_path / "report_screenshot.png") as png:
         assert png.size == (record["width"], record["height"])
+    assert record["checks"]["figures_loaded"] and len(record["figures"]) >= 4  # every figure decoded
+    assert all(f["ok"] for f in record["figures"]) and record["missing_links"] == []
+
+    # the same page with one figure gone: Chromium loads every other one, the check names the missing one
+    run = tmp_path / "broken"
+    shutil.copytree(tmp_path / "run", run)
+    gone = next(f["src"] for f in record["figures"] if f["src"].endswith(".png"))
+    (run / gone).unlink()
+    assert shot.main(["--run", str(run), "--out", str(tmp_path / "shot_broken")]) == 1
+    broken = json.loads((tmp_path / "shot_broken" / "report_screenshot.json").read_text())
+    assert not broken["checks"]["figures_loaded"] and gone in broken["missing_links"]
+    assert [f["src"] for f in broken["figures"] if not f["ok"]] == [gone]
+
+    # a blank page fails
+    blank = tmp_path / "blank"
+    blank.mkdir()
+    (blank / "report.html").write_text("<!doctype html><html><head></head><body></body></html>")
+    assert shot.main(["--run", str(blank), "--out", str(tmp_path / "shot_blank")]) == 1

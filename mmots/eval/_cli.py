@@ -22,6 +22,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from mmots._fs import releases_locks
 from mmots._util import DEVICE_ENV, resolve_device
 from mmots.cli import Device, option_given, parse, pre_parse, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
@@ -94,20 +95,23 @@ class ReproduceArgs:
 
     out: str
     """output directory (rerun with the same one to resume)"""
+    overwrite: bool = False
+    """delete the earlier reproduce output in --out (only what mmots wrote there, OUT/stages included) and
+    start over"""
     profile: str = "quick"
-    """smoke (<= 2 min), quick (<= 10 min), full (<= 3 h), paper-literal, clutter: the defaults of the options
-    below"""
+    """smoke (every stage, tiny), quick (one seed, small), full (the paper's protocol, 3 seeds),
+    paper-literal, clutter (``mmots.pipeline.PROFILES``): the defaults of the options below"""
     cache: Annotated[str | None, tyro.conf.arg(metavar="DIR")] = None
-    """the stage cache (default OUT/stages): runs of several profiles sharing one compute each common stage once
-    (e.g. --profile clutter --out runs/clutter --cache runs/full/stages reuses the full run's stages)"""
+    """the stage cache (default OUT/stages): runs of several profiles sharing one compute each common stage
+    once"""
     quiet: bool = False
     """no progress bars or stage log"""
     device: Device | None = None
     """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
     (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
     trust_pickle: bool = False
-    """let stage 1 resume from a checkpoint of an older mmots (format 1: pickled rng.pkl and SB3 zips) left in
-    OUT/stages by a killed run; unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
+    """let every stage load an SB3 zip mmots did not write (a sac: policy of another architecture) with
+    SAC.load, which unpickles it and so runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
     backend: Literal["local", "ray"] = "local"
     """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
     address: str | None = None
@@ -118,7 +122,7 @@ class ReproduceArgs:
 
 def main(command: str, argv: list[str]) -> int:
     if command == "evaluate":
-        args = parse(EvaluateArgs, command, argv, aliases={"--jitter": "--start-jitter-m"})
+        args = parse(EvaluateArgs, command, argv)
         return _evaluate(args, device_given=option_given(argv, "--device"))
     return _reproduce(argv)
 
@@ -130,7 +134,6 @@ EVALUATE_OWNED = (
     "cells.csv",
     "outcomes.jsonl",
     "sample_episodes.json",
-    "sample_episodes.pkl",  # written by an older mmots
     "table2.md",
     "table2.csv",
     "fig8_success_rate.png",
@@ -141,12 +144,6 @@ EVALUATE_OWNED = (
 )
 
 
-def _legacy_evaluate_dir(path: Path) -> bool:
-    """An evaluate output written before the output marker: only its own files, ``cells.json`` among them."""
-    names = {p.name for p in path.iterdir()}
-    return "cells.json" in names and names <= set(EVALUATE_OWNED)
-
-
 def _interrupted_evaluate_dir(path: Path) -> bool:
     """An evaluate output that never finished (killed before it wrote ``cells.json``): it is resumed."""
     from mmots._fs import output_kind
@@ -154,6 +151,7 @@ def _interrupted_evaluate_dir(path: Path) -> bool:
     return path.is_dir() and output_kind(path) == EVALUATE_KIND and not (path / "cells.json").exists()
 
 
+@releases_locks
 def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
     from mmots.eval.grid import FIGURE_CELL, Grid, evaluate_grid, policy_files_key
 
@@ -171,7 +169,6 @@ def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
             EVALUATE_OWNED,
             resume=not args.overwrite and _interrupted_evaluate_dir(out),
             overwrite=args.overwrite,
-            legacy=_legacy_evaluate_dir,
             flags=("--overwrite",),
         )
         remove_dead_temporaries(out / "cells")  # cell files a killed run was writing
@@ -271,6 +268,7 @@ def _reproduce(argv: list[str]) -> int:
         log=None if args.quiet else print,
         backend=args.backend,
         address=args.address,
+        overwrite=args.overwrite,
     )
     print((result.out_dir / "table2.md").read_text())
     return 0

@@ -9,12 +9,13 @@ trajectory figure. The episodes of a cell run batched in one call; cells run in 
 
 Everything it writes is JSON and nothing it reads is unpickled: the recorded episodes go to
 ``sample_episodes.json`` and the per-cell checkpoints to ``cell_<cd>m_<n>p.json`` (arrays as
-``{"__ndarray__": dtype, "shape", "data"}``, floats written with ``repr`` so they round-trip exactly). A
-``sample_episodes.pkl`` or ``cell_*.pkl`` of an older mmots is ignored (with a warning), never loaded.
+``{"__ndarray__": dtype, "shape", "data"}``, floats written with ``repr`` so they round-trip exactly). Any
+other file beside them (a ``*.pkl`` among them) is never read.
 """
 
 from __future__ import annotations
 
+import ast
 import csv
 import dataclasses
 import functools
@@ -33,7 +34,7 @@ from typing import TYPE_CHECKING, Any, TextIO, cast
 import numpy as np
 
 from mmots._fs import atomic_write_json, atomic_write_text, bytes_sha256, canonical_json, tree_sha256
-from mmots._util import one_thread_per_worker, progress_bar
+from mmots._util import one_thread_per_worker, progress_bar, terminate_pool
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol, check_cell_memory
@@ -47,7 +48,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: the cell whose episodes feed Figs. 6 and 7 (the paper's example: 8 m, four pursuers)
 FIGURE_CELL = (8.0, 4)
-#: the recorded episodes of a saved grid (JSON; an older mmots wrote a pickle, which is never read)
+#: the recorded episodes of a saved grid (JSON)
 SAMPLES_FILE = "sample_episodes.json"
 
 
@@ -253,12 +254,6 @@ class GridResult:
                     samples[(float(s["cell"][0]), int(s["cell"][1]))] = record_from_json(s["episode"])
             except (ValueError, KeyError, TypeError) as e:
                 raise ValueError(f"{samples_path}: not a valid samples file ({type(e).__name__}: {e})") from e
-        elif (out / "sample_episodes.pkl").is_file():
-            warnings.warn(
-                f"{out / 'sample_episodes.pkl'}: a pickle of an older mmots, not loaded (loading runs code); "
-                "the grid is read without its recorded episodes",
-                stacklevel=2,
-            )
         names = {f.name for f in dataclasses.fields(CellMetrics)}
         cells = []
         for r in meta["rows"]:
@@ -345,6 +340,39 @@ def _load_policy(spec: str) -> Policy:
     return load_policy(spec)
 
 
+def check_main_guard() -> None:
+    """Raise at once (one line) when worker processes would re-run the calling script's top level.
+
+    Worker processes are spawned: each one imports the ``__main__`` script again, so a script that calls
+    :func:`evaluate_grid` with ``workers > 1`` outside an ``if __name__ == "__main__":`` block would start
+    workers from every worker. A session with no script file (the REPL, a notebook) and a package's
+    ``__main__`` module (which spawned processes do not re-run) need no guard.
+    """
+    import multiprocessing.process
+    import sys
+
+    inheriting = getattr(multiprocessing.process.current_process(), "_inheriting", False)
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if getattr(getattr(main, "__spec__", None), "name", "").endswith("__main__"):
+        path = None
+    guarded = True
+    if not inheriting and path and str(path).endswith(".py") and Path(path).is_file():
+        try:
+            tree = ast.parse(Path(path).read_text(encoding="utf-8"))
+        except (SyntaxError, UnicodeDecodeError, OSError):
+            tree = None
+        if tree is not None:
+            guarded = any(
+                isinstance(node, ast.If) and "__name__" in ast.unparse(node.test) for node in tree.body
+            )
+    if inheriting or not guarded:
+        raise RuntimeError(
+            f"workers > 1 spawns processes that re-import {Path(path or '__main__').name}: put the call under "
+            '`if __name__ == "__main__":` (or pass workers=1)'
+        )
+
+
 def evaluate_grid(
     policy: str | Policy,
     grid: Grid,
@@ -364,10 +392,11 @@ def evaluate_grid(
 
     ``policy`` is a ``KIND:PATH`` string (see :func:`mmots.registry.load_policy`) or a :class:`Policy`.
     ``workers > 1`` runs cells in that many processes; it needs a string (a policy object runs in this
-    process). ``sample_cells`` are the cells whose first successful episode is kept for Fig. 6.
+    process), and a script that calls it so needs an ``if __name__ == "__main__":`` guard
+    (:func:`check_main_guard` says so at once). ``sample_cells`` are the cells whose first successful
+    episode is kept for Fig. 6.
     ``torch_threads`` limits torch's intra-op threads while the grid runs (``None``: leave as it is): a
-    small model's per-step forward pass is much slower with 2 threads than with 1 on a 2-core machine
-    (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there (atomically, as it
+    small model's per-step forward pass is fastest with 1 thread on a few cores (``results/sizing.md``). With ``checkpoint_dir`` every finished cell is saved there (atomically, as it
     finishes) and an interrupted grid run again with the same arguments only runs the cells it had not
     finished: a saved cell is reused only when the policy spec, the grid, ``sample_cells`` and
     ``checkpoint_key`` (JSON, e.g. :func:`policy_files_key`: what the spec's files hold) are the same.
@@ -411,6 +440,7 @@ def evaluate_grid(
         bar.update(1)
 
     if workers > 1 and isinstance(policy, str) and len(todo) > 1:
+        check_main_guard()
         ctx = get_context("spawn")  # fork after torch/pymunk are loaded is not safe
         with ProcessPoolExecutor(
             min(workers, len(todo)), mp_context=ctx, initializer=one_thread_per_worker
@@ -421,8 +451,12 @@ def evaluate_grid(
                 )
                 for cd, n in todo
             ]
-            for fut in as_completed(futures):  # saved as each finishes: a kill loses only running cells
-                finish(fut.result())
+            try:
+                for fut in as_completed(futures):  # saved as each finishes: a kill loses only running cells
+                    finish(fut.result())
+            except BaseException:  # Ctrl-C (the workers ignore it) or a cell's error: no waiting for the rest
+                terminate_pool(ex)
+                raise
     elif todo:
         pol = load_policy(policy) if isinstance(policy, str) else policy
         with limit_torch_threads(torch_threads):
@@ -432,8 +466,9 @@ def evaluate_grid(
     return GridResult(key, grid, pipeline_seed, [done[c] for c in grid.cells])
 
 
-#: folders of a policy directory that no policy kind flies (stage-1 checkpoints, logs): not in its key
-NOT_FLOWN = ("checkpoints", "tensorboard")
+#: folders and files of a policy directory that no policy kind flies (stage-1 checkpoints, logs, the model
+#: card): not in its key
+NOT_FLOWN = ("checkpoints", "tensorboard", "README.md")
 
 
 def policy_files_key(spec: str) -> dict[str, str]:
@@ -460,10 +495,6 @@ def _load_cells(ckpt: Path, ident: dict[str, Any]) -> dict[tuple[float, int], Ce
     """The finished cells saved in ``ckpt`` by a run with the same policy and grid (others are ignored)."""
     out: dict[tuple[float, int], CellResult] = {}
     ident = json.loads(json.dumps(ident))  # as it reads back (tuples become lists)
-    for path in sorted(ckpt.glob("cell_*.pkl")):
-        warnings.warn(
-            f"{path}: a pickled cell of an older mmots, not loaded (the cell runs again)", stacklevel=3
-        )
     for path in sorted(ckpt.glob("cell_*.json")):
         try:
             saved = json.loads(path.read_text())

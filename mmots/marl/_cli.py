@@ -28,15 +28,11 @@ class TrainSACArgs:
     resume: bool = False
     """continue the run in DIR from its newest complete checkpoint (the configuration must be the saved
     config.json's but for the budget)"""
-    trust_pickle: bool = False
-    """with --resume: accept a checkpoint written by an older mmots (pickled rng.pkl and SB3 zips); unpickling
-    runs whatever code a tampered file holds, so give it only for files you trust"""
     overwrite: bool = False
     """replace the train-sac run in DIR (deletes only what train-sac wrote; refused if DIR holds other files)"""
     device: Device = "cpu"
     """torch device of the SAC networks: cpu, cuda, or auto (cuda when torch sees a GPU). cpu by default, where
-    stage 1 has always run (small networks, one transition per step; not measured on a GPU here). --sharing
-    shared: cpu only"""
+    stage 1 runs by default (small networks, one transition per step). --sharing shared: cpu only"""
     run: Annotated[TrainSACConfig, tyro.conf.OmitArgPrefixes] = TrainSACConfig()
     """the run (``--episodes`` or ``--timesteps`` replaces the other budget)"""
 
@@ -55,7 +51,13 @@ def build_config(argv: list[str]) -> TrainSACConfig:
 
 def main(command: str, argv: list[str]) -> int:
     default = TrainSACArgs(out=tyro.MISSING, run=build_config(argv))  # type: ignore[arg-type]
-    args = parse(TrainSACArgs, command, argv, default=default, aliases={"--no-progress": "--no-progress-bar"})
+    args = parse(
+        TrainSACArgs,
+        command,
+        argv,
+        default=default,
+        aliases={"--no-progress": "--no-progress-bar", "--quiet": "--no-progress-bar"},
+    )
     from mmots.marl.train import train_sac
 
     if args.run.sharing == "shared" and args.device != "cpu":
@@ -67,7 +69,6 @@ def main(command: str, argv: list[str]) -> int:
         resume=args.resume,
         overwrite=args.overwrite,
         device=device,
-        trust_pickle=args.trust_pickle,
     )
     print(
         json.dumps(

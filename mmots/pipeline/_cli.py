@@ -22,6 +22,8 @@ class SweepArgs:
 
     out: str
     """output directory (rerun with the same one to resume)"""
+    overwrite: bool = False
+    """delete the earlier sweep in --out (only what mmots wrote there, its stage cache included) and start over"""
     set: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """FIELD=V1,V2,...: a Profile field (episodes) or a stage config's (dt.hidden_size, data.episodes,
     sac.timesteps); values are JSON or words, lists in brackets ([2],[2,4]); repeat --set for a cross product"""
@@ -39,8 +41,8 @@ class SweepArgs:
     quiet: bool = False
     """no progress bars or stage log"""
     trust_pickle: bool = False
-    """let stage 1 resume from a checkpoint of an older mmots (format 1: pickled rng.pkl and SB3 zips) left in
-    OUT/stages by a killed run; unpickling runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
+    """let every stage load an SB3 zip mmots did not write (a sac: policy of another architecture) with
+    SAC.load, which unpickles it and so runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -95,6 +97,7 @@ def main(command: str, argv: list[str]) -> int:
         progress=not args.quiet,
         log=None if args.quiet else print,
         cache_dir=args.cache,
+        overwrite=args.overwrite,
     )
     print((result.out_dir / "sweep.md").read_text())
     return 0

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from mmots._config import Lax, NonNegativeInt, PositiveFloat, PositiveInt, config, from_mapping, overrides
-from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir
+from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir, releases_locks
 from mmots._util import library_versions, set_torch_threads
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
@@ -60,10 +60,10 @@ PAPER_LITERAL_POLICIES = ("dt", "bc", "sac", "scripted")
 #: claim that return conditioning helps) with one model per team size (:class:`TeamData`) beside the
 #: paper-literal MAIDT (its own column), the experts and the scripted baseline
 POLICIES = ("default", "dt-team", "bc-team", "bc10-team", "dt", "sac", "scripted")
-#: the policies of the ``clutter`` profile (issue 18): MAIDT and the experts trained on random clutter, each
+#: the policies of the ``clutter`` profile: MAIDT and the experts trained on random clutter, each
 #: bare and behind the collision shield, and the scripted pursuer with detours
 CLUTTER_POLICIES = ("dt-team", "dt-team-shielded", "sac", "sac-shielded", "scripted-detour")
-#: the cluttered evaluation rows (issue 18): ``Profile.extra_layouts`` flown against ``avoid`` on protocol seed
+#: the cluttered evaluation rows: ``Profile.extra_layouts`` flown against ``avoid`` on protocol seed
 #: ``CLUTTER_PROTOCOL_SEED + s``, 50 episodes per cell and seed (the CPU budget; Table 2's cells keep 100)
 CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
 CLUTTER_EPISODES = 50
@@ -71,7 +71,7 @@ CLUTTER_EPISODES = 50
 
 @config
 class TeamData:
-    """The stage-2 data of each team size (the ``team_data`` stage; issue 10's first lever).
+    """The stage-2 data of each team size (the ``team_data`` stage).
 
     The paper's Fig. 5 caption ("the MAIDT model when the target distance is 8 m and the number of PUAVs is
     4") reads as a model per team size. For every team size ``n`` of the grid, π* (stage 1's best policies)
@@ -79,38 +79,34 @@ class TeamData:
     ``capture_distance_m``, from the profile's start states (Fig. 6 with its jitter), with collection seeds
     (``mmots.data.collect.collection_seed``: a stream disjoint from the protocol's, asserted in
     ``tests/test_team_data.py``). ``team_dt`` / ``team_bc`` train one model per table and ``team:DIR`` flies
-    each cell with the model of its team size. Chosen by row "team data" of ``results/stage2_levers/``
-    (MAIDT +15 to +33 points with 2 and 4 pursuers over the paper-literal reading, 3 seeds).
+    each cell with the model of its team size. Chosen from ``results/stage2_levers/levers.md``, row
+    ``team-data`` against row ``paper-literal``.
     """
 
     episodes: PositiveInt = 100
-    """games per team size and evader behaviour: 100, chosen by rows "team data" and "episodes-300" of
-    ``results/stage2_levers/`` (300 games, same training steps: 0–3.7 points lower, 3 seeds)"""
+    """games per team size and evader behaviour: 100, chosen from ``results/stage2_levers/levers.md``, rows
+    ``team-data`` and ``episodes-300`` (300 games, same training steps)"""
     capture_distance_m: PositiveFloat = 8.0
     """capture distance of the collected games (m; the Fig. 5 caption's 8 m)"""
     evaders: Annotated[tuple[str, ...], Lax] = ("avoid",)
     """evader behaviours of the games, one block of ``episodes`` each. ``("avoid",)`` was chosen over
-    ``("avoid", "flee")`` by rows "team data" and "flee-data" of ``results/stage2_levers/`` (3 seeds: flee games
-    help the 3-pursuer flee cells but cost 3.5–6.6 points in the 2-pursuer cells of the paper's protocol)"""
+    ``("avoid", "flee")`` from ``results/stage2_levers/levers.md``, rows ``team-data`` and ``flee-data``"""
 
     expert: Literal["best", "evaluated"] = "best"
     """the π* that flies the games: ``best`` (stage 1's best training episode, the paper's) or
     ``evaluated`` (the candidate policy set with the highest success in ``expert_episodes`` selection games
-    per team size, :func:`mmots.eval.expert.select_expert`). ``best`` stays the default: row "expert-eval" of
-    ``results/stage2_levers/`` chose ``best/`` on all 3 seeds, and row "expert-top5" (6 candidates, stage 1
-    with ``keep_top=5``) chose other snapshots on 2 seeds, whose MAIDT flew 3.7–7.0 points lower with 2
-    pursuers"""
+    per team size, :func:`mmots.eval.expert.select_expert`). ``best`` stays the default, chosen from
+    ``results/stage2_levers/`` (``README.md``, rows ``expert-eval`` and ``expert-top5``; the selections are in
+    ``expert_selection.csv``)"""
     expert_episodes: PositiveInt = 20
     """selection games per team size and candidate when ``expert="evaluated"``"""
     arena: ArenaOverrides = field(default_factory=dict)
     """``ArenaConfig`` fields of the collected games over the profile's (e.g. ``{"obstacles":
-    "cluttered_random", "n_random_obstacles": 30}``: a new cluttered layout every game, issue 18's
-    ``clutter-data`` lever); the grid's team size, capture distance, evader, starts and step limit stay
-    the stage's own. Empty (the default) leaves the stage's cache key as it was before the field existed. Empty
-    stays the default: row "clutter-data" of ``results/stage2_levers/`` (these games, flown by experts trained on
-    random clutter) cuts MAIDT's obstacle crashes on the cluttered rows from 55–92 % of the episodes to 6–34 %
-    but costs 3–4 points on Table 2's 2- and 4-pursuer cells (3 seeds, means over the capture distances;
-    ``results/clutter/README.md``)"""
+    "cluttered_random", "n_random_obstacles": 30}``: a new cluttered layout every game, the ``clutter-data``
+    lever); the grid's team size, capture distance, evader, starts and step limit stay the stage's own. Empty
+    (the default) stays out of the stage's cache key. Empty stays the default, chosen from
+    ``results/stage2_levers/levers.md``, row ``clutter-data`` (fewer obstacle crashes on the cluttered rows,
+    lower success on Table 2's cells; ``results/clutter/README.md``)"""
 
     def _check(self) -> None:
         if self.arena:
@@ -201,7 +197,7 @@ class Profile:
     workers: PositiveInt = 2
     """worker processes: the training stages of the seeds side by side, the cells of an evaluation grid"""
     torch_threads: PositiveInt = 1
-    """torch intra-op threads for the whole run (1 measured fastest for these small models on 2 shared cores)"""
+    """torch intra-op threads for the whole run (1: the fastest for these small models, ``results/sizing.md``)"""
 
     def _check(self) -> None:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
@@ -232,9 +228,10 @@ class Profile:
     def team_options(self) -> dict[str, Any]:
         """The ``team_data`` stage's options: what it collects for every team size of the grid."""
         chosen = dataclasses.asdict(self.team_data)
-        if self.team_data.expert == "best":  # the stage's key from before π* could be chosen by evaluation
+        # the default expert and arena stay out of the key (``expert_episodes`` counts only for ``evaluated``)
+        if self.team_data.expert == "best":
             del chosen["expert"], chosen["expert_episodes"]
-        if not self.team_data.arena:  # the stage's key from before the games could change the arena
+        if not self.team_data.arena:
             del chosen["arena"]
         return {
             **chosen,
@@ -281,6 +278,8 @@ class Profile:
 
 
 #: the smoke profile's stage-2 models (MAIDT and BC alike): a few seconds of training
+#: the quick profile's DT/BC: the default model, 200 steps, held-out loss every 50
+_QUICK_DT = DTConfig(max_steps=200, eval_steps=50, warmup_steps=50)
 _TINY_DT = DTConfig(
     max_steps=20,
     batch_size=8,
@@ -315,7 +314,7 @@ class _Presets(Mapping[str, Profile]):
 
 PROFILES: Mapping[str, Profile] = _Presets(
     {
-        # CI: every stage runs, tiny; checks plumbing, not results (budget: <= 2 min on the 2-core machine).
+        # CI: every stage runs, tiny; checks plumbing, not results.
         "smoke": lambda: Profile(
             name="smoke",
             seeds=(0,),
@@ -342,40 +341,39 @@ PROFILES: Mapping[str, Profile] = _Presets(
             extra_episodes=2,
             workers=1,
         ),
-        # A real but small run (budget: <= 10 min; its wall-clock is in the README): one seed, 5k joint steps
-        # of stage 1, 500 DT/BC steps, 20 episodes per cell of at most 600 steps (300 s).
+        # Every stage of the full run, small: a plumbing check (its wall-clock is in the README). One seed,
+        # 3k joint steps of stage 1, 200 DT/BC steps per model (the team stages train one model per team
+        # size: most of the run), 10 episodes per cell of at most 600 steps (300 s), 5 per flee cell.
         "quick": lambda: Profile(
             name="quick",
             seeds=(0,),
             arena={"max_steps": 1000},
-            sac=TrainSACConfig(timesteps=5000, checkpoint_every=10),
+            sac=TrainSACConfig(timesteps=3000, checkpoint_every=10),
             data=CollectConfig(episodes=20),
-            dt=DTConfig(max_steps=500),
-            bc=DTConfig(max_steps=500),
-            bc10=DTConfig(max_steps=500, top_fraction=0.1),
+            dt=_QUICK_DT,
+            bc=_QUICK_DT,
+            bc10=_QUICK_DT.replace(top_fraction=0.1),
             team_data=TeamData(episodes=20),
-            episodes=20,
+            episodes=10,
             eval_max_steps=600,
             extra_evaders=("flee",),
-            extra_episodes=10,
+            extra_episodes=5,
         ),
-        # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (budget: <= 3 h; the committed run's
-        # wall-clock is in results/run.json). Stage 1 gets the 100k joint steps of
-        # results/models/sac-experts-seed0/config.json, stage 2 the paper's 5000 iterations; collection and the
-        # SAC hyper-parameters are those packages' defaults. 100k joint steps, not the paper's 150 episodes:
-        # rows "sac-150-episodes"/"sac-150-experts" of results/stage2_levers/ (3 seeds: 150 episodes lifts the
-        # 4-pursuer cells but leaves MAIDT below the paper and 7-8 points below its experts with 2 pursuers).
+        # The paper's protocol: 3 pipeline seeds x 9 cells x 100 episodes (the committed run is
+        # results/run.json). Stage 1 gets the 100k joint steps of results/models/sac-experts-seed0/config.json,
+        # stage 2 the paper's 5000 iterations; collection and the SAC hyper-parameters are those packages'
+        # defaults. 100k joint steps, not the paper's 150 episodes: chosen from
+        # results/stage2_levers/levers.md, rows "sac-150-episodes" and "sac-150-experts".
         "full": lambda: Profile(name="full", sac=TrainSACConfig(timesteps=100_000)),
-        # The reading of the paper the pipeline used before issue 10, kept runnable: MAIDT and BC trained on
-        # stage 1's 2-vs-2 training-mode data, one model for every team size. Its stage configurations are
-        # those of the committed full run of that time (same cache keys; tests/test_configs.py).
+        # The paper-literal reading, kept runnable: MAIDT and BC trained on stage 1's 2-vs-2 training-mode
+        # data, one model for every team size.
         "paper-literal": lambda: Profile(
             name="paper-literal",
             sac=TrainSACConfig(timesteps=100_000),
             policies=PAPER_LITERAL_POLICIES,
             extra_policies=("dt", "scripted"),
         ),
-        # Issue 18: the full profile with stage 1 and the team games on random clutter (train_on_clutter),
+        # The full profile with stage 1 and the team games on random clutter (train_on_clutter),
         # flown bare and behind the shield on Table 2's cells and on its cluttered rows (no flee/static rows).
         # Not the default: results/clutter/README.md has what it gains in clutter and costs on Table 2.
         "clutter": lambda: train_on_clutter(
@@ -394,7 +392,7 @@ PROFILES: Mapping[str, Profile] = _Presets(
 
 
 def train_on_clutter(p: Profile, stage1: bool = True, games: bool = True) -> Profile:
-    """``p`` with stage 1 and/or the team games on random cluttered layouts (issue 18's switch).
+    """``p`` with stage 1 and/or the team games on random cluttered layouts (the ``clutter`` levers' switch).
 
     Stage 1 gets :data:`~mmots.envs.layouts_clutter.CLUTTER_STAGE1_ARENA` over its arena: a new seeded
     ``cluttered_random`` layout of 2 corridor blockers + 30 obstacles every episode, half of the targets'
@@ -503,7 +501,7 @@ def stage_team_data(config: Mapping[str, Any], work: Path) -> Path:
     opts = dict(config["options"])
     evaders = list(opts["evaders"])
     shared = {k: v for k, v in dict(config["arena"]).items() if k != "max_steps"}
-    shared.update(dict(opts.get("arena", {})))  # TeamData.arena: the games' own layout (issue 18)
+    shared.update(dict(opts.get("arena", {})))  # TeamData.arena: the games' own layout
     tiers: tuple[str, ...] = ("expert",)  # stage 1's best/
     if opts.get("expert", "best") == "evaluated":
         tiers = (f"expert=sac:{_choose_expert(config, opts, shared, work)}",)
@@ -560,6 +558,7 @@ def _choose_expert(
         start_jitter_m=float(opts["start_jitter_m"]),
         max_steps=int(opts["max_steps"]),
         arena=arena,
+        progress=bool(config.get("progress", False)),
     )
     work.mkdir(parents=True, exist_ok=True)
     _write_rows(table, rows)
@@ -650,6 +649,11 @@ def stage_eval(config: Mapping[str, Any], work: Path) -> Path:
 
 #: the evaluation stage (the training stages are in :data:`mmots.registry.PIPELINE_STAGES`)
 EVAL_STAGE = "eval"
+#: the version of the stage cache keys, recorded in ``run.json``. Bump it with any change that gives a stage
+#: another artefact for the same configuration, or another key for an unchanged one: every key then moves,
+#: so no cache resumes into the artefacts of the old code. Version 1's keys hold no version field (the
+#: scheme of the committed runs); later versions hash ``key_version`` into every stage's key.
+STAGE_KEY_VERSION = 1
 
 #: the kind of a ``reproduce`` output directory and the top-level names it writes
 REPRODUCE_KIND = "mmots.reproduce"
@@ -668,11 +672,6 @@ REPRODUCE_OWNED = (
     "fig6_trajectory.gif",
     "report.html",
 )
-
-
-def _legacy_reproduce_dir(path: Path) -> bool:
-    """A reproduce output written before the output marker: it has the stage cache ``stages/``."""
-    return (path / "stages").is_dir()
 
 
 # --------------------------------------------------------------------------------------------- the run
@@ -707,9 +706,52 @@ def stage_config(prof: Profile, stage: str, seed: int) -> dict[str, Any]:
     return config
 
 
+class _LabelledLines(io.TextIOBase):
+    """A stream that writes each complete line to ``stream`` as ``LABEL | line`` and is no terminal, so that
+    :func:`mmots._util.progress_bar` writes a bounded number of plain lines: stages running side by side in
+    worker processes show their progress without their bars overwriting each other."""
+
+    def __init__(self, label: str, stream: Any) -> None:
+        self.label, self.stream, self._part = label, stream, ""
+
+    def write(self, text: str) -> int:
+        lines = (self._part + text.replace("\r", "\n")).split("\n")
+        self._part = lines.pop()
+        for line in lines:
+            if line.strip():
+                self.stream.write(f"{self.label} | {line}\n")
+        self.stream.flush()
+        return len(text)
+
+    def isatty(self) -> bool:
+        return False
+
+
+class _labelled_stderr:
+    """``with _labelled_stderr(label):`` sends ``sys.stderr`` through :class:`_LabelledLines`."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+
+    def __enter__(self) -> None:
+        import sys
+
+        self.old = sys.stderr
+        sys.stderr = _LabelledLines(self.label, self.old)
+
+    def __exit__(self, *exc: object) -> None:
+        import sys
+
+        sys.stderr = self.old
+
+
 def _keyed(config: Mapping[str, Any], input_keys: Mapping[str, str]) -> dict[str, Any]:
-    """A stage's cache-key configuration: its own, plus its inputs' keys (not their paths, which move with OUT)."""
-    return {**config, "inputs": dict(input_keys)}
+    """A stage's cache-key configuration: its own, plus its inputs' keys (not their paths, which move with OUT)
+    and, from :data:`STAGE_KEY_VERSION` 2 on, that version."""
+    keyed = {**config, "inputs": dict(input_keys)}
+    if STAGE_KEY_VERSION > 1:
+        keyed["key_version"] = STAGE_KEY_VERSION
+    return keyed
 
 
 def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun], label: str = "") -> _Job:
@@ -717,13 +759,34 @@ def _job(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun], labe
     return _Job(name, keyed, {k: str(r.artefact) for k, r in inputs.items()}, label or name)
 
 
+def finished_stage(root: str | Path, prof: Profile, stage: str, seed: int) -> StageRun | None:
+    """The finished ``stage`` of pipeline seed ``seed`` of ``prof`` in the stage cache ``root`` (a run's
+    ``stages/`` folder), its inputs looked up the same way; ``None`` when it or one of its inputs has not
+    finished there. Nothing is computed."""
+    inputs: dict[str, StageRun] = {}
+    for name in PIPELINE_STAGES.get(stage).inputs:
+        found = finished_stage(root, prof, name, seed)
+        if found is None:
+            return None
+        inputs[name] = found
+    return load_stage(root, stage, _job(stage, stage_config(prof, stage, seed), inputs).config)
+
+
 def _run_job(root: Path, job: _Job, fn: StageFn, extras: Mapping[str, Any], log: Any) -> StageRun:
     """Run one job through the cache; ``extras`` (progress, workers) reach the function but not the key."""
 
     def call(cfg: Mapping[str, Any], work: Path) -> Any:
+        if extras.get("progress_lines") and not extras.get("progress"):  # side by side: labelled lines
+            with _labelled_stderr(job.label or job.name):
+                return fn({**cfg, "inputs": job.inputs, **extras, "progress": True}, work)
         return fn({**cfg, "inputs": job.inputs, **extras}, work)
 
     return run_stage(root, job.name, job.config, call, log=log, label=job.label or None)
+
+
+def _say(line: str) -> None:
+    """Print one log line of a stage (a module-level function: a worker process or Ray task receives it)."""
+    print(line, flush=True)
 
 
 def _run_phase(
@@ -763,6 +826,9 @@ def _run_phase(
         root = Path(root).resolve()  # a remote worker does not share this process's working directory
     more = runner.prepare(extras, workers, len(pending))
     started: set[int] = set()
+    # what a worker logs with: the built-in print travels as this module's _say (Ray's workers replace
+    # builtins.print, so pickling the driver's print by reference fails: "not the same object as builtins.print")
+    task_log = _say if getattr(log, "__module__", None) == "builtins" else log
 
     def ready() -> list[StageTask]:  # the pending jobs whose inputs are all done, in job order
         tasks = []
@@ -775,7 +841,9 @@ def _run_phase(
                         job, inputs={k: str(done[d].artefact) for k, d in needs[i].items()}
                     )
                 tasks.append(
-                    task_for(i, job.label, _run_job, (root, job, fns[job.name], more, log), job.config, more)
+                    task_for(
+                        i, job.label, _run_job, (root, job, fns[job.name], more, task_log), job.config, more
+                    )
                 )
         return tasks
 
@@ -806,6 +874,7 @@ def _training_jobs(
     return pairs, jobs, needs
 
 
+@releases_locks
 def reproduce(
     profile: str | Profile,
     out_dir: str | Path,
@@ -816,6 +885,7 @@ def reproduce(
     cache_dir: str | Path | None = None,
     backend: str | Backend = "local",
     address: str | None = None,
+    overwrite: bool = False,
 ) -> ReproduceResult:
     """Run the whole pipeline of ``profile`` into ``out_dir`` (resuming what an earlier run finished).
 
@@ -825,7 +895,7 @@ def reproduce(
     replaces stage functions by name (``sac``, ``data``, ``dt``, ``bc``, ``eval``, or any registered stage),
     e.g. in tests (with ``workers=1``: a replacement need not be picklable). ``out_dir`` is checked first
     (:func:`mmots._fs.claim_output_dir`): it must be missing, empty, or an earlier ``reproduce`` output
-    (which is resumed). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
+    (which is resumed; ``overwrite`` deletes what mmots wrote there instead, and starts over). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
     profiles that share a ``cache_dir`` compute each common stage once (``benchmarks/stage2_levers.py``; a
     file lock per stage keeps two runs from computing one stage twice). ``backend`` runs the jobs
     (:mod:`mmots.pipeline.backends`: ``local`` processes, or ``ray`` tasks on the cluster at ``address``,
@@ -848,12 +918,19 @@ def reproduce(
     out = Path(out_dir)
     # before any work: a file, or a non-empty directory that is not a reproduce run, is refused; an earlier
     # run of this command is resumed (its stage cache), never deleted
-    claim_output_dir(out, REPRODUCE_KIND, REPRODUCE_OWNED, resume=True, legacy=_legacy_reproduce_dir)
+    claim_output_dir(
+        out,
+        REPRODUCE_KIND,
+        REPRODUCE_OWNED,
+        resume=not overwrite,
+        overwrite=overwrite,
+        flags=("--overwrite",),
+    )
     set_torch_threads(prof.torch_threads)
     root = Path(cache_dir) if cache_dir is not None else out / "stages"
     t_start = time.perf_counter()
     runs: list[StageRun] = []
-    extras = {"progress": progress}
+    extras = {"progress": progress, "progress_lines": progress}  # lines when stages run side by side
     levels = stage_levels(needed)
     evals = [
         (s, evader, policy, None)
@@ -1050,6 +1127,7 @@ def run_info(prof: Profile, runs: Sequence[StageRun], wall_s: float) -> dict[str
         "profile": prof.to_dict(),
         "git_commit": _git_commit(),
         "versions": library_versions(),
+        "stage_key_version": STAGE_KEY_VERSION,
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(),
