@@ -20,17 +20,12 @@ The names a script needs first are here, imported on first use so that ``import 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from mmots._lazy import lazy_exports
-
-if TYPE_CHECKING:  # pragma: no cover
-    from mmots.envs.pursuit_evasion_v0 import parallel_env
-    from mmots.eval.grid import evaluate_grid
-    from mmots.registry import load_policy
 
 __version__ = "0.1.0"
 
+#: the names exported on first use, by the module that holds them (strings, as the registries' are: the base
+#: layer names the layers above without importing them)
 _EXPORTS = {
     "load_policy": "mmots.registry",
     "evaluate_grid": "mmots.eval.grid",

@@ -34,7 +34,8 @@ def test_python_dash_m_mmots_help_imports_no_stage():
     code = "import sys; from mmots.cli import main\ntry: main(['--help'])\nexcept SystemExit: pass\n"
     code += "print(sorted(m for m in sys.modules if m.startswith('mmots.') or m in ('torch', 'tyro', 'pydantic')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip().splitlines()[-1] == "['mmots.cli']"
+    # the package's lazy-export helper (mmots._lazy, the import of `mmots` itself) and the CLI: no stage
+    assert out.stdout.strip().splitlines()[-1] == "['mmots._lazy', 'mmots.cli']"
     out = subprocess.run(
         [sys.executable, "-m", "mmots", "--help"], capture_output=True, text=True, check=True
     )

@@ -65,7 +65,8 @@ def test_missing_required_options_are_named_with_what_they_expect(capsys):
     assert err.count("\n") == 1, err
     assert err == (
         "mmots train-dt: error: missing required options --dataset DS: dataset directory written by mmots "
-        "collection; --out M: model directory to write (replaced atomically)\n"
+        "collection; --out M: model directory to write (replaced atomically): missing or empty, or with "
+        "--overwrite a model mmots wrote that holds nothing else\n"
     )
 
 

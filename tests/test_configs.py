@@ -120,7 +120,11 @@ def test_the_committed_run_has_the_stage_keys_of_its_key_version(tmp_path, monke
     run = json.loads((RESULTS / "run.json").read_text())
     if run["stage_key_version"] != pipeline_run.STAGE_KEY_VERSION:
         pytest.skip("the committed run was keyed at another version: its keys are not the code's")
-    prof = get_profile(run["profile"]["name"])
+    recorded = run["profile"]
+    # the columns the run flew (a column added since adds its own evaluation stages, moving no key)
+    prof = get_profile(recorded["name"]).replace(
+        policies=tuple(recorded["policies"]), extra_policies=tuple(recorded["extra_policies"])
+    )
     assert _stage_dirs(prof, tmp_path, monkeypatch) == sorted(s["dir"] for s in run["stages"])
 
 

@@ -142,7 +142,8 @@ RESULTS_MODELS = Path(__file__).resolve().parents[1] / "results" / "models"
 
 
 def test_every_committed_model_manifest_covers_every_file_and_verifies():
-    """The published models' manifests hash every file (stage.json, the pipeline's record, aside)."""
+    """The published models' manifests hash every file (stage.json, the pipeline's record, and the model
+    card aside)."""
     import warnings
 
     from mmots.dt.model import UNHASHED, verify_model_dir
@@ -152,7 +153,7 @@ def test_every_committed_model_manifest_covers_every_file_and_verifies():
     seen = 0
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # "unverified" would be a warning
-        for d in sorted(RESULTS_MODELS.iterdir()):
+        for d in sorted(p for p in RESULTS_MODELS.iterdir() if p.is_dir()):  # index.json lists them
             if is_team_dir(d):
                 listed = set(verify_team_dir(d)["files"])
                 members = [m for m in d.glob("n*") if m.is_dir()]
@@ -164,7 +165,8 @@ def test_every_committed_model_manifest_covers_every_file_and_verifies():
                 listed = set(_verified_manifest(d / "best")["sha256"]) | {"best/manifest.json"}
                 listed |= {f"best/{n}" for n in listed} | set(_verified_manifest(d, run=True)["sha256"])
             files = {p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file()}
-            assert files - listed <= {"manifest.json", "stage.json", "best/manifest.json"}, d
+            # aside: the pipeline's record and the model card (README.md, benchmarks/publish_run.py --cards)
+            assert files - listed <= {"manifest.json", "stage.json", "best/manifest.json", "README.md"}, d
             seen += 1
     assert seen >= 18
 

@@ -32,8 +32,9 @@ def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys, kee
 
 def test_ctrl_c_during_a_parallel_evaluate_exits_130_in_one_line_and_keeps_finished_cells(tmp_path):
     out = tmp_path / "E"
-    argv = [sys.executable, "-m", "mmots", "evaluate", "--policy", "scripted", "--capture-distance", "6", "8",
-            "--pursuers", "2", "3", "--episodes", "2", "--max-steps", "400", "--workers", "2", "--quiet",
+    # 9 cells: after the first one finishes, enough are left that Ctrl-C lands mid-run on a fast machine too
+    argv = [sys.executable, "-m", "mmots", "evaluate", "--policy", "scripted", "--capture-distance", "6", "7", "8",
+            "--pursuers", "2", "3", "4", "--episodes", "4", "--max-steps", "1000", "--workers", "2", "--quiet",
             "--out", str(out)]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -92,8 +92,7 @@ class ReproduceArgs:
     out: str
     """output directory (rerun with the same one to resume)"""
     overwrite: bool = False
-    """delete the earlier reproduce output in --out (only what mmots wrote there, OUT/stages included) and
-    start over"""
+    """start over: delete only what mmots wrote in --out (OUT/stages included)"""
     profile: str = "quick"
     """smoke (every stage, tiny), quick (one seed, small), full (the paper's protocol, 3 seeds),
     paper-literal, clutter (``mmots.pipeline.PROFILES``): the defaults of the options below"""
@@ -106,8 +105,8 @@ class ReproduceArgs:
     """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
     (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
     trust_pickle: bool = False
-    """let every stage load an SB3 zip mmots did not write (a sac: policy of another architecture) with
-    SAC.load, which unpickles it and so runs whatever code a tampered file holds (as MMOTS_TRUST_PICKLE=1)"""
+    """let stages load SB3 zips mmots did not write with SAC.load, which unpickles (runs code); as
+    MMOTS_TRUST_PICKLE=1"""
     backend: Literal["local", "ray"] = "local"
     """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
     address: str | None = None

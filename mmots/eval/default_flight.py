@@ -3,10 +3,11 @@
 ``default`` is the project's best measured configuration of MAIDT: the team MAIDT of pipeline seed 0 (one
 Decision Transformer per team size, ``results/models/maidt-team-seed0``) behind the teammate-aware safety
 filter (:class:`mmots.safety.RadarFiltered`: teammates by radar, obstacles by lidar). ``default:1`` and
-``default:2`` fly the models of pipeline seeds 1 and 2. It was chosen from the safety rows of
-``results/safety/levers.md`` (selection seeds that no Table 2 episode uses), where the radar filter keeps
-every pursuer intact at no cost in success; the plain MAIDT (``team:DIR``) and the paper-literal MAIDT
-(``dt:DIR``) keep their own columns in Table 2.
+``default:2`` fly the models of pipeline seeds 1 and 2. It was chosen from ``results/safety/levers.md``
+(selection protocol seeds that no Table 2 episode uses): row ``maidt+radar`` against rows ``maidt`` (the
+bare model) and ``maidt+shield`` (the lidar-only collision shield), where it is the highest in both success
+and clean capture; the plain MAIDT (``team:DIR``) and the paper-literal MAIDT (``dt:DIR``) keep their own
+columns in Table 2.
 
 The committed models are found under ``results/models/`` of the checkout the package is installed from
 (``pip install -e .``); ``MMOTS_MODELS`` names another folder holding ``maidt-team-seed<s>/``. The same
