@@ -22,6 +22,7 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")  # headless: figures are files, never windows
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
@@ -324,8 +325,10 @@ def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, ev
             )
             handles.setdefault(f"{n} pursuers", bars)
             if cx:
-                clean = ax.bar(cx, cy, width * 0.95, color="none", edgecolor="white", hatch="////", lw=0)
-                handles.setdefault("clean capture (hatched)", clean)
+                ax.bar(cx, cy, width * 0.95, color="none", edgecolor="white", hatch="////", lw=0)
+                # the legend's swatch: white hatching on grey (the bars' own handle is invisible: no face)
+                swatch = matplotlib.patches.Patch(facecolor="0.55", edgecolor="white", hatch="////")
+                handles.setdefault("clean capture (hatched)", swatch)
             paper = ax.errorbar(px, py, yerr=pe, fmt="D", color="black", markersize=3, elinewidth=0.8)
             handles.setdefault("paper MMOTS (± as printed)", paper)
         ax.set_xticks(range(len(distances)), [f"{d:g} m" for d in distances])

@@ -7,7 +7,9 @@
     python results/safety/study.py levers --out runs/safety/levers
     python results/safety/study.py levers-table --out runs/safety/levers --results results/safety
     python results/safety/study.py table2 --out runs/safety/table2 --results results
-    python results/safety/study.py table2 --columns default dt-team --merge --out runs/safety/table2
+    python results/safety/study.py clutter --columns default --seeds 0 --out runs/safety/clutter
+    python results/safety/study.py table2 --columns default dt-team --merge --clutter runs/safety/clutter \
+        --out runs/safety/table2
 
 ``guarantee`` flies every pursuer of 4-pursuer games behind the radar filter (``radar:`` around ``--inner``: the
 scripted pursuer by default, or the committed team MAIDT of pipeline seeds 0, 1, 2 in turn; capture distances
@@ -299,6 +301,8 @@ def table2(args: argparse.Namespace) -> int:
                 continue
             for s in SEEDS:
                 d = out / key / f"{evader}-seed{s}"
+                if args.finished_only and not (d / "cells.json").is_file():
+                    continue
                 results.append(_fly(COLUMNS[key].format(s=s), key, _grid(s, evader), s, d, args.workers))
                 print(f"{key} {evader} seed {s}: done", flush=True)
     if args.columns and not args.merge:
@@ -311,15 +315,49 @@ def table2(args: argparse.Namespace) -> int:
         flown = {(r["policy"], r["evader"]) for r in rows}
         kept = [r for r in _read_rows(res_dir / "cells.csv") if (r["policy"], r["evader"]) not in flown]
         rows = [*rows, *kept]
-        layout_rows = _read_rows(res_dir / "layouts.csv")
+        flown_layouts = _clutter_rows(Path(args.clutter)) if args.clutter else []
+        keys = {(r["policy"], r["layout"]) for r in flown_layouts}
+        kept_layouts = [
+            r for r in _read_rows(res_dir / "layouts.csv") if (r["policy"], r["layout"]) not in keys
+        ]
+        layout_rows = [*kept_layouts, *flown_layouts]
+        if flown_layouts:
+            _write_csv(res_dir / "layouts.csv", layout_rows)
     write_table2([*rows, *layout_rows], res_dir)
+    _write_csv(res_dir / "cells.csv", rows)
+    figures.fig8_success_bars(rows, res_dir / "fig8_success_rate.png")
+    return 0
+
+
+def clutter(args: argparse.Namespace) -> int:
+    """Fly ``--columns`` on the cluttered rows of the full profile (its layouts, protocol and episodes)."""
+    from mmots.pipeline import get_profile
+
+    prof = get_profile("full")
+    for layout in args.layouts:
+        for key in args.columns:
+            for s in args.seeds:
+                d = Path(args.out) / key / f"{layout}-seed{s}"
+                _fly(COLUMNS[key].format(s=s), key, prof.grid(s, "avoid", layout), s, d, args.workers)
+                print(f"{key} {layout} seed {s}: done", flush=True)
+    return 0
+
+
+def _clutter_rows(out: Path) -> list[dict[str, Any]]:
+    """The cluttered rows flown by :func:`clutter` under ``out`` (each naming its ``layout``)."""
+    rows = []
+    for cells in sorted(out.glob("*/*-seed*/cells.json")):
+        layout = cells.parent.name.rsplit("-seed", 1)[0]
+        rows += [{"layout": layout, **r} for r in GridResult.load(cells.parent).rows()]
+    return rows
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     fields = list(dict.fromkeys(k for r in rows for k in r))
-    with (res_dir / "cells.csv").open("w", newline="") as f:
+    with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n", restval="")
         w.writeheader()
         w.writerows(rows)
-    figures.fig8_success_bars(rows, res_dir / "fig8_success_rate.png")
-    return 0
 
 
 #: the text columns of a cells CSV (every other column is a number)
@@ -385,9 +423,20 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="keep the committed cells.csv rows of the columns not flown and layouts.csv's cluttered rows",
     )
+    t2.add_argument(
+        "--finished-only", action="store_true", help="fly nothing: use the grids already finished under --out"
+    )
+    t2.add_argument("--clutter", help="add the cluttered rows flown by `clutter --out DIR` (with --merge)")
+    cl = sub.add_parser("clutter", help="fly columns on the full profile's cluttered rows")
+    cl.add_argument("--out", required=True)
+    cl.add_argument("--columns", nargs="*", default=["default"], choices=list(COLUMNS))
+    cl.add_argument("--layouts", nargs="*", default=["cluttered", "cluttered_random"])
+    cl.add_argument("--seeds", nargs="*", type=int, default=list(SEEDS))
+    cl.add_argument("--workers", type=int, default=1)
     args = p.parse_args(argv)
     return {
         "guarantee": guarantee,
+        "clutter": clutter,
         "cost": cost,
         "levers": levers,
         "levers-table": levers_table,
