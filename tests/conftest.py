@@ -49,7 +49,7 @@ def require_ray():
     return pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
 
 
-@pytest.fixture
+@pytest.fixture(autouse=True)  # every test: a SIGINT left ignored would be inherited by subprocesses
 def keep_sigint():
     """:func:`mmots.cli.interrupted` ignores further Ctrl-C while the process ends: put pytest's handler back."""
     import signal

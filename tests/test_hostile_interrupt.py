@@ -30,6 +30,12 @@ def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys, kee
     assert INTERRUPTED_LINE == "interrupted; run the same command again to resume"
 
 
+def _default_sigint():
+    """In the child: Ctrl-C's default disposition (an ignored SIGINT is inherited, and Python then installs no
+    KeyboardInterrupt handler), as a terminal's foreground command has it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_a_parallel_evaluate_exits_130_in_one_line_and_keeps_finished_cells(tmp_path):
     out = tmp_path / "E"
     # 9 cells: after the first one finishes, enough are left that Ctrl-C lands mid-run on a fast machine too
@@ -38,7 +44,7 @@ def test_ctrl_c_during_a_parallel_evaluate_exits_130_in_one_line_and_keeps_finis
             "--out", str(out)]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+                            start_new_session=True, preexec_fn=_default_sigint)  # fmt: skip
     t0 = time.monotonic()
     while not list((out / "cells").glob("cell_*.json")) and proc.poll() is None:
         assert time.monotonic() - t0 < 240, "no cell finished"
