@@ -71,6 +71,7 @@ LAYOUT: dict[str, tuple[str, tuple[str, ...]]] = {
             "train_config.json",
             "log_history.json",
             "loss_curve.png",
+            ".mmots-output.json",  # the ownership record a team's manifest hashes with each member
         ),
     ),
 }
