@@ -61,6 +61,7 @@ import numpy as np
 from mmots.envs.config import ArenaConfig
 from mmots.envs.lidar import BEAM_COS, BEAM_SIN, N_BEAMS, kinematics
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
+from mmots.safety.shield import arena_fields
 
 #: half the angle between neighbouring lidar beams (rad)
 HALF_SPACING = math.pi / N_BEAMS
@@ -143,20 +144,7 @@ class RadarFilterConfig:
     @classmethod
     def from_arena(cls, arena: ArenaConfig | None = None, **changes: Any) -> RadarFilterConfig:
         """The kinematics, lidar and safe distance of ``arena`` (default ``ArenaConfig()``), plus ``changes``."""
-        a = arena if arena is not None else ArenaConfig()
-        fields = {
-            "safe_distance_m": a.safe_distance,
-            "uav_radius_m": a.uav_radius,
-            "dt_s": a.dt,
-            "substeps": a.substeps,
-            "max_speed_mps": a.max_speed,
-            "max_accel_mps2": a.max_accel,
-            "max_yaw_rate_radps": a.max_yaw_rate,
-            "max_yaw_accel_radps2": a.max_yaw_accel,
-            "drag_per_m": a.drag_coefficient,
-            "lidar_range_m": a.lidar_range,
-        }
-        return cls(**{**fields, **changes})
+        return cls(**{**arena_fields(arena if arena is not None else ArenaConfig()), **changes})
 
     def replace(self, **changes: Any) -> RadarFilterConfig:
         return dataclasses.replace(self, **changes)

@@ -58,6 +58,23 @@ MODES = ("search", "backup")
 _FAR = 1e6
 
 
+def arena_fields(a: ArenaConfig) -> dict[str, Any]:
+    """The safety layers' config fields that copy the arena: safe distance, body radius, step, kinematic
+    limits, drag and lidar range (SI units, the fields' names)."""
+    return {
+        "safe_distance_m": a.safe_distance,
+        "uav_radius_m": a.uav_radius,
+        "dt_s": a.dt,
+        "substeps": a.substeps,
+        "max_speed_mps": a.max_speed,
+        "max_accel_mps2": a.max_accel,
+        "max_yaw_rate_radps": a.max_yaw_rate,
+        "max_yaw_accel_radps2": a.max_yaw_accel,
+        "drag_per_m": a.drag_coefficient,
+        "lidar_range_m": a.lidar_range,
+    }
+
+
 @dataclass(frozen=True)
 class ShieldConfig:
     """Parameters of :class:`Shielded` (lengths in m, times in s, speeds in m/s).
@@ -157,20 +174,7 @@ class ShieldConfig:
     def from_arena(cls, arena: ArenaConfig | None = None, **changes: Any) -> ShieldConfig:
         """The kinematics and safe distance of ``arena`` (default ``ArenaConfig()``), plus ``changes``."""
         a = arena if arena is not None else ArenaConfig()
-        fields = {
-            "safe_distance_m": a.safe_distance,
-            "dt_s": a.dt,
-            "substeps": a.substeps,
-            "max_speed_mps": a.max_speed,
-            "max_accel_mps2": a.max_accel,
-            "max_yaw_rate_radps": a.max_yaw_rate,
-            "max_yaw_accel_radps2": a.max_yaw_accel,
-            "drag_per_m": a.drag_coefficient,
-            "uav_radius_m": a.uav_radius,
-            "lidar_range_m": a.lidar_range,
-            "other_speed_mps": a.max_speed,
-            "other_brake_mps2": a.max_accel,
-        }
+        fields = {**arena_fields(a), "other_speed_mps": a.max_speed, "other_brake_mps2": a.max_accel}
         return cls(**{**fields, **changes})
 
     def replace(self, **changes: Any) -> ShieldConfig:
