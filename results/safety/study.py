@@ -299,7 +299,7 @@ def table2(args: argparse.Namespace) -> int:
         for key in args.columns or cols:
             if key not in cols:
                 continue
-            for s in SEEDS:
+            for s in args.seeds:
                 d = out / key / f"{evader}-seed{s}"
                 if args.finished_only and not (d / "cells.json").is_file():
                     continue
@@ -312,13 +312,19 @@ def table2(args: argparse.Namespace) -> int:
     if (
         args.merge
     ):  # the committed cells of the columns not flown here, and the cluttered rows, kept as they are
-        flown = {(r["policy"], r["evader"]) for r in rows}
-        kept = [r for r in _read_rows(res_dir / "cells.csv") if (r["policy"], r["evader"]) not in flown]
+        flown = {(r["policy"], r["evader"], str(r["pipeline_seed"])) for r in rows}
+        kept = [
+            r
+            for r in _read_rows(res_dir / "cells.csv")
+            if (r["policy"], r["evader"], str(r["pipeline_seed"])) not in flown
+        ]
         rows = [*rows, *kept]
         flown_layouts = _clutter_rows(Path(args.clutter)) if args.clutter else []
-        keys = {(r["policy"], r["layout"]) for r in flown_layouts}
+        keys = {(r["policy"], r["layout"], str(r["pipeline_seed"])) for r in flown_layouts}
         kept_layouts = [
-            r for r in _read_rows(res_dir / "layouts.csv") if (r["policy"], r["layout"]) not in keys
+            r
+            for r in _read_rows(res_dir / "layouts.csv")
+            if (r["policy"], r["layout"], str(r["pipeline_seed"])) not in keys
         ]
         layout_rows = [*kept_layouts, *flown_layouts]
         if flown_layouts:
@@ -417,11 +423,15 @@ def main(argv: list[str] | None = None) -> int:
     t2.add_argument("--results", default=str(ROOT / "results"))
     t2.add_argument("--columns", nargs="*", choices=list(COLUMNS), help="fly only these (no tables written)")
     t2.add_argument("--workers", type=int, default=1)
+    t2.add_argument(
+        "--seeds", nargs="*", type=int, default=list(SEEDS), help="fly only these pipeline seeds' grids"
+    )
     t2.add_argument("--evaders", nargs="*", choices=list(EVADER_COLUMNS), help="fly only these evaders' rows")
     t2.add_argument(
         "--merge",
         action="store_true",
-        help="keep the committed cells.csv rows of the columns not flown and layouts.csv's cluttered rows",
+        help="keep the committed cells.csv rows of the (column, evader, seed) grids not flown and layouts.csv's "
+        "cluttered rows",
     )
     t2.add_argument(
         "--finished-only", action="store_true", help="fly nothing: use the grids already finished under --out"
