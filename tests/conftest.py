@@ -49,6 +49,18 @@ def require_ray():
     return pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
 
 
+#: the fixtures that start or need Ray: a test using one is a slow test (``pytest -m slow``, which CI runs with
+#: the ``ray`` extra installed), because starting a Ray instance and its workers is an end-to-end run
+RAY_FIXTURES = frozenset({"ray_local", "ray_installed"})
+
+
+@pytest.hookimpl(tryfirst=True)  # before ``-m 'not slow'`` deselects by marker
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if RAY_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(autouse=True)  # every test: a SIGINT left ignored would be inherited by subprocesses
 def keep_sigint():
     """:func:`mmots.cli.interrupted` ignores further Ctrl-C while the process ends: put pytest's handler back."""
