@@ -4,6 +4,11 @@
     python benchmarks/readme_table.py --readme README.md --write              # replace it in the README
     python benchmarks/readme_table.py --readme README.md --check              # exit 1 if it is out of date
 
+It also writes the paragraph under it that says where the shipped ``default`` flight falls short: the
+``flee`` rows (cells below the paper, clean-capture range, what the lost pursuers hit) and the cluttered
+layouts' rows (success and obstacle-hit ranges), between :data:`SHORT_START` and :data:`SHORT_END`, so that no
+number of either block is typed by hand (``tests/test_readme.py`` checks both against ``results/table2.csv``).
+
 The block is a Markdown table with one row per cell of Table 2 (capture distance 6/7/8 m x 2/3/4 pursuers,
 the ``avoid`` evader, the Fig. 6 starts, the default obstacle layout): the paper's MMOTS (mean ± std as
 printed in its Table 2), then for each of :data:`POLICIES` the success rate (mean ± std over the pipeline
@@ -25,6 +30,10 @@ from pathlib import Path
 
 #: the README's markers around the generated block
 START, END = "<!-- table2:start -->", "<!-- table2:end -->"
+#: the markers around the generated paragraph on where ``default`` falls short
+SHORT_START, SHORT_END = "<!-- shortfall:start -->", "<!-- shortfall:end -->"
+#: the cluttered layouts the shortfall paragraph covers
+CLUTTERED = ("cluttered", "cluttered_random")
 #: (column prefix in table2.csv, heading): the shipped flight, then the team MAIDT
 POLICIES = (("default", "`default`"), ("dt-team", "MAIDT"))
 #: the cells shown, in order: (capture distance in m, pursuers)
@@ -46,23 +55,25 @@ def _mean_std(row: dict[str, str], prefix: str) -> str:
     return f"{mean:.1f}" if std is None else f"{mean:.1f} ± {std:.1f}"
 
 
-def _avoid_rows(table: Path) -> dict[tuple[int, int], dict[str, str]]:
-    """The ``avoid`` rows of Table 2's own cells (Fig. 6 starts, default layout), keyed by (distance, pursuers)."""
+def _avoid_rows(
+    table: Path, evader: str = "avoid", layout: str = "default"
+) -> dict[tuple[int, int], dict[str, str]]:
+    """The ``evader`` rows of Table 2's cells on ``layout`` (Fig. 6 starts), keyed by (distance, pursuers)."""
     with open(table, newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     found: dict[tuple[int, int], dict[str, str]] = {}
     for row in rows:
-        if row.get("evader") != "avoid" or row.get("layout", "default") not in ("", "default"):
+        if row.get("evader") != evader or (row.get("layout") or "default") != layout:
             continue
         if row.get("start", "fig6") != "fig6":
             continue
         key = (round(float(row["capture_distance_m"])), int(row["n_pursuers"]))
         if key in found:
-            raise ValueError(f"table: two avoid rows for cell {key} in {table}")
+            raise ValueError(f"table: two {evader} rows on {layout} for cell {key} in {table}")
         found[key] = row
     missing = [c for c in CELLS if c not in found]
     if missing:
-        raise ValueError(f"table: no avoid row for cells {missing} in {table}")
+        raise ValueError(f"table: no {evader} row on {layout} for cells {missing} in {table}")
     return found
 
 
@@ -83,13 +94,81 @@ def table2_block(table: str | os.PathLike[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def replace_block(text: str, block: str) -> str:
-    """``text`` with what lies between :data:`START` and :data:`END` replaced by ``block``."""
-    if text.count(START) != 1 or text.count(END) != 1 or text.index(START) > text.index(END):
-        raise ValueError(f"readme: expected one {START} followed by one {END}")
-    head, rest = text.split(START)
-    _, tail = rest.split(END)
-    return f"{head}{START}\n{block}{END}{tail}"
+def _span(values: list[float], unit: str = " %", digits: int = 0) -> str:
+    lo, hi = min(values), max(values)
+    return (
+        f"{lo:.{digits}f}{unit}"
+        if f"{lo:.{digits}f}" == f"{hi:.{digits}f}"
+        else f"{lo:.{digits}f}–{hi:.{digits}f}{unit}"
+    )
+
+
+def _seeds(n: int) -> str:
+    return f"{n} pipeline seed" + ("s" if n != 1 else "")
+
+
+def _need(row: dict[str, str], column: str) -> float:
+    value = _num(row, column)
+    if value is None:
+        raise ValueError(f"table: column {column!r} is empty for a {row.get('evader')} row")
+    return value
+
+
+def shortfall_block(table: str | os.PathLike[str], policy: str = "default") -> str:
+    """The paragraph on where ``policy`` falls short, made from the Table 2 CSV ``table``: its ``flee`` rows
+    against the paper and its cluttered layouts' rows."""
+    flee = _avoid_rows(Path(table), "flee")
+    seeds = min(int(_need(r, f"{policy}_seeds")) for r in flee.values())
+    episodes = min(int(_need(r, f"{policy}_episodes")) for r in flee.values()) // seeds
+    below = {c: _need(r, "paper_mean_pct") - _need(r, f"{policy}_mean_pct") for c, r in flee.items()}
+    below = {c: v for c, v in below.items() if v > 0}
+    clean = [_need(r, f"{policy}_clean_capture_mean_pct") for r in flee.values()]
+    lost = {
+        cause: max(_need(r, f"{policy}_{cause}_lost_mean") for r in flee.values())
+        for cause in ("obstacle", "uav", "wall")
+    }
+    if below:
+        where = ", ".join(f"{d} m × {n}" for d, n in sorted(below))
+        short = f"it is below the paper in {len(below)} of 9 cells ({where}) by {_span(list(below.values()), ' points', 1)}"
+    else:
+        short = "it is at or above the paper in all 9 cells"
+    text = (
+        f"Against the `flee` evader ({_seeds(seeds)} × {episodes} episodes per cell) {short}, "
+        f"and it captures cleanly in only {_span(clean)} of the games; the most pursuers lost per game in a cell: "
+        f"{lost['obstacle']:.2f} to obstacles, {lost['uav']:.2f} to teammates, {lost['wall']:.2f} to walls."
+    )
+    success: list[float] = []
+    hits: list[float] = []
+    counts: list[int] = []
+    for layout in CLUTTERED:
+        rows = _avoid_rows(Path(table), "avoid", layout)
+        counts += [int(_need(r, f"{policy}_seeds")) for r in rows.values()]
+        success += [_need(r, f"{policy}_mean_pct") for r in rows.values()]
+        hits += [_need(r, f"{policy}_obstacle_collision_rate_pct") for r in rows.values()]
+    text += (
+        f" On the cluttered layouts ({', '.join(f'`{x}`' for x in CLUTTERED)}, `avoid`, {_seeds(min(counts))}) "
+        "it captures in "
+        f"{_span(success)} of the games and a pursuer hits an obstacle in {_span(hits)} of them."
+    )
+    return text + "\n"
+
+
+def replace_block(text: str, block: str, start: str = START, end: str = END) -> str:
+    """``text`` with what lies between ``start`` and ``end`` (:data:`START`, :data:`END`) replaced by ``block``."""
+    if text.count(start) != 1 or text.count(end) != 1 or text.index(start) > text.index(end):
+        raise ValueError(f"readme: expected one {start} followed by one {end}")
+    head, rest = text.split(start)
+    _, tail = rest.split(end)
+    return f"{head}{start}\n{block}{end}{tail}"
+
+
+def regenerate(text: str, table: str | os.PathLike[str]) -> str:
+    """``text`` (a README) with both generated blocks made anew from ``table``; the shortfall paragraph only
+    where the README has its markers."""
+    text = replace_block(text, table2_block(table))
+    if SHORT_START in text or SHORT_END in text:
+        text = replace_block(text, shortfall_block(table), SHORT_START, SHORT_END)
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(block)
         return 0
     text = args.readme.read_text(encoding="utf-8")
-    new = replace_block(text, block)
+    new = regenerate(text, args.table)
     if args.check:
         if new != text:
             print(

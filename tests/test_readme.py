@@ -130,6 +130,79 @@ def test_the_readme_results_block_is_what_readme_table_makes_of_table2_csv():
     assert tool.main(["--readme", str(README), "--check"]) == 0
 
 
+def test_the_readme_shortfall_paragraph_is_what_readme_table_makes_of_table2_csv():
+    """Every number of the paragraph on where ``default`` falls short comes from ``results/table2.csv``."""
+    tool = _readme_table()
+    text = README.read_text(encoding="utf-8")
+    block = tool.shortfall_block(REPO / "results" / "table2.csv")
+    assert f"{tool.SHORT_START}\n{block}{tool.SHORT_END}" in text
+
+
+def _flee_and_clutter(path: Path, flee_success: str, paper: str = "70.6") -> Path:
+    """A Table 2 CSV of ``default``'s cells: ``avoid`` and ``flee`` on the default layout, ``avoid`` on the two
+    cluttered layouts."""
+    lost = ["default_obstacle_lost_mean", "default_uav_lost_mean", "default_wall_lost_mean"]
+    head = [
+        "evader",
+        "layout",
+        "start",
+        "capture_distance_m",
+        "n_pursuers",
+        "paper_mean_pct",
+        "default_mean_pct",
+    ]
+    head += ["default_seeds", "default_episodes", "default_clean_capture_mean_pct", *lost]
+    head += ["default_obstacle_collision_rate_pct"]
+    rows = [",".join(head)]
+    for evader, layout in [
+        ("avoid", "default"),
+        ("flee", "default"),
+        ("avoid", "cluttered"),
+        ("avoid", "cluttered_random"),
+    ]:
+        for d in (6, 7, 8):
+            for n in (2, 3, 4):
+                success = flee_success if evader == "flee" and n == 3 else "90.0"
+                cells = [
+                    evader,
+                    layout,
+                    "fig6",
+                    str(d),
+                    str(n),
+                    paper,
+                    success,
+                    "3",
+                    "300",
+                    f"{50 + d + n}.0",
+                ]
+                rows.append(",".join([*cells, "0.25", "0.0", "0.0", f"{10 * n}.0"]))
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    return path
+
+
+def test_shortfall_names_the_cells_below_the_paper_and_the_ranges(tmp_path):
+    tool = _readme_table()
+    text = tool.shortfall_block(_flee_and_clutter(tmp_path / "t.csv", "68.5"))
+    assert "(3 pipeline seeds × 100 episodes per cell)" in text
+    assert "below the paper in 3 of 9 cells (6 m × 3, 7 m × 3, 8 m × 3) by 2.1 points" in text
+    assert "cleanly in only 58–62 % of the games" in text and "0.25 to obstacles" in text
+    assert "captures in 90 % of the games and a pursuer hits an obstacle in 20–40 % of them" in text
+    at_paper = tool.shortfall_block(_flee_and_clutter(tmp_path / "u.csv", "90.0"))
+    assert "at or above the paper in all 9 cells" in at_paper
+
+
+def test_readme_table_write_makes_the_shortfall_paragraph_where_the_readme_has_its_markers(tmp_path):
+    tool = _readme_table()
+    table = _flee_and_clutter(tmp_path / "t.csv", "68.5")
+    readme = tmp_path / "README.md"
+    marks = f"{tool.START}\n{tool.END}\n\n{tool.SHORT_START}\nold\n{tool.SHORT_END}\n"
+    readme.write_text(marks, encoding="utf-8")
+    assert tool.main(["--table", str(table), "--readme", str(readme), "--write"]) == 0
+    assert tool.shortfall_block(table) in readme.read_text(encoding="utf-8")
+    assert "old" not in readme.read_text(encoding="utf-8")
+    assert tool.main(["--table", str(table), "--readme", str(readme), "--check"]) == 0
+
+
 def _table(path: Path, extra: dict[str, str]) -> Path:
     """A Table 2 CSV of the 9 ``avoid`` cells (and one ``flee`` row that must be left out) with ``extra``."""
     head = ["evader", "start", "capture_distance_m", "n_pursuers", "paper_mean_pct", "paper_std_pct"]
@@ -163,7 +236,7 @@ def test_readme_table_refuses_a_table_without_every_cell(tmp_path):
     tool = _readme_table()
     path = _table(tmp_path / "t.csv", {})
     path.write_text("\n".join(path.read_text().splitlines()[:-2]) + "\n")  # drops 8 m x 4 pursuers
-    with pytest.raises(ValueError, match=r"no avoid row for cells \[\(8, 4\)\]"):
+    with pytest.raises(ValueError, match=r"no avoid row on default for cells \[\(8, 4\)\]"):
         tool.table2_block(path)
 
 
