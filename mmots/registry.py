@@ -252,6 +252,9 @@ POLICY_KINDS.register(
     "radar", "mmots.safety:RadarFiltered"
 )  # radar:SPEC, the teammate-aware filter around SPEC
 POLICY_KINDS.register(
+    "radar-memory", "mmots.safety:RadarMemoryFiltered"
+)  # radar-memory:SPEC, the filter that remembers its lidar returns
+POLICY_KINDS.register(
     "default", "mmots.eval.default_flight:DefaultFlight"
 )  # the shipped flight, default[:SEED]
 POLICY_KINDS.register("scripted-detour", "mmots.envs.behaviours:DetourPursuer")  # around clutter

@@ -227,3 +227,69 @@ def test_the_filter_is_deterministic_and_a_policy():
         for k in ra.positions:
             assert np.array_equal(ra.positions[k], rb.positions[k])
     assert isinstance(RadarFiltered(ConstantPolicy()), Policy)
+
+
+WALL_AHEAD = {
+    "pursuer_0": [280.0, 0.0, 0.0],
+    "pursuer_1": [-250.0, 100.0, np.pi / 2],
+    "evader_0": [-250, -150, 0],
+}
+
+
+def _blind_run(filt, steps=40):
+    """Full ahead at a wall 25 m away, the filter shown the true beams at the first step only (as if every
+    later return fell between beams): the pursuer's collision cause ('' for none)."""
+    arena = BatchedArena(ArenaConfig(**SCENE), 1)
+    arena.reset(0, seed=0, options={"start": WALL_AHEAD})
+    filt.reset(["pursuer_0", "pursuer_1"])
+    for step in range(steps):
+        obs = arena.last_obs[0, :2].copy()
+        if step:
+            obs[:, :24] = ArenaConfig().lidar_range
+        infos = [arena.infos(0, [0, 1])[a] for a in ("pursuer_0", "pursuer_1")]
+        acts = np.zeros((1, arena.m, 2), dtype=np.float32)
+        acts[0, :2] = filt.act(obs, infos)
+        arena.step(acts)
+        cause = arena.infos(0, [0, 1])["pursuer_0"]["collided_with"]
+        if cause:
+            return cause
+    return ""
+
+
+def test_remembered_returns_keep_a_wall_known_after_the_beams_lose_it():
+    assert _blind_run(RadarFiltered(ConstantPolicy(FULL_AHEAD))) == "wall"  # today's filter forgets it
+    filt = RadarFiltered(ConstantPolicy(FULL_AHEAD), RadarFilterConfig(memory_steps=100))
+    assert _blind_run(filt) == ""
+    assert filt.interventions > 0 and filt.infeasible == 0
+
+
+def test_memory_is_per_episode_and_its_horizon_follows_from_the_kinematics():
+    cfg = RadarFilterConfig(memory_steps=100)
+    filt = RadarFiltered(ConstantPolicy(FULL_AHEAD), cfg)
+    _blind_run(filt, steps=1)
+    assert filt._memory is not None and filt._memory[1].any()
+    filt.reset(["pursuer_0", "pursuer_1"])
+    assert filt._memory is None  # a new episode starts with an empty memory
+    # ceil(50 m / (6 m/s * 0.5 s)): the steps a UAV at top speed needs to cross its lidar range
+    assert RadarFilterConfig().memory_steps_from_kinematics() == 17
+    with pytest.raises(ValueError, match="memory_steps"):
+        RadarFilterConfig(memory_steps=-1)
+
+
+def test_without_memory_the_filter_is_unchanged_and_with_it_admissible_actions_still_pass():
+    far = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [0.0, -150.0, 0.0], "evader_0": [100.0, 100.0, 0.0]}
+    arena = BatchedArena(ArenaConfig(**SCENE), 1)
+    arena.reset(0, seed=0, options={"start": far})
+    infos = [arena.infos(0, [0, 1])[a] for a in ("pursuer_0", "pursuer_1")]
+    u = np.tile(np.float32([0.3, -0.2]), (2, 1))
+    for memory in (0, 17):
+        filt = RadarFiltered(ConstantPolicy((0.3, -0.2)), RadarFilterConfig(memory_steps=memory))
+        filt.reset(["pursuer_0", "pursuer_1"])
+        assert np.array_equal(filt.act(arena.last_obs[0, :2], infos), u)
+        assert filt.interventions == 0
+
+
+def test_radar_memory_spec_remembers_for_the_kinematic_horizon():
+    pol = load_policy("radar-memory:scripted")
+    assert isinstance(pol, RadarFiltered) and pol.config.memory_steps == 17
+    assert load_policy("radar:scripted").config.memory_steps == 0

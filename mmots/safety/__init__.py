@@ -7,10 +7,11 @@
   :class:`RadarFilterConfig`.
 
 ``load_policy("shielded:dt:DIR")`` (or ``mmots evaluate --shield``) flies a policy behind the shield,
-``load_policy("radar:dt:DIR")`` behind the radar filter.
+``load_policy("radar:dt:DIR")`` behind the radar filter, ``load_policy("radar-memory:dt:DIR")`` behind the radar
+filter that remembers its lidar returns (:class:`RadarMemoryFiltered`).
 """
 
-from mmots.safety.radar import RadarFilterConfig, RadarFiltered
+from mmots.safety.radar import RadarFilterConfig, RadarFiltered, RadarMemoryFiltered
 from mmots.safety.shield import ShieldConfig, Shielded
 
-__all__ = ["RadarFilterConfig", "RadarFiltered", "ShieldConfig", "Shielded"]
+__all__ = ["RadarFilterConfig", "RadarFiltered", "RadarMemoryFiltered", "ShieldConfig", "Shielded"]

@@ -30,6 +30,15 @@ observation's distance and bearing) is a static point: ``h_k = r_k cos(s/2) - l_
 the 15-degree beam spacing: on a flat surface the nearest point lies within half a spacing of some beam) and
 the UAV takes all of it, ``c_k(u) >= -alpha * h_k``.
 
+**Memory of the beams (``memory_steps``, off by default).** Obstacles are static, so a surface point a beam
+returned once stays where it was. With ``memory_steps = m > 0`` each slot keeps the static returns of its last
+``m`` steps as world points ``q`` and adds for each a point barrier ``h_q = |p_i - q| - l_min - margin - b(v_i)``
+with normal ``(p_i - q) / |p_i - q|`` (exact for that point: the distance after a step is at least its
+projection, ``|p_i' - q| >= |p_i - q| + delta_i . n``): a corner that falls between today's beams stays known
+if an earlier step's beam hit it. :meth:`RadarFilterConfig.memory_steps_from_kinematics` gives the horizon the
+kinematics suggest (the steps a UAV needs to cross its lidar range at top speed); the map is still learned
+only through the UAV's own beams.
+
 **Which action.** The policy's action, bit for bit, when it is admissible. Otherwise the admissible action
 closest to it (Euclidean, in the action box) among a ``grid x grid`` lattice over ``[-1, 1]^2`` (it holds
 full braking), then moved towards the policy's action by bisection along the segment between them while it
@@ -93,6 +102,9 @@ class RadarFilterConfig:
     """teammates farther than this are unknown to the radar (then only the lidar sees them)"""
     obstacles: bool = True
     """keep clear of lidar returns too (walls and obstacles), not only of teammates"""
+    memory_steps: int = 0
+    """remember each slot's static lidar returns of this many past steps as point barriers (0: none; see the
+    module docstring; reset with the episode)"""
     grid: int = 11
     """candidate actions per action axis when the policy's action is not admissible (odd: holds 0 and -1);
     the bisection towards the policy's action refines the lattice's choice"""
@@ -121,7 +133,7 @@ class RadarFilterConfig:
             _check(self, name, positive=False, finite=True)
         if self.alpha > 1.0:
             raise ValueError(f"alpha: expected a number in (0, 1], got {self.alpha!r}")
-        for name, lo in (("substeps", 1), ("grid", 3)):
+        for name, lo in (("substeps", 1), ("grid", 3), ("memory_steps", 0)):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < lo:
                 raise ValueError(f"{name}: expected an integer >= {lo}, got {v!r}")
@@ -140,6 +152,11 @@ class RadarFilterConfig:
     def braking_m(self, speed: np.ndarray) -> np.ndarray:
         """Braking distance ``v**2 / (2 a_max)`` (m) from ``speed`` (m/s): an upper bound of the arena's."""
         return np.square(speed) / (2.0 * self.max_accel_mps2)
+
+    def memory_steps_from_kinematics(self) -> int:
+        """The steps a UAV at top speed needs to cross its lidar range, ``ceil(range / (v_max dt))``: the
+        horizon over which a remembered return can still be near enough to matter."""
+        return math.ceil(self.lidar_range_m / (self.max_speed_mps * self.dt_s))
 
     @classmethod
     def from_arena(cls, arena: ArenaConfig | None = None, **changes: Any) -> RadarFilterConfig:
@@ -222,11 +239,16 @@ class RadarFiltered(Policy):
         self.decisions = 0
         self.interventions = 0
         self.infeasible = 0
+        #: each slot's remembered static returns: ``[n, m, 24, 2]`` world points, ``[n, m, 24]`` validity
+        self._memory: tuple[np.ndarray, np.ndarray] | None = None
+        self._memory_next = 0
 
     # -- the Policy interface --------------------------------------------------------------------------
     def reset(self, agent_ids: Sequence[str], rng: np.random.Generator | None = None) -> None:
         super().reset(agent_ids, rng)
         self.inner.reset(agent_ids, rng)
+        self._memory = None
+        self._memory_next = 0
 
     def observe(self, rewards: np.ndarray, dones: np.ndarray) -> None:
         self.inner.observe(rewards, dones)
@@ -376,11 +398,38 @@ class RadarFiltered(Policy):
         lid_safe = np.where(static, lid, cfg.lidar_range_m)
         h_o = lid_safe * math.cos(HALF_SPACING) - cfg.safe_distance_m - cfg.margin_m - b_own[:, None]
         normal_o = -np.stack([dx, dy], axis=-1)
+        normals, rhs, valid = [normal_t, normal_o], [rhs_t, -cfg.alpha * h_o], [known, static]
+        if cfg.memory_steps:
+            points, seen = self._remembered(len(pos))
+            rel_m = pos[:, None, :] - points  # [n, M, 2]
+            dist_m = np.hypot(rel_m[..., 0], rel_m[..., 1])
+            normals.append(
+                np.where(dist_m[..., None] > 0.0, rel_m / np.maximum(dist_m, 1e-12)[..., None], [1.0, 0.0])
+            )
+            rhs.append(-cfg.alpha * (dist_m - cfg.safe_distance_m - cfg.margin_m - b_own[:, None]))
+            valid.append(seen)
+            self._remember(np.stack([qx, qy], axis=-1), static)
         return _Constraints(
-            np.concatenate([normal_t, normal_o], axis=1),
-            np.concatenate([rhs_t, -cfg.alpha * h_o], axis=1),
-            np.concatenate([known, static], axis=1),
+            np.concatenate(normals, axis=1), np.concatenate(rhs, axis=1), np.concatenate(valid, axis=1)
         )
+
+    def _remembered(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every slot's remembered static returns: ``[n, m * 24, 2]`` world points and their validity."""
+        m = self.config.memory_steps
+        if self._memory is None or len(self._memory[0]) != n:
+            self._memory = (np.zeros((n, m, N_BEAMS, 2)), np.zeros((n, m, N_BEAMS), dtype=bool))
+            self._memory_next = 0
+        points: np.ndarray = self._memory[0]
+        seen: np.ndarray = self._memory[1]
+        return points.reshape(n, m * N_BEAMS, 2), seen.reshape(n, m * N_BEAMS)
+
+    def _remember(self, points: np.ndarray, static: np.ndarray) -> None:
+        """Keep this step's static returns ``points [n, 24, 2]`` (where ``static``), dropping the oldest step's."""
+        assert self._memory is not None
+        k = self._memory_next % self.config.memory_steps
+        self._memory[0][:, k] = points
+        self._memory[1][:, k] = static
+        self._memory_next += 1
 
     def _slack(self, state: dict[str, np.ndarray], cons: _Constraints, cands: np.ndarray) -> np.ndarray:
         """``[b, C]``: the worst ``c(u) - rhs`` over each slot's constraints for candidates ``cands [b, C, 2]``
@@ -413,3 +462,17 @@ class RadarFiltered(Policy):
         )  # [b, C, K]
         margin = np.where(cons.valid[:, None, :], contrib - cons.rhs[:, None, :], np.inf)
         return margin.min(axis=2) if margin.shape[2] else np.full((b, c), np.inf)
+
+
+class RadarMemoryFiltered(RadarFiltered):
+    """``radar-memory:SPEC``: :class:`RadarFiltered` that remembers its static lidar returns for
+    :meth:`RadarFilterConfig.memory_steps_from_kinematics` steps (see the module docstring)."""
+
+    @classmethod
+    def from_spec(cls, path: str, **kwargs: Any) -> Policy:
+        from mmots.registry import load_policy
+
+        base = RadarFilterConfig()
+        return cls(
+            load_policy(path, **kwargs), base.replace(memory_steps=base.memory_steps_from_kinematics())
+        )

@@ -73,6 +73,7 @@ LEVERS = {
     "maidt": (COLUMNS["dt-team"], ("avoid", "flee")),
     "maidt+shield": ("shielded:" + COLUMNS["dt-team"], ("avoid",)),
     "maidt+radar": ("radar:" + COLUMNS["dt-team"], ("avoid", "flee")),
+    "maidt+radar+memory": ("radar-memory:" + COLUMNS["dt-team"], ("avoid", "flee")),
     "bc": (COLUMNS["bc-team"], ("avoid",)),
     "bc+radar": ("radar:" + COLUMNS["bc-team"], ("avoid", "flee")),
     "sac+radar": ("radar:" + COLUMNS["sac"], ("avoid",)),
