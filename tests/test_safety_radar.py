@@ -293,3 +293,14 @@ def test_radar_memory_spec_remembers_for_the_kinematic_horizon():
     pol = load_policy("radar-memory:scripted")
     assert isinstance(pol, RadarFiltered) and pol.config.memory_steps == 17
     assert load_policy("radar:scripted").config.memory_steps == 0
+
+
+def test_memory_adds_no_infeasible_decision_to_a_pursuit_that_had_none():
+    from mmots.eval.protocol import Protocol
+
+    proto = Protocol(episodes=6, seed=900, evader="flee", max_steps=150)
+    cfg, specs = proto.arena_config(7.0, 3), proto.episode_specs(3)
+    for spec in ("radar:scripted", "radar-memory:scripted"):
+        pol = load_policy(spec)
+        run_episodes(cfg, pol, [s.seed for s in specs], options=[s.options for s in specs], record=False)
+        assert pol.interventions > 0 and pol.infeasible == 0, spec

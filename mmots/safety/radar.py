@@ -407,7 +407,7 @@ class RadarFiltered(Policy):
                 np.where(dist_m[..., None] > 0.0, rel_m / np.maximum(dist_m, 1e-12)[..., None], [1.0, 0.0])
             )
             rhs.append(-cfg.alpha * (dist_m - cfg.safe_distance_m - cfg.margin_m - b_own[:, None]))
-            valid.append(seen)
+            valid.append(seen.copy())  # a copy: this step's returns are remembered below, in place
             self._remember(np.stack([qx, qy], axis=-1), static)
         return _Constraints(
             np.concatenate(normals, axis=1), np.concatenate(rhs, axis=1), np.concatenate(valid, axis=1)
