@@ -21,9 +21,9 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from mmots._fs import atomic_write_text
 from mmots.eval.grid import GridResult
 from mmots.eval.metrics import CRASH_CAUSES, cell_metrics
+from mmots.util import atomic_write_text
 
 
 def crash_table(results: list[GridResult]) -> str:

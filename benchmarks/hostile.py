@@ -97,7 +97,7 @@ def plant_in_data(path: Path, marker: Path, key: str = "policy_kwargs") -> None:
 
 def rehash(d: Path, key: str = "sha256", **changes: Any) -> None:
     """Recompute the SHA-256 entries of a manifest (not a signature: anyone can) and apply ``changes``."""
-    from mmots._fs import file_sha256
+    from mmots.util import file_sha256
 
     man = json.loads((d / "manifest.json").read_text())
     names = sorted(p.name for p in d.iterdir() if p.is_file() and p.name != "manifest.json")
@@ -869,7 +869,7 @@ def _() -> str:
     fast=True,
 )
 def _() -> str:
-    from mmots._fs import tree_sha256
+    from mmots.util import tree_sha256
 
     p = TMP.path("lost-other-tool")
     user_file(p, "config.json")
@@ -888,7 +888,7 @@ def _() -> str:
     fast=True,
 )
 def _() -> str:
-    from mmots._fs import tree_sha256
+    from mmots.util import tree_sha256
 
     u = TMP.path("lost-reproduce")
     (u / "stages").mkdir(parents=True)
@@ -1039,7 +1039,7 @@ def _() -> str:
 
 def _edited_checkpoint(name: str, edit: Callable[[Path], None]) -> Path:
     """A copy of the fixture run whose last checkpoint ``edit`` changed and whose hashes were recomputed."""
-    from mmots._fs import file_sha256
+    from mmots.util import file_sha256
 
     d = TMP.copy(TMP.sac_run, name)
     ck = sorted((d / "checkpoints").glob("ep*"))[-1]
@@ -1418,7 +1418,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fast", action="store_true", help="only the cases with no training and no kill")
     parser.add_argument("--keep", help="work in this (new) directory and keep it")
     args = parser.parse_args(argv)
-    from mmots._util import set_torch_threads
+    from mmots.util import set_torch_threads
 
     set_torch_threads(1)
     os.environ.pop("MMOTS_TRUST_PICKLE", None)

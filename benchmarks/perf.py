@@ -72,8 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from mmots._fs import atomic_write_text
-    from mmots._util import library_versions, set_torch_threads
+    from mmots.util import atomic_write_text, library_versions, set_torch_threads
 
     set_torch_threads(1)
     load_before = os.getloadavg()

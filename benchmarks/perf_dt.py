@@ -32,13 +32,13 @@ import numpy as np
 import torch
 from transformers import PrinterCallback, TrainerCallback, set_seed
 
-from mmots._util import set_torch_threads
 from mmots.dt.collator import WindowDataset
 from mmots.dt.config import DTConfig
 from mmots.dt.model import ModelMeta, build_model
 from mmots.dt.policy import DecisionTransformerPolicy
 from mmots.dt.synthetic import synthetic_table
 from mmots.dt.train import DTTrainer, action_mse, prepare, resolve_dataset, training_arguments
+from mmots.util import set_torch_threads
 
 
 class _StepClock(TrainerCallback):

@@ -37,11 +37,11 @@ def run(quick: bool = False) -> dict[str, float]:
     """Measure and return ``{metric: value}`` (see the module docstring)."""
     from stable_baselines3 import SAC
 
-    from mmots._util import set_torch_threads
     from mmots.envs import SingleAgentView, pursuit_evasion_v0
     from mmots.marl import MultiAgentSAC
     from mmots.marl.normalize import normalizer_policy_kwargs, scaling_from_space
     from mmots.policy import ConstantPolicy
+    from mmots.util import set_torch_threads
 
     set_torch_threads(1)
     kw, steps, rounds = _settings(quick)

@@ -124,9 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="JSON file to write (and a .md beside it)")
     args = ap.parse_args(argv)
 
-    from mmots._util import set_torch_threads
     from mmots.envs.batched import BatchedArena
     from mmots.envs.mujoco.arena import MujocoArena
+    from mmots.util import set_torch_threads
 
     set_torch_threads(1)
     load_before = os.getloadavg()
@@ -190,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     print("\n".join(md))
     if args.out:
-        from mmots._fs import atomic_write_text
+        from mmots.util import atomic_write_text
 
         atomic_write_text(args.out, json.dumps(result, indent=2) + "\n")
         atomic_write_text(args.out.with_suffix(".md"), "\n".join(md) + "\n")

@@ -22,10 +22,10 @@ import time
 
 def run(quick: bool = False) -> dict[str, float]:
     """Measure and return ``{metric: value}`` (see the module docstring)."""
-    from mmots._util import set_torch_threads
     from mmots.envs import pursuit_evasion_v0
     from mmots.marl import DEFAULT_SAC_KWARGS, MultiAgentSAC
     from mmots.marl.shared import SharedSAC
+    from mmots.util import set_torch_threads
 
     set_torch_threads(1)
     kw = {**DEFAULT_SAC_KWARGS, "learning_starts": 300, "buffer_size": 50_000}

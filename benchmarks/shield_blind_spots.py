@@ -15,11 +15,11 @@ import json
 
 import numpy as np
 
-from mmots._util import torch_threads
 from mmots.eval.protocol import Protocol
 from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 from mmots.safety import Shielded
+from mmots.util import torch_threads
 
 
 def main(argv: list[str] | None = None) -> int:

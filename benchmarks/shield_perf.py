@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from mmots._util import torch_threads
 from mmots.eval.grid import outcome_from_record
 from mmots.eval.metrics import cell_metrics
 from mmots.eval.protocol import Protocol
@@ -26,6 +25,7 @@ from mmots.policy import Policy
 from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 from mmots.safety import ShieldConfig, Shielded
+from mmots.util import torch_threads
 
 
 class _Timed(Policy):
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     text = json.dumps(report, indent=1)
     print(text)
     if args.out:
-        from mmots._fs import atomic_write_text
+        from mmots.util import atomic_write_text
 
         atomic_write_text(args.out, text + "\n")
     return 0

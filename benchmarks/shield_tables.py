@@ -22,10 +22,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmots._fs import atomic_write_text
 from mmots.eval.grid import GridResult
 from mmots.eval.metrics import cell_metrics
 from mmots.eval.tables import policy_label
+from mmots.util import atomic_write_text
 
 RATES = ("collision_rate", "uav_collision_rate", "obstacle_collision_rate", "wall_collision_rate")
 

@@ -17,7 +17,16 @@ ROOT = Path(mmots.__file__).resolve().parent
 
 #: the layers, lowest first: a module may import its own layer (without a cycle) and the layers below
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("mmots", "mmots.policy", "mmots.registry", "mmots._util", "mmots._fs", "mmots._lazy", "mmots._config"),
+    (
+        "mmots",
+        "mmots.policy",
+        "mmots.registry",
+        "mmots.util",
+        "mmots._util",
+        "mmots._fs",
+        "mmots._lazy",
+        "mmots._config",
+    ),
     ("mmots.envs",),
     ("mmots.rollout", "mmots.safety"),
     ("mmots.marl", "mmots.data"),

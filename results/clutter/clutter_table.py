@@ -29,11 +29,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mmots._fs import atomic_write_text
 from mmots.envs.layouts_clutter import CLUTTER_PROTOCOL_SEED
 from mmots.eval.grid import Grid, GridResult, evaluate_grid
 from mmots.eval.metrics import cell_metrics, mean_std
 from mmots.eval.protocol import Protocol
+from mmots.util import atomic_write_text
 
 #: protocol seed of pipeline seed s on the cluttered rows: CLUTTER_SEED + s (as ``reproduce``'s extra_layouts)
 CLUTTER_SEED = CLUTTER_PROTOCOL_SEED

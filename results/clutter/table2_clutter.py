@@ -17,8 +17,8 @@ import io
 import math
 from pathlib import Path
 
-from mmots._fs import atomic_write_text
 from mmots.eval.tables import policy_label
+from mmots.util import atomic_write_text
 
 #: per policy: (CSV column suffix, what the table calls it)
 PARTS = (
