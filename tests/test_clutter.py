@@ -410,7 +410,7 @@ def test_a_shielded_clutter_lever_flies_its_twins_models_behind_the_shield(lever
     from mmots.pipeline.run import stage_config
     from mmots.registry import PIPELINE_POLICIES
 
-    levers = load_benchmark("stage2_levers")
+    levers = load_benchmark("results/stage2_levers/stage2_levers")
     plain = levers.lever_profile(lever, [0, 1, 2])
     shielded = levers.lever_profile(f"{lever}-shielded", [0, 1, 2])
     for stage in ("sac", "team_data", "team_dt"):
@@ -429,7 +429,7 @@ def test_the_clutter_profile_trains_what_the_clutter_levers_train(load_benchmark
     from mmots.envs.layouts_clutter import CLUTTER_STAGE1_ARENA
     from mmots.pipeline.run import CLUTTER_LAYOUTS, CLUTTER_POLICIES, get_profile, stage_config
 
-    levers = load_benchmark("stage2_levers")
+    levers = load_benchmark("results/stage2_levers/stage2_levers")
     prof = get_profile("clutter")
     data = levers.lever_profile("clutter-data", [0, 1, 2])
     for stage in ("sac", "team_data", "team_dt"):

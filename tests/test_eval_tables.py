@@ -122,7 +122,7 @@ def test_crash_cause_table_pools_runs_and_marks_unrecorded_causes(tmp_path, load
     from mmots.eval.grid import CellResult, Grid, GridResult
     from mmots.eval.protocol import Protocol
 
-    mod = load_benchmark("crash_causes")
+    mod = load_benchmark("results/diagnostics/crash_causes")
 
     def grid_dir(name, causes):
         crashed = [2 if c is None else sum(c.values()) for c in causes]

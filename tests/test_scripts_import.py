@@ -1,5 +1,5 @@
 """The scripts outside the package (benchmarks/, examples/, the studies beside their results) name only things
-mmots has; the maintained tools of benchmarks/ take ``--help`` and use only public names.
+mmots has (that the tools of benchmarks/ take ``--help`` and use only public names: test_benchmarks_help.py).
 
 mypy checks the package alone, and most scripts import mmots inside functions, so a renamed or removed module
 would otherwise surface only when someone runs the script.
@@ -41,25 +41,3 @@ def test_every_mmots_name_a_script_imports_exists(path):
             except ImportError:
                 missing.append(f"{module}.{name}")
     assert not missing, f"{path.name} imports names mmots does not have: {missing}"
-
-
-TOOLS = sorted(ROOT.glob("benchmarks/*.py"))
-
-
-def _parses_arguments(tree: ast.AST) -> bool:
-    """Whether the script builds an ``argparse.ArgumentParser`` or hands its arguments to ``mmots.cli``."""
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Call):
-            f = node.func
-            name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
-            if name == "ArgumentParser" or (name == "main" and "mmots.cli" in ast.unparse(tree)):
-                return True
-    return False
-
-
-@pytest.mark.parametrize("path", TOOLS, ids=lambda p: p.name)
-def test_a_benchmark_tool_takes_help_and_imports_no_private_name(path):
-    tree = ast.parse(path.read_text())
-    assert _parses_arguments(tree), f"{path.name}: no argparse parser, so --help would run it"
-    private = [f"{m}.{n}" for m, n in _mmots_imports(path) if n is not None and n.startswith("_")]
-    assert not private, f"{path.name} imports private names: {private}"

@@ -246,7 +246,7 @@ def test_team_data_arena_is_validated_at_the_config():
 
 # ----------------------------------------------------------------------------------------- the levers table
 def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_benchmark):
-    levers = load_benchmark("stage2_levers")
+    levers = load_benchmark("results/stage2_levers/stage2_levers")
     head = "policy,evader,pipeline_seed,capture_distance_m,n_pursuers,episodes," + ",".join(levers.FIELDS)
 
     def cells(path: Path, policy: str, seeds: list[int]) -> None:
@@ -271,7 +271,7 @@ def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_be
     full.write_text("\n".join(rows) + "\n")
     out = tmp_path / "runs" / "levers"
     cells(out / "flee-data" / "cells.csv", "dt-team", [0, 1])
-    cmd = "/somewhere/benchmarks/stage2_levers.py run --lever flee-data --seeds 0 1"
+    cmd = "/somewhere/results/stage2_levers/stage2_levers.py run --lever flee-data --seeds 0 1"
     (out / "flee-data" / "lever.json").write_text(json.dumps({"lever": "flee-data", "command": cmd}))
     res = tmp_path / "results"
     ns = type("A", (), {"out": str(out), "results": str(res), "full_cells": str(full)})()
@@ -283,7 +283,10 @@ def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_be
     )  # four full-run levers x 3 seeds x 9 cells; flee-data: 2 evaders x 2 seeds
     flee = [r for r in got if r["lever"] == "flee-data"]
     assert {r["evader"] for r in flee} == {"avoid", "flee"}  # the static rows are not levers
-    assert flee[0]["command"] == "python benchmarks/stage2_levers.py run --lever flee-data --seeds 0 1"
+    assert (
+        flee[0]["command"]
+        == "python results/stage2_levers/stage2_levers.py run --lever flee-data --seeds 0 1"
+    )
     md = (res / "levers.md").read_text()
     assert md.count("| flee-data:") == 2 and md.count("| sac-experts:") == 1
     assert "50.0 (25 %, 20 s)" in md
@@ -303,7 +306,7 @@ def test_levers_table_gathers_the_full_run_and_every_lever_run(tmp_path, load_be
 
 
 def test_levers_summary_averages_the_capture_distances_per_team_size_and_layout(tmp_path, load_benchmark):
-    levers = load_benchmark("stage2_levers")
+    levers = load_benchmark("results/stage2_levers/stage2_levers")
     head = "lever,policy,evader,pipeline_seed,capture_distance_m,n_pursuers,success_rate,layout,obstacle_collision_rate"
     rows = [head]
     for layout, obstacle in (("default", "nan"), ("cluttered", "0.5")):
@@ -348,7 +351,7 @@ def test_expert_selection_rows_name_each_candidate_and_compare_the_tables(tmp_pa
     relative to the cache, and whether the tables collected are the default team data's (by content hash)."""
     from mmots.pipeline.run import _run_phase, _training_jobs, get_profile
 
-    levers = load_benchmark("stage2_levers")
+    levers = load_benchmark("results/stage2_levers/stage2_levers")
     fns = {"sac": _stand_in_sac, "team_data": _stand_in_team_data}
     for prof in (get_profile("full"), levers.lever_profile("expert-top5", [0, 1])):
         _, jobs, needs = _training_jobs(prof.replace(seeds=(0, 1)), [["sac"], ["team_data"]], tmp_path)
@@ -372,7 +375,7 @@ def test_an_experts_lever_flies_the_stage_1_its_twin_trains(load_benchmark):
     # cache directory), and only the SAC experts are flown; the default stage 1 is another one
     from mmots.pipeline.run import get_profile, stage_config
 
-    levers = load_benchmark("stage2_levers")
+    levers = load_benchmark("results/stage2_levers/stage2_levers")
     twin = levers.lever_profile("sac-150-episodes", [0, 1, 2])
     experts = levers.lever_profile("sac-150-experts", [0, 1, 2])
     for seed in (0, 1, 2):

@@ -19,7 +19,7 @@ from typing import Any, Literal
 import numpy as np
 
 #: protocol seed of the selection episodes (Table 2 uses the pipeline seeds 0-2; the target-return
-#: sweep of ``benchmarks/stage2_levers.py`` uses 100 as well, and is a selection on the same footing)
+#: sweep of ``results/stage2_levers/stage2_levers.py`` uses 100 as well, and is a selection on the same footing)
 SELECTION_SEED = 100
 
 

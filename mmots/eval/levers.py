@@ -3,7 +3,7 @@
 A Decision Transformer is prompted with a target return (by default the highest episode return of the table
 it was trained on, ``DTConfig.target_return``). :func:`target_return_sweep` flies one saved model (``dt:DIR``
 or a per-team-size ``team:DIR``) with the target scaled by each factor of ``scales`` over the same grid, so
-success and collisions can be read against the target (``benchmarks/stage2_levers.py`` draws the figure).
+success and collisions can be read against the target (``results/stage2_levers/stage2_levers.py`` draws the figure).
 Scaling, rather than absolute targets, lets one sweep cover models whose tables have different highest
 returns (the team sizes of a ``team:DIR``). Run it on episodes the evaluation never uses (a selection seed).
 """

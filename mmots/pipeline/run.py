@@ -896,7 +896,7 @@ def reproduce(
     e.g. in tests (with ``workers=1``: a replacement need not be picklable). ``out_dir`` is checked first
     (:func:`mmots._fs.claim_output_dir`): it must be missing, empty, or an earlier ``reproduce`` output
     (which is resumed; ``overwrite`` deletes what mmots wrote there instead, and starts over). ``cache_dir`` (default ``OUT/stages``) holds the stage cache: runs of several
-    profiles that share a ``cache_dir`` compute each common stage once (``benchmarks/stage2_levers.py``; a
+    profiles that share a ``cache_dir`` compute each common stage once (``results/stage2_levers/stage2_levers.py``; a
     file lock per stage keeps two runs from computing one stage twice). ``backend`` runs the jobs
     (:mod:`mmots.pipeline.backends`: ``local`` processes, or ``ray`` tasks on the cluster at ``address``,
     a local one when ``None``); every backend writes the same bytes.

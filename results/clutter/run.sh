@@ -17,10 +17,10 @@ python results/clutter/table2_clutter.py --run results --out results/clutter/tab
 #    table and its short summary)
 for lever in clutter-data clutter-experts clutter-data-shielded clutter-experts-shielded clutter-default-experts \
   clutter-default-maidt; do
-  python benchmarks/stage2_levers.py run --lever $lever --seeds 0 1 2 --cache runs/full/stages --out runs/levers
+  python results/stage2_levers/stage2_levers.py run --lever $lever --seeds 0 1 2 --cache runs/full/stages --out runs/levers
 done
-python benchmarks/stage2_levers.py table --out runs/levers --results results/stage2_levers --full-cells results/cells.csv
-python benchmarks/stage2_levers.py summary --levers clutter-default-experts clutter-experts clutter-experts-shielded \
+python results/stage2_levers/stage2_levers.py table --out runs/levers --results results/stage2_levers --full-cells results/cells.csv
+python results/stage2_levers/stage2_levers.py summary --levers clutter-default-experts clutter-experts clutter-experts-shielded \
   clutter-default-maidt clutter-data clutter-data-shielded --out results/clutter/levers_summary.md
 # 4. the same models as one profile (every stage cached by step 3 but the scripted pursuer's Table 2 grids)
 mmots reproduce --profile clutter --out runs/clutter --cache runs/full/stages --workers 2

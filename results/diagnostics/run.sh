@@ -13,4 +13,4 @@ for s in 0 1 2; do
   mmots evaluate --quiet --policy "sac:results/models/sac-experts-seed$s" --name sac --seed $s --pipeline-seed $s \
     --episodes 100 --workers 2 --out $out/sac_seed$s
 done
-python benchmarks/crash_causes.py --evals $out/dt_seed{0,1,2} $out/sac_seed{0,1,2} --out results/diagnostics/crash_causes.md
+python results/diagnostics/crash_causes.py --evals $out/dt_seed{0,1,2} $out/sac_seed{0,1,2} --out results/diagnostics/crash_causes.md

@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "results" / "models"
 #: protocol seeds of the guarantee batches (Table 2 uses 0-2, the levers 100-102, clutter 1800-1802)
 GUARANTEE_SEED = 50_000
-#: the selection protocol seed of pipeline seed 0 (as benchmarks/stage2_levers.py's target-return sweep)
+#: the selection protocol seed of pipeline seed 0 (as results/stage2_levers/stage2_levers.py's target-return sweep)
 SELECTION_SEED = 100
 SEEDS = (0, 1, 2)
 CELLS = [(cd, n) for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)]

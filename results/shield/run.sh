@@ -21,7 +21,7 @@ for s in 0 1 2; do
   mmots evaluate --quiet --policy "sac:results/models/sac-experts-seed$s" --name sac --seed $s --pipeline-seed $s \
     --episodes 100 --workers 2 --out runs/table2_unshielded/sac_seed$s
 done
-python benchmarks/shield_tables.py --out results/shield/table2_shielded \
+python results/shield/shield_tables.py --out results/shield/table2_shielded \
   --unshielded runs/table2_unshielded/*_seed? --shielded $out/*_seed? \
   --causes results/diagnostics/crash_causes.md \
   --title "Table 2 protocol: shielded beside unshielded (3 pipeline seeds, 100 episodes per cell and seed)" \
@@ -32,18 +32,18 @@ python benchmarks/shield_tables.py --out results/shield/table2_shielded \
 U=runs/shield_untuned50
 for s in 0 1 2; do
   D=results/models/maidt-seed$s S=results/models/sac-experts-seed$s
-  python benchmarks/shield_untuned.py --out $U/seed$s --seed $((1000 + s)) --layout-seed 1000 --pipeline-seed $s \
+  python results/shield/shield_untuned.py --out $U/seed$s --seed $((1000 + s)) --layout-seed 1000 --pipeline-seed $s \
     --episodes 50 --max-steps 600 --capture-distance 8 --pursuers 2,3,4 \
     --policy dt=dt:$D --policy dt+shield=shielded:dt:$D --policy sac=sac:$S --policy sac+shield=shielded:sac:$S
 done
-python benchmarks/shield_tables.py --out results/shield/untuned \
+python results/shield/shield_tables.py --out results/shield/untuned \
   --unshielded $U/seed{0,1,2}/dt $U/seed{0,1,2}/sac --shielded $U/seed{0,1,2}/dt+shield $U/seed{0,1,2}/sac+shield \
   --title "Where nothing was tuned: ..." --caption "..."   # the title and caption of untuned.md
 
 # 3. What it costs and why it is built the way it is (development protocol seed 500, never used for a table)
 DT=results/models/maidt-seed0
 for mode in search backup; do
-  python benchmarks/shield_perf.py --policy dt:$DT --episodes 100 --seed 500 --mode $mode \
+  python results/shield/shield_perf.py --policy dt:$DT --episodes 100 --seed 500 --mode $mode \
     --out results/shield/perf_dt_$mode.json
 done
-python benchmarks/shield_blind_spots.py --policy dt:$DT --episodes 50 --seed 500 > results/shield/blind_spots.json
+python results/shield/shield_blind_spots.py --policy dt:$DT --episodes 50 --seed 500 > results/shield/blind_spots.json

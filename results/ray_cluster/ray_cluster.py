@@ -2,7 +2,7 @@
 processes, a profile submitted to that cluster, the stages seen on both nodes, and (``--kill``) the Ray worker
 running stage 1 killed with SIGKILL mid-stage, then retried.
 
-    python benchmarks/ray_cluster.py --out runs/ray_cluster [--profile smoke] [--kill] [--client]
+    python results/ray_cluster/ray_cluster.py --out runs/ray_cluster [--profile smoke] [--kill] [--client]
                                      [--expect-sha 7c56f1f6]
 
 1. ``ray start --head --block --num-cpus 1 --node-name head`` and ``ray start --address HEAD --block

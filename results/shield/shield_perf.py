@@ -6,7 +6,7 @@ episode). Reports milliseconds per call and per slot action of the policy, of th
 both, the fraction of slot decisions the shield changed and by how much (Euclidean distance in the action
 box, over the changed ones), and the cell's outcome, as JSON.
 
-    python benchmarks/shield_perf.py --policy dt:results/models/maidt-seed0 --episodes 20
+    python results/shield/shield_perf.py --policy dt:results/models/maidt-seed0 --episodes 20
 """
 
 from __future__ import annotations

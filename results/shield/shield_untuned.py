@@ -5,7 +5,7 @@ policies nor the shield were developed on (protocol seed disjoint from the Table
 writes one ``GridResult`` per policy into ``OUT/NAME`` (``cells.json``, ``cells.csv``, ``outcomes.jsonl``).
 An interrupted run resumes cell by cell (``OUT/NAME/cells/``).
 
-    python benchmarks/shield_untuned.py --out runs/shield_untuned --seed 1000 --layout-seed 1000 \\
+    python results/shield/shield_untuned.py --out runs/shield_untuned --seed 1000 --layout-seed 1000 \\
         --policy dt=dt:results/models/maidt-seed0 \\
         --policy dt+shield=shielded:dt:results/models/maidt-seed0
 """

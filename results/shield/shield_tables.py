@@ -1,13 +1,13 @@
 """The shield's tables: shielded beside unshielded, per cell, pooled over pipeline seeds.
 
-Reads saved grids (the folders ``mmots evaluate --out`` and ``benchmarks/shield_untuned.py`` write, or the
+Reads saved grids (the folders ``mmots evaluate --out`` and ``results/shield/shield_untuned.py`` write, or the
 ``mmots evaluate --out`` of the same protocol), keeps of every unshielded cell exactly the episodes its shielded twin
 was flown on, and writes
 ``OUT.md``, ``OUT.csv`` and ``OUT_cells.csv`` (every per-seed cell behind them): success (mean ± std over seeds), the pooled rates of episodes in which a
 pursuer crashed (any, into a UAV, an obstacle, the wall) and the mean time to capture (over the captures
 of all seeds).
 
-    python benchmarks/shield_tables.py --out results/shield/table2_shielded \\
+    python results/shield/shield_tables.py --out results/shield/table2_shielded \\
         --unshielded runs/table2_unshielded/*_seed? --shielded runs/shield_table2/*/ \\
         --causes results/diagnostics/crash_causes.md --title "..."
 """

@@ -5,7 +5,7 @@ UAV looks at the observations of its last ``--steps`` steps: was the teammate it
 the 24 beams (a reading within 1 m of that teammate's surface distance)? A UAV body (0.5 m radius) beyond
 the safe distance subtends less than 9 degrees, and the beams are 15 degrees apart. Prints JSON.
 
-    python benchmarks/shield_blind_spots.py --policy dt:results/models/maidt-seed0 --episodes 20
+    python results/shield/shield_blind_spots.py --policy dt:results/models/maidt-seed0 --episodes 20
 """
 
 from __future__ import annotations

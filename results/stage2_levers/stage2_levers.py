@@ -10,11 +10,11 @@ seed 100, which no Table 2 episode uses. ``table`` gathers every finished lever 
 ``results/stage2_levers/levers.csv`` (one row per lever, seed and cell: success, teammate collisions, time to
 capture) and ``levers.md`` (means over the seeds that finished, with the seeds named).
 
-    python benchmarks/stage2_levers.py run --lever flee-data --seeds 0 --cache runs/full/stages --out runs/levers
-    python benchmarks/stage2_levers.py sweep --lever team-data --seeds 0 1 2 --cache runs/full/stages --out runs/levers
-    python benchmarks/stage2_levers.py table --out runs/levers --results results/stage2_levers --full-cells results/cells.csv
-    python benchmarks/stage2_levers.py summary --levers clutter-default-experts clutter-experts
-    python benchmarks/stage2_levers.py selection --levers expert-eval expert-top5 --cache runs/full/stages
+    python results/stage2_levers/stage2_levers.py run --lever flee-data --seeds 0 --cache runs/full/stages --out runs/levers
+    python results/stage2_levers/stage2_levers.py sweep --lever team-data --seeds 0 1 2 --cache runs/full/stages --out runs/levers
+    python results/stage2_levers/stage2_levers.py table --out runs/levers --results results/stage2_levers --full-cells results/cells.csv
+    python results/stage2_levers/stage2_levers.py summary --levers clutter-default-experts clutter-experts
+    python results/stage2_levers/stage2_levers.py selection --levers expert-eval expert-top5 --cache runs/full/stages
 
 ``selection`` writes ``expert_selection.csv``: how the levers that choose π* by evaluation chose it.
 
@@ -430,7 +430,9 @@ def cmd_table(args: argparse.Namespace) -> None:
             continue
         meta = json.loads((Path(args.out) / name / "lever.json").read_text())
         # the command as a reader runs it: the script from the repo, the run folders under runs/
-        command = re.sub(r"\S*benchmarks/stage2_levers\.py", "benchmarks/stage2_levers.py", meta["command"])
+        # (a lever run before the script moved beside its results names benchmarks/stage2_levers.py)
+        script = "results/stage2_levers/stage2_levers.py"
+        command = re.sub(r"\S*(?:benchmarks|results/stage2_levers)/stage2_levers\.py", script, meta["command"])
         command = command.replace(str(Path(args.out).resolve().parent) + "/", "runs/")
         command = command if command.startswith("python ") else f"python {command}"
         rows += _cell_rows(cells, name, lever.policy, command)

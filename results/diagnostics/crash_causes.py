@@ -1,7 +1,7 @@
 """What the crashed pursuers hit: a Markdown table from ``mmots evaluate`` runs (one directory per run).
 
-    python benchmarks/crash_causes.py --evals runs/diag/dt_seed0 runs/diag/dt_seed1 ... --out crash_causes.md
-    python benchmarks/crash_causes.py --evals runs/full/stages/eval-*       # the grids of a reproduce run
+    python results/diagnostics/crash_causes.py --evals runs/diag/dt_seed0 runs/diag/dt_seed1 ... --out crash_causes.md
+    python results/diagnostics/crash_causes.py --evals runs/full/stages/eval-*       # the grids of a reproduce run
 
 The outcomes are read from those directories, never from ``results/`` (which keeps no outcomes):
 ``results/diagnostics/run.sh`` evaluates the published models afresh and then calls this script.
