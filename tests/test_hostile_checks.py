@@ -150,12 +150,16 @@ def test_a_huge_polygon_or_obstacle_list_is_refused_naming_the_limit_before_any_
     from mmots.envs.config import ArenaConfig
     from mmots.envs.layouts import MAX_OBSTACLES, MAX_POLYGON_VERTICES
 
-    n = 100_000
-    ring = [[100 * math.cos(2 * math.pi * k / n), 100 * math.sin(2 * math.pi * k / n)] for k in range(n)]
-    t0 = time.perf_counter()
-    with pytest.raises(ValueError, match=rf"at most {MAX_POLYGON_VERTICES} vertices"):
-        ArenaConfig(obstacles=[{"type": "polygon", "vertices": ring}])
-    assert time.perf_counter() - t0 < 5.0  # refused before any quadratic work on the vertices
+    def ring(n: int) -> list[list[float]]:
+        return [[100 * math.cos(2 * math.pi * k / n), 100 * math.sin(2 * math.pi * k / n)] for k in range(n)]
+
+    for n in (100_000, 8_000):
+        vertices = ring(n)
+        t0 = time.perf_counter()
+        with pytest.raises(ValueError, match=rf"at most {MAX_POLYGON_VERTICES} vertices"):
+            ArenaConfig(obstacles=[{"type": "polygon", "vertices": vertices}])
+        assert time.perf_counter() - t0 < 5.0  # refused before any quadratic work on the vertices
+    ArenaConfig(obstacles=[{"type": "polygon", "vertices": ring(1000)}])  # a detailed polygon is accepted
     box = {"type": "circle", "center": [0.0, 0.0], "radius": 1.0}
     with pytest.raises(ValueError, match=rf"at most {MAX_OBSTACLES} obstacles"):
         ArenaConfig(obstacles=[box] * (MAX_OBSTACLES + 1))

@@ -222,3 +222,20 @@ def test_an_edited_run_config_is_refused_when_the_run_is_flown(tmp_path):
     one_line_error(lambda: SACExpertPolicy.load(run), r"policies: .*config\.json.*SHA-256")
     (run / "best" / "pursuer_9.zip").write_bytes((run / "best" / "pursuer_0.zip").read_bytes())
     one_line_error(lambda: SACExpertPolicy.load(run / "best"), r"does not cover pursuer_9\.zip")
+
+
+def test_the_batch_size_of_a_collection_is_the_same_table_or_recorded_in_its_recipe(tmp_path):
+    """``collect --batch-episodes 1`` and ``3`` of the same episodes: either the same table, or the manifest's
+    recipe names the batch size, so that the recorded command rebuilds the table it describes."""
+    from mmots.cli import main
+    from mmots.data import read_manifest
+
+    found = {}
+    for b in (1, 3):
+        out = tmp_path / f"b{b}"
+        argv = ["collect", "--out", str(out), "--tiers", "expert=scripted", "random", "--episodes", "3",
+                "--arena", "max_steps=15", "--batch-episodes", str(b), "--no-progress"]  # fmt: skip
+        assert main(argv) == 0
+        m = read_manifest(out)
+        found[b] = (m["content_sha256"], m.get("config", {}).get("batch_episodes"))
+    assert found[1][0] == found[3][0] or (found[1][1], found[3][1]) == (1, 3), found

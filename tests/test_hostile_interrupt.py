@@ -62,3 +62,55 @@ def test_ctrl_c_during_a_parallel_evaluate_exits_130_in_one_line_and_keeps_finis
     r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert set(kept) <= {p.name for p in (out / "cells").glob("cell_*.json")}
+
+
+def _interrupt(argv: list[str], when, timeout_s: float = 300.0) -> subprocess.CompletedProcess:
+    """Start ``mmots ARGV`` in its own process group and press Ctrl-C (SIGINT to the whole group, as a terminal
+    does) as soon as ``when()`` holds; fails when the signal is swallowed (still running 120 s later)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "mmots", *argv], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_default_sigint)  # fmt: skip
+    deadline = time.monotonic() + timeout_s
+    while not when() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail("Ctrl-C was swallowed: still running 120 s later")
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err)
+
+
+@pytest.mark.slow  # four reproduce runs interrupted, then one finished
+def test_ctrl_c_during_reproduce_at_any_moment_is_one_line_and_the_same_command_finishes_the_run(tmp_path):
+    out = tmp_path / "R"
+    stages = out / "stages"
+    argv = ["reproduce", "--profile", "smoke", "--policies", "scripted", "--seeds", "0", "1", "2", "3",
+            "--episodes", "3", "--eval-max-steps", "300", "--workers", "2", "--quiet", "--out", str(out)]  # fmt: skip
+    t0 = [0.0]
+    moments = {
+        "at start-up": lambda: time.monotonic() - t0[0] > 0.5,
+        "as the first stage starts": lambda: any(stages.glob("*.partial")),
+        "mid-stage": lambda: (
+            any(stages.glob("*.partial/cells/cell_*.json")) or any(stages.glob("*/stage.json"))
+        ),
+        "after a stage finished": lambda: any(stages.glob("*/stage.json")),
+    }
+    for moment, when in moments.items():
+        t0[0] = time.monotonic()
+        r = _interrupt(argv, when)
+        if r.returncode == 0:  # the run finished before the moment came: nothing left to interrupt
+            continue
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "warning" not in ln.lower()]
+        assert r.returncode == INTERRUPTED_EXIT, (moment, r.stderr[-300:])
+        assert len(lines) == 1 and INTERRUPTED_LINE in lines[0], (moment, r.stderr[-300:])
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "HF_HUB_OFFLINE": "1"}
+    r = subprocess.run(
+        [sys.executable, "-m", "mmots", *argv], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert r.returncode == 0, r.stderr[-300:]
+    assert (out / "table2.csv").is_file()
