@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from mmots._util import UNSAFE_ADVICE
 from mmots.data import IntegrityError, load_dataset, rows_to_dataset, save_dataset
 from mmots.data.testing import synthetic_rows
 from mmots.dt.config import DTConfig
@@ -40,6 +41,7 @@ def one_line_error(fn, match: str) -> str:
     with pytest.raises(ValueError, match=match) as e:
         fn()
     assert "\n" not in str(e.value)
+    assert not any(a in str(e.value) for a in UNSAFE_ADVICE), str(e.value)  # never advice to turn a check off
     return str(e.value)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from mmots import _fs
+from mmots._util import UNSAFE_ADVICE
 from mmots.cli import main
 
 USER_TEXT = "the user's notes\n"
@@ -27,6 +28,7 @@ def _env() -> dict[str, str]:
 def _one_error_line(capsys, *needles: str) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
+    assert not any(a in err for a in UNSAFE_ADVICE), err  # never advice to turn a safety check off
     for n in needles:
         assert n in err, err
     return err
