@@ -212,7 +212,7 @@ def levers(args: argparse.Namespace) -> int:
         for evader in evaders:
             if args.evaders and evader not in args.evaders:
                 continue
-            for s in SEEDS:
+            for s in args.seeds:
                 d = out / name / f"{evader}-seed{s}"
                 _fly(spec.format(s=s), name, _grid(SELECTION_SEED + s, evader), s, d, args.workers)
                 print(f"{name} {evader} seed {s}: done", flush=True)
@@ -416,6 +416,7 @@ def main(argv: list[str] | None = None) -> int:
     lv.add_argument("--levers", nargs="*", choices=list(LEVERS))
     lv.add_argument("--workers", type=int, default=1)
     lv.add_argument("--evaders", nargs="*", help="fly only these of each lever's evaders")
+    lv.add_argument("--seeds", nargs="*", type=int, default=list(SEEDS), help="fly only these pipeline seeds")
     lt = sub.add_parser("levers-table", help="levers.csv and levers.md from the flown levers")
     lt.add_argument("--out", required=True)
     lt.add_argument("--results", default=str(ROOT / "results" / "safety"))
