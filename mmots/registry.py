@@ -5,9 +5,13 @@ Each registry maps a name to an entry. An entry may be the object itself or a ``
 asks for it, as Gymnasium's ``register(id, entry_point=...)`` does: registering costs no import, so this
 module imports nothing of the project and every layer may look names up here.
 
-The built-in entries at the bottom of this module are registered through the same
-:meth:`Registry.register` call a third party uses. Adding a behaviour, a layout, a policy kind or an offline
-algorithm is one new module plus one registration, from inside the package or from outside it::
+This module holds the mechanism only and names no implementation. The built-in names are registered by
+the package that implements each, in its ``__init__`` (as Gymnasium's ``envs/__init__.py`` makes its
+``register()`` calls while ``registration.py`` holds the mechanism; ``docs/ARCHITECTURE.md`` lists which
+package registers what). Those packages are the library's own entries of the entry-point group
+``mmots.plugins`` (``setup.cfg``), so they are loaded exactly as a third party's plugin is: on the first
+lookup, with no import by the user. Adding a behaviour, a layout, a policy kind or an
+offline algorithm is one new module plus one registration, from inside the package or from outside it::
 
     # my_plugin.py
     import numpy as np
@@ -21,10 +25,12 @@ algorithm is one new module plus one registration, from inside the package or fr
 
     POLICY_KINDS.register("straight", Straight)   # now `mmots evaluate --policy straight` flies it
 
-A plugin module is loaded by :func:`load_plugins`: the modules named in the environment variable
-``MMOTS_PLUGINS`` (comma-separated) and those of installed packages' entry-point group ``mmots.plugins``.
-``mmots`` calls it at start-up, and a registry calls it once more when it misses a name, so worker processes
-(which start fresh, with ``MMOTS_PLUGINS`` inherited) find the plugins' names too.
+A plugin module is loaded by :func:`load_plugins`: the modules of installed packages' entry-point group
+``mmots.plugins`` (this distribution's own first, so that a plugin's ``overwrite=True`` replaces a built-in
+name) and those named in the environment variable ``MMOTS_PLUGINS`` (comma-separated). ``mmots`` calls it at
+start-up, and a registry calls it when it misses a name or lists its names, so worker processes (which
+start fresh, with ``MMOTS_PLUGINS`` inherited) find the plugins' names too. A source checkout must be
+installed (``pip install -e .``, again after the entry points change) for its built-in names to be found.
 
 What an entry is, per registry:
 
@@ -53,7 +59,6 @@ import os
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from operator import methodcaller
 from typing import TYPE_CHECKING, Any, Generic, TypeVar, cast
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -61,7 +66,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 T = TypeVar("T")
 
-#: the entry-point group whose modules :func:`load_plugins` imports
+#: the entry-point group whose plugins :func:`load_plugins` loads
 PLUGIN_GROUP = "mmots.plugins"
 #: the environment variable naming plugin modules (comma-separated) for :func:`load_plugins`
 PLUGIN_ENV = "MMOTS_PLUGINS"
@@ -96,10 +101,19 @@ class Registry(Generic[T]):
             raise ValueError(f"name: {self.concept} {name!r} is already registered (pass overwrite=True)")
         self._entries[name] = entry
 
+    def register_default(self, name: str, entry: T | str) -> None:
+        """Add a built-in ``name`` unless it is registered already (a plugin's ``overwrite=True`` keeps its
+        own entry); so a package's registration function may run more than once."""
+        if name not in self._entries:
+            self.register(name, entry)
+
     def get(self, name: str) -> T:
         """The entry of ``name`` (importing it on first use); an unknown name raises ``ValueError``."""
         if name not in self:
-            raise ValueError(f"unknown {self.concept} {name!r}; known: {', '.join(self.names())}")
+            hint = (
+                "" if _entry_points() else f" (no {PLUGIN_GROUP} entry points: reinstall, pip install -e .)"
+            )
+            raise ValueError(f"unknown {self.concept} {name!r}; known: {', '.join(self.names())}{hint}")
         entry = self._entries[name]
         if isinstance(entry, str):
             entry = cast(T, _resolve(entry))
@@ -132,25 +146,36 @@ def _entry_points() -> list[str]:
     if _entry_point_modules is None:
         from importlib import metadata
 
-        _entry_point_modules = [ep.value for ep in metadata.entry_points(group=PLUGIN_GROUP)]
+        own = __name__.partition(".")[0]  # this library's own plugins (its built-in names) load first
+        values = [ep.value for ep in metadata.entry_points(group=PLUGIN_GROUP)]
+        _entry_point_modules = sorted(values, key=lambda v: v.partition(":")[0].split(".")[0] != own)
     return _entry_point_modules
 
 
-def load_plugins() -> None:
-    """Import the plugin modules of entry-point group ``mmots.plugins`` and of ``$MMOTS_PLUGINS``, once each.
+def _load_entry_point(value: str) -> None:
+    """``pkg.module`` is imported (its import registers); ``pkg.module:fn`` is imported and ``fn()`` called."""
+    if ":" in value:
+        _resolve(value)()
+    else:
+        importlib.import_module(value)
 
-    A module named in ``MMOTS_PLUGINS`` that cannot be imported raises ``ValueError`` (it was asked for); a
-    broken installed entry point only warns, so that one bad package does not stop mmots.
+
+def load_plugins() -> None:
+    """Load the plugins of entry-point group ``mmots.plugins`` and the modules of ``$MMOTS_PLUGINS``, once each.
+
+    An entry point's value is a module (imported) or ``module:function`` (imported and called with no
+    arguments, as Gymnasium's plugin entry points are). A module named in ``MMOTS_PLUGINS`` that cannot be
+    imported raises ``ValueError`` (it was asked for); a broken installed entry point only warns, so that one
+    bad package does not stop mmots.
     """
-    for value in _entry_points():
-        module = value.partition(":")[0].strip()
-        if module and module not in _loaded:
-            _loaded.add(module)
+    for value in (v.strip() for v in _entry_points()):
+        if value and value not in _loaded:
+            _loaded.add(value)
             try:
-                importlib.import_module(module)
+                _load_entry_point(value)
             except Exception as exc:  # a third-party package's bug must not break mmots
                 warnings.warn(
-                    f"mmots plugin {module!r} (entry point {PLUGIN_GROUP}) failed: {exc!r}", stacklevel=2
+                    f"mmots plugin {value!r} (entry point {PLUGIN_GROUP}) failed: {exc!r}", stacklevel=2
                 )
     for module in (m.strip() for m in os.environ.get(PLUGIN_ENV, "").split(",")):
         if module and module not in _loaded:
@@ -218,7 +243,7 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
     behaviours), ``sac:DIR`` (the stage-1 experts in ``DIR``, a ``train-sac`` output or its ``best/``
     folder), ``dt:DIR`` (a saved MAIDT model), ``bc:DIR`` (a saved behaviour-cloning model), ``team:DIR``
     (one model per team size), ``shielded:SPEC`` and ``radar:SPEC`` (a safety layer around another spec)
-    and ``default[:SEED]`` (the shipped flight, :mod:`mmots.eval.default_flight`).
+    and ``default[:SEED]`` (the shipped flight).
     """
     if not isinstance(spec, str):
         raise ValueError(f"policy: expected a 'KIND[:PATH]' string, got {spec!r}")
@@ -236,87 +261,3 @@ def load_policy(spec: str, **kwargs: Any) -> Policy:
     if path and not (cls.needs_path or getattr(cls, "takes_path", False)):
         raise ValueError(f"policy: kind {kind!r} takes no path (got {spec!r})")
     return cls.from_spec(path, **kwargs)
-
-
-# ------------------------------------------------------------------------------------------------ built-ins
-# Registered exactly as a plugin registers its own; the strings are imported on first use.
-POLICY_KINDS.register("scripted", "mmots.envs.behaviours:ScriptedPursuer")
-POLICY_KINDS.register("random", "mmots.policy:RandomPolicy")
-POLICY_KINDS.register("hover", "mmots.policy:HoverPolicy")
-POLICY_KINDS.register("sac", "mmots.marl.policy:SACExpertPolicy")
-POLICY_KINDS.register("dt", "mmots.dt.policy:DecisionTransformerPolicy")
-POLICY_KINDS.register("bc", "mmots.dt.policy:BCPolicy")
-POLICY_KINDS.register("team", "mmots.dt.team:TeamPolicy")  # team:DIR, one dt/bc model per team size
-POLICY_KINDS.register("shielded", "mmots.safety:Shielded")  # shielded:SPEC, the collision shield around SPEC
-POLICY_KINDS.register(
-    "radar", "mmots.safety:RadarFiltered"
-)  # radar:SPEC, the teammate-aware filter around SPEC
-POLICY_KINDS.register(
-    "default", "mmots.eval.default_flight:DefaultFlight"
-)  # the shipped flight, default[:SEED]
-POLICY_KINDS.register("scripted-detour", "mmots.envs.behaviours:DetourPursuer")  # around clutter
-
-# Registration order is the row order of the tables (the default protocol's ``avoid`` first).
-EVADER_BEHAVIOURS.register("avoid", "mmots.envs.behaviours:AvoidBehaviour")
-EVADER_BEHAVIOURS.register("flee", "mmots.envs.behaviours:FleeBehaviour")
-EVADER_BEHAVIOURS.register("static", "mmots.envs.behaviours:StaticBehaviour")
-
-OBSTACLE_LAYOUTS.register("default", "mmots.envs.layouts:default_layout")
-OBSTACLE_LAYOUTS.register("random", "mmots.envs.layouts:random_layout")
-OBSTACLE_LAYOUTS.register("empty", "mmots.envs.layouts:empty_layout")
-OBSTACLE_LAYOUTS.register("cluttered", "mmots.envs.layouts_clutter:cluttered_layout")
-OBSTACLE_LAYOUTS.register("cluttered_random", "mmots.envs.layouts_clutter:cluttered_random_layout")
-
-PIPELINE_STAGES.register(
-    "sac", PipelineStage("mmots.pipeline.run:stage_sac", options=methodcaller("options", "sac"), arena=True)
-)
-PIPELINE_STAGES.register(
-    "data",
-    PipelineStage(
-        "mmots.pipeline.run:stage_data", ("sac",), options=methodcaller("options", "data"), arena=True
-    ),
-)
-PIPELINE_STAGES.register(
-    "dt", PipelineStage("mmots.pipeline.run:stage_dt", ("data",), options=methodcaller("options", "dt"))
-)
-PIPELINE_STAGES.register(
-    "bc", PipelineStage("mmots.pipeline.run:stage_bc", ("data",), options=methodcaller("options", "bc"))
-)
-PIPELINE_STAGES.register(
-    "team_data",
-    PipelineStage(
-        "mmots.pipeline.run:stage_team_data", ("sac",), options=methodcaller("team_options"), arena=True
-    ),
-)
-PIPELINE_STAGES.register(
-    "team_dt",
-    PipelineStage("mmots.pipeline.run:stage_team_dt", ("team_data",), options=methodcaller("options", "dt")),
-)
-PIPELINE_STAGES.register(
-    "team_bc",
-    PipelineStage("mmots.pipeline.run:stage_team_bc", ("team_data",), options=methodcaller("options", "bc")),
-)
-PIPELINE_STAGES.register(
-    "team_bc10",
-    PipelineStage(
-        "mmots.pipeline.run:stage_team_bc", ("team_data",), options=methodcaller("options", "bc10")
-    ),
-)
-
-# Registration order is the column order of the tables.
-PIPELINE_POLICIES.register("default", PipelinePolicy("default", "radar:team:{artefact}", "team_dt"))
-PIPELINE_POLICIES.register("dt-team", PipelinePolicy("MAIDT", "team:{artefact}", "team_dt"))
-PIPELINE_POLICIES.register("bc-team", PipelinePolicy("BC", "team:{artefact}", "team_bc"))
-PIPELINE_POLICIES.register("bc10-team", PipelinePolicy("10 % BC", "team:{artefact}", "team_bc10"))
-PIPELINE_POLICIES.register("dt", PipelinePolicy("MAIDT, paper-literal", "dt:{artefact}", "dt"))
-PIPELINE_POLICIES.register("bc", PipelinePolicy("BC, paper-literal", "bc:{artefact}", "bc"))
-PIPELINE_POLICIES.register("sac", PipelinePolicy("SAC experts", "sac:{artefact}", "sac"))
-PIPELINE_POLICIES.register("scripted", PipelinePolicy("scripted", "scripted"))
-PIPELINE_POLICIES.register("scripted-detour", PipelinePolicy("scripted, detours", "scripted-detour"))
-# the default MAIDT and the experts behind the collision shield (mmots.safety; the cluttered rows)
-PIPELINE_POLICIES.register(
-    "dt-team-shielded", PipelinePolicy("MAIDT + shield", "shielded:team:{artefact}", "team_dt")
-)
-PIPELINE_POLICIES.register(
-    "sac-shielded", PipelinePolicy("SAC experts + shield", "shielded:sac:{artefact}", "sac")
-)

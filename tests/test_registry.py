@@ -80,5 +80,7 @@ def test_load_policy_checks_the_path_against_the_kind():
         load_policy("sac")
     with pytest.raises(ValueError, match="kind 'scripted' takes no path"):
         load_policy("scripted:somewhere")
-    with pytest.raises(ValueError, match="unknown kind 'warp'.*known: scripted, random, hover, sac, dt, bc"):
+    with pytest.raises(
+        ValueError, match="unknown kind 'warp'.*known: scripted, random, hover, scripted-detour, sac, dt, bc"
+    ):
         load_policy("warp:drive")

@@ -39,3 +39,13 @@ def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         return getattr(importlib.import_module(_EXPORTS[name]), name)
     raise AttributeError(f"module 'mmots.dt' has no attribute {name!r}")
+
+
+def register_builtins() -> None:
+    """Register this package's policy kinds ``dt``, ``bc`` and ``team`` (``team:DIR``, one dt/bc model per team
+    size; strings, imported on first use; called by :func:`mmots.registry.load_plugins`)."""
+    from mmots.registry import POLICY_KINDS
+
+    POLICY_KINDS.register_default("dt", "mmots.dt.policy:DecisionTransformerPolicy")
+    POLICY_KINDS.register_default("bc", "mmots.dt.policy:BCPolicy")
+    POLICY_KINDS.register_default("team", "mmots.dt.team:TeamPolicy")

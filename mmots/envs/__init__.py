@@ -34,6 +34,29 @@ _EXPORTS = {
 }
 __getattr__ = lazy_exports(__name__, _EXPORTS, submodules=("pursuit_evasion_v0",))
 
+
+def register_builtins() -> None:
+    """Register this package's names: the evader behaviours, the obstacle layouts and the scripted, random and
+    hover policy kinds (strings, imported on first use; called by :func:`mmots.registry.load_plugins`)."""
+    from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS, POLICY_KINDS
+
+    POLICY_KINDS.register_default("scripted", "mmots.envs.behaviours:ScriptedPursuer")
+    POLICY_KINDS.register_default("random", "mmots.policy:RandomPolicy")
+    POLICY_KINDS.register_default("hover", "mmots.policy:HoverPolicy")
+    POLICY_KINDS.register_default("scripted-detour", "mmots.envs.behaviours:DetourPursuer")  # around clutter
+    # registration order is the row order of the tables (the default protocol's evader first)
+    EVADER_BEHAVIOURS.register_default("avoid", "mmots.envs.behaviours:AvoidBehaviour")
+    EVADER_BEHAVIOURS.register_default("flee", "mmots.envs.behaviours:FleeBehaviour")
+    EVADER_BEHAVIOURS.register_default("static", "mmots.envs.behaviours:StaticBehaviour")
+    OBSTACLE_LAYOUTS.register_default("default", "mmots.envs.layouts:default_layout")
+    OBSTACLE_LAYOUTS.register_default("random", "mmots.envs.layouts:random_layout")
+    OBSTACLE_LAYOUTS.register_default("empty", "mmots.envs.layouts:empty_layout")
+    OBSTACLE_LAYOUTS.register_default("cluttered", "mmots.envs.layouts_clutter:cluttered_layout")
+    OBSTACLE_LAYOUTS.register_default(
+        "cluttered_random", "mmots.envs.layouts_clutter:cluttered_random_layout"
+    )
+
+
 ENV_ID = "mmots/PursuitEvasion-v0"
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="mmots.envs.single_agent:SingleAgentView")
@@ -48,4 +71,5 @@ __all__ = [
     "make_config",
     "plot_trajectories",
     "pursuit_evasion_v0",
+    "register_builtins",
 ]

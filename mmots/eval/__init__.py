@@ -68,3 +68,11 @@ __all__ = [
     "wilson_interval",
     "write_table2",
 ]
+
+
+def register_builtins() -> None:
+    """Register this package's policy kind ``default`` (``default[:SEED]``, the shipped flight; a string,
+    imported on first use; called by :func:`mmots.registry.load_plugins`)."""
+    from mmots.registry import POLICY_KINDS
+
+    POLICY_KINDS.register_default("default", "mmots.eval.default_flight:DefaultFlight")

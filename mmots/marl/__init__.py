@@ -108,3 +108,11 @@ __all__ = [
     "train_sac",
     "verify_checkpoint",
 ]
+
+
+def register_builtins() -> None:
+    """Register this package's policy kind ``sac`` (a string, imported on first use; called by
+    :func:`mmots.registry.load_plugins`)."""
+    from mmots.registry import POLICY_KINDS
+
+    POLICY_KINDS.register_default("sac", "mmots.marl.policy:SACExpertPolicy")

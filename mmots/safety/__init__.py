@@ -10,7 +10,33 @@
 ``load_policy("radar:dt:DIR")`` behind the radar filter.
 """
 
-from mmots.safety.radar import RadarFilterConfig, RadarFiltered
-from mmots.safety.shield import ShieldConfig, Shielded
+from __future__ import annotations
 
-__all__ = ["RadarFilterConfig", "RadarFiltered", "ShieldConfig", "Shielded"]
+from typing import TYPE_CHECKING
+
+from mmots._lazy import lazy_exports
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mmots.safety.radar import RadarFilterConfig, RadarFiltered
+    from mmots.safety.shield import ShieldConfig, Shielded
+
+#: imported on first use: the layers import the arena's lidar (numba), which registering names should not pay
+_EXPORTS = {
+    "RadarFilterConfig": "mmots.safety.radar",
+    "RadarFiltered": "mmots.safety.radar",
+    "ShieldConfig": "mmots.safety.shield",
+    "Shielded": "mmots.safety.shield",
+}
+__getattr__ = lazy_exports(__name__, _EXPORTS)
+
+__all__ = ["RadarFilterConfig", "RadarFiltered", "ShieldConfig", "Shielded", "register_builtins"]
+
+
+def register_builtins() -> None:
+    """Register this package's policy kinds ``shielded:SPEC`` (the collision shield around SPEC) and
+    ``radar:SPEC`` (the teammate-aware filter around SPEC); strings, imported on first use; called by
+    :func:`mmots.registry.load_plugins`."""
+    from mmots.registry import POLICY_KINDS
+
+    POLICY_KINDS.register_default("shielded", "mmots.safety.shield:Shielded")
+    POLICY_KINDS.register_default("radar", "mmots.safety.radar:RadarFiltered")
