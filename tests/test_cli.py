@@ -199,8 +199,8 @@ def test_reproduce_shares_a_stage_cache_given_by_cache(tmp_path, monkeypatch):
 def test_every_mapping_option_is_named_as_the_help_names_it(command, argv, capsys):
     # the merge of mapping options (below) finds them by the names tyro gives them
     from mmots.cli import mapping_options
-    from mmots.eval._cli import ReproduceArgs
-    from mmots.marl._cli import TrainSACArgs
+    from mmots.cli.marl import TrainSACArgs
+    from mmots.cli.pipeline import ReproduceArgs
 
     cls = {"train-sac": TrainSACArgs, "reproduce": ReproduceArgs}[command]
     flags = [flag for _, flag in mapping_options(cls)]
@@ -215,7 +215,7 @@ def test_a_mapping_option_lays_its_pairs_over_the_config_files_mapping(tmp_path)
     import tyro
 
     from mmots.cli import parse
-    from mmots.marl._cli import TrainSACArgs, build_config
+    from mmots.cli.marl import TrainSACArgs, build_config
 
     cfg = tmp_path / "c.json"
     cfg.write_text('{"sac": {"learning_rate": 0.001, "batch_size": 64}, "arena": {"n_random_obstacles": 3}}')
@@ -236,7 +236,7 @@ def test_a_mapping_option_keeps_the_profiles_other_keys(tmp_path):
     import tyro
 
     from mmots.cli import parse
-    from mmots.eval._cli import ReproduceArgs
+    from mmots.cli.pipeline import ReproduceArgs
     from mmots.pipeline import get_profile
 
     base = get_profile("clutter")

@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from mmots.dt import _cli
+from mmots.cli import dt as dt_cli
 from mmots.dt.config import DTConfig
 
 
@@ -39,9 +39,9 @@ def test_config_file_and_command_line_overrides(tmp_path):
     f = tmp_path / "dt.json"
     f.write_text(json.dumps({"hidden_size": 64, "max_steps": 7}))
     argv = ["--dataset", "d", "--out", "m", "--config", str(f), "--steps", "9", "--dropout", "0.0"]
-    c = _cli.config_from_args("train-bc", argv).dt
+    c = dt_cli.config_from_args("train-bc", argv).dt
     assert (c.hidden_size, c.max_steps, c.dropout, c.return_conditioned) == (64, 9, 0.0, False)
-    args = _cli.config_from_args("train-dt", ["--dataset", "d", "--out", "m", "--seed", "4"])
+    args = dt_cli.config_from_args("train-dt", ["--dataset", "d", "--out", "m", "--seed", "4"])
     assert args.dt.seed == 4 and args.dt.return_conditioned and args.dataset == "d"
 
 

@@ -18,12 +18,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys, keep_sigint):
-    import mmots.dt._cli
+    import mmots.cli.dt
 
     def pressed(command, argv):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(mmots.dt._cli, "main", pressed)
+    monkeypatch.setattr(mmots.cli.dt, "main", pressed)
     assert main(["train-dt", "--dataset", "d", "--out", "m"]) == INTERRUPTED_EXIT == 130
     err = capsys.readouterr().err
     assert err == f"mmots train-dt: {INTERRUPTED_LINE}\n"

@@ -246,7 +246,7 @@ def test_settings_a_shared_network_cannot_have_raise_value_error(tmp_path, chang
 
 
 def test_the_cli_trains_a_shared_run(tmp_path):
-    from mmots.marl._cli import main
+    from mmots.cli.marl import main
 
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({"arena": ARENA, "sac": TINY, "checkpoint_every": 1}))

@@ -1,44 +1,24 @@
-"""``mmots evaluate`` and ``mmots reproduce``: the Table 2 grid and the whole pipeline from the command line.
+"""``mmots evaluate``: the Table 2 grid from the command line.
 
 mmots evaluate --policy KIND:PATH [--capture-distance 6 7 8] [--pursuers 2 3 4] [--episodes 100]
                [--seed 0] [--evader avoid|flee|static] [--start fig6|random] [--out DIR]
                [--device cpu|cuda|auto] ...
-mmots reproduce --profile smoke|quick|full|paper-literal|clutter --out DIR [--cache DIR] [--policies dt-team sac ...]
-                [--seeds 0 1 2]
-                [--device cpu|cuda|auto] [--dt.max-steps 500 ...] [--backend local|ray] [--address auto|ray://HOST:10001]
 
 ``evaluate``'s protocol options are the fields of :class:`~mmots.eval.protocol.Protocol` (``--jitter`` is
-accepted for ``--start-jitter-m``); ``reproduce``'s options are the fields of the chosen
-:class:`~mmots.pipeline.Profile`, whose values are their defaults, with each stage's config nested
-under its name (``--sac.timesteps``, ``--data.episodes``, ``--dt.hidden-size``, ``--bc.max-steps``).
+accepted for ``--start-jitter-m``).
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated
 
 import tyro
 
 from mmots._fs import releases_locks
-from mmots._util import DEVICE_ENV, resolve_device
-from mmots.cli import Device, option_given, parse, pre_parse, use_device, use_trust_pickle
+from mmots.cli import Device, option_given, parse, quiet_libraries, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
-from mmots.pipeline import Profile
-
-
-def quiet_libraries() -> None:
-    # --quiet also silences the progress bars of datasets and transformers (set in the environment, so that
-    # the spawned worker processes inherit it; read when those libraries are first imported).
-    os.environ["HF_DATASETS_DISABLE_PROGRESS_BARS"] = "1"
-    os.environ["HF_HUB_DISABLE_PROGRESS_BARS"] = "1"
-    import datasets  # already imported by the other subcommands' parsers in this process
-    from huggingface_hub.utils import disable_progress_bars
-
-    datasets.disable_progress_bars()
-    disable_progress_bars()
 
 
 @dataclass(frozen=True)
@@ -87,43 +67,9 @@ class EvaluateArgs:
     """the seeded episodes of every cell"""
 
 
-@dataclass(frozen=True)
-class ReproduceArgs:
-    """Run stage 1 -> dataset -> stage 2 (+BC) -> evaluation for every pipeline seed, caching and resuming
-    every stage under OUT/stages, and write OUT/table2.md, table2.csv, the figures and run.json. Same as
-    benchmarks/run_all.py. The options below the first block default to the chosen profile's values."""
-
-    out: str
-    """output directory (rerun with the same one to resume)"""
-    overwrite: bool = False
-    """start over: delete only what mmots wrote in --out (OUT/stages included)"""
-    profile: str = "quick"
-    """smoke (every stage, tiny), quick (one seed, small), full (the paper's protocol, 3 seeds),
-    paper-literal, clutter (``mmots.pipeline.PROFILES``): the defaults of the options below"""
-    cache: Annotated[str | None, tyro.conf.arg(metavar="DIR")] = None
-    """the stage cache (default OUT/stages): runs of several profiles sharing one compute each common stage
-    once"""
-    quiet: bool = False
-    """no progress bars or stage log"""
-    device: Device | None = None
-    """torch device of every stage: cpu, cuda, or auto (cuda when torch sees a GPU); default: each stage's own
-    (stage 1 and the flights on cpu, DT/BC training auto). Not part of any cache key"""
-    trust_pickle: bool = False
-    """let stages load SB3 zips mmots did not write with SAC.load, which unpickles (runs code); as
-    MMOTS_TRUST_PICKLE=1"""
-    backend: Literal["local", "ray"] = "local"
-    """where the stages run: local processes, or Ray tasks (the ray extra: pip install -e '.[ray]')"""
-    address: str | None = None
-    """the Ray cluster to join (auto, or ray://HOST:10001); none: start Ray on this machine"""
-    run: Annotated[Profile, tyro.conf.arg(name="")] = None  # type: ignore[assignment]  # set by main
-    """the profile"""
-
-
 def main(command: str, argv: list[str]) -> int:
-    if command == "evaluate":
-        args = parse(EvaluateArgs, command, argv)
-        return _evaluate(args, device_given=option_given(argv, "--device"))
-    return _reproduce(argv)
+    args = parse(EvaluateArgs, command, argv)
+    return _evaluate(args, device_given=option_given(argv, "--device"))
 
 
 #: the kind of an ``evaluate --out`` directory and the names it writes (``--overwrite`` deletes only these)
@@ -230,44 +176,4 @@ def _evaluate(args: EvaluateArgs, *, device_given: bool = True) -> int:
         result.save(out)  # cells.json last: its presence marks a finished output (else it is resumed)
         written[2:2] = ["cells.csv", "outcomes.jsonl", "cells.json"]
         print(f"wrote {', '.join(written)} to {out}")
-    return 0
-
-
-def _reproduce(argv: list[str]) -> int:
-    from mmots.pipeline import get_profile, reproduce
-
-    base = get_profile(pre_parse(argv, "--profile").profile or "quick")
-    default = ReproduceArgs(out=tyro.MISSING, profile=base.name, run=base)  # type: ignore[arg-type]
-    args = parse(ReproduceArgs, "reproduce", argv, default=default)
-    from mmots.pipeline.backends import check_backend
-
-    check_backend(args.backend, args.address)  # before any work: Ray missing is one line, not a traceback
-    use_trust_pickle(args.trust_pickle)  # every stage (and worker process) reads $MMOTS_TRUST_PICKLE
-    if args.device is not None or os.environ.get(DEVICE_ENV):
-        use_device("reproduce", args.device)  # every stage (and worker process) reads $MMOTS_DEVICE
-    else:
-        training = resolve_device("auto")
-        print(
-            f"mmots reproduce: device cpu for stage 1 and the flights, {training} for DT/BC training (default)",
-            flush=True,
-        )
-    if args.quiet:
-        quiet_libraries()
-    profile = args.run
-    if profile.policies != base.policies and profile.extra_policies == base.extra_policies:
-        # --policies alone: the extra evader rows fly only the chosen policies
-        profile = profile.replace(
-            extra_policies=tuple(p for p in base.extra_policies if p in profile.policies)
-        )
-    result = reproduce(
-        profile,
-        args.out,
-        cache_dir=args.cache,
-        progress=not args.quiet,
-        log=None if args.quiet else print,
-        backend=args.backend,
-        address=args.address,
-        overwrite=args.overwrite,
-    )
-    print((result.out_dir / "table2.md").read_text())
     return 0
