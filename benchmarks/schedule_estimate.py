@@ -1,7 +1,7 @@
 """How long a ``reproduce`` run would take on ``W`` workers, from the stage seconds it recorded.
 
 ``mmots reproduce`` runs the training stages of every seed as one graph: a stage starts as soon as its own
-inputs are done (``mmots.pipeline.run._run_phase``). Before, it ran them level by level (stage 1 of every
+inputs are done (``mmots.pipeline.scheduler.run_phase``). Before, it ran them level by level (stage 1 of every
 seed, then every collection, then every stage-2 model), so with 3 seeds on 2 workers one worker idled
 through the third seed's stage 1. This replays a run's recorded stages (``run.json``: each stage's seconds,
 from the run that computed it; the graph from each stage's ``stage.json`` in the stage cache) on ``W``

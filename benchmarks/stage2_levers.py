@@ -21,7 +21,7 @@ capture) and ``levers.md`` (means over the seeds that finished, with the seeds n
 ``summary`` prints (and with ``--out`` writes) the means over the capture distances of some levers per layout.
 
 Runs that share a cache may run at once: a file lock per stage lets one compute it while the others wait for it
-(:mod:`mmots.pipeline.stages`).
+(:mod:`mmots.pipeline.cache`).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from mmots.dt.config import DTConfig
-from mmots.pipeline.run import (
+from mmots.pipeline.profiles import (
     CLUTTER_EPISODES,
     CLUTTER_LAYOUTS,
     Profile,
@@ -74,7 +74,7 @@ def _only(policy: str, flee: bool = False) -> Callable[[Profile], Profile]:
 
 def _clutter(policy: str, stage1: bool, games: bool) -> Callable[[Profile], Profile]:
     """Fly ``policy`` on Table 2 and on the cluttered rows; stage 1 and/or the team data on random layouts
-    (:func:`mmots.pipeline.run.train_on_clutter`)."""
+    (:func:`mmots.pipeline.profiles.train_on_clutter`)."""
 
     def change(p: Profile) -> Profile:
         return train_on_clutter(p, stage1=stage1, games=games).replace(
@@ -213,7 +213,7 @@ def cmd_run(args: argparse.Namespace) -> None:
 def resolve_stage(prof: Profile, stage: str, seed: int, cache: str | Path, what: str = "lever") -> Any:
     """The finished ``stage`` of pipeline seed ``seed`` of ``prof`` in the stage cache (its inputs resolved the
     same way), or a ``SystemExit`` naming what to run first."""
-    from mmots.pipeline.run import finished_stage
+    from mmots.pipeline.scheduler import finished_stage
     from mmots.registry import PIPELINE_STAGES
 
     for name in PIPELINE_STAGES.get(stage).inputs:

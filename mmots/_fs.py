@@ -20,7 +20,7 @@ This module imports nothing of the project; every stage imports it. Decisions:
   :func:`canonical_json` the encoding configurations are hashed in (sorted keys, no whitespace), and
   :func:`config_hash` its SHA-256. Both convert numpy scalars and arrays, paths, mappings, sets and tuples
   with :func:`json_default`. The canonical form names the cache folders of pipeline stages: changing it
-  changes every stage key, so it needs a new ``mmots.pipeline.run.STAGE_KEY_VERSION``
+  changes every stage key, so it needs a new ``mmots.pipeline.scheduler.STAGE_KEY_VERSION``
   (``tests/test_configs.py`` checks the committed run's keys at its version).
 """
 

@@ -188,7 +188,7 @@ def load_plugins() -> None:
 
 
 # ------------------------------------------------------------------------------------------------ records
-#: a pipeline stage function: ``fn(config, work_dir) -> artefact_dir`` (see ``mmots.pipeline.stages``)
+#: a pipeline stage function: ``fn(config, work_dir) -> artefact_dir`` (a stage of the pipeline)
 StageFn = Callable[..., Any]
 
 

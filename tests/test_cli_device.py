@@ -119,7 +119,7 @@ def test_train_sac_records_and_prints_its_device(tmp_path, capsys):
 def test_auto_picks_cuda_when_torch_sees_a_gpu_and_says_so(monkeypatch, capsys):
     import os
 
-    from mmots.cli import use_device
+    from mmots.cli.options import use_device
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     assert use_device("train-dt", "auto") == "cuda"
@@ -141,7 +141,7 @@ def test_a_device_not_typed_is_said_to_be_the_default(monkeypatch, capsys):
 @pytest.mark.parametrize(("env", "cuda"), [("cpu", False), ("cuda", True), (None, True), (None, False)])
 def test_run_json_records_the_device_the_run_picked(monkeypatch, env, cuda):
     from mmots.pipeline import get_profile
-    from mmots.pipeline.run import run_info
+    from mmots.pipeline.report import run_info
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: cuda)
     if env is not None:

@@ -255,7 +255,7 @@ def test_cluttered_evaluation_seeds_are_disjoint_from_everything_else(load_bench
 def _tiny_cluttered_profile(**changes):
     """The scripted pursuer, one seed, one cell (8 m, 2 pursuers), 2 episodes of 30 steps, plus the cluttered
     layout's rows."""
-    from mmots.pipeline.run import Profile
+    from mmots.pipeline.profiles import Profile
 
     base = dict(
         name="test",
@@ -306,7 +306,7 @@ def test_reproduce_flies_the_extra_layouts_as_extra_rows_of_table2(tmp_path, loa
 
 
 def test_profile_refuses_an_unknown_extra_layout():
-    from mmots.pipeline.run import Profile
+    from mmots.pipeline.profiles import Profile
 
     with pytest.raises(ValueError, match="extra_layouts: unknown layout 'clutered'"):
         Profile(name="x", extra_layouts=("clutered",))
@@ -353,7 +353,7 @@ def test_dataset_records_the_layout_of_every_evader_blocks_episode(tmp_path):
 
 
 def test_the_cluttered_rows_have_their_own_episode_count():
-    from mmots.pipeline.run import get_profile
+    from mmots.pipeline.profiles import get_profile
 
     full = get_profile("full").replace(extra_layouts=("cluttered",))
     assert full.layout_episodes is None and full.grid(0, layout="cluttered").protocol.episodes == 100
@@ -407,7 +407,7 @@ def test_the_shielded_columns_fly_the_default_models_behind_the_shield():
 def test_a_shielded_clutter_lever_flies_its_twins_models_behind_the_shield(lever, load_benchmark):
     # the shield is a runtime layer: the shielded lever trains nothing of its own, every stage it needs is the
     # unshielded lever's (the same cache keys), and only the policy flown differs
-    from mmots.pipeline.run import stage_config
+    from mmots.pipeline.scheduler import stage_config
     from mmots.registry import PIPELINE_POLICIES
 
     levers = load_benchmark("stage2_levers")
@@ -427,7 +427,8 @@ def test_the_clutter_profile_trains_what_the_clutter_levers_train(load_benchmark
     # `mmots reproduce --profile clutter` is the clutter-data / clutter-experts rows in one command: the same
     # stage configurations (so the same cache keys), flown bare and behind the shield on the cluttered rows
     from mmots.envs.layouts_clutter import CLUTTER_STAGE1_ARENA
-    from mmots.pipeline.run import CLUTTER_LAYOUTS, CLUTTER_POLICIES, get_profile, stage_config
+    from mmots.pipeline.profiles import CLUTTER_LAYOUTS, CLUTTER_POLICIES, get_profile
+    from mmots.pipeline.scheduler import stage_config
 
     levers = load_benchmark("stage2_levers")
     prof = get_profile("clutter")
@@ -445,7 +446,7 @@ def test_the_clutter_profile_trains_what_the_clutter_levers_train(load_benchmark
 
 
 def test_train_on_clutter_switches_stage1_and_the_games_separately():
-    from mmots.pipeline.run import get_profile, train_on_clutter
+    from mmots.pipeline.profiles import get_profile, train_on_clutter
 
     full = get_profile("full")
     experts = train_on_clutter(full, stage1=True, games=False)

@@ -19,7 +19,7 @@ from mmots.envs.config import ArenaConfig
 from mmots.eval.grid import Grid, evaluate_grid
 from mmots.eval.protocol import Protocol
 from mmots.marl.config import TrainSACConfig
-from mmots.pipeline import Profile, get_profile, reproduce
+from mmots.pipeline import Profile, get_profile, reproduce, scheduler
 from mmots.pipeline import run as pipeline_run
 from mmots.registry import PIPELINE_STAGES
 
@@ -109,7 +109,7 @@ def _stage_dirs(prof, tmp_path, monkeypatch):
 
     monkeypatch.setattr(pipeline_run, "write_report", lambda *a, **k: {})
     stages = {name: train for name in PIPELINE_STAGES.names()}
-    stages[pipeline_run.EVAL_STAGE] = one_step_grid
+    stages[scheduler.EVAL_STAGE] = one_step_grid
     result = reproduce(prof.replace(workers=1), tmp_path / "out", stages=stages, progress=False, log=None)
     return sorted(run.root.name for run in result.stages)
 
@@ -118,7 +118,7 @@ def test_the_committed_run_has_the_stage_keys_of_its_key_version(tmp_path, monke
     """``results/run.json`` records the key version of its stage directories; while the code keys at that
     version, its keys are the committed run's. A change that moves a key must bump ``STAGE_KEY_VERSION``."""
     run = json.loads((RESULTS / "run.json").read_text())
-    if run["stage_key_version"] != pipeline_run.STAGE_KEY_VERSION:
+    if run["stage_key_version"] != scheduler.STAGE_KEY_VERSION:
         pytest.skip("the committed run was keyed at another version: its keys are not the code's")
     recorded = run["profile"]
     # the columns the run flew (a column added since adds its own evaluation stages, moving no key)
@@ -131,7 +131,7 @@ def test_the_committed_run_has_the_stage_keys_of_its_key_version(tmp_path, monke
 def test_a_new_key_version_moves_every_stage_key(tmp_path, monkeypatch):
     prof = get_profile("smoke").replace(seeds=(0,))
     before = _stage_dirs(prof, tmp_path / "a", monkeypatch)
-    monkeypatch.setattr(pipeline_run, "STAGE_KEY_VERSION", pipeline_run.STAGE_KEY_VERSION + 1)
+    monkeypatch.setattr(scheduler, "STAGE_KEY_VERSION", scheduler.STAGE_KEY_VERSION + 1)
     after = _stage_dirs(prof, tmp_path / "b", monkeypatch)
     assert len(after) == len(before) > 1 and not set(after) & set(before)
     assert [d.split("-")[0] for d in after] == [d.split("-")[0] for d in before]
@@ -141,7 +141,7 @@ def test_a_new_key_version_moves_every_stage_key(tmp_path, monkeypatch):
 def test_every_stage_2_model_of_a_profile_trains_as_long_as_maidt(name):
     """BC and 10 % BC are baselines of MAIDT: same step budget (the quick profile once trained 10 % BC
     for the full 5000 steps, 10x its MAIDT)."""
-    from mmots.pipeline.run import get_profile
+    from mmots.pipeline.profiles import get_profile
 
     prof = get_profile(name)
     assert prof.bc.max_steps == prof.bc10.max_steps == prof.dt.max_steps

@@ -146,14 +146,14 @@ def _picklable_stage(config, work):
 
 
 def test_seeds_of_a_training_phase_run_in_parallel_processes_and_are_cached(tmp_path):
-    from mmots.pipeline.run import _job, _run_phase
+    from mmots.pipeline.scheduler import job_for, run_phase
 
-    jobs = [_job("sac", {"seed": s}, {}) for s in (0, 1)]
+    jobs = [job_for("sac", {"seed": s}, {}) for s in (0, 1)]
     fns = {"sac": _picklable_stage}
-    runs = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
+    runs = run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
     assert [(r.artefact / "seed.txt").read_text() for r in runs] == ["0", "1"]
     assert not any(r.cached for r in runs)
-    again = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
+    again = run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None)
     assert all(r.cached for r in again) and [r.root for r in again] == [r.root for r in runs]
 
 
@@ -179,16 +179,16 @@ def _data_marks_its_seed(config, work):
 def test_a_training_stage_starts_as_soon_as_its_own_inputs_are_done(tmp_path):
     """Stage 1 of seeds 0 and 1 on the two workers, then seed 2's stage 1 beside seed 0's data stage: no
     worker waits for a whole level of the stage graph; the inputs' keys and artefact paths are each seed's."""
-    from mmots.pipeline.run import _run_phase, _training_jobs
+    from mmots.pipeline.scheduler import run_phase, training_jobs
 
-    pairs, jobs, needs = _training_jobs(_tiny(seeds=(0, 1, 2)), [["sac"], ["data"]], tmp_path)
+    pairs, jobs, needs = training_jobs(_tiny(seeds=(0, 1, 2)), [["sac"], ["data"]], tmp_path)
     assert pairs == [(0, "sac"), (1, "sac"), (2, "sac"), (0, "data"), (1, "data"), (2, "data")]
     assert needs == [{}, {}, {}, {"sac": 0}, {"sac": 1}, {"sac": 2}]
     fns = {"sac": _stage1_of_seed_2_waits_for_data_of_seed_0, "data": _data_marks_its_seed}
-    runs = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None, needs=needs)
+    runs = run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None, needs=needs)
     assert [r.name for r in runs] == ["sac"] * 3 + ["data"] * 3 and not any(r.cached for r in runs)
     assert [j.config["inputs"] for j in jobs[3:]] == [{"sac": r.key} for r in runs[:3]]
-    again = _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None, needs=needs)
+    again = run_phase(tmp_path, jobs, fns, {"progress": False}, workers=2, log=None, needs=needs)
     assert all(r.cached for r in again) and [r.root for r in again] == [r.root for r in runs]
 
 

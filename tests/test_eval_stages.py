@@ -1,10 +1,10 @@
-"""Specifications of the cached, resumable pipeline stages (mmots.pipeline.stages)."""
+"""Specifications of the cached, resumable pipeline stages (mmots.pipeline.cache)."""
 
 import json
 
 import pytest
 
-from mmots.pipeline.stages import load_stage, run_stage
+from mmots.pipeline.cache import load_stage, run_stage
 
 
 class Counter:

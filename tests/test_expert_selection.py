@@ -16,7 +16,7 @@ from mmots.marl import TrainSACConfig, train_sac
 from mmots.marl.callbacks import TopPoliciesCallback
 from mmots.marl.outputs import episode_totals, policy_candidates, policy_manifest
 from mmots.marl.train import prepare_out_dir
-from mmots.pipeline.run import TeamData, get_profile
+from mmots.pipeline.profiles import TeamData, get_profile
 
 TINY = {
     "learning_starts": 20,
@@ -189,7 +189,7 @@ def test_team_data_key_is_unchanged_unless_expert_is_evaluated():
 
 
 def test_team_data_stage_collects_with_the_chosen_expert(run_top2, tmp_path):
-    from mmots.pipeline.run import stage_team_data
+    from mmots.pipeline.stages.team import stage_team_data
 
     opts = {
         **get_profile("full")

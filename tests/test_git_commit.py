@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from mmots.pipeline.run import _git_commit
+from mmots.pipeline.report import _git_commit
 
 PACKAGE = Path(__file__).resolve().parents[1] / "mmots"
 SHA = "0123456789abcdef0123456789abcdef01234567"

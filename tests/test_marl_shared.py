@@ -297,7 +297,7 @@ def test_sharing_is_left_out_of_stage_keys_when_independent():
 
 def test_the_pipeline_stage_1_trains_a_shared_run_when_its_options_say_so(tmp_path):
     """``Profile.sac.sharing = "shared"`` (the stage-2 levers' ``shared-sac-*`` rows) reaches stage 1."""
-    from mmots.pipeline.run import stage_sac
+    from mmots.pipeline.stages.sac import stage_sac
 
     options = {"sac": TINY, "episodes": 1, "checkpoint_every": 1, "sharing": "shared"}
     run = stage_sac({"options": options, "arena": ARENA, "seed": 3}, tmp_path)

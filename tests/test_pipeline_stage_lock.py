@@ -5,7 +5,7 @@ import multiprocessing
 import time
 from pathlib import Path
 
-from mmots.pipeline.stages import load_stage, run_stage
+from mmots.pipeline.cache import load_stage, run_stage
 
 CONFIG = {"seed": 0, "options": {"steps": 3}}
 

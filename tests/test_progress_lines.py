@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from mmots._util import progress_bar
-from mmots.pipeline.run import _Job, _run_job
+from mmots.pipeline.scheduler import Job, run_job
 
 
 def _stage(config, work: Path) -> Path:
@@ -23,7 +23,7 @@ def _stage(config, work: Path) -> Path:
 def _run(tmp_path, monkeypatch, extras):
     err = io.StringIO()
     monkeypatch.setattr(sys, "stderr", err)
-    _run_job(tmp_path / "cache", _Job("x", {"seed": 0}, {}, "x seed 0"), _stage, extras, None)
+    run_job(tmp_path / "cache", Job("x", {"seed": 0}, {}, "x seed 0"), _stage, extras, None)
     return err.getvalue().splitlines()
 
 

@@ -19,7 +19,8 @@ from mmots.dt.train import prepare, resolve_dataset, train_dt
 from mmots.eval.grid import Grid, evaluate_grid
 from mmots.eval.levers import target_return_sweep
 from mmots.eval.protocol import Protocol
-from mmots.pipeline.run import PAPER_LITERAL_POLICIES, POLICIES, TeamData, get_profile, stage_config
+from mmots.pipeline.profiles import PAPER_LITERAL_POLICIES, POLICIES, TeamData, get_profile
+from mmots.pipeline.scheduler import stage_config
 from mmots.registry import load_policy
 
 TINY = DTConfig(
@@ -192,20 +193,20 @@ def test_default_profile_flies_the_team_models_beside_the_paper_literal_maidt():
 def test_full_profile_team_data_keys_are_the_committed_models_inputs():
     """Adding ``TeamData`` fields (``expert``, ``arena``) left the default stage keys as the committed
     models' stage.json files name them (stage 1's key, then the team data's from it)."""
-    from mmots.pipeline.run import _job
-    from mmots.pipeline.stages import stage_dir
+    from mmots.pipeline.cache import stage_dir
+    from mmots.pipeline.scheduler import job_for
 
     root = Path(__file__).resolve().parents[1] / "results" / "models"
     prof = get_profile("full")
     assert "arena" not in prof.team_options()
     for s in (0, 1, 2):
-        sac_key, _ = stage_dir("", "sac", _job("sac", stage_config(prof, "sac", s), {}).config)
+        sac_key, _ = stage_dir("", "sac", job_for("sac", stage_config(prof, "sac", s), {}).config)
         assert sac_key == json.loads((root / f"sac-experts-seed{s}" / "stage.json").read_text())["key"]
 
-        class Sac:  # the stage run _job reads: its key and where its artefact is
+        class Sac:  # the stage run job_for reads: its key and where its artefact is
             key, artefact = sac_key, Path("sac")
 
-        job = _job("team_data", stage_config(prof, "team_data", s), {"sac": Sac()})  # type: ignore[dict-item]
+        job = job_for("team_data", stage_config(prof, "team_data", s), {"sac": Sac()})  # type: ignore[dict-item]
         team = json.loads((root / f"maidt-team-seed{s}" / "stage.json").read_text())
         assert stage_dir("", "team_data", job.config)[0] == team["config"]["inputs"]["team_data"]
 
@@ -213,7 +214,7 @@ def test_full_profile_team_data_keys_are_the_committed_models_inputs():
 def test_team_data_games_fly_on_the_layout_team_data_arena_names(tmp_path):
     from mmots.envs import pursuit_evasion_v0
     from mmots.envs.layouts import load_layout
-    from mmots.pipeline.run import stage_team_data
+    from mmots.pipeline.stages.team import stage_team_data
 
     prof = get_profile("full").replace(
         n_pursuers=(2,),
@@ -346,13 +347,14 @@ def _stand_in_team_data(config, work):
 def test_expert_selection_rows_name_each_candidate_and_compare_the_tables(tmp_path, load_benchmark):
     """``stage2_levers.py selection``: the candidates' selection games of each lever and seed, their dirs
     relative to the cache, and whether the tables collected are the default team data's (by content hash)."""
-    from mmots.pipeline.run import _run_phase, _training_jobs, get_profile
+    from mmots.pipeline.profiles import get_profile
+    from mmots.pipeline.scheduler import run_phase, training_jobs
 
     levers = load_benchmark("stage2_levers")
     fns = {"sac": _stand_in_sac, "team_data": _stand_in_team_data}
     for prof in (get_profile("full"), levers.lever_profile("expert-top5", [0, 1])):
-        _, jobs, needs = _training_jobs(prof.replace(seeds=(0, 1)), [["sac"], ["team_data"]], tmp_path)
-        _run_phase(tmp_path, jobs, fns, {"progress": False}, workers=1, log=None, needs=needs)
+        _, jobs, needs = training_jobs(prof.replace(seeds=(0, 1)), [["sac"], ["team_data"]], tmp_path)
+        run_phase(tmp_path, jobs, fns, {"progress": False}, workers=1, log=None, needs=needs)
     rows = levers.selection_rows(["expert-top5"], [0, 1], tmp_path)
     assert [(r["pipeline_seed"], r["candidate"], r["n_pursuers"]) for r in rows] == [
         (s, c, n) for s in (0, 1) for c in ("best", "top/ep000003") for n in ("2", "3")
@@ -370,7 +372,8 @@ def test_expert_selection_rows_name_each_candidate_and_compare_the_tables(tmp_pa
 def test_an_experts_lever_flies_the_stage_1_its_twin_trains(load_benchmark):
     # `sac-150-experts` measures the teachers of `sac-150-episodes`: the same stage-1 configuration (so the same
     # cache directory), and only the SAC experts are flown; the default stage 1 is another one
-    from mmots.pipeline.run import get_profile, stage_config
+    from mmots.pipeline.profiles import get_profile
+    from mmots.pipeline.scheduler import stage_config
 
     levers = load_benchmark("stage2_levers")
     twin = levers.lever_profile("sac-150-episodes", [0, 1, 2])

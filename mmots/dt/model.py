@@ -47,7 +47,7 @@ META_VERSION = 1
 #: the files of a model directory that :func:`load_model` reads: its manifest's ``files`` must list them
 MODEL_FILES = ("config.json", "model.safetensors")
 #: names in a model directory that its manifest does not cover: the manifest itself, the pipeline's stage
-#: record (``mmots.pipeline.stages`` writes ``stage.json`` beside a finished model, after its manifest) and the
+#: record (``mmots.pipeline.cache`` writes ``stage.json`` beside a finished model, after its manifest) and the
 #: TensorBoard logs (nothing loads them; ``benchmarks/publish_run.py`` leaves them out of ``results/``)
 UNHASHED = (MANIFEST, "stage.json", "tensorboard")
 

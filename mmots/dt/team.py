@@ -18,7 +18,7 @@ without one (unfinished, or not written by :func:`write_team`) is refused.
 asked to fly (the distinct ``pursuer_*`` ids of its slots: a batched evaluation of one cell has one team
 size), so the evaluation grid flies each cell with the model of its team size and nothing else changes.
 A team size without a model is refused with the sizes there are. The ``team_data`` pipeline stage collects
-the tables and :func:`train_team` trains the models (``mmots.pipeline.run``).
+the tables and :func:`train_team` trains the models (``mmots.pipeline.stages.team``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Where the stage jobs of a pipeline run: the local process pool (the default) or a Ray cluster.
 
 A backend is the small piece that maps the pending stage jobs of a run (the training stages of every seed,
-the evaluation grids, ...) to their results; the stages, their cache (:mod:`mmots.pipeline.stages`) and the
+the evaluation grids, ...) to their results; the stages, their cache (:mod:`mmots.pipeline.cache`) and the
 order of the jobs stay the pipeline's. ``run(tasks, workers, more)`` starts ``tasks`` and, after each job it
 yields, the jobs ``more()`` hands it: those whose inputs are now all done (the pipeline's stage graph), so a
 worker never waits for the other seeds. Each job travels as a :class:`StageTask`: a call of a module-level
@@ -48,7 +48,7 @@ from mmots._util import (
     set_torch_threads,
     terminate_pool,
 )
-from mmots.pipeline.stages import NODE_ENV, StageRun
+from mmots.pipeline.cache import NODE_ENV, StageRun
 
 #: the backend names of ``reproduce(backend=...)`` and ``--backend``
 BACKENDS = ("local", "ray")

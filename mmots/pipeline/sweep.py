@@ -14,7 +14,7 @@ success rate over the grid, mean ± std over the pipeline seeds) and ``DIR/sweep
   fails at once, naming the field and the valid names), then every variant's profile is built (its values
   checked by the configs themselves); only then does the first stage start.
 - **Shared stages**: every variant's ``stages`` folder is a link to the one cache ``DIR/stages``, which keys a
-  stage by its content (:mod:`mmots.pipeline.stages`), so what variants have in common (stage 1 and the data
+  stage by its content (:mod:`mmots.pipeline.cache`), so what variants have in common (stage 1 and the data
   when only ``dt.*`` changes) runs once; the stage lock makes the sharing safe.
 - **Backends**: the variants run one after the other, each one's phases on ``backend`` (``local``, ``ray``).
 
@@ -40,8 +40,9 @@ from typing import Any
 
 from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir, releases_locks
 from mmots.pipeline.backends import Backend, check_backend
-from mmots.pipeline.run import REPRODUCE_KIND, REPRODUCE_OWNED, Profile, get_profile, reproduce
-from mmots.pipeline.stages import StageFn
+from mmots.pipeline.cache import StageFn
+from mmots.pipeline.profiles import Profile, get_profile
+from mmots.pipeline.run import REPRODUCE_KIND, REPRODUCE_OWNED, reproduce
 from mmots.registry import PIPELINE_POLICIES
 
 #: the kind of a ``sweep`` output directory and the top-level names it writes

@@ -38,6 +38,12 @@ from mmots._fs import MANIFEST, atomic_write_json, config_hash, release_locks, r
 
 StageFn = Callable[[Mapping[str, Any], Path], "Path | str | None"]
 
+
+def input_dir(config: Mapping[str, Any], name: str) -> Path:
+    """The artefact directory of input stage ``name`` in a stage function's ``config`` (its ``inputs``)."""
+    return Path(config["inputs"][name])
+
+
 _MARKER = "stage.json"
 
 #: the environment variable naming the machine a stage runs on (``stage.json``'s ``node``; the Ray backend
