@@ -198,8 +198,8 @@ def test_reproduce_shares_a_stage_cache_given_by_cache(tmp_path, monkeypatch):
 @pytest.mark.parametrize(("command", "argv"), [("train-sac", []), ("reproduce", ["--profile", "clutter"])])
 def test_every_mapping_option_is_named_as_the_help_names_it(command, argv, capsys):
     # the merge of mapping options (below) finds them by the names tyro gives them
-    from mmots.cli import mapping_options
     from mmots.cli.marl import TrainSACArgs
+    from mmots.cli.options import mapping_options
     from mmots.cli.pipeline import ReproduceArgs
 
     cls = {"train-sac": TrainSACArgs, "reproduce": ReproduceArgs}[command]
@@ -214,8 +214,8 @@ def test_every_mapping_option_is_named_as_the_help_names_it(command, argv, capsy
 def test_a_mapping_option_lays_its_pairs_over_the_config_files_mapping(tmp_path):
     import tyro
 
-    from mmots.cli import parse
     from mmots.cli.marl import TrainSACArgs, build_config
+    from mmots.cli.options import parse
 
     cfg = tmp_path / "c.json"
     cfg.write_text('{"sac": {"learning_rate": 0.001, "batch_size": 64}, "arena": {"n_random_obstacles": 3}}')
@@ -235,7 +235,7 @@ def test_a_mapping_option_lays_its_pairs_over_the_config_files_mapping(tmp_path)
 def test_a_mapping_option_keeps_the_profiles_other_keys(tmp_path):
     import tyro
 
-    from mmots.cli import parse
+    from mmots.cli.options import parse
     from mmots.cli.pipeline import ReproduceArgs
     from mmots.pipeline import get_profile
 

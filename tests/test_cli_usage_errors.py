@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from mmots.cli import main, usage_error_line
+from mmots.cli import main
+from mmots.cli.options import usage_error_line
 
 
 @pytest.mark.parametrize(

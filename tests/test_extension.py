@@ -164,3 +164,48 @@ def test_reproduce_runs_a_plugin_offline_algorithm_on_a_plugin_layout(plugin, tm
     head = next(csv.reader((tmp_path / "run" / "table2.csv").open()))
     # columns in registration order: the built-ins, then the plugin's
     assert head.index("scripted_mean_pct") < head.index("straight_mean_pct") < head.index("fitted_mean_pct")
+
+
+def test_the_built_in_names_are_found_without_importing_their_implementations():
+    """Each package registers its own names (``mmots.plugins`` entry points); a lookup finds them with no
+    import by the user, and registering them imports none of the libraries under them."""
+    heavy = ("torch", "transformers", "datasets", "stable_baselines3", "numba", "pymunk", "matplotlib")
+    code = (
+        "import json, sys\n"
+        "from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS, PIPELINE_POLICIES, PIPELINE_STAGES,"
+        " POLICY_KINDS\n"
+        "names = {r.concept: list(r.names()) for r in (POLICY_KINDS, EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS,"
+        " PIPELINE_STAGES, PIPELINE_POLICIES)}\n"
+        f"print(json.dumps([names, sorted(m for m in {heavy!r} if m in sys.modules)]))\n"
+    )
+    repo = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(repo), os.environ.get("PYTHONPATH", "")])}
+    env.pop("MMOTS_PLUGINS", None)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    import json
+
+    names, loaded = json.loads(out.stdout.strip().splitlines()[-1])
+    assert loaded == []
+    assert {"scripted", "random", "hover", "sac", "dt", "bc", "team", "shielded", "radar", "default"} <= set(
+        names["policy kind"]
+    )
+    assert names["evader behaviour"][:3] == ["avoid", "flee", "static"]  # the rows' order
+    assert {"default", "random", "empty", "cluttered"} <= set(names["obstacle layout"])
+    assert names["pipeline stage"][:4] == ["sac", "data", "dt", "bc"]
+    assert names["pipeline policy"][0] == "default"  # the columns' order
+
+
+def test_the_installed_entry_points_are_those_of_setup_cfg():
+    """A source checkout whose installed metadata predates a change of ``setup.cfg``'s entry points finds
+    none of the names they register: reinstall it (``pip install -e .``)."""
+    import configparser
+    from importlib import metadata
+
+    cfg = configparser.ConfigParser()
+    cfg.read(Path(__file__).resolve().parents[1] / "setup.cfg")
+    declared = {
+        tuple(part.strip() for part in line.split("=", 1))
+        for line in cfg["options.entry_points"][registry.PLUGIN_GROUP].strip().splitlines()
+    }
+    installed = {(ep.name, ep.value) for ep in metadata.distribution("mmots").entry_points}
+    assert declared <= installed, "the installed mmots metadata is stale: run `pip install -e .` again"

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 import tyro
 
-from mmots.cli import Device, option_given, parse, use_device, use_trust_pickle
+from mmots.cli.options import Device, option_given, parse, use_device, use_trust_pickle
 from mmots.data.config import CollectConfig
 
 

@@ -15,7 +15,7 @@ from typing import Annotated
 
 import tyro
 
-from mmots.cli import Device, option_given, parse, pre_parse, use_device
+from mmots.cli.options import Device, option_given, parse, pre_parse, use_device
 from mmots.dt.config import DTConfig
 
 

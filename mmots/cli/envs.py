@@ -9,7 +9,7 @@ from typing import Annotated
 
 import tyro
 
-from mmots.cli import parse
+from mmots.cli.options import parse
 from mmots.envs.config import ArenaConfig
 
 #: the ownership record's kind of a demo's output folder, and the names a demo writes there

@@ -17,7 +17,7 @@ from typing import Annotated
 import tyro
 
 from mmots._fs import releases_locks
-from mmots.cli import Device, option_given, parse, quiet_libraries, use_device, use_trust_pickle
+from mmots.cli.options import Device, option_given, parse, quiet_libraries, use_device, use_trust_pickle
 from mmots.eval.protocol import Protocol
 
 

@@ -13,7 +13,7 @@ from typing import Annotated
 
 import tyro
 
-from mmots.cli import Device, parse, pre_parse, use_device
+from mmots.cli.options import Device, parse, pre_parse, use_device
 from mmots.marl.config import TrainSACConfig
 
 

@@ -21,7 +21,7 @@ from typing import Annotated, Literal
 import tyro
 
 from mmots._util import DEVICE_ENV, resolve_device
-from mmots.cli import Device, parse, pre_parse, quiet_libraries, use_device, use_trust_pickle
+from mmots.cli.options import Device, parse, pre_parse, quiet_libraries, use_device, use_trust_pickle
 from mmots.pipeline import Profile
 
 

@@ -17,14 +17,32 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from importlib import resources
-from typing import TYPE_CHECKING, Any, TypeGuard
+from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 
 from mmots.registry import OBSTACLE_LAYOUTS
 
-if TYPE_CHECKING:  # pragma: no cover
-    from mmots.envs.config import ArenaConfig
+
+class SiteConfig(Protocol):
+    """What the layouts read of a :class:`mmots.envs.config.ArenaConfig`: a protocol, not that class, which
+    validates its obstacles with this module (so this module does not import it, even for annotations)."""
+
+    @property
+    def site_width(self) -> float: ...
+    @property
+    def site_height(self) -> float: ...
+    @property
+    def half_width(self) -> float: ...
+    @property
+    def half_height(self) -> float: ...
+    @property
+    def safe_distance(self) -> float: ...
+    @property
+    def n_random_obstacles(self) -> int: ...
+    @property
+    def obstacles(self) -> Any: ...
+
 
 #: the Fig. 6 start zone kept clear by the default and random layouts: (xmin, xmax, ymin, ymax) in m
 FIG6_ZONE = (170.0, 300.0, 60.0, 180.0)
@@ -188,7 +206,7 @@ def bounding_box(o: Mapping[str, Any]) -> tuple[float, float, float, float]:
     return float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()), float(pts[:, 1].max())
 
 
-def validate_obstacles(obstacles: Any, cfg: ArenaConfig) -> tuple[dict[str, Any], ...]:
+def validate_obstacles(obstacles: Any, cfg: SiteConfig) -> tuple[dict[str, Any], ...]:
     """Check a user obstacle list against the site; returns normalised dicts (polygons counter-clockwise)."""
     if isinstance(obstacles, Mapping) or not isinstance(obstacles, Sequence):
         raise ValueError(
@@ -209,7 +227,7 @@ def validate_obstacles(obstacles: Any, cfg: ArenaConfig) -> tuple[dict[str, Any]
     return out
 
 
-def random_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+def random_layout(cfg: SiteConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
     """``cfg.n_random_obstacles`` circles and rotated rectangles drawn from ``rng``.
 
     Obstacles keep 2 * safe_distance + 10 m between their bounding circles (so a UAV fits through every gap),
@@ -250,17 +268,17 @@ def random_shape(rng: np.random.Generator, x: float, y: float, size: float) -> d
     return {"type": "polygon", "vertices": [[x + c * u - s * v, y + s * u + c * v] for u, v in corners]}
 
 
-def default_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+def default_layout(cfg: SiteConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
     """The ``default`` layout: the shipped ``obstacle_layouts/default.json`` (draws nothing from ``rng``)."""
     return load_layout("default")
 
 
-def empty_layout(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+def empty_layout(cfg: SiteConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
     """The ``empty`` layout: no obstacles, only the walls."""
     return ()
 
 
-def resolve_obstacles(cfg: ArenaConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
+def resolve_obstacles(cfg: SiteConfig, rng: np.random.Generator) -> tuple[dict[str, Any], ...]:
     """The obstacle list of one episode for ``cfg.obstacles`` (a random layout draws from ``rng``).
 
     A name is looked up in :data:`mmots.registry.OBSTACLE_LAYOUTS` and its function's obstacles are

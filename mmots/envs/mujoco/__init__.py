@@ -38,23 +38,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from mmots.envs.mujoco.config import QUADROTOR, MujocoConfig, Quadrotor
+from mmots.envs.mujoco.config import INSTALL_HINT, QUADROTOR, MujocoConfig, Quadrotor, require_mujoco
 
 if TYPE_CHECKING:  # pragma: no cover
     from mmots.envs.mujoco.arena import MujocoArena
-
-INSTALL_HINT = "pip install 'mmots[mujoco]'"
-
-
-def require_mujoco() -> Any:
-    """The ``mujoco`` module, or a one-line ``ValueError`` saying how to install the extra."""
-    try:
-        import mujoco
-    except ImportError as e:
-        raise ValueError(
-            f"backend: 'mujoco' needs the mujoco package, which is not installed ({e.msg}); {INSTALL_HINT}"
-        ) from None
-    return mujoco
 
 
 def __getattr__(name: str) -> Any:

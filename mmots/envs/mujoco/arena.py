@@ -24,8 +24,7 @@ from numba import njit
 from mmots.envs.batched import BatchedArena
 from mmots.envs.config import ArenaConfig
 from mmots.envs.lidar import BEAM_COS, BEAM_SIN, SceneStack, kinematics
-from mmots.envs.mujoco import require_mujoco
-from mmots.envs.mujoco.config import GRAVITY, QUADROTOR, MujocoConfig, Quadrotor
+from mmots.envs.mujoco.config import GRAVITY, QUADROTOR, MujocoConfig, Quadrotor, require_mujoco
 from mmots.envs.mujoco.model import PARKED_Z, dynamics_xml, scene_xml
 
 #: a stream of the episode seed of its own for the wind (the episode's np_random is the 2-D arena's)

@@ -56,6 +56,20 @@ class Quadrotor:
         return math.sqrt(self.mass_kg * GRAVITY / (4.0 * self.motor_constant))
 
 
+INSTALL_HINT = "pip install 'mmots[mujoco]'"
+
+
+def require_mujoco() -> Any:
+    """The ``mujoco`` module, or a one-line ``ValueError`` saying how to install the extra."""
+    try:
+        import mujoco
+    except ImportError as e:
+        raise ValueError(
+            f"backend: 'mujoco' needs the mujoco package, which is not installed ({e.msg}); {INSTALL_HINT}"
+        ) from None
+    return mujoco
+
+
 GRAVITY = 9.81
 QUADROTOR = Quadrotor()
 
