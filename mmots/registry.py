@@ -225,6 +225,9 @@ class PipelinePolicy:
     """the ``KIND[:PATH]`` spec it flies; ``{artefact}`` is replaced by the artefact directory of ``stage``"""
     stage: str | None = None
     """the pipeline stage whose artefact it flies (``None``: it needs no training)"""
+    versus_paper: bool = False
+    """whether Table 2 sets this column against the paper's MAIDT numbers (its ``MAIDT − paper`` column: the
+    first such policy in registration order that the table holds)"""
 
 
 # ------------------------------------------------------------------------------------------------ registries

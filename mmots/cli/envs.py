@@ -10,7 +10,7 @@ from typing import Annotated
 import tyro
 
 from mmots.cli.options import parse
-from mmots.envs.config import ArenaConfig
+from mmots.envs.config import DEFAULT_EVADER, ArenaConfig
 
 #: the ownership record's kind of a demo's output folder, and the names a demo writes there
 DEMO_KIND = "mmots.demo"
@@ -31,7 +31,7 @@ class DemoArgs:
     gif: bool = False
     """also write an animated GIF (episode.gif: the tracks growing, with axes and a clock; loops)"""
     arena: Annotated[ArenaConfig, tyro.conf.OmitArgPrefixes] = ArenaConfig(
-        n_pursuers=3, mode="game", evader="avoid", start="fig6", start_jitter=5.0
+        n_pursuers=3, mode="game", evader=DEFAULT_EVADER, start="fig6", start_jitter=5.0
     )
     """the arena and its game (the demo's defaults: 3 pursuers, game mode, the paper's jittered Fig. 6 starts)"""
 

@@ -207,10 +207,16 @@ def collect(config: CollectConfig, *, progress: bool = True) -> Collected:
 
 
 def _uses_torch(text: str) -> bool:
+    """Whether a tier flies saved models (whose torch threads ``config.torch_threads`` sets): the expert and
+    medium tiers (stage 1's SAC models), and a ``NAME=SPEC`` tier whose kind loads saved weights (a
+    :data:`mmots.registry.POLICY_KINDS` kind that ``needs_path``)."""
+    from mmots.registry import POLICY_KINDS
+
     tier, spec = parse_tier(text)
     if spec is None:
         return tier != "random"  # expert / medium fly SAC models
-    return spec.partition(":")[0].strip().lower() in ("sac", "dt", "bc")
+    kind = spec.partition(":")[0].strip().lower()
+    return kind in POLICY_KINDS and POLICY_KINDS.get(kind).needs_path
 
 
 def _collect(config: CollectConfig, progress: bool) -> Collected:

@@ -52,8 +52,15 @@ def read_team(path: str | Path) -> dict[str, Any]:
         meta = json.loads(f.read_text())
     except (OSError, ValueError) as e:
         raise ValueError(f"team: cannot read {f}: {e}") from e
-    if not isinstance(meta, dict) or meta.get("kind") != TEAM_KIND or meta.get("policy") not in ("dt", "bc"):
-        raise ValueError(f"team: {f} is not a {TEAM_KIND} file with policy 'dt' or 'bc'")
+    from mmots.registry import POLICY_KINDS
+
+    # the members' kind: any registered policy kind (dt and bc are the ones train_team writes)
+    policy = meta.get("policy") if isinstance(meta, dict) else None
+    if not isinstance(meta, dict) or meta.get("kind") != TEAM_KIND or not isinstance(policy, str):
+        raise ValueError(f"team: {f} is not a {TEAM_KIND} file naming the policy kind of its models")
+    if policy not in POLICY_KINDS:
+        known = ", ".join(POLICY_KINDS.names())
+        raise ValueError(f"team: {f}: policy {policy!r} is not a policy kind; known: {known}")
     models = meta.get("models")
     if not isinstance(models, dict) or not models:
         raise ValueError(f"team: {f} lists no models")

@@ -13,6 +13,7 @@ import dataclasses
 import functools
 import json
 import math
+import typing
 from collections.abc import Callable, Mapping
 from dataclasses import field
 from types import MappingProxyType
@@ -33,7 +34,13 @@ from mmots._config import (
 from mmots.registry import EVADER_BEHAVIOURS, OBSTACLE_LAYOUTS
 
 MODES = ("train", "game")
-STARTS = ("random", "fig6")
+#: the start-state schemes: the paper's Fig. 6 positions (with jitter) or random clear points
+Start = Literal["fig6", "random"]
+STARTS: tuple[str, ...] = typing.get_args(Start)
+#: the evader behaviour of a game (and of the default protocol, Table 2's rows) when none is named
+DEFAULT_EVADER = "avoid"
+#: the evader behaviour of the training mode when none is named (stage 1's static targets)
+TRAIN_EVADER = "static"
 RENDER_MODES = (None, "rgb_array")
 
 #: the paper's Fig. 6 start positions (m): pursuers 0..3 and the evader
@@ -107,7 +114,7 @@ class ArenaConfig:
     ``"static"`` in train mode and ``"avoid"`` in game mode"""
     evader_max_speed: PositiveFloat | None = None
     """speed limit of evaders (m/s); ``None`` means the same as pursuers"""
-    start: Literal["random", "fig6"] = "random"
+    start: Start = "random"
     """start states when ``reset`` gets none: ``"random"`` clear points or the paper's ``"fig6"`` positions"""
     start_jitter: NonNegativeFloat = 0.0
     """uniform jitter (m) added to each ``"fig6"`` start coordinate, drawn from the reset seed"""
@@ -226,7 +233,7 @@ class ArenaConfig:
     @property
     def evader_behaviour(self) -> Any:
         if self.evader is None:
-            return "static" if self.mode == "train" else "avoid"
+            return TRAIN_EVADER if self.mode == "train" else DEFAULT_EVADER
         return self.evader
 
     @property

@@ -29,6 +29,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from mmots._fs import atomic_file, atomic_write_bytes  # noqa: E402
+from mmots.envs.config import DEFAULT_EVADER  # noqa: E402
 from mmots.eval.tables import PAPER_TABLE2, policy_label, policy_order, summarize_rows  # noqa: E402
 
 _DPI = 120
@@ -274,7 +275,9 @@ def fig7_per_uav_returns(
     return _save(fig, path)
 
 
-def fig8_success_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, evader: str = "avoid") -> Path:
+def fig8_success_bars(
+    rows: Sequence[Mapping[str, Any]], path: str | Path, *, evader: str = DEFAULT_EVADER
+) -> Path:
     """Fig. 8: success rate (%) per capture distance, one bar per team size, one panel per policy.
 
     A bar is our mean over pipeline seeds; its error bar is the Wilson 95 % interval of the pooled episodes

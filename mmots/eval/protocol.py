@@ -20,17 +20,16 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field
 
 from mmots._config import NonNegativeInt, PositiveInt, check_planned_bytes, config
-from mmots.envs.config import FIG6_PURSUERS, ArenaConfig, ArenaOverrides
+from mmots.envs.config import DEFAULT_EVADER, FIG6_PURSUERS, ArenaConfig, ArenaOverrides, Start
 from mmots.envs.starts import fig6_starts
 from mmots.registry import EVADER_BEHAVIOURS
 
-STARTS = ("fig6", "random")
 #: memory an evaluated episode holds per UAV and step while its cell flies (``record=False``: the float64
 #: position, 16 B, and the acting flag, 1 B, of every UAV, and the 8 B episode index of the step) and per step
 CELL_BYTES_PER_UAV_STEP, CELL_BYTES_PER_STEP = 17, 8
@@ -70,11 +69,11 @@ class Protocol:
     """episodes per cell"""
     seed: NonNegativeInt = 0
     """protocol seed; the per-episode environment seeds are derived from it"""
-    start: Literal["fig6", "random"] = "fig6"
+    start: Start = "fig6"
     """``"fig6"``: the paper's Fig. 6 starts with per-episode jitter; ``"random"``: random clear starts"""
     start_jitter_m: Annotated[float, Field(ge=0, lt=50)] = 5.0
     """``"fig6"`` only: uniform jitter (m) of each start coordinate, drawn per episode from its seed"""
-    evader: str = "avoid"
+    evader: str = DEFAULT_EVADER
     """evader behaviour (a :data:`mmots.registry.EVADER_BEHAVIOURS` name): ``"avoid"`` (the default protocol),
     ``"flee"``, ``"static"``, ..."""
     max_steps: PositiveInt = 3000

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from mmots._fs import atomic_write_text
+from mmots.envs.config import DEFAULT_EVADER
 from mmots.eval.grid import FIGURE_CELL
 
 #: the page and the animation it shows (names inside the run's folder)
@@ -119,7 +120,7 @@ def _markdown_to_html(text: str) -> str:
 def _featured_sample(results: Sequence[Any], policies: Sequence[str]) -> tuple[Any, Any, str] | None:
     """``(record, arena_config, label)`` of the episode Fig. 6 shows: the first of ``policies`` flown against
     the default ``avoid`` evader, on :data:`~mmots.eval.grid.FIGURE_CELL` (else its last cell)."""
-    default = [r for r in results if r.grid.protocol.evader == "avoid"]
+    default = [r for r in results if r.grid.protocol.evader == DEFAULT_EVADER]
     ranked = sorted(
         default, key=lambda r: policies.index(r.policy) if r.policy in policies else len(policies)
     )

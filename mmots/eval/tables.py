@@ -38,11 +38,6 @@ PAPER_TABLE2: dict[tuple[float, int], tuple[float, float]] = {
 _CELL_FIELDS = [f.name for f in dataclasses.fields(CellMetrics)]
 
 
-#: the MAIDT columns, the first present set against the paper: the default (one model per team size), then
-#: the paper-literal reading (one model trained on stage 1's 2-vs-2 data)
-MAIDT_POLICIES = ("dt-team", "dt")
-
-
 def policy_label(policy: str) -> str:
     """Display name of a policy key: its :data:`mmots.registry.PIPELINE_POLICIES` label (``"dt"`` -> ``"MAIDT"``);
     other keys are shown as they are."""
@@ -135,7 +130,12 @@ def table2_markdown(
         "paper MMOTS",
     ]
     head += [policy_label(p) for p in policies]
-    main = next((p for p in MAIDT_POLICIES if p in policies), None)  # the MAIDT set against the paper
+    # the MAIDT set against the paper: the first registered policy marked so (the default MAIDT, one model per
+    # team size, then the paper-literal one) that the table holds
+    main = next(
+        (p for p in PIPELINE_POLICIES.names() if p in policies and PIPELINE_POLICIES.get(p).versus_paper),
+        None,
+    )
     if main and not clean:
         head.append("MAIDT − paper (pts)")
     lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

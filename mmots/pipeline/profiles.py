@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 from mmots._config import Lax, NonNegativeInt, PositiveFloat, PositiveInt, config, from_mapping, overrides
 from mmots.data.config import CollectConfig
 from mmots.dt.config import DTConfig
-from mmots.envs.config import ArenaOverrides
+from mmots.envs.config import DEFAULT_EVADER, ArenaOverrides, Start
 from mmots.eval.grid import Grid
 from mmots.eval.protocol import Protocol
 from mmots.marl.config import TrainSACConfig
@@ -61,7 +61,7 @@ class TeamData:
     ``team-data`` and ``episodes-300`` (300 games, same training steps)"""
     capture_distance_m: PositiveFloat = 8.0
     """capture distance of the collected games (m; the Fig. 5 caption's 8 m)"""
-    evaders: Annotated[tuple[str, ...], Lax] = ("avoid",)
+    evaders: Annotated[tuple[str, ...], Lax] = (DEFAULT_EVADER,)
     """evader behaviours of the games, one block of ``episodes`` each. ``("avoid",)`` was chosen over
     ``("avoid", "flee")`` from ``results/stage2_levers/levers.md``, rows ``team-data`` and ``flee-data``"""
 
@@ -140,7 +140,7 @@ class Profile:
     """team sizes of the grid"""
     episodes: PositiveInt = 100
     """evaluation episodes per cell and seed"""
-    start: Literal["fig6", "random"] = "fig6"
+    start: Start = "fig6"
     """evaluation start states (``Protocol.start``)"""
     start_jitter_m: float = 5.0
     """fig6 start jitter per coordinate (m, ``Protocol.start_jitter_m``)"""
@@ -183,8 +183,8 @@ class Profile:
         if not self.policies:
             raise ValueError("policies: at least one policy is needed")
         for evader in self.extra_evaders:
-            if evader not in EVADER_BEHAVIOURS or evader == "avoid":
-                others = [e for e in EVADER_BEHAVIOURS.names() if e != "avoid"]
+            if evader not in EVADER_BEHAVIOURS or evader == DEFAULT_EVADER:
+                others = [e for e in EVADER_BEHAVIOURS.names() if e != DEFAULT_EVADER]
                 raise ValueError(f"extra_evaders: expected some of {', '.join(others)}, got {evader!r}")
         for layout in self.extra_layouts:
             if layout not in OBSTACLE_LAYOUTS:
@@ -215,7 +215,7 @@ class Profile:
             "max_steps": self.eval_max_steps,
         }
 
-    def protocol(self, seed: int, evader: str = "avoid", layout: str | None = None) -> Protocol:
+    def protocol(self, seed: int, evader: str = DEFAULT_EVADER, layout: str | None = None) -> Protocol:
         """The evaluation protocol of pipeline seed ``seed`` (on an extra ``layout``: its own seeds)."""
         arena = {k: v for k, v in self.arena.items() if k not in ("max_steps",)}
         if layout is not None:
@@ -225,7 +225,7 @@ class Profile:
         if layout is not None:
             episodes = self.layout_episodes or self.extra_episodes
         else:
-            episodes = self.episodes if evader == "avoid" else self.extra_episodes
+            episodes = self.episodes if evader == DEFAULT_EVADER else self.extra_episodes
         return Protocol(
             episodes=episodes,
             seed=seed,
@@ -236,7 +236,7 @@ class Profile:
             arena=arena,
         )
 
-    def grid(self, seed: int, evader: str = "avoid", layout: str | None = None) -> Grid:
+    def grid(self, seed: int, evader: str = DEFAULT_EVADER, layout: str | None = None) -> Grid:
         return Grid(self.capture_distances_m, self.n_pursuers, self.protocol(seed, evader, layout))
 
     def replace(self, **changes: Any) -> Profile:
@@ -245,8 +245,9 @@ class Profile:
     def to_dict(self) -> dict[str, Any]:
         """The profile as ``run.json`` records it: every stage config as its :meth:`options`."""
         d = dataclasses.asdict(self)
-        d.update({stage: self.options(stage) for stage in ("sac", "data", "dt", "bc", "bc10")})
-        d["team_data"] = self.team_options()
+        for f in dataclasses.fields(self):  # the stage configs (team_data: its own options)
+            if dataclasses.is_dataclass(getattr(self, f.name)):
+                d[f.name] = self.team_options() if f.name == "team_data" else self.options(f.name)
         return d
 
 

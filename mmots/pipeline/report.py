@@ -18,6 +18,7 @@ from typing import Any
 
 from mmots._fs import atomic_write_json, atomic_write_text
 from mmots._util import library_versions
+from mmots.envs.config import DEFAULT_EVADER
 from mmots.eval.grid import FIGURE_CELL, GridResult
 from mmots.eval.tables import policy_label, write_table2
 from mmots.pipeline import scheduler
@@ -105,7 +106,7 @@ def _cells(result: GridResult) -> set[tuple[float, int]]:
 
 
 def _featured(results: Sequence[GridResult], prof: Profile) -> GridResult | None:
-    default = [r for r in results if r.grid.protocol.evader == "avoid"]
+    default = [r for r in results if r.grid.protocol.evader == DEFAULT_EVADER]
     for policy in prof.policies:
         for r in default:
             if r.policy == policy:

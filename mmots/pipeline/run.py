@@ -35,6 +35,7 @@ from typing import Any
 
 from mmots._fs import claim_output_dir, releases_locks
 from mmots._util import set_torch_threads
+from mmots.envs.config import DEFAULT_EVADER
 from mmots.eval.grid import GridResult, grid_label
 from mmots.pipeline.backends import Backend
 from mmots.pipeline.cache import StageFn, StageRun
@@ -144,9 +145,9 @@ def reproduce(
     evals = [
         (s, evader, policy, None)
         for s in prof.seeds
-        for evader in ("avoid", *prof.extra_evaders)
-        for policy in (prof.policies if evader == "avoid" else prof.extra_policies)
-    ] + [(s, "avoid", p, lay) for s in prof.seeds for lay in prof.extra_layouts for p in on_layouts]
+        for evader in (DEFAULT_EVADER, *prof.extra_evaders)
+        for policy in (prof.policies if evader == DEFAULT_EVADER else prof.extra_policies)
+    ] + [(s, DEFAULT_EVADER, p, lay) for s in prof.seeds for lay in prof.extra_layouts for p in on_layouts]
     total = len(prof.seeds) * sum(len(level) for level in levels) + len(evals)
     finished = 0
 

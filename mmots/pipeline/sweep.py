@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from mmots._fs import atomic_write_json, atomic_write_text, claim_output_dir, releases_locks
+from mmots.envs.config import DEFAULT_EVADER
 from mmots.pipeline.backends import Backend, check_backend
 from mmots.pipeline.cache import StageFn
 from mmots.pipeline.profiles import Profile, get_profile
@@ -287,8 +288,8 @@ def _pairs(todo: Sequence[Variant]) -> list[tuple[str, str]]:
     out: list[tuple[str, str]] = []
     for v in todo:
         p = v.profile
-        for evader in ("avoid", *p.extra_evaders):
-            for policy in p.policies if evader == "avoid" else p.extra_policies:
+        for evader in (DEFAULT_EVADER, *p.extra_evaders):
+            for policy in p.policies if evader == DEFAULT_EVADER else p.extra_policies:
                 if (policy, evader) not in out:
                     out.append((policy, evader))
     return out

@@ -48,15 +48,17 @@ def register_builtins() -> None:
         methodcaller("options", "bc10"),
     )
 
-    def policy(name: str, label: str, spec: str, stage: str | None = None) -> None:
-        PIPELINE_POLICIES.register_default(name, PipelinePolicy(label, spec, stage))
+    def policy(
+        name: str, label: str, spec: str, stage: str | None = None, versus_paper: bool = False
+    ) -> None:
+        PIPELINE_POLICIES.register_default(name, PipelinePolicy(label, spec, stage, versus_paper))
 
     # registration order is the column order of the tables
     policy("default", "default", "radar:team:{artefact}", "team_dt")
-    policy("dt-team", "MAIDT", "team:{artefact}", "team_dt")
+    policy("dt-team", "MAIDT", "team:{artefact}", "team_dt", versus_paper=True)
     policy("bc-team", "BC", "team:{artefact}", "team_bc")
     policy("bc10-team", "10 % BC", "team:{artefact}", "team_bc10")
-    policy("dt", "MAIDT, paper-literal", "dt:{artefact}", "dt")
+    policy("dt", "MAIDT, paper-literal", "dt:{artefact}", "dt", versus_paper=True)
     policy("bc", "BC, paper-literal", "bc:{artefact}", "bc")
     policy("sac", "SAC experts", "sac:{artefact}", "sac")
     policy("scripted", "scripted", "scripted")
