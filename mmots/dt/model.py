@@ -38,7 +38,8 @@ import numpy as np
 import torch
 from transformers import DecisionTransformerConfig, DecisionTransformerModel
 
-from mmots._fs import MANIFEST, bad_listed_file, describe_dir, tree_sha256
+from mmots._fs import MANIFEST, describe_dir, tree_sha256
+from mmots._manifest import check_listed_files, load_manifest
 from mmots.dt.config import DTConfig
 from mmots.policy import ACT_DIM, OBS_DIM
 
@@ -197,29 +198,11 @@ def verify_model_dir(path: str | Path) -> dict[str, Any]:
     :data:`MODEL_FILES` (or has no ``files``), or a listed file is missing or differs from its SHA-256. No
     manifest: a ``UserWarning`` naming it (see the module docstring).
     """
-    path = Path(path)
-    mpath = path / MANIFEST
-    if not mpath.is_file():
-        _unverified(mpath, "is missing")
+    manifest = load_manifest(path, "model")
+    if manifest is None:
+        _unverified(Path(path) / MANIFEST, "is missing")
         return {}
-    try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise ValueError(f"model: {str(mpath)!r} is unreadable ({type(e).__name__}: {e})") from e
-    if not isinstance(manifest, dict):
-        raise ValueError(f"model: {str(mpath)!r} is not a JSON object")
-    files = manifest.get("files")
-    if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
-        raise ValueError(f"model: {str(mpath)!r}: files is not an object of SHA-256 strings")
-    unlisted = [name for name in MODEL_FILES if name not in files]
-    if unlisted:
-        raise ValueError(f"model: {str(mpath)!r} does not cover {unlisted[0]} (no SHA-256 under files)")
-    bad = bad_listed_file(path, files)
-    if bad is not None:
-        fp = path / bad[0]
-        if bad[1] == "missing":
-            raise ValueError(f"model: {str(fp)!r} is missing (listed in {MANIFEST})")
-        raise ValueError(f"model: {str(fp)!r} is corrupt or was edited (its SHA-256 differs from {MANIFEST})")
+    check_listed_files(path, "model", manifest.get("files"), MODEL_FILES)
     return manifest
 
 

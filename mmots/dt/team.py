@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from mmots._fs import MANIFEST, atomic_write_json, bad_listed_file, tree_sha256
+from mmots._fs import MANIFEST, atomic_write_json, tree_sha256
+from mmots._manifest import check_listed_files, load_manifest
 from mmots.policy import Policy
 
 TEAM_KIND = "mmots.team"
@@ -124,30 +125,15 @@ def verify_team_dir(path: str | Path) -> dict[str, Any]:
     from mmots.dt.model import MODEL_FILES
 
     root = Path(path)
-    mpath = root / MANIFEST
-    if not mpath.is_file():
+    manifest = load_manifest(root, "team")
+    if manifest is None:
         raise ValueError(
-            f"team: {str(mpath)!r} is missing (a team directory is finished by its manifest, last)"
+            f"team: {str(root / MANIFEST)!r} is missing (a team directory is finished by its manifest, last)"
         )
-    try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise ValueError(f"team: {str(mpath)!r} is unreadable ({type(e).__name__}: {e})") from e
-    files = manifest.get("files") if isinstance(manifest, dict) else None
-    if not isinstance(files, dict):
-        raise ValueError(f"team: {str(mpath)!r} has no files object of SHA-256 strings")
     needed = [TEAM_FILE] + [
         f"{rel}/{name}" for rel in read_team(root)["models"].values() for name in MODEL_FILES
     ]
-    unlisted = [name for name in needed if name not in files]
-    if unlisted:
-        raise ValueError(f"team: {str(mpath)!r} does not cover {unlisted[0]} (no SHA-256 under files)")
-    bad = bad_listed_file(root, files)
-    if bad is not None:
-        fp = root / bad[0]
-        if bad[1] == "missing":
-            raise ValueError(f"team: {str(fp)!r} is missing (listed in {MANIFEST})")
-        raise ValueError(f"team: {str(fp)!r} is corrupt or was edited (its SHA-256 differs from {MANIFEST})")
+    check_listed_files(root, "team", manifest.get("files"), needed)
     return manifest
 
 

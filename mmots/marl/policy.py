@@ -19,7 +19,6 @@ Gaussian noise is drawn from the generator given to :meth:`reset` and from nothi
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import sys
@@ -33,7 +32,8 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.sac.policies import Actor
 
-from mmots._fs import bad_listed_file, describe_dir
+from mmots._fs import describe_dir
+from mmots._manifest import check_listed_files, load_manifest
 from mmots._util import TRUST_PICKLE_ENV, one_line, pickle_trusted
 from mmots.policy import ACT_DIM, OBS_DIM, Policy
 
@@ -76,35 +76,19 @@ def _verified_manifest(d: Path, *, run: bool = False) -> dict[str, Any]:
     Returns ``{}`` when there is no manifest.
     """
     man = d / "manifest.json"
-    if not man.is_file():
+    manifest = load_manifest(d, "policies")
+    if manifest is None:
         if not run:
             _unverified(man, "is missing")
         return {}
-    try:
-        manifest = json.loads(man.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise ValueError(f"policies: {str(man)!r} is unreadable ({type(e).__name__}: {e})") from e
-    if not isinstance(manifest, dict):
-        raise ValueError(f"policies: {str(man)!r} is not a JSON object")
     hashes = _listed_hashes(manifest)
     if hashes is None:
         if not run:
             _unverified(man, "lists no SHA-256")
         return manifest
-    if not isinstance(hashes, dict) or not all(isinstance(v, str) for v in hashes.values()):
-        raise ValueError(f"policies: {str(man)!r}: its SHA-256 entries are not an object of strings")
-    if not run:
-        unlisted = [z.name for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem) and z.name not in hashes]
-        if unlisted:
-            raise ValueError(f"policies: {str(man)!r} does not cover {unlisted[0]} (no SHA-256)")
-    bad = bad_listed_file(d, hashes)
-    if bad is not None:
-        fp = d / bad[0]
-        if bad[1] == "missing":
-            raise ValueError(f"policies: {str(fp)!r} is missing (listed in manifest.json)")
-        raise ValueError(
-            f"policies: {str(fp)!r} is corrupt or was edited (SHA-256 differs from manifest.json)"
-        )
+    zips = [] if run else [z.name for z in sorted(d.glob("*.zip")) if _AGENT.match(z.stem)]
+    key = "files" if manifest.get("kind") == _CHECKPOINT_KIND else "sha256"
+    check_listed_files(d, "policies", hashes, zips, key=key)
     return manifest
 
 
