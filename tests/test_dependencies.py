@@ -57,13 +57,16 @@ def imported_distributions() -> dict[str, set[str]]:
     """``{import name: the distributions that provide it}``."""
     providers = metadata.packages_distributions()
     return {
-        m: {normalise(d) for d in providers.get(m, [UNINSTALLED.get(m, m)])} for m in sorted(imported_modules())
+        m: {normalise(d) for d in providers.get(m, [UNINSTALLED.get(m, m)])}
+        for m in sorted(imported_modules())
     }
 
 
 def test_every_imported_module_is_declared():
     have = declared()
-    missing = [f"{m} (from {', '.join(sorted(d))})" for m, d in imported_distributions().items() if not d & have]
+    missing = [
+        f"{m} (from {', '.join(sorted(d))})" for m, d in imported_distributions().items() if not d & have
+    ]
     assert not missing, "imported but not declared in setup.cfg: " + ", ".join(missing)
 
 
