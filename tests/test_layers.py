@@ -35,6 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "mmots",
         "mmots.policy",
         "mmots.registry",
+        "mmots.util",
         "mmots._util",
         "mmots._fs",
         "mmots._lazy",

@@ -7,7 +7,8 @@
   :class:`RadarFilterConfig`.
 
 ``load_policy("shielded:dt:DIR")`` (or ``mmots evaluate --shield``) flies a policy behind the shield,
-``load_policy("radar:dt:DIR")`` behind the radar filter.
+``load_policy("radar:dt:DIR")`` behind the radar filter, ``load_policy("radar-memory:dt:DIR")`` behind the radar
+filter that remembers its lidar returns (:class:`RadarMemoryFiltered`).
 """
 
 from __future__ import annotations
@@ -17,26 +18,35 @@ from typing import TYPE_CHECKING
 from mmots._lazy import lazy_exports
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mmots.safety.radar import RadarFilterConfig, RadarFiltered
+    from mmots.safety.radar import RadarFilterConfig, RadarFiltered, RadarMemoryFiltered
     from mmots.safety.shield import ShieldConfig, Shielded
 
 #: imported on first use: the layers import the arena's lidar (numba), which registering names should not pay
 _EXPORTS = {
     "RadarFilterConfig": "mmots.safety.radar",
     "RadarFiltered": "mmots.safety.radar",
+    "RadarMemoryFiltered": "mmots.safety.radar",
     "ShieldConfig": "mmots.safety.shield",
     "Shielded": "mmots.safety.shield",
 }
 __getattr__ = lazy_exports(__name__, _EXPORTS)
 
-__all__ = ["RadarFilterConfig", "RadarFiltered", "ShieldConfig", "Shielded", "register_builtins"]
+__all__ = [
+    "RadarFilterConfig",
+    "RadarFiltered",
+    "RadarMemoryFiltered",
+    "ShieldConfig",
+    "Shielded",
+    "register_builtins",
+]
 
 
 def register_builtins() -> None:
-    """Register this package's policy kinds ``shielded:SPEC`` (the collision shield around SPEC) and
-    ``radar:SPEC`` (the teammate-aware filter around SPEC); strings, imported on first use; called by
-    :func:`mmots.registry.load_plugins`."""
+    """Register this package's policy kinds ``shielded:SPEC`` (the collision shield around SPEC),
+    ``radar:SPEC`` (the teammate-aware filter around SPEC) and ``radar-memory:SPEC`` (the filter that remembers
+    its lidar returns); strings, imported on first use; called by :func:`mmots.registry.load_plugins`."""
     from mmots.registry import POLICY_KINDS
 
     POLICY_KINDS.register_default("shielded", "mmots.safety.shield:Shielded")
     POLICY_KINDS.register_default("radar", "mmots.safety.radar:RadarFiltered")
+    POLICY_KINDS.register_default("radar-memory", "mmots.safety.radar:RadarMemoryFiltered")
