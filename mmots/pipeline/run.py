@@ -55,8 +55,6 @@ from mmots.registry import PIPELINE_POLICIES, PIPELINE_STAGES
 
 #: the kind of a ``reproduce`` output directory and the top-level names it writes
 REPRODUCE_KIND = "mmots.reproduce"
-
-
 REPRODUCE_OWNED = (
     "stages",
     "table2.md",

@@ -134,6 +134,7 @@ def _keyed(config: Mapping[str, Any], input_keys: Mapping[str, str]) -> dict[str
 
 
 def job_for(name: str, config: dict[str, Any], inputs: Mapping[str, StageRun], label: str = "") -> Job:
+    """The job of stage ``name`` with ``config``, keyed on its finished ``inputs`` (their keys, their paths)."""
     keyed = _keyed(config, {k: r.key for k, r in inputs.items()})
     return Job(name, keyed, {k: str(r.artefact) for k, r in inputs.items()}, label or name)
 
