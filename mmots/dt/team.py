@@ -18,7 +18,7 @@ without one (unfinished, or not written by :func:`write_team`) is refused.
 asked to fly (the distinct ``pursuer_*`` ids of its slots: a batched evaluation of one cell has one team
 size), so the evaluation grid flies each cell with the model of its team size and nothing else changes.
 A team size without a model is refused with the sizes there are. The ``team_data`` pipeline stage collects
-the tables and :func:`train_team` trains the models (``mmots.pipeline.run``).
+the tables and :func:`train_team` trains the models (``mmots.pipeline.stages.team``).
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from mmots._fs import MANIFEST, atomic_write_json, bad_listed_file, tree_sha256
+from mmots._fs import MANIFEST, atomic_write_json, tree_sha256
+from mmots._manifest import check_listed_files, load_manifest
 from mmots.policy import Policy
 
 TEAM_KIND = "mmots.team"
@@ -52,8 +53,15 @@ def read_team(path: str | Path) -> dict[str, Any]:
         meta = json.loads(f.read_text())
     except (OSError, ValueError) as e:
         raise ValueError(f"team: cannot read {f}: {e}") from e
-    if not isinstance(meta, dict) or meta.get("kind") != TEAM_KIND or meta.get("policy") not in ("dt", "bc"):
-        raise ValueError(f"team: {f} is not a {TEAM_KIND} file with policy 'dt' or 'bc'")
+    from mmots.registry import POLICY_KINDS
+
+    # the members' kind: any registered policy kind (dt and bc are the ones train_team writes)
+    policy = meta.get("policy") if isinstance(meta, dict) else None
+    if not isinstance(meta, dict) or meta.get("kind") != TEAM_KIND or not isinstance(policy, str):
+        raise ValueError(f"team: {f} is not a {TEAM_KIND} file naming the policy kind of its models")
+    if policy not in POLICY_KINDS:
+        known = ", ".join(POLICY_KINDS.names())
+        raise ValueError(f"team: {f}: policy {policy!r} is not a policy kind; known: {known}")
     models = meta.get("models")
     if not isinstance(models, dict) or not models:
         raise ValueError(f"team: {f} lists no models")
@@ -117,30 +125,15 @@ def verify_team_dir(path: str | Path) -> dict[str, Any]:
     from mmots.dt.model import MODEL_FILES
 
     root = Path(path)
-    mpath = root / MANIFEST
-    if not mpath.is_file():
+    manifest = load_manifest(root, "team")
+    if manifest is None:
         raise ValueError(
-            f"team: {str(mpath)!r} is missing (a team directory is finished by its manifest, last)"
+            f"team: {str(root / MANIFEST)!r} is missing (a team directory is finished by its manifest, last)"
         )
-    try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise ValueError(f"team: {str(mpath)!r} is unreadable ({type(e).__name__}: {e})") from e
-    files = manifest.get("files") if isinstance(manifest, dict) else None
-    if not isinstance(files, dict):
-        raise ValueError(f"team: {str(mpath)!r} has no files object of SHA-256 strings")
     needed = [TEAM_FILE] + [
         f"{rel}/{name}" for rel in read_team(root)["models"].values() for name in MODEL_FILES
     ]
-    unlisted = [name for name in needed if name not in files]
-    if unlisted:
-        raise ValueError(f"team: {str(mpath)!r} does not cover {unlisted[0]} (no SHA-256 under files)")
-    bad = bad_listed_file(root, files)
-    if bad is not None:
-        fp = root / bad[0]
-        if bad[1] == "missing":
-            raise ValueError(f"team: {str(fp)!r} is missing (listed in {MANIFEST})")
-        raise ValueError(f"team: {str(fp)!r} is corrupt or was edited (its SHA-256 differs from {MANIFEST})")
+    check_listed_files(root, "team", manifest.get("files"), needed)
     return manifest
 
 
