@@ -57,10 +57,8 @@ def test_a_checkpoint_writer_removes_what_a_killed_one_left(tmp_path):
 
 
 def test_a_shared_run_is_not_resumed_as_an_independent_one(tmp_path):
-    from mmots.marl.shared import train_shared_sac
-
     cfg = TrainSACConfig(arena=ARENA, sac=TINY, seed=1, episodes=2, checkpoint_every=1, progress_bar=False)
-    train_shared_sac(cfg, tmp_path / "run")
+    train_sac(cfg.replace(sharing="shared"), tmp_path / "run")
     with pytest.raises(ValueError, match="sharing: .*--sharing shared"):
         train_sac(cfg.replace(episodes=3), tmp_path / "run", resume=True)
 

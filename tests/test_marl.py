@@ -19,7 +19,6 @@ from mmots.marl import (
     SACExpertPolicy,
     TeamCallback,
     TrainSACConfig,
-    _sb3,
     save_models,
 )
 from mmots.marl.normalize import ObsNormalizer, read_normalization, scaling_from_space
@@ -151,7 +150,7 @@ def test_per_agent_and_team_callbacks_fire_the_right_number_of_times():
         assert c["step"] == steps == team.models[a].num_timesteps  # train mode: every pursuer every step
         assert c["rollout_end"] == steps // 5  # one train_freq chunk per 5 steps
         assert c["rollout_start"] == -(-steps // 5)  # plus the chunk still open at the end
-        assert _sb3.episode_count(team.models[a]) == 4
+        assert team.learners[a].episodes == 4
 
 
 def test_a_false_from_a_team_callback_stops_training():

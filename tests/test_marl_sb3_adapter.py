@@ -1,10 +1,12 @@
-"""The SB3 adapter's contract: a SAC stepped through ``mmots.marl._sb3`` ends exactly where ``SAC.learn`` ends.
+"""The SB3 adapter's contract: a SAC stepped through ``mmots.marl._sb3.Learner`` ends exactly where
+``SAC.learn`` ends, and nothing in mmots touches a private member of an SB3 object.
 
-On a one-agent Gymnasium env, with the same seed: the same replay buffer, counters, networks, optimiser
-states and random-generator states, bit for bit; first with a loop over the adapter's functions alone,
-then through :class:`MultiAgentSAC` on a one-agent ParallelEnv. If a new stable-baselines3 release changes
-its off-policy loop, these tests fail before any run drifts; ``setup.cfg`` pins the minor version they
-pass on.
+On a one-agent Gymnasium env, with the same seed: the same replay buffer, step count, networks, optimiser
+states and random-generator states, bit for bit; first with a loop over the learner's methods alone,
+then through :class:`MultiAgentSAC` on a one-agent ParallelEnv; and a learner of two rows against
+``SAC.learn`` on a two-env ``DummyVecEnv`` (the shared learner's shape). If a new stable-baselines3
+release changes its off-policy loop, these tests fail before any run drifts; ``setup.cfg`` pins the
+releases they pass on.
 """
 
 from __future__ import annotations
@@ -120,55 +122,55 @@ def make_sac(env: gym.Env, config: dict[str, Any]) -> SAC:
     return SAC("MlpPolicy", env, seed=SEED, device="cpu", **kw)
 
 
-def adapter_learn(model: SAC, env: gym.Env, total_timesteps: int, log_interval: int = 4) -> None:
-    """``SAC.learn`` written with the adapter, stepping ``env`` by hand (no VecEnv, no automatic reset)."""
-    callback = _sb3.setup_learn(model, total_timesteps, None, reset_num_timesteps=True, tb_log_name="run")
+def adapter_learn(model: SAC, env: gym.Env, total_timesteps: int, log_interval: int = 4) -> _sb3.Learner:
+    """``SAC.learn`` written with the learner, stepping ``env`` by hand (no VecEnv, no automatic reset)."""
+    learner = _sb3.Learner(model)
+    model.set_logger(Logger(None, []))
+    callback = learner.begin_learn(total_timesteps, None, fresh=True)
     callback.on_training_start(locals(), globals())
     obs, _ = env.reset(seed=SEED)
-    _sb3.begin_episode(model, obs)
+    learner.begin_episode(obs[None])
     ep_return, ep_length = 0.0, 0
     while model.num_timesteps < total_timesteps:
-        _sb3.begin_rollout(model, callback)
-        steps = episodes = 0
-        while not _sb3.rollout_complete(model, steps, episodes):
-            action, buffer_action = _sb3.sample_action(model, steps)
+        learner.begin_rollout()
+        while not learner.rollout_complete():
+            action, buffer_action = learner.sample()
             new_obs, reward, term, trunc, _ = env.step(action[0])
-            steps += 1
             ep_return, ep_length = ep_return + float(reward), ep_length + 1
             done = term or trunc
             info: dict[str, Any] = {"TimeLimit.truncated": trunc and not term}
             if done:
                 info["episode"] = {"r": ep_return, "l": ep_length, "t": 0.0}
-            assert _sb3.record_step(
-                model,
-                callback,
+            assert learner.record(
                 action=action,
                 buffer_action=buffer_action,
                 new_obs=np.asarray(new_obs, dtype=np.float32)[None],
-                reward=float(reward),
-                done=done,
-                info=info,
+                rewards=np.array([reward], dtype=np.float32),
+                dones=np.array([done]),
+                infos=[info],
                 log_interval=log_interval,
             )
             if done:
-                episodes += 1
                 obs, _ = env.reset()
-                _sb3.begin_episode(model, obs)
+                learner.begin_episode(obs[None])
                 ep_return, ep_length = 0.0, 0
-        _sb3.end_rollout(model, callback, steps)
+        learner.end_rollout()
     callback.on_training_end()
+    return learner
 
 
-def snapshot(model: SAC) -> dict[str, Any]:
-    """Everything a run leaves behind that the next step depends on."""
+def snapshot(model: SAC, counts: tuple[int, int]) -> dict[str, Any]:
+    """Everything a run leaves behind that the next step depends on; ``counts``: (gradient steps,
+    finished episodes), SB3's ``train/n_updates`` and ``time/episodes`` (read from its logger's last
+    record for ``SAC.learn``, from the learner for the adapter)."""
     buf = model.replay_buffer
     assert buf is not None
     n = buf.buffer_size if buf.full else buf.pos
     fields = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
     return {
         "num_timesteps": model.num_timesteps,
-        "n_updates": _sb3.update_count(model),
-        "episodes": _sb3.episode_count(model),
+        "n_updates": counts[0],
+        "episodes": counts[1],
         "buffer_pos": (buf.pos, buf.full),
         "buffer": {k: getattr(buf, k)[:n].copy() for k in fields},
         "parameters": model.get_parameters(),  # policy, optimisers, entropy coefficient
@@ -197,22 +199,49 @@ def assert_identical(a: Any, b: Any, where: str = "") -> None:
         pytest.fail(f"values differ at {where}: {a!r} != {b!r}")
 
 
-def reference_run(config: dict[str, Any], reseed_before_learn: bool = False) -> dict[str, Any]:
-    model = make_sac(Reach1D(), config)
+class _Counts(Logger):
+    """A logger without outputs that keeps the last ``train/n_updates`` and ``time/episodes`` it saw."""
+
+    def __init__(self) -> None:
+        super().__init__(None, [])
+        self.seen: dict[str, Any] = {"train/n_updates": 0, "time/episodes": 0}
+
+    def record(self, key: str, value: Any, exclude: Any = None) -> None:
+        if key in self.seen:
+            self.seen[key] = value
+        super().record(key, value, exclude)
+
+    def counts(self) -> tuple[int, int]:
+        return int(self.seen["train/n_updates"]), int(self.seen["time/episodes"])
+
+
+def reference_run(
+    config: dict[str, Any], reseed_before_learn: bool = False, env: Any = None
+) -> dict[str, Any]:
+    model = make_sac(Reach1D() if env is None else env, config)
+    logger = _Counts()
+    model.set_logger(logger)
     if reseed_before_learn:
         set_random_seed(SEED)  # what MultiAgentSAC.learn does first on a fresh run
-    model.learn(total_timesteps=STEPS, log_interval=4)
-    return snapshot(model)
+    model.learn(total_timesteps=STEPS, log_interval=1)  # logs at every episode end: the last counts
+    return snapshot(model, logger.counts())
+
+
+def adapter_counts(learner: _sb3.Learner) -> tuple[int, int]:
+    return learner.updates, learner.episodes
 
 
 @pytest.mark.parametrize("config", CONFIGS.values(), ids=CONFIGS.keys())
 def test_adapter_loop_ends_where_sac_learn_ends(config):
     expected = reference_run(config)
     model = make_sac(Reach1D(), config)  # a second env the model never steps (as the manager's placeholder)
-    adapter_learn(model, Reach1D(), STEPS)
-    got = snapshot(model)
+    learner = adapter_learn(model, Reach1D(), STEPS, log_interval=1)
+    got = snapshot(model, adapter_counts(learner))
     assert got["num_timesteps"] >= STEPS and got["n_updates"] > 0 and got["episodes"] >= 3
     assert got["buffer"]["dones"].any() and got["buffer"]["timeouts"].any()  # both kinds of episode end
+    # SB3 logs the counts at episode ends: the adapter's may have gone on since the last one
+    exp_updates, exp_episodes = expected.pop("n_updates"), expected.pop("episodes")
+    assert got.pop("episodes") == exp_episodes and got.pop("n_updates") >= exp_updates
     assert_identical(got, expected)
 
 
@@ -227,10 +256,67 @@ def test_manager_with_one_learner_ends_where_sac_learn_ends(config):
     team = MultiAgentSAC(env, learners=["solo"], models={"solo": model}, seed=SEED)
     team.learn(total_timesteps=STEPS, log_interval=4)
     assert team.num_timesteps == STEPS
-    assert_identical(snapshot(model), expected)
+    got = snapshot(model, adapter_counts(team.learners["solo"]))
+    exp_updates, exp_episodes = expected.pop("n_updates"), expected.pop("episodes")
+    assert got.pop("episodes") == exp_episodes and got.pop("n_updates") >= exp_updates
+    assert_identical(got, expected)
 
 
-def test_only_the_adapter_touches_private_members_of_sb3_objects():
+def test_a_learner_of_two_rows_ends_where_sac_learn_on_two_envs_ends():
+    """The shared learner's shape: ``n_envs`` rows per step, a replay-buffer column each."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def two() -> DummyVecEnv:
+        return DummyVecEnv([Reach1D, Reach1D])
+
+    expected = reference_run({"gradient_steps": -1, "train_freq": (2, "step")}, env=two())
+    model = make_sac(two(), {"gradient_steps": -1, "train_freq": (2, "step")})
+    learner = _sb3.Learner(model)
+    model.set_logger(Logger(None, []))
+    callback = learner.begin_learn(STEPS, None, fresh=True)
+    callback.on_training_start(locals(), globals())
+    envs = [Reach1D(), Reach1D()]
+    obs = np.stack([e.reset(seed=SEED + i)[0] for i, e in enumerate(envs)])  # DummyVecEnv's seeds
+    learner.begin_episode(obs)
+    tallies = [[0.0, 0], [0.0, 0]]
+    while model.num_timesteps < STEPS:
+        learner.begin_rollout()
+        while not learner.rollout_complete():
+            action, buffer_action = learner.sample()
+            rows, rewards, dones, infos, nxt = [], [], [], [], []
+            for i, e in enumerate(envs):
+                o, r, term, trunc, _ = e.step(action[i])
+                tallies[i] = [tallies[i][0] + float(r), tallies[i][1] + 1]
+                info: dict[str, Any] = {"TimeLimit.truncated": trunc and not term}
+                if term or trunc:
+                    info["episode"] = {"r": tallies[i][0], "l": tallies[i][1], "t": 0.0}
+                    tallies[i] = [0.0, 0]
+                    nxt.append(e.reset()[0])  # the vector env resets a finished row at once
+                else:
+                    nxt.append(o)
+                rows.append(o)
+                rewards.append(r)
+                dones.append(term or trunc)
+                infos.append(info)
+            assert learner.record(
+                action=action,
+                buffer_action=buffer_action,
+                new_obs=np.stack(rows).astype(np.float32),
+                rewards=np.array(rewards, dtype=np.float32),
+                dones=np.array(dones),
+                infos=infos,
+                log_interval=1,
+            )
+            learner.begin_episode(np.stack(nxt))  # the rows' next observations
+        learner.end_rollout()
+    got = snapshot(model, adapter_counts(learner))
+    exp_updates, exp_episodes = expected.pop("n_updates"), expected.pop("episodes")
+    assert got.pop("episodes") == exp_episodes and got.pop("n_updates") >= exp_updates
+    assert got["buffer"]["dones"].any()
+    assert_identical(got, expected)
+
+
+def test_nothing_touches_private_members_of_sb3_objects():
     sac = SAC("MlpPolicy", Reach1D(), device="cpu", **TINY)
     private = {
         n
@@ -243,8 +329,8 @@ def test_only_the_adapter_touches_private_members_of_sb3_objects():
     for folder in ("mmots", "benchmarks", "examples", "tests"):
         for path in sorted((root / folder).rglob("*.py")):
             text = path.read_text()
-            if path.name == "_sb3.py" or not re.search(r"stable_baselines3|mmots\.marl", text):
-                continue  # the adapter itself, and code that holds no SB3 object
+            if not re.search(r"stable_baselines3|mmots\.marl", text):
+                continue  # code that holds no SB3 object
             for k, line in enumerate(text.splitlines(), 1):
                 offenders += [f"{path.relative_to(root)}:{k}: {m.group(0)}" for m in use.finditer(line)]
     assert not offenders, offenders

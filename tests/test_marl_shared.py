@@ -1,4 +1,4 @@
-"""The parameter-sharing baseline (mmots.marl.shared): one SB3 SAC for every pursuer through SuperSuit."""
+"""The parameter-sharing baseline (``sharing="shared"``): one SB3 SAC for every pursuer, in the manager's loop."""
 
 from __future__ import annotations
 
@@ -8,25 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import supersuit as ss
 import torch
 from gymnasium import spaces
 from stable_baselines3 import SAC
 
 from mmots._util import set_torch_threads
 from mmots.envs import pursuit_evasion_v0
-from mmots.marl import TeamCallback, TrainSACConfig
-from mmots.marl._sb3 import update_count
-from mmots.marl.manager import episode_seed
-from mmots.marl.shared import (
-    EPISODE_INFO,
-    SHARED_ID,
-    SharedPursuersEnv,
-    SharedSAC,
-    make_shared_vec_env,
-    shared_sac_kwargs,
-    train_shared_sac,
-)
+from mmots.marl import MultiAgentSAC, TeamCallback, TrainSACConfig
+from mmots.marl.manager import SHARED_ID, episode_seed, shared_sac_kwargs
+from mmots.marl.train import train_sac
 from mmots.registry import load_policy
 from mmots.rollout import run_episodes
 
@@ -40,8 +30,16 @@ def make_env(**changes):
     return pursuit_evasion_v0.parallel_env(**{**ARENA, **changes})
 
 
+def shared(env=None, **kwargs) -> MultiAgentSAC:
+    return MultiAgentSAC(
+        make_env() if env is None else env, sharing="shared", **{"sac_kwargs": TINY, **kwargs}
+    )
+
+
 def tiny_config(**changes) -> TrainSACConfig:
-    base = TrainSACConfig(arena=ARENA, sac=TINY, seed=3, episodes=4, checkpoint_every=1, progress_bar=False)
+    base = TrainSACConfig(
+        arena=ARENA, sac=TINY, seed=3, episodes=4, checkpoint_every=1, progress_bar=False, sharing="shared"
+    )
     return base.replace(**changes)
 
 
@@ -55,43 +53,36 @@ def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
     return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_the_vector_env_has_one_sub_env_per_pursuer_with_sb3_conforming_spaces():
-    env = make_env(n_pursuers=3, n_evaders=3)
-    vec = make_shared_vec_env(env, seed=0)
-    assert vec.num_envs == 3
-    obs_space, act_space = vec.observation_space, vec.action_space
+def test_the_shared_sac_has_one_sub_env_per_pursuer_with_sb3_conforming_spaces():
+    run = shared(make_env(n_pursuers=3, n_evaders=3), seed=0)
+    model = run.models[SHARED_ID]
+    assert list(run.models) == [SHARED_ID] and run.groups == {
+        SHARED_ID: ["pursuer_0", "pursuer_1", "pursuer_2"]
+    }
+    assert model.n_envs == 3 and run.learners[SHARED_ID].n_envs == 3
+    obs_space, act_space = model.observation_space, model.action_space
     # what SB3's env checker asks of a Box: float32, a fixed shape, a symmetric [-1, 1] action box
     assert isinstance(obs_space, spaces.Box) and obs_space.dtype == np.float32 and obs_space.shape == (28,)
     assert isinstance(act_space, spaces.Box) and act_space.dtype == np.float32 and act_space.shape == (2,)
     np.testing.assert_array_equal(act_space.low, -1.0)
     np.testing.assert_array_equal(act_space.high, 1.0)
-    obs = vec.reset()
-    assert obs.shape == (3, 28) and obs.dtype == np.float32
-    assert all(obs_space.contains(o) for o in obs)
-    vec.step_async(np.stack([act_space.sample() for _ in range(3)]))
-    obs, rew, dones, infos = vec.step_wait()
-    assert obs.shape == (3, 28) and rew.shape == (3,) and dones.shape == (3,) and len(infos) == 3
-    assert all(obs_space.contains(o) for o in obs) and np.isfinite(rew).all()
-    assert [i["role"] for i in infos] == ["pursuer"] * 3  # the evaders are not learners
-    assert vec.seed(5) == [None] * 3  # SuperSuit 3.11 cannot seed; episode seeds come from the wrapper
-    SAC("MlpPolicy", vec, **{k: v for k, v in TINY.items() if k != "learning_starts"}, seed=0)
 
 
 def test_one_shared_network_receives_every_pursuers_transitions():
-    run = SharedSAC(make_env(), sac_kwargs=TINY, seed=1)
+    run = shared(seed=1)
     run.learn(total_timesteps=45)  # crosses at least one episode end (max_steps 30)
-    buf = run.model.replay_buffer
-    assert list(run.models) == [SHARED_ID] and run.model is run.models[SHARED_ID]
+    model = run.models[SHARED_ID]
+    buf = model.replay_buffer
     assert buf.n_envs == 2 and buf.pos == run.num_timesteps == 45
-    assert run.model.num_timesteps == 45 * 2  # transitions: one per pursuer per joint step
+    assert model.num_timesteps == 45 * 2  # transitions: one per pursuer per joint step
     # column i of the buffer is pursuer i: the first row is each pursuer's start in episode 0
     first, _ = make_env().reset(seed=episode_seed(1, 0))
     for i, a in enumerate(run.learner_ids):
         np.testing.assert_array_equal(buf.observations[0, i], first[a])
     assert not np.array_equal(buf.observations[:45, 0], buf.observations[:45, 1])
     # the update-to-data ratio of MAISAC: one gradient step per transition
-    assert run.model.gradient_steps == 2 and run.model.learning_starts == 20
-    assert update_count(run.model) == (45 - 10) * 2
+    assert model.gradient_steps == 2 and model.learning_starts == 20
+    assert run.learners[SHARED_ID].updates == (45 - 10) * 2
 
 
 def test_shared_kwargs_scale_warm_up_and_gradient_steps_by_the_number_of_pursuers():
@@ -103,10 +94,14 @@ def test_shared_kwargs_scale_warm_up_and_gradient_steps_by_the_number_of_pursuer
 
 def test_seeded_runs_are_bit_identical_and_seeds_differ():
     def run(seed):
-        r = SharedSAC(make_env(), sac_kwargs=TINY, seed=seed)
+        r = shared(seed=seed)
         r.learn(total_timesteps=40)
-        buf = r.model.replay_buffer
-        return _weights(r.model), buf.observations[: buf.pos].copy(), buf.actions[: buf.pos].copy()
+        buf = r.models[SHARED_ID].replay_buffer
+        return (
+            _weights(r.models[SHARED_ID]),
+            buf.observations[: buf.pos].copy(),
+            buf.actions[: buf.pos].copy(),
+        )
 
     a, b, c = run(4), run(4), run(5)
     assert _same(a[0], b[0])
@@ -115,51 +110,37 @@ def test_seeded_runs_are_bit_identical_and_seeds_differ():
     assert not _same(a[0], c[0])
 
 
-def test_a_collision_ends_the_episode_for_every_pursuer_and_supersuit_resets_to_the_next_seed():
-    # full throttle straight ahead: some pursuer hits a wall, an obstacle or the other pursuer
-    vec = make_shared_vec_env(make_env(max_steps=400), seed=2)
-    vec.reset()
-    for _ in range(400):
-        vec.step_async(np.tile([1.0, 0.0], (2, 1)).astype(np.float32))
-        obs, _, dones, infos = vec.step_wait()
-        if dones.any():
-            break
-    assert dones.all(), "in train mode every pursuer ends together"
-    tally = infos[0][EPISODE_INFO]
-    assert tally["terminated"] and not tally["truncated"] and sum(tally["collisions"].values()) >= 1
-    assert all("terminal_observation" in i for i in infos)  # SB3 stores it as the next observation
-    assert not any(i["TimeLimit.truncated"] for i in infos)
-    # SuperSuit reset the env itself: the new observation is episode 1's start state
+def test_every_pursuer_ends_together_and_the_next_episode_starts_at_its_seed():
+    run = shared(make_env(max_steps=400), sac_kwargs={**TINY, "learning_starts": 10_000}, seed=2)
+    run.learn(episodes=2)  # random actions: collisions end the episodes
+    buf = run.models[SHARED_ID].replay_buffer
+    dones = buf.dones[: buf.pos]
+    assert (dones[:, 0] == dones[:, 1]).all() and dones.any(), "in train mode every pursuer ends together"
+    end = int(np.flatnonzero(dones[:, 0])[0])
+    assert not buf.timeouts[end].any()  # a collision, not the time limit
+    # the row after an episode end is the next episode's start state
     nxt, _ = make_env(max_steps=400).reset(seed=episode_seed(2, 1))
-    np.testing.assert_array_equal(obs, np.stack([nxt["pursuer_0"], nxt["pursuer_1"]]))
+    np.testing.assert_array_equal(buf.observations[end + 1], np.stack([nxt["pursuer_0"], nxt["pursuer_1"]]))
 
 
 def test_the_time_limit_is_stored_as_a_timeout_not_a_terminal_state():
-    run = SharedSAC(make_env(max_steps=5), sac_kwargs=TINY, seed=0)
+    run = shared(make_env(max_steps=5), seed=0)
     run.learn(total_timesteps=5)
-    buf = run.model.replay_buffer
+    buf = run.models[SHARED_ID].replay_buffer
     assert buf.dones[4].all() and buf.timeouts[4].all()  # handle_timeout_termination bootstraps there
     assert not buf.dones[:4].any()
 
 
-def test_supersuit_rejects_agents_that_leave_so_only_train_mode_is_accepted():
-    # game mode: a crashed pursuer leaves; SuperSuit 3.11's MarkovVectorEnv then fails an assertion
-    game = pursuit_evasion_v0.parallel_env(mode="game", n_pursuers=2, max_steps=400)
-    vec = ss.pettingzoo_env_to_vec_env_v1(game)
-    # pursuer_0 15 m from the east wall, flying at it; pursuer_1 and the evader brake where they are
-    start = {
-        "pursuer_0": [290.0, 0.0, 0.0],
-        "pursuer_1": [-250.0, -150.0, 1.57],
-        "evader_0": [-200.0, 150.0, 0.0],
-    }
-    vec.reset(seed=0, options={"start": start})
-    actions = np.array([[1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0]], dtype=np.float32)
-    with pytest.raises(AssertionError, match="agent death|varying numbers"):
-        for _ in range(50):
-            vec.step(actions)
-    assert game.agents == ["pursuer_1", "evader_0"]  # pursuer_0 crashed and left; the game went on
+def test_only_train_mode_is_accepted_and_nothing_per_agent():
+    # game mode: a crashed pursuer leaves while the others fly on; one network's rows must end together
     with pytest.raises(ValueError, match="arena.mode"):
-        SharedPursuersEnv(pursuit_evasion_v0.parallel_env(mode="game", n_pursuers=2), seed=0)
+        shared(pursuit_evasion_v0.parallel_env(mode="game", n_pursuers=2), seed=0)
+    with pytest.raises(ValueError, match="learners"):
+        shared(learners=["pursuer_0"])
+    with pytest.raises(ValueError, match="fixed_policies"):
+        shared(fixed_policies={"pursuer_1": "hover"})
+    with pytest.raises(ValueError, match="sharing"):
+        MultiAgentSAC(make_env(), sharing="both")
 
 
 class _Crash(TeamCallback):
@@ -176,11 +157,11 @@ class _Crash(TeamCallback):
 
 @pytest.mark.slow  # end-to-end: a whole command or pipeline run
 def test_a_killed_run_resumes_from_its_last_checkpoint_and_equals_a_straight_run(tmp_path):
-    straight = train_shared_sac(tiny_config(), tmp_path / "straight")
+    straight = train_sac(tiny_config(), tmp_path / "straight")
     with pytest.raises(KeyboardInterrupt):
-        train_shared_sac(tiny_config(), tmp_path / "split", extra_callbacks=[_Crash(2)])
+        train_sac(tiny_config(), tmp_path / "split", extra_callbacks=[_Crash(2)])
     assert sorted(p.name for p in (tmp_path / "split" / "checkpoints").iterdir()) == ["ep000001", "ep000002"]
-    resumed = train_shared_sac(tiny_config(), tmp_path / "split", resume=True)
+    resumed = train_sac(tiny_config(), tmp_path / "split", resume=True)
     assert resumed["resumed_from"] == "ep000002"
     assert resumed["episodes"] == straight["episodes"] == 4
     assert resumed["num_timesteps"] == straight["num_timesteps"]
@@ -195,11 +176,11 @@ def test_a_killed_run_resumes_from_its_last_checkpoint_and_equals_a_straight_run
 
     assert rows(tmp_path / "split") == rows(tmp_path / "straight")
     with pytest.raises(ValueError, match="already holds a run"):
-        train_shared_sac(tiny_config(), tmp_path / "straight")
+        train_sac(tiny_config(), tmp_path / "straight")
 
 
-def test_train_shared_sac_writes_the_train_sac_layout(tmp_path):
-    man = train_shared_sac(tiny_config(episodes=2), tmp_path)
+def test_a_shared_run_writes_the_train_sac_layout(tmp_path):
+    man = train_sac(tiny_config(episodes=2), tmp_path)
     assert man["sharing"] == "shared" and man["learners"] == ["pursuer_0", "pursuer_1"]
     assert man["transitions"] == 2 * man["num_timesteps"]
     for d in ("best", "final"):
@@ -218,7 +199,7 @@ def test_train_shared_sac_writes_the_train_sac_layout(tmp_path):
 
 @pytest.mark.parametrize("n", [2, 3, 4])
 def test_the_sac_loader_flies_a_team_of_any_size_with_the_one_shared_network(tmp_path, n):
-    train_shared_sac(tiny_config(episodes=1), tmp_path)
+    train_sac(tiny_config(episodes=1), tmp_path)
     policy = load_policy(f"sac:{tmp_path}")
     agents = [f"pursuer_{i}" for i in range(n)]
     policy.reset(agents)
@@ -242,7 +223,7 @@ def test_the_sac_loader_flies_a_team_of_any_size_with_the_one_shared_network(tmp
 )
 def test_settings_a_shared_network_cannot_have_raise_value_error(tmp_path, changes, field):
     with pytest.raises(ValueError, match=field):
-        train_shared_sac(tiny_config(**changes), tmp_path)
+        train_sac(tiny_config(**changes), tmp_path)
 
 
 def test_the_cli_trains_a_shared_run(tmp_path):
@@ -256,28 +237,19 @@ def test_the_cli_trains_a_shared_run(tmp_path):
     assert json.loads((out / "manifest.json").read_text())["sharing"] == "shared"
 
 
-def test_train_sac_with_sharing_shared_is_the_shared_trainer_and_records_it(tmp_path):
-    """``TrainSACConfig.sharing`` is the switch a pipeline stage (and ``--sharing``) sets: the same run."""
-    from mmots.marl.train import train_sac
-
-    a = train_shared_sac(tiny_config(episodes=2), tmp_path / "a")
-    b = train_sac(tiny_config(episodes=2, sharing="shared"), tmp_path / "b")
-    assert b["sharing"] == "shared" and b["num_timesteps"] == a["num_timesteps"]
-    for d in ("a", "b"):  # config.json says how the run trained, whichever entry point started it
-        assert json.loads((tmp_path / d / "config.json").read_text())["sharing"] == "shared"
-    wa = _weights(SAC.load(tmp_path / "a" / "final" / f"{SHARED_ID}.zip", device="cpu"))
-    wb = _weights(SAC.load(tmp_path / "b" / "final" / f"{SHARED_ID}.zip", device="cpu"))
-    assert _same(wa, wb)
+def test_a_shared_run_records_how_it_trained_and_trains_on_cpu_only(tmp_path):
+    """``TrainSACConfig.sharing`` is the switch a pipeline stage (and ``--sharing``) sets."""
+    a = train_sac(tiny_config(episodes=2), tmp_path / "a")
+    assert a["sharing"] == "shared"
+    assert json.loads((tmp_path / "a" / "config.json").read_text())["sharing"] == "shared"
     with pytest.raises(ValueError, match="device: .*cpu only"):
-        train_sac(tiny_config(sharing="shared"), tmp_path / "c", device="cuda")
+        train_sac(tiny_config(), tmp_path / "c", device="cuda")
 
 
 def test_a_resume_refuses_a_saved_config_that_lacks_a_field_naming_it(tmp_path):
     """A config.json without ``sharing`` is not read as the default: the resume is refused by name."""
-    from mmots.marl.train import train_sac
-
     with pytest.raises(KeyboardInterrupt):
-        train_shared_sac(tiny_config(), tmp_path, extra_callbacks=[_Crash(2)])
+        train_sac(tiny_config(), tmp_path, extra_callbacks=[_Crash(2)])
     saved = json.loads((tmp_path / "config.json").read_text())
     del saved["sharing"]
     (tmp_path / "config.json").write_text(json.dumps(saved))

@@ -12,8 +12,9 @@ team.models["pursuer_0"]                      # a real stable_baselines3.SAC (SA
 train_sac(TrainSACConfig(seed=0, timesteps=100_000), "runs/sac0")   # what `mmots train-sac` runs
 ```
 
-Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCallback`), ``_sb3`` (the
-one adapter over SB3's private members, for the pinned SB3 minor version), ``callbacks``
+Modules: ``manager`` (the lock-step loop, :class:`MultiAgentSAC`, :class:`TeamCallback`; independent
+learners or one shared network, ``sharing``), ``_sb3`` (one SB3 ``SAC`` stepped through SB3's public API,
+and reading its zips without unpickling), ``outputs`` (the run directory, policy sets), ``callbacks``
 (episodes.csv, best policy, checkpoints, TensorBoard, progress bar), ``checkpoint`` (atomic whole-team
 checkpoints and resume), ``normalize`` (the fixed observation scaling inside each policy), ``policy``
 (:class:`SACExpertPolicy`, the stage-1 experts behind the shared ``Policy`` interface), ``config``
@@ -47,7 +48,6 @@ if TYPE_CHECKING:  # the names as type checkers see them
         TeamCheckpointCallback,
         TeamProgressBar,
         TeamTensorBoard,
-        save_models,
     )
     from mmots.marl.checkpoint import (
         CheckpointError,
@@ -59,6 +59,7 @@ if TYPE_CHECKING:  # the names as type checkers see them
     from mmots.marl.config import STAGE1_ARENA, TrainSACConfig
     from mmots.marl.manager import DEFAULT_SAC_KWARGS, EpisodeRecord, MultiAgentSAC, TeamCallback
     from mmots.marl.normalize import ObsNormalizer
+    from mmots.marl.outputs import save_models
     from mmots.marl.policy import SACExpertPolicy
     from mmots.marl.train import train_sac
 
@@ -68,7 +69,7 @@ _EXPORTS = {
     "EpisodeCSVLogger": "mmots.marl.callbacks",
     "TeamProgressBar": "mmots.marl.callbacks",
     "TeamTensorBoard": "mmots.marl.callbacks",
-    "save_models": "mmots.marl.callbacks",
+    "save_models": "mmots.marl.outputs",
     "CheckpointError": "mmots.marl.checkpoint",
     "latest_checkpoint": "mmots.marl.checkpoint",
     "load_checkpoint": "mmots.marl.checkpoint",

@@ -63,7 +63,7 @@ def main(command: str, argv: list[str]) -> int:
     if args.run.sharing == "shared" and args.device != "cpu":
         raise ValueError(f"--device: --sharing shared trains on cpu only, got --device {args.device}")
     device = use_device(command, args.device, announce=False)  # the printed manifest says it
-    manifest = train_sac(  # --sharing shared: one SAC for every pursuer (mmots.marl.shared)
+    manifest = train_sac(  # --sharing shared: one SAC for every pursuer (mmots.marl.manager)
         args.run,
         args.out,
         resume=args.resume,

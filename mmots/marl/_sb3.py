@@ -1,50 +1,52 @@
-"""The one module of mmots that reaches inside stable-baselines3: SB3's off-policy loop, one step at a time.
-
-Written against **stable-baselines3 2.9** (``>=2.9,<2.10``, the range ``setup.cfg`` pins): the range
-on which ``tests/test_marl_sb3_adapter.py`` shows that a ``SAC`` driven through these functions ends bit
-for bit where ``SAC.learn`` ends (replay buffer, counters, networks, optimisers, random generators).
-Nothing else in mmots touches a private member (a leading underscore) of an SB3 object; moving to another
-SB3 minor version is re-reading ``common/off_policy_algorithm.py`` and ``common/base_class.py`` against
-this file, then running that test.
+"""stable-baselines3's off-policy loop, one step at a time, through SB3's public API only.
 
 Why it exists: ``OffPolicyAlgorithm.learn`` owns its (vectorised) environment, while the lock-step manager
 (:class:`mmots.marl.manager.MultiAgentSAC`) steps one joint PettingZoo environment for several learners. So
-the manager runs SB3's own loop inside out: per learner and per joint step it calls the pieces below, each
-one stretch of SB3's code in SB3's order, for a single environment (``n_envs = 1``):
+each learner is a :class:`Learner`: one ``SAC`` that the manager feeds, step by step, what SB3's
+``collect_rollouts`` and ``learn`` would do for a vector environment of ``n_envs`` rows (one row per UAV the
+network flies: 1 for an independent learner, every pursuer for the shared one). It uses only SB3's
+documented members: ``predict``, ``action_space.sample()``, ``policy.scale_action`` /
+``unscale_action``, ``replay_buffer.add``, ``train(gradient_steps, batch_size)``, ``logger``,
+``num_timesteps``, ``ep_info_buffer``, the callback classes and their hooks. The counters SB3 keeps in
+private members (episodes, gradient steps, the progress of the learning-rate schedule, the start of a
+``learn`` call) are the learner's own, and a checkpoint stores them.
 
 ==========================  =================================================================================
-function                    mirrors (SB3 2.9)
+method                      mirrors (``OffPolicyAlgorithm``, SB3 2.x)
 ==========================  =================================================================================
-:func:`sac_arguments`       the keyword arguments of ``SAC.__init__`` (without SB3's private
-                            ``_init_setup_model``)
-:func:`setup_learn`         ``OffPolicyAlgorithm.learn``'s first call, ``_setup_learn`` (which ends in
-                            ``BaseAlgorithm._setup_learn``: counters, ``ep_info_buffer``, logger, callbacks)
-:func:`begin_episode`       ``_setup_learn``'s ``env.reset()`` and the VecEnv's automatic reset: sets
-                            ``_last_obs`` / ``_last_episode_starts``
-:func:`last_obs`            reads ``_last_obs`` (the observation the next action is drawn from)
-:func:`end_episode`         clears ``_last_obs`` between episodes (the next :func:`begin_episode` sets it)
-:func:`begin_rollout`       ``collect_rollouts`` on entry: ``policy.set_training_mode(False)``, gSDE
+:meth:`Learner.begin_learn` ``learn``'s ``_setup_learn``: memory-efficient buffer truncation, vectorised action
+                            noise, counters, ``ep_info_buffer``, action-noise reset, the callback
+                            (a list becomes a ``CallbackList``, a function a ``ConvertCallback``)
+:meth:`Learner.begin_rollout` ``collect_rollouts`` on entry: ``policy.set_training_mode(False)``, gSDE
                             ``reset_noise``, ``callback.on_rollout_start()``
-:func:`sample_action`       ``collect_rollouts``' loop head: gSDE resampling every ``sde_sample_freq`` steps,
-                            ``_sample_action(learning_starts, action_noise, 1)``
-:func:`record_step`         ``collect_rollouts``' loop body after ``env.step``: ``num_timesteps += 1``,
-                            ``callback.update_locals`` / ``on_step``, ``_update_info_buffer``,
-                            ``_store_transition``, ``_update_current_progress_remaining``, ``_on_step``, and
-                            on ``done`` ``_episode_num += 1``, ``action_noise.reset()``, ``dump_logs()``
-:func:`rollout_complete`    ``collect_rollouts``' loop condition, ``should_collect_more_steps``
-:func:`end_rollout`         ``collect_rollouts`` on exit (``callback.on_rollout_end()``) and ``learn``'s loop
-                            tail: ``train(gradient_steps, batch_size)`` once past ``learning_starts``
-:func:`episode_count`       reads ``_episode_num`` (``time/episodes``)
-:func:`update_count`        reads ``_n_updates`` (``train/n_updates``)
+:meth:`Learner.sample`      the loop head: gSDE resampling every ``sde_sample_freq`` steps, then
+                            ``_sample_action``: uniform actions before ``learning_starts``, else
+                            ``predict(deterministic=False)``, rescaled to [-1, 1] for the buffer, action noise
+:meth:`Learner.record`      the loop body after ``env.step``: ``num_timesteps += n_envs``, the callback's
+                            ``update_locals`` / ``on_step``, ``_update_info_buffer``, ``_store_transition``
+                            (``replay_buffer.add``), the schedule's progress, and per finished row the
+                            episode count, ``action_noise.reset`` and ``dump_logs``
+:meth:`Learner.rollout_complete` the loop condition, ``should_collect_more_steps``
+:meth:`Learner.end_rollout` ``on_rollout_end()`` and ``learn``'s tail: ``train(gradient_steps, batch_size)``
+                            once past ``learning_starts`` (``gradient_steps=-1``: one per row and step)
+:meth:`Learner.dump_logs`   ``dump_logs``: the same keys, the same TensorBoard exclusions
 ==========================  =================================================================================
 
-Deliberate differences from ``learn``, all the caller's choice: :func:`setup_learn` takes the
-budget as a total counted from the start of the run (SB3 adds ``num_timesteps`` to it when
-``reset_num_timesteps=False``), so a resumed run schedules its learning rate like a straight one; and the
-environment never resets itself, so ``new_obs`` at the end of an episode is the last observation of that
-episode (SB3 reads it from ``info["terminal_observation"]``) and the next episode starts with
-:func:`begin_episode`; and the caller decides when to stop (``learn`` checks its budget only between
-``train_freq`` chunks, the manager after every joint step).
+What it leaves out: ``_on_step`` (a no-op in SAC; DQN and TD3 override it, and only SAC is driven here) and
+VecNormalize (the placeholder env is never normalised; observations are scaled inside the policy by
+:class:`~mmots.marl.normalize.ObsNormalizer`).
+
+Deliberate differences from ``learn``, all the caller's choice: the budget is a total counted from the
+start of the run (SB3 adds ``num_timesteps`` to it on a resumed ``learn``), so a resumed run schedules its
+learning rate like a straight one; the environment never resets itself, so ``new_obs`` at the end of an
+episode is the last observation of that episode (SB3 reads it from ``info["terminal_observation"]``) and
+the next episode starts with :meth:`Learner.begin_episode`; and the caller decides when to stop (``learn``
+checks its budget only between ``train_freq`` chunks, the manager after every joint step).
+
+Learning-rate schedules. ``SAC.train`` reads the schedule at SB3's own progress counter, which only
+``learn`` advances. A constant learning rate (the project's, ``3e-4``) does not depend on it. A callable
+``learning_rate`` is wrapped in :class:`ProgressSchedule`, which ignores SB3's argument and answers at the
+learner's progress, ``1 - num_timesteps / total`` after every stored step, as ``learn`` would.
 
 Reading a saved SAC without unpickling (:func:`read_zip`, :func:`load_actor`, :func:`restore_sac`):
 ``SAC.load`` runs ``cloudpickle.loads`` on half the entries of the zip's ``data`` JSON (spaces, schedules,
@@ -54,9 +56,9 @@ it did not get an explicit ``trust_pickle`` for. It reads the zip's ``*.pth`` fi
 only its plain JSON entries (a pickled entry is kept as its base64 text and never decoded), and builds
 the networks from mmots's own known architecture: to fly, SB3's ``Actor`` with an
 :class:`~mmots.marl.normalize.ObsNormalizer` and ReLU layers sized from the weights; to resume, a fresh
-``SAC`` built from the run's configuration, whose state dicts, entropy coefficient and counters are then
-put back (what ``SAC.load`` does after unpickling). A zip this cannot model (another features extractor,
-gSDE, extra ``policy_kwargs``) is refused with a ``ValueError`` that names the file.
+``SAC`` built from the run's configuration, whose parameters (``set_parameters``), entropy coefficient and
+step count are then put back. A zip this cannot model (another features extractor, gSDE, extra
+``policy_kwargs``) is refused with a ``ValueError`` that names the file.
 """
 
 from __future__ import annotations
@@ -64,26 +66,31 @@ from __future__ import annotations
 import inspect
 import json
 import os
+import sys
+import time
+import warnings
 import zipfile
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
+from stable_baselines3.common.noise import VectorizedActionNoise
 from stable_baselines3.common.type_aliases import MaybeCallback, TrainFreq
-from stable_baselines3.common.utils import should_collect_more_steps
+from stable_baselines3.common.utils import safe_mean, should_collect_more_steps
 from stable_baselines3.sac.policies import Actor
 
 from mmots._util import one_line
 from mmots.marl.normalize import ObsNormalizer
 from mmots.policy import ACT_DIM, OBS_DIM
 
-#: the stable-baselines3 versions this module is written against (the pin in ``setup.cfg``)
-SB3_VERSIONS = ">=2.9,<2.10"
+#: the stable-baselines3 versions this module is tested against (the pin in ``setup.cfg``)
+SB3_VERSIONS = ">=2.3,<2.10"
 
 
 def sac_arguments() -> frozenset[str]:
@@ -92,131 +99,249 @@ def sac_arguments() -> frozenset[str]:
     return frozenset(p for p in params if p != "self" and not p.startswith("_"))
 
 
-def setup_learn(
-    model: SAC, total_timesteps: int, callback: MaybeCallback, *, reset_num_timesteps: bool, tb_log_name: str
-) -> BaseCallback:
-    """``_setup_learn`` for a run of ``total_timesteps`` env steps in all (counted from the run's start).
+class ProgressSchedule:
+    """A learning-rate schedule ``schedule(progress_remaining)`` read at the learner's progress.
 
-    Returns the learner's callback (SB3 wraps ``callback`` into a ``CallbackList`` and inits it); the
-    caller then calls its ``on_training_start`` as ``learn`` does.
+    SB3 calls it with its own progress counter, which only ``SAC.learn`` advances; this one answers at
+    :attr:`progress_remaining` (1 at the start of a run, 0 at its budget), which :class:`Learner` sets
+    after every stored step as ``learn`` does for its own.
     """
-    _, cb = model._setup_learn(
-        total_timesteps, callback, reset_num_timesteps=reset_num_timesteps, tb_log_name=tb_log_name
-    )
-    model._total_timesteps = total_timesteps  # the run's budget, the same for straight and resumed runs
-    return cb
+
+    def __init__(self, schedule: Callable[[float], float]):
+        if not callable(schedule):
+            raise ValueError(f"learning_rate: expected a number or a callable schedule, got {schedule!r}")
+        self.schedule = schedule
+        self.progress_remaining = 1.0
+
+    def __call__(self, _sb3_progress: float) -> float:
+        return float(self.schedule(self.progress_remaining))
 
 
-def begin_episode(model: SAC, obs: np.ndarray) -> None:
-    """Start an episode at observation ``obs`` (``[obs_dim]``, stored as float32 ``[1, obs_dim]``)."""
-    model._last_obs = np.asarray(obs, dtype=np.float32)[None].copy()
-    model._last_episode_starts = np.ones((1,), dtype=bool)
+def _as_callback(callback: MaybeCallback) -> BaseCallback:
+    """SB3's conversion of ``learn``'s ``callback`` argument: a list, a function, ``None`` or a callback."""
+    if isinstance(callback, list):
+        callback = CallbackList(callback)
+    if not isinstance(callback, BaseCallback):
+        callback = ConvertCallback(callback)
+    return callback
 
 
-def last_obs(model: SAC) -> np.ndarray:
-    """The observation the learner acts on next, float32 ``[1, obs_dim]`` (an episode is running)."""
-    obs = model._last_obs
-    if obs is None:
-        raise ValueError("model: no episode in progress (begin_episode was not called)")
-    return cast(np.ndarray, obs)
+class Learner:
+    """One SB3 ``SAC`` trained on rows of observations the caller steps (see the module docstring).
 
+    Args:
+        model: the SAC, built on a placeholder env of ``n_envs`` sub-environments (its replay buffer has
+            ``n_envs`` columns).
+        stats_window_size: the ``SAC`` argument of the same name (episodes in ``rollout/ep_rew_mean``).
 
-def end_episode(model: SAC) -> None:
-    """Forget the last observation: the next action needs a :func:`begin_episode` first."""
-    model._last_obs = None
-
-
-def begin_rollout(model: SAC, callback: BaseCallback) -> None:
-    """What ``collect_rollouts`` does on entry, before its first step of a ``train_freq`` chunk."""
-    model.policy.set_training_mode(False)
-    if model.use_sde:
-        model.actor.reset_noise(1)
-    callback.on_rollout_start()
-
-
-def sample_action(model: SAC, steps_in_rollout: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(action, buffer_action)``, each ``[1, act_dim]``: the action for the env (in the action space's
-    bounds) and the one the replay buffer keeps (scaled to [-1, 1]); ``steps_in_rollout`` = steps already
-    collected in this ``train_freq`` chunk."""
-    if model.use_sde and model.sde_sample_freq > 0 and steps_in_rollout % model.sde_sample_freq == 0:
-        model.actor.reset_noise(1)  # a new gSDE noise matrix
-    return model._sample_action(model.learning_starts, model.action_noise, 1)
-
-
-def record_step(
-    model: SAC,
-    callback: BaseCallback,
-    *,
-    action: np.ndarray,
-    buffer_action: np.ndarray,
-    new_obs: np.ndarray,
-    reward: float,
-    done: bool,
-    info: Mapping[str, Any],
-    log_interval: int | None,
-) -> bool:
-    """Count one env step and store its transition, as ``collect_rollouts`` does after ``env.step``.
-
-    ``new_obs`` (float32 ``[1, obs_dim]``) is the observation after the step (the episode's last one when
-    ``done``); ``info`` should carry ``TimeLimit.truncated`` (the replay buffer's timeout flag) and, when
-    ``done``, ``episode`` (``{"r", "l", "t"}``, for ``rollout/ep_rew_mean``). Returns False when the
-    callback's ``on_step`` stops training: the transition is then not stored, as in SB3.
+    State the caller checkpoints (:meth:`state`): :attr:`episodes` (finished rows since the counters were
+    last reset, SB3's ``time/episodes``), :attr:`updates` (gradient steps over the learner's life, SB3's
+    ``train/n_updates``) and the ``train_freq`` chunk in progress (:attr:`chunk`: steps and episodes
+    collected in it, and whether it is yet to begin).
     """
-    infos = [dict(info)]
-    rewards = np.array([reward], dtype=np.float32)
-    dones = np.array([done])
-    model.num_timesteps += 1
-    callback.update_locals(
-        {
-            "self": model,
-            "new_obs": new_obs,
-            "rewards": rewards,
-            "dones": dones,
-            "infos": infos,
-            "actions": action,
-            "buffer_actions": buffer_action,
-        }
-    )
-    if not callback.on_step():
-        return False
-    model._update_info_buffer(infos, dones)
-    assert model.replay_buffer is not None  # SAC builds its buffer in _setup_model
-    model._store_transition(model.replay_buffer, buffer_action, new_obs, rewards, dones, infos)
-    model._update_current_progress_remaining(model.num_timesteps, model._total_timesteps)
-    model._on_step()
-    if done:
-        model._episode_num += 1
-        if model.action_noise is not None:
-            model.action_noise.reset()
-        if log_interval is not None and model._episode_num % log_interval == 0:
-            model.dump_logs()
-    return True
 
+    def __init__(self, model: SAC, stats_window_size: int = 100):
+        if model.get_vec_normalize_env() is not None:
+            raise ValueError(
+                "model: a VecNormalize env is not supported (observations are scaled in the policy)"
+            )
+        lr = model.learning_rate
+        if callable(lr) and not isinstance(lr, ProgressSchedule):
+            raise ValueError(
+                f"model.learning_rate: a schedule must be a mmots.marl._sb3.ProgressSchedule, got {lr!r}"
+            )
+        self.model = model
+        self.n_envs = int(model.n_envs)
+        self.window = int(stats_window_size)
+        self.schedule: ProgressSchedule | None = lr if isinstance(lr, ProgressSchedule) else None
+        self.episodes = 0
+        self.updates = 0
+        self.total_timesteps = 1
+        self.timesteps_at_start = 0
+        self.start_ns = 0
+        self.last_obs: np.ndarray | None = None
+        self.callback: BaseCallback = _as_callback(None)
+        self.chunk: list[int] = [0, 0, 1]  # steps, episodes collected in the chunk; 1: yet to begin
 
-def rollout_complete(model: SAC, steps_in_rollout: int, episodes_in_rollout: int) -> bool:
-    """True when the ``train_freq`` chunk is complete (``steps``/``episodes`` collected in it so far)."""
-    assert isinstance(model.train_freq, TrainFreq)  # SB3 converts it in _setup_model
-    return not should_collect_more_steps(model.train_freq, steps_in_rollout, episodes_in_rollout)
+    # -- run boundaries ---------------------------------------------------------------------------------
+    def begin_learn(self, total_timesteps: int, callback: MaybeCallback, *, fresh: bool) -> BaseCallback:
+        """``_setup_learn`` for a run of ``total_timesteps`` of this learner's steps (rows, from the run's
+        start); ``fresh`` resets the counters. Returns the callback, whose ``on_training_start`` the caller
+        calls as ``learn`` does."""
+        m = self.model
+        rb = m.replay_buffer
+        if m.optimize_memory_usage and fresh and rb is not None and (rb.full or rb.pos > 0):
+            warnings.warn(
+                "The last trajectory in the replay buffer will be truncated "
+                "(optimize_memory_usage with a reset of the counters)",
+                stacklevel=2,
+            )
+            rb.dones[(rb.pos - 1) % rb.buffer_size] = True
+        if (
+            m.action_noise is not None
+            and self.n_envs > 1
+            and not isinstance(m.action_noise, VectorizedActionNoise)
+        ):
+            m.action_noise = VectorizedActionNoise(m.action_noise, self.n_envs)
+        self.start_ns = time.time_ns()
+        if m.ep_info_buffer is None or fresh:
+            m.ep_info_buffer = deque(maxlen=self.window)
+            m.ep_success_buffer = deque(maxlen=self.window)
+        if m.action_noise is not None:
+            m.action_noise.reset()
+        if fresh:
+            m.num_timesteps = 0
+            self.episodes = 0
+            self.chunk = [0, 0, 1]
+        self.total_timesteps = int(total_timesteps)
+        self.timesteps_at_start = m.num_timesteps
+        if self.schedule is not None:  # a resumed run goes on at its progress (1.0 when fresh)
+            self.schedule.progress_remaining = 1.0 - float(m.num_timesteps) / float(self.total_timesteps)
+        self.callback = _as_callback(callback)
+        self.callback.init_callback(m)
+        return self.callback
 
+    def begin_episode(self, obs: np.ndarray) -> None:
+        """Start an episode at observations ``obs`` (``[n_envs, obs_dim]``, kept as float32)."""
+        self.last_obs = np.asarray(obs, dtype=np.float32)
 
-def end_rollout(model: SAC, callback: BaseCallback, steps_in_rollout: int) -> None:
-    """Close a complete ``train_freq`` chunk of ``steps_in_rollout`` steps: ``on_rollout_end``, then the
-    gradient steps ``learn`` takes after ``collect_rollouts`` (none before ``learning_starts``)."""
-    callback.on_rollout_end()
-    if model.num_timesteps > 0 and model.num_timesteps > model.learning_starts:
-        gradient_steps = model.gradient_steps if model.gradient_steps >= 0 else steps_in_rollout
-        if gradient_steps > 0:
-            model.train(batch_size=model.batch_size, gradient_steps=gradient_steps)
+    def end_episode(self) -> None:
+        """Forget the last observation: the next action needs a :meth:`begin_episode` first."""
+        self.last_obs = None
 
+    # -- one step -----------------------------------------------------------------------------------------
+    def begin_rollout(self) -> None:
+        """What ``collect_rollouts`` does on entry, before the first step of a ``train_freq`` chunk."""
+        m = self.model
+        m.policy.set_training_mode(False)
+        if m.use_sde:
+            m.actor.reset_noise(self.n_envs)
+        self.callback.on_rollout_start()
+        self.chunk[2] = 0
 
-def episode_count(model: SAC) -> int:
-    """Episodes the learner has finished since its counters were last reset (SB3's ``time/episodes``)."""
-    return int(model._episode_num)
+    def sample(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(action, buffer_action)``, each ``[n_envs, act_dim]``: the action for the env (in the action
+        space's bounds) and the one the replay buffer keeps (scaled to [-1, 1])."""
+        m = self.model
+        if m.use_sde and m.sde_sample_freq > 0 and self.chunk[0] % m.sde_sample_freq == 0:
+            m.actor.reset_noise(self.n_envs)  # a new gSDE noise matrix
+        if m.num_timesteps < m.learning_starts and not (m.use_sde and m.use_sde_at_warmup):
+            unscaled = np.array([m.action_space.sample() for _ in range(self.n_envs)])
+        else:
+            if self.last_obs is None:
+                raise ValueError("learner: no episode in progress (begin_episode was not called)")
+            unscaled, _ = m.predict(self.last_obs, deterministic=False)
+        if isinstance(m.action_space, spaces.Box):
+            scaled = m.policy.scale_action(unscaled)
+            if m.action_noise is not None:
+                scaled = np.clip(scaled + m.action_noise(), -1, 1)
+            return m.policy.unscale_action(scaled), scaled
+        return unscaled, unscaled
 
+    def record(
+        self,
+        *,
+        action: np.ndarray,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+        infos: Sequence[Mapping[str, Any]],
+        log_interval: int | None,
+    ) -> bool:
+        """Count one step of every row and store its transitions, as ``collect_rollouts`` does.
 
-def update_count(model: SAC) -> int:
-    """Gradient steps the learner has taken over its life (SB3's ``train/n_updates``)."""
-    return int(model._n_updates)
+        ``new_obs`` (float32 ``[n_envs, obs_dim]``) are the observations after the step (the episode's last
+        ones where ``dones``); ``infos[i]`` should carry ``TimeLimit.truncated`` (the replay buffer's timeout
+        flag) and, where done, ``episode`` (``{"r", "l", "t"}``, for ``rollout/ep_rew_mean``). Returns False
+        when the callback's ``on_step`` stops training: the transitions are then not stored, as in SB3.
+        """
+        m = self.model
+        infos = [dict(i) for i in infos]
+        m.num_timesteps += self.n_envs
+        self.chunk[0] += 1
+        self.callback.update_locals(
+            {
+                "self": m,
+                "new_obs": new_obs,
+                "rewards": rewards,
+                "dones": dones,
+                "infos": infos,
+                "actions": action,
+                "buffer_actions": buffer_action,
+            }
+        )
+        if not self.callback.on_step():
+            return False
+        assert m.ep_info_buffer is not None and m.ep_success_buffer is not None  # set by begin_learn
+        for idx, info in enumerate(infos):  # _update_info_buffer
+            if info.get("episode") is not None:
+                m.ep_info_buffer.extend([info["episode"]])
+            if info.get("is_success") is not None and dones[idx]:
+                m.ep_success_buffer.append(info["is_success"])
+        assert m.replay_buffer is not None  # SAC builds its buffer in _setup_model
+        m.replay_buffer.add(self.last_obs, new_obs, buffer_action, rewards, dones, infos)  # type: ignore[arg-type]
+        self.last_obs = new_obs
+        if self.schedule is not None:
+            self.schedule.progress_remaining = 1.0 - float(m.num_timesteps) / float(self.total_timesteps)
+        for idx, done in enumerate(dones):
+            if done:
+                self.chunk[1] += 1
+                self.episodes += 1
+                if m.action_noise is not None:
+                    kwargs = {"indices": [idx]} if self.n_envs > 1 else {}
+                    m.action_noise.reset(**kwargs)
+                if log_interval is not None and self.episodes % log_interval == 0:
+                    self.dump_logs()
+        return True
+
+    def rollout_complete(self) -> bool:
+        """True when the ``train_freq`` chunk in progress is complete."""
+        assert isinstance(self.model.train_freq, TrainFreq)  # SB3 converts it in _setup_model
+        return not should_collect_more_steps(self.model.train_freq, self.chunk[0], self.chunk[1])
+
+    def end_rollout(self) -> None:
+        """Close a complete ``train_freq`` chunk: ``on_rollout_end``, then the gradient steps ``learn`` takes
+        after ``collect_rollouts`` (none before ``learning_starts``)."""
+        m = self.model
+        self.callback.on_rollout_end()
+        if m.num_timesteps > 0 and m.num_timesteps > m.learning_starts:
+            gradient_steps = m.gradient_steps if m.gradient_steps >= 0 else self.chunk[0] * self.n_envs
+            if gradient_steps > 0:
+                m.train(batch_size=m.batch_size, gradient_steps=gradient_steps)
+                self.updates += gradient_steps
+        self.chunk = [0, 0, 1]
+
+    def dump_logs(self) -> None:
+        """Write the logger's record, as ``OffPolicyAlgorithm.dump_logs`` (same keys and exclusions)."""
+        m = self.model
+        lg = m.logger
+        assert m.ep_info_buffer is not None and m.ep_success_buffer is not None  # set by begin_learn
+        time_elapsed = max((time.time_ns() - self.start_ns) / 1e9, sys.float_info.epsilon)
+        fps = int((m.num_timesteps - self.timesteps_at_start) / time_elapsed)
+        lg.record("time/episodes", self.episodes, exclude="tensorboard")
+        if len(m.ep_info_buffer) > 0 and len(m.ep_info_buffer[0]) > 0:
+            lg.record("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in m.ep_info_buffer]))
+            lg.record("rollout/ep_len_mean", safe_mean([ep["l"] for ep in m.ep_info_buffer]))
+        lg.record("time/fps", fps)
+        lg.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
+        lg.record("time/total_timesteps", m.num_timesteps, exclude="tensorboard")
+        if m.use_sde:
+            lg.record("train/std", m.actor.get_std().mean().item())
+        if len(m.ep_success_buffer) > 0:
+            lg.record("rollout/success_rate", safe_mean(list(m.ep_success_buffer)))
+        lg.dump(step=m.num_timesteps)
+
+    # -- checkpoints --------------------------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        """The learner's own counters as JSON (what SB3 keeps in private members)."""
+        return {"episodes": self.episodes, "updates": self.updates}
+
+    def load_state(self, state: Mapping[str, Any], chunk: Sequence[int]) -> None:
+        """Restore :meth:`state` and the chunk in progress (the model is restored separately)."""
+        self.episodes = int(state["episodes"])
+        self.updates = int(state["updates"])
+        self.chunk = [int(v) for v in chunk]
 
 
 # ------------------------------------------------------------------------------------------------ safe reading
@@ -224,15 +349,6 @@ def update_count(model: SAC) -> int:
 #: is a configuration the safe loaders do not model
 _POLICY_KWARGS = frozenset({"net_arch", "features_extractor_class", "features_extractor_kwargs", "use_sde"})
 _NORMALIZER = f"<class '{ObsNormalizer.__module__}.{ObsNormalizer.__qualname__}'>"
-#: the SB3 counters :func:`restore_sac` puts back from the plain ``data`` JSON
-_COUNTERS = (
-    "num_timesteps",
-    "_total_timesteps",
-    "_num_timesteps_at_start",
-    "_episode_num",
-    "_n_updates",
-    "_current_progress_remaining",
-)
 #: plain ``data`` entries that come from the configuration: a fresh model must agree with the zip on them
 _CONFIG_ENTRIES = (
     "buffer_size",
@@ -364,15 +480,17 @@ def sb3_episode_state(model: SAC) -> dict[str, Any]:
     }
 
 
-def restore_sac(model: SAC, path: str | os.PathLike, episode_state: Mapping[str, Any]) -> SAC:
+def restore_sac(
+    model: SAC, path: str | os.PathLike, episode_state: Mapping[str, Any], stats_window_size: int = 100
+) -> dict[str, Any]:
     """Put the saved SAC ``path`` back into ``model``, a fresh ``SAC`` built from the same configuration.
 
-    What ``SAC.load`` does after unpickling: every state dict (policy, optimisers), ``log_ent_coef``,
-    the counters (:data:`_COUNTERS`), and ``episode_state`` (:func:`sb3_episode_state`'s JSON). The zip's
-    plain configuration entries must equal ``model``'s (``ValueError`` naming the entry).
+    What ``SAC.load`` does after unpickling, through public members: every parameter (policy, optimisers;
+    ``set_parameters``), ``log_ent_coef``, ``num_timesteps``, and ``episode_state``
+    (:func:`sb3_episode_state`'s JSON, in deques of ``stats_window_size``). The zip's plain configuration
+    entries must equal ``model``'s (``ValueError`` naming the entry). Returns the zip's plain ``data``
+    entries (:func:`read_zip`), where a caller finds what else the zip recorded.
     """
-    from collections import deque
-
     data, params, variables = read_zip(path)
     _check_mmots_zip(path, data)
     where = f"model {os.fspath(path)!r}"
@@ -385,11 +503,9 @@ def restore_sac(model: SAC, path: str | os.PathLike, episode_state: Mapping[str,
         model.set_parameters(params, exact_match=True, device="cpu")
         for name, value in variables.items():
             getattr(model, name).data = value.data
-        for key in _COUNTERS:
-            setattr(model, key, type(getattr(model, key))(data[key]))
+        model.num_timesteps = int(data["num_timesteps"])
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
         raise ValueError(f"{where}: does not fit the configured SAC ({type(e).__name__}: {e})") from e
-    window = int(data.get("_stats_window_size", 100))
-    model.ep_info_buffer = deque(episode_state.get("ep_info_buffer", []), maxlen=window)
-    model.ep_success_buffer = deque(episode_state.get("ep_success_buffer", []), maxlen=window)
-    return model
+    model.ep_info_buffer = deque(episode_state.get("ep_info_buffer", []), maxlen=int(stats_window_size))
+    model.ep_success_buffer = deque(episode_state.get("ep_success_buffer", []), maxlen=int(stats_window_size))
+    return data

@@ -17,16 +17,14 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mmots._fs import atomic_dir, atomic_write_text, tree_sha256
+from mmots._fs import atomic_write_text
 from mmots._util import progress_bar
 from mmots.marl.checkpoint import purge_tensorboard_from, save_checkpoint
-from mmots.marl.manager import EpisodeRecord, MultiAgentSAC, TeamCallback
-from mmots.marl.normalize import normalization_of, write_normalization
+from mmots.marl.manager import EpisodeRecord, TeamCallback
+from mmots.marl.outputs import BEST_MANIFEST, save_models  # noqa: F401 - re-exported (mmots.marl.save_models)
 
 if TYPE_CHECKING:  # pragma: no cover
     from stable_baselines3.common.logger import Logger
-
-BEST_MANIFEST = "manifest.json"
 
 
 def episode_columns(agents: Sequence[str]) -> list[str]:
@@ -94,31 +92,6 @@ class EpisodeCSVLogger(TeamCallback):
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.rows = int(state.get("rows", 0))
-
-
-def save_models(manager: MultiAgentSAC, directory: str | os.PathLike, info: Mapping[str, Any]) -> Path:
-    """Save every learner as ``<agent_id>.zip`` + ``normalization.json`` + ``manifest.json`` (last),
-    atomically replacing ``directory`` (written to a temporary sibling, then swapped in)."""
-    directory = Path(directory)
-    with atomic_dir(directory, manifest_name=BEST_MANIFEST) as staged:
-        norms = {}
-        for a, m in manager.models.items():
-            m.save(staged.path / f"{a}.zip")
-            norms[a] = normalization_of(m)
-        first = next(iter(norms.values()))
-        write_normalization(staged.path, first)
-        staged.manifest = {
-            "kind": "mmots.marl.policies",
-            "learners": list(manager.models),
-            "files": {a: f"{a}.zip" for a in manager.models},
-            "normalization": "normalization.json",
-            "same_normalization": all(n == first for n in norms.values()),
-            "sha256": tree_sha256(staged.path),  # checked by SACExpertPolicy.load
-            **dict(info),
-        }
-        if list(manager.learner_ids) != list(manager.models):  # one shared network (mmots.marl.shared)
-            staged.manifest["trained_on"] = list(manager.learner_ids)
-    return directory
 
 
 def episode_info(record: EpisodeRecord, seed: int | None) -> dict[str, Any]:

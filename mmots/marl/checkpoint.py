@@ -14,9 +14,9 @@ SB3's own ``save``/``save_replay_buffer`` write in place and keep no RNG state; 
 module wraps them into one unit.
 
 Nothing is unpickled on resume (format 2, the only one read): every learner is built afresh from the
-run's configuration and its zip's weights, optimisers and counters are put back by
+run's configuration and its zip's weights, optimisers and step count are put back by
 :func:`mmots.marl._sb3.restore_sac` (``*.pth`` read with ``torch.load(weights_only=True)``, the plain JSON
-of ``data``); RNG states are JSON, replay buffers ``np.load(allow_pickle=False)``. A checkpoint of any other
+of ``data``), the learners' own counters (episodes, gradient steps) from ``manager.json``; RNG states are JSON, replay buffers ``np.load(allow_pickle=False)``. A checkpoint of any other
 format is refused by :func:`verify_checkpoint` (a change of layout bumps :data:`FORMAT_VERSION`).
 :func:`latest_checkpoint` returns the newest checkpoint that verifies,
 warning about (and skipping) incomplete or corrupt newer ones; :func:`verify_checkpoint` raises
@@ -261,19 +261,21 @@ def load_rng_file(manager: MultiAgentSAC, path: Path) -> None:
     set_rng_state_json(manager, state, str(js))
 
 
-def restore_learner(model: SAC, path: Path, agent: str) -> None:
-    """Put learner ``agent`` of checkpoint ``path`` back into the freshly built ``model`` (no pickle)."""
-    state_file = path / f"{agent}.sb3.json"
+def restore_learner(model: SAC, path: Path, name: str, stats_window_size: int = 100) -> dict[str, Any]:
+    """Put learner ``name`` of checkpoint ``path`` back into the freshly built ``model`` (no pickle).
+    Returns its zip's plain ``data`` entries (:func:`mmots.marl._sb3.restore_sac`)."""
+    state_file = path / f"{name}.sb3.json"
     try:
         episode_state = json.loads(state_file.read_text())
     except (OSError, ValueError) as e:
         raise CheckpointError(f"{state_file}: unreadable ({e})") from e
     try:
-        restore_sac(model, path / f"{agent}.zip", episode_state)
+        data = restore_sac(model, path / f"{name}.zip", episode_state, stats_window_size)
     except ValueError as e:
         raise CheckpointError(str(e)) from e
     assert model.replay_buffer is not None  # SAC builds its buffer in _setup_model
-    load_replay_buffer(model.replay_buffer, path / f"{agent}.replay.npz")
+    load_replay_buffer(model.replay_buffer, path / f"{name}.replay.npz")
+    return data
 
 
 def save_checkpoint(
@@ -437,6 +439,12 @@ def check_counters(path: Path, state: Mapping[str, Any], manifest: Mapping[str, 
     for a, c in chunk.items():
         for i, v in enumerate(c):
             _int_field(v, where, f"chunk.{a}[{i}]", -MAX_COUNTER, MAX_COUNTER)
+    counters = state.get("counters", {})
+    if not isinstance(counters, dict) or not all(isinstance(c, dict) for c in counters.values()):
+        raise CheckpointError(f"{where}: field counters: expected an object per learner")
+    for a, c in counters.items():
+        for k in ("episodes", "updates"):
+            _int_field(c.get(k), where, f"counters.{a}.{k}", 0, MAX_COUNTER)
 
 
 def load_checkpoint(
@@ -450,30 +458,35 @@ def load_checkpoint(
 
     ``manager_kwargs`` are the :class:`MultiAgentSAC` arguments of the original run (``sac_kwargs``,
     ``fixed_policies``, ...): the learners are built from them and the checkpoint's state is put back
-    (nothing unpickled); learners, seed and counters come from the checkpoint.
+    (nothing unpickled); learners, seed, ``sharing`` and counters come from the checkpoint.
     """
     path = Path(path)
     manifest = verify_checkpoint(path)
     saved = read_manager_json(path, manifest)
     state = saved["manager"]
-    if state.get("sharing", "independent") != "independent":
+    sharing = state.get("sharing", "independent")
+    asked = manager_kwargs.pop("sharing", sharing)
+    if asked != sharing:
         raise ValueError(
-            f"sharing: checkpoint {path} is of a {state['sharing']!r} run; resume it with "
-            f"--sharing {state['sharing']} (mmots.marl.shared.train_shared_sac)"
+            f"sharing: checkpoint {path} is of a {sharing!r} run; resume it with --sharing {sharing}"
         )
     manager = MultiAgentSAC(
         env,
-        learners=state["learners"],
+        learners=None if sharing == "shared" else state["learners"],
         seed=int(state["seed"]),
         tensorboard_log=tensorboard_log,
         device=device,
+        sharing=sharing,
         **manager_kwargs,
     )
-    for a in state["learners"]:
-        restore_learner(manager.models[a], path, a)
+    counters = {}
+    for mid, lr in manager.learners.items():
+        data = restore_learner(manager.models[mid], path, mid, lr.window)
+        # a checkpoint without the learners' own counters: what its zips recorded of SB3's
+        counters[mid] = {"episodes": data.get("_episode_num", 0), "updates": data.get("_n_updates", 0)}
     if tensorboard_log is not None:
         for m in manager.models.values():
             purge_tensorboard_from(m.logger, m.num_timesteps + 1)  # what a killed process logged after it
-    manager.load_state(state)
+    manager.load_state(state, counters)
     load_rng_file(manager, path)
     return manager, dict(saved.get("extra", {}))

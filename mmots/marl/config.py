@@ -47,8 +47,8 @@ class TrainSACConfig:
     0: only ``best/`` and ``final/`` (the default; the training itself is the same whatever ``keep_top``:
     row ``expert-top5`` of ``results/stage2_levers/levers.md``)"""
     sharing: Literal["independent", "shared"] = "independent"
-    """independent: one SAC per pursuer (MAISAC, the paper's); shared: ONE SAC for every pursuer through
-    SuperSuit (:func:`mmots.marl.shared.train_shared_sac`: the parameter-sharing baseline). Independent is
+    """independent: one SAC per pursuer (MAISAC, the paper's); shared: ONE SAC for every pursuer, each
+    pursuer a row of its steps (the parameter-sharing baseline, :mod:`mmots.marl.manager`). Independent is
     the default, chosen from ``results/stage2_levers/levers.md``, rows ``shared-sac-experts`` and
     ``shared-sac-data``. Left out of a pipeline stage's cache key when independent"""
     log_interval: PositiveInt = 1

@@ -19,8 +19,14 @@ from __future__ import annotations
 import csv
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+from mmots._fs import atomic_dir, tree_sha256
+
+#: the manifest of a policy set (written last)
+BEST_MANIFEST = "manifest.json"
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -115,3 +121,31 @@ def episodes_csv(run: str | os.PathLike) -> Path | None:
 def run_arena(run: str | os.PathLike) -> dict[str, Any]:
     """The ``ArenaConfig`` fields the run trained in (its ``config.json``; ``{}`` when there is none)."""
     return dict(_read_json(Path(run) / "config.json").get("arena", {}) or {})
+
+
+def save_models(manager: Any, directory: str | os.PathLike, info: Mapping[str, Any]) -> Path:
+    """Save every learner of ``manager`` (a :class:`mmots.marl.manager.MultiAgentSAC`: its ``models`` and
+    ``learner_ids``) as ``<model_id>.zip`` + ``normalization.json`` + ``manifest.json`` (last), atomically
+    replacing ``directory`` (written to a temporary sibling, then swapped in)."""
+    from mmots.marl.normalize import normalization_of, write_normalization
+
+    directory = Path(directory)
+    with atomic_dir(directory, manifest_name=BEST_MANIFEST) as staged:
+        norms = {}
+        for a, m in manager.models.items():
+            m.save(staged.path / f"{a}.zip")
+            norms[a] = normalization_of(m)
+        first = next(iter(norms.values()))
+        write_normalization(staged.path, first)
+        staged.manifest = {
+            "kind": "mmots.marl.policies",
+            "learners": list(manager.models),
+            "files": {a: f"{a}.zip" for a in manager.models},
+            "normalization": "normalization.json",
+            "same_normalization": all(n == first for n in norms.values()),
+            "sha256": tree_sha256(staged.path),  # checked by SACExpertPolicy.load
+            **dict(info),
+        }
+        if list(manager.learner_ids) != list(manager.models):  # one shared network (sharing="shared")
+            staged.manifest["trained_on"] = list(manager.learner_ids)
+    return directory

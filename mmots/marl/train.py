@@ -37,11 +37,11 @@ from mmots.marl.callbacks import (
     TeamTensorBoard,
     TopPoliciesCallback,
     callback_key,
-    save_models,
 )
 from mmots.marl.checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint
 from mmots.marl.config import TrainSACConfig
 from mmots.marl.manager import MultiAgentSAC, TeamCallback
+from mmots.marl.outputs import save_models
 
 log = logging.getLogger(__name__)
 
@@ -154,21 +154,9 @@ def train_sac(
     ``cuda``, ``auto``; default ``$MMOTS_DEVICE``, else ``cpu``, where stage 1 has always run) is recorded in
     the manifest and is no part of the configuration, so a run resumes on another device.
     """
-    if config.sharing == "shared":  # the parameter-sharing baseline: one SAC, same layout and manifest
-        from mmots.marl.shared import train_shared_sac
-
-        if agent_callbacks:
-            raise ValueError("agent_callbacks: a shared run has one learner; use extra_callbacks")
-        if device == "cuda" or (device == "auto" and resolve_device(device, default="cpu") != "cpu"):
-            raise ValueError(f"device: sharing='shared' trains on cpu only, got {device!r}")
-        return train_shared_sac(
-            config,
-            out_dir,
-            resume=resume,
-            extra_callbacks=extra_callbacks,
-            env=env,
-            overwrite=overwrite,
-        )
+    shared = config.sharing == "shared"  # the parameter-sharing baseline: one SAC, same layout and manifest
+    if shared and (device == "cuda" or (device == "auto" and resolve_device(device, default="cpu") != "cpu")):
+        raise ValueError(f"device: sharing='shared' trains on cpu only, got {device!r}")
     dev = resolve_device(device, default="cpu")
     out = Path(out_dir)
     ckroot = out / "checkpoints"
@@ -178,11 +166,12 @@ def train_sac(
     t0 = time.perf_counter()
     env = make_env(config) if env is None else env
     tb = str(out / "tensorboard")
-    manager_kwargs = dict(
+    manager_kwargs: dict[str, Any] = dict(
         sac_kwargs=config.sac,
         agent_sac_kwargs=config.agent_sac,
         fixed_policies=dict(config.fixed_policies),
         arena=config.arena_config(),
+        sharing=config.sharing,
     )
     team = team_callbacks(config, out, extra_callbacks)
     best_cb, stop_cb = team[1], team[-2]
@@ -209,7 +198,18 @@ def train_sac(
         agent_callbacks=agent_callbacks,
         log_interval=config.log_interval,
     )
-    return finish_run(out, manager, best_cb, stop_cb, resumed_from, t0, extra={"device": dev})
+    if shared:
+        run_extra: dict[str, Any] = {
+            "sharing": "shared",
+            "models": list(manager.models),
+            "transitions": manager.num_timesteps * len(manager.learner_ids),
+            "sac_kwargs": json.loads(
+                json.dumps(manager.sac_kwargs, default=lambda o: getattr(o, "__name__", repr(o)))
+            ),
+        }
+    else:
+        run_extra = {"device": dev}
+    return finish_run(out, manager, best_cb, stop_cb, resumed_from, t0, extra=run_extra)
 
 
 def team_callbacks(
@@ -238,7 +238,7 @@ def team_callbacks(
 
 def finish_run(
     out: Path,
-    manager: Any,
+    manager: MultiAgentSAC,
     best_cb: Any,
     stop_cb: Any,
     resumed_from: Any,
@@ -247,8 +247,7 @@ def finish_run(
 ) -> dict[str, Any]:
     """Save ``final/`` and write the run's ``manifest.json`` (last): what every stage-1 trainer ends with.
 
-    ``manager`` is a :class:`~mmots.marl.manager.MultiAgentSAC` or anything with its counters, ``models`` and
-    ``wall_s``/``wall_offset_s`` (the shared learner of :mod:`mmots.marl.shared`); ``t0`` the
+    ``manager`` is the run's :class:`~mmots.marl.manager.MultiAgentSAC`; ``t0`` the
     ``time.perf_counter()`` at the start of the call (for ``setup_s``); ``extra`` more manifest keys.
     """
     wall = manager.wall_s
