@@ -89,8 +89,8 @@ from mmots._util import one_line
 from mmots.marl.normalize import ObsNormalizer
 from mmots.policy import ACT_DIM, OBS_DIM
 
-#: the stable-baselines3 versions this module is tested against (the pin in ``setup.cfg``)
-SB3_VERSIONS = ">=2.3,<2.10"
+#: the stable-baselines3 releases the stage-1 tests pass on (the pin in ``setup.cfg``)
+SB3_VERSIONS = ">=2.5,<2.10"
 
 
 def sac_arguments() -> frozenset[str]:
