@@ -9,9 +9,9 @@ shared machine hits both alike. The figure is **joint environment steps per seco
 environment steps costs); ``time`` is this process's CPU time (single-threaded), the wall-clock ratio is
 reported beside it. The ratio is the median over rounds of ``shared / maisac``.
 
-What differs per joint step: MAISAC samples the 2 actions with 2 actor calls of batch 1 and replays SB3's
-collection step by step in Python for each learner; the shared learner samples both with one call of batch
-2 inside SB3's own loop, and steps the env through SuperSuit's vector wrappers.
+What differs per joint step: MAISAC samples the 2 actions with 2 actor calls of batch 1 and stores and
+trains each learner separately; the shared learner (the same lock-step loop, ``sharing="shared"``) samples
+both with one call of batch 2 and stores both transitions in one replay buffer of 2 columns.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ def run(quick: bool = False) -> dict[str, float]:
     """Measure and return ``{metric: value}`` (see the module docstring)."""
     from mmots.envs import pursuit_evasion_v0
     from mmots.marl import DEFAULT_SAC_KWARGS, MultiAgentSAC
-    from mmots.marl.shared import SharedSAC
     from mmots.util import set_torch_threads
 
     set_torch_threads(1)
@@ -36,7 +35,7 @@ def run(quick: bool = False) -> dict[str, float]:
 
     maisac = MultiAgentSAC(pursuit_evasion_v0.parallel_env(**arena), sac_kwargs=kw, seed=0)
     maisac.learn(total_timesteps=warm)  # warm-up: buffers filled, training begun
-    shared = SharedSAC(pursuit_evasion_v0.parallel_env(**arena), sac_kwargs=kw, seed=0)
+    shared = MultiAgentSAC(pursuit_evasion_v0.parallel_env(**arena), sac_kwargs=kw, seed=0, sharing="shared")
     shared.learn(total_timesteps=warm)
 
     rates: dict[str, list[float]] = {k: [] for k in ("m_cpu", "m_wall", "s_cpu", "s_wall")}
