@@ -93,19 +93,22 @@ def run(quick: bool = False) -> dict[str, float]:
 
 def _loop_rate(sharing: str, steps: int) -> dict[str, float]:
     """Joint steps/s (CPU and wall) of the stage-1 loop of whichever ``mmots`` is on the path."""
-    from mmots._util import set_torch_threads
+    import importlib
+
+    import torch
+
     from mmots.envs import pursuit_evasion_v0
     from mmots.marl import DEFAULT_SAC_KWARGS, MultiAgentSAC
 
-    set_torch_threads(1)
+    torch.set_num_threads(1)  # as mmots.util.set_torch_threads(1), which an older tree may not have
     kw = {**DEFAULT_SAC_KWARGS, "learning_starts": 300, "buffer_size": 50_000}
     env = pursuit_evasion_v0.parallel_env(mode="train", n_pursuers=2, n_evaders=2)
-    try:  # a tree whose shared learner is a class of its own
-        from mmots.marl.shared import SharedSAC  # type: ignore[import-not-found]
+    try:  # an older tree, whose shared learner is a class of its own (mmots.marl.shared.SharedSAC)
+        old_shared: Any = importlib.import_module("mmots.marl.shared").SharedSAC
     except ImportError:
-        SharedSAC = None  # noqa: N806
-    if sharing == "shared" and SharedSAC is not None:
-        run: Any = SharedSAC(env, sac_kwargs=kw, seed=0)
+        old_shared = None
+    if sharing == "shared" and old_shared is not None:
+        run: Any = old_shared(env, sac_kwargs=kw, seed=0)
     else:
         extra = {"sharing": sharing} if sharing == "shared" else {}
         run = MultiAgentSAC(env, sac_kwargs=kw, seed=0, **extra)
