@@ -11,26 +11,26 @@ documented members: ``predict``, ``action_space.sample()``, ``policy.scale_actio
 private members (episodes, gradient steps, the progress of the learning-rate schedule, the start of a
 ``learn`` call) are the learner's own, and a checkpoint stores them.
 
-==========================  =================================================================================
-method                      mirrors (``OffPolicyAlgorithm``, SB3 2.x)
-==========================  =================================================================================
-:meth:`Learner.begin_learn` ``learn``'s ``_setup_learn``: memory-efficient buffer truncation, vectorised action
-                            noise, counters, ``ep_info_buffer``, action-noise reset, the callback
-                            (a list becomes a ``CallbackList``, a function a ``ConvertCallback``)
-:meth:`Learner.begin_rollout` ``collect_rollouts`` on entry: ``policy.set_training_mode(False)``, gSDE
-                            ``reset_noise``, ``callback.on_rollout_start()``
-:meth:`Learner.sample`      the loop head: gSDE resampling every ``sde_sample_freq`` steps, then
-                            ``_sample_action``: uniform actions before ``learning_starts``, else
-                            ``predict(deterministic=False)``, rescaled to [-1, 1] for the buffer, action noise
-:meth:`Learner.record`      the loop body after ``env.step``: ``num_timesteps += n_envs``, the callback's
-                            ``update_locals`` / ``on_step``, ``_update_info_buffer``, ``_store_transition``
-                            (``replay_buffer.add``), the schedule's progress, and per finished row the
-                            episode count, ``action_noise.reset`` and ``dump_logs``
-:meth:`Learner.rollout_complete` the loop condition, ``should_collect_more_steps``
-:meth:`Learner.end_rollout` ``on_rollout_end()`` and ``learn``'s tail: ``train(gradient_steps, batch_size)``
-                            once past ``learning_starts`` (``gradient_steps=-1``: one per row and step)
-:meth:`Learner.dump_logs`   ``dump_logs``: the same keys, the same TensorBoard exclusions
-==========================  =================================================================================
+==================================  ======================================================================
+method                              mirrors (``OffPolicyAlgorithm``, SB3 2.x)
+==================================  ======================================================================
+:meth:`Learner.begin_learn`         ``learn``'s ``_setup_learn``: memory-efficient buffer truncation, vectorised action
+                                    noise, counters, ``ep_info_buffer``, action-noise reset, the callback
+                                    (a list becomes a ``CallbackList``, a function a ``ConvertCallback``)
+:meth:`Learner.begin_rollout`       ``collect_rollouts`` on entry: ``policy.set_training_mode(False)``, gSDE
+                                    ``reset_noise``, ``callback.on_rollout_start()``
+:meth:`Learner.sample`              the loop head: gSDE resampling every ``sde_sample_freq`` steps, then
+                                    ``_sample_action``: uniform actions before ``learning_starts``, else
+                                    ``predict(deterministic=False)``, rescaled to [-1, 1], action noise
+:meth:`Learner.record`              the loop body after ``env.step``: ``num_timesteps += n_envs``, the callback's
+                                    ``update_locals`` / ``on_step``, ``_update_info_buffer``, ``_store_transition``
+                                    (``replay_buffer.add``), the schedule's progress, and per finished row the
+                                    episode count, ``action_noise.reset`` and ``dump_logs``
+:meth:`Learner.rollout_complete`    the loop condition, ``should_collect_more_steps``
+:meth:`Learner.end_rollout`         ``on_rollout_end()`` and ``learn``'s tail: ``train(gradient_steps, batch_size)``
+                                    once past ``learning_starts`` (``gradient_steps=-1``: one per row and step)
+:meth:`Learner.dump_logs`           ``dump_logs``: the same keys, the same TensorBoard exclusions
+==================================  ======================================================================
 
 What it leaves out: ``_on_step`` (a no-op in SAC; DQN and TD3 override it, and only SAC is driven here) and
 VecNormalize (the placeholder env is never normalised; observations are scaled inside the policy by
