@@ -209,11 +209,6 @@ def test_no_import_cycles_between_modules():
     assert not found, "import cycles between modules:\n" + "\n".join(" <-> ".join(c) for c in found)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="mmots.marl's own module cycles (callbacks/checkpoint/manager, shared/train) are being removed "
-    "with its move to SB3's public API; when they are gone this passes: delete this mark",
-)
 def test_no_module_cycles_in_marl():
     found = [c for c in _module_cycles() if all(node(m) == MARL for m in c)]
     assert not found, "import cycles inside mmots.marl:\n" + "\n".join(" <-> ".join(c) for c in found)
