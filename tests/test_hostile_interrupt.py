@@ -36,6 +36,7 @@ def _default_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.slow  # an end-to-end run of evaluate in worker processes
 def test_ctrl_c_during_a_parallel_evaluate_exits_130_in_one_line_and_keeps_finished_cells(tmp_path):
     out = tmp_path / "E"
     # 9 cells: after the first one finishes, enough are left that Ctrl-C lands mid-run on a fast machine too

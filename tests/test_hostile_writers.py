@@ -213,6 +213,7 @@ def _run_together(commands: list[list[str]], cwd: Path) -> list[subprocess.Compl
     return out
 
 
+@pytest.mark.slow  # an end-to-end run of evaluate in worker processes
 def test_two_evaluates_into_one_folder_cannot_both_succeed(tmp_path):
     base = ["evaluate", "--capture-distance", "6", "--pursuers", "2", "--episodes", "2", "--max-steps", "30",
             "--quiet", "--out", str(tmp_path / "E")]  # fmt: skip
