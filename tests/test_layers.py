@@ -23,8 +23,6 @@ import re
 from functools import cache
 from pathlib import Path
 
-import pytest
-
 import mmots
 
 ROOT = Path(mmots.__file__).resolve().parent
