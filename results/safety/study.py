@@ -49,6 +49,12 @@ MODELS = ROOT / "results" / "models"
 GUARANTEE_SEED = 50_000
 #: the selection protocol seed of pipeline seed 0 (as results/stage2_levers/stage2_levers.py's target-return sweep)
 SELECTION_SEED = 100
+#: the selection protocol seed of pipeline seed 0 on a cluttered layout (Table 2's cluttered rows use 1800 + s)
+CLUTTER_SELECTION_SEED = 2800
+#: the cluttered layouts the clutter levers fly, and their cells (the capture distance barely matters there:
+#: every loss is an obstacle hit on the way)
+CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
+CLUTTER_CELLS = [(8.0, n) for n in (2, 3, 4)]
 SEEDS = (0, 1, 2)
 CELLS = [(cd, n) for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)]
 
@@ -219,6 +225,25 @@ def levers(args: argparse.Namespace) -> int:
     return 0
 
 
+def clutter_levers(args: argparse.Namespace) -> int:
+    """Fly levers on the cluttered layouts (the full profile's arena and episodes) at 8 m x 2/3/4 pursuers, on
+    the selection protocol seeds ``CLUTTER_SELECTION_SEED + s`` (no Table 2 episode)."""
+    from mmots.pipeline import get_profile
+
+    prof = get_profile("full")
+    out = Path(args.out)
+    for name in args.levers:
+        spec, _ = LEVERS[name]
+        for layout in args.layouts:
+            for s in args.seeds:
+                proto = prof.protocol(s, "avoid", layout).replace(seed=CLUTTER_SELECTION_SEED + s)
+                grid = Grid(tuple(cd for cd, _ in CLUTTER_CELLS), tuple(n for _, n in CLUTTER_CELLS), proto)
+                d = out / name / f"{layout}-seed{s}"
+                _fly(spec.format(s=s), name, grid, s, d, args.workers)
+                print(f"{name} {layout} seed {s}: done", flush=True)
+    return 0
+
+
 FIELDS = (
     "success_rate",
     "clean_capture_rate",
@@ -234,26 +259,37 @@ FIELDS = (
 def levers_table(args: argparse.Namespace) -> int:
     out, res_dir = Path(args.out), Path(args.results)
     rows: list[dict[str, Any]] = []
-    for name, (spec, evaders) in LEVERS.items():
-        for evader in evaders:
-            for s in SEEDS:
-                d = out / name / f"{evader}-seed{s}"
-                if not (d / "cells.json").is_file():
-                    continue
-                for r in GridResult.load(d).rows():
-                    rows.append(
-                        {
-                            "lever": name,
-                            "spec": spec.format(s=s).replace(str(ROOT) + "/", ""),
-                            "evader": evader,
-                            "pipeline_seed": s,
-                            "protocol_seed": SELECTION_SEED + s,
-                            "capture_distance_m": r["capture_distance_m"],
-                            "n_pursuers": r["n_pursuers"],
-                            "episodes": r["episodes"],
-                            **{k: r[k] for k in FIELDS},
-                        }
-                    )
+    flown = [
+        (name, spec, evader, "default", s, f"{evader}-seed{s}", SELECTION_SEED + s)
+        for name, (spec, evaders) in LEVERS.items()
+        for evader in evaders
+        for s in SEEDS
+    ]
+    flown += [
+        (name, spec, "avoid", layout, s, f"{layout}-seed{s}", CLUTTER_SELECTION_SEED + s)
+        for name, (spec, _) in LEVERS.items()
+        for layout in CLUTTER_LAYOUTS
+        for s in SEEDS
+    ]
+    for name, spec, evader, layout, s, folder, protocol_seed in flown:
+        d = out / name / folder
+        if not (d / "cells.json").is_file():
+            continue
+        for r in GridResult.load(d).rows():
+            rows.append(
+                {
+                    "lever": name,
+                    "spec": spec.format(s=s).replace(str(ROOT) + "/", ""),
+                    "evader": evader,
+                    "layout": layout,
+                    "pipeline_seed": s,
+                    "protocol_seed": protocol_seed,
+                    "capture_distance_m": r["capture_distance_m"],
+                    "n_pursuers": r["n_pursuers"],
+                    "episodes": r["episodes"],
+                    **{k: r[k] for k in FIELDS},
+                }
+            )
     res_dir.mkdir(parents=True, exist_ok=True)
     with (res_dir / "levers.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
@@ -264,16 +300,18 @@ def levers_table(args: argparse.Namespace) -> int:
         "| pursuers lost / episode (teammate, obstacle, wall) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    keys = list(dict.fromkeys((r["lever"], r["evader"]) for r in rows))
-    for lever, evader in keys:
-        sel = [r for r in rows if r["lever"] == lever and r["evader"] == evader]
+    keys = list(dict.fromkeys((r["lever"], r["evader"], r["layout"]) for r in rows))
+    for lever, evader, layout in keys:
+        sel = [r for r in rows if (r["lever"], r["evader"], r["layout"]) == (lever, evader, layout)]
         seeds = sorted({r["pipeline_seed"] for r in sel})
-        for cd, n in [*CELLS, (None, None)]:
+        cells = CELLS if layout == "default" else CLUTTER_CELLS
+        for cd, n in [*cells, (None, None)]:
             c = [r for r in sel if cd is None or (r["capture_distance_m"] == cd and r["n_pursuers"] == n)]
             mean = {k: float(np.mean([r[k] for r in c])) for k in FIELDS}
-            label = "all 9 cells" if cd is None else f"{cd:g}, {n}"
+            label = f"all {len(cells)} cells" if cd is None else f"{cd:g}, {n}"
+            where = evader if layout == "default" else f"{evader}, `{layout}`"
             lines.append(
-                f"| {lever} | {evader} | {','.join(map(str, seeds))} | {label} | {100 * mean['success_rate']:.1f} | "
+                f"| {lever} | {where} | {','.join(map(str, seeds))} | {label} | {100 * mean['success_rate']:.1f} | "
                 f"{100 * mean['clean_capture_rate']:.1f} | {100 * mean['collision_rate']:.1f} | "
                 f"{mean['pursuers_lost_mean']:.3f} ({mean['uav_lost_mean']:.3f}, {mean['obstacle_lost_mean']:.3f}, "
                 f"{mean['wall_lost_mean']:.3f}) |"
@@ -281,8 +319,9 @@ def levers_table(args: argparse.Namespace) -> int:
     (res_dir / "levers.md").write_text(
         "# Safety levers on the selection seeds\n\n"
         f"Each lever flown over Table 2's grid on protocol seed {SELECTION_SEED} + s for pipeline seed s "
-        "(100 episodes per cell; no Table 2 episode), means over the seeds. Made by `python results/safety/"
-        "study.py levers` and `levers-table` (this folder's README).\n\n" + "\n".join(lines) + "\n"
+        f"(on a cluttered layout: 8 m x 2/3/4 pursuers on protocol seed {CLUTTER_SELECTION_SEED} + s; 100 episodes "
+        "per cell; no Table 2 episode), means over the seeds. Made by `python results/safety/study.py levers`, "
+        "`clutter-levers` and `levers-table` (this folder's README).\n\n" + "\n".join(lines) + "\n"
     )
     print((res_dir / "levers.md").read_text())
     return 0
@@ -417,6 +456,12 @@ def main(argv: list[str] | None = None) -> int:
     lv.add_argument("--workers", type=int, default=1)
     lv.add_argument("--evaders", nargs="*", help="fly only these of each lever's evaders")
     lv.add_argument("--seeds", nargs="*", type=int, default=list(SEEDS), help="fly only these pipeline seeds")
+    cv = sub.add_parser("clutter-levers", help="fly safety levers on the cluttered layouts' selection seeds")
+    cv.add_argument("--out", required=True)
+    cv.add_argument("--levers", nargs="+", choices=list(LEVERS), required=True)
+    cv.add_argument("--layouts", nargs="*", default=list(CLUTTER_LAYOUTS), choices=list(CLUTTER_LAYOUTS))
+    cv.add_argument("--seeds", nargs="*", type=int, default=list(SEEDS))
+    cv.add_argument("--workers", type=int, default=1)
     lt = sub.add_parser("levers-table", help="levers.csv and levers.md from the flown levers")
     lt.add_argument("--out", required=True)
     lt.add_argument("--results", default=str(ROOT / "results" / "safety"))
@@ -449,6 +494,7 @@ def main(argv: list[str] | None = None) -> int:
     return {
         "guarantee": guarantee,
         "clutter": clutter,
+        "clutter-levers": clutter_levers,
         "cost": cost,
         "levers": levers,
         "levers-table": levers_table,
