@@ -54,7 +54,8 @@ CLUTTER_SELECTION_SEED = 2800
 #: the cluttered layouts the clutter levers fly, and their cells (the capture distance barely matters there:
 #: every loss is an obstacle hit on the way)
 CLUTTER_LAYOUTS = ("cluttered", "cluttered_random")
-CLUTTER_CELLS = [(8.0, n) for n in (2, 3, 4)]
+CLUTTER_DISTANCES_M, CLUTTER_PURSUERS = (8.0,), (2, 3, 4)
+CLUTTER_CELLS = [(cd, n) for cd in CLUTTER_DISTANCES_M for n in CLUTTER_PURSUERS]
 SEEDS = (0, 1, 2)
 CELLS = [(cd, n) for cd in (6.0, 7.0, 8.0) for n in (2, 3, 4)]
 
@@ -237,7 +238,7 @@ def clutter_levers(args: argparse.Namespace) -> int:
         for layout in args.layouts:
             for s in args.seeds:
                 proto = prof.protocol(s, "avoid", layout).replace(seed=CLUTTER_SELECTION_SEED + s)
-                grid = Grid(tuple(cd for cd, _ in CLUTTER_CELLS), tuple(n for _, n in CLUTTER_CELLS), proto)
+                grid = Grid(CLUTTER_DISTANCES_M, CLUTTER_PURSUERS, proto)
                 d = out / name / f"{layout}-seed{s}"
                 _fly(spec.format(s=s), name, grid, s, d, args.workers)
                 print(f"{name} {layout} seed {s}: done", flush=True)
