@@ -90,7 +90,7 @@ def test_random_cluttered_layout_says_when_it_cannot_be_placed():
         cluttered_random_layout(ArenaConfig(n_random_obstacles=200), np.random.default_rng(0))
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", [0, *(pytest.param(s, marks=pytest.mark.slow) for s in range(1, 4))])
 def test_random_starts_and_respawns_are_never_blocked(seed):
     # train mode in the stage-1 clutter arena: every start and respawn point is clear of every surface
     cfg = ArenaConfig(**{**CLUTTER_STAGE1_ARENA, "mode": "train", "n_pursuers": 2, "n_evaders": 2})
@@ -110,6 +110,7 @@ def test_random_starts_and_respawns_are_never_blocked(seed):
     assert respawned > 0
 
 
+@pytest.mark.slow  # thousands of respawns drawn
 def test_hidden_target_fraction_puts_targets_behind_obstacles():
     def hidden_share(frac: float) -> float:
         env = pursuit_evasion_v0.parallel_env(
@@ -203,6 +204,7 @@ def test_the_plain_scripted_pursuer_is_the_baseline_as_it_was_and_stops_at_a_wal
 
 
 # ------------------------------------------------------------------------------------------ training
+@pytest.mark.slow  # two stage-1 trainings
 def test_randomised_layout_training_is_seeded_and_reproducible(tmp_path):
     from mmots.marl import TrainSACConfig
     from mmots.marl.train import train_sac

@@ -102,6 +102,7 @@ def test_changing_the_evaluation_reruns_only_the_evaluation(tmp_path):
     assert stages.calls == {"sac": 1, "data": 1, "dt": 1, "bc": 1, "eval": 5 + 4}  # the flee row is reused
 
 
+@pytest.mark.slow  # an end-to-end pipeline run
 def test_scripted_alone_needs_no_training(tmp_path):
     stages = Stages()
     reproduce(

@@ -274,7 +274,13 @@ def _writing_commands(tmp: Path) -> dict[str, list[str]]:
     }
 
 
-@pytest.mark.parametrize("command", list(_writing_commands(Path("."))))
+@pytest.mark.parametrize(  # one command in the default run, every other in the slow run
+    "command",
+    [
+        c if c == "train-sac" else pytest.param(c, marks=pytest.mark.slow)
+        for c in _writing_commands(Path("."))
+    ],
+)
 def test_a_second_process_of_any_writing_command_is_refused_in_one_line(command, tmp_path, capsys):
     # the first is the real command in another process, parked just after it locked its output; the second,
     # here, must be refused in one line naming the output and the first's pid, before doing any work

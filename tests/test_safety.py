@@ -267,6 +267,7 @@ def test_config_from_arena_copies_the_kinematics():
     assert ShieldConfig.from_arena() == ShieldConfig()
 
 
+@pytest.mark.slow  # the evaluate command end to end
 def test_evaluate_shield_flag_flies_the_shielded_spec(tmp_path):
     import json
 
