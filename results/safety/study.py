@@ -291,9 +291,26 @@ def levers_table(args: argparse.Namespace) -> int:
                     **{k: r[k] for k in FIELDS},
                 }
             )
+    # the committed rows of grids not under --out now (flown by an earlier run) are kept as they are
+    done = {(r["lever"], r["evader"], r["layout"], r["pipeline_seed"]) for r in rows}
+    if (res_dir / "levers.csv").is_file():
+        kept = []
+        with (res_dir / "levers.csv").open(newline="") as f:
+            committed = list(csv.DictReader(f))
+        for r in committed:
+            r = {**r, "layout": r.get("layout") or "default", "pipeline_seed": int(r["pipeline_seed"])}
+            if (r["lever"], r["evader"], r["layout"], r["pipeline_seed"]) in done:
+                continue
+            for k in ("protocol_seed", "n_pursuers", "episodes"):
+                r[k] = int(r[k])
+            for k in ("capture_distance_m", *FIELDS):
+                r[k] = float(r.get(k) or "nan")
+            kept.append(r)
+        rows = kept + rows
     res_dir.mkdir(parents=True, exist_ok=True)
+    columns = list(dict.fromkeys(k for r in rows for k in r))
     with (res_dir / "levers.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        w = csv.DictWriter(f, fieldnames=columns, lineterminator="\n")
         w.writeheader()
         w.writerows(rows)
     lines = [
