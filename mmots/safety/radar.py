@@ -170,6 +170,14 @@ class RadarFilterConfig:
         return dataclasses.asdict(self)
 
 
+def _away(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances ``[n, K]`` from each slot's ``pos [n, 2]`` to its ``points [n, K, 2]`` and the unit normals
+    ``[n, K, 2]`` pointing from the points to the slot (``(1, 0)`` where they coincide)."""
+    rel = pos[:, None, :] - points
+    dist = np.hypot(rel[..., 0], rel[..., 1])
+    return dist, np.where(dist[..., None] > 0.0, rel / np.maximum(dist, 1e-12)[..., None], [1.0, 0.0])
+
+
 def cfg_reach(cfg: RadarFilterConfig) -> float:
     """An upper bound (m) of ``-c(u)`` over all actions and states: a step's displacement ``v_max * dt``
     plus the braking distance ``b(v_max)`` it can add, and a metre to spare."""
@@ -239,7 +247,7 @@ class RadarFiltered(Policy):
         self.decisions = 0
         self.interventions = 0
         self.infeasible = 0
-        #: each slot's remembered static returns: ``[n, m, 24, 2]`` world points, ``[n, m, 24]`` validity
+        #: each slot's remembered static returns: ``[n, m * 24, 2]`` world points, ``[n, m * 24]`` validity
         self._memory: tuple[np.ndarray, np.ndarray] | None = None
         self._memory_next = 0
 
@@ -371,9 +379,7 @@ class RadarFiltered(Policy):
         team, known = state["team"], state["known"]
         b_own = cfg.braking_m(v)
         # teammates: half of h_ij each
-        rel = pos[:, None, :] - team[:, :, :2]  # [n, J, 2]
-        dist = np.hypot(rel[..., 0], rel[..., 1])
-        normal_t = np.where(dist[..., None] > 0.0, rel / np.maximum(dist, 1e-12)[..., None], [1.0, 0.0])
+        dist, normal_t = _away(pos, team[:, :, :2])
         h_t = dist - cfg.pair_distance_m - b_own[:, None] - cfg.braking_m(np.clip(team[..., 3], 0.0, None))
         rhs_t = -0.5 * cfg.alpha * h_t
         if not cfg.obstacles:
@@ -401,11 +407,8 @@ class RadarFiltered(Policy):
         normals, rhs, valid = [normal_t, normal_o], [rhs_t, -cfg.alpha * h_o], [known, static]
         if cfg.memory_steps:
             points, seen = self._remembered(len(pos))
-            rel_m = pos[:, None, :] - points  # [n, M, 2]
-            dist_m = np.hypot(rel_m[..., 0], rel_m[..., 1])
-            normals.append(
-                np.where(dist_m[..., None] > 0.0, rel_m / np.maximum(dist_m, 1e-12)[..., None], [1.0, 0.0])
-            )
+            dist_m, normal_m = _away(pos, points)
+            normals.append(normal_m)
             rhs.append(-cfg.alpha * (dist_m - cfg.safe_distance_m - cfg.margin_m - b_own[:, None]))
             valid.append(seen.copy())  # a copy: this step's returns are remembered below, in place
             self._remember(np.stack([qx, qy], axis=-1), static)
@@ -414,21 +417,20 @@ class RadarFiltered(Policy):
         )
 
     def _remembered(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Every slot's remembered static returns: ``[n, m * 24, 2]`` world points and their validity."""
-        m = self.config.memory_steps
+        """Every slot's remembered static returns: ``[n, m * 24, 2]`` world points and ``[n, m * 24]`` validity,
+        step ``k``'s in columns ``24 k`` to ``24 k + 23`` (a ring over the last ``m`` steps)."""
         if self._memory is None or len(self._memory[0]) != n:
-            self._memory = (np.zeros((n, m, N_BEAMS, 2)), np.zeros((n, m, N_BEAMS), dtype=bool))
+            size = self.config.memory_steps * N_BEAMS
+            self._memory = (np.zeros((n, size, 2)), np.zeros((n, size), dtype=bool))
             self._memory_next = 0
-        points: np.ndarray = self._memory[0]
-        seen: np.ndarray = self._memory[1]
-        return points.reshape(n, m * N_BEAMS, 2), seen.reshape(n, m * N_BEAMS)
+        return self._memory
 
     def _remember(self, points: np.ndarray, static: np.ndarray) -> None:
         """Keep this step's static returns ``points [n, 24, 2]`` (where ``static``), dropping the oldest step's."""
         assert self._memory is not None
-        k = self._memory_next % self.config.memory_steps
-        self._memory[0][:, k] = points
-        self._memory[1][:, k] = static
+        cols = slice((k := self._memory_next % self.config.memory_steps) * N_BEAMS, (k + 1) * N_BEAMS)
+        self._memory[0][:, cols] = points
+        self._memory[1][:, cols] = static
         self._memory_next += 1
 
     def _slack(self, state: dict[str, np.ndarray], cons: _Constraints, cands: np.ndarray) -> np.ndarray:
