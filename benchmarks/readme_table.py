@@ -55,7 +55,7 @@ def _mean_std(row: dict[str, str], prefix: str) -> str:
     return f"{mean:.1f}" if std is None else f"{mean:.1f} ± {std:.1f}"
 
 
-def _avoid_rows(
+def _cell_rows(
     table: Path, evader: str = "avoid", layout: str = "default"
 ) -> dict[tuple[int, int], dict[str, str]]:
     """The ``evader`` rows of Table 2's cells on ``layout`` (Fig. 6 starts), keyed by (distance, pursuers)."""
@@ -79,7 +79,7 @@ def _avoid_rows(
 
 def table2_block(table: str | os.PathLike[str]) -> str:
     """The Markdown table of the README's results summary, made from the Table 2 CSV ``table``."""
-    rows = _avoid_rows(Path(table))
+    rows = _cell_rows(Path(table))
     head = ["capture distance (m)", "pursuers", "paper MMOTS"]
     for _, name in POLICIES:
         head += [f"{name}: success", f"{name}: clean capture"]
@@ -117,7 +117,7 @@ def _need(row: dict[str, str], column: str) -> float:
 def shortfall_block(table: str | os.PathLike[str], policy: str = "default") -> str:
     """The paragraph on where ``policy`` falls short, made from the Table 2 CSV ``table``: its ``flee`` rows
     against the paper and its cluttered layouts' rows."""
-    flee = _avoid_rows(Path(table), "flee")
+    flee = _cell_rows(Path(table), "flee")
     seeds = min(int(_need(r, f"{policy}_seeds")) for r in flee.values())
     episodes = min(int(_need(r, f"{policy}_episodes")) for r in flee.values()) // seeds
     below = {c: _need(r, "paper_mean_pct") - _need(r, f"{policy}_mean_pct") for c, r in flee.items()}
@@ -141,7 +141,7 @@ def shortfall_block(table: str | os.PathLike[str], policy: str = "default") -> s
     hits: list[float] = []
     counts: list[int] = []
     for layout in CLUTTERED:
-        rows = _avoid_rows(Path(table), "avoid", layout)
+        rows = _cell_rows(Path(table), "avoid", layout)
         counts += [int(_need(r, f"{policy}_seeds")) for r in rows.values()]
         success += [_need(r, f"{policy}_mean_pct") for r in rows.values()]
         hits += [_need(r, f"{policy}_obstacle_collision_rate_pct") for r in rows.values()]
