@@ -82,18 +82,45 @@ def one_thread_per_worker() -> None:
 
     with contextlib.suppress(ValueError, OSError):  # not the main thread (a Ray task's own thread)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(
+        signal, "pthread_sigmask"
+    ):  # held since the spawn (sigint_held): ignored now, so let it through
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
 
 
+@contextlib.contextmanager
+def sigint_held() -> Iterator[None]:
+    """Hold Ctrl-C back in this thread while it starts worker processes (wrap a pool's ``submit`` calls, which
+    spawn them): a child inherits the blocked signal through ``exec``, so a Ctrl-C pressed while a worker is
+    still importing cannot kill it with a traceback before :func:`one_thread_per_worker` ignores it, and this
+    process, where the signal only waits, gets its ``KeyboardInterrupt`` as soon as the block ends."""
+    import signal
+
+    if not hasattr(signal, "pthread_sigmask"):  # Windows: no signal masks (and Ctrl-C reaches workers there)
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 def terminate_pool(executor: Any) -> None:
     """End a ``ProcessPoolExecutor`` now, on Ctrl-C or an error: its queued jobs cancelled and its worker
     processes terminated (``shutdown`` alone would wait for every running job, which ignores Ctrl-C)."""
+    manager = getattr(executor, "_executor_manager_thread", None)
     for proc in list((getattr(executor, "_processes", None) or {}).values()):
         with contextlib.suppress(Exception):
             proc.terminate()
     executor.shutdown(wait=False, cancel_futures=True)
+    # its manager thread ends as soon as it sees the workers gone; joined here, it cannot race the
+    # interpreter's exit hook for its wake-up pipe (a "Bad file descriptor" traceback on the way out)
+    if manager is not None:
+        manager.join(timeout=30)
 
 
 # ------------------------------------------------------------------------------------------------ pickles

@@ -30,6 +30,43 @@ def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys, kee
     assert INTERRUPTED_LINE == "interrupted; run the same command again to resume"
 
 
+def _worker_sigint() -> tuple[bool, bool]:
+    """In a pool worker: (SIGINT ignored, SIGINT still blocked)."""
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN, signal.SIGINT in signal.pthread_sigmask(
+        signal.SIG_BLOCK, set()
+    )
+
+
+def test_ctrl_c_pressed_while_workers_spawn_waits_for_the_parent_and_never_reaches_a_starting_worker(
+    keep_sigint,
+):
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from mmots._util import one_thread_per_worker, sigint_held
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    # a child started while it is held inherits the block through exec: a Ctrl-C reaching it while it still
+    # imports (before any handler of its own) only waits, here to be seen pending
+    code = (
+        "import os, signal; os.kill(os.getpid(), signal.SIGINT); print(signal.SIGINT in signal.sigpending())"
+    )
+    with sigint_held():
+        child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert child.returncode == 0 and child.stdout.strip() == "True", child.stderr
+    # a pool's workers, once started, ignore it and no longer hold it
+    with ProcessPoolExecutor(2, mp_context=get_context("spawn"), initializer=one_thread_per_worker) as ex:
+        with sigint_held():
+            futures = [ex.submit(_worker_sigint) for _ in range(2)]
+        assert [f.result(timeout=120) for f in futures] == [(True, False)] * 2
+    # this process gets the press it held back as soon as the block ends: nothing swallowed
+    with pytest.raises(KeyboardInterrupt):
+        with sigint_held():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        time.sleep(1.0)  # not reached: the pending signal is delivered when the block ends
+
+
 def _default_sigint():
     """In the child: Ctrl-C's default disposition (an ignored SIGINT is inherited, and Python then installs no
     KeyboardInterrupt handler), as a terminal's foreground command has it."""

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any, TextIO, cast
 import numpy as np
 
 from mmots._fs import atomic_write_json, atomic_write_text, bytes_sha256, canonical_json, tree_sha256
-from mmots._util import one_thread_per_worker, progress_bar, terminate_pool
+from mmots._util import one_thread_per_worker, progress_bar, sigint_held, terminate_pool
 from mmots._util import torch_threads as limit_torch_threads
 from mmots.eval.metrics import CRASH_CAUSES, CellMetrics, EpisodeOutcome, cell_metrics
 from mmots.eval.protocol import Protocol, check_cell_memory
@@ -445,13 +445,20 @@ def evaluate_grid(
         with ProcessPoolExecutor(
             min(workers, len(todo)), mp_context=ctx, initializer=one_thread_per_worker
         ) as ex:
-            futures = [
-                ex.submit(
-                    evaluate_cell, policy, grid.protocol, cd, n, keep_sample=(cd, n) in keep, backend=backend
-                )
-                for cd, n in todo
-            ]
             try:
+                with sigint_held():  # submit starts the workers; a Ctrl-C held meanwhile is raised here
+                    futures = [
+                        ex.submit(
+                            evaluate_cell,
+                            policy,
+                            grid.protocol,
+                            cd,
+                            n,
+                            keep_sample=(cd, n) in keep,
+                            backend=backend,
+                        )
+                        for cd, n in todo
+                    ]
                 for fut in as_completed(futures):  # saved as each finishes: a kill loses only running cells
                     finish(fut.result())
             except BaseException:  # Ctrl-C (the workers ignore it) or a cell's error: no waiting for the rest

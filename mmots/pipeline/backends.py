@@ -46,6 +46,7 @@ from mmots._util import (
     one_thread_per_worker,
     pickle_trusted,
     set_torch_threads,
+    sigint_held,
     terminate_pool,
 )
 from mmots.pipeline.cache import NODE_ENV, StageRun
@@ -129,12 +130,15 @@ class LocalBackend:
             ctx = get_context("spawn")
             with ProcessPoolExecutor(workers, mp_context=ctx, initializer=one_thread_per_worker) as ex:
                 try:
-                    futures = {ex.submit(t.call): t.index for t in tasks}
+                    with sigint_held():  # submit starts the workers
+                        futures = {ex.submit(t.call): t.index for t in tasks}
                     while futures:
                         finished, _ = wait(futures, return_when=FIRST_COMPLETED)
                         for fut in sorted(finished, key=futures.__getitem__):
                             yield futures.pop(fut), fut.result()
-                        futures.update({ex.submit(t.call): t.index for t in more()})
+                        later = list(more())
+                        with sigint_held():
+                            futures.update({ex.submit(t.call): t.index for t in later})
                 except BaseException:  # Ctrl-C (the workers ignore it), a stage's error, a closed generator
                     terminate_pool(ex)  # each stopped stage resumes from its .partial directory
                     raise
