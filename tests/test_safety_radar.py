@@ -205,6 +205,8 @@ def test_radar_spec_and_the_default_flight():
     assert isinstance(filt, RadarFiltered) and filt.inner.name == "scripted"
     default = load_policy("default")
     assert isinstance(default, RadarFiltered) and default.name == "default"
+    # the shipped flight remembers its static lidar returns (the lever chosen in results/safety/levers.md)
+    assert type(default).__name__ == "RadarMemoryFiltered" and default.config.memory_steps > 0
     assert type(default.inner).__name__ == "TeamPolicy"
     assert str(default.inner.path).endswith("maidt-team-seed0")
     assert str(load_policy("default:2").inner.path).endswith("maidt-team-seed2")
