@@ -187,7 +187,8 @@ def test_pursuers_info_holds_the_other_living_pursuers():
 
 
 @pytest.mark.parametrize(
-    ("field", "value"), [("alpha", 0.0), ("alpha", 1.5), ("grid", 4), ("grid", 1), ("margin_m", -1.0)]
+    ("field", "value"),
+    [("alpha", 0.0), ("alpha", 1.5), ("grid", 4), ("grid", 1), ("margin_m", -1.0), ("corners", 1)],
 )
 def test_config_rejects_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
@@ -306,3 +307,48 @@ def test_memory_adds_no_infeasible_decision_to_a_pursuit_that_had_none():
         pol = load_policy(spec)
         run_episodes(cfg, pol, [s.seed for s in specs], options=[s.options for s in specs], record=False)
         assert pol.interventions > 0 and pol.infeasible == 0, spec
+
+
+def _diamond_run(policy: Policy, heading_deg: float) -> tuple[str, float]:
+    """One pursuer flying at a square's corner that points at it (the corner 40 m ahead, the heading a few
+    degrees off it, so the corner lies between two beams): what it collided with, and its closest approach
+    to the corner (m)."""
+    corner = np.array([40.0, 0.0])
+    square = {"type": "polygon", "vertices": [[40.0, 0.0], [50.0, -10.0], [60.0, 0.0], [50.0, 10.0]]}
+    start = {"pursuer_0": [0.0, 0.0, np.radians(heading_deg)], "evader_0": [-250.0, 150.0, 0.0]}
+    scene = dict(mode="game", n_pursuers=1, obstacles="empty", evader="static", max_steps=60)
+    rec = run_episodes(scene, policy, [0], options={"start": start, "obstacles": [square]})[0]
+    return rec.collided_with["pursuer_0"], float(np.hypot(*(rec.positions["pursuer_0"] - corner).T).min())
+
+
+@pytest.mark.parametrize("heading_deg", [-4.0, -2.0, 2.0, 4.0])
+def test_a_corner_between_the_beams_is_grazed_without_corner_guards_and_kept_clear_with_them(heading_deg):
+    base = RadarFilterConfig(memory_steps=RadarFilterConfig().memory_steps_from_kinematics())
+    # the beams' returns on the two faces say the corner is farther than it is: memory alone grazes it
+    assert _diamond_run(RadarFiltered(ConstantPolicy(FULL_AHEAD), base), heading_deg)[0] == "obstacle"
+    guarded = RadarFiltered(ConstantPolicy(FULL_AHEAD), base.replace(corners=True))
+    cause, closest = _diamond_run(guarded, heading_deg)
+    assert cause == "" and closest >= ArenaConfig().safe_distance
+    assert guarded.interventions > 0 and guarded.infeasible == 0
+
+
+def test_corner_guards_cost_nothing_on_a_flat_wall_and_far_from_obstacles():
+    # full speed at a flat wall stops in time, and an admissible action far from everything passes bit-exactly
+    start = {
+        "pursuer_0": [280.0, 0.0, 0.0],
+        "pursuer_1": [-250.0, 100.0, np.pi / 2],
+        "evader_0": [-250, -150, 0],
+    }
+    pol = load_policy("radar-corners:scripted")
+    assert pol.config.corners and pol.config.memory_steps == 17
+    filt = RadarFiltered(ConstantPolicy(FULL_AHEAD), RadarFilterConfig(corners=True))
+    rec = _fly(filt, start)[0]
+    assert not any(rec.collided.values()) and filt.infeasible == 0
+    far = {"pursuer_0": [0.0, 0.0, 0.0], "pursuer_1": [0.0, -150.0, 0.0], "evader_0": [100.0, 100.0, 0.0]}
+    arena = BatchedArena(ArenaConfig(**SCENE), 1)
+    arena.reset(0, seed=0, options={"start": far})
+    infos = [arena.infos(0, [0, 1])[a] for a in ("pursuer_0", "pursuer_1")]
+    filt = RadarFiltered(ConstantPolicy((0.3, -0.2)), RadarFilterConfig(corners=True))
+    filt.reset(["pursuer_0", "pursuer_1"])
+    assert np.array_equal(filt.act(arena.last_obs[0, :2], infos), np.tile(np.float32([0.3, -0.2]), (2, 1)))
+    assert filt.interventions == 0

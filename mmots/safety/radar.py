@@ -39,6 +39,18 @@ if an earlier step's beam hit it. :meth:`RadarFilterConfig.memory_steps_from_kin
 kinematics suggest (the steps a UAV needs to cross its lidar range at top speed); the map is still learned
 only through the UAV's own beams.
 
+**Corners between the beams (``corners``, off by default).** The bound above holds for flat faces; a corner
+of a polygon that falls between two beams can be nearer than every return, by up to a good part of the beam
+gap (0.26 m per metre of range), and with the barrier rate at 1 a UAV that rides the barrier past such a
+corner grazes it. With ``corners`` each face that two neighbouring beams ``k - 1``, ``k`` hit is extended
+beyond the return ``q_k``, along the line through both returns, up to where that line crosses beam ``k + 1``
+(both ways round): if the face ends in a corner before the next beam, the corner lies on that segment,
+because the face cannot cross the next beam's free part and no beam lies between. Each segment is a barrier
+``h = dist(p_i, segment) - l_min - margin - b(v_i)`` with the normal from its nearest point (exact: the
+distance to a convex set is convex in ``p``, so ``dist' >= dist + delta_i . n``); on a flat face the
+segment lies on the face, so it costs nothing there. Two returns of different obstacles give a segment
+through free space, which only makes the filter more careful.
+
 **Which action.** The policy's action, bit for bit, when it is admissible. Otherwise the admissible action
 closest to it (Euclidean, in the action box) among a ``grid x grid`` lattice over ``[-1, 1]^2`` (it holds
 full braking), then moved towards the policy's action by bisection along the segment between them while it
@@ -105,6 +117,9 @@ class RadarFilterConfig:
     memory_steps: int = 0
     """remember each slot's static lidar returns of this many past steps as point barriers (0: none; see the
     module docstring; reset with the episode)"""
+    corners: bool = False
+    """guard the corners that can hide between two beams: each face that two neighbouring beams hit is
+    extended, as a segment barrier, up to the next beam on either side (see the module docstring)"""
     grid: int = 11
     """candidate actions per action axis when the policy's action is not admissible (odd: holds 0 and -1);
     the bisection towards the policy's action refines the lattice's choice"""
@@ -141,8 +156,9 @@ class RadarFilterConfig:
             raise ValueError(
                 f"grid: expected an odd integer (the lattice must hold 0 and -1), got {self.grid}"
             )
-        if not isinstance(self.obstacles, bool):
-            raise ValueError(f"obstacles: expected a bool, got {self.obstacles!r}")
+        for name in ("obstacles", "corners"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: expected a bool, got {getattr(self, name)!r}")
 
     @property
     def pair_distance_m(self) -> float:
@@ -176,6 +192,44 @@ def _away(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rel = pos[:, None, :] - points
     dist = np.hypot(rel[..., 0], rel[..., 1])
     return dist, np.where(dist[..., None] > 0.0, rel / np.maximum(dist, 1e-12)[..., None], [1.0, 0.0])
+
+
+def _nearest_on_segments(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The point of each segment ``a [n, K, 2]`` to ``b [n, K, 2]`` nearest to its slot's ``pos [n, 2]``."""
+    ab = b - a
+    t = np.einsum("nkd,nkd->nk", pos[:, None, :] - a, ab) / np.maximum(
+        np.einsum("nkd,nkd->nk", ab, ab), 1e-12
+    )
+    return a + np.clip(t, 0.0, 1.0)[..., None] * ab
+
+
+def _corner_segments(
+    pos: np.ndarray, q: np.ndarray, static: np.ndarray, beam: np.ndarray, reach_m: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a corner can hide beside each face two neighbouring beams hit: segments ``[n, 48, 2]`` (ends
+    ``a``, ``b``) and their validity ``[n, 48]``. For beams ``k - 1`` and ``k`` hitting static points
+    ``q_{k-1}``, ``q_k``, the line through them is extended beyond ``q_k`` up to where it crosses beam
+    ``k + 1`` (or ``reach_m`` along it when it does not cross ahead), and the same the other way round: a
+    convex obstacle's face through both points can end, at a corner, only on that segment, since the face
+    cannot cross the free part of beam ``k + 1`` and no beam lies between."""
+    ends_a, ends_b, ok = [], [], []
+    for step in (1, -1):  # extend towards beam k + 1 (from k - 1, k), then towards beam k - 1 (from k + 1, k)
+        prev = np.roll(q, step, axis=1)  # q_{k - step}
+        u = q - prev
+        norm = np.hypot(u[..., 0], u[..., 1])
+        u = u / np.maximum(norm, 1e-12)[..., None]
+        d = np.roll(beam, -step, axis=1)  # the direction of beam k + step
+        w = q - pos[:, None, :]
+        det = d[..., 1] * u[..., 0] - d[..., 0] * u[..., 1]
+        safe = np.where(np.abs(det) > 1e-9, det, 1.0)
+        s = (w[..., 1] * u[..., 0] - w[..., 0] * u[..., 1]) / safe  # range along beam k + step
+        t = (d[..., 0] * w[..., 1] - d[..., 1] * w[..., 0]) / safe  # length along the face
+        crosses = (np.abs(det) > 1e-9) & (s > 0.0) & (t > 0.0)
+        length = np.where(crosses, np.minimum(t, reach_m), reach_m)
+        ends_a.append(q)
+        ends_b.append(q + length[..., None] * u)
+        ok.append(static & np.roll(static, step, axis=1) & (norm > 1e-6))
+    return np.concatenate(ends_a, 1), np.concatenate(ends_b, 1), np.concatenate(ok, 1)
 
 
 def cfg_reach(cfg: RadarFilterConfig) -> float:
@@ -405,6 +459,13 @@ class RadarFiltered(Policy):
         h_o = lid_safe * math.cos(HALF_SPACING) - cfg.safe_distance_m - cfg.margin_m - b_own[:, None]
         normal_o = -np.stack([dx, dy], axis=-1)
         normals, rhs, valid = [normal_t, normal_o], [rhs_t, -cfg.alpha * h_o], [known, static]
+        if cfg.corners:
+            beam = np.stack([dx, dy], axis=-1)
+            a, b, ok = _corner_segments(pos, np.stack([qx, qy], axis=-1), static, beam, cfg.lidar_range_m)
+            dist_c, normal_c = _away(pos, _nearest_on_segments(pos, a, b))
+            normals.append(normal_c)
+            rhs.append(-cfg.alpha * (dist_c - cfg.safe_distance_m - cfg.margin_m - b_own[:, None]))
+            valid.append(ok)
         if cfg.memory_steps:
             points, seen = self._remembered(len(pos))
             dist_m, normal_m = _away(pos, points)
@@ -464,6 +525,21 @@ class RadarFiltered(Policy):
         )  # [b, C, K]
         margin = np.where(cons.valid[:, None, :], contrib - cons.rhs[:, None, :], np.inf)
         return margin.min(axis=2) if margin.shape[2] else np.full((b, c), np.inf)
+
+
+class RadarCornersFiltered(RadarFiltered):
+    """``radar-corners:SPEC``: :class:`RadarFiltered` with its memory (as ``radar-memory``) and its corner
+    guards (``corners``; see the module docstring)."""
+
+    @classmethod
+    def from_spec(cls, path: str, **kwargs: Any) -> Policy:
+        from mmots.registry import load_policy
+
+        base = RadarFilterConfig()
+        return cls(
+            load_policy(path, **kwargs),
+            base.replace(memory_steps=base.memory_steps_from_kinematics(), corners=True),
+        )
 
 
 class RadarMemoryFiltered(RadarFiltered):

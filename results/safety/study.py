@@ -81,6 +81,7 @@ LEVERS = {
     "maidt+shield": ("shielded:" + COLUMNS["dt-team"], ("avoid",)),
     "maidt+radar": ("radar:" + COLUMNS["dt-team"], ("avoid", "flee")),
     "maidt+radar+memory": ("radar-memory:" + COLUMNS["dt-team"], ("avoid", "flee")),
+    "maidt+radar+corners": ("radar-corners:" + COLUMNS["dt-team"], ("avoid", "flee")),
     "bc": (COLUMNS["bc-team"], ("avoid",)),
     "bc+radar": ("radar:" + COLUMNS["bc-team"], ("avoid", "flee")),
     "sac+radar": ("radar:" + COLUMNS["sac"], ("avoid",)),
