@@ -78,7 +78,12 @@ def test_the_prediction_is_the_arenas_own_kinematics():
         before = arena.pos[0, 0].copy()
         cand = np.array([[u]])
         # c(u) for a constraint with normal (1, 0) and rhs 0 is delta_x + b(v) - b(v')
-        probe = type(cons)(np.array([[[1.0, 0.0]]]), np.zeros((1, 1)), np.ones((1, 1), dtype=bool))
+        probe = type(cons)(
+            np.array([[[1.0, 0.0]]]),
+            np.zeros((1, 1)),
+            np.ones((1, 1), dtype=bool),
+            np.zeros((1, 1), dtype=bool),
+        )
         slack = filt._slack(state, probe, cand)[0, 0]
         acts = np.zeros((1, arena.m, 2), dtype=np.float32)
         acts[0, 0] = u
@@ -352,3 +357,28 @@ def test_corner_guards_cost_nothing_on_a_flat_wall_and_far_from_obstacles():
     filt.reset(["pursuer_0", "pursuer_1"])
     assert np.array_equal(filt.act(arena.last_obs[0, :2], infos), np.tile(np.float32([0.3, -0.2]), (2, 1)))
     assert filt.interventions == 0
+
+
+def test_teammates_first_keeps_the_teammate_barrier_when_an_obstacle_leaves_no_admissible_action():
+    # a wall return already inside the barrier (no action is admissible) beside a fast teammate: the plain
+    # least-bad rule trades the teammate's barrier for the wall's, teammates_first keeps it
+    obs = np.full((1, 28), 50.0)
+    r = 6.202617719755135
+    obs[0, 17], obs[0, 16], obs[0, 18] = r, r / np.cos(np.radians(15)), r / np.cos(np.radians(15))
+    obs[0, 24], obs[0, 27] = 200.0, np.pi
+    mate = [-0.8152082852171777, 7.16240710798315, 0.7383997707781891, 5.22453223768905]
+    infos = [{"position": [0.0, 0.0], "heading": 0.0, "speed": 3.9498580222203183,
+              "yaw_rate": -1.1897807397153866, "teammates": [mate]}]  # fmt: skip
+    proposed = np.float32([[0.11787045001983643, -0.876084566116333]])
+    mate_slack = {}
+    for first in (False, True):
+        filt = RadarFiltered(ConstantPolicy(FULL_AHEAD), RadarFilterConfig(teammates_first=first))
+        filt.reset(["pursuer_0"])
+        out = filt.filter(obs, proposed, infos)
+        assert filt.infeasible == 1
+        state = filt._state(infos, 1)
+        cons = filt._constraints(obs, state)
+        margins = filt._margins(state, cons, out[None].astype(np.float64))[0, 0]
+        mate_slack[first] = float(np.where(cons.mate[0], margins, np.inf).min())
+    assert mate_slack[False] < 0.0 <= mate_slack[True]
+    assert load_policy("radar-corners:scripted").config.teammates_first

@@ -56,7 +56,10 @@ closest to it (Euclidean, in the action box) among a ``grid x grid`` lattice ove
 full braking), then moved towards the policy's action by bisection along the segment between them while it
 stays admissible. When no candidate is admissible (only possible when some ``h < 0`` already: a start
 closer than the barrier allows, a lidar return that appears inside the margin, an unfiltered teammate), the
-least-bad one: the largest worst-case slack, counted in :attr:`RadarFiltered.infeasible`.
+least-bad one: the largest worst-case slack, counted in :attr:`RadarFiltered.infeasible`. With
+``teammates_first`` the least-bad one keeps every teammate barrier (full braking does, whenever the pairs
+started apart) and maximises the worst slack of the rest: an obstacle return inside the margin then never
+costs a teammate collision.
 
 **Parameters.** Every one follows from the arena (:meth:`RadarFilterConfig.from_arena`): ``l_min``, the UAV
 radius, the acceleration, speed and yaw limits, drag, the step and its substeps, the beam spacing.
@@ -120,6 +123,9 @@ class RadarFilterConfig:
     corners: bool = False
     """guard the corners that can hide between two beams: each face that two neighbouring beams hit is
     extended, as a segment barrier, up to the next beam on either side (see the module docstring)"""
+    teammates_first: bool = False
+    """when no action is admissible, keep the teammates' barriers first (full braking does, whenever every
+    pair started apart) and fly the least-bad action for the rest among those; else the least-bad of all"""
     grid: int = 11
     """candidate actions per action axis when the policy's action is not admissible (odd: holds 0 and -1);
     the bisection towards the policy's action refines the lattice's choice"""
@@ -156,7 +162,7 @@ class RadarFilterConfig:
             raise ValueError(
                 f"grid: expected an odd integer (the lattice must hold 0 and -1), got {self.grid}"
             )
-        for name in ("obstacles", "corners"):
+        for name in ("obstacles", "corners", "teammates_first"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: expected a bool, got {getattr(self, name)!r}")
 
@@ -251,14 +257,16 @@ def _check(cfg: RadarFilterConfig, name: str, positive: bool, finite: bool) -> N
 
 @dataclass
 class _Constraints:
-    """Per-slot barrier constraints ``c(u) >= rhs``: ``normal [n, K, 2]``, ``rhs [n, K]``, ``valid [n, K]``."""
+    """Per-slot barrier constraints ``c(u) >= rhs``: ``normal [n, K, 2]``, ``rhs [n, K]``, ``valid [n, K]``;
+    ``mate [n, K]``: the constraint keeps a teammate away (the others keep obstacles and walls away)."""
 
     normal: np.ndarray
     rhs: np.ndarray
     valid: np.ndarray
+    mate: np.ndarray
 
     def take(self, idx: np.ndarray) -> _Constraints:
-        return _Constraints(self.normal[idx], self.rhs[idx], self.valid[idx])
+        return _Constraints(self.normal[idx], self.rhs[idx], self.valid[idx], self.mate[idx])
 
     def reachable(self, reach_m: float) -> _Constraints:
         """Only the constraints one step can violate (``rhs > -reach_m``, where ``reach_m`` bounds
@@ -267,7 +275,9 @@ class _Constraints:
         k = int(valid.sum(axis=1).max()) if valid.size else 0
         order = np.argsort(~valid, axis=1, kind="stable")[:, :k]
         rows = np.arange(len(valid))[:, None]
-        return _Constraints(self.normal[rows, order], self.rhs[rows, order], valid[rows, order])
+        return _Constraints(
+            self.normal[rows, order], self.rhs[rows, order], valid[rows, order], self.mate[rows, order]
+        )
 
 
 class RadarFiltered(Policy):
@@ -359,13 +369,25 @@ class RadarFiltered(Policy):
         cands = np.concatenate(
             [u_ref[:, None, :], np.broadcast_to(self._lattice, (b, *self._lattice.shape))], 1
         )
-        slack = self._slack(state, cons, cands)  # [b, C]
+        margins = self._margins(state, cons, cands)  # [b, C, K]
+        slack = margins.min(axis=2) if margins.shape[2] else np.full(cands.shape[:2], np.inf)
         feasible = slack >= 0.0
         dist = np.square(cands - u_ref[:, None, :]).sum(axis=2)
         has = feasible.any(axis=1)
         best = np.argmin(np.where(feasible, dist, np.inf), axis=1)
-        # least-bad: the largest worst-case slack, ties to the closest
-        worst = np.lexsort((dist, -slack), axis=1)[:, 0] if b else np.zeros(0, dtype=np.int64)
+        # least-bad: the largest worst-case slack, ties to the closest; with teammates_first, among the
+        # candidates that keep every teammate barrier (full braking does whenever the pairs started apart),
+        # the largest worst-case slack of the rest
+        mates = cons.mate[:, None, :]
+        if margins.shape[2]:
+            mate_slack = np.where(mates, margins, np.inf).min(axis=2)
+            rest_slack = np.where(mates, np.inf, margins).min(axis=2)
+        else:
+            mate_slack = rest_slack = np.full(cands.shape[:2], np.inf)
+        mates_ok = mate_slack >= 0.0
+        first = mates_ok.any(axis=1)[:, None] & self.config.teammates_first
+        key = np.where(first, np.where(mates_ok, rest_slack, -np.inf), slack)
+        worst = np.lexsort((dist, -key), axis=1)[:, 0] if b else np.zeros(0, dtype=np.int64)
         pick = np.where(has, best, worst)
         chosen = cands[np.arange(b), pick]
         self.infeasible += int((~has).sum())
@@ -437,7 +459,7 @@ class RadarFiltered(Policy):
         h_t = dist - cfg.pair_distance_m - b_own[:, None] - cfg.braking_m(np.clip(team[..., 3], 0.0, None))
         rhs_t = -0.5 * cfg.alpha * h_t
         if not cfg.obstacles:
-            return _Constraints(normal_t, rhs_t, known)
+            return _Constraints(normal_t, rhs_t, known, np.ones(known.shape, dtype=bool))
         # lidar returns that are neither a known teammate nor the target: static points
         lid = obs64[:, :N_BEAMS]
         ang_c, ang_s = np.cos(psi)[:, None], np.sin(psi)[:, None]
@@ -473,9 +495,10 @@ class RadarFiltered(Policy):
             rhs.append(-cfg.alpha * (dist_m - cfg.safe_distance_m - cfg.margin_m - b_own[:, None]))
             valid.append(seen.copy())  # a copy: this step's returns are remembered below, in place
             self._remember(np.stack([qx, qy], axis=-1), static)
-        return _Constraints(
-            np.concatenate(normals, axis=1), np.concatenate(rhs, axis=1), np.concatenate(valid, axis=1)
-        )
+        valid_all = np.concatenate(valid, axis=1)
+        mate = np.zeros(valid_all.shape, dtype=bool)
+        mate[:, : known.shape[1]] = True
+        return _Constraints(np.concatenate(normals, axis=1), np.concatenate(rhs, axis=1), valid_all, mate)
 
     def _remembered(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Every slot's remembered static returns: ``[n, m * 24, 2]`` world points and ``[n, m * 24]`` validity,
@@ -497,10 +520,16 @@ class RadarFiltered(Policy):
     def _slack(self, state: dict[str, np.ndarray], cons: _Constraints, cands: np.ndarray) -> np.ndarray:
         """``[b, C]``: the worst ``c(u) - rhs`` over each slot's constraints for candidates ``cands [b, C, 2]``
         (``+inf`` where a slot has none); ``>= 0`` is admissible."""
+        margin = self._margins(state, cons, cands)
+        return margin.min(axis=2) if margin.shape[2] else np.full(cands.shape[:2], np.inf)
+
+    def _margins(self, state: dict[str, np.ndarray], cons: _Constraints, cands: np.ndarray) -> np.ndarray:
+        """``[b, C, K]``: ``c(u) - rhs`` of each constraint for candidates ``cands [b, C, 2]`` (``+inf`` where
+        not valid)."""
         cfg = self.config
         b, c = cands.shape[:2]
         if b == 0:
-            return np.zeros((0, c))
+            return np.zeros((0, c, cons.valid.shape[1]))
         h = cfg.dt_s / cfg.substeps
         rep = lambda x: np.repeat(x, c)  # noqa: E731 - slot-major, as cands.reshape(-1, 2)
         flat = cands.reshape(-1, ACT_DIM)
@@ -523,13 +552,13 @@ class RadarFiltered(Policy):
         contrib = (
             delta[:, :, None, 0] * normal[..., 0] + delta[:, :, None, 1] * normal[..., 1] + gain
         )  # [b, C, K]
-        margin = np.where(cons.valid[:, None, :], contrib - cons.rhs[:, None, :], np.inf)
-        return margin.min(axis=2) if margin.shape[2] else np.full((b, c), np.inf)
+        return np.where(cons.valid[:, None, :], contrib - cons.rhs[:, None, :], np.inf)
 
 
 class RadarCornersFiltered(RadarFiltered):
-    """``radar-corners:SPEC``: :class:`RadarFiltered` with its memory (as ``radar-memory``) and its corner
-    guards (``corners``; see the module docstring)."""
+    """``radar-corners:SPEC``: :class:`RadarFiltered` with its memory (as ``radar-memory``), its corner
+    guards (``corners``) and teammates first when no action is admissible (``teammates_first``; see the
+    module docstring)."""
 
     @classmethod
     def from_spec(cls, path: str, **kwargs: Any) -> Policy:
@@ -538,7 +567,9 @@ class RadarCornersFiltered(RadarFiltered):
         base = RadarFilterConfig()
         return cls(
             load_policy(path, **kwargs),
-            base.replace(memory_steps=base.memory_steps_from_kinematics(), corners=True),
+            base.replace(
+                memory_steps=base.memory_steps_from_kinematics(), corners=True, teammates_first=True
+            ),
         )
 
 

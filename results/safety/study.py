@@ -75,6 +75,8 @@ EVADER_COLUMNS = {
     "flee": ("default", "dt-team", "bc-team", "dt", "sac", "scripted"),
     "static": ("default", "dt-team", "bc-team", "dt", "sac", "scripted"),
 }
+#: the radar filter's policy kinds: plain, with memory, with memory and corner guards
+FILTERS = ("radar", "radar-memory", "radar-corners")
 #: the safety levers: name -> (spec template, evaders flown)
 LEVERS = {
     "maidt": (COLUMNS["dt-team"], ("avoid", "flee")),
@@ -115,7 +117,7 @@ def guarantee(args: argparse.Namespace) -> int:
     n_batches = math.ceil(args.episodes / args.batch)
     for b in range(len(done), n_batches):
         seed, cd = SEEDS[b % 3], (6.0, 7.0, 8.0)[(b // 3) % 3]
-        policy = load_policy(f"radar:{args.inner.format(s=seed)}")
+        policy = load_policy(f"{args.filter}:{args.inner.format(s=seed)}")
         assert isinstance(policy, RadarFiltered)
         spent = [0.0]
         inner_filter = policy.filter
@@ -181,8 +183,11 @@ def cost(args: argparse.Namespace) -> int:
     proto = Protocol(episodes=args.episodes, seed=GUARANTEE_SEED + 1000, evader="avoid")
     cfg = proto.arena_config(8.0, 4)
     result: dict[str, Any] = {"episodes": args.episodes, "capture_distance_m": 8.0, "n_pursuers": 4}
-    for label, inner in (("scripted", "scripted"), ("maidt", COLUMNS["dt-team"].format(s=0))):
-        policy = load_policy(f"radar:{inner}")
+    inners = (("scripted", "scripted"), ("maidt", COLUMNS["dt-team"].format(s=0)))
+    for (label, inner), kind in ((li, k) for k in args.filters for li in inners):
+        if kind != "radar":  # the plain filter's rows keep their names
+            label = f"{label}+{kind}"
+        policy = load_policy(f"{kind}:{inner}")
         calls: list[float] = []
         inner_filter = policy.filter
 
@@ -465,9 +470,13 @@ def main(argv: list[str] | None = None) -> int:
         default="scripted",
         help="the spec flown behind the filter ({s}: the pipeline seed), e.g. " + COLUMNS["dt-team"],
     )
+    g.add_argument("--filter", default="radar", choices=FILTERS, help="the filter's policy kind")
     g.add_argument("--out", required=True)
     c = sub.add_parser("cost", help="the filter's cost per decision, one game flown at a time")
     c.add_argument("--episodes", type=int, default=30)
+    c.add_argument(
+        "--filters", nargs="+", default=["radar"], choices=FILTERS, help="the filters' policy kinds"
+    )
     c.add_argument("--out", required=True)
     lv = sub.add_parser("levers", help="fly the safety levers on the selection seeds")
     lv.add_argument("--out", required=True)
