@@ -211,8 +211,9 @@ def test_radar_spec_and_the_default_flight():
     assert isinstance(filt, RadarFiltered) and filt.inner.name == "scripted"
     default = load_policy("default")
     assert isinstance(default, RadarFiltered) and default.name == "default"
-    # the shipped flight remembers its static lidar returns (the lever chosen in results/safety/levers.md)
-    assert type(default).__name__ == "RadarMemoryFiltered" and default.config.memory_steps > 0
+    # the shipped flight remembers its returns and guards corners (the lever chosen in results/safety/levers.md)
+    assert type(default).__name__ == "RadarCornersFiltered" and default.config.memory_steps > 0
+    assert default.config.corners and default.config.teammates_first
     assert type(default.inner).__name__ == "TeamPolicy"
     assert str(default.inner.path).endswith("maidt-team-seed0")
     assert str(load_policy("default:2").inner.path).endswith("maidt-team-seed2")

@@ -2,18 +2,18 @@
 
 ``default`` is the project's best measured configuration of MAIDT: the team MAIDT of pipeline seed 0 (one
 Decision Transformer per team size, ``results/models/maidt-team-seed0``) behind the teammate-aware safety
-filter with its obstacle memory (:class:`mmots.safety.RadarMemoryFiltered`: teammates by radar, obstacles by
-lidar, each UAV's static lidar returns of the last steps kept as barriers). ``default:1`` and ``default:2``
-fly the models of pipeline seeds 1 and 2. It was chosen from ``results/safety/levers.md`` (selection protocol
-seeds that no Table 2 episode uses): row ``maidt+radar+memory`` against rows ``maidt`` (the bare model),
-``maidt+shield`` (the lidar-only collision shield) and ``maidt+radar`` (the filter without memory), where it
-has the highest clean capture on every evader and layout flown (``avoid``, ``flee`` and ``cluttered``) and
-the highest success on ``flee`` and ``cluttered`` (equal on ``avoid``); the plain MAIDT (``team:DIR``) and
-the paper-literal MAIDT (``dt:DIR``) keep their own columns in Table 2.
+filter with its obstacle memory, its corner guards and teammates first when no action is admissible
+(:class:`mmots.safety.RadarCornersFiltered`: teammates by radar, obstacles by lidar). ``default:1`` and
+``default:2`` fly the models of pipeline seeds 1 and 2. It was chosen from ``results/safety/levers.md``
+(selection protocol seeds that no Table 2 episode uses): row ``maidt+radar+corners`` against rows ``maidt``
+(the bare model), ``maidt+shield`` (the lidar-only collision shield), ``maidt+radar`` (the filter alone)
+and ``maidt+radar+memory`` (with memory, without corner guards), where it has the highest clean capture on
+the ``flee`` and ``cluttered`` rows; the plain MAIDT (``team:DIR``) and the paper-literal MAIDT
+(``dt:DIR``) keep their own columns in Table 2.
 
 The committed models are found under ``results/models/`` of the checkout the package is installed from
 (``pip install -e .``); ``MMOTS_MODELS`` names another folder holding ``maidt-team-seed<s>/``. The same
-configuration on a model of one's own is ``radar-memory:team:DIR`` (``radar:team:DIR`` without the memory).
+configuration on a model of one's own is ``radar-corners:team:DIR``.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def default_spec(seed: int = 0) -> str:
             f"default: the committed model {team} is missing (install mmots from its checkout with "
             f"`pip install -e .`, or set {MODELS_ENV} to a folder holding maidt-team-seed{seed}/)"
         )
-    return f"radar-memory:team:{team}"
+    return f"radar-corners:team:{team}"
 
 
 class DefaultFlight(Policy):

@@ -4,6 +4,7 @@
     python results/safety/study.py guarantee --episodes 2000 --inner 'team:results/models/maidt-team-seed{s}' \
         --out runs/safety/guarantee-maidt
     python results/safety/study.py cost --episodes 30 --out results/safety/cost.json
+    python results/safety/study.py grazes --capture-distance 8 --pursuers 4 --seed 0 --out results/safety/grazes.json
     python results/safety/study.py levers --out runs/safety/levers
     python results/safety/study.py levers-table --out runs/safety/levers --results results/safety
     python results/safety/study.py table2 --out runs/safety/table2 --results results
@@ -16,6 +17,10 @@ scripted pursuer by default, or the committed team MAIDT of pipeline seeds 0, 1,
 6, 7, 8 m in turn; Fig. 6 starts with jitter)
 on protocol seeds ``GUARANTEE_SEED + b`` (batch ``b``), which no other evaluation uses, and counts the
 collisions that remain, the filter's interventions and infeasible decisions, and its cost per decision.
+
+``grazes`` traces every obstacle loss of one selection cell behind each filter kind (``radar``, ``radar-memory``,
+``radar-corners``): how near the pursuer came, what was nearest (a polygon's vertex, a face, a circle) and what
+the lidar said the step before.
 
 ``levers`` flies each safety lever (:data:`LEVERS`) over Table 2's grid on the selection protocol seeds
 ``SELECTION_SEED + s`` for pipeline seed ``s`` (never a Table 2 episode), 100 episodes per cell; ``levers-table``
@@ -251,6 +256,70 @@ def clutter_levers(args: argparse.Namespace) -> int:
     return 0
 
 
+def _nearest_feature(p: np.ndarray, obstacles: Any) -> tuple[float, str]:
+    """The distance (m) from ``p`` to the nearest obstacle surface and what is nearest there: ``vertex``,
+    ``edge`` (a polygon's face between its ends) or ``circle``."""
+    best, kind = math.inf, ""
+    for ob in obstacles:
+        if ob["type"] == "circle":
+            d = float(np.hypot(*(p - np.asarray(ob["center"], float)))) - ob["radius"]
+            best, kind = (d, "circle") if d < best else (best, kind)
+            continue
+        v = np.asarray(ob["vertices"], float)
+        for a, b in zip(v, np.roll(v, -1, axis=0)):
+            t = float(np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0))
+            d = float(np.hypot(*(p - (a + t * (b - a)))))
+            if d < best:
+                best, kind = d, "vertex" if t in (0.0, 1.0) else "edge"
+    return best, kind
+
+
+def grazes(args: argparse.Namespace) -> int:
+    """Every obstacle loss of one selection cell, traced: how near the pursuer came, whether a polygon's
+    vertex, a face or a circle was nearest, how far the nearest static lidar return (and remembered one) said
+    the obstacle was the step before, and the filter's infeasible decisions."""
+    from mmots.registry import load_policy
+    from mmots.rollout import run_episodes
+    from mmots.safety import RadarFiltered
+
+    result: dict[str, Any] = {"capture_distance_m": args.capture_distance, "n_pursuers": args.pursuers,
+                              "evader": args.evader, "pipeline_seed": args.seed,
+                              "protocol_seed": SELECTION_SEED + args.seed, "episodes": args.episodes}  # fmt: skip
+    proto = Protocol(episodes=args.episodes, seed=SELECTION_SEED + args.seed, evader=args.evader)
+    cfg = proto.arena_config(args.capture_distance, args.pursuers)
+    specs = proto.episode_specs(args.pursuers)
+    for kind in args.filters:
+        policy = load_policy(f"{kind}:{COLUMNS['dt-team'].format(s=args.seed)}")
+        assert isinstance(policy, RadarFiltered)
+        recs = run_episodes(cfg, policy, [x.seed for x in specs], options=[x.options for x in specs])
+        losses = []
+        for r in recs:
+            for a in r.pursuers:
+                if r.collided_with.get(a) != "obstacle":
+                    continue
+                pos, obs = r.positions[a], r.observations[a]
+                end = len(pos) - 1
+                d_end, nearest = _nearest_feature(pos[end], r.obstacles)
+                d_before, _ = _nearest_feature(pos[end - 1], r.obstacles)
+                lid = obs[end - 1][:24]
+                losses.append({"episode_seed": r.seed, "pursuer": a, "step": end, "distance_m": round(d_end, 3),
+                               "distance_before_m": round(d_before, 3), "nearest": nearest,
+                               "nearest_return_before_m": round(float(lid.min()), 3)})  # fmt: skip
+        result[kind] = {
+            "successes": int(sum(r.success for r in recs)),
+            "obstacle_losses": len(losses),
+            "nearest": {k: sum(x["nearest"] == k for x in losses) for k in ("vertex", "edge", "circle")},
+            "decisions": policy.decisions,
+            "infeasible": policy.infeasible,
+            "losses": losses,
+        }
+        print(kind, json.dumps({k: v for k, v in result[kind].items() if k != "losses"}), flush=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
 FIELDS = (
     "success_rate",
     "clean_capture_rate",
@@ -478,6 +547,14 @@ def main(argv: list[str] | None = None) -> int:
         "--filters", nargs="+", default=["radar"], choices=FILTERS, help="the filters' policy kinds"
     )
     c.add_argument("--out", required=True)
+    gz = sub.add_parser("grazes", help="trace every obstacle loss of one selection cell")
+    gz.add_argument("--filters", nargs="+", default=list(FILTERS), choices=FILTERS)
+    gz.add_argument("--capture-distance", type=float, default=8.0)
+    gz.add_argument("--pursuers", type=int, default=4)
+    gz.add_argument("--evader", default="flee")
+    gz.add_argument("--seed", type=int, default=0, help="the pipeline seed (protocol seed 100 + it)")
+    gz.add_argument("--episodes", type=int, default=30)
+    gz.add_argument("--out", required=True)
     lv = sub.add_parser("levers", help="fly the safety levers on the selection seeds")
     lv.add_argument("--out", required=True)
     lv.add_argument("--levers", nargs="*", choices=list(LEVERS))
@@ -524,6 +601,7 @@ def main(argv: list[str] | None = None) -> int:
         "clutter": clutter,
         "clutter-levers": clutter_levers,
         "cost": cost,
+        "grazes": grazes,
         "levers": levers,
         "levers-table": levers_table,
         "table2": table2,

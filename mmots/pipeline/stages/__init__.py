@@ -54,7 +54,7 @@ def register_builtins() -> None:
         PIPELINE_POLICIES.register_default(name, PipelinePolicy(label, spec, stage, versus_paper))
 
     # registration order is the column order of the tables
-    policy("default", "default", "radar-memory:team:{artefact}", "team_dt")
+    policy("default", "default", "radar-corners:team:{artefact}", "team_dt")
     policy("dt-team", "MAIDT", "team:{artefact}", "team_dt", versus_paper=True)
     policy("bc-team", "BC", "team:{artefact}", "team_bc")
     policy("bc10-team", "10 % BC", "team:{artefact}", "team_bc10")
