@@ -238,6 +238,11 @@ def _corner_segments(
     return np.concatenate(ends_a, 1), np.concatenate(ends_b, 1), np.concatenate(ok, 1)
 
 
+def _worst(margins: np.ndarray) -> np.ndarray:
+    """``[b, C]``: the smallest of each candidate's ``margins [b, C, K]`` (``+inf`` where ``K`` is 0)."""
+    return margins.min(axis=2) if margins.shape[2] else np.full(margins.shape[:2], np.inf)
+
+
 def cfg_reach(cfg: RadarFilterConfig) -> float:
     """An upper bound (m) of ``-c(u)`` over all actions and states: a step's displacement ``v_max * dt``
     plus the braking distance ``b(v_max)`` it can add, and a metre to spare."""
@@ -293,10 +298,16 @@ class RadarFiltered(Policy):
 
     @classmethod
     def from_spec(cls, path: str, **kwargs: Any) -> Policy:
-        """``radar:SPEC``: the policy of ``SPEC`` (any :func:`mmots.registry.load_policy` spec) behind the filter."""
+        """``radar:SPEC``: the policy of ``SPEC`` (any :func:`mmots.registry.load_policy` spec) behind the filter
+        configured by :meth:`spec_config`."""
         from mmots.registry import load_policy
 
-        return cls(load_policy(path, **kwargs))
+        return cls(load_policy(path, **kwargs), cls.spec_config())
+
+    @classmethod
+    def spec_config(cls) -> RadarFilterConfig:
+        """The configuration the kind's spec flies with: here the defaults (no memory, no corner guards)."""
+        return RadarFilterConfig()
 
     def __init__(self, policy: Policy, config: RadarFilterConfig | None = None):
         if not isinstance(policy, Policy):
@@ -370,7 +381,7 @@ class RadarFiltered(Policy):
             [u_ref[:, None, :], np.broadcast_to(self._lattice, (b, *self._lattice.shape))], 1
         )
         margins = self._margins(state, cons, cands)  # [b, C, K]
-        slack = margins.min(axis=2) if margins.shape[2] else np.full(cands.shape[:2], np.inf)
+        slack = _worst(margins)
         feasible = slack >= 0.0
         dist = np.square(cands - u_ref[:, None, :]).sum(axis=2)
         has = feasible.any(axis=1)
@@ -378,15 +389,12 @@ class RadarFiltered(Policy):
         # least-bad: the largest worst-case slack, ties to the closest; with teammates_first, among the
         # candidates that keep every teammate barrier (full braking does whenever the pairs started apart),
         # the largest worst-case slack of the rest
-        mates = cons.mate[:, None, :]
-        if margins.shape[2]:
-            mate_slack = np.where(mates, margins, np.inf).min(axis=2)
-            rest_slack = np.where(mates, np.inf, margins).min(axis=2)
-        else:
-            mate_slack = rest_slack = np.full(cands.shape[:2], np.inf)
-        mates_ok = mate_slack >= 0.0
-        first = mates_ok.any(axis=1)[:, None] & self.config.teammates_first
-        key = np.where(first, np.where(mates_ok, rest_slack, -np.inf), slack)
+        key = slack
+        if self.config.teammates_first:
+            mates = cons.mate[:, None, :]
+            mates_ok: np.ndarray = _worst(np.where(mates, margins, np.inf)) >= 0.0
+            rest = _worst(np.where(mates, np.inf, margins))
+            key = np.where(mates_ok.any(axis=1)[:, None], np.where(mates_ok, rest, -np.inf), slack)
         worst = np.lexsort((dist, -key), axis=1)[:, 0] if b else np.zeros(0, dtype=np.int64)
         pick = np.where(has, best, worst)
         chosen = cands[np.arange(b), pick]
@@ -520,8 +528,7 @@ class RadarFiltered(Policy):
     def _slack(self, state: dict[str, np.ndarray], cons: _Constraints, cands: np.ndarray) -> np.ndarray:
         """``[b, C]``: the worst ``c(u) - rhs`` over each slot's constraints for candidates ``cands [b, C, 2]``
         (``+inf`` where a slot has none); ``>= 0`` is admissible."""
-        margin = self._margins(state, cons, cands)
-        return margin.min(axis=2) if margin.shape[2] else np.full(cands.shape[:2], np.inf)
+        return _worst(self._margins(state, cons, cands))
 
     def _margins(self, state: dict[str, np.ndarray], cons: _Constraints, cands: np.ndarray) -> np.ndarray:
         """``[b, C, K]``: ``c(u) - rhs`` of each constraint for candidates ``cands [b, C, 2]`` (``+inf`` where
@@ -561,16 +568,8 @@ class RadarCornersFiltered(RadarFiltered):
     module docstring)."""
 
     @classmethod
-    def from_spec(cls, path: str, **kwargs: Any) -> Policy:
-        from mmots.registry import load_policy
-
-        base = RadarFilterConfig()
-        return cls(
-            load_policy(path, **kwargs),
-            base.replace(
-                memory_steps=base.memory_steps_from_kinematics(), corners=True, teammates_first=True
-            ),
-        )
+    def spec_config(cls) -> RadarFilterConfig:
+        return RadarMemoryFiltered.spec_config().replace(corners=True, teammates_first=True)
 
 
 class RadarMemoryFiltered(RadarFiltered):
@@ -578,10 +577,6 @@ class RadarMemoryFiltered(RadarFiltered):
     :meth:`RadarFilterConfig.memory_steps_from_kinematics` steps (see the module docstring)."""
 
     @classmethod
-    def from_spec(cls, path: str, **kwargs: Any) -> Policy:
-        from mmots.registry import load_policy
-
+    def spec_config(cls) -> RadarFilterConfig:
         base = RadarFilterConfig()
-        return cls(
-            load_policy(path, **kwargs), base.replace(memory_steps=base.memory_steps_from_kinematics())
-        )
+        return base.replace(memory_steps=base.memory_steps_from_kinematics())
