@@ -392,9 +392,9 @@ class RadarFiltered(Policy):
         key = slack
         if self.config.teammates_first:
             mates = cons.mate[:, None, :]
-            mates_ok: np.ndarray = _worst(np.where(mates, margins, np.inf)) >= 0.0
+            mates_ok = _worst(np.where(mates, margins, np.inf)) >= 0.0
             rest = _worst(np.where(mates, np.inf, margins))
-            key = np.where(mates_ok.any(axis=1)[:, None], np.where(mates_ok, rest, -np.inf), slack)
+            key = np.where(np.any(mates_ok, axis=1, keepdims=True), np.where(mates_ok, rest, -np.inf), slack)
         worst = np.lexsort((dist, -key), axis=1)[:, 0] if b else np.zeros(0, dtype=np.int64)
         pick = np.where(has, best, worst)
         chosen = cands[np.arange(b), pick]
