@@ -93,20 +93,32 @@ def one_thread_per_worker() -> None:
 
 @contextlib.contextmanager
 def sigint_held() -> Iterator[None]:
-    """Hold Ctrl-C back in this thread while it starts worker processes (wrap a pool's ``submit`` calls, which
-    spawn them): a child inherits the blocked signal through ``exec``, so a Ctrl-C pressed while a worker is
-    still importing cannot kill it with a traceback before :func:`one_thread_per_worker` ignores it, and this
-    process, where the signal only waits, gets its ``KeyboardInterrupt`` as soon as the block ends."""
+    """Hold Ctrl-C back while this thread starts worker processes (wrap a pool's ``submit`` calls, which spawn
+    them). The signal is blocked in this thread, so a child inherits the block through ``exec`` and a Ctrl-C
+    pressed while it is still importing cannot kill it with a traceback before :func:`one_thread_per_worker`
+    ignores it; and a press that another thread of this process receives meanwhile is only recorded (in the
+    main thread), so that no ``KeyboardInterrupt`` breaks off a worker's start half-way (the child would read
+    a closed pipe). When the block ends, a held or recorded press goes to the handler that was there before:
+    ``KeyboardInterrupt`` at once, as usual."""
     import signal
 
     if not hasattr(signal, "pthread_sigmask"):  # Windows: no signal masks (and Ctrl-C reaches workers there)
         yield
         return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    pressed: list[int] = []
+    try:
+        before_handler = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    except ValueError:  # not the main thread (a Ray task's own thread): the block alone
+        before_handler = None
+    before_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        if before_handler is not None:
+            signal.signal(signal.SIGINT, before_handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, before_mask)  # a press held here reaches that handler now
+        if pressed:
+            signal.raise_signal(signal.SIGINT)
 
 
 def terminate_pool(executor: Any) -> None:

@@ -65,6 +65,23 @@ def test_ctrl_c_pressed_while_workers_spawn_waits_for_the_parent_and_never_reach
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
         time.sleep(1.0)  # not reached: the pending signal is delivered when the block ends
+    # a press that another thread (one that does not block it) receives is recorded, not raised, inside the
+    # block (a worker's start is never broken off half-way), and raised when the block ends
+    import threading
+
+    go = threading.Event()
+    other = threading.Thread(target=go.wait)
+    other.start()
+    inside = []
+    with pytest.raises(KeyboardInterrupt):
+        with sigint_held():
+            assert other.ident is not None
+            signal.pthread_kill(other.ident, signal.SIGINT)
+            time.sleep(0.2)  # the handler runs in this thread meanwhile: it only records
+            inside.append("reached")
+            go.set()
+            other.join()
+    assert inside == ["reached"]
 
 
 def _default_sigint():
