@@ -82,9 +82,8 @@ def one_thread_per_worker() -> None:
 
     with contextlib.suppress(ValueError, OSError):  # not the main thread (a Ray task's own thread)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(
-        signal, "pthread_sigmask"
-    ):  # held since the spawn (sigint_held): ignored now, so let it through
+    # blocked since the spawn (sigint_held): ignored now, so it may pass
+    if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
